@@ -1,0 +1,28 @@
+"""The coverage math: pure functions and frozen dataclasses, no I/O, no clocks.
+
+- :class:`Sensor`: ``F``, ``L`` of eq. 2.
+- :class:`ConvexRegion`: Q.
+- :class:`UniformDensity`, :class:`GaussianMixture`: phi, with exact polygon moments.
+- :func:`partition`: the exact equal-orientation partition (all agents, Qhull).
+- :func:`local_cell`: one agent's cell from its neighbours, with a certificate.
+- :func:`grid_partition`: the general (unequal orientations) partition on a grid.
+- :mod:`control <anicov.geometry.control>`: eqs. 20, 24-25, Lloyd and Euler steps.
+- :mod:`metrics <anicov.geometry.metrics>`: settling step, pairwise distances.
+"""
+
+from .control import euler_step, lloyd_step, single_integrator, unicycle
+from .density import Density, GaussianBump, GaussianMixture, UniformDensity
+from .grid import GridPartition, grid_partition
+from .local import LocalCell, local_cell
+from .metrics import min_pairwise_distance, pairwise_distances, settling_step
+from .moments import Moments, PolygonSoup
+from .partition import Partition, partition
+from .region import ConvexRegion
+from .sensor import Sensor
+
+__all__ = [
+    "ConvexRegion", "Density", "GaussianBump", "GaussianMixture", "GridPartition",
+    "LocalCell", "Moments", "Partition", "PolygonSoup", "Sensor", "UniformDensity",
+    "euler_step", "grid_partition", "local_cell", "lloyd_step", "min_pairwise_distance",
+    "pairwise_distances", "partition", "settling_step", "single_integrator", "unicycle",
+]

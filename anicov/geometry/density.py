@@ -1,0 +1,215 @@
+"""Density functions phi(q) over the region, with exact polygon moments.
+
+Two kinds, both closed under the moments of :mod:`anicov.geometry.moments`:
+
+- :class:`UniformDensity`: ``phi(q) = value``; moments exact (Green's theorem).
+- :class:`GaussianMixture`: ``phi(q) = base + sum_k w_k exp(-1/2 (q-mu_k)^T S_k^-1 (q-mu_k))``
+  where ``w_k`` is the peak height of bump k (not a normalised weight). Moments are in
+  closed form: after whitening ``q = mu + A u`` (``A A^T = S``) the mass of a polygon is a
+  sum over its edges of Owen's T function, and the first and second moments follow from
+  the divergence theorem with ``erf``. The result is accurate to a few ulp of the bump's
+  total mass ``2 pi w sqrt(det S)``; see :func:`standard_normal_moments`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import erf, erfc, owens_t
+
+from .moments import Moments, PolygonSoup, uniform_moments
+
+_SQRT_HALF_PI = math.sqrt(math.pi / 2)
+_TWO_PI = 2 * math.pi
+
+
+@dataclass(frozen=True)
+class UniformDensity:
+    """``phi(q) = value`` everywhere (value > 0, per square unit)."""
+
+    value: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.value, int | float) and math.isfinite(self.value)
+                and self.value > 0):
+            raise ValueError(f"density.value: expected a finite number > 0, got {self.value!r}")
+
+    def __call__(self, points) -> np.ndarray:
+        """phi at points (..., 2) -> (...)."""
+        return np.full(np.shape(points)[:-1], float(self.value))
+
+    def moments(self, soup: PolygonSoup) -> Moments:
+        return uniform_moments(soup).scaled(float(self.value))
+
+    @property
+    def max_value(self) -> float:
+        return float(self.value)
+
+    @property
+    def curvature_bound(self) -> float:
+        """Bound on the largest Hessian eigenvalue magnitude of phi (zero: phi is flat)."""
+        return 0.0
+
+
+@dataclass(frozen=True)
+class GaussianBump:
+    """One bump ``weight * exp(-1/2 (q - mean)^T cov^-1 (q - mean))``.
+
+    Parameters
+    ----------
+    weight : float
+        Peak height (>= 0), in density units.
+    mean : array_like, shape (2,)
+    cov : array_like, shape (2, 2)
+        Symmetric positive definite covariance, square units.
+    """
+
+    weight: float
+    mean: tuple[float, float]
+    cov: tuple[tuple[float, float], tuple[float, float]]
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.weight, int | float) and math.isfinite(self.weight)
+                and self.weight >= 0):
+            raise ValueError(f"weight: expected a finite number >= 0, got {self.weight!r}")
+        mean = _finite_array(self.mean, (2,), "mean")
+        cov = _finite_array(self.cov, (2, 2), "cov")
+        if abs(cov[0, 1] - cov[1, 0]) > 1e-12 * np.abs(cov).max():
+            raise ValueError(f"cov: expected a symmetric matrix, got {cov.tolist()}")
+        if cov[0, 0] <= 0 or np.linalg.det(cov) <= 0:
+            raise ValueError(f"cov: expected a positive definite matrix, got {cov.tolist()}")
+        object.__setattr__(self, "weight", float(self.weight))
+        object.__setattr__(self, "mean", tuple(mean.tolist()))
+        object.__setattr__(self, "cov", tuple(map(tuple, cov.tolist())))
+
+    @property
+    def chol(self) -> np.ndarray:
+        """Lower-triangular A with ``A A^T = cov``, shape (2, 2)."""
+        return np.linalg.cholesky(np.array(self.cov))
+
+
+@dataclass(frozen=True)
+class GaussianMixture:
+    """``phi(q) = base + sum_k bump_k(q)``, with ``base >= 0`` and ``phi > 0`` somewhere."""
+
+    base: float
+    bumps: tuple[GaussianBump, ...]
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.base, int | float) and math.isfinite(self.base)
+                and self.base >= 0):
+            raise ValueError(f"density.base: expected a finite number >= 0, got {self.base!r}")
+        object.__setattr__(self, "bumps", tuple(self.bumps))
+        if self.base == 0 and not any(b.weight > 0 for b in self.bumps):
+            raise ValueError("density: base and every weight are 0, so phi is 0 everywhere")
+
+    def __call__(self, points) -> np.ndarray:
+        """phi at points (..., 2) -> (...)."""
+        points = np.asarray(points, dtype=float)
+        value = np.full(points.shape[:-1], self.base)
+        for bump in self.bumps:
+            d = points - np.array(bump.mean)
+            mahal = np.einsum("...i,ij,...j->...", d, np.linalg.inv(np.array(bump.cov)), d)
+            value = value + bump.weight * np.exp(-0.5 * mahal)
+        return value
+
+    def moments(self, soup: PolygonSoup) -> Moments:
+        total = uniform_moments(soup).scaled(self.base)
+        for bump in self.bumps:
+            if bump.weight > 0:
+                total = total + _bump_moments(bump, soup)
+        return total
+
+    @property
+    def max_value(self) -> float:
+        return self.base + sum(b.weight for b in self.bumps)
+
+    @property
+    def curvature_bound(self) -> float:
+        """Bound on the Hessian's spectral norm: ``sum_k w_k / lambda_min(S_k)``."""
+        return sum(b.weight / float(np.linalg.eigvalsh(np.array(b.cov))[0]) for b in self.bumps)
+
+
+Density = UniformDensity | GaussianMixture
+
+
+def _bump_moments(bump: GaussianBump, soup: PolygonSoup) -> Moments:
+    chol = bump.chol
+    mean = np.array(bump.mean)
+    whitened = soup.transformed(np.linalg.inv(chol), -np.linalg.solve(chol, mean))
+    std = standard_normal_moments(whitened)
+    scale = bump.weight * float(chol[0, 0] * chol[1, 1])
+    first_u = std.first @ chol.T  # A M1 per polygon
+    second = (std.mass[:, None, None] * np.outer(mean, mean)
+              + np.einsum("i,nj->nij", mean, first_u)
+              + np.einsum("ni,j->nij", first_u, mean)
+              + np.einsum("ik,nkl,jl->nij", chol, std.second, chol))
+    return Moments(scale * std.mass,
+                   scale * (std.mass[:, None] * mean + first_u),
+                   scale * second)
+
+
+def standard_normal_moments(soup: PolygonSoup) -> Moments:
+    """Moments of ``g(u) = exp(-|u|^2 / 2)`` over each polygon, in closed form.
+
+    For an edge ``u1 -> u2`` with outward normal ``n``, distance ``h = n . u1`` of its line
+    from the origin and tangential coordinates ``t1 < t2``, the triangle (origin, u1, u2)
+    carries mass ``swept angle - 2 pi sign(h) [T(|h|, t2/|h|) - T(|h|, t1/|h|)]`` (Owen's T).
+    The swept angles of a closed polygon add up to 2 pi times its winding number about the
+    origin; that sum is snapped to the exact multiple, so a polygon far from the origin
+    does not lose its small mass to cancellation. ``int u g = -oint g n ds`` and
+    ``int u u^T g = I int g - oint u n^T g ds`` are integrals of ``erf`` along each edge.
+    """
+    u1, u2 = soup.start, soup.end
+    edge = u2 - u1
+    length = np.hypot(edge[:, 0], edge[:, 1])
+    tau = edge / length[:, None]
+    normal = np.column_stack([tau[:, 1], -tau[:, 0]])
+    h = np.einsum("ij,ij->i", normal, u1)
+    t1 = np.einsum("ij,ij->i", tau, u1)
+    t2 = t1 + length
+    swept = np.arctan2(u1[:, 0] * u2[:, 1] - u1[:, 1] * u2[:, 0], np.einsum("ij,ij->i", u1, u2))
+
+    abs_h = np.abs(h)
+    on_line = abs_h < 1e-300
+    safe_h = np.where(on_line, 1.0, abs_h)
+    owen = np.sign(h) * _TWO_PI * (owens_t(safe_h, t2 / safe_h) - owens_t(safe_h, t1 / safe_h))
+    owen = np.where(on_line, swept, owen)
+
+    total_swept = soup.sum_by_polygon(swept)
+    turns = np.round(total_swept / _TWO_PI)
+    snapped = np.where(np.abs(total_swept - _TWO_PI * turns) < 1e-9, _TWO_PI * turns,
+                       total_swept)
+    mass = snapped - soup.sum_by_polygon(owen)
+
+    decay = np.exp(-0.5 * h * h)
+    g0 = decay * _SQRT_HALF_PI * _erf_diff(t1 / math.sqrt(2), t2 / math.sqrt(2))
+    g1 = decay * (np.exp(-0.5 * t1 * t1) - np.exp(-0.5 * t2 * t2))
+    first = -soup.sum_by_polygon(g0[:, None] * normal)
+    along = (h * g0)[:, None] * normal + g1[:, None] * tau
+    boundary = soup.sum_by_polygon(np.einsum("ei,ej->eij", along, normal))
+    second = mass[:, None, None] * np.eye(2) - boundary
+    second = 0.5 * (second + np.swapaxes(second, 1, 2))
+    return Moments(mass, first, second)
+
+
+def _erf_diff(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``erf(hi) - erf(lo)`` without cancellation in the tails."""
+    both_pos = lo > 0
+    both_neg = hi < 0
+    plain = erf(hi) - erf(lo)
+    upper = erfc(lo) - erfc(hi)
+    lower = erfc(-hi) - erfc(-lo)
+    return np.where(both_pos, upper, np.where(both_neg, lower, plain))
+
+
+def _finite_array(value, shape: tuple[int, ...], name: str) -> np.ndarray:
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected numbers of shape {shape}, got {value!r}") from None
+    if array.shape != shape or not np.all(np.isfinite(array)):
+        raise ValueError(f"{name}: expected finite numbers of shape {shape}, got {value!r}")
+    return array

@@ -1,0 +1,178 @@
+"""Exact polygon moments: mass, first and second moments of a density over polygons.
+
+Many polygons are handled at once as a *polygon soup*: a flat array of edges and, for
+each edge, the index of the polygon it belongs to. Every moment is a sum of per-edge
+terms (Green's theorem), so a whole partition costs a few vectorised passes.
+
+Moments of a polygon P under density phi:
+``mass = int_P phi``, ``first = int_P q phi`` (2,), ``second = int_P q q^T phi`` (2, 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class PolygonSoup:
+    """Many simple polygons stored flat, each counter-clockwise.
+
+    Attributes
+    ----------
+    vertices : ndarray, shape (V, 2)
+        The vertices of polygon 0, then of polygon 1, and so on.
+    sizes : ndarray of int, shape (n,)
+        Vertex count of each polygon (0 for an empty cell).
+    """
+
+    vertices: np.ndarray
+    sizes: np.ndarray
+
+    @classmethod
+    def from_polygons(cls, polygons: list[np.ndarray]) -> PolygonSoup:
+        """Build from a list of counter-clockwise (k_i, 2) vertex arrays (k_i may be 0)."""
+        sizes = np.array([len(p) for p in polygons], dtype=np.intp)
+        parts = [np.asarray(p, dtype=float).reshape(-1, 2) for p in polygons]
+        vertices = np.concatenate(parts) if parts else np.zeros((0, 2))
+        return cls(vertices, sizes)
+
+    @classmethod
+    def from_flat(cls, vertices: np.ndarray, sizes: np.ndarray) -> PolygonSoup:
+        """Build from flat vertices in either orientation; clockwise polygons are reversed."""
+        soup = cls(vertices, sizes)
+        clockwise = soup.signed_areas() < 0
+        if not np.any(clockwise):
+            return soup
+        return cls(vertices[soup._reversed_index(clockwise)], sizes)
+
+    @property
+    def count(self) -> int:
+        return len(self.sizes)
+
+    @cached_property
+    def owner(self) -> np.ndarray:
+        """Polygon index of each vertex (and of the edge that starts there), shape (V,)."""
+        return np.repeat(np.arange(self.count), self.sizes)
+
+    @cached_property
+    def _first(self) -> np.ndarray:
+        return np.cumsum(self.sizes) - self.sizes
+
+    @cached_property
+    def _local(self) -> np.ndarray:
+        return np.arange(len(self.vertices)) - self._first[self.owner]
+
+    @property
+    def start(self) -> np.ndarray:
+        """Start point of each edge, shape (V, 2)."""
+        return self.vertices
+
+    @cached_property
+    def end(self) -> np.ndarray:
+        """End point of each edge (the next vertex of the same polygon), shape (V, 2)."""
+        first, owner = self._first[self.owner], self.owner
+        return self.vertices[first + (self._local + 1) % self.sizes[owner]]
+
+    def _reversed_index(self, which: np.ndarray) -> np.ndarray:
+        flip = which[self.owner]
+        local = np.where(flip, self.sizes[self.owner] - 1 - self._local, self._local)
+        return self._first[self.owner] + local
+
+    def signed_areas(self) -> np.ndarray:
+        """Signed area of each polygon (positive when counter-clockwise), shape (n,)."""
+        s, e = self.start, self.end
+        return 0.5 * self.sum_by_polygon(s[:, 0] * e[:, 1] - e[:, 0] * s[:, 1])
+
+    def polygons(self) -> list[np.ndarray]:
+        """The polygons as a list of (k_i, 2) arrays."""
+        return np.split(self.vertices, np.cumsum(self.sizes)[:-1])
+
+    def transformed(self, matrix: np.ndarray, offset: np.ndarray | None = None) -> PolygonSoup:
+        """Image under ``q -> M q + offset``; orientation is kept counter-clockwise."""
+        matrix = np.asarray(matrix, dtype=float)
+        vertices = self.vertices @ matrix.T
+        if offset is not None:
+            vertices = vertices + offset
+        if np.linalg.det(matrix) < 0:
+            vertices = vertices[self._reversed_index(np.ones(self.count, dtype=bool))]
+        return PolygonSoup(vertices, self.sizes)
+
+    def sum_by_polygon(self, values: np.ndarray) -> np.ndarray:
+        """Sum per-edge values (V, ...) into per-polygon values (n, ...)."""
+        values = np.asarray(values, dtype=float)
+        if values.ndim == 1:
+            return np.bincount(self.owner, values, minlength=self.count)
+        flat = values.reshape(len(values), -1)
+        out = np.stack([np.bincount(self.owner, flat[:, j], minlength=self.count)
+                        for j in range(flat.shape[1])], axis=-1)
+        return out.reshape((self.count,) + values.shape[1:])
+
+
+@dataclass(frozen=True)
+class Moments:
+    """Moments of a density over each of ``n`` polygons.
+
+    Attributes
+    ----------
+    mass : ndarray, shape (n,)
+        ``int phi``.
+    first : ndarray, shape (n, 2)
+        ``int q phi``.
+    second : ndarray, shape (n, 2, 2)
+        ``int q q^T phi``.
+    """
+
+    mass: np.ndarray
+    first: np.ndarray
+    second: np.ndarray
+
+    def __add__(self, other: Moments) -> Moments:
+        return Moments(self.mass + other.mass, self.first + other.first,
+                       self.second + other.second)
+
+    def scaled(self, factor: float) -> Moments:
+        return Moments(factor * self.mass, factor * self.first, factor * self.second)
+
+    def centroids(self) -> np.ndarray:
+        """``first / mass``, shape (n, 2); NaN where the mass is zero."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.first / self.mass[:, None]
+
+    def cost_about(self, points: np.ndarray, metric: np.ndarray) -> np.ndarray:
+        """``int (q - p_i)^T L (q - p_i) phi`` for each polygon i, shape (n,).
+
+        Parameters
+        ----------
+        points : ndarray, shape (n, 2)
+            The reference point p_i of each polygon.
+        metric : ndarray, shape (2, 2)
+            Symmetric matrix L.
+        """
+        points = np.asarray(points, dtype=float)
+        about = (self.second
+                 - np.einsum("ni,nj->nij", self.first, points)
+                 - np.einsum("ni,nj->nij", points, self.first)
+                 + self.mass[:, None, None] * np.einsum("ni,nj->nij", points, points))
+        return np.einsum("nij,ij->n", about, metric)
+
+
+def uniform_moments(soup: PolygonSoup) -> Moments:
+    """Exact moments of the unit density over each polygon (Green's theorem)."""
+    x0, y0 = soup.start[:, 0], soup.start[:, 1]
+    x1, y1 = soup.end[:, 0], soup.end[:, 1]
+    cross = x0 * y1 - x1 * y0
+    terms = np.column_stack([
+        cross / 2,
+        (x0 + x1) * cross / 6,
+        (y0 + y1) * cross / 6,
+        (x0 * x0 + x0 * x1 + x1 * x1) * cross / 12,
+        (x0 * y1 + 2 * x0 * y0 + 2 * x1 * y1 + x1 * y0) * cross / 24,
+        (y0 * y0 + y0 * y1 + y1 * y1) * cross / 12,
+    ])
+    sums = soup.sum_by_polygon(terms)
+    second = np.stack([np.stack([sums[:, 3], sums[:, 4]], axis=-1),
+                       np.stack([sums[:, 4], sums[:, 5]], axis=-1)], axis=-2)
+    return Moments(sums[:, 0], sums[:, 1:3], second)

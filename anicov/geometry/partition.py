@@ -1,0 +1,182 @@
+"""Exact anisotropic Voronoi partitions for equal orientations (Assumption 2, Lemma 2).
+
+With one shared sensor ``F``, the anisotropic cells are ``F^-1`` of the ordinary Voronoi
+cells of ``z_i = F p_i`` clipped to ``F Q`` (Proposition 1). Cells are convex polygons,
+computed here exactly up to floating point: all of them at once with Qhull (generators
+mirrored across every edge of ``F Q``, which makes the clipped cells exact for a convex
+region), or one of them from a subset of agents by half-plane clipping, the way a robot
+computes its own cell onboard.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from itertools import chain
+
+import numpy as np
+from scipy.spatial import Voronoi
+
+from .density import Density
+from .moments import Moments, PolygonSoup
+from .region import ConvexRegion
+from .sensor import Sensor
+
+
+@dataclass(frozen=True, eq=False)
+class Partition:
+    """Per-agent cells and moments in physical space.
+
+    Attributes
+    ----------
+    positions : ndarray, shape (n, 2)
+        Generators p_i.
+    soup : PolygonSoup
+        Counter-clockwise cell polygons ``V_i*`` in physical space (see :attr:`cells`).
+    mass : ndarray, shape (n,)
+        ``int_{V_i*} phi dq``.
+    centroids : ndarray, shape (n, 2)
+        ``C_{V_i*}`` (equal to ``F^-1`` of the solution-space centroid).
+    polar : ndarray, shape (n,)
+        ``int_{V_i*} ||q - C_i||_L^2 phi dq``: the polar moment about the centroid.
+    cost : ndarray, shape (n,)
+        ``int_{V_i*} ||q - p_i||_L^2 phi dq`` = ``polar + mass ||p_i - C_i||_L^2``.
+    """
+
+    positions: np.ndarray
+    soup: PolygonSoup
+    mass: np.ndarray
+    centroids: np.ndarray
+    polar: np.ndarray
+    cost: np.ndarray
+
+    @cached_property
+    def cells(self) -> list[np.ndarray]:
+        """Cell polygons, one (k_i, 2) array per agent."""
+        return self.soup.polygons()
+
+    @property
+    def total_cost(self) -> float:
+        """The coverage cost H (eq. 10)."""
+        return float(np.sum(self.cost))
+
+
+def partition(sensor: Sensor, region: ConvexRegion, positions, density: Density) -> Partition:
+    """The anisotropic Voronoi partition of ``region`` by ``positions`` (n, 2), n >= 1.
+
+    Positions must be distinct and inside the region (a robot outside Q has no sensible
+    cell); otherwise ``ValueError``.
+    """
+    positions = _checked_positions(positions, region)
+    solution_region = region.transformed(sensor.F)
+    z = sensor.to_solution(positions)
+    cells = voronoi_cells(solution_region, z).transformed(sensor.F_inv)
+    return measure(sensor, positions, cells, density)
+
+
+def measure(sensor: Sensor, positions: np.ndarray, cells: PolygonSoup,
+            density: Density) -> Partition:
+    """Moments and costs of given physical cells (one per position)."""
+    moments: Moments = density.moments(cells)
+    centroids = moments.centroids()
+    polar = moments.cost_about(centroids, sensor.L)
+    cost = moments.cost_about(positions, sensor.L)
+    return Partition(positions, cells, moments.mass, centroids, polar, cost)
+
+
+def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
+    """Euclidean Voronoi cells of ``sites`` (n, 2) clipped to the convex ``region``.
+
+    Two Qhull passes. The first, with four far-away guard sites that bound every cell
+    without touching the region, finds the sites whose cells leave the region and through
+    which edges. The second adds the mirror image of each such site across each such edge
+    line: the bisector of a site and its mirror is the edge line itself, and a mirror is
+    never closer than its original to a point of the region, so every cell of the second
+    diagram is exactly its Voronoi cell clipped to the region.
+    """
+    n = len(sites)
+    if n <= 2 or _collinear(sites):
+        return PolygonSoup.from_polygons(
+            [clip_cell(region, sites[i], np.delete(sites, i, axis=0)) for i in range(n)])
+    far = 10.0 * (region.diameter + float(np.max(np.abs(region.vertices))))
+    guards = np.array([[-far, -far], [far, -far], [far, far], [-far, far]])
+    guarded = PolygonSoup(*_cells_of(np.concatenate([sites, guards]), n))
+    outside = (guarded.vertices @ region.normals.T - region.offsets) > 0  # (V, k)
+    crosses = guarded.sum_by_polygon(outside) > 0  # (n, k)
+    site_idx, edge_idx = np.nonzero(crosses)
+    signed = np.einsum("ij,ij->i", sites[site_idx], region.normals[edge_idx]) \
+        - region.offsets[edge_idx]
+    mirrors = sites[site_idx] - 2 * signed[:, None] * region.normals[edge_idx]
+    return PolygonSoup.from_flat(*_cells_of(np.concatenate([sites, guards, mirrors]), n))
+
+
+def _cells_of(points: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Voronoi cells of the first ``n`` points, as flat vertices and sizes (any orientation)."""
+    diagram = Voronoi(points)
+    regions = [diagram.regions[r] for r in diagram.point_region[:n]]
+    sizes = np.fromiter(map(len, regions), dtype=np.intp, count=n)
+    index = np.fromiter(chain.from_iterable(regions), dtype=np.intp, count=int(sizes.sum()))
+    return diagram.vertices[index], sizes
+
+
+def clip_cell(region: ConvexRegion, site: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """The Voronoi cell of ``site`` against ``others`` (m, 2), clipped to ``region``.
+
+    Half-plane clipping (Sutherland-Hodgman against each bisector); (k, 2) vertices,
+    counter-clockwise, or an empty (0, 2) array if a coincident site leaves nothing.
+    """
+    polygon = region.vertices
+    others = np.asarray(others, dtype=float).reshape(-1, 2)
+    order = np.argsort(np.einsum("ij,ij->i", others - site, others - site))
+    for other in others[order]:
+        normal = other - site
+        offset = 0.5 * (other @ other - site @ site)  # keep {q : normal . q <= offset}
+        polygon = _clip_halfplane(polygon, normal, offset)
+        if len(polygon) == 0:
+            break
+    return polygon
+
+
+def _clip_halfplane(polygon: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
+    side = polygon @ normal - offset
+    inside = side <= 0
+    if np.all(inside):
+        return polygon
+    if not np.any(inside):
+        return np.zeros((0, 2))
+    nxt = np.roll(np.arange(len(polygon)), -1)
+    out = []
+    for i, j in zip(range(len(polygon)), nxt, strict=True):
+        if inside[i]:
+            out.append(polygon[i])
+        if inside[i] != inside[j]:
+            t = side[i] / (side[i] - side[j])
+            out.append(polygon[i] + t * (polygon[j] - polygon[i]))
+    return np.array(out)
+
+
+def _collinear(sites: np.ndarray) -> bool:
+    d = sites - sites[0]
+    scale = float(np.max(np.abs(d))) or 1.0
+    return bool(np.all(np.abs(d[:, 0] * d[-1, 1] - d[:, 1] * d[-1, 0]) <= 1e-12 * scale * scale)
+                and np.all(np.abs(d[1:, 0] * d[1, 1] - d[1:, 1] * d[1, 0])
+                           <= 1e-12 * scale * scale))
+
+
+def _checked_positions(positions, region: ConvexRegion) -> np.ndarray:
+    try:
+        positions = np.array(positions, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError("positions: expected a list of [x, y] pairs") from None
+    if positions.ndim != 2 or positions.shape[1] != 2 or len(positions) == 0:
+        raise ValueError(f"positions: expected a non-empty list of [x, y], got shape "
+                         f"{positions.shape}")
+    if not np.all(np.isfinite(positions)):
+        raise ValueError("positions: expected finite numbers")
+    outside = np.flatnonzero(~region.contains(positions, tol=1e-9 * max(region.diameter, 1.0)))
+    if len(outside):
+        raise ValueError(f"positions[{outside[0]}]: {positions[outside[0]].tolist()} is outside "
+                         "the region")
+    if len(np.unique(positions, axis=0)) != len(positions):
+        raise ValueError("positions: two agents share one position")
+    return positions
