@@ -1,0 +1,117 @@
+"""Key expressions of the wire contract (the list is in :mod:`anicov.wire`).
+
+Every key starts with ``anicov/{swarm}/``; the swarm (run) name is one key chunk of
+letters, digits, ``_``, ``-`` and ``.`` (so never ``*``, ``$``, ``/``, ``?``, ``#`` or empty).
+"""
+
+from __future__ import annotations
+
+import re
+
+from anicov.wire.messages import MAX_ROBOT_ID, MAX_TILE_INDEX, WireError
+
+PREFIX = "anicov"
+_SWARM = re.compile(r"[A-Za-z0-9_.\-]{1,64}")
+
+
+def validate_swarm(swarm: str) -> str:
+    """``swarm`` if it is a valid swarm name, else ``ValueError`` saying what is allowed."""
+    if not isinstance(swarm, str) or not _SWARM.fullmatch(swarm):
+        raise ValueError(
+            f"swarm: expected 1-64 characters from [A-Za-z0-9_.-] (no '*', '$', '/', '?', "
+            f"'#'), got {swarm!r}"
+        )
+    return swarm
+
+
+def _key(swarm: str, *chunks: object) -> str:
+    return "/".join((PREFIX, validate_swarm(swarm), *map(str, chunks)))
+
+
+def _index(value: int, name: str, maximum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= maximum:
+        raise ValueError(f"{name}: expected an integer in [0, {maximum}], got {value!r}")
+    return value
+
+
+def truth_key(swarm: str) -> str:
+    """``anicov/{swarm}/truth``: :class:`TruthFrame` from the world (read by the tracker)."""
+    return _key(swarm, "truth")
+
+
+def pose_key(swarm: str, tx: int, ty: int) -> str:
+    """``anicov/{swarm}/poses/{tx}/{ty}``: :class:`PoseFrame` of one tile."""
+    return _key(swarm, "poses", _index(tx, "tx", MAX_TILE_INDEX), _index(ty, "ty", MAX_TILE_INDEX))
+
+
+def pose_wildcard(swarm: str) -> str:
+    """``anicov/{swarm}/poses/*/*``: the pose frames of every tile."""
+    return _key(swarm, "poses", "*", "*")
+
+
+def cmd_key(swarm: str, robot: int) -> str:
+    """``anicov/{swarm}/cmd/{robot}``: :class:`Command` from agent ``robot`` to the world."""
+    return _key(swarm, "cmd", _index(robot, "robot", MAX_ROBOT_ID))
+
+
+def cmd_wildcard(swarm: str) -> str:
+    """``anicov/{swarm}/cmd/*``: the commands of every agent."""
+    return _key(swarm, "cmd", "*")
+
+
+def status_key(swarm: str, robot: int) -> str:
+    """``anicov/{swarm}/status/{robot}``: :class:`Status` of agent ``robot``."""
+    return _key(swarm, "status", _index(robot, "robot", MAX_ROBOT_ID))
+
+
+def status_wildcard(swarm: str) -> str:
+    """``anicov/{swarm}/status/*``: the status of every agent."""
+    return _key(swarm, "status", "*")
+
+
+def alive_key(swarm: str, robot: int) -> str:
+    """``anicov/{swarm}/alive/{robot}``: liveliness token of agent ``robot``."""
+    return _key(swarm, "alive", _index(robot, "robot", MAX_ROBOT_ID))
+
+
+def alive_wildcard(swarm: str) -> str:
+    """``anicov/{swarm}/alive/*``: the liveliness tokens of every agent."""
+    return _key(swarm, "alive", "*")
+
+
+def event_key(swarm: str) -> str:
+    """``anicov/{swarm}/event``: :class:`Event` from the launcher (faults, lifecycle)."""
+    return _key(swarm, "event")
+
+
+def world_status_key(swarm: str) -> str:
+    """``anicov/{swarm}/world/status``: :class:`WorldStatus` from the world."""
+    return _key(swarm, "world", "status")
+
+
+def _chunks(key: str, swarm: str, channel: str, count: int) -> list[str]:
+    parts = str(key).split("/")
+    if len(parts) != 3 + count or parts[:3] != [PREFIX, swarm, channel]:
+        raise WireError("bad_key", f"key {key!r}: expected {PREFIX}/{swarm}/{channel}/...")
+    return parts[3:]
+
+
+def _parse_index(chunk: str, key: str, maximum: int) -> int:
+    if not chunk.isdigit() or not chunk.isascii() or int(chunk) > maximum:
+        raise WireError("bad_key", f"key {key!r}: {chunk!r} is not an index in [0, {maximum}]")
+    return int(chunk)
+
+
+def robot_of_key(key: str, swarm: str, channel: str) -> int:
+    """The robot id in a ``anicov/{swarm}/{channel}/{robot}`` key (``channel`` e.g. ``"cmd"``).
+
+    Raises :class:`WireError` of kind ``"bad_key"`` for any other key.
+    """
+    (chunk,) = _chunks(key, swarm, channel, 1)
+    return _parse_index(chunk, key, MAX_ROBOT_ID)
+
+
+def tile_of_key(key: str, swarm: str) -> tuple[int, int]:
+    """``(tx, ty)`` of a ``anicov/{swarm}/poses/{tx}/{ty}`` key; ``WireError`` otherwise."""
+    tx, ty = _chunks(key, swarm, "poses", 2)
+    return _parse_index(tx, key, MAX_TILE_INDEX), _parse_index(ty, key, MAX_TILE_INDEX)

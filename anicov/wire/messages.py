@@ -1,0 +1,434 @@
+"""The messages of the wire contract and their msgpack codec (schemas: see :mod:`anicov.wire`).
+
+Every message is a frozen dataclass whose fields are its wire fields. Construction
+validates and normalises the fields (raising :class:`~anicov.wire.fields.FieldError`, a
+``ValueError``); ``msg.encode()`` gives the msgpack bytes and ``Type.decode(data)`` parses
+them back, raising only :class:`WireError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, ClassVar, Self
+
+import msgpack
+import numpy as np
+
+from anicov.wire import fields as f
+from anicov.wire.fields import FieldError
+
+WIRE_VERSION = 1
+MAX_PAYLOAD_BYTES = 1 << 20
+MAX_ROBOT_ID = 2**31 - 1
+MAX_TILE_INDEX = 2**31 - 1
+
+LAW_SINGLE_INTEGRATOR = "single_integrator"
+LAW_UNICYCLE = "unicycle"
+LAWS = (LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE)
+
+
+class WireError(FieldError):
+    """A payload that is not a valid message of the expected type.
+
+    ``kind`` is one of ``"not_msgpack"``, ``"too_large"``, ``"version"``, ``"wrong_kind"``,
+    ``"missing_field"``, ``"bad_type"``, ``"bad_shape"``, ``"not_finite"``, ``"bad_value"``,
+    ``"bad_key"`` (see :mod:`anicov.wire.keys`).
+    """
+
+
+def _set(message: Any, name: str, value: Any) -> None:
+    object.__setattr__(message, name, value)
+
+
+def _to_wire(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, tuple):
+        return list(value)
+    return value
+
+
+class _Message:
+    """Codec shared by all messages: ``KIND`` names the schema, the fields are the body."""
+
+    KIND: ClassVar[str]
+
+    def encode(self) -> bytes:
+        """The message as msgpack bytes (at most :data:`MAX_PAYLOAD_BYTES`)."""
+        body = {"v": WIRE_VERSION, "kind": self.KIND}
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if value is not None:
+                body[field.name] = _to_wire(value)
+        data = msgpack.packb(body, use_bin_type=True)
+        if len(data) > MAX_PAYLOAD_BYTES:
+            raise WireError("too_large", f"{self.KIND}: {len(data)} bytes > {MAX_PAYLOAD_BYTES}")
+        return data
+
+    @classmethod
+    def decode(cls, data: bytes | bytearray | memoryview) -> Self:
+        """Parse msgpack bytes into this message type; raises only :class:`WireError`."""
+        return _from_body(cls, _open(data, cls.KIND))
+
+
+def _open(data: Any, expected_kind: str | None) -> dict:
+    if not isinstance(data, bytes | bytearray | memoryview):
+        raise WireError("bad_type", f"payload: expected bytes, got {type(data).__name__}")
+    if len(data) > MAX_PAYLOAD_BYTES:
+        raise WireError("too_large", f"payload: {len(data)} bytes > {MAX_PAYLOAD_BYTES}")
+    try:
+        body = msgpack.unpackb(data, raw=False, strict_map_key=True)
+    except Exception as exc:  # msgpack raises many types for corrupt input
+        raise WireError("not_msgpack", f"payload: not msgpack ({type(exc).__name__})") from None
+    if not isinstance(body, dict):
+        raise WireError("bad_type", f"payload: expected a msgpack map, got {type(body).__name__}")
+    version = body.get("v")
+    if isinstance(version, bool) or version != WIRE_VERSION:
+        raise WireError("version", f"v: expected wire version {WIRE_VERSION}, got {version!r}")
+    kind = body.get("kind")
+    if expected_kind is not None and kind != expected_kind:
+        raise WireError("wrong_kind", f"kind: expected {expected_kind!r}, got {kind!r}")
+    return body
+
+
+def _from_body(cls: type, body: dict) -> Any:
+    values = {}
+    try:
+        for field in dataclasses.fields(cls):
+            if field.name in body:
+                values[field.name] = body[field.name]
+            elif field.default is dataclasses.MISSING:
+                f.require(body, field.name, f"{cls.KIND}.{field.name}")
+        return cls(**values)
+    except WireError:
+        raise
+    except FieldError as exc:
+        raise WireError(exc.kind, str(exc)) from None
+
+
+def decode_message(data: bytes | bytearray | memoryview) -> _Message:
+    """Parse any message of the contract, dispatching on its ``kind``; raises :class:`WireError`."""
+    body = _open(data, None)
+    kind = body.get("kind")
+    if not isinstance(kind, str) or kind not in MESSAGE_TYPES:
+        raise WireError(
+            "wrong_kind", f"kind: expected one of {sorted(MESSAGE_TYPES)}, got {kind!r}"
+        )
+    return _from_body(MESSAGE_TYPES[kind], body)
+
+
+def _robot(value: Any, name: str) -> int:
+    return f.integer(value, name, maximum=MAX_ROBOT_ID)
+
+
+def _robots(value: Any, name: str, **shape: int) -> np.ndarray:
+    return f.int_array(value, name, maximum=MAX_ROBOT_ID, **shape)
+
+
+def _poses(message: Any) -> None:
+    """Validate the ``ids, x_m, y_m, theta_rad`` columns shared by truth and pose frames."""
+    kind = message.KIND
+    ids = _robots(message.ids, f"{kind}.ids")
+    if len(np.unique(ids)) != len(ids):
+        raise FieldError("bad_value", f"{kind}.ids: robot ids must be unique")
+    _set(message, "ids", ids)
+    for name in ("x_m", "y_m", "theta_rad"):
+        _set(
+            message, name, f.float_array(getattr(message, name), f"{kind}.{name}", length=len(ids))
+        )
+
+
+class _PoseColumns:
+    """Accessors for messages carrying the ``ids, x_m, y_m, theta_rad`` columns."""
+
+    ids: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+
+    @property
+    def xy_m(self) -> np.ndarray:
+        """Positions, shape (n, 2), metres."""
+        return np.column_stack([self.x_m, self.y_m])
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TruthFrame(_PoseColumns, _Message):
+    """World ground truth of every robot at one instant (read only by the tracker).
+
+    Parameters
+    ----------
+    stamp_s : float
+        Simulation time of the state, seconds.
+    seq : int
+        Frame sequence number, >= 0, increasing by one per frame.
+    radius_m : float
+        Radius of the (disc) robots, metres, > 0.
+    ids : array_like of int, shape (n,)
+        Robot ids, unique, in ``[0, MAX_ROBOT_ID]``.
+    x_m, y_m : array_like of float, shape (n,)
+        Positions, metres.
+    theta_rad : array_like of float, shape (n,)
+        Headings, radians, counter-clockwise from the world x axis.
+    """
+
+    KIND: ClassVar[str] = "truth"
+    stamp_s: float
+    seq: int
+    radius_m: float
+    ids: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    theta_rad: np.ndarray
+
+    def __post_init__(self) -> None:
+        _set(self, "stamp_s", f.number(self.stamp_s, "truth.stamp_s"))
+        _set(self, "seq", f.integer(self.seq, "truth.seq"))
+        _set(self, "radius_m", f.number(self.radius_m, "truth.radius_m", positive=True))
+        _poses(self)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PoseFrame(_PoseColumns, _Message):
+    """Tracker-measured poses of the robots detected in one tile in one camera frame.
+
+    Published for every tile every frame; an empty frame means "nobody seen here".
+
+    Parameters
+    ----------
+    stamp_s : float
+        Exposure time of the camera frame, simulation seconds (not the publish time).
+    seq : int
+        Camera frame number, >= 0; the same for all tiles of a frame.
+    tile : tuple of int, (tx, ty)
+        Tile indices, >= 0 (see :class:`~anicov.wire.tiles.TileGrid`).
+    ids : array_like of int, shape (n,)
+        Ids of the robots detected in the tile, unique.
+    x_m, y_m : array_like of float, shape (n,)
+        Measured positions, metres.
+    theta_rad : array_like of float, shape (n,)
+        Measured headings, radians.
+    """
+
+    KIND: ClassVar[str] = "poses"
+    stamp_s: float
+    seq: int
+    tile: tuple[int, int]
+    ids: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    theta_rad: np.ndarray
+
+    def __post_init__(self) -> None:
+        _set(self, "stamp_s", f.number(self.stamp_s, "poses.stamp_s"))
+        _set(self, "seq", f.integer(self.seq, "poses.seq"))
+        tile = f.int_array(self.tile, "poses.tile", maximum=MAX_TILE_INDEX, length=2)
+        _set(self, "tile", (int(tile[0]), int(tile[1])))
+        _poses(self)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Command(_Message):
+    """Velocity command from agent ``robot`` to the world.
+
+    Exactly the pair of velocity fields of ``law`` is set: ``vx_m_s, vy_m_s`` for
+    ``"single_integrator"`` (eq. 5), ``v_m_s, omega_rad_s`` for ``"unicycle"`` (eq. 23).
+
+    Parameters
+    ----------
+    robot : int
+        Id of the commanded robot, in ``[0, MAX_ROBOT_ID]``.
+    seq : int
+        Command sequence number of this agent, >= 0, increasing.
+    stamp_s : float
+        Simulation time at which the command was computed (the agent's estimate), seconds.
+    pose_stamp_s : float
+        ``stamp_s`` of the pose frame the command was computed from, seconds.
+    law : str
+        ``"single_integrator"`` or ``"unicycle"``.
+    vx_m_s, vy_m_s : float or None
+        World-frame velocity, metres per second (single integrator).
+    v_m_s : float or None
+        Forward speed, metres per second (unicycle).
+    omega_rad_s : float or None
+        Turn rate, radians per second, counter-clockwise (unicycle).
+    """
+
+    KIND: ClassVar[str] = "cmd"
+    robot: int
+    seq: int
+    stamp_s: float
+    pose_stamp_s: float
+    law: str
+    vx_m_s: float | None = None
+    vy_m_s: float | None = None
+    v_m_s: float | None = None
+    omega_rad_s: float | None = None
+
+    def __post_init__(self) -> None:
+        _set(self, "robot", _robot(self.robot, "cmd.robot"))
+        _set(self, "seq", f.integer(self.seq, "cmd.seq"))
+        _set(self, "stamp_s", f.number(self.stamp_s, "cmd.stamp_s"))
+        _set(self, "pose_stamp_s", f.number(self.pose_stamp_s, "cmd.pose_stamp_s"))
+        _set(self, "law", f.text(self.law, "cmd.law", choices=LAWS))
+        used, unused = _COMMAND_PAIRS[self.law]
+        for name in used:
+            value = getattr(self, name)
+            if value is None:
+                raise FieldError("missing_field", f"cmd.{name}: required by law {self.law!r}")
+            _set(self, name, f.number(value, f"cmd.{name}"))
+        for name in unused:
+            if getattr(self, name) is not None:
+                raise FieldError("bad_value", f"cmd.{name}: not allowed with law {self.law!r}")
+
+    @property
+    def controls(self) -> tuple[float, float]:
+        """``(vx_m_s, vy_m_s)`` or ``(v_m_s, omega_rad_s)``, according to ``law``."""
+        first, second = _COMMAND_PAIRS[self.law][0]
+        return getattr(self, first), getattr(self, second)
+
+
+_COMMAND_PAIRS = {
+    LAW_SINGLE_INTEGRATOR: (("vx_m_s", "vy_m_s"), ("v_m_s", "omega_rad_s")),
+    LAW_UNICYCLE: (("v_m_s", "omega_rad_s"), ("vx_m_s", "vy_m_s")),
+}
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Status(_Message):
+    """Agent status, for monitoring and the recording.
+
+    Parameters
+    ----------
+    robot, seq : int
+        Agent's robot id and status sequence number (>= 0).
+    stamp_s : float
+        Simulation time of the pose the status describes, seconds.
+    position, centroid : array_like of float, shape (2,)
+        Robot position and its cell's centroid, metres.
+    mass : float
+        Mass of the cell (integral of the density over it), >= 0.
+    cost : float
+        The agent's term of the coverage cost H.
+    cell : array_like of float, shape (k, 2)
+        Cell polygon vertices, metres (k = 0 when unknown).
+    neighbours : array_like of int, shape (m,)
+        Ids of the Voronoi neighbours.
+    certified : bool
+        Whether the cell is certified complete (all possible neighbours were seen).
+    converged : bool
+        Whether the agent considers itself at its centroid.
+    stale : bool
+        Whether the agent's pose information is older than its staleness limit.
+    drops : dict of str to int
+        The agent's drop counts by kind.
+    rate_hz : float
+        Achieved control rate, hertz, >= 0.
+    """
+
+    KIND: ClassVar[str] = "status"
+    robot: int
+    seq: int
+    stamp_s: float
+    position: np.ndarray
+    centroid: np.ndarray
+    mass: float
+    cost: float
+    cell: np.ndarray
+    neighbours: np.ndarray
+    certified: bool
+    converged: bool
+    stale: bool
+    drops: dict[str, int]
+    rate_hz: float
+
+    def __post_init__(self) -> None:
+        _set(self, "robot", _robot(self.robot, "status.robot"))
+        _set(self, "seq", f.integer(self.seq, "status.seq"))
+        _set(self, "stamp_s", f.number(self.stamp_s, "status.stamp_s"))
+        for name in ("position", "centroid"):
+            _set(self, name, f.float_array(getattr(self, name), f"status.{name}", length=2))
+        _set(self, "mass", f.number(self.mass, "status.mass", minimum=0.0))
+        _set(self, "cost", f.number(self.cost, "status.cost"))
+        _set(self, "cell", f.float_array(self.cell, "status.cell", columns=2))
+        _set(self, "neighbours", _robots(self.neighbours, "status.neighbours"))
+        for name in ("certified", "converged", "stale"):
+            _set(self, name, f.boolean(getattr(self, name), f"status.{name}"))
+        _set(self, "drops", f.counts(self.drops, "status.drops"))
+        _set(self, "rate_hz", f.number(self.rate_hz, "status.rate_hz", minimum=0.0))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Event(_Message):
+    """A launcher or fault event (kill, restart, partition, ...), for the recording.
+
+    Parameters
+    ----------
+    stamp_s : float
+        Time of the event, seconds (simulation time when known).
+    name : str
+        Event name, e.g. ``"kill"``, 1 to 64 characters.
+    robot : int or None
+        Robot concerned, if any.
+    detail : str
+        Free text.
+    """
+
+    KIND: ClassVar[str] = "event"
+    stamp_s: float
+    name: str
+    robot: int | None = None
+    detail: str = ""
+
+    def __post_init__(self) -> None:
+        _set(self, "stamp_s", f.number(self.stamp_s, "event.stamp_s"))
+        _set(self, "name", f.text(self.name, "event.name", max_length=64))
+        if not self.name:
+            raise FieldError("bad_value", "event.name: must not be empty")
+        if self.robot is not None:
+            _set(self, "robot", _robot(self.robot, "event.robot"))
+        _set(self, "detail", f.text(self.detail, "event.detail", max_length=65536))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class WorldStatus(_Message):
+    """The world simulator's health, published at a low rate.
+
+    Parameters
+    ----------
+    stamp_s : float
+        Simulation time, seconds.
+    seq : int
+        Status sequence number, >= 0.
+    halted : array_like of int, shape (h,)
+        Robots currently halted (no command, or the last one older than the timeout).
+    collisions : array_like of int, shape (m, 2)
+        Pairs of robot ids whose discs overlapped at some step since the last status.
+    drops : dict of str to int
+        Commands dropped so far, by kind.
+    counters : dict of str to int
+        Running counters, e.g. ``"steps"``, ``"commands"``, ``"late_ticks"``.
+    """
+
+    KIND: ClassVar[str] = "world_status"
+    stamp_s: float
+    seq: int
+    halted: np.ndarray
+    collisions: np.ndarray
+    drops: dict[str, int]
+    counters: dict[str, int]
+
+    def __post_init__(self) -> None:
+        _set(self, "stamp_s", f.number(self.stamp_s, "world_status.stamp_s"))
+        _set(self, "seq", f.integer(self.seq, "world_status.seq"))
+        _set(self, "halted", _robots(self.halted, "world_status.halted"))
+        _set(self, "collisions", _robots(self.collisions, "world_status.collisions", columns=2))
+        _set(self, "drops", f.counts(self.drops, "world_status.drops"))
+        _set(self, "counters", f.counts(self.counters, "world_status.counters"))
+
+
+MESSAGE_TYPES: dict[str, type] = {
+    cls.KIND: cls for cls in (TruthFrame, PoseFrame, Command, Status, Event, WorldStatus)
+}

@@ -1,0 +1,90 @@
+"""What every anicov process does the same way: log format, clean stop, steady schedule."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+
+
+def add_logging_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--log-level {DEBUG,INFO,WARNING,ERROR}`` (default INFO)."""
+    parser.add_argument(
+        "--log-level",
+        default="INFO",
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        help="logging level (default INFO)",
+    )
+
+
+def configure_logging(level: str) -> None:
+    """The project's standard log format on stderr."""
+    logging.basicConfig(level=level, format=LOG_FORMAT)
+
+
+@contextlib.contextmanager
+def stop_on_signals(
+    signals: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM),
+) -> Iterator[threading.Event]:
+    """An event set by SIGINT or SIGTERM, so a main loop can stop as an ordinary event.
+
+    The previous handlers are restored on exit. Must be entered from the main thread.
+    """
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in signals}
+    try:
+        yield stop
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+class Ticker:
+    """A fixed-rate schedule on a monotonic clock, without drift.
+
+    Tick ``k`` is due at ``start + k * period_s``; lateness does not shift later ticks. If
+    the caller falls more than ``max_lag_ticks`` behind (a stall), the schedule restarts
+    from now instead of bursting to catch up, and ``late_ticks`` counts the ticks skipped.
+
+    Parameters
+    ----------
+    period_s : float
+        Wall-clock period, seconds, > 0.
+    max_lag_ticks : int
+        Ticks the caller may fall behind before the schedule is reset.
+    clock : callable
+        Monotonic clock in seconds (``time.monotonic``; injectable for tests).
+    """
+
+    def __init__(
+        self,
+        period_s: float,
+        max_lag_ticks: int = 10,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if not period_s > 0:
+            raise ValueError(f"period_s: expected a number > 0, got {period_s!r}")
+        self.period_s = float(period_s)
+        self._max_lag_ticks = max_lag_ticks
+        self._clock = clock
+        self._start_s = clock()
+        self._tick = 0
+        self.late_ticks = 0
+
+    def wait(self, stop: threading.Event) -> bool:
+        """Block until the next tick is due; ``False`` if ``stop`` was set meanwhile."""
+        self._tick += 1
+        due_s = self._start_s + self._tick * self.period_s
+        lag_s = self._clock() - due_s
+        if lag_s > self._max_lag_ticks * self.period_s:
+            skipped = int(lag_s / self.period_s)
+            self.late_ticks += skipped
+            self._start_s += skipped * self.period_s
+            due_s = self._start_s + self._tick * self.period_s
+        return not stop.wait(max(0.0, due_s - self._clock()))

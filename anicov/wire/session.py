@@ -1,0 +1,96 @@
+"""The Zenoh session configuration every anicov process uses.
+
+Every process takes the same flags (:func:`add_zenoh_arguments`) and builds its
+``zenoh.Config`` with :func:`make_config`. Multicast scouting is always disabled: peers
+find each other only through explicit ``--connect`` / ``--listen`` endpoints (e.g.
+``tcp/127.0.0.1:7447``), so tests and runs on one machine never cross-talk.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import zenoh
+
+from anicov.wire.keys import validate_swarm
+
+MODES = ("peer", "client", "router")
+DEFAULT_SWARM = "default"
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--mode``, ``--connect``, ``--listen``, ``--config`` and ``--swarm`` to ``parser``."""
+    group = parser.add_argument_group("zenoh")
+    group.add_argument("--mode", choices=MODES, default="peer", help="Zenoh session mode")
+    group.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    group.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable)",
+    )
+    group.add_argument("--config", metavar="FILE", help="Zenoh json5 config file (flags override)")
+    group.add_argument(
+        "--swarm",
+        type=validate_swarm,
+        default=DEFAULT_SWARM,
+        metavar="NAME",
+        help=f"swarm/run name, the first key chunk after anicov/ (default {DEFAULT_SWARM!r})",
+    )
+
+
+def make_config(
+    mode: str = "peer",
+    connect: Sequence[str] = (),
+    listen: Sequence[str] = (),
+    config_file: str | Path | None = None,
+) -> zenoh.Config:
+    """A Zenoh config with explicit endpoints and multicast scouting disabled.
+
+    Parameters
+    ----------
+    mode : {"peer", "client", "router"}
+    connect, listen : sequence of str
+        Zenoh endpoints (``tcp/HOST:PORT``); they replace the file's lists when non-empty.
+    config_file : path, optional
+        A json5 Zenoh config loaded first.
+
+    Raises
+    ------
+    ValueError
+        On an unknown mode, or a client with nowhere to connect to.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode: expected one of {list(MODES)}, got {mode!r}")
+    config = zenoh.Config.from_file(str(config_file)) if config_file else zenoh.Config()
+    config.insert_json5("mode", json.dumps(mode))
+    if connect:
+        config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    if listen:
+        config.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    if mode == "client" and not connect and not config_file:
+        raise ValueError("connect: a client needs at least one --connect endpoint")
+    return config
+
+
+def router_config(listen: Sequence[str]) -> zenoh.Config:
+    """Config of a router-mode session listening on ``listen`` (e.g. in tests, or a hub)."""
+    if not listen:
+        raise ValueError("listen: a router needs at least one endpoint to listen on")
+    return make_config("router", listen=listen)
+
+
+def config_from_args(args: argparse.Namespace) -> zenoh.Config:
+    """:func:`make_config` from the flags of :func:`add_zenoh_arguments`."""
+    return make_config(args.mode, args.connect, args.listen, args.config)

@@ -1,0 +1,111 @@
+"""Decoders raise nothing but WireError, whatever the bytes."""
+
+import msgpack
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from anicov.wire import (
+    MESSAGE_TYPES,
+    WIRE_VERSION,
+    Command,
+    PoseFrame,
+    Status,
+    WireError,
+    WorldStatus,
+    decode_message,
+)
+
+DECODERS = [decode_message, *(cls.decode for cls in MESSAGE_TYPES.values())]
+
+_scalars = (
+    st.none()
+    | st.booleans()
+    | st.integers(min_value=-(2**63), max_value=2**64 - 1)
+    | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=8)
+    | st.binary(max_size=8)
+)
+_objects = st.recursive(
+    _scalars,
+    lambda inner: (
+        st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=8), inner, max_size=5)
+    ),
+    max_leaves=30,
+)
+_field_names = sorted(
+    {"v", "kind", "tile"}
+    | {name for cls in MESSAGE_TYPES.values() for name in cls.__dataclass_fields__}
+)
+
+
+def _decodes_or_wire_error(data):
+    for decode in DECODERS:
+        try:
+            decode(data)
+        except WireError as exc:
+            assert exc.kind and str(exc)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=256))
+def test_random_bytes(data):
+    _decodes_or_wire_error(data)
+
+
+@settings(max_examples=300, deadline=None)
+@given(_objects)
+def test_random_msgpack_objects(obj):
+    _decodes_or_wire_error(msgpack.packb(obj, use_bin_type=True))
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.sampled_from(sorted(MESSAGE_TYPES)),
+    st.dictionaries(st.sampled_from(_field_names), _objects, max_size=len(_field_names)),
+)
+def test_random_maps_with_plausible_fields(kind, body):
+    """Maps that pass the version and kind checks reach the field validation."""
+    body = {**body, "v": WIRE_VERSION, "kind": kind}
+    _decodes_or_wire_error(msgpack.packb(body, use_bin_type=True))
+
+
+_VALID = [
+    Command(
+        robot=1, seq=2, stamp_s=0.5, pose_stamp_s=0.4, law="unicycle", v_m_s=0.1, omega_rad_s=0.0
+    ),
+    PoseFrame(stamp_s=1.0, seq=3, tile=(1, 0), ids=[2], x_m=[0.5], y_m=[0.5], theta_rad=[0.0]),
+    Status(
+        robot=2,
+        seq=5,
+        stamp_s=3.0,
+        position=[1.0, 2.0],
+        centroid=[1.1, 2.2],
+        mass=4.0,
+        cost=0.75,
+        cell=[[0, 0], [2, 0], [2, 3]],
+        neighbours=[1, 3],
+        certified=True,
+        converged=False,
+        stale=False,
+        drops={"bad_type": 2},
+        rate_hz=29.5,
+    ),
+    WorldStatus(stamp_s=4.0, seq=8, halted=[1], collisions=[[0, 1]], drops={}, counters={}),
+]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(_VALID), st.data())
+def test_one_field_of_a_valid_message_replaced(message, data):
+    body = msgpack.unpackb(message.encode())
+    field = data.draw(st.sampled_from(sorted(body)))
+    body[field] = data.draw(_objects)
+    _decodes_or_wire_error(msgpack.packb(body, use_bin_type=True))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(min_size=1, max_size=64), st.integers(min_value=0, max_value=63))
+def test_truncated_and_corrupted_valid_payloads(noise, cut):
+    data = _VALID[0].encode()
+    _decodes_or_wire_error(data[: cut % len(data)])
+    _decodes_or_wire_error(data[:cut] + noise + data[cut:])

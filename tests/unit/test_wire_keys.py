@@ -1,0 +1,134 @@
+"""Key expressions and spatial tiles of the wire contract."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from anicov.wire import (
+    FieldError,
+    TileGrid,
+    WireError,
+    alive_key,
+    alive_wildcard,
+    cmd_key,
+    cmd_wildcard,
+    event_key,
+    pose_key,
+    pose_wildcard,
+    robot_of_key,
+    status_key,
+    status_wildcard,
+    tile_of_key,
+    tiles_within,
+    truth_key,
+    validate_swarm,
+    world_status_key,
+)
+
+
+def test_keys_are_scoped_by_swarm():
+    assert truth_key("run-1") == "anicov/run-1/truth"
+    assert pose_key("s", 2, 3) == "anicov/s/poses/2/3"
+    assert pose_wildcard("s") == "anicov/s/poses/*/*"
+    assert cmd_key("s", 7) == "anicov/s/cmd/7"
+    assert cmd_wildcard("s") == "anicov/s/cmd/*"
+    assert status_key("s", 7) == "anicov/s/status/7"
+    assert status_wildcard("s") == "anicov/s/status/*"
+    assert alive_key("s", 7) == "anicov/s/alive/7"
+    assert alive_wildcard("s") == "anicov/s/alive/*"
+    assert event_key("s") == "anicov/s/event"
+    assert world_status_key("s") == "anicov/s/world/status"
+
+
+@pytest.mark.parametrize("swarm", ["", "a/b", "a*", "$x", "a?", "a#", "a b", "x" * 65, None])
+def test_bad_swarm_names_are_refused(swarm):
+    with pytest.raises(ValueError, match="swarm"):
+        validate_swarm(swarm)
+    with pytest.raises(ValueError, match="swarm"):
+        truth_key(swarm)
+
+
+@pytest.mark.parametrize("robot", [-1, 1.0, True, "3", 2**31])
+def test_bad_robot_ids_are_refused(robot):
+    with pytest.raises(ValueError, match="robot"):
+        cmd_key("s", robot)
+
+
+def test_keys_parse_back():
+    assert robot_of_key(cmd_key("s", 42), "s", "cmd") == 42
+    assert tile_of_key(pose_key("s", 4, 0), "s") == (4, 0)
+    for key in ["anicov/s/cmd/x", "anicov/t/cmd/1", "anicov/s/cmd/1/2", "anicov/s/status/1"]:
+        with pytest.raises(WireError) as info:
+            robot_of_key(key, "s", "cmd")
+        assert info.value.kind == "bad_key"
+    with pytest.raises(WireError):
+        tile_of_key("anicov/s/poses/1/-2", "s")
+
+
+def test_grid_covers_the_bounds_exactly():
+    grid = TileGrid.from_bounds((0.0, 0.0, 5.0, 4.0), 1.0)
+    assert (grid.nx, grid.ny) == (5, 4)
+    assert TileGrid.from_bounds((0.0, 0.0, 5.01, 4.0), 1.0).nx == 6
+    assert TileGrid.from_bounds((1.0, 1.0, 1.5, 1.2), 10.0).nx == 1
+    assert len(grid.all_tiles()) == 20
+    assert grid.tile_bounds(2, 1) == (2.0, 1.0, 3.0, 2.0)
+
+
+def test_tile_of_is_relative_to_lower_left_and_clamped():
+    grid = TileGrid.from_bounds((-2.0, 10.0, 2.0, 12.0), 0.5)
+    assert grid.tile_of(-2.0, 10.0) == (0, 0)
+    assert grid.tile_of(-1.49, 10.51) == (1, 1)
+    assert grid.tile_of(2.0, 12.0) == (7, 3)  # the upper edge belongs to the last tile
+    assert grid.tile_of(-100.0, 100.0) == (0, 3)
+    np.testing.assert_array_equal(grid.tiles_of([[0.1, 11.0], [5.0, 9.0]]), [[4, 2], [7, 0]])
+
+
+def test_grid_refuses_bad_parameters():
+    with pytest.raises(FieldError, match="tile_size_m"):
+        TileGrid.from_bounds((0, 0, 1, 1), 0.0)
+    with pytest.raises(FieldError, match="4096"):
+        TileGrid.from_bounds((0, 0, 100, 100), 1.0)
+    with pytest.raises(FieldError, match="nx"):
+        TileGrid((0.0, 0.0), 1.0, 0, 1)
+
+
+def test_tiles_within_small_and_infinite_radius():
+    grid = TileGrid.from_bounds((0.0, 0.0, 4.0, 4.0), 1.0)
+    assert tiles_within((1.5, 1.5), 0.0, grid) == [(1, 1)]
+    assert tiles_within((1.5, 1.5), 0.6, grid) == [(1, 0), (0, 1), (1, 1), (2, 1), (1, 2)]
+    assert tiles_within((1.0, 1.0), 0.1, grid) == [(0, 0), (1, 0), (0, 1), (1, 1)]
+    # Robots measured outside the grid are published in the (clamped) edge tiles.
+    assert tiles_within((-5.0, -5.0), 1.0, grid) == [(0, 0)]
+    assert tiles_within((2.5, 9.0), 1.0, grid) == [(1, 3), (2, 3), (3, 3)]
+    assert tiles_within((2.0, 2.0), math.inf, grid) == grid.all_tiles()
+    with pytest.raises(ValueError, match="radius_m"):
+        tiles_within((0.0, 0.0), -1.0, grid)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.floats(-3, 8),
+    st.floats(-3, 8),
+    st.floats(0, 6),
+    st.floats(0.3, 2.0),
+    st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), min_size=1, max_size=20),
+)
+def test_tiles_within_is_exactly_the_tiles_of_points_in_the_disk(cx, cy, radius, size, samples):
+    """A point of the disk is published in a returned tile, and every returned tile holds
+    a point of the disk (its point nearest to the centre, edge tiles extended outwards)."""
+    grid = TileGrid.from_bounds((0.0, 0.0, 5.0, 4.0), size)
+    tiles = set(tiles_within((cx, cy), radius, grid))
+    for r, a in samples:
+        x = cx + radius * math.sqrt(r) * math.cos(2 * math.pi * a)
+        y = cy + radius * math.sqrt(r) * math.sin(2 * math.pi * a)
+        assert grid.tile_of(x, y) in tiles
+    for tx, ty in tiles:
+        xmin, ymin, xmax, ymax = grid.tile_bounds(tx, ty)
+        xmin, ymin = (-math.inf if tx == 0 else xmin), (-math.inf if ty == 0 else ymin)
+        xmax = math.inf if tx == grid.nx - 1 else xmax
+        ymax = math.inf if ty == grid.ny - 1 else ymax
+        nearest = (min(max(cx, xmin), xmax), min(max(cy, ymin), ymax))
+        assert math.dist(nearest, (cx, cy)) <= radius + 1e-9

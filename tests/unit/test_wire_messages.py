@@ -1,0 +1,251 @@
+"""Round trips and validation of the wire messages."""
+
+import dataclasses
+import math
+
+import msgpack
+import numpy as np
+import pytest
+
+from anicov.wire import (
+    MAX_PAYLOAD_BYTES,
+    MESSAGE_TYPES,
+    WIRE_VERSION,
+    Command,
+    Event,
+    FieldError,
+    PoseFrame,
+    Status,
+    TruthFrame,
+    WireError,
+    WorldStatus,
+    decode_message,
+)
+
+
+def _examples():
+    return [
+        TruthFrame(
+            stamp_s=1.25,
+            seq=7,
+            radius_m=0.05,
+            ids=[0, 3, 9],
+            x_m=[0.1, 2.0, 3.5],
+            y_m=[1.0, -2.0, 0.0],
+            theta_rad=[0.0, math.pi / 2, -3.0],
+        ),
+        TruthFrame(stamp_s=0.0, seq=0, radius_m=0.1, ids=[], x_m=[], y_m=[], theta_rad=[]),
+        PoseFrame(stamp_s=2.0, seq=60, tile=(1, 2), ids=[4], x_m=[1.5], y_m=[2.5], theta_rad=[0.3]),
+        PoseFrame(stamp_s=2.0, seq=60, tile=(0, 0), ids=[], x_m=[], y_m=[], theta_rad=[]),
+        Command(
+            robot=3,
+            seq=11,
+            stamp_s=1.0,
+            pose_stamp_s=0.96,
+            law="single_integrator",
+            vx_m_s=0.1,
+            vy_m_s=-0.2,
+        ),
+        Command(
+            robot=0,
+            seq=0,
+            stamp_s=1.0,
+            pose_stamp_s=0.9,
+            law="unicycle",
+            v_m_s=0.3,
+            omega_rad_s=-1.5,
+        ),
+        Status(
+            robot=2,
+            seq=5,
+            stamp_s=3.0,
+            position=[1.0, 2.0],
+            centroid=[1.1, 2.2],
+            mass=4.0,
+            cost=0.75,
+            cell=[[0, 0], [2, 0], [2, 3], [0, 3]],
+            neighbours=[1, 3],
+            certified=True,
+            converged=False,
+            stale=False,
+            drops={"bad_type": 2},
+            rate_hz=29.5,
+        ),
+        Status(
+            robot=2,
+            seq=5,
+            stamp_s=3.0,
+            position=[1.0, 2.0],
+            centroid=[1.0, 2.0],
+            mass=0.0,
+            cost=0.0,
+            cell=[],
+            neighbours=[],
+            certified=False,
+            converged=False,
+            stale=True,
+            drops={},
+            rate_hz=0.0,
+        ),
+        Event(stamp_s=12.5, name="kill", robot=3, detail="scheduled kill"),
+        Event(stamp_s=0.0, name="start"),
+        WorldStatus(
+            stamp_s=4.0,
+            seq=8,
+            halted=[1, 2],
+            collisions=[[0, 1]],
+            drops={"unknown_robot": 1},
+            counters={"steps": 400},
+        ),
+        WorldStatus(stamp_s=0.5, seq=0, halted=[], collisions=[], drops={}, counters={}),
+    ]
+
+
+def _assert_same(a, b):
+    assert type(a) is type(b)
+    for field in dataclasses.fields(a):
+        x, y = getattr(a, field.name), getattr(b, field.name)
+        if isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and x.shape == y.shape, field.name
+            np.testing.assert_array_equal(x, y, err_msg=field.name)
+        else:
+            assert x == y and type(x) is type(y), field.name
+
+
+@pytest.mark.parametrize("message", _examples(), ids=lambda m: type(m).__name__)
+def test_round_trip(message):
+    data = message.encode()
+    _assert_same(type(message).decode(data), message)
+    _assert_same(decode_message(data), message)
+
+
+@pytest.mark.parametrize("message", _examples(), ids=lambda m: type(m).__name__)
+def test_every_payload_carries_version_and_kind(message):
+    body = msgpack.unpackb(message.encode())
+    assert body["v"] == WIRE_VERSION == 1
+    assert body["kind"] == message.KIND
+
+
+def test_every_message_type_is_exercised():
+    assert {type(m) for m in _examples()} == set(MESSAGE_TYPES.values())
+
+
+def test_arrays_are_normalised_and_read_only():
+    frame = _examples()[0]
+    assert frame.ids.dtype == np.int64 and frame.x_m.dtype == np.float64
+    with pytest.raises(ValueError):
+        frame.x_m[0] = 5.0
+    np.testing.assert_array_equal(frame.xy_m, [[0.1, 1.0], [2.0, -2.0], [3.5, 0.0]])
+    assert len(frame) == 3
+
+
+def test_command_controls_follow_the_law():
+    single, unicycle = _examples()[4:6]
+    assert single.controls == (0.1, -0.2)
+    assert unicycle.controls == (0.3, -1.5)
+    assert "v_m_s" not in msgpack.unpackb(single.encode())
+
+
+def _body(message, **changes):
+    body = msgpack.unpackb(message.encode())
+    for key, value in changes.items():
+        if value is ...:
+            del body[key]
+        else:
+            body[key] = value
+    return msgpack.packb(body)
+
+
+@pytest.mark.parametrize(
+    ("changes", "kind", "field"),
+    [
+        ({"v": 2}, "version", "v"),
+        ({"v": ...}, "version", "v"),
+        ({"v": True}, "version", "v"),
+        ({"kind": "cmd"}, "wrong_kind", "kind"),
+        ({"seq": ...}, "missing_field", "truth.seq"),
+        ({"seq": "7"}, "bad_type", "truth.seq"),
+        ({"seq": -1}, "bad_value", "truth.seq"),
+        ({"seq": 1.0}, "bad_type", "truth.seq"),
+        ({"stamp_s": True}, "bad_type", "truth.stamp_s"),
+        ({"stamp_s": math.nan}, "not_finite", "truth.stamp_s"),
+        ({"x_m": [1.0, math.inf, 2.0]}, "not_finite", "truth.x_m"),
+        ({"x_m": [1.0, 2.0]}, "bad_shape", "truth.x_m"),
+        ({"x_m": [[1.0], [2.0], [3.0]]}, "bad_shape", "truth.x_m"),
+        ({"x_m": [1.0, "a", 2.0]}, "bad_type", "truth.x_m"),
+        ({"x_m": 1.0}, "bad_type", "truth.x_m"),
+        ({"ids": [0, 0, 1]}, "bad_value", "truth.ids"),
+        ({"ids": [0, -3, 1]}, "bad_value", "truth.ids"),
+        ({"ids": [0, 2**31, 1]}, "bad_value", "truth.ids"),
+        ({"ids": [0, 1.5, 1]}, "bad_type", "truth.ids"),
+        ({"radius_m": 0.0}, "bad_value", "truth.radius_m"),
+    ],
+)
+def test_decode_names_the_bad_field(changes, kind, field):
+    with pytest.raises(WireError) as info:
+        TruthFrame.decode(_body(_examples()[0], **changes))
+    assert info.value.kind == kind
+    assert field in str(info.value)
+
+
+def test_decode_refuses_non_msgpack_oversized_and_non_maps():
+    for data, kind in [
+        (b"\xc1", "not_msgpack"),
+        (b"\x93\x01\x02", "not_msgpack"),  # truncated array
+        (msgpack.packb([1, 2]), "bad_type"),
+        (b"\x00" * (MAX_PAYLOAD_BYTES + 1), "too_large"),
+        ("not bytes", "bad_type"),
+    ]:
+        with pytest.raises(WireError) as info:
+            Event.decode(data)
+        assert info.value.kind == kind
+
+
+def test_command_requires_exactly_the_pair_of_its_law():
+    base = {"robot": 1, "seq": 0, "stamp_s": 0.0, "pose_stamp_s": 0.0}
+    with pytest.raises(FieldError, match="cmd.vy_m_s"):
+        Command(**base, law="single_integrator", vx_m_s=1.0)
+    with pytest.raises(FieldError, match="cmd.v_m_s"):
+        Command(**base, law="single_integrator", vx_m_s=1.0, vy_m_s=0.0, v_m_s=1.0)
+    with pytest.raises(FieldError, match="cmd.law"):
+        Command(**base, law="car", vx_m_s=1.0, vy_m_s=0.0)
+    data = _body(_examples()[4], vx_m_s=math.nan)
+    with pytest.raises(WireError) as info:
+        Command.decode(data)
+    assert info.value.kind == "not_finite" and "cmd.vx_m_s" in str(info.value)
+
+
+def test_status_shapes_are_checked():
+    status = _examples()[6]
+    for changes, field in [
+        ({"position": [1.0]}, "status.position"),
+        ({"cell": [[0.0, 1.0, 2.0]]}, "status.cell"),
+        ({"drops": {"x": -1}}, "status.drops"),
+        ({"drops": [1]}, "status.drops"),
+        ({"certified": 1}, "status.certified"),
+    ]:
+        with pytest.raises(WireError, match=field):
+            Status.decode(_body(status, **changes))
+
+
+def test_encode_refuses_payloads_the_readers_would_drop():
+    huge = Event(stamp_s=0.0, name="x", detail="a" * 65536)
+    assert len(huge.encode()) < MAX_PAYLOAD_BYTES
+    n = MAX_PAYLOAD_BYTES // 27 + 1
+    frame = TruthFrame(
+        stamp_s=0.0,
+        seq=0,
+        radius_m=0.1,
+        ids=np.arange(n),
+        x_m=np.full(n, 0.1),
+        y_m=np.full(n, 0.1),
+        theta_rad=np.full(n, 0.1),
+    )
+    with pytest.raises(WireError) as info:
+        frame.encode()
+    assert info.value.kind == "too_large"
+
+
+def test_unknown_fields_are_ignored():
+    data = _body(_examples()[8], extra_field=[1, 2, 3])
+    assert Event.decode(data).name == "kill"
