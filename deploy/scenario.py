@@ -1,0 +1,436 @@
+"""The scenario file of ``anicov run``: a TOML schema, validated field by field.
+
+A scenario declares the whole run: region, density, sensors, robots and their start,
+dynamics, the agents' law, the camera, the world, how long to run and what to break
+when. Every field is documented in ``docs/run.md``; a wrong or unknown field is a
+:class:`~anicov.config_errors.ConfigError` naming the field, the value and what was
+expected. Random starts take a seed, so a run is replayable from its scenario file.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from anicov.config_errors import ConfigError
+from anicov.geometry import ConvexRegion, GaussianBump, GaussianMixture, Sensor, UniformDensity
+from anicov.geometry.density import Density
+from anicov.geometry.metrics import pairwise_distances
+from anicov.wire.keys import validate_swarm
+from deploy.scenario_fields import Table
+
+SCENARIO_DIR = Path(__file__).with_name("scenarios")
+MODELS = ("single_integrator", "unicycle")
+ACTIONS = ("kill", "restart", "stop_tracker", "start_tracker")
+SELECTORS = ("bottom", "top", "left", "right")
+"""Symbolic robots for ``kill``: the alive robot with the lowest / highest y / x."""
+
+
+@dataclass(frozen=True)
+class Robots:
+    """Initial poses and bodies.
+
+    Attributes
+    ----------
+    poses : tuple of (x_m, y_m, theta_rad)
+        One initial pose per robot; robot ``i`` has id ``i``.
+    """
+
+    poses: tuple[tuple[float, float, float], ...]
+
+    @property
+    def n(self) -> int:
+        """Number of robots."""
+        return len(self.poses)
+
+    @property
+    def xy_m(self) -> np.ndarray:
+        """Initial positions, shape (n, 2), metres."""
+        return np.array([pose[:2] for pose in self.poses], dtype=float)
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """World dynamics of every robot (paper eq. 5 or eq. 23), with limits.
+
+    ``max_speed_m_s`` / ``max_turn_rate_rad_s`` are ``inf`` when unlimited.
+    """
+
+    model: str
+    max_speed_m_s: float
+    max_turn_rate_rad_s: float
+    radius_m: float
+
+
+@dataclass(frozen=True)
+class AgentLaw:
+    """The onboard controller: law, gains (1/s), rates (Hz), timeouts (sim s), threshold (m)."""
+
+    law: str
+    gain_1_s: float | None
+    gain_v_1_s: float | None
+    gain_omega_1_s: float | None
+    control_rate_hz: float
+    status_rate_hz: float
+    pose_timeout_s: float
+    converge_threshold_m: float
+
+
+@dataclass(frozen=True)
+class Camera:
+    """The tracker's camera over the arena (paper Sec. 6.1)."""
+
+    width_px: int
+    height_px: int
+    frame_rate_hz: float
+    noise: bool
+    pixel_noise_px: float
+    latency_s: float
+    miss_probability: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class World:
+    """The world simulator: physics rate (Hz, sim) and command timeout (sim s)."""
+
+    physics_rate_hz: float
+    command_timeout_s: float
+
+
+@dataclass(frozen=True)
+class RunControl:
+    """Clock and stop condition.
+
+    Attributes
+    ----------
+    time_scale : float
+        Simulated seconds per wall-clock second (> 1 runs faster than real time).
+    max_time_s : float
+        Stop at this simulated time at the latest.
+    stop_when_converged : bool
+        Stop once the swarm has been converged for ``converged_for_s`` after every event.
+    converged_for_s : float
+        Simulated seconds the swarm must stay converged to count as converged (for the
+        stop and for ``at = "converged"`` events).
+    startup_timeout_s, stop_timeout_s : float
+        Wall seconds allowed for the processes to come up, and per stage of the graceful
+        stop (SIGINT, then SIGTERM, then SIGKILL).
+    """
+
+    time_scale: float
+    max_time_s: float
+    stop_when_converged: bool
+    converged_for_s: float
+    startup_timeout_s: float
+    stop_timeout_s: float
+
+
+@dataclass(frozen=True)
+class ScheduledEvent:
+    """One entry of ``[[events]]``: do ``action`` at sim time ``at_s`` or at convergence.
+
+    ``robot`` is an id, a selector of :data:`SELECTORS` (``kill`` only) or ``None`` for
+    tracker actions. ``duration_s`` undoes the action after that many sim seconds
+    (``kill`` -> restart, ``stop_tracker`` -> start).
+    """
+
+    action: str
+    at_s: float | None
+    at_converged: bool
+    robot: int | str | None
+    duration_s: float | None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario; ``source`` is the TOML text it was read from."""
+
+    name: str
+    description: str
+    swarm: str | None
+    region: ConvexRegion
+    density: Density
+    sensors: tuple[Sensor, ...]
+    robots: Robots
+    dynamics: Dynamics
+    agent: AgentLaw
+    camera: Camera
+    world: World
+    run: RunControl
+    events: tuple[ScheduledEvent, ...]
+    source: str
+
+    @property
+    def n(self) -> int:
+        """Number of robots."""
+        return self.robots.n
+
+    @property
+    def shared_sensor(self) -> Sensor | None:
+        """The one sensor every robot has, or ``None`` if they differ (unequal orientations)."""
+        first = self.sensors[0]
+        return first if all(s == first for s in self.sensors) else None
+
+
+def scenario_names() -> list[str]:
+    """Names of the scenarios shipped in ``deploy/scenarios/``."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def scenario_path(name_or_path: str | Path) -> Path:
+    """The file of a shipped scenario name (``paper-5.1``) or of a path to a TOML file."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    shipped = SCENARIO_DIR / f"{name_or_path}.toml"
+    if shipped.is_file():
+        return shipped
+    raise ConfigError(f"scenario: expected a file or one of {scenario_names()}, "
+                      f"got {str(name_or_path)!r}")
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Read and validate a scenario by name or path (see :func:`parse_scenario`)."""
+    path = scenario_path(name_or_path)
+    return parse_scenario(path.read_text(encoding="utf-8"), default_name=path.stem)
+
+
+def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
+    """Validate scenario TOML ``text``; ``ConfigError`` names the first bad field."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"scenario: not valid TOML ({exc})") from None
+    top = Table(data, "")
+    name = top.text("name", default_name)
+    swarm = top.text("swarm", None)
+    if swarm is not None:
+        try:
+            validate_swarm(swarm)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+    description = top.text("description", "")
+    region = _region(top.table("region", optional=False))
+    density = _density(top.table("density"))
+    dynamics = _dynamics(top.table("dynamics"))
+    robots = _robots(top.table("robots", optional=False), region, dynamics.radius_m)
+    sensors = _sensors(top, robots.n)
+    agent = _agent(top.table("agent"), dynamics.model)
+    camera = _camera(top.table("tracker"))
+    world = _world(top.table("world"))
+    run = _run(top.table("run"))
+    events = tuple(_event(t, robots.n) for t in top.tables("events"))
+    top.finish()
+    return Scenario(name, description, swarm, region, density, sensors, robots, dynamics,
+                    agent, camera, world, run, events, text)
+
+
+def _region(table: Table) -> ConvexRegion:
+    if table.has("vertices_m"):
+        vertices = table.points("vertices_m", min_count=3)
+        table.finish()
+        try:
+            return ConvexRegion(np.array(vertices))
+        except ValueError as exc:
+            raise ConfigError(f"{table.name('vertices_m')}: {exc}") from None
+    width = table.number("width_m", positive=True)
+    height = table.number("height_m", positive=True)
+    origin = table.point("origin_m", (0.0, 0.0))
+    table.finish()
+    return ConvexRegion.rectangle(width, height, origin)
+
+
+def _density(table: Table) -> Density:
+    kind = table.text("kind", "uniform", choices=("uniform", "gaussian_mixture"))
+    if kind == "uniform":
+        value = table.number("value", 1.0, positive=True)
+        table.finish()
+        return UniformDensity(value)
+    base = table.number("base", 0.0, minimum=0.0)
+    bumps = []
+    for bump in table.tables("bumps"):
+        weight = bump.number("weight", minimum=0.0)
+        mean = bump.point("mean_m")
+        cov = bump.points("cov_m2", min_count=2)
+        bump.finish()
+        try:
+            bumps.append(GaussianBump(weight, mean, cov))
+        except ValueError as exc:
+            raise ConfigError(f"{bump.name('cov_m2')}: {exc}") from None
+    table.finish()
+    try:
+        return GaussianMixture(base, tuple(bumps))
+    except ValueError as exc:
+        raise ConfigError(f"{table.name('bumps')}: {exc}") from None
+
+
+def _sensor(table: Table) -> Sensor:
+    a = table.number("a_m", positive=True)
+    b = table.number("b_m", positive=True)
+    c = table.number("c", 1.0, positive=True)
+    if table.has("theta_deg"):
+        if table.has("theta_rad"):
+            raise ConfigError(f"{table.name('theta_deg')}: give theta_rad or theta_deg, not both")
+        theta = math.radians(table.number("theta_deg"))
+    else:
+        theta = table.number("theta_rad", 0.0)
+    table.finish()
+    return Sensor(a, b, c, theta)
+
+
+def _sensors(top: Table, n: int) -> tuple[Sensor, ...]:
+    if top.has("sensors"):
+        if top.has("sensor"):
+            raise ConfigError("sensors: give [sensor] (shared) or [[sensors]] (one per robot), "
+                              "not both")
+        sensors = tuple(_sensor(t) for t in top.tables("sensors"))
+        if len(sensors) != n:
+            raise ConfigError(f"sensors: expected one [[sensors]] entry per robot ({n}), "
+                              f"got {len(sensors)}")
+        return sensors
+    return (_sensor(top.table("sensor", optional=False)),) * n
+
+
+def _robots(table: Table, region: ConvexRegion, radius_m: float) -> Robots:
+    if table.has("poses"):
+        rows = table.points("poses", widths=(2, 3))
+        if table.has("n") and table.integer("n") != len(rows):
+            raise table.error("n", f"{len(rows)} (the number of poses)", table.raw("n"))
+        table.finish()
+        poses = tuple((r[0], r[1], r[2] if len(r) == 3 else 0.0) for r in rows)
+    else:
+        poses = _random_poses(table, region, 2 * radius_m)
+    for index, pose in enumerate(poses):
+        if not region.contains(np.array(pose[:2])):
+            raise ConfigError(f"robots.poses[{index}]: {list(pose[:2])} is outside the region")
+    robots = Robots(poses)
+    gap = pairwise_distances(robots.xy_m)
+    if len(gap) and gap.min() < 2 * radius_m:
+        i, j = (int(k[np.argmin(gap)]) for k in np.triu_indices(robots.n, k=1))
+        raise ConfigError(f"robots.poses: robots {i} and {j} start {gap.min():.3g} m apart, "
+                          f"closer than two body radii (2 x dynamics.radius_m = "
+                          f"{2 * radius_m:g} m)")
+    return robots
+
+
+def _random_poses(table: Table, region: ConvexRegion,
+                  contact_m: float) -> tuple[tuple[float, float, float], ...]:
+    n = table.integer("n", minimum=1, maximum=10_000)
+    seed = table.integer("seed", minimum=0)
+    lo, hi = (np.array(corner) for corner in table.points("box_m", min_count=2))
+    if len(table.raw("box_m")) != 2 or np.any(hi <= lo):
+        raise table.error("box_m", "[[xmin, ymin], [xmax, ymax]] with xmin < xmax, ymin < ymax",
+                          table.raw("box_m"))
+    heading = table.number("heading_rad", 0.0)
+    separation = table.number("min_separation_m", contact_m, minimum=contact_m)
+    table.finish()
+    rng = np.random.default_rng(seed)
+    chosen: list[np.ndarray] = []
+    for _ in range(200 * n):
+        candidate = lo + (hi - lo) * rng.random(2)
+        if region.contains(candidate) and all(
+                np.linalg.norm(candidate - p) >= separation for p in chosen):
+            chosen.append(candidate)
+            if len(chosen) == n:
+                return tuple((float(p[0]), float(p[1]), heading) for p in chosen)
+    raise ConfigError(f"robots.box_m: could not place {n} robots {separation} m apart inside "
+                      "the box and the region; enlarge the box or lower min_separation_m")
+
+
+def _dynamics(table: Table) -> Dynamics:
+    model = table.text("model", "single_integrator", choices=MODELS)
+    speed = table.number("max_speed_m_s", None, positive=True)
+    turn = table.number("max_turn_rate_rad_s", None, positive=True)
+    if model == "single_integrator" and turn is not None:
+        raise ConfigError("dynamics.max_turn_rate_rad_s: only for model 'unicycle'")
+    radius = table.number("radius_m", 0.05, positive=True)
+    table.finish()
+    return Dynamics(model, math.inf if speed is None else speed,
+                    math.inf if turn is None else turn, radius)
+
+
+def _agent(table: Table, model: str) -> AgentLaw:
+    law = table.text("law", model, choices=MODELS)
+    if law != model:
+        raise table.error("law", f"{model!r} (the law must match dynamics.model)", law)
+    gains = {"single_integrator": ("gain_1_s",), "unicycle": ("gain_v_1_s", "gain_omega_1_s")}
+    values: dict[str, float | None] = dict.fromkeys(("gain_1_s", "gain_v_1_s", "gain_omega_1_s"))
+    for name in values:
+        if name in gains[law]:
+            values[name] = table.number(name, positive=True)
+        elif table.has(name):
+            raise ConfigError(f"{table.name(name)}: only for law "
+                              f"{'unicycle' if law == 'single_integrator' else 'single_integrator'}")
+    control_rate = table.number("control_rate_hz", 20.0, positive=True)
+    status_rate = table.number("status_rate_hz", 10.0, positive=True)
+    pose_timeout = table.number("pose_timeout_s", 0.5, positive=True)
+    threshold = table.number("converge_threshold_m", 0.01, positive=True)
+    table.finish()
+    return AgentLaw(law, values["gain_1_s"], values["gain_v_1_s"], values["gain_omega_1_s"],
+                    control_rate, status_rate, pose_timeout, threshold)
+
+
+def _camera(table: Table) -> Camera:
+    camera = Camera(
+        width_px=table.integer("width_px", 470, minimum=1),
+        height_px=table.integer("height_px", 570, minimum=1),
+        frame_rate_hz=table.number("frame_rate_hz", 30.0, positive=True),
+        noise=table.boolean("noise", True),
+        pixel_noise_px=table.number("pixel_noise_px", 0.5, minimum=0.0),
+        latency_s=table.number("latency_s", 0.0, minimum=0.0),
+        miss_probability=table.number("miss_probability", 0.0, minimum=0.0, maximum=1.0),
+        seed=table.integer("seed", 0, minimum=0),
+    )
+    table.finish()
+    return camera
+
+
+def _world(table: Table) -> World:
+    world = World(physics_rate_hz=table.number("physics_rate_hz", 100.0, positive=True),
+                  command_timeout_s=table.number("command_timeout_s", 0.5, positive=True))
+    table.finish()
+    return world
+
+
+def _run(table: Table) -> RunControl:
+    run = RunControl(
+        time_scale=table.number("time_scale", 1.0, positive=True),
+        max_time_s=table.number("max_time_s", 60.0, positive=True),
+        stop_when_converged=table.boolean("stop_when_converged", True),
+        converged_for_s=table.number("converged_for_s", 1.0, minimum=0.0),
+        startup_timeout_s=table.number("startup_timeout_s", 60.0, positive=True),
+        stop_timeout_s=table.number("stop_timeout_s", 5.0, positive=True),
+    )
+    table.finish()
+    return run
+
+
+def _event(table: Table, n: int) -> ScheduledEvent:
+    action = table.text("action", choices=ACTIONS)
+    if table.has("at_s") == table.has("at"):
+        raise ConfigError(f"{table.name('at_s')}: give exactly one of at_s (sim seconds) or "
+                          "at = \"converged\"")
+    at_s = table.number("at_s", None, minimum=0.0)
+    at_converged = table.text("at", None, choices=("converged",)) is not None
+    robot: int | str | None = None
+    if action in ("kill", "restart"):
+        value = table.raw("robot")
+        if action == "kill" and value in SELECTORS:
+            robot = value
+        else:
+            robot = table.integer("robot", minimum=0, maximum=n - 1)
+    elif table.has("robot"):
+        raise ConfigError(f"{table.name('robot')}: not used by action {action!r}")
+    duration = None
+    if action in ("kill", "stop_tracker"):
+        duration = table.number("duration_s", None, positive=True)
+    elif table.has("duration_s"):
+        raise ConfigError(f"{table.name('duration_s')}: only for 'kill' (restart after) and "
+                          "'stop_tracker' (start again after)")
+    table.finish()
+    return ScheduledEvent(action, at_s, at_converged, robot, duration)
