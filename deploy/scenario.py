@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from anicov.config_errors import ConfigError
-from anicov.geometry import ConvexRegion, GaussianBump, GaussianMixture, Sensor, UniformDensity
+from anicov.geometry import ConvexRegion, Sensor
 from anicov.geometry.density import Density
 from anicov.geometry.metrics import pairwise_distances
+from anicov.study import fields
 from anicov.wire.keys import validate_swarm
 from deploy.scenario_fields import Table
 
@@ -68,21 +69,28 @@ class Dynamics:
 
 @dataclass(frozen=True)
 class AgentLaw:
-    """The onboard controller: law, gains (1/s), rates (Hz), timeouts (sim s), threshold (m)."""
+    """The onboard controller: law, gains (1/s), rate (sim Hz), timeout (sim s), threshold (m).
+
+    The agent computes and publishes one command and one status per control tick.
+    """
 
     law: str
     gain_1_s: float | None
     gain_v_1_s: float | None
     gain_omega_1_s: float | None
     control_rate_hz: float
-    status_rate_hz: float
     pose_timeout_s: float
     converge_threshold_m: float
 
 
 @dataclass(frozen=True)
 class Camera:
-    """The tracker's camera over the arena (paper Sec. 6.1)."""
+    """The tracker's camera over the arena (paper Sec. 6.1).
+
+    ``tile_size_m`` is the side of the pose tiles (``anicov/{swarm}/poses/{tx}/{ty}``) the
+    tracker publishes and the agents subscribe to; ``None`` picks a quarter of the
+    region's longest side.
+    """
 
     width_px: int
     height_px: int
@@ -92,13 +100,15 @@ class Camera:
     latency_s: float
     miss_probability: float
     seed: int
+    tile_size_m: float | None
 
 
 @dataclass(frozen=True)
 class World:
-    """The world simulator: physics rate (Hz, sim) and command timeout (sim s)."""
+    """The world simulator: physics and truth rates (sim Hz), command timeout (sim s)."""
 
     physics_rate_hz: float
+    truth_rate_hz: float
     command_timeout_s: float
 
 
@@ -215,8 +225,8 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
     description = top.text("description", "")
-    region = _region(top.table("region", optional=False))
-    density = _density(top.table("density"))
+    region = fields.region(top.raw("region"), "region")
+    density = fields.density(top.raw("density", {"kind": "uniform"}), "density")
     dynamics = _dynamics(top.table("dynamics"))
     robots = _robots(top.table("robots", optional=False), region, dynamics.radius_m)
     sensors = _sensors(top, robots.n)
@@ -230,70 +240,16 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
                     agent, camera, world, run, events, text)
 
 
-def _region(table: Table) -> ConvexRegion:
-    if table.has("vertices_m"):
-        vertices = table.points("vertices_m", min_count=3)
-        table.finish()
-        try:
-            return ConvexRegion(np.array(vertices))
-        except ValueError as exc:
-            raise ConfigError(f"{table.name('vertices_m')}: {exc}") from None
-    width = table.number("width_m", positive=True)
-    height = table.number("height_m", positive=True)
-    origin = table.point("origin_m", (0.0, 0.0))
-    table.finish()
-    return ConvexRegion.rectangle(width, height, origin)
-
-
-def _density(table: Table) -> Density:
-    kind = table.text("kind", "uniform", choices=("uniform", "gaussian_mixture"))
-    if kind == "uniform":
-        value = table.number("value", 1.0, positive=True)
-        table.finish()
-        return UniformDensity(value)
-    base = table.number("base", 0.0, minimum=0.0)
-    bumps = []
-    for bump in table.tables("bumps"):
-        weight = bump.number("weight", minimum=0.0)
-        mean = bump.point("mean_m")
-        cov = bump.points("cov_m2", min_count=2)
-        bump.finish()
-        try:
-            bumps.append(GaussianBump(weight, mean, cov))
-        except ValueError as exc:
-            raise ConfigError(f"{bump.name('cov_m2')}: {exc}") from None
-    table.finish()
-    try:
-        return GaussianMixture(base, tuple(bumps))
-    except ValueError as exc:
-        raise ConfigError(f"{table.name('bumps')}: {exc}") from None
-
-
-def _sensor(table: Table) -> Sensor:
-    a = table.number("a_m", positive=True)
-    b = table.number("b_m", positive=True)
-    c = table.number("c", 1.0, positive=True)
-    if table.has("theta_deg"):
-        if table.has("theta_rad"):
-            raise ConfigError(f"{table.name('theta_deg')}: give theta_rad or theta_deg, not both")
-        theta = math.radians(table.number("theta_deg"))
-    else:
-        theta = table.number("theta_rad", 0.0)
-    table.finish()
-    return Sensor(a, b, c, theta)
-
-
 def _sensors(top: Table, n: int) -> tuple[Sensor, ...]:
     if top.has("sensors"):
         if top.has("sensor"):
-            raise ConfigError("sensors: give [sensor] (shared) or [[sensors]] (one per robot), "
+            raise ConfigError("sensors: give sensor (shared) or sensors (one per robot), "
                               "not both")
-        sensors = tuple(_sensor(t) for t in top.tables("sensors"))
-        if len(sensors) != n:
-            raise ConfigError(f"sensors: expected one [[sensors]] entry per robot ({n}), "
-                              f"got {len(sensors)}")
-        return sensors
-    return (_sensor(top.table("sensor", optional=False)),) * n
+        raw = top.raw("sensors")
+        if not isinstance(raw, list) or len(raw) != n:
+            raise top.error("sensors", f"a list of {n} sensor tables (one per robot)", raw)
+        return tuple(fields.sensor(item, f"sensors[{i}]") for i, item in enumerate(raw))
+    return (fields.sensor(top.raw("sensor"), "sensor"),) * n
 
 
 def _robots(table: Table, region: ConvexRegion, radius_m: float) -> Robots:
@@ -364,15 +320,14 @@ def _agent(table: Table, model: str) -> AgentLaw:
         if name in gains[law]:
             values[name] = table.number(name, positive=True)
         elif table.has(name):
-            raise ConfigError(f"{table.name(name)}: only for law "
-                              f"{'unicycle' if law == 'single_integrator' else 'single_integrator'}")
+            other = "unicycle" if law == "single_integrator" else "single_integrator"
+            raise ConfigError(f"{table.name(name)}: only for law {other!r}")
     control_rate = table.number("control_rate_hz", 20.0, positive=True)
-    status_rate = table.number("status_rate_hz", 10.0, positive=True)
     pose_timeout = table.number("pose_timeout_s", 0.5, positive=True)
     threshold = table.number("converge_threshold_m", 0.01, positive=True)
     table.finish()
     return AgentLaw(law, values["gain_1_s"], values["gain_v_1_s"], values["gain_omega_1_s"],
-                    control_rate, status_rate, pose_timeout, threshold)
+                    control_rate, pose_timeout, threshold)
 
 
 def _camera(table: Table) -> Camera:
@@ -385,14 +340,16 @@ def _camera(table: Table) -> Camera:
         latency_s=table.number("latency_s", 0.0, minimum=0.0),
         miss_probability=table.number("miss_probability", 0.0, minimum=0.0, maximum=1.0),
         seed=table.integer("seed", 0, minimum=0),
+        tile_size_m=table.number("tile_size_m", None, positive=True),
     )
     table.finish()
     return camera
 
 
 def _world(table: Table) -> World:
-    world = World(physics_rate_hz=table.number("physics_rate_hz", 100.0, positive=True),
-                  command_timeout_s=table.number("command_timeout_s", 0.5, positive=True))
+    physics = table.number("physics_rate_hz", 100.0, positive=True)
+    truth = table.number("truth_rate_hz", min(physics, 60.0), positive=True, maximum=physics)
+    world = World(physics, truth, table.number("command_timeout_s", 0.5, positive=True))
     table.finish()
     return world
 
