@@ -1,0 +1,298 @@
+"""Study files: TOML that sets every parameter of a centralized study, validated.
+
+A study is one run (``agents.n`` or ``agents.initial_positions``), optionally repeated
+with isotropic sensors from the same start (``isotropic_comparison``), or a sweep over
+the number of agents (``sweep``) with seeded random starts. Every field is checked and
+an unknown key is an error, so a typo never silently falls back to a default. The field
+reference is in ``docs/study.md``.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from anicov.config_errors import ConfigError
+from anicov.geometry import ConvexRegion, Sensor
+
+from . import fields
+
+LAWS = ("lloyd", "euler")
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+#: Default grid pixel side for ``sensors`` studies: this fraction of Q's longest side.
+DEFAULT_RESOLUTION_FRACTION = 1.0 / 250
+TOP_LEVEL_KEYS = ("name", "description", "region", "density", "sensor", "sensors",
+                  "resolution", "agents", "sweep", "law", "gain", "dt_s", "tolerance",
+                  "max_steps", "isotropic_comparison")
+
+
+@dataclass(frozen=True, eq=False)
+class AgentsConfig:
+    """How the agents start.
+
+    Attributes
+    ----------
+    n : int or None
+        Number of agents (None when ``sweep`` gives it).
+    seed : int or None
+        Base seed of the random starts (None with explicit positions).
+    start_box : ndarray, shape (2, 2), or None
+        ``[[xmin, ymin], [xmax, ymax]]``: starts are uniform in this box.
+    initial_positions : ndarray, shape (n, 2), or None
+    """
+
+    n: int | None
+    seed: int | None
+    start_box: np.ndarray | None
+    initial_positions: np.ndarray | None
+
+
+@dataclass(frozen=True, eq=False)
+class StudyConfig:
+    """A validated study.
+
+    Attributes
+    ----------
+    name : str
+        Also the default output folder ``out/<name>``.
+    region : ConvexRegion
+    density : UniformDensity or GaussianMixture
+    sensor : Sensor or None
+        The sensor every agent shares (exact partition), or None when ``sensors`` is set.
+    sensors : tuple of Sensor or None
+        One sensor per agent (general case, grid partition of pixel side ``resolution``).
+    resolution : float or None
+        Grid pixel side (length units) for ``sensors`` studies.
+    agents : AgentsConfig
+    sweep : tuple of int or None
+        Numbers of agents, one run each.
+    law : {"lloyd", "euler"}
+        ``lloyd``: ``p <- C`` each step; ``euler``: ``p <- p - dt_s k (p - C)`` (eq. 20).
+    gain : float or None
+        k of eq. 20 (1/s), euler only.
+    dt_s : float or None
+        Euler time step (s), euler only.
+    tolerance : float
+        A run stops when the largest agent displacement of a step is below this (length).
+    max_steps : int
+    isotropic_comparison : bool
+        Also run ``a = b = c = 1`` from the same start (paper Fig. 6c).
+    """
+
+    name: str
+    description: str
+    region: ConvexRegion
+    density: Any
+    sensor: Sensor | None
+    sensors: tuple[Sensor, ...] | None
+    resolution: float | None
+    agents: AgentsConfig
+    sweep: tuple[int, ...] | None
+    law: str
+    gain: float | None
+    dt_s: float | None
+    tolerance: float
+    max_steps: int
+    isotropic_comparison: bool
+
+    @property
+    def agent_counts(self) -> tuple[int, ...]:
+        """The N of every (anisotropic) run, in order."""
+        if self.sweep is not None:
+            return self.sweep
+        return (int(self.agents.n),)
+
+    def to_dict(self) -> dict:
+        """The normalised study as plain JSON-ready values (echoed in results.json)."""
+        agents: dict[str, Any] = {}
+        if self.agents.n is not None:
+            agents["n"] = self.agents.n
+        if self.agents.seed is not None:
+            agents["seed"] = self.agents.seed
+        if self.agents.start_box is not None:
+            agents["start_box"] = self.agents.start_box.tolist()
+        if self.agents.initial_positions is not None:
+            agents["initial_positions"] = self.agents.initial_positions.tolist()
+        out: dict[str, Any] = {"name": self.name, "description": self.description,
+                               "region": self.region.to_list(),
+                               "density": fields.density_to_dict(self.density)}
+        if self.sensor is not None:
+            out["sensor"] = fields.sensor_to_dict(self.sensor)
+        else:
+            out["sensors"] = [fields.sensor_to_dict(s) for s in self.sensors]
+            out["resolution"] = self.resolution
+        out["agents"] = agents
+        if self.sweep is not None:
+            out["sweep"] = list(self.sweep)
+        out["law"] = self.law
+        if self.law == "euler":
+            out["gain"] = self.gain
+            out["dt_s"] = self.dt_s
+        out.update(tolerance=self.tolerance, max_steps=self.max_steps,
+                   isotropic_comparison=self.isotropic_comparison)
+        return out
+
+
+def builtin_studies() -> list[str]:
+    """Names of the studies shipped in ``anicov/studies``."""
+    folder = resources.files("anicov").joinpath("studies")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_study(source: str | Path) -> StudyConfig:
+    """A study from a built-in name (``"paper-5.1"``) or a path to a TOML file."""
+    text, label = read_study_text(source)
+    return parse_study_text(text, label)
+
+
+def read_study_text(source: str | Path) -> tuple[str, str]:
+    """(TOML text, label for messages) of a built-in name or a file path."""
+    source = str(source)
+    path = Path(source)
+    if path.suffix == ".toml" or path.exists():
+        try:
+            return path.read_text(encoding="utf-8"), str(path)
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"study: cannot read {source!r}: "
+                              f"{getattr(exc, 'strerror', None) or exc}") from None
+    names = builtin_studies()
+    if source not in names:
+        raise ConfigError(f"study: expected a built-in study ({', '.join(names)}) or a .toml "
+                          f"file, got {source!r}")
+    text = resources.files("anicov").joinpath("studies", f"{source}.toml").read_text("utf-8")
+    return text, source
+
+
+def parse_study_text(text: str, label: str = "study") -> StudyConfig:
+    """Parse TOML text and validate it (:class:`ConfigError` on the first bad field)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{label}: not valid TOML ({exc})") from None
+    return parse_study(data)
+
+
+def parse_study(data: Mapping) -> StudyConfig:
+    """Validate a decoded study table."""
+    source = fields.table(data, "")
+    fields.check_keys(source, "", required=("name", "region", "density", "agents", "law",
+                                            "tolerance", "max_steps"),
+                      optional=tuple(k for k in TOP_LEVEL_KEYS))
+    name = fields.string(source["name"], "name")
+    if not NAME_PATTERN.match(name):
+        raise ConfigError(f"name: expected letters, digits, '.', '_' or '-' (it names the "
+                          f"output folder), got {name!r}")
+    description = fields.string(source.get("description", ""), "description")
+    region = fields.region(source["region"], "region")
+    density = fields.density(source["density"], "density")
+
+    sweep = None
+    if "sweep" in source:
+        raw = fields.sequence(source["sweep"], "sweep", min_length=1)
+        sweep = tuple(fields.integer(v, f"sweep[{i}]", minimum=1) for i, v in enumerate(raw))
+        if len(set(sweep)) != len(sweep):
+            raise ConfigError(f"sweep: expected distinct numbers of agents, got {list(sweep)}")
+
+    agents = _agents(source["agents"], region, sweep)
+
+    if ("sensor" in source) == ("sensors" in source):
+        raise ConfigError("sensor: expected exactly one of 'sensor' (shared by all agents) "
+                          "or 'sensors' (one per agent), got "
+                          + ("both" if "sensor" in source else "neither"))
+    sensor, sensors, resolution = None, None, None
+    if "sensor" in source:
+        sensor = fields.sensor(source["sensor"], "sensor")
+        if "resolution" in source:
+            raise ConfigError("resolution: only used with 'sensors' (the general, grid case); "
+                              "a shared 'sensor' is computed exactly")
+    else:
+        if sweep is not None:
+            raise ConfigError("sensors: one sensor per agent cannot go with 'sweep' (N "
+                              "varies); use a shared 'sensor'")
+        raw = fields.sequence(source["sensors"], "sensors", min_length=1)
+        if len(raw) != agents.n:
+            raise ConfigError(f"sensors: expected one per agent ({agents.n}), got {len(raw)}")
+        sensors = tuple(fields.sensor(s, f"sensors[{i}]") for i, s in enumerate(raw))
+        if "resolution" in source:
+            resolution = fields.number(source["resolution"], "resolution", positive=True)
+        else:
+            xmin, ymin, xmax, ymax = region.bounds
+            resolution = DEFAULT_RESOLUTION_FRACTION * max(xmax - xmin, ymax - ymin)
+
+    law = fields.string(source["law"], "law", choices=LAWS)
+    gain = dt_s = None
+    if law == "euler":
+        for key in ("gain", "dt_s"):
+            if key not in source:
+                raise ConfigError(f"{key}: required field is missing (law = \"euler\")")
+        gain = fields.number(source["gain"], "gain", positive=True)
+        dt_s = fields.number(source["dt_s"], "dt_s", positive=True)
+        if gain * dt_s > 1:
+            raise ConfigError(f"dt_s: expected gain * dt_s <= 1 (an Euler step must not "
+                              f"overshoot the centroid), got {gain} * {dt_s} = {gain * dt_s}")
+    else:
+        for key in ("gain", "dt_s"):
+            if key in source:
+                raise ConfigError(f"{key}: only used with law = \"euler\" (law = \"lloyd\" "
+                                  "jumps to the centroid)")
+    tolerance = fields.number(source["tolerance"], "tolerance", positive=True)
+    max_steps = fields.integer(source["max_steps"], "max_steps", minimum=1)
+    isotropic = fields.boolean(source.get("isotropic_comparison", False),
+                               "isotropic_comparison")
+    return StudyConfig(name, description, region, density, sensor, sensors, resolution,
+                       agents, sweep, law, gain, dt_s, tolerance, max_steps, isotropic)
+
+
+def _agents(value: Any, region: ConvexRegion, sweep: tuple[int, ...] | None) -> AgentsConfig:
+    source = fields.table(value, "agents")
+    fields.check_keys(source, "agents",
+                      optional=("n", "seed", "start_box", "initial_positions"))
+    has_box, has_list = "start_box" in source, "initial_positions" in source
+    if has_box == has_list:
+        raise ConfigError("agents.start_box: expected exactly one of 'start_box' (random "
+                          "starts) or 'initial_positions', got "
+                          + ("both" if has_box else "neither"))
+    n = None
+    if "n" in source:
+        n = fields.integer(source["n"], "agents.n", minimum=1)
+        if sweep is not None:
+            raise ConfigError("agents.n: not used with 'sweep' (the sweep gives N); remove one")
+    if has_list:
+        if sweep is not None:
+            raise ConfigError("agents.initial_positions: cannot go with 'sweep' (N varies); "
+                              "use 'start_box'")
+        if "seed" in source:
+            raise ConfigError("agents.seed: only used with 'start_box' (random starts)")
+        positions = fields.agent_positions(source["initial_positions"],
+                                           "agents.initial_positions", region)
+        if n is not None and n != len(positions):
+            raise ConfigError(f"agents.n: expected {len(positions)} (the number of "
+                              f"initial_positions), got {n}")
+        positions.setflags(write=False)
+        return AgentsConfig(len(positions), None, None, positions)
+    if "seed" not in source:
+        raise ConfigError("agents.seed: required field is missing (random starts need a seed)")
+    seed = fields.integer(source["seed"], "agents.seed", minimum=0, maximum=2**63 - 1)
+    if n is None and sweep is None:
+        raise ConfigError("agents.n: required field is missing (or give 'sweep')")
+    box = fields.points(source["start_box"], "agents.start_box", min_length=2)
+    if len(box) != 2:
+        raise ConfigError(f"agents.start_box: expected [[xmin, ymin], [xmax, ymax]], got "
+                          f"{len(box)} points")
+    if not np.all(box[0] < box[1]):
+        raise ConfigError(f"agents.start_box: expected xmin < xmax and ymin < ymax, got "
+                          f"{box.tolist()}")
+    corners = np.array([[box[0, 0], box[0, 1]], [box[1, 0], box[0, 1]],
+                        [box[1, 0], box[1, 1]], [box[0, 0], box[1, 1]]])
+    if not np.all(region.contains(corners, tol=0.0)):
+        raise ConfigError(f"agents.start_box: expected a box inside the region, got "
+                          f"{box.tolist()}")
+    box.setflags(write=False)
+    return AgentsConfig(n, seed, box, None)
