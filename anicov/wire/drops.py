@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Callable
 from typing import Any, TypeVar
 
 from anicov.wire.messages import WireError
 
 _M = TypeVar("_M")
+_A = TypeVar("_A")
 
 
 class DropCounter:
@@ -27,15 +29,31 @@ class DropCounter:
         self._lock = threading.Lock()
         self._counts: dict[str, int] = {}
 
-    def drop(self, kind: str, detail: str) -> None:
-        """Count one dropped input of ``kind``; ``detail`` says what and why (logged once)."""
+    def _count(self, kind: str) -> int:
         with self._lock:
             count = self._counts.get(kind, 0) + 1
             self._counts[kind] = count
-        if count == 1:
+        return count
+
+    def drop(self, kind: str, detail: str) -> None:
+        """Count one dropped input of ``kind``; ``detail`` says what and why (logged once)."""
+        if self._count(kind) == 1:
             self._logger.warning(
                 "dropped %s: %s (further drops of this kind are only counted)", kind, detail
             )
+
+    def guarded(self, handler: Callable[[_A], object]) -> Callable[[_A], None]:
+        """``handler`` made safe as a Zenoh callback: an unexpected exception is counted as
+        ``"handler_error"`` (the first one logged with its traceback) instead of escaping."""
+
+        def safe(arg: _A) -> None:
+            try:
+                handler(arg)
+            except Exception:
+                if self._count("handler_error") == 1:
+                    self._logger.exception("handler error (further ones are only counted)")
+
+        return safe
 
     def decode(self, message_type: type[_M], payload: Any, source: str) -> _M | None:
         """``message_type.decode(payload)``, or ``None`` after counting the drop.

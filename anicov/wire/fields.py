@@ -8,12 +8,15 @@ and whose message names the field and the expected value.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterable, Mapping
 from numbers import Integral, Real
 from typing import Any
 
 import numpy as np
+
+from anicov.geometry.region import ConvexRegion
 
 INT64_MAX = 2**63 - 1
 
@@ -184,3 +187,24 @@ def counts(value: Any, name: str) -> dict[str, int]:
         key = text(key, f"{name} key", max_length=64)
         result[key] = integer(count, f"{name}[{key!r}]")
     return result
+
+
+def load_json(path, name: str) -> Mapping:
+    """The JSON object in file ``path``; errors name ``name`` and the file."""
+    try:
+        with open(path, encoding="utf-8") as stream:
+            data = json.load(stream)
+    except OSError as exc:
+        raise FieldError("bad_value", f"{name}: cannot read {path}: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise FieldError("bad_value", f"{name}: {path} is not valid JSON ({exc})") from None
+    return mapping(data, name)
+
+
+def region(value: Any, name: str) -> ConvexRegion:
+    """A convex polygon from a list of [x, y] vertices (see :class:`ConvexRegion`)."""
+    vertices = float_array(value, name, columns=2)
+    try:
+        return ConvexRegion(vertices)
+    except ValueError as exc:
+        raise FieldError("bad_value", f"{name}: {exc}") from None

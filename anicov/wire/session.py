@@ -19,6 +19,7 @@ from anicov.wire.keys import validate_swarm
 
 MODES = ("peer", "client", "router")
 DEFAULT_SWARM = "default"
+CLIENT_CONNECT_TIMEOUT_S = 10.0
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
@@ -62,6 +63,8 @@ def make_config(
     mode : {"peer", "client", "router"}
     connect, listen : sequence of str
         Zenoh endpoints (``tcp/HOST:PORT``); they replace the file's lists when non-empty.
+        A client given ``connect`` endpoints waits up to :data:`CLIENT_CONNECT_TIMEOUT_S`
+        for one to accept (retrying every 0.1 to 1 s) instead of failing at once.
     config_file : path, optional
         A json5 Zenoh config loaded first.
 
@@ -76,6 +79,12 @@ def make_config(
     config.insert_json5("mode", json.dumps(mode))
     if connect:
         config.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        if mode == "client":  # wait for a router that is still starting, but not forever
+            config.insert_json5("connect/timeout_ms", str(int(CLIENT_CONNECT_TIMEOUT_S * 1000)))
+            config.insert_json5(
+                "connect/retry",
+                "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}",
+            )
     if listen:
         config.insert_json5("listen/endpoints", json.dumps(list(listen)))
     config.insert_json5("scouting/multicast/enabled", "false")

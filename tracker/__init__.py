@@ -1,0 +1,1 @@
+"""Overhead-camera tracker: camera model (pure, :mod:`tracker.camera`) and its Zenoh node."""

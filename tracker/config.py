@@ -1,0 +1,108 @@
+"""The tracker's config file (JSON), validated with errors naming the field.
+
+Format (``--tracker-config FILE``; fields with a default may be left out)::
+
+    {
+      "region": [[0, 0], [5, 0], [5, 4], [0, 4]],  // convex polygon Q, metres
+      "tile_size_m": 1.0,                          // pose tile side, metres
+      "seed": 0,                                   // noise seed (default 0)
+      "camera": {                                  // optional; defaults shown
+        "width_px": 470, "height_px": 570, "margin_m": 0.0, "frame_rate_hz": 30.0,
+        "quantise": true, "pixel_noise_std_px": 0.0, "heading_noise_std_rad": 0.0,
+        "latency_s": 0.0, "miss_probability": 0.0
+      }
+    }
+
+The camera covers the region's bounding box plus ``margin_m`` (see :mod:`tracker.camera`).
+Unknown fields are refused (they are usually typos).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from anicov.geometry.region import ConvexRegion
+from anicov.wire import TileGrid
+from anicov.wire import fields as f
+from tracker.camera import Camera
+
+_CAMERA_NUMBERS = (
+    "frame_rate_hz",
+    "pixel_noise_std_px",
+    "heading_noise_std_rad",
+    "latency_s",
+    "miss_probability",
+)
+_CAMERA_FIELDS = ("width_px", "height_px", "margin_m", "quantise", *_CAMERA_NUMBERS)
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Validated tracker settings.
+
+    Attributes
+    ----------
+    region : ConvexRegion
+    grid : TileGrid
+        Tiles of the pose stream (region bounds, ``tile_size_m``).
+    camera : Camera
+    seed : int
+        Seed of the camera noise generator.
+    """
+
+    region: ConvexRegion
+    grid: TileGrid
+    camera: Camera
+    seed: int
+
+
+def tracker_config_from_dict(data: Any, name: str = "tracker-config") -> TrackerConfig:
+    """Validate a parsed tracker config; raises :class:`~anicov.wire.fields.FieldError`."""
+    data = f.mapping(data, name)
+    f.reject_unknown(data, ("region", "tile_size_m", "seed", "camera"), name)
+    region = f.region(f.require(data, "region", f"{name}.region"), f"{name}.region")
+    tile_size_m = f.number(
+        f.require(data, "tile_size_m", f"{name}.tile_size_m"),
+        f"{name}.tile_size_m",
+        positive=True,
+    )
+    try:
+        grid = TileGrid.from_region(region, tile_size_m)
+    except f.FieldError as exc:
+        raise f.FieldError(exc.kind, f"{name}: {exc}") from None
+    return TrackerConfig(
+        region=region,
+        grid=grid,
+        camera=_camera(data.get("camera", {}), f"{name}.camera", region),
+        seed=f.integer(data.get("seed", 0), f"{name}.seed"),
+    )
+
+
+def _camera(value: Any, name: str, region: ConvexRegion) -> Camera:
+    value = f.mapping(value, name)
+    f.reject_unknown(value, _CAMERA_FIELDS, name)
+    defaults = {field.name: field.default for field in dataclasses.fields(Camera)}
+    options = {key: value.get(key, defaults[key]) for key in _CAMERA_NUMBERS}
+    try:
+        return Camera.covering(
+            region.bounds,
+            margin_m=value.get("margin_m", 0.0),
+            width_px=f.integer(
+                value.get("width_px", defaults["width_px"]), f"{name}.width_px", minimum=1
+            ),
+            height_px=f.integer(
+                value.get("height_px", defaults["height_px"]), f"{name}.height_px", minimum=1
+            ),
+            quantise=value.get("quantise", defaults["quantise"]),
+            **options,
+        )
+    except f.FieldError as exc:  # Camera names its fields "camera.x"
+        raise f.FieldError(exc.kind, f"{name.rsplit('.', 1)[0]}.{exc}") from None
+
+
+def load_tracker_config(path: str | Path) -> TrackerConfig:
+    """Read and validate a tracker config file."""
+    return tracker_config_from_dict(f.load_json(path, "tracker-config"), "tracker-config")
