@@ -1,0 +1,292 @@
+"""The agent config file: one JSON object written by the launcher (``--agent-config``).
+
+Times and rates are simulated time; ``time_scale`` (simulated seconds per second of the
+agent's monotonic clock) converts them to the agent's clock. Format (units in the names;
+``null`` means "no limit" for the speed limits)::
+
+    {"robot": 0,                                  # optional if --id is given
+     "swarm": "demo",                             # optional if --swarm is given
+     "region": [[x, y], ...],                     # convex polygon Q, metres
+     "density": {"kind": "uniform", "value": 1.0} |
+                {"kind": "gaussian_mixture", "base": 0.1,
+                 "components": [{"weight": 1.0, "mean": [x, y], "cov": [[..], [..]]}]},
+     "sensor": {"a": 2, "b": 1, "c": 1, "theta": 0},   # the default sensor (radians)
+     "sensors": {"3": {"a": .., "b": .., "c": .., "theta": ..}},  # optional overrides by id
+     "unequal_orientations": false,               # force the general (grid) mode
+     "grid_resolution_m": 0.01,                   # general mode pixel side (optional)
+     "law": {"kind": "single_integrator", "k": 1.0} |          # k in 1/s (eq. 20)
+            {"kind": "unicycle", "k_v": 0.5, "k_omega": 0.5},  # 1/s each (eqs. 24-25)
+     "control_rate_hz": 20,                       # command rate
+     "status_rate_hz": 10,                        # default: control_rate_hz
+     "time_scale": 1.0,                           # sim seconds per agent-clock second
+     "pose_timeout_s": 0.5,                       # own pose older -> zero, stale
+     "converge_threshold_m": 0.02,                # 0 disables the converged stop
+     "converge_release_factor": 2.0,              # restart beyond factor * threshold
+     "max_speed_m_s": 0.5, "max_turn_rate_rad_s": 3.0,
+     "tile_size_m": 1.0,                          # must equal the tracker's
+     "initial_radius_m": 1.0,                     # default: tile_size_m
+     "radius_margin": 0.1,                        # widen to required * (1 + margin)
+     "radius_shrink_factor": 2.0,                 # shrink once radius > factor * that
+     "region_tolerance_m": 0.05,                  # poses farther out of Q are dropped
+     "max_frame_lag": 2}                          # tile frames this much older still count
+
+A robot's sensor is ``sensors[str(robot)]`` if present, else ``sensor``. When any sensor
+differs from the agent's own (or ``unequal_orientations`` is true) the agent runs the
+general, non-distributed mode (Remarks 1-2): it needs every robot's pose.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from anicov.config_errors import ConfigError
+from anicov.geometry import ConvexRegion, Sensor
+from anicov.geometry.density import Density
+from anicov.study import fields
+from anicov.wire import LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE, MAX_ROBOT_ID, validate_swarm
+
+_REQUIRED = ("region", "density", "sensor", "law", "tile_size_m")
+_OPTIONAL = (
+    "robot", "swarm", "sensors", "unequal_orientations", "grid_resolution_m",
+    "control_rate_hz", "status_rate_hz", "time_scale", "pose_timeout_s",
+    "converge_threshold_m", "converge_release_factor",
+    "max_speed_m_s", "max_turn_rate_rad_s", "initial_radius_m", "radius_margin",
+    "radius_shrink_factor", "region_tolerance_m", "max_frame_lag",
+)
+#: Default general-mode pixel side: this fraction of Q's longest bounding-box side.
+GRID_RESOLUTION_FRACTION = 1 / 200
+#: Default tolerance for poses outside Q: this fraction of Q's diameter.
+REGION_TOLERANCE_FRACTION = 0.01
+
+
+@dataclass(frozen=True)
+class Law:
+    """The control law and its gains.
+
+    Attributes
+    ----------
+    kind : {"single_integrator", "unicycle"}
+    k : float
+        Single-integrator gain of eq. 20, 1/s.
+    k_v, k_omega : float
+        Unicycle gains of eqs. 24-25, 1/s each.
+    """
+
+    kind: str
+    k: float = 0.0
+    k_v: float = 0.0
+    k_omega: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class AgentConfig:
+    """A validated agent configuration (see the module docstring for the file format).
+
+    Attributes
+    ----------
+    robot : int
+        This agent's robot id.
+    swarm : str
+        Swarm (run) name, the key chunk after ``anicov/``.
+    region : ConvexRegion
+    density : UniformDensity or GaussianMixture
+    sensor : Sensor
+        This robot's sensor.
+    sensors : dict of int to Sensor
+        Per-robot sensors that override ``default_sensor``.
+    default_sensor : Sensor
+        The sensor of a robot absent from ``sensors``.
+    general : bool
+        Whether the general (unequal orientations, grid) mode is used.
+    grid_resolution_m : float
+        Pixel side of the general mode, metres.
+    law : Law
+    control_rate_hz, status_rate_hz : float
+        Simulated hertz.
+    time_scale : float
+        Simulated seconds per second of the agent's clock.
+    pose_timeout_s : float
+        Simulated seconds.
+    converge_threshold_m, converge_release_factor : float
+    max_speed_m_s, max_turn_rate_rad_s : float
+        Limits, ``math.inf`` when unlimited.
+    tile_size_m, initial_radius_m, radius_margin, radius_shrink_factor : float
+    region_tolerance_m : float
+    max_frame_lag : int
+    """
+
+    robot: int
+    swarm: str
+    region: ConvexRegion
+    density: Density
+    sensor: Sensor
+    default_sensor: Sensor
+    law: Law
+    tile_size_m: float
+    initial_radius_m: float
+    grid_resolution_m: float
+    region_tolerance_m: float
+    sensors: dict[int, Sensor] = field(default_factory=dict)
+    general: bool = False
+    control_rate_hz: float = 20.0
+    status_rate_hz: float = 20.0
+    time_scale: float = 1.0
+    pose_timeout_s: float = 0.5
+    converge_threshold_m: float = 0.0
+    converge_release_factor: float = 2.0
+    max_speed_m_s: float = math.inf
+    max_turn_rate_rad_s: float = math.inf
+    radius_margin: float = 0.1
+    radius_shrink_factor: float = 2.0
+    max_frame_lag: int = 2
+
+    def sensor_of(self, robot: int) -> Sensor:
+        """The sensor of robot ``robot``."""
+        return self.sensors.get(robot, self.default_sensor)
+
+
+def load_agent_config(path: str | Path, robot: int | None = None,
+                      swarm: str | None = None) -> AgentConfig:
+    """Read and validate an agent config file; :class:`ConfigError` names the bad field.
+
+    ``robot`` and ``swarm`` (from the command line) fill in or must agree with the file.
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"agent-config: cannot read {str(path)!r}: "
+                          f"{getattr(exc, 'strerror', None) or exc}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"agent-config: not valid JSON ({exc.msg} at line {exc.lineno}, "
+                          f"column {exc.colno})") from None
+    return parse_agent_config(data, robot=robot, swarm=swarm)
+
+
+def parse_agent_config(data: Any, robot: int | None = None,
+                       swarm: str | None = None) -> AgentConfig:
+    """Validate a decoded JSON object (see the module docstring).
+
+    Parameters
+    ----------
+    data : mapping
+        The decoded file.
+    robot : int, optional
+        Robot id from the command line; required if the file has no ``robot``.
+    swarm : str, optional
+        Swarm name from the command line; default ``"default"`` if neither gives one.
+    """
+    source = fields.table(data, "")
+    fields.check_keys(source, "", required=_REQUIRED, optional=_OPTIONAL)
+    robot = _robot(source, robot)
+    swarm = _swarm(source, swarm)
+    region = fields.region(source["region"], "region")
+    default_sensor = fields.sensor(source["sensor"], "sensor")
+    sensors = _sensors(source.get("sensors", {}))
+    own = sensors.get(robot, default_sensor)
+    general = fields.boolean(source.get("unequal_orientations", False), "unequal_orientations")
+    general = general or any(s != own for s in (default_sensor, *sensors.values()))
+    xmin, ymin, xmax, ymax = region.bounds
+    tile_size_m = _positive(source, "tile_size_m", None)
+    control_rate_hz = _positive(source, "control_rate_hz", 20.0)
+    threshold_m = fields.number(source.get("converge_threshold_m", 0.0),
+                                "converge_threshold_m", minimum=0.0)
+    return AgentConfig(
+        robot=robot, swarm=swarm, region=region,
+        density=fields.density(source["density"], "density"),
+        sensor=own, default_sensor=default_sensor, sensors=sensors, general=general,
+        grid_resolution_m=_positive(source, "grid_resolution_m",
+                                    GRID_RESOLUTION_FRACTION * max(xmax - xmin, ymax - ymin)),
+        law=_law(source["law"]),
+        control_rate_hz=control_rate_hz,
+        status_rate_hz=_positive(source, "status_rate_hz", control_rate_hz),
+        time_scale=_positive(source, "time_scale", 1.0),
+        pose_timeout_s=_positive(source, "pose_timeout_s", 0.5),
+        converge_threshold_m=threshold_m,
+        converge_release_factor=fields.number(source.get("converge_release_factor", 2.0),
+                                              "converge_release_factor", minimum=1.0),
+        max_speed_m_s=_limit(source, "max_speed_m_s"),
+        max_turn_rate_rad_s=_limit(source, "max_turn_rate_rad_s"),
+        tile_size_m=tile_size_m,
+        initial_radius_m=_positive(source, "initial_radius_m", tile_size_m),
+        radius_margin=fields.number(source.get("radius_margin", 0.1), "radius_margin",
+                                    minimum=0.0),
+        radius_shrink_factor=fields.number(source.get("radius_shrink_factor", 2.0),
+                                           "radius_shrink_factor", minimum=1.0),
+        region_tolerance_m=fields.number(
+            source.get("region_tolerance_m", REGION_TOLERANCE_FRACTION * region.diameter),
+            "region_tolerance_m", minimum=0.0),
+        max_frame_lag=fields.integer(source.get("max_frame_lag", 2), "max_frame_lag",
+                                     minimum=0, maximum=1000),
+    )
+
+
+def _robot(source: Mapping, robot: int | None) -> int:
+    in_file = source.get("robot")
+    if in_file is not None:
+        in_file = fields.integer(in_file, "robot", minimum=0, maximum=MAX_ROBOT_ID)
+    if robot is not None:
+        robot = fields.integer(robot, "--id", minimum=0, maximum=MAX_ROBOT_ID)
+    if in_file is not None and robot is not None and in_file != robot:
+        raise ConfigError(f"robot: the file says {in_file} but --id says {robot}")
+    result = robot if robot is not None else in_file
+    if result is None:
+        raise ConfigError("robot: required field is missing (give it in the file or with --id)")
+    return result
+
+
+def _swarm(source: Mapping, swarm: str | None) -> str:
+    in_file = source.get("swarm")
+    for name, value in (("swarm", in_file), ("--swarm", swarm)):
+        if value is not None:
+            try:
+                validate_swarm(value)
+            except ValueError as exc:
+                raise ConfigError(f"{name}{str(exc).removeprefix('swarm')}") from None
+    if in_file is not None and swarm is not None and in_file != swarm:
+        raise ConfigError(f"swarm: the file says {in_file!r} but --swarm says {swarm!r}")
+    return swarm or in_file or "default"
+
+
+def _sensors(value: Any) -> dict[int, Sensor]:
+    source = fields.table(value, "sensors")
+    result = {}
+    for key, raw in source.items():
+        path = f"sensors[{key!r}]"
+        if not (isinstance(key, str) and key.isdigit() and key.isascii()
+                and int(key) <= MAX_ROBOT_ID):
+            raise ConfigError(f"{path}: expected a robot id (a decimal integer) as the key")
+        result[int(key)] = fields.sensor(raw, path)
+    return result
+
+
+def _law(value: Any) -> Law:
+    source = fields.table(value, "law")
+    kinds = (LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE)
+    if "kind" not in source:
+        raise ConfigError(f"law.kind: required field is missing; expected one of "
+                          f"{', '.join(map(repr, kinds))}")
+    kind = fields.string(source["kind"], "law.kind", choices=kinds)
+    if kind == LAW_SINGLE_INTEGRATOR:
+        fields.check_keys(source, "law", required=("kind", "k"))
+        return Law(kind, k=fields.number(source["k"], "law.k", positive=True))
+    fields.check_keys(source, "law", required=("kind", "k_v", "k_omega"))
+    return Law(kind, k_v=fields.number(source["k_v"], "law.k_v", positive=True),
+               k_omega=fields.number(source["k_omega"], "law.k_omega", positive=True))
+
+
+def _positive(source: Mapping, name: str, default: float | None) -> float:
+    if name not in source and default is not None:
+        return float(default)
+    return fields.number(source.get(name), name, positive=True)
+
+
+def _limit(source: Mapping, name: str) -> float:
+    value = source.get(name)
+    return math.inf if value is None else fields.number(value, name, positive=True)

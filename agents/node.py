@@ -1,0 +1,309 @@
+"""The agent process: the pure core (:mod:`agents.core`) behind a Zenoh shell.
+
+Inbound (Zenoh threads, kept short: decode, validate, store under a lock):
+
+- ``anicov/{swarm}/poses/{tx}/{ty}``: every tile (``poses/*/*``) until the agent has seen
+  itself and whenever its own pose is stale, or in the general mode; otherwise one
+  subscriber per tile within its listening radius, re-declared as that set changes.
+- ``anicov/{swarm}/alive/*``: liveliness with history. A robot's pose counts only while
+  its token is present; a vanished token drops it from the partition at once.
+
+Outbound, every control tick on a drift-free schedule (main thread):
+``anicov/{swarm}/cmd/{robot}`` (:class:`~anicov.wire.Command`) and
+``anicov/{swarm}/status/{robot}`` (:class:`~anicov.wire.Status`), both from the first
+own pose on; and the liveliness token ``anicov/{swarm}/alive/{robot}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+
+import numpy as np
+import zenoh
+
+from agents.config import AgentConfig, load_agent_config
+from agents.core import AgentCore, Decision
+from agents.poses import PoseBook, Tile
+from anicov.config_errors import ConfigError
+from anicov.wire import (
+    Command,
+    DropCounter,
+    PoseFrame,
+    Status,
+    TileGrid,
+    WireError,
+    alive_key,
+    alive_wildcard,
+    cmd_key,
+    pose_key,
+    pose_wildcard,
+    robot_of_key,
+    status_key,
+    tile_of_key,
+)
+from anicov.wire.runtime import Ticker, add_logging_argument, configure_logging, stop_on_signals
+from anicov.wire.session import add_zenoh_arguments, config_from_args
+
+EXIT_OK, EXIT_ERROR, EXIT_BAD_INPUT = 0, 1, 2
+LIVELINESS_QUERY_TIMEOUT_S = 2.0
+RATE_WINDOW_TICKS = 40
+SUMMARY_PERIOD_S = 10.0
+
+
+class AgentNode:
+    """Subscriptions, publishers and the per-tick glue of one agent.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+    config : AgentConfig
+    logger : logging.Logger
+    clock : callable
+        Monotonic clock, seconds (the same one the caller passes to :meth:`tick`).
+    """
+
+    def __init__(self, session: zenoh.Session, config: AgentConfig, logger: logging.Logger,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self._session = session
+        self._config = config
+        self._logger = logger
+        self._clock = clock
+        self._lock = threading.Lock()
+        self.drops = DropCounter(logger)
+        grid = TileGrid.from_region(config.region, config.tile_size_m)
+        self._book = PoseBook(config.robot, config.region, grid, config.region_tolerance_m,
+                              config.max_frame_lag, self.drops, logger)
+        self._core = AgentCore(config, grid, logger)
+        self._cmd = session.declare_publisher(cmd_key(config.swarm, config.robot))
+        self._status = session.declare_publisher(status_key(config.swarm, config.robot))
+        self._alive = session.liveliness().declare_subscriber(
+            alive_wildcard(config.swarm), self.drops.guarded(self._on_alive), history=True)
+        self._on_any_tile = self.drops.guarded(lambda sample: self._on_pose(sample, True))
+        self._on_one_tile = self.drops.guarded(lambda sample: self._on_pose(sample, False))
+        self._tile_subs: dict[Tile, zenoh.Subscriber] = {}
+        self._dedicated: frozenset[Tile] = frozenset()  # read by the wildcard callback
+        self._wildcard: zenoh.Subscriber | None = session.declare_subscriber(
+            pose_wildcard(config.swarm), self._on_any_tile)
+        self._control_period_s = 1.0 / (config.control_rate_hz * config.time_scale)
+        self._status_period_s = 1.0 / (config.status_rate_hz * config.time_scale)
+        self._next_status_s = clock()
+        self._cmd_seq = 0
+        self._status_seq = 0
+        self._last: Decision | None = None
+        self._tick_times_s: deque[float] = deque(maxlen=RATE_WINDOW_TICKS)
+        self._next_summary_s = clock() + SUMMARY_PERIOD_S
+
+    # -- Zenoh callbacks (Zenoh threads) -------------------------------------------------
+
+    def _on_pose(self, sample: zenoh.Sample, via_wildcard: bool) -> None:
+        received_s = self._clock()
+        key = str(sample.key_expr)
+        try:
+            tile = tile_of_key(key, self._config.swarm)
+        except WireError as exc:
+            self.drops.drop(exc.kind, str(exc))
+            return
+        if via_wildcard and tile in self._dedicated:
+            return  # a dedicated subscriber delivers this tile
+        frame = self.drops.decode(PoseFrame, sample.payload.to_bytes(), key)
+        if frame is not None:
+            with self._lock:
+                self._book.add(tile, frame, received_s)
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            robot = robot_of_key(key, self._config.swarm, "alive")
+        except WireError as exc:
+            self.drops.drop(exc.kind, str(exc))
+            return
+        with self._lock:
+            self._book.set_alive(robot, sample.kind == zenoh.SampleKind.PUT)
+
+    # -- control tick (main thread) ------------------------------------------------------
+
+    def tick(self, now_s: float) -> Decision:
+        """Decide, re-scope the subscriptions, publish command and status."""
+        with self._lock:
+            view = self._book.view()
+        decision = self._core.decide(view, now_s)
+        self._tick_times_s.append(now_s)
+        self._scope(decision.tiles)
+        if decision.position_m is not None:
+            self._publish(decision, now_s)
+        if now_s >= self._next_summary_s:
+            self._next_summary_s = now_s + SUMMARY_PERIOD_S
+            self._log_summary(decision)
+        self._last = decision
+        return decision
+
+    @property
+    def control_period_s(self) -> float:
+        """Control period on the agent's clock, seconds."""
+        return self._control_period_s
+
+    @property
+    def rate_hz(self) -> float:
+        """Achieved control rate over the last ticks, simulated hertz (0 until two ticks)."""
+        times = self._tick_times_s
+        if len(times) < 2 or times[-1] <= times[0]:
+            return 0.0
+        return (len(times) - 1) / (times[-1] - times[0]) / self._config.time_scale
+
+    def _scope(self, tiles: frozenset[Tile] | None) -> None:
+        """Listen to ``tiles`` (None: every tile), declaring before undeclaring."""
+        swarm = self._config.swarm
+        if tiles is None:
+            if self._wildcard is None:
+                self._wildcard = self._session.declare_subscriber(pose_wildcard(swarm),
+                                                                  self._on_any_tile)
+            tiles = frozenset()
+        for tile in sorted(tiles - self._tile_subs.keys()):
+            self._dedicated = self._dedicated | {tile}
+            self._tile_subs[tile] = self._session.declare_subscriber(pose_key(swarm, *tile),
+                                                                     self._on_one_tile)
+        for tile in sorted(self._tile_subs.keys() - tiles):
+            self._tile_subs.pop(tile).undeclare()
+            self._dedicated = self._dedicated - {tile}
+        if tiles and self._wildcard is not None:
+            self._wildcard.undeclare()
+            self._wildcard = None
+            self._logger.info("scoped to %d of the pose tiles", len(tiles))
+
+    def _publish(self, decision: Decision, now_s: float) -> None:
+        config = self._config
+        first, second = decision.controls
+        self._put_command(first, second, decision.pose_stamp_s,
+                          decision.pose_stamp_s + decision.pose_age_s)
+        # Half a control period of slack, so equal rates publish on every tick.
+        if now_s < self._next_status_s - 0.5 * self._control_period_s:
+            return
+        self._next_status_s += self._status_period_s
+        if self._next_status_s < now_s:  # after a stall: restart the schedule from now
+            self._next_status_s = now_s + self._status_period_s
+        cell = decision.cell
+        centroid = cell.centroid_m if np.all(np.isfinite(cell.centroid_m)) \
+            else decision.position_m
+        status = Status(robot=config.robot, seq=self._status_seq, stamp_s=decision.pose_stamp_s,
+                        position=decision.position_m, centroid=centroid, mass=cell.mass,
+                        cost=cell.cost, cell=cell.cell_m, neighbours=cell.neighbours,
+                        certified=decision.certified, converged=decision.converged,
+                        stale=decision.stale, drops=self.drops.snapshot(), rate_hz=self.rate_hz)
+        self._status.put(status.encode())
+        self._status_seq += 1
+
+    def _put_command(self, first: float, second: float, pose_stamp_s: float,
+                     stamp_s: float) -> None:
+        law = self._config.law.kind
+        pair = ("vx_m_s", "vy_m_s") if law == "single_integrator" else ("v_m_s", "omega_rad_s")
+        command = Command(robot=self._config.robot, seq=self._cmd_seq, stamp_s=stamp_s,
+                          pose_stamp_s=pose_stamp_s, law=law,
+                          **dict(zip(pair, (first, second), strict=True)))
+        self._cmd.put(command.encode())
+        self._cmd_seq += 1
+
+    def _log_summary(self, decision: Decision) -> None:
+        cell = decision.cell
+        self._logger.info(
+            "rate %.1f Hz, radius %.3f m, tiles %s, neighbours %s, certified %s, converged %s, "
+            "stale %s, drops %s", self.rate_hz, decision.radius_m,
+            "all" if decision.tiles is None else len(decision.tiles),
+            [] if cell is None else cell.neighbours.tolist(), decision.certified,
+            decision.converged, decision.stale, self.drops.snapshot())
+
+    def close(self) -> None:
+        """Publish a last zero command and undeclare everything this node declared."""
+        last = self._last
+        pose_stamp_s = 0.0 if last is None or last.position_m is None else last.pose_stamp_s
+        self._put_command(0.0, 0.0, pose_stamp_s, pose_stamp_s)
+        for subscriber in (*self._tile_subs.values(), self._wildcard, self._alive):
+            if subscriber is not None:
+                subscriber.undeclare()
+        self._tile_subs.clear()
+        self._wildcard = None
+        self._cmd.undeclare()
+        self._status.undeclare()
+
+
+def robot_already_alive(session: zenoh.Session, key: str) -> bool:
+    """Whether a liveliness token ``key`` is held by someone on the network."""
+    replies = session.liveliness().get(key, timeout=LIVELINESS_QUERY_TIMEOUT_S)
+    return any(reply.ok is not None for reply in replies)
+
+
+def main(config: AgentConfig, zenoh_config: zenoh.Config, stop: threading.Event,
+         clock: Callable[[], float] = time.monotonic) -> int:
+    """Run one agent until ``stop`` is set; returns the process exit code.
+
+    Parameters
+    ----------
+    config : AgentConfig
+    zenoh_config : zenoh.Config
+    stop : threading.Event
+        Set (e.g. by SIGINT/SIGTERM) to stop cleanly.
+    clock : callable
+        Monotonic clock, seconds.
+
+    Returns
+    -------
+    int
+        0 after a clean stop, 2 if another live agent already holds this robot id.
+    """
+    logger = logging.getLogger(f"agent[{config.robot}]")
+    token_key = alive_key(config.swarm, config.robot)
+    with zenoh.open(zenoh_config) as session:
+        if robot_already_alive(session, token_key):
+            logger.error("robot %d is already run by a live agent (liveliness token %s "
+                         "exists); refusing to start", config.robot, token_key)
+            return EXIT_BAD_INPUT
+        token = session.liveliness().declare_token(token_key)
+        node = AgentNode(session, config, logger, clock)
+        if config.general:
+            logger.warning("unequal orientations: running the general, non-distributed mode; "
+                           "this agent needs every robot's pose (Remarks 1-2)")
+        logger.info("started: swarm %r, law %s, %.1f Hz", config.swarm, config.law.kind,
+                    config.control_rate_hz)
+        try:
+            ticker = Ticker(node.control_period_s, clock=clock)
+            while ticker.wait(stop):
+                node.tick(clock())
+        finally:
+            node.close()
+            token.undeclare()
+        logger.info("stopped")
+    return EXIT_OK
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``anicov agent`` / ``python -m agents``."""
+    parser.description = ("One robot's onboard coverage controller: subscribes to nearby "
+                          "poses, computes its cell, publishes its velocity command.")
+    parser.add_argument("--id", type=int, default=None, metavar="ROBOT",
+                        help="robot id (default: the config file's 'robot')")
+    parser.add_argument("--agent-config", required=True, metavar="FILE.json",
+                        help="agent configuration (JSON, see agents.config)")
+    add_zenoh_arguments(parser)
+    parser.set_defaults(swarm=None)  # so the config file's swarm applies unless given
+    add_logging_argument(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``anicov agent``; exit code 0, 1 (runtime error) or 2 (bad input)."""
+    configure_logging(args.log_level)
+    try:
+        config = load_agent_config(args.agent_config, robot=args.id, swarm=args.swarm)
+        zenoh_config = config_from_args(args)
+    except (ConfigError, ValueError) as exc:
+        logging.getLogger("agent").error("%s", exc)
+        return EXIT_BAD_INPUT
+    try:
+        with stop_on_signals() as stop:
+            return main(config, zenoh_config, stop)
+    except zenoh.ZError as exc:
+        logging.getLogger(f"agent[{config.robot}]").error("zenoh: %s", exc)
+        return EXIT_ERROR

@@ -1,0 +1,187 @@
+"""What the agent knows of the swarm: the latest pose frame of each tile and who is alive.
+
+Pure bookkeeping, no Zenoh and no clock (receive times are arguments). The node feeds it
+from its subscriber callbacks under a lock and takes a :class:`PoseView` once per control
+tick; the decision (:mod:`agents.core`) works on that immutable view only.
+
+Freshness. The tracker publishes every tile every camera frame with the frame's ``seq``,
+so a tile whose latest frame is ``seq`` tells "these robots, and nobody else, were there
+at that frame". The *current frame* is the one of the agent's own latest pose; a tile is
+*fresh* if its latest frame is at most ``max_frame_lag`` frames older. Only fresh tiles
+contribute neighbours, and only they count towards the known radius.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from anicov.geometry import ConvexRegion
+from anicov.wire import DropCounter, PoseFrame, TileGrid
+
+Tile = tuple[int, int]
+
+
+@dataclass(frozen=True, eq=False)
+class OwnPose:
+    """The agent's own latest measured pose.
+
+    Attributes
+    ----------
+    xy_m : ndarray, shape (2,)
+        Position, metres (projected into Q if it was just outside).
+    theta_rad : float
+        Heading, radians.
+    stamp_s : float
+        Camera exposure time of its frame, simulation seconds.
+    seq : int
+        Camera frame number.
+    received_s : float
+        When the agent received it, on the agent's monotonic clock, seconds.
+    """
+
+    xy_m: np.ndarray
+    theta_rad: float
+    stamp_s: float
+    seq: int
+    received_s: float
+
+
+@dataclass(frozen=True, eq=False)
+class PoseView:
+    """An immutable snapshot of the book for one control tick.
+
+    Attributes
+    ----------
+    version : int
+        Increases whenever a frame is stored or a robot's liveliness changes.
+    own : OwnPose or None
+        None until the agent has seen itself.
+    fresh_tiles : frozenset of (tx, ty)
+        Tiles whose latest frame is fresh relative to ``own.seq`` (empty if ``own`` is None).
+    ids : ndarray of int, shape (m,)
+        Alive robots other than this one seen in fresh tiles.
+    xy_m : ndarray, shape (m, 2)
+        Their positions, metres.
+    """
+
+    version: int
+    own: OwnPose | None
+    fresh_tiles: frozenset[Tile]
+    ids: np.ndarray
+    xy_m: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _TileFrame:
+    seq: int
+    ids: np.ndarray
+    xy_m: np.ndarray
+
+
+class PoseBook:
+    """Latest pose frame per tile, liveliness of robots, the agent's own pose.
+
+    Parameters
+    ----------
+    robot : int
+        This agent's robot id.
+    region : ConvexRegion
+        Q; poses farther than ``tolerance_m`` outside it are dropped, nearer ones projected.
+    grid : TileGrid
+        The tracker's tiles; a frame of a tile outside it is dropped (``tile_outside_grid``:
+        the tracker and the agent disagree on ``tile_size_m``).
+    tolerance_m : float
+        Metres.
+    max_frame_lag : int
+        Frames a tile may lag the own pose's frame and still be fresh.
+    drops : DropCounter
+        Where rejected frames and poses are counted.
+    logger : logging.Logger
+    """
+
+    def __init__(self, robot: int, region: ConvexRegion, grid: TileGrid, tolerance_m: float,
+                 max_frame_lag: int, drops: DropCounter, logger: logging.Logger) -> None:
+        self._robot = robot
+        self._region = region
+        self._grid = grid
+        self._tolerance_m = tolerance_m
+        self._max_frame_lag = max_frame_lag
+        self._drops = drops
+        self._logger = logger
+        self._tiles: dict[Tile, _TileFrame] = {}
+        self._alive: set[int] = set()
+        self._own: OwnPose | None = None
+        self._version = 0
+
+    def set_alive(self, robot: int, alive: bool) -> None:
+        """Record that ``robot``'s liveliness token appeared (True) or vanished (False)."""
+        if alive == (robot in self._alive):
+            return
+        if alive:
+            self._alive.add(robot)
+        else:
+            self._alive.discard(robot)
+        self._version += 1
+        self._logger.info("robot %d is %s", robot, "alive" if alive else "gone")
+
+    @property
+    def alive(self) -> frozenset[int]:
+        """Ids of the robots whose liveliness token is present."""
+        return frozenset(self._alive)
+
+    def add(self, key_tile: Tile, frame: PoseFrame, received_s: float) -> None:
+        """Store a decoded frame that arrived on tile key ``key_tile`` at ``received_s``.
+
+        Drops (and counts) the whole frame if its tile disagrees with its key
+        (``tile_mismatch``) or its ``seq`` is not newer than the tile's latest
+        (``duplicate`` / ``out_of_order``); drops single poses outside Q
+        (``out_of_region``).
+        """
+        if frame.tile != key_tile:
+            self._drops.drop("tile_mismatch", f"frame of tile {frame.tile} on key {key_tile}")
+            return
+        if not (key_tile[0] < self._grid.nx and key_tile[1] < self._grid.ny):
+            self._drops.drop("tile_outside_grid", f"tile {key_tile} outside the "
+                             f"{self._grid.nx} x {self._grid.ny} grid (check tile_size_m)")
+            return
+        last = self._tiles.get(key_tile)
+        if last is not None and frame.seq <= last.seq:
+            kind = "duplicate" if frame.seq == last.seq else "out_of_order"
+            self._drops.drop(kind, f"tile {key_tile}: seq {frame.seq} after {last.seq}")
+            return
+        xy = frame.xy_m
+        inside = self._region.contains(xy, tol=self._tolerance_m)
+        for robot in frame.ids[~inside]:
+            self._drops.drop("out_of_region", f"tile {key_tile}: robot {robot} outside Q")
+        ids, xy, theta = frame.ids[inside], self._region.project(xy[inside]), \
+            frame.theta_rad[inside]
+        self._tiles[key_tile] = _TileFrame(frame.seq, ids, xy)
+        self._version += 1
+        mine = np.flatnonzero(ids == self._robot)
+        if len(mine) and (self._own is None or frame.seq > self._own.seq):
+            i = int(mine[0])
+            self._own = OwnPose(xy[i].copy(), float(theta[i]), frame.stamp_s, frame.seq,
+                                received_s)
+
+    def view(self) -> PoseView:
+        """The current snapshot (cheap: one pass over the stored tiles)."""
+        own = self._own
+        if own is None:
+            return PoseView(self._version, None, frozenset(), np.zeros(0, np.int64),
+                            np.zeros((0, 2)))
+        oldest = own.seq - self._max_frame_lag
+        fresh = frozenset(t for t, f in self._tiles.items() if f.seq >= oldest)
+        latest: dict[int, tuple[int, np.ndarray]] = {}
+        for tile in fresh:
+            frame = self._tiles[tile]
+            for robot, xy in zip(frame.ids.tolist(), frame.xy_m, strict=True):
+                if robot == self._robot or robot not in self._alive:
+                    continue
+                if robot not in latest or frame.seq > latest[robot][0]:
+                    latest[robot] = (frame.seq, xy)
+        ids = np.array(sorted(latest), dtype=np.int64)
+        xy = np.array([latest[r][1] for r in ids.tolist()]).reshape(-1, 2)
+        return PoseView(self._version, own, fresh, ids, xy)

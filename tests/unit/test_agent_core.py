@@ -1,0 +1,314 @@
+"""The agent's pure decision: pose book, cell, radius adaptation, law, stale and converged."""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import pytest
+
+from agents.config import parse_agent_config
+from agents.core import AgentCore
+from agents.poses import PoseBook
+from anicov.geometry import Sensor, grid_partition, partition
+from anicov.wire import DropCounter, PoseFrame, TileGrid, tiles_within
+
+LOG = logging.getLogger("test-agent")
+REGION = [[0.0, 0.0], [5.0, 0.0], [5.0, 4.0], [0.0, 4.0]]
+SENSOR = {"a": 3.0, "b": 1.0, "c": 1.0, "theta": -math.pi / 2}
+POSITIONS = np.array([[0.6, 0.5], [1.4, 0.9], [0.8, 1.7], [2.9, 2.2], [4.1, 3.3], [3.6, 0.7]])
+# A wide arena where a robot needs only the tiles near it: 49 robots on a jittered grid.
+WIDE = {"region": [[0.0, 0.0], [20.0, 0.0], [20.0, 20.0], [0.0, 20.0]],
+        "sensor": {"a": 2.0, "b": 1.0, "c": 1.0, "theta": 0.3}}
+WIDE_POSITIONS = (np.stack(np.meshgrid(np.arange(7), np.arange(7)), -1).reshape(-1, 2) * 2.8
+                  + 1.6 + np.random.default_rng(5).uniform(-0.5, 0.5, (49, 2)))
+MIDDLE = 24
+
+
+def make_config(robot=0, **overrides):
+    data = {"region": REGION, "density": {"kind": "uniform"}, "sensor": SENSOR,
+            "law": {"kind": "single_integrator", "k": 0.8}, "tile_size_m": 1.0}
+    data.update(overrides)
+    return parse_agent_config(data, robot=robot)
+
+
+class Agent:
+    """A core with its book, fed whole camera frames (every tile, as the tracker does)."""
+
+    def __init__(self, config):
+        self.config = config
+        self.grid = TileGrid.from_region(config.region, config.tile_size_m)
+        self.drops = DropCounter(LOG)
+        self.book = PoseBook(config.robot, config.region, self.grid,
+                             config.region_tolerance_m, config.max_frame_lag, self.drops, LOG)
+        self.core = AgentCore(config, self.grid, LOG)
+        self.seq = 0
+
+    def alive(self, *robots):
+        for robot in robots:
+            self.book.set_alive(robot, True)
+
+    def frame(self, positions, headings=None, now_s=0.0, tiles=None):
+        """Publish one camera frame of ``positions`` (n, 2), robot i with id i."""
+        positions = np.asarray(positions, dtype=float)
+        headings = np.zeros(len(positions)) if headings is None else np.asarray(headings)
+        owner = self.grid.tiles_of(positions)
+        for tile in self.grid.all_tiles() if tiles is None else tiles:
+            mine = np.flatnonzero(np.all(owner == tile, axis=1))
+            self.book.add(tile, PoseFrame(stamp_s=self.seq / 30, seq=self.seq, tile=tile,
+                                          ids=mine.tolist(), x_m=positions[mine, 0].tolist(),
+                                          y_m=positions[mine, 1].tolist(),
+                                          theta_rad=headings[mine].tolist()), now_s)
+        self.seq += 1
+
+    def decide(self, now_s=0.0):
+        return self.core.decide(self.book.view(), now_s)
+
+
+def swarm_agent(robot, positions=POSITIONS, **overrides):
+    agent = Agent(make_config(robot, **overrides))
+    agent.alive(*range(len(positions)))
+    return agent
+
+
+@pytest.mark.parametrize("density", [
+    {"kind": "uniform"},
+    {"kind": "gaussian_mixture", "base": 0.2,
+     "components": [{"weight": 1.5, "mean": [3.5, 2.5], "cov": [[0.6, 0.1], [0.1, 0.4]]}]},
+])
+def test_decision_equals_centralized_partition(density):
+    config = make_config(density=density)
+    expected = partition(config.sensor, config.region, POSITIONS, config.density)
+    for robot in range(len(POSITIONS)):
+        agent = swarm_agent(robot, density=density, initial_radius_m=100.0)
+        agent.frame(POSITIONS)
+        decision = agent.decide()
+        assert decision.certified and not decision.stale
+        np.testing.assert_allclose(decision.cell.centroid_m, expected.centroids[robot],
+                                   atol=1e-9)
+        np.testing.assert_allclose(decision.controls,
+                                   -0.8 * (POSITIONS[robot] - expected.centroids[robot]),
+                                   atol=1e-9)
+        assert decision.cell.mass == pytest.approx(expected.mass[robot], rel=1e-9)
+        assert decision.cell.cost == pytest.approx(expected.cost[robot], rel=1e-9)
+
+
+def test_neighbours_are_the_voronoi_neighbours():
+    config = make_config()
+    cells = partition(config.sensor, config.region, POSITIONS, config.density).cells
+    agent = swarm_agent(0)
+    agent.frame(POSITIONS)
+    neighbours = agent.decide().cell.neighbours.tolist()
+    shared = [j for j in range(1, len(POSITIONS))
+              if sum(np.min(np.linalg.norm(cells[j] - v, axis=1)) < 1e-9 for v in cells[0]) >= 2]
+    assert neighbours == shared and neighbours
+
+
+def test_never_seen_is_stale_and_listens_everywhere():
+    agent = swarm_agent(9)  # robot 9 is not in the frames
+    agent.frame(POSITIONS)
+    decision = agent.decide()
+    assert decision.stale and decision.position_m is None and decision.tiles is None
+    assert decision.controls == (0.0, 0.0)
+
+
+def test_stale_pose_commands_zero_and_listens_everywhere():
+    agent = swarm_agent(0)
+    agent.frame(POSITIONS, now_s=10.0)
+    assert agent.decide(now_s=10.0 + 0.4).controls != (0.0, 0.0)
+    late = agent.decide(now_s=10.0 + 0.6)
+    assert late.stale and late.controls == (0.0, 0.0) and late.tiles is None
+    np.testing.assert_allclose(late.position_m, POSITIONS[0])
+
+
+def test_time_scale_converts_the_pose_timeout():
+    agent = swarm_agent(0, time_scale=4.0)  # 0.5 sim s = 0.125 agent s
+    agent.frame(POSITIONS, now_s=0.0)
+    assert not agent.decide(now_s=0.1).stale
+    decision = agent.decide(now_s=0.2)
+    assert decision.stale and decision.pose_age_s == pytest.approx(0.8)
+
+
+def test_failed_neighbour_is_dropped_from_the_cell():
+    agent = swarm_agent(0)
+    agent.frame(POSITIONS)
+    before = agent.decide()
+    assert 1 in before.cell.neighbours
+    agent.book.set_alive(1, False)
+    after = agent.decide()
+    assert 1 not in after.cell.neighbours
+    config = agent.config
+    survivors = np.delete(POSITIONS, 1, axis=0)
+    expected = partition(config.sensor, config.region, survivors, config.density)
+    np.testing.assert_allclose(after.cell.centroid_m, expected.centroids[0], atol=1e-9)
+    assert after.cell.mass > before.cell.mass
+
+
+def test_pose_of_a_robot_without_token_is_ignored():
+    agent = Agent(make_config())
+    agent.alive(0, 2, 3, 4, 5)  # robot 1 has a body but no controller
+    agent.frame(POSITIONS)
+    view = agent.book.view()
+    assert 1 not in view.ids.tolist()
+    assert agent.drops.total == 0
+
+
+def test_radius_widens_until_certified():
+    agent = swarm_agent(MIDDLE, WIDE_POSITIONS, initial_radius_m=3.0, **WIDE)
+    own = WIDE_POSITIONS[MIDDLE]
+    agent.frame(WIDE_POSITIONS, tiles=tiles_within(own, 3.0, agent.grid))
+    first = agent.decide()
+    assert not first.certified and first.controls == (0.0, 0.0)
+    assert first.cell.known_radius_m < first.cell.required_radius_m
+    assert first.radius_m == pytest.approx(first.cell.required_radius_m * 1.1)
+    assert first.tiles == frozenset(tiles_within(own, first.radius_m, agent.grid))
+    decision, frames = first, 1
+    while not decision.certified:
+        assert frames < 4, "the radius should settle within a few frames"
+        agent.frame(WIDE_POSITIONS, tiles=sorted(decision.tiles))
+        decision, frames = agent.decide(), frames + 1
+    assert decision.controls != (0.0, 0.0)
+    assert decision.cell.known_radius_m >= decision.cell.required_radius_m
+    config = agent.config
+    expected = partition(config.sensor, config.region, WIDE_POSITIONS, config.density)
+    np.testing.assert_allclose(decision.cell.centroid_m, expected.centroids[MIDDLE], atol=1e-9)
+    assert len(decision.tiles) < agent.grid.nx * agent.grid.ny / 2
+
+
+def test_radius_shrinks_with_hysteresis():
+    agent = swarm_agent(MIDDLE, WIDE_POSITIONS, initial_radius_m=100.0, **WIDE)
+    agent.frame(WIDE_POSITIONS)
+    decision = agent.decide()
+    assert decision.certified
+    assert decision.radius_m == pytest.approx(decision.cell.required_radius_m * 1.1)
+    assert len(decision.tiles) < agent.grid.nx * agent.grid.ny / 2
+    # A need somewhat smaller (the neighbours came closer) does not shrink it again.
+    moved = WIDE_POSITIONS.copy()
+    for robot in decision.cell.neighbours:
+        moved[robot] -= 0.2 * (moved[robot] - moved[MIDDLE])
+    agent.frame(moved, tiles=sorted(decision.tiles))
+    again = agent.decide()
+    assert again.certified
+    assert again.cell.required_radius_m > decision.cell.required_radius_m / 2
+    assert again.cell.required_radius_m != decision.cell.required_radius_m
+    assert again.radius_m == decision.radius_m
+
+
+def test_old_tiles_do_not_count_as_known():
+    agent = swarm_agent(0, max_frame_lag=1, initial_radius_m=100.0)
+    agent.frame(POSITIONS)
+    far_tiles = [t for t in agent.grid.all_tiles() if t != (0, 0)]
+    agent.seq += 1  # frames 1 lost; frame 2 only reaches the own tile
+    agent.frame(POSITIONS, tiles=[(0, 0)])
+    view = agent.book.view()
+    assert view.fresh_tiles == frozenset({(0, 0)})
+    assert not set(far_tiles) & view.fresh_tiles
+    assert not agent.decide().certified
+
+
+def test_converged_hysteresis():
+    # A lone robot's cell is all of Q whatever its position: the centroid stays put.
+    agent = swarm_agent(0, POSITIONS[:1], converge_threshold_m=0.05,
+                        converge_release_factor=2.0)
+    centroid = agent.config.region.centroid
+    for offset_m, converged in [(0.2, False), (0.04, True), (0.09, True), (0.11, False),
+                                (0.06, False), (0.05, True)]:
+        agent.frame([centroid + [offset_m, 0.0]])
+        decision = agent.decide()
+        assert decision.converged == converged, offset_m
+        assert (decision.controls == (0.0, 0.0)) == converged
+
+
+def test_speed_limit_keeps_the_direction():
+    agent = swarm_agent(0, max_speed_m_s=0.01, initial_radius_m=100.0)
+    agent.frame(POSITIONS)
+    decision = agent.decide()
+    direction = decision.cell.centroid_m - POSITIONS[0]
+    assert np.hypot(*decision.controls) == pytest.approx(0.01)
+    np.testing.assert_allclose(np.array(decision.controls) / 0.01,
+                               direction / np.linalg.norm(direction), atol=1e-12)
+
+
+@pytest.mark.parametrize("heading, forward", [(None, True), ("away", False)])
+def test_unicycle_drives_toward_the_centroid(heading, forward):
+    law = {"kind": "unicycle", "k_v": 0.5, "k_omega": 0.5}
+    agent = swarm_agent(0, law=law, initial_radius_m=100.0)
+    agent.frame(POSITIONS)
+    centroid = agent.decide().cell.centroid_m
+    toward = math.atan2(*(centroid - POSITIONS[0])[::-1])
+    # Facing 0.3 rad to the right of the centroid (or of its opposite): turn left.
+    theta = toward - 0.3 + (0.0 if heading is None else math.pi)
+    headings = np.zeros(len(POSITIONS))
+    headings[0] = theta
+    agent.frame(POSITIONS, headings)
+    v, omega = agent.decide().controls
+    assert (v > 0) == forward and v != 0
+    assert omega > 0
+    # One small step of eq. 23 gets closer to C.
+    dt = 0.05
+    step = POSITIONS[0] + dt * v * np.array([math.cos(theta), math.sin(theta)])
+    assert np.linalg.norm(step - centroid) < np.linalg.norm(POSITIONS[0] - centroid)
+
+
+def test_unicycle_turn_rate_limit():
+    law = {"kind": "unicycle", "k_v": 0.5, "k_omega": 5.0}
+    agent = swarm_agent(0, law=law, max_turn_rate_rad_s=0.2, max_speed_m_s=0.01,
+                        initial_radius_m=100.0)
+    headings = np.zeros(len(POSITIONS))
+    headings[0] = 2.0
+    agent.frame(POSITIONS, headings)
+    v, omega = agent.decide().controls
+    assert abs(omega) == pytest.approx(0.2) and abs(v) <= 0.01
+
+
+def test_general_mode_uses_the_grid_partition_of_everyone():
+    tilted = dict(SENSOR, theta=0.4)
+    agent = swarm_agent(0, sensors={"3": tilted}, grid_resolution_m=0.02)
+    assert agent.config.general
+    agent.frame(POSITIONS)
+    decision = agent.decide()
+    assert decision.tiles is None and decision.certified
+    sensors = [Sensor(**tilted) if i == 3 else agent.config.sensor
+               for i in range(len(POSITIONS))]
+    expected = grid_partition(sensors, agent.config.region, POSITIONS, agent.config.density,
+                              0.02)
+    np.testing.assert_allclose(decision.cell.centroid_m, expected.centroids[0], atol=1e-9)
+    assert set(decision.cell.neighbours.tolist()) >= {1, 2}
+
+
+def test_general_mode_waits_for_every_tile():
+    agent = swarm_agent(0, unequal_orientations=True)
+    agent.frame(POSITIONS, tiles=[(0, 0), (1, 0)])
+    decision = agent.decide()
+    assert not decision.certified and decision.controls == (0.0, 0.0)
+
+
+def test_book_drops_duplicates_old_frames_out_of_region_and_mismatched_tiles():
+    agent = swarm_agent(0)
+    frame = PoseFrame(stamp_s=0.0, seq=5, tile=(0, 0), ids=[0], x_m=[0.5], y_m=[0.5],
+                      theta_rad=[0.0])
+    agent.book.add((0, 0), frame, 0.0)
+    agent.book.add((0, 0), frame, 0.0)
+    older = PoseFrame(stamp_s=0.0, seq=4, tile=(0, 0), ids=[], x_m=[], y_m=[], theta_rad=[])
+    agent.book.add((0, 0), older, 0.0)
+    agent.book.add((1, 0), older, 0.0)
+    outside = PoseFrame(stamp_s=0.1, seq=6, tile=(0, 0), ids=[0, 1], x_m=[0.5, -3.0],
+                        y_m=[0.6, 0.5], theta_rad=[0.0, 0.0])
+    agent.book.add((0, 0), outside, 0.0)
+    beyond = PoseFrame(stamp_s=0.1, seq=6, tile=(9, 9), ids=[], x_m=[], y_m=[], theta_rad=[])
+    agent.book.add((9, 9), beyond, 0.0)
+    assert agent.drops.snapshot() == {"duplicate": 1, "out_of_order": 1, "tile_mismatch": 1,
+                                      "out_of_region": 1, "tile_outside_grid": 1}
+    view = agent.book.view()
+    np.testing.assert_allclose(view.own.xy_m, [0.5, 0.6])
+    assert view.own.seq == 6 and view.ids.tolist() == []
+
+
+def test_pose_just_outside_the_region_is_projected_in():
+    agent = swarm_agent(0, region_tolerance_m=0.05)
+    frame = PoseFrame(stamp_s=0.0, seq=0, tile=(0, 0), ids=[0], x_m=[-0.02], y_m=[0.5],
+                      theta_rad=[0.0])
+    agent.book.add((0, 0), frame, 0.0)
+    np.testing.assert_allclose(agent.book.view().own.xy_m, [0.0, 0.5])
+    assert agent.drops.total == 0
