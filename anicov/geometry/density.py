@@ -7,8 +7,10 @@ Two kinds, both closed under the moments of :mod:`anicov.geometry.moments`:
   where ``w_k`` is the peak height of bump k (not a normalised weight). Moments are in
   closed form: after whitening ``q = mu + A u`` (``A A^T = S``) the mass of a polygon is a
   sum over its edges of Owen's T function, and the first and second moments follow from
-  the divergence theorem with ``erf``. The result is accurate to a few ulp of the bump's
-  total mass ``2 pi w sqrt(det S)``; see :func:`standard_normal_moments`.
+  the divergence theorem with ``erf``. The absolute error is a few ulp of the bump's
+  total mass ``2 pi w sqrt(det S)`` (see :func:`standard_normal_moments`), so the relative
+  error is below 1e-9 for any cell that holds a base level or at least ~1e-6 of a bump's
+  mass (tests: against independent Gauss-Legendre quadrature).
 """
 
 from __future__ import annotations
@@ -165,12 +167,16 @@ def standard_normal_moments(soup: PolygonSoup) -> Moments:
     u1, u2 = soup.start, soup.end
     edge = u2 - u1
     length = np.hypot(edge[:, 0], edge[:, 1])
-    tau = edge / length[:, None]
+    # Qhull can repeat a vertex where four sites are cocircular; such an edge adds nothing.
+    tau = edge / np.where(length > 0, length, 1.0)[:, None]
     normal = np.column_stack([tau[:, 1], -tau[:, 0]])
-    h = np.einsum("ij,ij->i", normal, u1)
+    # h, t1 and t2 each straight from the endpoints: ``t2 = t1 + length`` or ``n . u1``
+    # would cancel catastrophically when an endpoint sits on the origin.
+    cross = u1[:, 0] * u2[:, 1] - u1[:, 1] * u2[:, 0]
+    h = cross / np.where(length > 0, length, 1.0)
     t1 = np.einsum("ij,ij->i", tau, u1)
-    t2 = t1 + length
-    swept = np.arctan2(u1[:, 0] * u2[:, 1] - u1[:, 1] * u2[:, 0], np.einsum("ij,ij->i", u1, u2))
+    t2 = np.einsum("ij,ij->i", tau, u2)
+    swept = np.arctan2(cross, np.einsum("ij,ij->i", u1, u2))
 
     abs_h = np.abs(h)
     on_line = abs_h < 1e-300

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .density import Density
-from .moments import PolygonSoup
+from .moments import PolygonSoup, cell_centroids
 from .partition import clip_cell
 from .region import ConvexRegion
 from .sensor import Sensor
@@ -75,8 +75,9 @@ def local_cell(sensor: Sensor, region: ConvexRegion, own, known, density: Densit
         return LocalCell(cell_z, 0.0, np.full(2, np.nan), 0.0, 0.0, 0.0, 0.0, True)
     reach = float(np.max(np.linalg.norm(cell_z - z_own, axis=1)))
     cell = sensor.to_physical(cell_z)
-    moments = density.moments(PolygonSoup(cell, np.array([len(cell)])))
-    centroid = moments.centroids()
+    soup = PolygonSoup(cell, np.array([len(cell)]))
+    moments = density.moments(soup)
+    centroid = cell_centroids(moments, soup, density.max_value)
     required_radius_m = 2 * reach / sensor.min_stretch
     return LocalCell(
         cell=cell,

@@ -159,6 +159,21 @@ class Moments:
         return np.einsum("nij,ij->n", about, metric)
 
 
+def cell_centroids(moments: Moments, soup: PolygonSoup, max_density: float) -> np.ndarray:
+    """Centroids ``first / mass``, shape (n, 2), falling back to the area centroid.
+
+    Where a cell's mass is below ``1e-13 * max_density * area`` (a Gaussian-mixture cell
+    in a far tail with no base level), ``first / mass`` is rounding noise; such a cell
+    then uses its area centroid, the limit for a density that is flat across it. Empty
+    cells get NaN.
+    """
+    area = uniform_moments(soup)
+    negligible = moments.mass <= 1e-13 * max_density * area.mass
+    centroids = moments.centroids()
+    centroids[negligible] = area.centroids()[negligible]
+    return centroids
+
+
 def uniform_moments(soup: PolygonSoup) -> Moments:
     """Exact moments of the unit density over each polygon (Green's theorem)."""
     x0, y0 = soup.start[:, 0], soup.start[:, 1]

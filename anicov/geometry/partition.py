@@ -18,7 +18,7 @@ import numpy as np
 from scipy.spatial import Voronoi
 
 from .density import Density
-from .moments import Moments, PolygonSoup
+from .moments import Moments, PolygonSoup, cell_centroids
 from .region import ConvexRegion
 from .sensor import Sensor
 
@@ -78,7 +78,7 @@ def measure(sensor: Sensor, positions: np.ndarray, cells: PolygonSoup,
             density: Density) -> Partition:
     """Moments and costs of given physical cells (one per position)."""
     moments: Moments = density.moments(cells)
-    centroids = moments.centroids()
+    centroids = cell_centroids(moments, cells, density.max_value)
     polar = moments.cost_about(centroids, sensor.L)
     cost = moments.cost_about(positions, sensor.L)
     return Partition(positions, cells, moments.mass, centroids, polar, cost)

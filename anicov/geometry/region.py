@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 _REL_TOL = 1e-12
+_COLLINEAR_RAD = 1e-8  # a vertex turning less than this is dropped as collinear
 
 
 @dataclass(frozen=True, eq=False)
@@ -15,8 +16,9 @@ class ConvexRegion:
     """A convex polygon given by its vertices.
 
     The vertices are normalised to counter-clockwise order; collinear middle vertices are
-    removed. Non-convex, self-intersecting or degenerate (zero-area) input is refused with
-    a ``ValueError`` that says why.
+    removed (a turn of less than 1e-8 rad counts as collinear: such a vertex only makes
+    the partition ill-conditioned). Non-convex, self-intersecting or degenerate
+    (zero-area) input is refused with a ``ValueError`` that says why.
 
     Attributes
     ----------
@@ -33,7 +35,9 @@ class ConvexRegion:
     offsets: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        vertices = _validated_vertices(self.vertices)
+        self._set_vertices(_validated_vertices(self.vertices))
+
+    def _set_vertices(self, vertices: np.ndarray) -> None:
         edges = np.roll(vertices, -1, axis=0) - vertices
         lengths = np.hypot(edges[:, 0], edges[:, 1])
         normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]
@@ -100,16 +104,29 @@ class ConvexRegion:
         return out.reshape(points.shape)
 
     def transformed(self, matrix) -> ConvexRegion:
-        """The image ``{M q : q in Q}`` under an invertible 2x2 linear map."""
-        return ConvexRegion(self.vertices @ np.asarray(matrix, dtype=float).T)
+        """The image ``{M q : q in Q}`` under an invertible 2x2 linear map.
+
+        The image keeps every vertex (a stretch can flatten a turn below the collinearity
+        tolerance, and dropping it would change the region).
+        """
+        matrix = np.asarray(matrix, dtype=float)
+        vertices = self.vertices @ matrix.T
+        return _exact(vertices if np.linalg.det(matrix) > 0 else vertices[::-1].copy())
 
     def translated(self, offset) -> ConvexRegion:
         """Q shifted by ``offset`` (2,)."""
-        return ConvexRegion(self.vertices + np.asarray(offset, dtype=float))
+        return _exact(self.vertices + np.asarray(offset, dtype=float))
 
     def to_list(self) -> list[list[float]]:
         """Vertices as plain lists, for JSON and msgpack."""
         return self.vertices.tolist()
+
+
+def _exact(vertices: np.ndarray) -> ConvexRegion:
+    """A region from vertices already known to be a counter-clockwise convex polygon."""
+    region = object.__new__(ConvexRegion)
+    region._set_vertices(vertices)
+    return region
 
 
 def _validated_vertices(raw) -> np.ndarray:
@@ -129,8 +146,9 @@ def _validated_vertices(raw) -> np.ndarray:
     edges = np.roll(vertices, -1, axis=0) - vertices
     if np.any(np.hypot(edges[:, 0], edges[:, 1]) <= _REL_TOL * scale):
         raise ValueError("region: repeated consecutive vertices")
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
     turns = _cross(edges, np.roll(edges, -1, axis=0))
-    keep = np.abs(turns) > _REL_TOL * scale * scale
+    keep = np.abs(turns) > _COLLINEAR_RAD * lengths * np.roll(lengths, -1)
     vertices = np.roll(vertices, -1, axis=0)[keep]  # turn i happens at vertex i+1
     if len(vertices) < 3:
         raise ValueError("region: the vertices are collinear (zero area)")

@@ -1,0 +1,1 @@
+"""Launching, supervising, breaking and reporting runs; the ``anicov`` command line."""

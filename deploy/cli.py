@@ -1,0 +1,35 @@
+"""The ``anicov`` command: one subcommand per job, each living in its own module.
+
+Every module named here provides ``add_arguments(parser)`` and ``run(args) -> int``; the
+module is imported only when its subcommand runs, so ``anicov cells`` never loads Zenoh.
+Exit codes: 0 success, 2 bad input (the message names the field), 1 anything else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "cells": ("anicov.cases", "compute the partition of one configuration (JSON in, JSON out)"),
+    "study": ("anicov.study.cli", "run a centralized numerical study (paper Sec. 5)"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="anicov", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    chosen = (argv if argv is not None else sys.argv[1:])[:1]
+    for name, (module_name, help_text) in SUBCOMMANDS.items():
+        command = sub.add_parser(name, help=help_text)
+        if chosen == [name]:
+            module = importlib.import_module(module_name)
+            module.add_arguments(command)
+            command.set_defaults(handler=module.run)
+    args = parser.parse_args(argv)
+    return int(args.handler(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

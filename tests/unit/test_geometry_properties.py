@@ -1,0 +1,167 @@
+"""Property-based checks of the exact partition over random regions, sensors, densities."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from anicov.geometry import (
+    GaussianBump,
+    GaussianMixture,
+    PolygonSoup,
+    Sensor,
+    UniformDensity,
+    grid_partition,
+    lloyd_step,
+    local_cell,
+    partition,
+)
+
+from .strategies import convex_regions, mixtures, positions_in, sensors
+
+PROPERTY = settings(max_examples=60, deadline=None)
+
+
+def _rotation(angle: float) -> np.ndarray:
+    return np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+
+
+@st.composite
+def uniform_cases(draw):
+    region = draw(convex_regions())
+    return draw(sensors()), region, draw(positions_in(region)), UniformDensity()
+
+
+@st.composite
+def any_density_cases(draw):
+    region = draw(convex_regions())
+    density = draw(st.one_of(st.just(UniformDensity()), mixtures(region)))
+    return draw(sensors()), region, draw(positions_in(region)), density
+
+
+@PROPERTY
+@given(any_density_cases())
+def test_cell_masses_sum_to_the_mass_of_the_region(case):
+    sensor, region, positions, density = case
+    cells = partition(sensor, region, positions, density)
+    whole = density.moments(PolygonSoup(region.vertices, np.array([len(region.vertices)])))
+    scale = density.max_value * region.area  # absolute accuracy is relative to this
+    np.testing.assert_allclose(cells.mass.sum(), whole.mass[0], rtol=1e-10, atol=1e-13 * scale)
+    np.testing.assert_allclose(cells.mass @ cells.centroids, whole.first[0], rtol=1e-9,
+                               atol=1e-11 * scale * region.diameter)
+
+
+@PROPERTY
+@given(any_density_cases())
+def test_every_centroid_lies_in_its_cell(case):
+    sensor, region, positions, density = case
+    cells = partition(sensor, region, positions, density)
+    for cell, centroid in zip(cells.cells, cells.centroids, strict=True):
+        edges = np.roll(cell, -1, axis=0) - cell
+        rel = centroid - cell
+        cross = edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0]
+        assert np.all(cross >= -1e-9 * max(1.0, float(np.abs(cell).max())) ** 2)
+
+
+@PROPERTY
+@given(any_density_cases())
+def test_cells_are_the_anisotropic_voronoi_cells(case):
+    """Each cell's vertices are no farther, in the sensor metric, from its own agent."""
+    sensor, region, positions, density = case
+    cells = partition(sensor, region, positions, density)
+    for i, cell in enumerate(cells.cells):
+        own = sensor.distance_sq(cell, positions[i])
+        others = sensor.distance_sq(cell[:, None, :], positions[None, :, :])
+        assert np.all(own <= others.min(axis=1) + 1e-9 * (1 + own))
+        assert np.all(region.contains(cell, tol=1e-9))
+
+
+@PROPERTY
+@given(any_density_cases())
+def test_lloyd_never_increases_the_cost(case):
+    sensor, region, positions, density = case
+    costs = []
+    for _ in range(4):
+        positions, cells = lloyd_step(sensor, region, positions, density)
+        costs.append(cells.total_cost)
+    assert all(b <= a * (1 + 1e-12) + 1e-12 for a, b in zip(costs, costs[1:], strict=False))
+
+
+@PROPERTY
+@given(any_density_cases())
+def test_anisotropic_equals_isotropic_in_solution_space_mapped_back(case):
+    sensor, region, positions, density = case
+    cells = partition(sensor, region, positions, density)
+    F = sensor.F  # noqa: N806 - the paper's name
+    if isinstance(density, GaussianMixture):
+        solution_density = GaussianMixture(density.base, tuple(
+            GaussianBump(b.weight, tuple(F @ b.mean), tuple(map(tuple, F @ np.array(b.cov) @ F.T)))
+            for b in density.bumps))
+    else:
+        solution_density = density
+    iso = partition(Sensor(1.0, 1.0, 1.0, 0.0), region.transformed(F),
+                    sensor.to_solution(positions), solution_density)
+    np.testing.assert_allclose(cells.mass * sensor.det_F, iso.mass, rtol=1e-9,
+                               atol=1e-12 * iso.mass.sum())
+    np.testing.assert_allclose(sensor.to_solution(cells.centroids), iso.centroids, rtol=1e-8,
+                               atol=1e-8)
+    np.testing.assert_allclose(cells.total_cost * sensor.det_F, iso.total_cost, rtol=1e-9)
+
+
+@PROPERTY
+@given(any_density_cases(), st.floats(-np.pi, np.pi), st.floats(-5, 5), st.floats(-5, 5))
+def test_invariant_under_a_rigid_motion_of_everything(case, angle, dx, dy):
+    sensor, region, positions, density = case
+    rot, shift = _rotation(angle), np.array([dx, dy])
+    if isinstance(density, GaussianMixture):
+        moved_density = GaussianMixture(density.base, tuple(
+            GaussianBump(b.weight, tuple(rot @ b.mean + shift),
+                         tuple(map(tuple, rot @ np.array(b.cov) @ rot.T)))
+            for b in density.bumps))
+    else:
+        moved_density = density
+    before = partition(sensor, region, positions, density)
+    after = partition(sensor.rotated(angle), region.transformed(rot).translated(shift),
+                      positions @ rot.T + shift, moved_density)
+    scale = density.max_value * region.area  # moments are accurate relative to this
+    np.testing.assert_allclose(after.mass, before.mass, rtol=1e-9, atol=1e-13 * scale)
+    np.testing.assert_allclose(after.cost, before.cost, rtol=1e-8, atol=1e-12 * scale)
+    moved_first = (before.mass[:, None] * before.centroids) @ rot.T + before.mass[:, None] * shift
+    np.testing.assert_allclose(after.mass[:, None] * after.centroids, moved_first, rtol=1e-8,
+                               atol=1e-11 * scale * (region.diameter + np.hypot(dx, dy)))
+
+
+@PROPERTY
+@given(any_density_cases(), st.integers(0, 2**32 - 1))
+def test_certified_neighbour_cell_equals_the_all_agent_cell(case, seed):
+    sensor, region, positions, density = case
+    full = partition(sensor, region, positions, density)
+    rng = np.random.default_rng(seed)
+    for i in range(len(positions)):
+        others = np.delete(positions, i, axis=0)
+        distance = np.linalg.norm(others - positions[i], axis=1)
+        radius = float(rng.uniform(0, region.diameter))
+        mine = local_cell(sensor, region, positions[i], others[distance <= radius], density,
+                          known_radius_m=radius)
+        if mine.certified:
+            np.testing.assert_allclose(mine.mass, full.mass[i], rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(mine.centroid, full.centroids[i], atol=1e-9)
+            np.testing.assert_allclose(mine.cost, full.cost[i], rtol=1e-9, atol=1e-12)
+        everyone = local_cell(sensor, region, positions[i], others, density)
+        assert everyone.certified
+        np.testing.assert_allclose(everyone.mass, full.mass[i], rtol=1e-9, atol=1e-12)
+
+
+@settings(max_examples=15, deadline=None)
+@given(any_density_cases())
+def test_grid_method_agrees_with_exact_within_its_stated_bound(case):
+    sensor, region, positions, density = case
+    exact = partition(sensor, region, positions, density)
+    grid = grid_partition([sensor] * len(positions), region, positions, density,
+                          resolution=region.diameter / 150)
+    assert np.all(np.abs(grid.mass - exact.mass) <= grid.mass_error)
+    big = grid.mass > 0
+    err = np.linalg.norm(grid.centroids[big] - exact.centroids[big], axis=1)
+    assert np.all(err <= grid.centroid_error[big])
+    assert np.all(np.abs(grid.cost - exact.cost) <= grid.cost_error)
