@@ -87,16 +87,19 @@ class AgentLaw:
 class Camera:
     """The tracker's camera over the arena (paper Sec. 6.1).
 
+    ``quantise`` reports pixel centres; ``noise`` switches the Gaussian pixel and heading
+    noise (``pixel_noise_px``, ``heading_noise_rad``: standard deviations) on or off.
     ``tile_size_m`` is the side of the pose tiles (``anicov/{swarm}/poses/{tx}/{ty}``) the
-    tracker publishes and the agents subscribe to; ``None`` picks a quarter of the
-    region's longest side.
+    tracker publishes and the agents subscribe to; ``None`` lets the launcher choose.
     """
 
     width_px: int
     height_px: int
     frame_rate_hz: float
+    quantise: bool
     noise: bool
     pixel_noise_px: float
+    heading_noise_rad: float
     latency_s: float
     miss_probability: float
     seed: int
@@ -335,8 +338,10 @@ def _camera(table: Table) -> Camera:
         width_px=table.integer("width_px", 470, minimum=1),
         height_px=table.integer("height_px", 570, minimum=1),
         frame_rate_hz=table.number("frame_rate_hz", 30.0, positive=True),
+        quantise=table.boolean("quantise", True),
         noise=table.boolean("noise", True),
         pixel_noise_px=table.number("pixel_noise_px", 0.5, minimum=0.0),
+        heading_noise_rad=table.number("heading_noise_rad", 0.01, minimum=0.0),
         latency_s=table.number("latency_s", 0.0, minimum=0.0),
         miss_probability=table.number("miss_probability", 0.0, minimum=0.0, maximum=1.0),
         seed=table.integer("seed", 0, minimum=0),
@@ -348,7 +353,7 @@ def _camera(table: Table) -> Camera:
 
 def _world(table: Table) -> World:
     physics = table.number("physics_rate_hz", 100.0, positive=True)
-    truth = table.number("truth_rate_hz", min(physics, 60.0), positive=True, maximum=physics)
+    truth = table.number("truth_rate_hz", physics, positive=True, maximum=physics)
     world = World(physics, truth, table.number("command_timeout_s", 0.5, positive=True))
     table.finish()
     return world

@@ -1,0 +1,107 @@
+"""A scenario turned into the JSON config of each process: world, tracker, agents.
+
+All times and rates in a scenario are on the simulated clock. The world and the tracker
+run on it already (the world steps ``dt_s`` of sim time per ``dt_s / time_scale`` of
+wall time, the tracker is clocked by the truth stamps). The agents run on their wall
+clock, so their control rate is multiplied and their pose timeout divided by
+``time_scale``: at any time scale an agent ticks ``control_rate_hz`` times per simulated
+second, and a pose goes stale after ``pose_timeout_s`` of simulated time.
+
+Formats: :mod:`sim_world.config`, :mod:`tracker.config`, :mod:`agents.config`.
+"""
+
+from __future__ import annotations
+
+import math
+
+from anicov.study.fields import density_to_dict, sensor_to_dict
+from deploy.scenario import Scenario
+
+
+def tile_size_m(scenario: Scenario) -> float:
+    """Side of the pose tiles, metres: the scenario's, or about ``sqrt(n) / 2`` per side.
+
+    The default gives one tile for a handful of robots and a few robots per tile for many,
+    so each agent listens to the tiles near it and not to the whole swarm.
+    """
+    if scenario.camera.tile_size_m is not None:
+        return scenario.camera.tile_size_m
+    xmin, ymin, xmax, ymax = scenario.region.bounds
+    per_side = max(1, round(math.sqrt(scenario.n) / 2))
+    return max(xmax - xmin, ymax - ymin) / per_side
+
+
+def world_config(scenario: Scenario) -> dict:
+    """The world simulator's config (:mod:`sim_world.config`).
+
+    The world takes only finite limits; an unlimited one becomes a bound that cannot
+    bind: crossing Q (speed) or half a turn (turn rate) within one physics step.
+    """
+    dynamics, world = scenario.dynamics, scenario.world
+    speed = dynamics.max_speed_m_s
+    turn = dynamics.max_turn_rate_rad_s
+    return {
+        "region": scenario.region.to_list(),
+        "model": dynamics.model,
+        "robots": [{"id": i, "x_m": x, "y_m": y, "theta_rad": theta}
+                   for i, (x, y, theta) in enumerate(scenario.robots.poses)],
+        "radius_m": dynamics.radius_m,
+        "max_speed_m_s": speed if math.isfinite(speed)
+        else scenario.region.diameter * world.physics_rate_hz,
+        "max_turn_rate_rad_s": turn if math.isfinite(turn) else math.pi * world.physics_rate_hz,
+        "physics_rate_hz": world.physics_rate_hz,
+        "truth_rate_hz": world.truth_rate_hz,
+        "command_timeout_s": world.command_timeout_s,
+        "time_scale": scenario.run.time_scale,
+    }
+
+
+def tracker_config(scenario: Scenario) -> dict:
+    """The tracker's config (:mod:`tracker.config`); ``noise = false`` zeroes the noise."""
+    camera = scenario.camera
+    return {
+        "region": scenario.region.to_list(),
+        "tile_size_m": tile_size_m(scenario),
+        "seed": camera.seed,
+        "camera": {
+            "width_px": camera.width_px,
+            "height_px": camera.height_px,
+            "frame_rate_hz": camera.frame_rate_hz,
+            "quantise": camera.quantise,
+            "pixel_noise_std_px": camera.pixel_noise_px if camera.noise else 0.0,
+            "heading_noise_std_rad": camera.heading_noise_rad if camera.noise else 0.0,
+            "latency_s": camera.latency_s,
+            "miss_probability": camera.miss_probability,
+        },
+    }
+
+
+def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
+    """Agent ``robot``'s config (:mod:`agents.config`), with its rates on the wall clock."""
+    agent, dynamics = scenario.agent, scenario.dynamics
+    shared = scenario.shared_sensor
+    if agent.law == "single_integrator":
+        law = {"kind": agent.law, "k": agent.gain_1_s}
+    else:
+        law = {"kind": agent.law, "k_v": agent.gain_v_1_s, "k_omega": agent.gain_omega_1_s}
+    config = {
+        "robot": robot,
+        "swarm": swarm,
+        "region": scenario.region.to_list(),
+        "density": density_to_dict(scenario.density),
+        "sensor": sensor_to_dict(scenario.sensors[robot]),
+        "law": law,
+        "control_rate_hz": agent.control_rate_hz * scenario.run.time_scale,
+        "pose_timeout_s": agent.pose_timeout_s / scenario.run.time_scale,
+        "converge_threshold_m": agent.converge_threshold_m,
+        "max_speed_m_s": _finite_or_none(dynamics.max_speed_m_s),
+        "max_turn_rate_rad_s": _finite_or_none(dynamics.max_turn_rate_rad_s),
+        "tile_size_m": tile_size_m(scenario),
+    }
+    if shared is None:
+        config["sensors"] = {str(i): sensor_to_dict(s) for i, s in enumerate(scenario.sensors)}
+    return config
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if math.isfinite(value) else None

@@ -1,0 +1,81 @@
+"""``anicov router``: a router-mode Zenoh session on explicit endpoints, and nothing else.
+
+The hub of a run: every anicov process connects to it as a client (``--mode client
+--connect tcp/HOST:PORT``), with multicast scouting off. ``anicov run`` opens the same
+kind of session inside the launcher on a free loopback port (:func:`open_router`), so a
+run needs no server installed; this command is for runs spread over several launchers
+or machines (``anicov run --connect ...``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import socket
+from collections.abc import Sequence
+
+import zenoh
+
+from anicov.wire.runtime import add_logging_argument, configure_logging, stop_on_signals
+from anicov.wire.session import router_config
+
+log = logging.getLogger("anicov.router")
+LOOPBACK = "127.0.0.1"
+OPEN_ATTEMPTS = 5
+
+
+def free_loopback_endpoint() -> str:
+    """``tcp/127.0.0.1:PORT`` with a port the kernel just reported free."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind((LOOPBACK, 0))
+        return f"tcp/{LOOPBACK}:{probe.getsockname()[1]}"
+
+
+def open_router(listen: Sequence[str] = ()) -> tuple[zenoh.Session, list[str]]:
+    """A router-mode session listening on ``listen``, or on a free loopback port.
+
+    The free port is probed, then bound by Zenoh; should another process take it in
+    between, a new port is tried (up to :data:`OPEN_ATTEMPTS` times).
+
+    Returns
+    -------
+    session : zenoh.Session
+        Open router session (close it, or use it as a context manager).
+    endpoints : list of str
+        The endpoints it listens on, for the clients' ``--connect``.
+    """
+    if listen:
+        return zenoh.open(router_config(list(listen))), list(listen)
+    for _ in range(OPEN_ATTEMPTS - 1):
+        endpoint = free_loopback_endpoint()
+        try:
+            return zenoh.open(router_config([endpoint])), [endpoint]
+        except zenoh.ZError:
+            log.info("port of %s was taken meanwhile; trying another", endpoint)
+    endpoint = free_loopback_endpoint()
+    return zenoh.open(router_config([endpoint])), [endpoint]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``anicov router``."""
+    parser.description = __doc__.splitlines()[0]
+    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                        help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable; "
+                             "default: a free port on 127.0.0.1)")
+    add_logging_argument(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve until SIGINT/SIGTERM; exit code 0, or 1 if the endpoints cannot be bound."""
+    configure_logging(args.log_level)
+    try:
+        session, endpoints = open_router(args.listen)
+    except (zenoh.ZError, ValueError) as exc:
+        log.error("cannot open the router on %s: %s", args.listen or "loopback", exc)
+        return 1
+    with stop_on_signals() as stop, session:
+        # The launcher and the tests wait for this line (the ros2 launch habit).
+        print(f"router listening on {' '.join(endpoints)}", flush=True)
+        stop.wait()
+    log.info("router stopped")
+    return 0
