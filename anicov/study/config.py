@@ -84,6 +84,8 @@ class StudyConfig:
     max_steps : int
     isotropic_comparison : bool
         Also run ``a = b = c = 1`` from the same start (paper Fig. 6c).
+    region_vertices : tuple of (x, y)
+        The region as the file gave it (``region.vertices`` is normalised to CCW order).
     """
 
     name: str
@@ -101,6 +103,7 @@ class StudyConfig:
     tolerance: float
     max_steps: int
     isotropic_comparison: bool
+    region_vertices: tuple[tuple[float, float], ...] = ()
 
     @property
     def agent_counts(self) -> tuple[int, ...]:
@@ -121,7 +124,8 @@ class StudyConfig:
         if self.agents.initial_positions is not None:
             agents["initial_positions"] = self.agents.initial_positions.tolist()
         out: dict[str, Any] = {"name": self.name, "description": self.description,
-                               "region": self.region.to_list(),
+                               "region": ([list(v) for v in self.region_vertices]
+                                          or self.region.to_list()),
                                "density": fields.density_to_dict(self.density)}
         if self.sensor is not None:
             out["sensor"] = fields.sensor_to_dict(self.sensor)
@@ -191,6 +195,7 @@ def parse_study(data: Mapping) -> StudyConfig:
                           f"output folder), got {name!r}")
     description = fields.string(source.get("description", ""), "description")
     region = fields.region(source["region"], "region")
+    region_vertices = fields.points(source["region"], "region")
     density = fields.density(source["density"], "density")
 
     sweep = None
@@ -247,7 +252,8 @@ def parse_study(data: Mapping) -> StudyConfig:
     isotropic = fields.boolean(source.get("isotropic_comparison", False),
                                "isotropic_comparison")
     return StudyConfig(name, description, region, density, sensor, sensors, resolution,
-                       agents, sweep, law, gain, dt_s, tolerance, max_steps, isotropic)
+                       agents, sweep, law, gain, dt_s, tolerance, max_steps, isotropic,
+                       tuple(map(tuple, region_vertices.tolist())))
 
 
 def _agents(value: Any, region: ConvexRegion, sweep: tuple[int, ...] | None) -> AgentsConfig:

@@ -43,6 +43,15 @@ class GridImage:
 
 
 @dataclass(frozen=True, eq=False)
+class DensityImage:
+    """phi on a grid of the view's coordinates: ``x`` (nx,), ``y`` (ny,), ``phi`` (ny, nx)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    phi: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class SpatialView:
     """What a trajectory/partition plot shows, in one coordinate system.
 
@@ -57,6 +66,8 @@ class SpatialView:
     title, xlabel, ylabel : str
     markers : {"both", "initial", "final"}
         Squares at the first positions, circles at the last ones, or only one kind.
+    density : DensityImage or None
+        phi sampled on a grid, drawn as shading (non-uniform densities only).
     """
 
     region: np.ndarray
@@ -69,6 +80,7 @@ class SpatialView:
     xlabel: str
     ylabel: str
     markers: str = "both"
+    density: DensityImage | None = None
 
 
 @dataclass(frozen=True)
@@ -108,6 +120,22 @@ def _level_sets(record: StudyRun, positions: np.ndarray, fill: float = 0.12):
     return out
 
 
+def _density_image(record: StudyRun, to_physical=None, samples: int = 160):
+    """phi over the view's bounding box (None for a uniform density)."""
+    problem = record.problem
+    if isinstance(problem.density, UniformDensity):
+        return None
+    region = problem.region.vertices
+    if to_physical is not None:
+        region = region @ np.linalg.inv(to_physical).T
+    lo, hi = region.min(axis=0), region.max(axis=0)
+    x, y = np.linspace(lo[0], hi[0], samples), np.linspace(lo[1], hi[1], samples)
+    grid = np.stack(np.meshgrid(x, y), axis=-1)
+    if to_physical is not None:
+        grid = grid @ to_physical.T
+    return DensityImage(x, y, problem.density(grid))
+
+
 def _sensor_text(record: StudyRun) -> str:
     problem = record.problem
     if problem.exact:
@@ -137,7 +165,7 @@ def physical_view(record: StudyRun, title: str | None = None) -> SpatialView:
                       f"N = {record.n}\nfinal {kind} Voronoi partition")
     return SpatialView(record.problem.region.vertices, cells, grid, record.run.positions,
                        _level_sets(record, final), None, title,
-                       f"x [{LENGTH}]", f"y [{LENGTH}]")
+                       f"x [{LENGTH}]", f"y [{LENGTH}]", density=_density_image(record))
 
 
 def solution_view(record: StudyRun) -> SpatialView:
@@ -151,7 +179,8 @@ def solution_view(record: StudyRun) -> SpatialView:
     return SpatialView(problem.region.vertices @ F.T, [c @ F.T for c in cells], None, z, [],
                        None, f"Solution space z = F p ({_sensor_text(record)}), "
                        f"N = {record.n}\nfinal ordinary Voronoi partition of F Q",
-                       "z₁ = (F p)₁ [dimensionless]", "z₂ = (F p)₂ [dimensionless]")
+                       "z₁ = (F p)₁ [dimensionless]", "z₂ = (F p)₂ [dimensionless]",
+                       density=_density_image(record, problem.sensor.F_inv))
 
 
 def initial_view(record: StudyRun, box: np.ndarray | None) -> SpatialView:
@@ -162,7 +191,8 @@ def initial_view(record: StudyRun, box: np.ndarray | None) -> SpatialView:
     return SpatialView(record.problem.region.vertices, cells, grid, start[None], [], box,
                        f"Initial condition: N = {record.n}{seed}\n"
                        f"initial anisotropic partition ({_sensor_text(record)})",
-                       f"x [{LENGTH}]", f"y [{LENGTH}]", markers="initial")
+                       f"x [{LENGTH}]", f"y [{LENGTH}]", markers="initial",
+                       density=_density_image(record))
 
 
 def final_view(record: StudyRun) -> SpatialView:
@@ -173,7 +203,7 @@ def final_view(record: StudyRun) -> SpatialView:
                        _level_sets(record, final), None,
                        f"After {record.run.steps} {record.law.kind} steps: N = {record.n}\n"
                        "final anisotropic partition", f"x [{LENGTH}]", f"y [{LENGTH}]",
-                       markers="final")
+                       markers="final", density=_density_image(record))
 
 
 def sweep_summary(result: StudyResult) -> SweepSummary:
@@ -208,6 +238,12 @@ def _draw_spatial(ax, view: SpatialView) -> list:
     n = view.trajectories.shape[1]
     colours = _colours(n)
     handles = []
+    if view.density is not None:
+        outline = Polygon(view.region, closed=True, transform=ax.transData)
+        shade = ax.contourf(view.density.x, view.density.y, view.density.phi, levels=12,
+                            cmap="Greys", alpha=0.35, zorder=0)
+        shade.set_clip_path(outline)
+        handles.append(Patch(facecolor="0.6", alpha=0.35, label="density φ (darker = higher)"))
     if view.grid is not None:
         masked = np.ma.masked_less(view.grid.labels, 0)
         ax.imshow(masked, origin="lower", extent=view.grid.extent, interpolation="nearest",

@@ -21,7 +21,7 @@ from .config import StudyConfig
 from .simulate import Law, Problem, Run, derive_seed, random_start, simulate
 
 #: Per-step positions are stored in results.json when ``n * (steps + 1)`` is at most this.
-TRAJECTORY_POINT_LIMIT = 20_000
+TRAJECTORY_POINT_LIMIT = 5_000
 
 #: A progress factory: ``progress(description, max_steps)`` is a context manager yielding
 #: a ``callback(step, cost)``.
