@@ -10,6 +10,8 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from anicov.cases import cells_from_text, compute, decode_json, parse_case
 from anicov.config_errors import ConfigError
@@ -201,3 +203,21 @@ def test_cli_missing_file_exits_2(tmp_path):
     done = _cli(str(tmp_path / "nope.json"))
     assert done.returncode == 2
     assert done.stderr.startswith("anicov cells: CASE: cannot read")
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 8),
+       a=st.floats(0.3, 4.0), b=st.floats(0.3, 4.0), theta=st.floats(-3.2, 3.2))
+def test_cells_tile_the_region(seed, n, a, b, theta):
+    # whatever the sensor, the cells partition Q: masses add up to phi * area and the
+    # mass-weighted centroids to the region's first moment
+    rng = np.random.default_rng(seed)
+    positions = rng.uniform([0.05, 0.05], [3.95, 1.95], size=(n, 2)).tolist()
+    data = case(positions=positions, sensor={"a": a, "b": b, "theta": theta},
+                density={"kind": "uniform", "value": 0.5})
+    result = compute(parse_case(data))
+    mass = np.array([agent["mass"] for agent in result["agents"]])
+    centroids = np.array([agent["centroid"] for agent in result["agents"]])
+    assert mass.sum() == pytest.approx(0.5 * 8.0, rel=1e-9)
+    np.testing.assert_allclose(mass @ centroids, 0.5 * 8.0 * np.array([2.0, 1.0]), rtol=1e-9)
+    assert result["total_cost"] == pytest.approx(sum(a["cost"] for a in result["agents"]))
