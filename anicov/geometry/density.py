@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.special import erf, erfc, owens_t
@@ -42,8 +43,9 @@ class UniformDensity:
         """phi at points (..., 2) -> (...)."""
         return np.full(np.shape(points)[:-1], float(self.value))
 
-    def moments(self, soup: PolygonSoup) -> Moments:
-        return uniform_moments(soup).scaled(float(self.value))
+    def moments(self, soup: PolygonSoup, origins: np.ndarray | None = None) -> Moments:
+        """Moments of phi over each polygon, about ``origins`` (n, 2) if given."""
+        return uniform_moments(soup, origins).scaled(float(self.value))
 
     @property
     def max_value(self) -> float:
@@ -55,7 +57,7 @@ class UniformDensity:
         return 0.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class GaussianBump:
     """One bump ``weight * exp(-1/2 (q - mean)^T cov^-1 (q - mean))``.
 
@@ -86,10 +88,15 @@ class GaussianBump:
         object.__setattr__(self, "mean", tuple(mean.tolist()))
         object.__setattr__(self, "cov", tuple(map(tuple, cov.tolist())))
 
-    @property
+    @cached_property
     def chol(self) -> np.ndarray:
         """Lower-triangular A with ``A A^T = cov``, shape (2, 2)."""
         return np.linalg.cholesky(np.array(self.cov))
+
+    @cached_property
+    def chol_inv(self) -> np.ndarray:
+        """``A^-1``, shape (2, 2): whitens ``u = A^-1 (q - mean)``."""
+        return np.linalg.inv(self.chol)
 
 
 @dataclass(frozen=True)
@@ -117,11 +124,12 @@ class GaussianMixture:
             value = value + bump.weight * np.exp(-0.5 * mahal)
         return value
 
-    def moments(self, soup: PolygonSoup) -> Moments:
-        total = uniform_moments(soup).scaled(self.base)
-        for bump in self.bumps:
-            if bump.weight > 0:
-                total = total + _bump_moments(bump, soup)
+    def moments(self, soup: PolygonSoup, origins: np.ndarray | None = None) -> Moments:
+        """Moments of phi over each polygon, about ``origins`` (n, 2) if given."""
+        total = uniform_moments(soup, origins).scaled(self.base)
+        bumps = [b for b in self.bumps if b.weight > 0]
+        if bumps and soup.count:
+            total = total + _bump_moments(bumps, soup, origins)
         return total
 
     @property
@@ -137,46 +145,65 @@ class GaussianMixture:
 Density = UniformDensity | GaussianMixture
 
 
-def _bump_moments(bump: GaussianBump, soup: PolygonSoup) -> Moments:
-    chol = bump.chol
-    mean = np.array(bump.mean)
-    whitened = soup.transformed(np.linalg.inv(chol), -np.linalg.solve(chol, mean))
-    std = standard_normal_moments(whitened)
-    scale = bump.weight * float(chol[0, 0] * chol[1, 1])
-    first_u = std.first @ chol.T  # A M1 per polygon
-    second = (std.mass[:, None, None] * np.outer(mean, mean)
-              + np.einsum("i,nj->nij", mean, first_u)
-              + np.einsum("ni,j->nij", first_u, mean)
-              + np.einsum("ik,nkl,jl->nij", chol, std.second, chol))
-    return Moments(scale * std.mass,
-                   scale * (std.mass[:, None] * mean + first_u),
-                   scale * second)
+def _bump_moments(bumps: list[GaussianBump], soup: PolygonSoup,
+                  origins: np.ndarray | None) -> Moments:
+    """Sum over bumps, all in one vectorised pass over a leading bump axis K."""
+    chol = np.stack([b.chol for b in bumps])  # (K, 2, 2), A_k
+    means = np.array([b.mean for b in bumps])  # (K, 2)
+    scale = np.array([b.weight for b in bumps]) * chol[:, 0, 0] * chol[:, 1, 1]  # w |det A|
+    inverse = np.stack([b.chol_inv for b in bumps])
+    whitened_start = np.einsum("kij,kvj->kvi", inverse, soup.start[None] - means[:, None])
+    whitened_end = np.einsum("kij,kvj->kvi", inverse, soup.end[None] - means[:, None])
+    m0, m1, m2 = standard_normal_moments(soup, whitened_start, whitened_end)
+    offset = means[:, None, :] - (0.0 if origins is None else origins[None])  # (K, n, 2)
+    offset = np.broadcast_to(offset, (len(bumps), soup.count, 2))
+    first_u = np.einsum("kij,knj->kni", chol, m1)  # A M1
+    second = (m0[..., None, None] * np.einsum("kni,knj->knij", offset, offset)
+              + np.einsum("kni,knj->knij", offset, first_u)
+              + np.einsum("kni,knj->knij", first_u, offset)
+              + np.einsum("kia,knab,kjb->knij", chol, m2, chol))
+    return Moments(np.einsum("k,kn->n", scale, m0),
+                   np.einsum("k,kni->ni", scale, m0[..., None] * offset + first_u),
+                   np.einsum("k,knij->nij", scale, second))
 
 
-def standard_normal_moments(soup: PolygonSoup) -> Moments:
+def standard_normal_moments(soup: PolygonSoup, u1: np.ndarray, u2: np.ndarray):
     """Moments of ``g(u) = exp(-|u|^2 / 2)`` over each polygon, in closed form.
 
-    For an edge ``u1 -> u2`` with outward normal ``n``, distance ``h = n . u1`` of its line
-    from the origin and tangential coordinates ``t1 < t2``, the triangle (origin, u1, u2)
+    Parameters
+    ----------
+    soup : PolygonSoup
+        Gives which polygon each edge belongs to.
+    u1, u2 : ndarray, shape (K, V, 2)
+        Edge endpoints in K whitened frames (counter-clockwise polygons).
+
+    Returns
+    -------
+    mass (K, n), first (K, n, 2), second (K, n, 2, 2)
+
+    Notes
+    -----
+    For an edge ``u1 -> u2`` with outward normal ``n``, distance ``h`` of its line from
+    the origin and tangential coordinates ``t1, t2``, the triangle (origin, u1, u2)
     carries mass ``swept angle - 2 pi sign(h) [T(|h|, t2/|h|) - T(|h|, t1/|h|)]`` (Owen's T).
     The swept angles of a closed polygon add up to 2 pi times its winding number about the
     origin; that sum is snapped to the exact multiple, so a polygon far from the origin
     does not lose its small mass to cancellation. ``int u g = -oint g n ds`` and
     ``int u u^T g = I int g - oint u n^T g ds`` are integrals of ``erf`` along each edge.
     """
-    u1, u2 = soup.start, soup.end
     edge = u2 - u1
-    length = np.hypot(edge[:, 0], edge[:, 1])
+    length = np.hypot(edge[..., 0], edge[..., 1])
     # Qhull can repeat a vertex where four sites are cocircular; such an edge adds nothing.
-    tau = edge / np.where(length > 0, length, 1.0)[:, None]
-    normal = np.column_stack([tau[:, 1], -tau[:, 0]])
+    safe_length = np.where(length > 0, length, 1.0)
+    tau = edge / safe_length[..., None]
+    normal = np.stack([tau[..., 1], -tau[..., 0]], axis=-1)
     # h, t1 and t2 each straight from the endpoints: ``t2 = t1 + length`` or ``n . u1``
     # would cancel catastrophically when an endpoint sits on the origin.
-    cross = u1[:, 0] * u2[:, 1] - u1[:, 1] * u2[:, 0]
-    h = cross / np.where(length > 0, length, 1.0)
-    t1 = np.einsum("ij,ij->i", tau, u1)
-    t2 = np.einsum("ij,ij->i", tau, u2)
-    swept = np.arctan2(cross, np.einsum("ij,ij->i", u1, u2))
+    cross = u1[..., 0] * u2[..., 1] - u1[..., 1] * u2[..., 0]
+    h = cross / safe_length
+    t1 = np.einsum("...i,...i->...", tau, u1)
+    t2 = np.einsum("...i,...i->...", tau, u2)
+    swept = np.arctan2(cross, np.einsum("...i,...i->...", u1, u2))
 
     abs_h = np.abs(h)
     on_line = abs_h < 1e-300
@@ -184,21 +211,21 @@ def standard_normal_moments(soup: PolygonSoup) -> Moments:
     owen = np.sign(h) * _TWO_PI * (owens_t(safe_h, t2 / safe_h) - owens_t(safe_h, t1 / safe_h))
     owen = np.where(on_line, swept, owen)
 
-    total_swept = soup.sum_by_polygon(swept)
+    total_swept = soup.sum_by_polygon(swept, axis=1)
     turns = np.round(total_swept / _TWO_PI)
     snapped = np.where(np.abs(total_swept - _TWO_PI * turns) < 1e-9, _TWO_PI * turns,
                        total_swept)
-    mass = snapped - soup.sum_by_polygon(owen)
+    mass = snapped - soup.sum_by_polygon(owen, axis=1)
 
     decay = np.exp(-0.5 * h * h)
     g0 = decay * _SQRT_HALF_PI * _erf_diff(t1 / math.sqrt(2), t2 / math.sqrt(2))
     g1 = decay * (np.exp(-0.5 * t1 * t1) - np.exp(-0.5 * t2 * t2))
-    first = -soup.sum_by_polygon(g0[:, None] * normal)
-    along = (h * g0)[:, None] * normal + g1[:, None] * tau
-    boundary = soup.sum_by_polygon(np.einsum("ei,ej->eij", along, normal))
-    second = mass[:, None, None] * np.eye(2) - boundary
-    second = 0.5 * (second + np.swapaxes(second, 1, 2))
-    return Moments(mass, first, second)
+    first = -soup.sum_by_polygon(g0[..., None] * normal, axis=1)
+    along = (h * g0)[..., None] * normal + g1[..., None] * tau
+    boundary = soup.sum_by_polygon(np.einsum("kei,kej->keij", along, normal), axis=1)
+    second = mass[..., None, None] * np.eye(2) - boundary
+    second = 0.5 * (second + np.swapaxes(second, -1, -2))
+    return mass, first, second
 
 
 def _erf_diff(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -76,15 +76,18 @@ def local_cell(sensor: Sensor, region: ConvexRegion, own, known, density: Densit
     reach = float(np.max(np.linalg.norm(cell_z - z_own, axis=1)))
     cell = sensor.to_physical(cell_z)
     soup = PolygonSoup(cell, np.array([len(cell)]))
-    moments = density.moments(soup)
-    centroid = cell_centroids(moments, soup, density.max_value)
+    origin = own[None, :]
+    about_own = density.moments(soup, origins=origin)
+    offset = cell_centroids(about_own, soup, density.max_value, origin)[0]
+    cost = float(about_own.metric_trace(sensor.L)[0])
+    mass = float(about_own.mass[0])
     required_radius_m = 2 * reach / sensor.min_stretch
     return LocalCell(
         cell=cell,
-        mass=float(moments.mass[0]),
-        centroid=centroid[0],
-        polar=float(moments.cost_about(centroid, sensor.L)[0]),
-        cost=float(moments.cost_about(own[None, :], sensor.L)[0]),
+        mass=mass,
+        centroid=own + offset,
+        polar=cost - mass * float(offset @ sensor.L @ offset),
+        cost=cost,
         required_range=2 * reach,
         required_radius_m=required_radius_m,
         certified=bool(known_radius_m >= required_radius_m),

@@ -100,15 +100,19 @@ class PolygonSoup:
             vertices = vertices[self._reversed_index(np.ones(self.count, dtype=bool))]
         return PolygonSoup(vertices, self.sizes)
 
-    def sum_by_polygon(self, values: np.ndarray) -> np.ndarray:
-        """Sum per-edge values (V, ...) into per-polygon values (n, ...)."""
+    def sum_by_polygon(self, values: np.ndarray, axis: int = 0) -> np.ndarray:
+        """Sum per-edge values along ``axis`` (length V) into per-polygon values (length n)."""
         values = np.asarray(values, dtype=float)
-        if values.ndim == 1:
-            return np.bincount(self.owner, values, minlength=self.count)
-        flat = values.reshape(len(values), -1)
-        out = np.stack([np.bincount(self.owner, flat[:, j], minlength=self.count)
-                        for j in range(flat.shape[1])], axis=-1)
-        return out.reshape((self.count,) + values.shape[1:])
+        axis = axis % values.ndim
+        shape = list(values.shape)
+        shape[axis] = self.count
+        out = np.zeros(shape)
+        filled = self.sizes > 0
+        if np.any(filled):  # edges of a polygon are contiguous: one reduceat does it
+            index = [slice(None)] * values.ndim
+            index[axis] = filled
+            out[tuple(index)] = np.add.reduceat(values, self._first[filled], axis=axis)
+        return out
 
 
 @dataclass(frozen=True)
@@ -141,43 +145,38 @@ class Moments:
         with np.errstate(invalid="ignore", divide="ignore"):
             return self.first / self.mass[:, None]
 
-    def cost_about(self, points: np.ndarray, metric: np.ndarray) -> np.ndarray:
-        """``int (q - p_i)^T L (q - p_i) phi`` for each polygon i, shape (n,).
-
-        Parameters
-        ----------
-        points : ndarray, shape (n, 2)
-            The reference point p_i of each polygon.
-        metric : ndarray, shape (2, 2)
-            Symmetric matrix L.
-        """
-        points = np.asarray(points, dtype=float)
-        about = (self.second
-                 - np.einsum("ni,nj->nij", self.first, points)
-                 - np.einsum("ni,nj->nij", points, self.first)
-                 + self.mass[:, None, None] * np.einsum("ni,nj->nij", points, points))
-        return np.einsum("nij,ij->n", about, metric)
+    def metric_trace(self, metric: np.ndarray) -> np.ndarray:
+        """``int q^T L q phi`` for each polygon, shape (n,): the cost about the origin."""
+        return np.einsum("nij,ij->n", self.second, metric)
 
 
-def cell_centroids(moments: Moments, soup: PolygonSoup, max_density: float) -> np.ndarray:
+def cell_centroids(moments: Moments, soup: PolygonSoup, max_density: float,
+                   origins: np.ndarray | None = None) -> np.ndarray:
     """Centroids ``first / mass``, shape (n, 2), falling back to the area centroid.
 
     Where a cell's mass is below ``1e-13 * max_density * area`` (a Gaussian-mixture cell
     in a far tail with no base level), ``first / mass`` is rounding noise; such a cell
     then uses its area centroid, the limit for a density that is flat across it. Empty
-    cells get NaN.
+    cells get NaN. With ``origins``, moments and the result are relative to them.
     """
-    area = uniform_moments(soup)
-    negligible = moments.mass <= 1e-13 * max_density * area.mass
+    negligible = moments.mass <= 1e-13 * max_density * soup.signed_areas()
     centroids = moments.centroids()
-    centroids[negligible] = area.centroids()[negligible]
+    if np.any(negligible):
+        centroids[negligible] = uniform_moments(soup, origins).centroids()[negligible]
     return centroids
 
 
-def uniform_moments(soup: PolygonSoup) -> Moments:
-    """Exact moments of the unit density over each polygon (Green's theorem)."""
-    x0, y0 = soup.start[:, 0], soup.start[:, 1]
-    x1, y1 = soup.end[:, 0], soup.end[:, 1]
+def uniform_moments(soup: PolygonSoup, origins: np.ndarray | None = None) -> Moments:
+    """Exact moments of the unit density over each polygon (Green's theorem).
+
+    With ``origins`` (n, 2), the moments of ``q - origins[i]`` over polygon i: computing
+    them in each polygon's own frame keeps the second moments free of cancellation.
+    """
+    start, end = soup.start, soup.end
+    if origins is not None:
+        start, end = start - origins[soup.owner], end - origins[soup.owner]
+    x0, y0 = start[:, 0], start[:, 1]
+    x1, y1 = end[:, 0], end[:, 1]
     cross = x0 * y1 - x1 * y0
     terms = np.column_stack([
         cross / 2,

@@ -22,6 +22,8 @@ from .moments import Moments, PolygonSoup, cell_centroids
 from .region import ConvexRegion
 from .sensor import Sensor
 
+_MIRROR_ALL_BELOW = 160  # sites x edges under which mirroring everything beats two passes
+
 
 @dataclass(frozen=True, eq=False)
 class Partition:
@@ -77,17 +79,18 @@ def partition(sensor: Sensor, region: ConvexRegion, positions, density: Density)
 def measure(sensor: Sensor, positions: np.ndarray, cells: PolygonSoup,
             density: Density) -> Partition:
     """Moments and costs of given physical cells (one per position)."""
-    moments: Moments = density.moments(cells)
-    centroids = cell_centroids(moments, cells, density.max_value)
-    polar = moments.cost_about(centroids, sensor.L)
-    cost = moments.cost_about(positions, sensor.L)
-    return Partition(positions, cells, moments.mass, centroids, polar, cost)
+    about_agent: Moments = density.moments(cells, origins=positions)
+    offsets = cell_centroids(about_agent, cells, density.max_value, positions)
+    cost = about_agent.metric_trace(sensor.L)
+    polar = cost - about_agent.mass * np.einsum("ni,ij,nj->n", offsets, sensor.L, offsets)
+    return Partition(positions, cells, about_agent.mass, positions + offsets, polar, cost)
 
 
 def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
     """Euclidean Voronoi cells of ``sites`` (n, 2) clipped to the convex ``region``.
 
-    Two Qhull passes. The first, with four far-away guard sites that bound every cell
+    With few sites, every site is mirrored across every edge and one Qhull pass does.
+    Otherwise two passes: the first, with four far-away guard sites that bound every cell
     without touching the region, finds the sites whose cells leave the region and through
     which edges. The second adds the mirror image of each such site across each such edge
     line: the bisector of a site and its mirror is the edge line itself, and a mirror is
@@ -98,6 +101,10 @@ def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
     if n <= 2 or _collinear(sites):
         return PolygonSoup.from_polygons(
             [clip_cell(region, sites[i], np.delete(sites, i, axis=0)) for i in range(n)])
+    if n * len(region.offsets) <= _MIRROR_ALL_BELOW:  # few sites: one pass, all mirrored
+        signed = sites @ region.normals.T - region.offsets  # (n, k), <= 0 inside
+        mirrors = sites[None, :, :] - 2 * signed.T[:, :, None] * region.normals[:, None, :]
+        return PolygonSoup.from_flat(*_cells_of(np.concatenate([sites, *mirrors]), n))
     far = 10.0 * (region.diameter + float(np.max(np.abs(region.vertices))))
     guards = np.array([[-far, -far], [far, -far], [far, far], [-far, far]])
     guarded = PolygonSoup(*_cells_of(np.concatenate([sites, guards]), n))
@@ -177,6 +184,7 @@ def _checked_positions(positions, region: ConvexRegion) -> np.ndarray:
     if len(outside):
         raise ValueError(f"positions[{outside[0]}]: {positions[outside[0]].tolist()} is outside "
                          "the region")
-    if len(np.unique(positions, axis=0)) != len(positions):
+    ordered = positions[np.lexsort(positions.T[::-1])]
+    if np.any(np.all(ordered[1:] == ordered[:-1], axis=1)):
         raise ValueError("positions: two agents share one position")
     return positions
