@@ -20,6 +20,11 @@ def test_lloyd_two_agents_reach_the_known_centroidal_configuration():
     problem = Problem(STRIP, UniformDensity(), sensor=ROUND)
     run = simulate(problem, [[0.5, 0.5], [1.0, 0.5]], Law("lloyd"), 1e-10, 500)
     assert run.converged
+    # one Lloyd step lands exactly on the centroids of the start's cells
+    first = partition(ROUND, STRIP, [[0.5, 0.5], [1.0, 0.5]], UniformDensity())
+    np.testing.assert_allclose(run.positions[1], first.centroids, atol=1e-14)
+    np.testing.assert_allclose(run.positions[1], [[0.375, 0.5], [2.375, 0.5]], atol=1e-12)
+    assert run.costs[0] == pytest.approx(first.total_cost, rel=1e-14)
     np.testing.assert_allclose(np.sort(run.final_positions[:, 0]), [1.0, 3.0], atol=1e-8)
     np.testing.assert_allclose(run.final_positions[:, 1], [0.5, 0.5], atol=1e-12)
     assert run.final_cost == pytest.approx(2 * 2 * 5 / 12, rel=1e-9)
