@@ -77,7 +77,8 @@ class AgentNode:
         self.drops = DropCounter(logger)
         grid = TileGrid.from_region(config.region, config.tile_size_m)
         self._book = PoseBook(config.robot, config.region, grid, config.region_tolerance_m,
-                              config.max_frame_lag, self.drops, logger)
+                              config.max_frame_lag, config.pose_timeout_s / config.time_scale,
+                              self.drops, logger)
         self._core = AgentCore(config, grid, logger)
         self._cmd = session.declare_publisher(cmd_key(config.swarm, config.robot))
         self._status = session.declare_publisher(status_key(config.swarm, config.robot))

@@ -77,6 +77,7 @@ class PoseView:
 @dataclass(frozen=True, eq=False)
 class _TileFrame:
     seq: int
+    received_s: float
     ids: np.ndarray
     xy_m: np.ndarray
 
@@ -97,18 +98,24 @@ class PoseBook:
         Metres.
     max_frame_lag : int
         Frames a tile may lag the own pose's frame and still be fresh.
+    restart_after_s : float
+        A frame not newer than its tile's latest is a restarted stream (the world restarted
+        and frame numbers began again), not a duplicate, if that latest frame was received
+        more than this long ago (agent clock, seconds): the book then forgets everything.
     drops : DropCounter
         Where rejected frames and poses are counted.
     logger : logging.Logger
     """
 
     def __init__(self, robot: int, region: ConvexRegion, grid: TileGrid, tolerance_m: float,
-                 max_frame_lag: int, drops: DropCounter, logger: logging.Logger) -> None:
+                 max_frame_lag: int, restart_after_s: float, drops: DropCounter,
+                 logger: logging.Logger) -> None:
         self._robot = robot
         self._region = region
         self._grid = grid
         self._tolerance_m = tolerance_m
         self._max_frame_lag = max_frame_lag
+        self._restart_after_s = restart_after_s
         self._drops = drops
         self._logger = logger
         self._tiles: dict[Tile, _TileFrame] = {}
@@ -136,9 +143,9 @@ class PoseBook:
         """Store a decoded frame that arrived on tile key ``key_tile`` at ``received_s``.
 
         Drops (and counts) the whole frame if its tile disagrees with its key
-        (``tile_mismatch``) or its ``seq`` is not newer than the tile's latest
-        (``duplicate`` / ``out_of_order``); drops single poses outside Q
-        (``out_of_region``).
+        (``tile_mismatch``), lies outside the grid (``tile_outside_grid``) or its ``seq``
+        is not newer than the tile's latest (``duplicate`` / ``out_of_order``; but see
+        ``restart_after_s``); drops single poses outside Q (``out_of_region``).
         """
         if frame.tile != key_tile:
             self._drops.drop("tile_mismatch", f"frame of tile {frame.tile} on key {key_tile}")
@@ -149,16 +156,21 @@ class PoseBook:
             return
         last = self._tiles.get(key_tile)
         if last is not None and frame.seq <= last.seq:
-            kind = "duplicate" if frame.seq == last.seq else "out_of_order"
-            self._drops.drop(kind, f"tile {key_tile}: seq {frame.seq} after {last.seq}")
-            return
+            if received_s - last.received_s <= self._restart_after_s:
+                kind = "duplicate" if frame.seq == last.seq else "out_of_order"
+                self._drops.drop(kind, f"tile {key_tile}: seq {frame.seq} after {last.seq}")
+                return
+            self._logger.info("pose stream restarted (tile %s: seq %d after %d); starting "
+                              "afresh", key_tile, frame.seq, last.seq)
+            self._tiles.clear()
+            self._own = None
         xy = frame.xy_m
         inside = self._region.contains(xy, tol=self._tolerance_m)
         for robot in frame.ids[~inside]:
             self._drops.drop("out_of_region", f"tile {key_tile}: robot {robot} outside Q")
         ids, xy, theta = frame.ids[inside], self._region.project(xy[inside]), \
             frame.theta_rad[inside]
-        self._tiles[key_tile] = _TileFrame(frame.seq, ids, xy)
+        self._tiles[key_tile] = _TileFrame(frame.seq, received_s, ids, xy)
         self._version += 1
         mine = np.flatnonzero(ids == self._robot)
         if len(mine) and (self._own is None or frame.seq > self._own.seq):

@@ -40,8 +40,8 @@ class Agent:
         self.config = config
         self.grid = TileGrid.from_region(config.region, config.tile_size_m)
         self.drops = DropCounter(LOG)
-        self.book = PoseBook(config.robot, config.region, self.grid,
-                             config.region_tolerance_m, config.max_frame_lag, self.drops, LOG)
+        self.book = PoseBook(config.robot, config.region, self.grid, config.region_tolerance_m,
+                             config.max_frame_lag, config.pose_timeout_s, self.drops, LOG)
         self.core = AgentCore(config, self.grid, LOG)
         self.seq = 0
 
@@ -312,3 +312,19 @@ def test_pose_just_outside_the_region_is_projected_in():
     agent.book.add((0, 0), frame, 0.0)
     np.testing.assert_allclose(agent.book.view().own.xy_m, [0.0, 0.5])
     assert agent.drops.total == 0
+
+
+def test_a_restarted_stream_is_taken_after_the_pose_timeout():
+    agent = swarm_agent(0)
+    agent.seq = 100
+    agent.frame(POSITIONS, now_s=1.0)
+    agent.seq = 0  # the world restarted: frame numbers begin again
+    agent.frame(POSITIONS, now_s=1.1)
+    assert agent.drops.snapshot() == {"out_of_order": agent.grid.nx * agent.grid.ny}
+    agent.seq = 1
+    moved = POSITIONS + [0.1, 0.1]
+    agent.frame(moved, now_s=2.0)
+    view = agent.book.view()
+    assert view.own.seq == 1
+    np.testing.assert_allclose(view.own.xy_m, moved[0])
+    assert agent.decide(now_s=2.0).certified
