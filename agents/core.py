@@ -133,7 +133,6 @@ class AgentCore:
         self._tile_bounds = np.array([grid.tile_bounds(*tile) for tile in tiles])
         # A listening radius this large covers every tile from anywhere in the grid.
         self._reach_all_m = grid.tile_size_m * math.hypot(grid.nx, grid.ny)
-        self._warned_general = False
 
     @property
     def radius_m(self) -> float:
@@ -204,11 +203,6 @@ class AgentCore:
 
     def _general_cell(self, view: PoseView, known_radius_m: float) -> CellEstimate:
         config = self._config
-        if not self._warned_general:
-            self._warned_general = True
-            self._logger.warning(
-                "unequal orientations: the general mode is not distributed (Remarks 1-2); "
-                "this agent needs every robot's pose and listens to every tile")
         robots = [config.robot, *view.ids.tolist()]
         positions = np.vstack([view.own.xy_m[None, :], view.xy_m])
         grid = grid_partition([config.sensor_of(r) for r in robots], config.region, positions,

@@ -7,8 +7,11 @@ tick; the decision (:mod:`agents.core`) works on that immutable view only.
 Freshness. The tracker publishes every tile every camera frame with the frame's ``seq``,
 so a tile whose latest frame is ``seq`` tells "these robots, and nobody else, were there
 at that frame". The *current frame* is the one of the agent's own latest pose; a tile is
-*fresh* if its latest frame is at most ``max_frame_lag`` frames older. Only fresh tiles
-contribute neighbours, and only they count towards the known radius.
+*fresh* if its latest frame is at most ``max_frame_lag`` frames older, and only fresh
+tiles count towards the known radius. A neighbour is an alive robot whose latest
+detection (in any tile) is at most ``max_frame_lag`` frames older than the current frame:
+a robot the camera missed for a frame or two keeps its last position instead of
+vanishing from the partition.
 """
 
 from __future__ import annotations
@@ -62,7 +65,8 @@ class PoseView:
     fresh_tiles : frozenset of (tx, ty)
         Tiles whose latest frame is fresh relative to ``own.seq`` (empty if ``own`` is None).
     ids : ndarray of int, shape (m,)
-        Alive robots other than this one seen in fresh tiles.
+        Alive robots other than this one, seen at most ``max_frame_lag`` frames before
+        the current frame.
     xy_m : ndarray, shape (m, 2)
         Their positions, metres.
     """
@@ -74,12 +78,10 @@ class PoseView:
     xy_m: np.ndarray
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True)
 class _TileFrame:
     seq: int
     received_s: float
-    ids: np.ndarray
-    xy_m: np.ndarray
 
 
 class PoseBook:
@@ -119,6 +121,7 @@ class PoseBook:
         self._drops = drops
         self._logger = logger
         self._tiles: dict[Tile, _TileFrame] = {}
+        self._seen: dict[int, tuple[int, np.ndarray]] = {}  # robot -> (seq, xy) last seen
         self._alive: set[int] = set()
         self._own: OwnPose | None = None
         self._version = 0
@@ -163,6 +166,7 @@ class PoseBook:
             self._logger.info("pose stream restarted (tile %s: seq %d after %d); starting "
                               "afresh", key_tile, frame.seq, last.seq)
             self._tiles.clear()
+            self._seen.clear()
             self._own = None
         xy = frame.xy_m
         inside = self._region.contains(xy, tol=self._tolerance_m)
@@ -170,30 +174,26 @@ class PoseBook:
             self._drops.drop("out_of_region", f"tile {key_tile}: robot {robot} outside Q")
         ids, xy, theta = frame.ids[inside], self._region.project(xy[inside]), \
             frame.theta_rad[inside]
-        self._tiles[key_tile] = _TileFrame(frame.seq, received_s, ids, xy)
+        self._tiles[key_tile] = _TileFrame(frame.seq, received_s)
         self._version += 1
-        mine = np.flatnonzero(ids == self._robot)
-        if len(mine) and (self._own is None or frame.seq > self._own.seq):
-            i = int(mine[0])
-            self._own = OwnPose(xy[i].copy(), float(theta[i]), frame.stamp_s, frame.seq,
-                                received_s)
+        for i, robot in enumerate(ids.tolist()):
+            seen = self._seen.get(robot)
+            if seen is not None and frame.seq <= seen[0]:
+                continue
+            self._seen[robot] = (frame.seq, xy[i])
+            if robot == self._robot:
+                self._own = OwnPose(xy[i], float(theta[i]), frame.stamp_s, frame.seq,
+                                    received_s)
 
     def view(self) -> PoseView:
-        """The current snapshot (cheap: one pass over the stored tiles)."""
+        """The current snapshot (cheap: one pass over the tiles and the robots seen)."""
         own = self._own
         if own is None:
             return PoseView(self._version, None, frozenset(), np.zeros(0, np.int64),
                             np.zeros((0, 2)))
         oldest = own.seq - self._max_frame_lag
         fresh = frozenset(t for t, f in self._tiles.items() if f.seq >= oldest)
-        latest: dict[int, tuple[int, np.ndarray]] = {}
-        for tile in fresh:
-            frame = self._tiles[tile]
-            for robot, xy in zip(frame.ids.tolist(), frame.xy_m, strict=True):
-                if robot == self._robot or robot not in self._alive:
-                    continue
-                if robot not in latest or frame.seq > latest[robot][0]:
-                    latest[robot] = (frame.seq, xy)
-        ids = np.array(sorted(latest), dtype=np.int64)
-        xy = np.array([latest[r][1] for r in ids.tolist()]).reshape(-1, 2)
-        return PoseView(self._version, own, fresh, ids, xy)
+        others = sorted(robot for robot, (seq, _) in self._seen.items()
+                        if seq >= oldest and robot != self._robot and robot in self._alive)
+        xy = np.array([self._seen[robot][1] for robot in others]).reshape(-1, 2)
+        return PoseView(self._version, own, fresh, np.array(others, dtype=np.int64), xy)

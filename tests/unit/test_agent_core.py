@@ -49,15 +49,17 @@ class Agent:
         for robot in robots:
             self.book.set_alive(robot, True)
 
-    def frame(self, positions, headings=None, now_s=0.0, tiles=None):
-        """Publish one camera frame of ``positions`` (n, 2), robot i with id i."""
+    def frame(self, positions, headings=None, now_s=0.0, tiles=None, ids=None):
+        """Publish one camera frame of ``positions`` (n, 2) of robots ``ids`` (0..n-1)."""
         positions = np.asarray(positions, dtype=float)
+        ids = np.arange(len(positions)) if ids is None else np.asarray(ids)
         headings = np.zeros(len(positions)) if headings is None else np.asarray(headings)
         owner = self.grid.tiles_of(positions)
         for tile in self.grid.all_tiles() if tiles is None else tiles:
             mine = np.flatnonzero(np.all(owner == tile, axis=1))
             self.book.add(tile, PoseFrame(stamp_s=self.seq / 30, seq=self.seq, tile=tile,
-                                          ids=mine.tolist(), x_m=positions[mine, 0].tolist(),
+                                          ids=ids[mine].tolist(),
+                                          x_m=positions[mine, 0].tolist(),
                                           y_m=positions[mine, 1].tolist(),
                                           theta_rad=headings[mine].tolist()), now_s)
         self.seq += 1
@@ -152,6 +154,20 @@ def test_pose_of_a_robot_without_token_is_ignored():
     view = agent.book.view()
     assert 1 not in view.ids.tolist()
     assert agent.drops.total == 0
+
+
+def test_a_missed_detection_keeps_the_neighbour_for_max_frame_lag_frames():
+    agent = swarm_agent(0, max_frame_lag=2)
+    agent.frame(POSITIONS)
+    full = agent.decide().cell
+    others = [0, 2, 3, 4, 5]  # the camera misses robot 1
+    for _ in range(2):
+        agent.frame(POSITIONS[others], ids=others)
+        assert 1 in agent.book.view().ids.tolist()
+        np.testing.assert_allclose(agent.decide().cell.centroid_m, full.centroid_m)
+    agent.frame(POSITIONS[others], ids=others)
+    assert 1 not in agent.book.view().ids.tolist()
+    assert 1 not in agent.decide().cell.neighbours
 
 
 def test_radius_widens_until_certified():
