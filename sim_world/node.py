@@ -100,9 +100,9 @@ def main(
     """
     drops = DropCounter(log)
     inbox = _Inbox(config, swarm, drops)
-    state, steps, truth_seq, status_seq = config.initial, 0, 0, 0
+    state, steps, status_seq = config.initial, 0, 0
+    every = config.truth_every_steps
     contacts: set[tuple[int, int]] = set()
-    halted = np.ones(len(state.ids), dtype=bool)
     next_status_s = config.status_period_s
     with zenoh.open(zenoh_config) as session:
         truth_pub = session.declare_publisher(wire.truth_key(swarm))
@@ -118,7 +118,7 @@ def main(
             config.physics_rate_hz,
             config.time_scale,
         )
-        truth_pub.put(_truth(state, 0.0, truth_seq, config.radius_m).encode())
+        truth_pub.put(_truth(state, 0.0, 0, config.radius_m).encode())
         ticker = Ticker(config.dt_s / config.time_scale)
         while ticker.wait(stop):
             controls, halted = inbox.controls(steps * config.dt_s)
@@ -126,9 +126,8 @@ def main(
             steps += 1
             now_s = steps * config.dt_s
             contacts.update(map(tuple, collisions(state, config.radius_m).tolist()))
-            if steps % config.truth_every_steps == 0:
-                truth_seq += 1
-                truth_pub.put(_truth(state, now_s, truth_seq, config.radius_m).encode())
+            if steps % every == 0:
+                truth_pub.put(_truth(state, now_s, steps // every, config.radius_m).encode())
             if now_s >= next_status_s - 1e-9:
                 status = WorldStatus(
                     stamp_s=now_s,
@@ -139,7 +138,7 @@ def main(
                     counters={
                         "steps": steps,
                         "commands": inbox.accepted,
-                        "truth_frames": truth_seq + 1,
+                        "truth_frames": steps // every + 1,
                         "late_ticks": ticker.late_ticks,
                     },
                 )

@@ -98,6 +98,8 @@ class Camera:
         ``effects`` are the remaining :class:`Camera` parameters.
         """
         margin_m = f.number(margin_m, "camera.margin_m", minimum=0.0)
+        width_px = f.integer(width_px, "camera.width_px", minimum=1)
+        height_px = f.integer(height_px, "camera.height_px", minimum=1)
         xmin, ymin, xmax, ymax = (float(v) for v in bounds)
         width_m, height_m = xmax - xmin + 2 * margin_m, ymax - ymin + 2 * margin_m
         scale = max(width_m / width_px, height_m / height_px)

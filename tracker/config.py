@@ -19,7 +19,6 @@ Unknown fields are refused (they are usually typos).
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,14 +28,17 @@ from anicov.wire import TileGrid
 from anicov.wire import fields as f
 from tracker.camera import Camera
 
-_CAMERA_NUMBERS = (
+_CAMERA_FIELDS = (
+    "width_px",
+    "height_px",
+    "margin_m",
     "frame_rate_hz",
+    "quantise",
     "pixel_noise_std_px",
     "heading_noise_std_rad",
     "latency_s",
     "miss_probability",
 )
-_CAMERA_FIELDS = ("width_px", "height_px", "margin_m", "quantise", *_CAMERA_NUMBERS)
 
 
 @dataclass(frozen=True)
@@ -84,22 +86,9 @@ def tracker_config_from_dict(data: Any, name: str = "tracker-config") -> Tracker
 def _camera(value: Any, name: str, region: ConvexRegion) -> Camera:
     value = f.mapping(value, name)
     f.reject_unknown(value, _CAMERA_FIELDS, name)
-    defaults = {field.name: field.default for field in dataclasses.fields(Camera)}
-    options = {key: value.get(key, defaults[key]) for key in _CAMERA_NUMBERS}
     try:
-        return Camera.covering(
-            region.bounds,
-            margin_m=value.get("margin_m", 0.0),
-            width_px=f.integer(
-                value.get("width_px", defaults["width_px"]), f"{name}.width_px", minimum=1
-            ),
-            height_px=f.integer(
-                value.get("height_px", defaults["height_px"]), f"{name}.height_px", minimum=1
-            ),
-            quantise=value.get("quantise", defaults["quantise"]),
-            **options,
-        )
-    except f.FieldError as exc:  # Camera names its fields "camera.x"
+        return Camera.covering(region.bounds, **value)
+    except f.FieldError as exc:  # Camera names its fields "camera.<field>"
         raise f.FieldError(exc.kind, f"{name.rsplit('.', 1)[0]}.{exc}") from None
 
 

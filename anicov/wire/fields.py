@@ -57,7 +57,8 @@ def require(source: Mapping, key: str, name: str) -> Any:
 
 def reject_unknown(source: Mapping, allowed: Iterable[str], name: str) -> None:
     """Refuse keys of ``source`` not in ``allowed`` (catches typos in config files)."""
-    unknown = sorted(str(key) for key in source if key not in set(allowed))
+    allowed = set(allowed)
+    unknown = sorted(str(key) for key in source if key not in allowed)
     if unknown:
         raise FieldError(
             "bad_value", f"{name}: unknown field(s) {unknown}; allowed: {sorted(allowed)}"
