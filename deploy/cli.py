@@ -14,6 +14,10 @@ import sys
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "cells": ("anicov.cases", "compute the partition of one configuration (JSON in, JSON out)"),
     "study": ("anicov.study.cli", "run a centralized numerical study (paper Sec. 5)"),
+    "run": ("deploy.launcher", "run a scenario as processes over Zenoh, then report it"),
+    "report": ("deploy.report", "rebuild a run's summary and figures from its run.mcap"),
+    "router": ("deploy.router", "serve a Zenoh router on explicit endpoints"),
+    "agent": ("agents.node", "run one robot's onboard controller"),
 }
 
 

@@ -14,8 +14,10 @@
 - The scenario file is attached (``scenario.toml``) and the run's identity is in the
   metadata record ``anicov.run``, so ``anicov report`` needs nothing but this file.
 
-It stops, finishing the MCAP summary, on SIGINT/SIGTERM or when it has recorded the
-launcher's ``run_end`` event (so the launcher's last event is never lost).
+It prints ``recorded event NAME`` for every launcher event it has written (so the
+launcher can wait until ``run_stop`` is on file before it stops the agents, whose
+vanishing tokens would otherwise race the event), and stops, finishing the MCAP summary,
+on SIGINT/SIGTERM or once it has recorded the ``run_end`` event.
 """
 
 from __future__ import annotations
@@ -121,12 +123,12 @@ class McapLog:
         self._stream.close()
 
 
-def is_run_end(item: Received, kind: str) -> bool:
-    """Whether ``item`` is the launcher's final ``run_end`` event."""
+def event_name(item: Received, kind: str) -> str | None:
+    """The name of a launcher event (None for any other message)."""
     if kind != "event":
-        return False
-    body = msgpack.unpackb(item.payload, raw=False)
-    return body.get("name") == RUN_END_EVENT
+        return None
+    name = msgpack.unpackb(item.payload, raw=False).get("name")
+    return name if isinstance(name, str) else None
 
 
 def main(out: Path, scenario: Path, swarm: str, zenoh_config: zenoh.Config,
@@ -168,7 +170,11 @@ def main(out: Path, scenario: Path, swarm: str, zenoh_config: zenoh.Config,
                 item = inbox.get(timeout=QUEUE_POLL_S)
             except queue.Empty:
                 continue
-            ended = is_run_end(item, recording.write(item))
+            name = event_name(item, recording.write(item))
+            if name is not None:
+                # the launcher waits for this line before it acts on what follows an event
+                print(f"recorded event {name}", flush=True)
+            ended = name == RUN_END_EVENT
         subscriber.undeclare()
         tokens.undeclare()
     while not inbox.empty():

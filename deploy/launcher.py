@@ -1,0 +1,495 @@
+"""``anicov run SCENARIO``: launch a swarm as processes, watch it, break it, report it.
+
+1. The scenario is validated and the run folder written: ``scenario.toml``, one JSON
+   config per process in ``config/``, one log per process in ``logs/``.
+2. The Zenoh network: by default a router-mode session inside this process, listening on
+   a free ``tcp/127.0.0.1`` port; every child connects to it as a client with that
+   explicit endpoint (no multicast). ``--connect ENDPOINT`` uses an existing router.
+3. Start order, each step waited for with a deadline: the recorder (its ready line),
+   the agents (every liveliness token), the tracker (its ready line), the world (its
+   first status). Starting the world last is the start gate: simulated time 0 is when
+   every agent is already listening, so no robot gets a head start.
+4. Watch: live progress, the scheduled events (:mod:`deploy.schedule`), each announced
+   on ``anicov/{swarm}/event`` so it is recorded; stop at ``run.max_time_s``, at
+   convergence (``run.stop_when_converged``), on Ctrl-C, or when the world, tracker or
+   recorder dies.
+5. Stop (:mod:`deploy.supervisor`): agents, then tracker and world, each SIGINT ->
+   SIGTERM -> SIGKILL; the ``run_end`` event carries the exit codes and tells the
+   recorder to close ``run.mcap``; then the report is built from it (:mod:`deploy.report`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import os
+import queue
+import sys
+import time
+from pathlib import Path
+
+import zenoh
+
+from anicov.config_errors import ConfigError
+from anicov.wire import (
+    DropCounter,
+    Event,
+    PoseFrame,
+    Status,
+    WireError,
+    WorldStatus,
+    alive_wildcard,
+    event_key,
+    pose_key,
+    robot_of_key,
+    status_wildcard,
+    world_status_key,
+)
+from anicov.wire.runtime import LOG_FORMAT, add_logging_argument, stop_on_signals
+from anicov.wire.session import make_config
+from deploy import process_configs, report
+from deploy.monitor import ConvergedHold, SimClock, SwarmView
+from deploy.progress import Progress, Snapshot
+from deploy.recorder import RUN_END_EVENT
+from deploy.router import open_router
+from deploy.scenario import Scenario, load_scenario
+from deploy.schedule import Action, Schedule
+from deploy.supervisor import ProcessSpec, Supervisor, wait_until
+
+log = logging.getLogger("anicov.run")
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+WATCH_PERIOD_S = 0.05
+ESSENTIAL = ("recorder", "tracker", "world")
+
+
+class StartupError(RuntimeError):
+    """A process did not come up in time, or died while starting."""
+
+
+def agent_name(robot: int) -> str:
+    """Process name (and log file stem) of agent ``robot``."""
+    return f"agent-{robot}"
+
+
+class RunFolder:
+    """The files of one run under ``root``.
+
+    Parameters
+    ----------
+    root : Path
+        Created if missing; refused if it already holds a recording.
+    """
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        if self.mcap.exists():
+            raise ConfigError(f"--out: {str(root)!r} already holds a run (run.mcap); choose a "
+                              "new folder")
+        (root / "config").mkdir(parents=True, exist_ok=True)
+        (root / "logs").mkdir(exist_ok=True)
+
+    @property
+    def mcap(self) -> Path:
+        """The recording."""
+        return self.root / "run.mcap"
+
+    @property
+    def scenario(self) -> Path:
+        """Copy of the scenario file."""
+        return self.root / "scenario.toml"
+
+    def config(self, name: str) -> Path:
+        """Config file of process ``name``."""
+        return self.root / "config" / f"{name}.json"
+
+    def log(self, name: str) -> Path:
+        """Log file of process ``name``."""
+        return self.root / "logs" / f"{name}.log"
+
+    def write_configs(self, scenario: Scenario, swarm: str) -> None:
+        """The scenario copy and every process's JSON config."""
+        self.scenario.write_text(scenario.source, encoding="utf-8")
+        configs = {"world": process_configs.world_config(scenario),
+                   "tracker": process_configs.tracker_config(scenario)}
+        for robot in range(scenario.n):
+            configs[agent_name(robot)] = process_configs.agent_config(scenario, robot, swarm)
+        for name, config in configs.items():
+            self.config(name).write_text(json.dumps(config, indent=1) + "\n", encoding="utf-8")
+
+
+class Launcher:
+    """One run: its processes, its view of the swarm, its schedule.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    folder : RunFolder
+    swarm : str
+        Swarm name of every key of the run.
+    connect : list of str
+        Existing router endpoints; empty to host the router in this process.
+    progress : Progress
+    """
+
+    def __init__(self, scenario: Scenario, folder: RunFolder, swarm: str, connect: list[str],
+                 progress: Progress) -> None:
+        self.scenario = scenario
+        self.folder = folder
+        self.swarm = swarm
+        self.connect = connect
+        self.progress = progress
+        self.supervisor = Supervisor(scenario.run.stop_timeout_s)
+        self.view = SwarmView()
+        self.clock = SimClock(scenario.run.time_scale)
+        self.hold = ConvergedHold()
+        self.schedule = Schedule(scenario.events)
+        self.drops = DropCounter(log)
+        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._world_seen = False
+        self._poses_seen = False
+        self._killed: set[str] = set()
+        self._stopped: set[str] = set()
+        self._reported: set[str] = set()
+        self._endpoints: list[str] = []
+        self._events: zenoh.Publisher | None = None
+
+    # -- zenoh ---------------------------------------------------------------------------
+
+    def _open_network(self) -> zenoh.Session:
+        if self.connect:
+            self._endpoints = list(self.connect)
+            return zenoh.open(make_config("client", connect=self.connect))
+        session, self._endpoints = open_router()
+        return session
+
+    def _subscribe(self, session: zenoh.Session) -> list:
+        swarm, inbox, drops = self.swarm, self._inbox, self.drops
+
+        def on_status(sample: zenoh.Sample) -> None:
+            status = drops.decode(Status, sample.payload.to_bytes(), str(sample.key_expr))
+            if status is not None:
+                inbox.put(("status", status, time.monotonic()))
+
+        def on_world(sample: zenoh.Sample) -> None:
+            world = drops.decode(WorldStatus, sample.payload.to_bytes(), str(sample.key_expr))
+            if world is not None:
+                inbox.put(("clock", world.stamp_s, time.monotonic()))
+
+        def on_pose(sample: zenoh.Sample) -> None:
+            frame = drops.decode(PoseFrame, sample.payload.to_bytes(), str(sample.key_expr))
+            if frame is not None:
+                inbox.put(("pose", frame.stamp_s, time.monotonic()))
+
+        def on_token(sample: zenoh.Sample) -> None:
+            try:
+                robot = robot_of_key(str(sample.key_expr), swarm, "alive")
+            except WireError as exc:
+                drops.drop(exc.kind, str(exc))
+                return
+            inbox.put(("alive", robot, sample.kind == zenoh.SampleKind.PUT))
+
+        self._events = session.declare_publisher(event_key(swarm))
+        return [
+            session.declare_subscriber(status_wildcard(swarm), drops.guarded(on_status)),
+            session.declare_subscriber(world_status_key(swarm), drops.guarded(on_world)),
+            # every tile gets a frame per exposure, so one tile is the tracker's heartbeat
+            session.declare_subscriber(pose_key(swarm, 0, 0), drops.guarded(on_pose)),
+            session.liveliness().declare_subscriber(alive_wildcard(swarm),
+                                                    drops.guarded(on_token), history=True),
+        ]
+
+    def _drain(self) -> None:
+        """Apply what the Zenoh callbacks queued (the view is touched by this thread only)."""
+        while True:
+            try:
+                kind, first, second = self._inbox.get_nowait()
+            except queue.Empty:
+                return
+            if kind == "status":
+                self.view.on_status(first, second)
+            elif kind == "alive":
+                self.view.on_liveliness(first, second)
+            else:
+                self._world_seen |= kind == "clock"
+                self._poses_seen |= kind == "pose"
+                self.clock.observe(first, second)
+
+    def publish(self, name: str, robot: int | None = None, **detail) -> float:
+        """Announce an event on the event key (recorded); returns its sim time."""
+        sim_s = self.clock.now(time.monotonic())
+        event = Event(stamp_s=sim_s, name=name, robot=robot, detail=json.dumps(detail))
+        self._events.put(event.encode())
+        return sim_s
+
+    # -- processes -----------------------------------------------------------------------
+
+    def _zenoh_flags(self) -> list[str]:
+        flags = ["--mode", "client", "--swarm", self.swarm]
+        for endpoint in self._endpoints:
+            flags += ["--connect", endpoint]
+        return flags
+
+    def spec(self, name: str) -> ProcessSpec:
+        """How to start process ``name`` (``recorder``, ``world``, ``tracker``, ``agent-I``)."""
+        python, folder = sys.executable, self.folder
+        if name == "recorder":
+            argv = [python, "-m", "deploy.recorder", "--out", str(folder.mcap),
+                    "--scenario", str(folder.scenario)]
+            ready = r"recording anicov/"
+        elif name == "world":
+            argv = [python, "-m", "sim_world", "--world-config", str(folder.config(name))]
+            ready = None
+        elif name == "tracker":
+            argv = [python, "-m", "tracker", "--tracker-config", str(folder.config(name))]
+            ready = r"tracker '[^']+': "
+        else:
+            robot = int(name.removeprefix("agent-"))
+            argv = [python, "-m", "agents", "--id", str(robot),
+                    "--agent-config", str(folder.config(name))]
+            ready = None
+        return ProcessSpec(name, (*argv, *self._zenoh_flags()), folder.log(name), ready)
+
+    def _wait(self, what: str, predicate, names: list[str], interrupt) -> None:
+        def give_up() -> str | None:
+            if interrupt.is_set():
+                return "interrupted"
+            dead = [n for n in names if self.supervisor.children[n].exit_code is not None]
+            return f"{dead[0]} exited with code {self.supervisor.children[dead[0]].exit_code}" \
+                f" while starting (see {self.folder.log(dead[0])})" if dead else None
+
+        def ready() -> bool:
+            self._drain()
+            return predicate()
+
+        try:
+            ok = wait_until(ready, self.scenario.run.startup_timeout_s, give_up)
+        except RuntimeError as exc:
+            raise StartupError(str(exc)) from None
+        if not ok:
+            raise StartupError(f"{what} not ready within {self.scenario.run.startup_timeout_s:g}"
+                               f" s (see the logs in {self.folder.root / 'logs'})")
+
+    def start_all(self, interrupt) -> None:
+        """Recorder, agents, tracker, world, each waited for (raises :class:`StartupError`)."""
+        recorder = self.supervisor.start(self.spec("recorder"))
+        self._wait("the recorder", recorder.is_ready, ["recorder"], interrupt)
+        agents = [agent_name(r) for r in range(self.scenario.n)]
+        for name in agents:
+            self.supervisor.start(self.spec(name))
+        self._wait(f"{len(agents)} agents",
+                   lambda: len(self.view.alive) == self.scenario.n, agents, interrupt)
+        tracker = self.supervisor.start(self.spec("tracker"))
+        self._wait("the tracker", tracker.is_ready, ["tracker"], interrupt)
+        self.supervisor.start(self.spec("world"))
+        self._wait("the world and the first camera frame",
+                   lambda: self._world_seen and self._poses_seen, ["world", "tracker"], interrupt)
+
+    def _resolve(self, robot: int | str | None) -> int | None:
+        """A robot id, or the alive robot picked by a selector (``"bottom"``...)."""
+        if not isinstance(robot, str):
+            return robot
+        positions = self.view.positions_m()
+        if not positions:
+            return None
+        axis, sign = {"bottom": (1, 1), "top": (1, -1), "left": (0, 1), "right": (0, -1)}[robot]
+        return min(positions, key=lambda r: sign * positions[r][axis])
+
+    def apply(self, action: Action) -> None:
+        """Do one scheduled action and announce it."""
+        robot = self._resolve(action.robot)
+        detail: dict = {"trigger": action.trigger}
+        if action.action in ("kill", "restart") and robot is None:
+            self.progress.announce(f"event {action.action}: no alive robot matches "
+                                   f"{action.robot!r}; skipped")
+            return
+        sim_s = self.clock.now(time.monotonic())
+        if action.action == "kill":
+            name = agent_name(robot)
+            child = self.supervisor.children[name]
+            detail["pid"] = child.pid
+            self._killed.add(name)
+            self.view.on_liveliness(robot, False)
+            detail["exit_code"] = self.supervisor.kill(name)
+        elif action.action == "restart":
+            self._killed.discard(agent_name(robot))
+            self._reported.discard(agent_name(robot))
+            detail["pid"] = self.supervisor.start(self.spec(agent_name(robot))).pid
+        elif action.action == "stop_tracker":
+            self._stopped.add("tracker")
+            detail["exit_code"] = self.supervisor.stop(["tracker"])["tracker"]
+        else:
+            self._stopped.discard("tracker")
+            detail["pid"] = self.supervisor.start(self.spec("tracker")).pid
+        self.publish(action.action, robot, **detail)
+        self.schedule.undo_later(action, robot, sim_s)
+        self.view.mark(time.monotonic())
+        self.hold.reset()
+        who = "" if robot is None else f" robot {robot}"
+        self.progress.announce(f"t {sim_s:7.2f} s: {action.action}{who} ({action.trigger})")
+
+    def _unexpected_exit(self) -> str | None:
+        """Stop reason if an essential process died; announces agents that died alone."""
+        for name, code in self.supervisor.exited().items():
+            if name in self._killed or name in self._stopped or name in self._reported:
+                continue
+            if name in ESSENTIAL:
+                return f"{name} exited with code {code} (see {self.folder.log(name)})"
+            self._reported.add(name)  # once; the survivors carry on
+            robot = int(name.removeprefix("agent-"))
+            self.publish("exit", robot, exit_code=code)
+            self.progress.announce(f"{name} exited by itself with code {code}")
+        return None
+
+    def watch(self, interrupt) -> str:
+        """Run the schedule and the progress line until a stop condition; returns why."""
+        run = self.scenario.run
+        while True:
+            self._drain()
+            sim_s = self.clock.now(time.monotonic())
+            held_s = self.hold.update(self.view.converged, sim_s)
+            settled = self.view.converged and held_s >= run.converged_for_s
+            for action in self.schedule.due(sim_s, settled):
+                self.apply(action)
+                settled = False
+            self.progress.update(Snapshot(sim_s, self.view.cost, len(self.view.alive),
+                                          self.scenario.n, self.view.max_offset_m,
+                                          held_s if self.view.converged else None))
+            if interrupt.is_set():
+                return "interrupted"
+            if sim_s >= run.max_time_s:
+                return "max_time"
+            if run.stop_when_converged and settled and self.schedule.done:
+                return "converged"
+            reason = self._unexpected_exit()
+            if reason:
+                return reason
+            time.sleep(WATCH_PERIOD_S)
+
+    def shutdown(self, reason: str) -> dict[str, int]:
+        """Stop every process in order; publish ``run_stop`` and ``run_end``; exit codes."""
+        self._drain()
+        self.publish("run_stop", reason=reason, alive=sorted(self.view.alive))
+        recorder = self.supervisor.children.get("recorder")
+        if recorder is not None and recorder.exit_code is None and not wait_until(
+                lambda: "recorded event run_stop" in recorder.output(),
+                self.scenario.run.stop_timeout_s):
+            log.warning("the recorder did not confirm run_stop; the report may see the "
+                        "shutdown as failures")
+        names = self.supervisor.running()
+        agents = [n for n in names if n.startswith("agent-")]
+        for group in (agents, [n for n in ("tracker", "world") if n in names]):
+            self.supervisor.stop(group)
+        codes = {name: child.exit_code for name, child in self.supervisor.children.items()
+                 if name != "recorder"}
+        self.publish(RUN_END_EVENT, reason=reason, exit_codes=codes)
+        if recorder is not None:
+            if recorder.wait(self.scenario.run.stop_timeout_s) is None:
+                log.warning("the recorder did not finish after run_end; stopping it")
+            codes["recorder"] = self.supervisor.stop(["recorder"])["recorder"]
+        return codes
+
+    def execute(self) -> int:
+        """The whole run; returns the exit code of ``anicov run``."""
+        with stop_on_signals() as interrupt, self._open_network() as session:
+            subscriptions = self._subscribe(session)
+            log.info("run %r: swarm %r on %s, folder %s", self.scenario.name, self.swarm,
+                     " ".join(self._endpoints), self.folder.root)
+            started = time.monotonic()
+            try:
+                self.start_all(interrupt)
+                self.publish("run_start", scenario=self.scenario.name, n=self.scenario.n,
+                             time_scale=self.scenario.run.time_scale,
+                             endpoints=self._endpoints)
+                reason = self.watch(interrupt)
+            except StartupError as exc:
+                reason = f"startup failed: {exc}"
+            finally:
+                self.progress.close()
+            log.info("stopping: %s", reason)
+            codes = self.shutdown(reason)
+            for subscription in subscriptions:
+                subscription.undeclare()
+        wall_s = time.monotonic() - started
+        failed = {n: c for n, c in codes.items() if c != 0 and n not in self._killed}
+        log.info("all processes stopped after %.1f s wall; exit codes %s", wall_s, codes)
+        if self.folder.mcap.exists():
+            summary = report.build(self.folder.root)
+            log.info("report: final cost %.6g, converged %s, in %s", summary["final_cost"],
+                     summary["converged"], self.folder.root)
+        if reason == "interrupted":
+            return EXIT_INTERRUPTED
+        if failed or reason not in ("converged", "max_time"):
+            log.error("run failed: %s%s", reason, f"; exit codes {failed}" if failed else "")
+            return EXIT_FAILED
+        return EXIT_OK
+
+
+def default_out(name: str) -> Path:
+    """``runs/<scenario>-<YYYYmmdd-HHMMSS>``, unique."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    path = Path("runs") / f"{name}-{stamp}"
+    suffix = 1
+    while path.exists():
+        suffix += 1
+        path = Path("runs") / f"{name}-{stamp}-{suffix}"
+    return path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``anicov run``."""
+    parser.description = ("Run a scenario as separate processes (world, tracker, recorder, "
+                          "one agent per robot) over Zenoh, then write the report.")
+    parser.add_argument("scenario", metavar="SCENARIO",
+                        help="a name under deploy/scenarios/ (e.g. paper-5.1) or a TOML path")
+    parser.add_argument("--out", type=Path, metavar="DIR",
+                        help="run folder (default: runs/<scenario>-<timestamp>)")
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                        help="use the router at ENDPOINT (e.g. tcp/127.0.0.1:7447) instead of "
+                             "hosting one on a free loopback port (repeatable)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="plain progress lines instead of a live terminal line")
+    parser.add_argument("--time-scale", type=float, metavar="X",
+                        help="override run.time_scale (simulated seconds per wall second)")
+    parser.add_argument("--max-time", type=float, metavar="SECONDS",
+                        help="override run.max_time_s (simulated seconds)")
+    add_logging_argument(parser)
+
+
+def _overridden(scenario: Scenario, args: argparse.Namespace) -> Scenario:
+    changes = {}
+    for flag, field in (("time_scale", "time_scale"), ("max_time", "max_time_s")):
+        value = getattr(args, flag)
+        if value is not None:
+            if not value > 0:
+                raise ConfigError(f"--{flag.replace('_', '-')}: expected a number > 0, got "
+                                  f"{value!r}")
+            changes[field] = value
+    if not changes:
+        return scenario
+    return dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, **changes))
+
+
+def _configure_logging(level: str, folder: RunFolder) -> None:
+    logging.basicConfig(level=level, format=LOG_FORMAT)
+    handler = logging.FileHandler(folder.log("launcher"))
+    handler.setFormatter(logging.Formatter(LOG_FORMAT))
+    logging.getLogger().addHandler(handler)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``anicov run``: 0 done, 1 failed, 2 bad input, 130 interrupted."""
+    try:
+        scenario = _overridden(load_scenario(args.scenario), args)
+        folder = RunFolder(args.out or default_out(scenario.name))
+    except ConfigError as exc:
+        print(f"anicov run: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    swarm = scenario.swarm or f"{scenario.name}-{os.getpid()}-{time.strftime('%H%M%S')}"
+    folder.write_configs(scenario, swarm)
+    _configure_logging(args.log_level, folder)
+    live = sys.stderr.isatty() and not args.no_progress
+    launcher = Launcher(scenario, folder, swarm, list(args.connect),
+                        Progress(sys.stderr, live))
+    return launcher.execute()

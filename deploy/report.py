@@ -1,0 +1,233 @@
+"""``anicov report RUN_DIR``: the report of a run, rebuilt from ``run.mcap`` alone.
+
+Writes into the run folder ``summary.json`` and the figures of :mod:`deploy.figures`.
+All times are simulated seconds (the world's clock) except ``detection_s``, which is
+wall-clock seconds: it measures how fast the failure news travels (liveliness over Zenoh,
+then the survivors' next control tick), which does not scale with ``time_scale``.
+
+- The cost ``H`` is recomputed from the recorded ground truth with the exact partition
+  of the robots in the swarm at that instant (a killed robot leaves when its liveliness
+  token vanishes), not summed from the agents' own, possibly stale, terms.
+- ``settling_time_s``: the first time from which ``H`` stays within 10 % of its final
+  value (the paper's settling step, Sec. 5.2, in seconds).
+- ``events``: each scheduled action with its time; for a kill, ``detection_s`` is the
+  time from the kill until every survivor's status had dropped the robot from its
+  neighbours for good (``null`` if one never did), and ``settling_s`` the time from the
+  event until ``H`` stays within 10 % of the final value.
+- ``converged``: the swarm was converged (:class:`deploy.monitor.SwarmView`) when the
+  launcher stopped the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from anicov.geometry import grid_partition, pairwise_distances, partition
+from deploy import figures
+from deploy.monitor import SwarmView
+from deploy.recording import Recording, read_recording
+
+ACTIONS = ("kill", "restart", "stop_tracker", "start_tracker")
+SETTLING_BAND = 0.1
+MAX_COST_SAMPLES = 400
+GRID_PIXELS_PER_SIDE = 200
+
+
+@dataclass(frozen=True, eq=False)
+class Series:
+    """The run over time, cut at the launcher's ``run_stop``.
+
+    Attributes
+    ----------
+    frames : int
+        Number of truth frames up to the stop (T).
+    alive : ndarray of bool, shape (T, n)
+        Robots in the swarm at each frame.
+    cost_index : ndarray of int, shape (K,)
+        Frames at which the cost was computed.
+    cost : ndarray, shape (K,)
+        ``H`` at those frames.
+    min_distance_m : ndarray, shape (T,)
+        Smallest distance between two robots in the swarm at each frame (inf if < 2).
+    """
+
+    frames: int
+    alive: np.ndarray
+    cost_index: np.ndarray
+    cost: np.ndarray
+    min_distance_m: np.ndarray
+
+
+def coverage_cost(recording: Recording, xy_m: np.ndarray, alive: np.ndarray) -> float:
+    """Exact ``H`` of the robots ``alive`` (n,) at positions ``xy_m`` (n, 2)."""
+    scenario = recording.scenario
+    if not np.any(alive):
+        return float("nan")
+    sensor = scenario.shared_sensor
+    if sensor is not None:
+        return partition(sensor, scenario.region, xy_m[alive], scenario.density).total_cost
+    xmin, ymin, xmax, ymax = scenario.region.bounds
+    sensors = [scenario.sensors[int(r)] for r in recording.truth.ids[alive]]
+    return grid_partition(sensors, scenario.region, xy_m[alive], scenario.density,
+                          max(xmax - xmin, ymax - ymin) / GRID_PIXELS_PER_SIDE).total_cost
+
+
+def end_ns(recording: Recording) -> int:
+    """Receive time of the launcher's ``run_stop`` (or of the last truth frame)."""
+    stop = recording.event("run_stop")
+    return stop[0] if stop is not None else int(recording.truth.log_ns[-1])
+
+
+def series(recording: Recording) -> Series:
+    """Cost and minimum distance over the run (see :class:`Series`)."""
+    truth = recording.truth
+    frames = max(1, int(np.searchsorted(truth.log_ns, end_ns(recording), side="right")))
+    alive = recording.alive_mask()[:frames]
+    step = max(1, frames // MAX_COST_SAMPLES)
+    picks = set(range(0, frames, step)) | {frames - 1}
+    for log_ns, event in recording.events:  # resolve the jumps at the events
+        if event.name in ACTIONS:
+            at = int(np.searchsorted(truth.log_ns[:frames], log_ns))
+            picks |= {i for i in (at - 1, at, at + 1) if 0 <= i < frames}
+    index = np.array(sorted(picks))
+    cost = np.array([coverage_cost(recording, truth.xy_m[i], alive[i]) for i in index])
+    min_distance = np.full(frames, np.inf)
+    for i in range(frames):
+        d = pairwise_distances(truth.xy_m[i][alive[i]])
+        if len(d):
+            min_distance[i] = d.min()
+    return Series(frames, alive, index, cost, min_distance)
+
+
+def settling_time_s(sim_s: np.ndarray, cost: np.ndarray, final: float) -> float:
+    """First time from which ``cost`` stays within the band of ``final``."""
+    above = np.flatnonzero(cost > (1 + SETTLING_BAND) * final)
+    if len(above) == 0:
+        return float(sim_s[0])
+    return float(sim_s[min(above[-1] + 1, len(sim_s) - 1)])
+
+
+def detection_s(recording: Recording, kill_ns: int, robot: int, until_ns: int) -> float | None:
+    """Wall seconds from a kill until every survivor's status dropped ``robot`` for good."""
+    survivors: dict[int, int | None] = {}
+    for log_ns, status in recording.statuses:
+        if kill_ns < log_ns <= until_ns and status.robot != robot:
+            if robot in status.neighbours.tolist():
+                survivors[status.robot] = None
+            elif survivors.get(status.robot) is None:
+                survivors[status.robot] = log_ns
+    if not survivors or any(t is None for t in survivors.values()):
+        return None
+    return (max(survivors.values()) - kill_ns) * 1e-9
+
+
+def event_entries(recording: Recording, costs_s: np.ndarray, cost: np.ndarray,
+                  final: float) -> list[dict]:
+    """The scheduled actions of the run with their times, detection and settling."""
+    actions = [(t, e) for t, e in recording.events if e.name in ACTIONS]
+    stop_ns = end_ns(recording)
+    entries = []
+    for k, (log_ns, event) in enumerate(actions):
+        at_s = float(recording.to_sim_s(log_ns))
+        detail = recording.detail(event)
+        entry = {"action": event.name, "robot": event.robot, "t_s": at_s,
+                 "trigger": detail.get("trigger")}
+        later = costs_s >= at_s
+        entry["settling_s"] = settling_time_s(costs_s[later], cost[later], final) - at_s \
+            if np.any(later) else None
+        if event.name == "kill":
+            next_ns = actions[k + 1][0] if k + 1 < len(actions) else stop_ns
+            entry["detection_s"] = detection_s(recording, log_ns, event.robot, next_ns)
+        entries.append(entry)
+    return entries
+
+
+def converged_at_stop(recording: Recording) -> bool:
+    """Replay statuses, tokens and events up to ``run_stop`` through :class:`SwarmView`."""
+    view = SwarmView()
+    stop_ns = end_ns(recording)
+    stream = [(t, 0, s) for t, s in recording.statuses] \
+        + [(t, 1, (r, a)) for t, r, a in recording.liveliness] \
+        + [(t, 2, e) for t, e in recording.events if e.name in ACTIONS]
+    for log_ns, kind, item in sorted(stream, key=lambda entry: (entry[0], entry[1])):
+        if log_ns > stop_ns:
+            break
+        if kind == 0:
+            view.on_status(item, log_ns)
+        elif kind == 1:
+            view.on_liveliness(*item)
+        else:
+            if item.name == "kill" and item.robot is not None:
+                view.on_liveliness(item.robot, False)
+            view.mark(log_ns)
+    return view.converged
+
+
+def summarize(recording: Recording, run: Series) -> dict:
+    """``summary.json`` of a run (see the module docstring)."""
+    truth = recording.truth
+    last = run.frames - 1
+    final_alive = run.alive[last]
+    final = float(run.cost[-1])
+    cost_s = truth.sim_s[run.cost_index]
+    end_event = recording.event("run_end")
+    stop_event = recording.event("run_stop")
+    end_detail = recording.detail(end_event[1]) if end_event else {}
+    return {
+        "scenario": recording.scenario.name,
+        "swarm": recording.metadata.get("swarm"),
+        "n_robots": int(len(truth.ids)),
+        "final_time_s": float(truth.sim_s[last]),
+        "final_cost": final,
+        "final_positions": {str(int(r)): truth.xy_m[last, c].tolist()
+                            for c, r in enumerate(truth.ids) if final_alive[c]},
+        "failed_robots": [int(r) for c, r in enumerate(truth.ids) if not final_alive[c]],
+        "settling_time_s": settling_time_s(cost_s, run.cost, final),
+        "min_distance_m": float(np.min(run.min_distance_m)),
+        "converged": converged_at_stop(recording),
+        "stop_reason": recording.detail(stop_event[1]).get("reason") if stop_event else None,
+        "events": event_entries(recording, cost_s, run.cost, final),
+        "exit_codes": end_detail.get("exit_codes", {}),
+        "collisions": sorted([list(pair) for pair in recording.collisions]),
+        "recording_complete": recording.complete,
+        "messages": dict(sorted(recording.counts.items())),
+    }
+
+
+def build(run_dir: Path) -> dict:
+    """Read ``run_dir/run.mcap``, write ``summary.json`` and the figures; the summary."""
+    run_dir = Path(run_dir)
+    recording = read_recording(run_dir / "run.mcap")
+    run = series(recording)
+    summary = summarize(recording, run)
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n",
+                                          encoding="utf-8")
+    figures.trajectories(recording, run, summary, run_dir / "trajectories.png")
+    figures.cost(recording, run, summary, run_dir / "cost.png")
+    figures.min_distance(recording, run, run_dir / "min_distance.png")
+    return summary
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``anicov report``."""
+    parser.description = "Rebuild a run's summary.json and figures from its run.mcap."
+    parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
+                        help="run folder holding run.mcap")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``anicov report``: 0, or 2 if RUN_DIR holds no usable recording."""
+    try:
+        summary = build(args.run_dir)
+    except (OSError, ValueError) as exc:
+        print(f"anicov report: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({k: summary[k] for k in ("final_cost", "settling_time_s",
+                                              "min_distance_m", "converged")}))
+    return 0
