@@ -11,8 +11,9 @@ status reports and the tiles the agent must listen to next.
   nearest tile that is not fresh. The listening radius adapts like Cortes' limited range:
   when the cell needs a radius ``r`` (``required_radius_m``) with ``r (1 + margin)`` above
   the listening radius, it widens to ``r (1 + margin)``; it shrinks to that value once it
-  exceeds it by ``radius_shrink_factor``. An uncertified cell (``r`` above the known
-  radius) is not trusted: the agent holds still until the tiles it needs have arrived.
+  exceeds it by ``radius_shrink_factor``. It listens to the tiles within that radius and
+  keeps a tile until it is half a tile beyond it. An uncertified cell (``r`` above the
+  known radius) is not trusted: the agent holds still until the tiles it needs arrive.
 - Unequal orientations (general mode, Remarks 1-2): :func:`grid_partition` of every alive
   robot, trusted only when every tile is fresh.
 - Converged (Sec. 6.2): within ``converge_threshold_m`` of the centroid the agent commands
@@ -128,6 +129,7 @@ class AgentCore:
         self._radius_m = config.initial_radius_m
         self._converged = False
         self._cache: tuple[int, CellEstimate] | None = None
+        self._tiles: frozenset[Tile] = frozenset()
         tiles = grid.all_tiles()
         self._tile_index = {tile: i for i, tile in enumerate(tiles)}
         self._tile_bounds = np.array([grid.tile_bounds(*tile) for tile in tiles])
@@ -164,9 +166,21 @@ class AgentCore:
                 controls = self._law(own.xy_m, own.theta_rad, cell.centroid_m)
         tiles = None
         if not (stale or self._config.general):
-            tiles = frozenset(tiles_within(own.xy_m, self._radius_m, self._grid))
+            tiles = self._scope(own.xy_m)
         return Decision(controls, stale, cell.certified, self._converged, own.xy_m,
                         own.theta_rad, own.stamp_s, age_s, cell, tiles, self._radius_m)
+
+    def _scope(self, position_m: np.ndarray) -> frozenset[Tile]:
+        """Tiles within the listening radius, keeping those still within half a tile more.
+
+        The band keeps a subscription from flapping while a noisy position or radius
+        wobbles across a tile's edge.
+        """
+        wanted = tiles_within(position_m, self._radius_m, self._grid)
+        kept = tiles_within(position_m, self._radius_m + 0.5 * self._grid.tile_size_m,
+                            self._grid)
+        self._tiles = frozenset(wanted) | (self._tiles & frozenset(kept))
+        return self._tiles
 
     def _cell(self, view: PoseView) -> CellEstimate:
         if self._cache is not None and self._cache[0] == view.version:

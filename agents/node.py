@@ -25,6 +25,7 @@ from collections.abc import Callable
 
 import numpy as np
 import zenoh
+from zenoh.handlers import Callback
 
 from agents.config import AgentConfig, load_agent_config
 from agents.core import AgentCore, Decision
@@ -83,13 +84,13 @@ class AgentNode:
         self._cmd = session.declare_publisher(cmd_key(config.swarm, config.robot))
         self._status = session.declare_publisher(status_key(config.swarm, config.robot))
         self._alive = session.liveliness().declare_subscriber(
-            alive_wildcard(config.swarm), self.drops.guarded(self._on_alive), history=True)
-        self._on_any_tile = self.drops.guarded(lambda sample: self._on_pose(sample, True))
-        self._on_one_tile = self.drops.guarded(lambda sample: self._on_pose(sample, False))
+            alive_wildcard(config.swarm), self._direct(self._on_alive), history=True)
+        self._on_any_tile = lambda sample: self._on_pose(sample, True)
+        self._on_one_tile = lambda sample: self._on_pose(sample, False)
         self._tile_subs: dict[Tile, zenoh.Subscriber] = {}
         self._dedicated: frozenset[Tile] = frozenset()  # read by the wildcard callback
         self._wildcard: zenoh.Subscriber | None = session.declare_subscriber(
-            pose_wildcard(config.swarm), self._on_any_tile)
+            pose_wildcard(config.swarm), self._direct(self._on_any_tile))
         self._control_period_s = 1.0 / (config.control_rate_hz * config.time_scale)
         self._status_period_s = 1.0 / (config.status_rate_hz * config.time_scale)
         self._next_status_s = clock()
@@ -100,6 +101,15 @@ class AgentNode:
         self._next_summary_s = clock() + SUMMARY_PERIOD_S
 
     # -- Zenoh callbacks (Zenoh threads) -------------------------------------------------
+
+    def _direct(self, handler: Callable[[zenoh.Sample], None]) -> Callback:
+        """``handler`` run on the Zenoh thread that received the sample, never raising.
+
+        Not ``indirect`` (one Python thread per subscriber): with a subscriber per tile
+        that would be dozens of threads contending for the GIL, and samples of one tile
+        could overtake each other across a re-declared subscriber.
+        """
+        return Callback(self.drops.guarded(handler), indirect=False)
 
     def _on_pose(self, sample: zenoh.Sample, via_wildcard: bool) -> None:
         received_s = self._clock()
@@ -161,14 +171,17 @@ class AgentNode:
         swarm = self._config.swarm
         if tiles is None:
             if self._wildcard is None:
-                self._wildcard = self._session.declare_subscriber(pose_wildcard(swarm),
-                                                                  self._on_any_tile)
+                self._wildcard = self._session.declare_subscriber(
+                    pose_wildcard(swarm), self._direct(self._on_any_tile))
             tiles = frozenset()
-        for tile in sorted(tiles - self._tile_subs.keys()):
+        added, removed = tiles - self._tile_subs.keys(), self._tile_subs.keys() - tiles
+        if added or removed:
+            self._logger.debug("pose tiles: +%s -%s", sorted(added), sorted(removed))
+        for tile in sorted(added):
             self._dedicated = self._dedicated | {tile}
-            self._tile_subs[tile] = self._session.declare_subscriber(pose_key(swarm, *tile),
-                                                                     self._on_one_tile)
-        for tile in sorted(self._tile_subs.keys() - tiles):
+            self._tile_subs[tile] = self._session.declare_subscriber(
+                pose_key(swarm, *tile), self._direct(self._on_one_tile))
+        for tile in sorted(removed):
             self._tile_subs.pop(tile).undeclare()
             self._dedicated = self._dedicated - {tile}
         if tiles and self._wildcard is not None:

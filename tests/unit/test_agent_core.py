@@ -211,6 +211,23 @@ def test_radius_shrinks_with_hysteresis():
     assert again.radius_m == decision.radius_m
 
 
+def test_tiles_do_not_flap_while_the_position_wobbles():
+    agent = swarm_agent(MIDDLE, WIDE_POSITIONS, initial_radius_m=100.0, **WIDE)
+    agent.frame(WIDE_POSITIONS)
+    tiles = agent.decide().tiles
+    wobble = WIDE_POSITIONS.copy()
+    for step in range(6):
+        wobble[MIDDLE] = WIDE_POSITIONS[MIDDLE] + [0.08 * (-1) ** step, 0.0]
+        agent.frame(wobble)
+        decision = agent.decide()
+        assert decision.tiles >= tiles  # nothing dropped, at most added
+        tiles = decision.tiles
+    far = WIDE_POSITIONS.copy()
+    far[MIDDLE] += [1.2, 0.0]
+    agent.frame(far)
+    assert not agent.decide().tiles >= tiles
+
+
 def test_old_tiles_do_not_count_as_known():
     agent = swarm_agent(0, max_frame_lag=1, initial_radius_m=100.0)
     agent.frame(POSITIONS)
