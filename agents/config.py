@@ -52,11 +52,24 @@ from anicov.wire import LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE, MAX_ROBOT_ID, valid
 
 _REQUIRED = ("region", "density", "sensor", "law", "tile_size_m")
 _OPTIONAL = (
-    "robot", "swarm", "sensors", "unequal_orientations", "grid_resolution_m",
-    "control_rate_hz", "status_rate_hz", "time_scale", "pose_timeout_s",
-    "converge_threshold_m", "converge_release_factor",
-    "max_speed_m_s", "max_turn_rate_rad_s", "initial_radius_m", "radius_margin",
-    "radius_shrink_factor", "region_tolerance_m", "max_frame_lag",
+    "robot",
+    "swarm",
+    "sensors",
+    "unequal_orientations",
+    "grid_resolution_m",
+    "control_rate_hz",
+    "status_rate_hz",
+    "time_scale",
+    "pose_timeout_s",
+    "converge_threshold_m",
+    "converge_release_factor",
+    "max_speed_m_s",
+    "max_turn_rate_rad_s",
+    "initial_radius_m",
+    "radius_margin",
+    "radius_shrink_factor",
+    "region_tolerance_m",
+    "max_frame_lag",
 )
 #: Default general-mode pixel side: this fraction of Q's longest bounding-box side.
 GRID_RESOLUTION_FRACTION = 1 / 200
@@ -150,8 +163,9 @@ class AgentConfig:
         return self.sensors.get(robot, self.default_sensor)
 
 
-def load_agent_config(path: str | Path, robot: int | None = None,
-                      swarm: str | None = None) -> AgentConfig:
+def load_agent_config(
+    path: str | Path, robot: int | None = None, swarm: str | None = None
+) -> AgentConfig:
     """Read and validate an agent config file; :class:`ConfigError` names the bad field.
 
     ``robot`` and ``swarm`` (from the command line) fill in or must agree with the file.
@@ -159,18 +173,21 @@ def load_agent_config(path: str | Path, robot: int | None = None,
     try:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"agent-config: cannot read {str(path)!r}: "
-                          f"{getattr(exc, 'strerror', None) or exc}") from None
+        raise ConfigError(
+            f"agent-config: cannot read {str(path)!r}: {getattr(exc, 'strerror', None) or exc}"
+        ) from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ConfigError(f"agent-config: not valid JSON ({exc.msg} at line {exc.lineno}, "
-                          f"column {exc.colno})") from None
+        raise ConfigError(
+            f"agent-config: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})"
+        ) from None
     return parse_agent_config(data, robot=robot, swarm=swarm)
 
 
-def parse_agent_config(data: Any, robot: int | None = None,
-                       swarm: str | None = None) -> AgentConfig:
+def parse_agent_config(
+    data: Any, robot: int | None = None, swarm: str | None = None
+) -> AgentConfig:
     """Validate a decoded JSON object (see the module docstring).
 
     Parameters
@@ -195,35 +212,46 @@ def parse_agent_config(data: Any, robot: int | None = None,
     xmin, ymin, xmax, ymax = region.bounds
     tile_size_m = _positive(source, "tile_size_m", None)
     control_rate_hz = _positive(source, "control_rate_hz", 20.0)
-    threshold_m = fields.number(source.get("converge_threshold_m", 0.0),
-                                "converge_threshold_m", minimum=0.0)
+    threshold_m = fields.number(
+        source.get("converge_threshold_m", 0.0), "converge_threshold_m", minimum=0.0
+    )
     return AgentConfig(
-        robot=robot, swarm=swarm, region=region,
+        robot=robot,
+        swarm=swarm,
+        region=region,
         density=fields.density(source["density"], "density"),
-        sensor=own, default_sensor=default_sensor, sensors=sensors, general=general,
-        grid_resolution_m=_positive(source, "grid_resolution_m",
-                                    GRID_RESOLUTION_FRACTION * max(xmax - xmin, ymax - ymin)),
+        sensor=own,
+        default_sensor=default_sensor,
+        sensors=sensors,
+        general=general,
+        grid_resolution_m=_positive(
+            source, "grid_resolution_m", GRID_RESOLUTION_FRACTION * max(xmax - xmin, ymax - ymin)
+        ),
         law=_law(source["law"]),
         control_rate_hz=control_rate_hz,
         status_rate_hz=_positive(source, "status_rate_hz", control_rate_hz),
         time_scale=_positive(source, "time_scale", 1.0),
         pose_timeout_s=_positive(source, "pose_timeout_s", 0.5),
         converge_threshold_m=threshold_m,
-        converge_release_factor=fields.number(source.get("converge_release_factor", 2.0),
-                                              "converge_release_factor", minimum=1.0),
+        converge_release_factor=fields.number(
+            source.get("converge_release_factor", 2.0), "converge_release_factor", minimum=1.0
+        ),
         max_speed_m_s=_limit(source, "max_speed_m_s"),
         max_turn_rate_rad_s=_limit(source, "max_turn_rate_rad_s"),
         tile_size_m=tile_size_m,
         initial_radius_m=_positive(source, "initial_radius_m", tile_size_m),
-        radius_margin=fields.number(source.get("radius_margin", 0.1), "radius_margin",
-                                    minimum=0.0),
-        radius_shrink_factor=fields.number(source.get("radius_shrink_factor", 2.0),
-                                           "radius_shrink_factor", minimum=1.0),
+        radius_margin=fields.number(source.get("radius_margin", 0.1), "radius_margin", minimum=0.0),
+        radius_shrink_factor=fields.number(
+            source.get("radius_shrink_factor", 2.0), "radius_shrink_factor", minimum=1.0
+        ),
         region_tolerance_m=fields.number(
             source.get("region_tolerance_m", REGION_TOLERANCE_FRACTION * region.diameter),
-            "region_tolerance_m", minimum=0.0),
-        max_frame_lag=fields.integer(source.get("max_frame_lag", 2), "max_frame_lag",
-                                     minimum=0, maximum=1000),
+            "region_tolerance_m",
+            minimum=0.0,
+        ),
+        max_frame_lag=fields.integer(
+            source.get("max_frame_lag", 2), "max_frame_lag", minimum=0, maximum=1000
+        ),
     )
 
 
@@ -259,8 +287,9 @@ def _sensors(value: Any) -> dict[int, Sensor]:
     result = {}
     for key, raw in source.items():
         path = f"sensors[{key!r}]"
-        if not (isinstance(key, str) and key.isdigit() and key.isascii()
-                and int(key) <= MAX_ROBOT_ID):
+        if not (
+            isinstance(key, str) and key.isdigit() and key.isascii() and int(key) <= MAX_ROBOT_ID
+        ):
             raise ConfigError(f"{path}: expected a robot id (a decimal integer) as the key")
         result[int(key)] = fields.sensor(raw, path)
     return result
@@ -270,15 +299,19 @@ def _law(value: Any) -> Law:
     source = fields.table(value, "law")
     kinds = (LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE)
     if "kind" not in source:
-        raise ConfigError(f"law.kind: required field is missing; expected one of "
-                          f"{', '.join(map(repr, kinds))}")
+        raise ConfigError(
+            f"law.kind: required field is missing; expected one of {', '.join(map(repr, kinds))}"
+        )
     kind = fields.string(source["kind"], "law.kind", choices=kinds)
     if kind == LAW_SINGLE_INTEGRATOR:
         fields.check_keys(source, "law", required=("kind", "k"))
         return Law(kind, k=fields.number(source["k"], "law.k", positive=True))
     fields.check_keys(source, "law", required=("kind", "k_v", "k_omega"))
-    return Law(kind, k_v=fields.number(source["k_v"], "law.k_v", positive=True),
-               k_omega=fields.number(source["k_omega"], "law.k_omega", positive=True))
+    return Law(
+        kind,
+        k_v=fields.number(source["k_v"], "law.k_v", positive=True),
+        k_omega=fields.number(source["k_omega"], "law.k_omega", positive=True),
+    )
 
 
 def _positive(source: Mapping, name: str, default: float | None) -> float:

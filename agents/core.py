@@ -153,8 +153,9 @@ class AgentCore:
         """
         own = view.own
         if own is None:
-            return Decision((0.0, 0.0), True, False, False, None, 0.0, 0.0, math.inf, None,
-                            None, self._radius_m)
+            return Decision(
+                (0.0, 0.0), True, False, False, None, 0.0, 0.0, math.inf, None, None, self._radius_m
+            )
         cell = self._cell(view)
         age_s = (now_s - own.received_s) * self._config.time_scale
         stale = age_s > self._config.pose_timeout_s
@@ -167,8 +168,19 @@ class AgentCore:
         tiles = None
         if not (stale or self._config.general):
             tiles = self._scope(own.xy_m)
-        return Decision(controls, stale, cell.certified, self._converged, own.xy_m,
-                        own.theta_rad, own.stamp_s, age_s, cell, tiles, self._radius_m)
+        return Decision(
+            controls,
+            stale,
+            cell.certified,
+            self._converged,
+            own.xy_m,
+            own.theta_rad,
+            own.stamp_s,
+            age_s,
+            cell,
+            tiles,
+            self._radius_m,
+        )
 
     def _scope(self, position_m: np.ndarray) -> frozenset[Tile]:
         """Tiles within the listening radius, keeping those still within half a tile more.
@@ -177,8 +189,7 @@ class AgentCore:
         wobbles across a tile's edge.
         """
         wanted = tiles_within(position_m, self._radius_m, self._grid)
-        kept = tiles_within(position_m, self._radius_m + 0.5 * self._grid.tile_size_m,
-                            self._grid)
+        kept = tiles_within(position_m, self._radius_m + 0.5 * self._grid.tile_size_m, self._grid)
         self._tiles = frozenset(wanted) | (self._tiles & frozenset(kept))
         return self._tiles
 
@@ -209,23 +220,41 @@ class AgentCore:
     def _local_cell(self, view: PoseView, known_radius_m: float) -> CellEstimate:
         sensor = self._config.sensor
         own = view.own.xy_m
-        local = local_cell(sensor, self._config.region, own, view.xy_m, self._config.density,
-                           known_radius_m)
-        return CellEstimate(local.cell, local.centroid, local.mass, local.cost,
-                            _voronoi_neighbours(sensor.L, own, view.ids, view.xy_m, local.cell),
-                            local.certified, local.required_radius_m, known_radius_m)
+        local = local_cell(
+            sensor, self._config.region, own, view.xy_m, self._config.density, known_radius_m
+        )
+        return CellEstimate(
+            local.cell,
+            local.centroid,
+            local.mass,
+            local.cost,
+            _voronoi_neighbours(sensor.L, own, view.ids, view.xy_m, local.cell),
+            local.certified,
+            local.required_radius_m,
+            known_radius_m,
+        )
 
     def _general_cell(self, view: PoseView, known_radius_m: float) -> CellEstimate:
         config = self._config
         robots = [config.robot, *view.ids.tolist()]
         positions = np.vstack([view.own.xy_m[None, :], view.xy_m])
-        grid = grid_partition([config.sensor_of(r) for r in robots], config.region, positions,
-                              config.density, config.grid_resolution_m)
-        return CellEstimate(np.zeros((0, 2)), grid.centroids[0], float(grid.mass[0]),
-                            float(grid.cost[0]),
-                            np.array([robots[i] for i in _grid_neighbours(grid.labels)],
-                                     dtype=np.int64),
-                            math.isinf(known_radius_m), math.inf, known_radius_m)
+        grid = grid_partition(
+            [config.sensor_of(r) for r in robots],
+            config.region,
+            positions,
+            config.density,
+            config.grid_resolution_m,
+        )
+        return CellEstimate(
+            np.zeros((0, 2)),
+            grid.centroids[0],
+            float(grid.mass[0]),
+            float(grid.cost[0]),
+            np.array([robots[i] for i in _grid_neighbours(grid.labels)], dtype=np.int64),
+            math.isinf(known_radius_m),
+            math.inf,
+            known_radius_m,
+        )
 
     def _adapt_radius(self, required_radius_m: float) -> None:
         config = self._config
@@ -242,8 +271,9 @@ class AgentCore:
         else:
             self._converged = distance_m <= threshold_m
 
-    def _law(self, position_m: np.ndarray, heading_rad: float,
-             centroid_m: np.ndarray) -> tuple[float, float]:
+    def _law(
+        self, position_m: np.ndarray, heading_rad: float, centroid_m: np.ndarray
+    ) -> tuple[float, float]:
         config = self._config
         law = config.law
         if law.kind == LAW_SINGLE_INTEGRATOR:
@@ -252,14 +282,18 @@ class AgentCore:
             if speed > config.max_speed_m_s:
                 velocity = velocity * (config.max_speed_m_s / speed)
             return float(velocity[0]), float(velocity[1])
-        v, omega = unicycle(position_m[None, :], np.array([heading_rad]), centroid_m[None, :],
-                            law.k_v, law.k_omega)
-        return (float(np.clip(v[0], -config.max_speed_m_s, config.max_speed_m_s)),
-                float(np.clip(omega[0], -config.max_turn_rate_rad_s, config.max_turn_rate_rad_s)))
+        v, omega = unicycle(
+            position_m[None, :], np.array([heading_rad]), centroid_m[None, :], law.k_v, law.k_omega
+        )
+        return (
+            float(np.clip(v[0], -config.max_speed_m_s, config.max_speed_m_s)),
+            float(np.clip(omega[0], -config.max_turn_rate_rad_s, config.max_turn_rate_rad_s)),
+        )
 
 
-def _voronoi_neighbours(metric: np.ndarray, own_m: np.ndarray, ids: np.ndarray,
-                        others_m: np.ndarray, cell_m: np.ndarray) -> np.ndarray:
+def _voronoi_neighbours(
+    metric: np.ndarray, own_m: np.ndarray, ids: np.ndarray, others_m: np.ndarray, cell_m: np.ndarray
+) -> np.ndarray:
     """Ids of the robots that share an edge of ``cell_m`` (k, 2) with the agent.
 
     A robot j is a neighbour when at least two cell vertices lie on the bisector

@@ -68,8 +68,13 @@ class AgentNode:
         Monotonic clock, seconds (the same one the caller passes to :meth:`tick`).
     """
 
-    def __init__(self, session: zenoh.Session, config: AgentConfig, logger: logging.Logger,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        config: AgentConfig,
+        logger: logging.Logger,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self._session = session
         self._config = config
         self._logger = logger
@@ -77,20 +82,29 @@ class AgentNode:
         self._lock = threading.Lock()
         self.drops = DropCounter(logger)
         grid = TileGrid.from_region(config.region, config.tile_size_m)
-        self._book = PoseBook(config.robot, config.region, grid, config.region_tolerance_m,
-                              config.max_frame_lag, config.pose_timeout_s / config.time_scale,
-                              self.drops, logger)
+        self._book = PoseBook(
+            config.robot,
+            config.region,
+            grid,
+            config.region_tolerance_m,
+            config.max_frame_lag,
+            config.pose_timeout_s / config.time_scale,
+            self.drops,
+            logger,
+        )
         self._core = AgentCore(config, grid, logger)
         self._cmd = session.declare_publisher(cmd_key(config.swarm, config.robot))
         self._status = session.declare_publisher(status_key(config.swarm, config.robot))
         self._alive = session.liveliness().declare_subscriber(
-            alive_wildcard(config.swarm), self._direct(self._on_alive), history=True)
+            alive_wildcard(config.swarm), self._direct(self._on_alive), history=True
+        )
         self._on_any_tile = lambda sample: self._on_pose(sample, True)
         self._on_one_tile = lambda sample: self._on_pose(sample, False)
         self._tile_subs: dict[Tile, zenoh.Subscriber] = {}
         self._dedicated: frozenset[Tile] = frozenset()  # read by the wildcard callback
         self._wildcard: zenoh.Subscriber | None = session.declare_subscriber(
-            pose_wildcard(config.swarm), self._direct(self._on_any_tile))
+            pose_wildcard(config.swarm), self._direct(self._on_any_tile)
+        )
         self._control_period_s = 1.0 / (config.control_rate_hz * config.time_scale)
         self._status_period_s = 1.0 / (config.status_rate_hz * config.time_scale)
         self._next_status_s = clock()
@@ -172,7 +186,8 @@ class AgentNode:
         if tiles is None:
             if self._wildcard is None:
                 self._wildcard = self._session.declare_subscriber(
-                    pose_wildcard(swarm), self._direct(self._on_any_tile))
+                    pose_wildcard(swarm), self._direct(self._on_any_tile)
+                )
             tiles = frozenset()
         added, removed = tiles - self._tile_subs.keys(), self._tile_subs.keys() - tiles
         if added or removed:
@@ -180,7 +195,8 @@ class AgentNode:
         for tile in sorted(added):
             self._dedicated = self._dedicated | {tile}
             self._tile_subs[tile] = self._session.declare_subscriber(
-                pose_key(swarm, *tile), self._direct(self._on_one_tile))
+                pose_key(swarm, *tile), self._direct(self._on_one_tile)
+            )
         for tile in sorted(removed):
             self._tile_subs.pop(tile).undeclare()
             self._dedicated = self._dedicated - {tile}
@@ -192,8 +208,9 @@ class AgentNode:
     def _publish(self, decision: Decision, now_s: float) -> None:
         config = self._config
         first, second = decision.controls
-        self._put_command(first, second, decision.pose_stamp_s,
-                          decision.pose_stamp_s + decision.pose_age_s)
+        self._put_command(
+            first, second, decision.pose_stamp_s, decision.pose_stamp_s + decision.pose_age_s
+        )
         # Half a control period of slack, so equal rates publish on every tick.
         if now_s < self._next_status_s - 0.5 * self._control_period_s:
             return
@@ -201,23 +218,39 @@ class AgentNode:
         if self._next_status_s < now_s:  # after a stall: restart the schedule from now
             self._next_status_s = now_s + self._status_period_s
         cell = decision.cell
-        centroid = cell.centroid_m if np.all(np.isfinite(cell.centroid_m)) \
-            else decision.position_m
-        status = Status(robot=config.robot, seq=self._status_seq, stamp_s=decision.pose_stamp_s,
-                        position=decision.position_m, centroid=centroid, mass=cell.mass,
-                        cost=cell.cost, cell=cell.cell_m, neighbours=cell.neighbours,
-                        certified=decision.certified, converged=decision.converged,
-                        stale=decision.stale, drops=self.drops.snapshot(), rate_hz=self.rate_hz)
+        centroid = cell.centroid_m if np.all(np.isfinite(cell.centroid_m)) else decision.position_m
+        status = Status(
+            robot=config.robot,
+            seq=self._status_seq,
+            stamp_s=decision.pose_stamp_s,
+            position=decision.position_m,
+            centroid=centroid,
+            mass=cell.mass,
+            cost=cell.cost,
+            cell=cell.cell_m,
+            neighbours=cell.neighbours,
+            certified=decision.certified,
+            converged=decision.converged,
+            stale=decision.stale,
+            drops=self.drops.snapshot(),
+            rate_hz=self.rate_hz,
+        )
         self._status.put(status.encode())
         self._status_seq += 1
 
-    def _put_command(self, first: float, second: float, pose_stamp_s: float,
-                     stamp_s: float) -> None:
+    def _put_command(
+        self, first: float, second: float, pose_stamp_s: float, stamp_s: float
+    ) -> None:
         law = self._config.law.kind
         pair = ("vx_m_s", "vy_m_s") if law == "single_integrator" else ("v_m_s", "omega_rad_s")
-        command = Command(robot=self._config.robot, seq=self._cmd_seq, stamp_s=stamp_s,
-                          pose_stamp_s=pose_stamp_s, law=law,
-                          **dict(zip(pair, (first, second), strict=True)))
+        command = Command(
+            robot=self._config.robot,
+            seq=self._cmd_seq,
+            stamp_s=stamp_s,
+            pose_stamp_s=pose_stamp_s,
+            law=law,
+            **dict(zip(pair, (first, second), strict=True)),
+        )
         self._cmd.put(command.encode())
         self._cmd_seq += 1
 
@@ -225,10 +258,16 @@ class AgentNode:
         cell = decision.cell
         self._logger.info(
             "rate %.1f Hz, radius %.3f m, tiles %s, neighbours %s, certified %s, converged %s, "
-            "stale %s, drops %s", self.rate_hz, decision.radius_m,
+            "stale %s, drops %s",
+            self.rate_hz,
+            decision.radius_m,
             "all" if decision.tiles is None else len(decision.tiles),
-            [] if cell is None else cell.neighbours.tolist(), decision.certified,
-            decision.converged, decision.stale, self.drops.snapshot())
+            [] if cell is None else cell.neighbours.tolist(),
+            decision.certified,
+            decision.converged,
+            decision.stale,
+            self.drops.snapshot(),
+        )
 
     def close(self) -> None:
         """Publish a last zero command and undeclare everything this node declared."""
@@ -250,8 +289,12 @@ def robot_already_alive(session: zenoh.Session, key: str) -> bool:
     return any(reply.ok is not None for reply in replies)
 
 
-def main(config: AgentConfig, zenoh_config: zenoh.Config, stop: threading.Event,
-         clock: Callable[[], float] = time.monotonic) -> int:
+def main(
+    config: AgentConfig,
+    zenoh_config: zenoh.Config,
+    stop: threading.Event,
+    clock: Callable[[], float] = time.monotonic,
+) -> int:
     """Run one agent until ``stop`` is set; returns the process exit code.
 
     Parameters
@@ -272,16 +315,26 @@ def main(config: AgentConfig, zenoh_config: zenoh.Config, stop: threading.Event,
     token_key = alive_key(config.swarm, config.robot)
     with zenoh.open(zenoh_config) as session:
         if robot_already_alive(session, token_key):
-            logger.error("robot %d is already run by a live agent (liveliness token %s "
-                         "exists); refusing to start", config.robot, token_key)
+            logger.error(
+                "robot %d is already run by a live agent (liveliness token %s "
+                "exists); refusing to start",
+                config.robot,
+                token_key,
+            )
             return EXIT_BAD_INPUT
         token = session.liveliness().declare_token(token_key)
         node = AgentNode(session, config, logger, clock)
         if config.general:
-            logger.warning("unequal orientations: running the general, non-distributed mode; "
-                           "this agent needs every robot's pose (Remarks 1-2)")
-        logger.info("started: swarm %r, law %s, %.1f Hz", config.swarm, config.law.kind,
-                    config.control_rate_hz)
+            logger.warning(
+                "unequal orientations: running the general, non-distributed mode; "
+                "this agent needs every robot's pose (Remarks 1-2)"
+            )
+        logger.info(
+            "started: swarm %r, law %s, %.1f Hz",
+            config.swarm,
+            config.law.kind,
+            config.control_rate_hz,
+        )
         try:
             ticker = Ticker(node.control_period_s, clock=clock)
             while ticker.wait(stop):
@@ -295,12 +348,23 @@ def main(config: AgentConfig, zenoh_config: zenoh.Config, stop: threading.Event,
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``anicov agent`` / ``python -m agents``."""
-    parser.description = ("One robot's onboard coverage controller: subscribes to nearby "
-                          "poses, computes its cell, publishes its velocity command.")
-    parser.add_argument("--id", type=int, default=None, metavar="ROBOT",
-                        help="robot id (default: the config file's 'robot')")
-    parser.add_argument("--agent-config", required=True, metavar="FILE.json",
-                        help="agent configuration (JSON, see agents.config)")
+    parser.description = (
+        "One robot's onboard coverage controller: subscribes to nearby "
+        "poses, computes its cell, publishes its velocity command."
+    )
+    parser.add_argument(
+        "--id",
+        type=int,
+        default=None,
+        metavar="ROBOT",
+        help="robot id (default: the config file's 'robot')",
+    )
+    parser.add_argument(
+        "--agent-config",
+        required=True,
+        metavar="FILE.json",
+        help="agent configuration (JSON, see agents.config)",
+    )
     add_zenoh_arguments(parser)
     parser.set_defaults(swarm=None)  # so the config file's swarm applies unless given
     add_logging_argument(parser)

@@ -109,9 +109,17 @@ class PoseBook:
     logger : logging.Logger
     """
 
-    def __init__(self, robot: int, region: ConvexRegion, grid: TileGrid, tolerance_m: float,
-                 max_frame_lag: int, restart_after_s: float, drops: DropCounter,
-                 logger: logging.Logger) -> None:
+    def __init__(
+        self,
+        robot: int,
+        region: ConvexRegion,
+        grid: TileGrid,
+        tolerance_m: float,
+        max_frame_lag: int,
+        restart_after_s: float,
+        drops: DropCounter,
+        logger: logging.Logger,
+    ) -> None:
         self._robot = robot
         self._region = region
         self._grid = grid
@@ -154,8 +162,11 @@ class PoseBook:
             self._drops.drop("tile_mismatch", f"frame of tile {frame.tile} on key {key_tile}")
             return
         if not (key_tile[0] < self._grid.nx and key_tile[1] < self._grid.ny):
-            self._drops.drop("tile_outside_grid", f"tile {key_tile} outside the "
-                             f"{self._grid.nx} x {self._grid.ny} grid (check tile_size_m)")
+            self._drops.drop(
+                "tile_outside_grid",
+                f"tile {key_tile} outside the "
+                f"{self._grid.nx} x {self._grid.ny} grid (check tile_size_m)",
+            )
             return
         last = self._tiles.get(key_tile)
         if last is not None and frame.seq <= last.seq:
@@ -163,8 +174,12 @@ class PoseBook:
                 kind = "duplicate" if frame.seq == last.seq else "out_of_order"
                 self._drops.drop(kind, f"tile {key_tile}: seq {frame.seq} after {last.seq}")
                 return
-            self._logger.info("pose stream restarted (tile %s: seq %d after %d); starting "
-                              "afresh", key_tile, frame.seq, last.seq)
+            self._logger.info(
+                "pose stream restarted (tile %s: seq %d after %d); starting afresh",
+                key_tile,
+                frame.seq,
+                last.seq,
+            )
             self._tiles.clear()
             self._seen.clear()
             self._own = None
@@ -172,8 +187,11 @@ class PoseBook:
         inside = self._region.contains(xy, tol=self._tolerance_m)
         for robot in frame.ids[~inside]:
             self._drops.drop("out_of_region", f"tile {key_tile}: robot {robot} outside Q")
-        ids, xy, theta = frame.ids[inside], self._region.project(xy[inside]), \
-            frame.theta_rad[inside]
+        ids, xy, theta = (
+            frame.ids[inside],
+            self._region.project(xy[inside]),
+            frame.theta_rad[inside],
+        )
         self._tiles[key_tile] = _TileFrame(frame.seq, received_s)
         self._version += 1
         for i, robot in enumerate(ids.tolist()):
@@ -182,18 +200,21 @@ class PoseBook:
                 continue
             self._seen[robot] = (frame.seq, xy[i])
             if robot == self._robot:
-                self._own = OwnPose(xy[i], float(theta[i]), frame.stamp_s, frame.seq,
-                                    received_s)
+                self._own = OwnPose(xy[i], float(theta[i]), frame.stamp_s, frame.seq, received_s)
 
     def view(self) -> PoseView:
         """The current snapshot (cheap: one pass over the tiles and the robots seen)."""
         own = self._own
         if own is None:
-            return PoseView(self._version, None, frozenset(), np.zeros(0, np.int64),
-                            np.zeros((0, 2)))
+            return PoseView(
+                self._version, None, frozenset(), np.zeros(0, np.int64), np.zeros((0, 2))
+            )
         oldest = own.seq - self._max_frame_lag
         fresh = frozenset(t for t, f in self._tiles.items() if f.seq >= oldest)
-        others = sorted(robot for robot, (seq, _) in self._seen.items()
-                        if seq >= oldest and robot != self._robot and robot in self._alive)
+        others = sorted(
+            robot
+            for robot, (seq, _) in self._seen.items()
+            if seq >= oldest and robot != self._robot and robot in self._alive
+        )
         xy = np.array([self._seen[robot][1] for robot in others]).reshape(-1, 2)
         return PoseView(self._version, own, fresh, np.array(others, dtype=np.int64), xy)

@@ -292,9 +292,13 @@ def test_bad_payloads_are_counted_and_the_agent_keeps_running(rig):
 def test_silent_tracker_makes_the_pose_stale_and_the_command_zero(rig):
     rig.start(0)
     wait_for(
-        lambda: (c := rig.seen.last_command(0)) is not None and c.controls != (0, 0),
+        lambda: (
+            (c := rig.seen.last_command(0)) is not None
+            and c.controls != (0, 0)
+            and rig.seen.last_status(0) is not None
+        ),
         STARTUP_S,
-        "a moving command",
+        "a moving command and a status",
         abort=rig.spawn.died,
     )
     rig.tracker.running.clear()

@@ -11,9 +11,13 @@ from agents.config import load_agent_config, parse_agent_config
 from anicov.config_errors import ConfigError
 from anicov.geometry import GaussianMixture, Sensor
 
-BASE = {"region": [[0, 0], [4, 0], [4, 3], [0, 3]], "density": {"kind": "uniform"},
-        "sensor": {"a": 2, "b": 1, "c": 1, "theta": 0},
-        "law": {"kind": "single_integrator", "k": 1.0}, "tile_size_m": 0.5}
+BASE = {
+    "region": [[0, 0], [4, 0], [4, 3], [0, 3]],
+    "density": {"kind": "uniform"},
+    "sensor": {"a": 2, "b": 1, "c": 1, "theta": 0},
+    "law": {"kind": "single_integrator", "k": 1.0},
+    "tile_size_m": 0.5,
+}
 
 
 def parse(cli_robot=1, cli_swarm=None, **changes):
@@ -40,16 +44,30 @@ def test_defaults():
 
 
 def test_full_file_round_trip(tmp_path):
-    data = dict(BASE, robot=3, swarm="run-1",
-                density={"kind": "gaussian_mixture", "base": 0.1,
-                         "components": [{"weight": 1, "mean": [1, 1],
-                                         "cov": [[0.2, 0], [0, 0.2]]}]},
-                law={"kind": "unicycle", "k_v": 1.7, "k_omega": 0.5},
-                control_rate_hz=30, status_rate_hz=10, pose_timeout_s=0.3,
-                converge_threshold_m=0.02, converge_release_factor=3,
-                max_speed_m_s=0.3, max_turn_rate_rad_s=None, initial_radius_m=1.5,
-                radius_margin=0.2, radius_shrink_factor=3, region_tolerance_m=0.01,
-                max_frame_lag=1, time_scale=2.0)
+    data = dict(
+        BASE,
+        robot=3,
+        swarm="run-1",
+        density={
+            "kind": "gaussian_mixture",
+            "base": 0.1,
+            "components": [{"weight": 1, "mean": [1, 1], "cov": [[0.2, 0], [0, 0.2]]}],
+        },
+        law={"kind": "unicycle", "k_v": 1.7, "k_omega": 0.5},
+        control_rate_hz=30,
+        status_rate_hz=10,
+        pose_timeout_s=0.3,
+        converge_threshold_m=0.02,
+        converge_release_factor=3,
+        max_speed_m_s=0.3,
+        max_turn_rate_rad_s=None,
+        initial_radius_m=1.5,
+        radius_margin=0.2,
+        radius_shrink_factor=3,
+        region_tolerance_m=0.01,
+        max_frame_lag=1,
+        time_scale=2.0,
+    )
     path = tmp_path / "agent.json"
     path.write_text(json.dumps(data))
     config = load_agent_config(path, robot=3, swarm="run-1")
@@ -72,30 +90,46 @@ def test_per_robot_sensors_select_the_general_mode():
     assert parse(unequal_orientations=True).general
 
 
-@pytest.mark.parametrize("changes, field", [
-    ({"law": {"kind": "single_integrator"}}, "law.k: required"),
-    ({"law": {"kind": "unicycle", "k_v": 1, "k_omega": -1}}, "law.k_omega: expected a number > 0"),
-    ({"law": {"kind": "pid", "k": 1}}, "law.kind: expected one of"),
-    ({"law": {"kind": "unicycle", "k": 1, "k_v": 1, "k_omega": 1}}, "law.k: unknown field"),
-    ({"tile_size_m": None}, "tile_size_m: required field is missing"),
-    ({"tile_size_m": 0}, "tile_size_m: expected a number > 0"),
-    ({"control_rate_hz": "fast"}, "control_rate_hz: expected a number"),
-    ({"speed": 1}, "speed: unknown field"),
-    ({"region": [[0, 0], [1, 1]]}, "region: expected a list of at least 3"),
-    ({"region": [[0, 0], [2, 0], [1, 0.5], [2, 2], [0, 2]]}, "region: the polygon is not convex"),
-    ({"density": {"kind": "gaussian_mixture", "base": 0,
-                  "components": [{"weight": 1, "mean": [0, 0], "cov": [[1, 0], [0, -1]]}]}},
-     "density.components[0].cov: expected a positive definite"),
-    ({"sensor": {"a": 2, "b": 0}}, "sensor.b: expected a number > 0"),
-    ({"sensors": {"x": {"a": 1, "b": 1}}}, "sensors['x']: expected a robot id"),
-    ({"sensors": {"4": {"a": 1}}}, "sensors['4'].b: required field is missing"),
-    ({"converge_release_factor": 0.5}, "converge_release_factor: expected a number >= 1"),
-    ({"max_speed_m_s": -1}, "max_speed_m_s: expected a number > 0"),
-    ({"max_frame_lag": 1.5}, "max_frame_lag: expected an integer"),
-    ({"unequal_orientations": 1}, "unequal_orientations: expected true or false"),
-    ({"robot": 2}, "robot: the file says 2 but --id says 1"),
-    ({"swarm": "a/b"}, "swarm: expected 1-64 characters"),
-])
+@pytest.mark.parametrize(
+    "changes, field",
+    [
+        ({"law": {"kind": "single_integrator"}}, "law.k: required"),
+        (
+            {"law": {"kind": "unicycle", "k_v": 1, "k_omega": -1}},
+            "law.k_omega: expected a number > 0",
+        ),
+        ({"law": {"kind": "pid", "k": 1}}, "law.kind: expected one of"),
+        ({"law": {"kind": "unicycle", "k": 1, "k_v": 1, "k_omega": 1}}, "law.k: unknown field"),
+        ({"tile_size_m": None}, "tile_size_m: required field is missing"),
+        ({"tile_size_m": 0}, "tile_size_m: expected a number > 0"),
+        ({"control_rate_hz": "fast"}, "control_rate_hz: expected a number"),
+        ({"speed": 1}, "speed: unknown field"),
+        ({"region": [[0, 0], [1, 1]]}, "region: expected a list of at least 3"),
+        (
+            {"region": [[0, 0], [2, 0], [1, 0.5], [2, 2], [0, 2]]},
+            "region: the polygon is not convex",
+        ),
+        (
+            {
+                "density": {
+                    "kind": "gaussian_mixture",
+                    "base": 0,
+                    "components": [{"weight": 1, "mean": [0, 0], "cov": [[1, 0], [0, -1]]}],
+                }
+            },
+            "density.components[0].cov: expected a positive definite",
+        ),
+        ({"sensor": {"a": 2, "b": 0}}, "sensor.b: expected a number > 0"),
+        ({"sensors": {"x": {"a": 1, "b": 1}}}, "sensors['x']: expected a robot id"),
+        ({"sensors": {"4": {"a": 1}}}, "sensors['4'].b: required field is missing"),
+        ({"converge_release_factor": 0.5}, "converge_release_factor: expected a number >= 1"),
+        ({"max_speed_m_s": -1}, "max_speed_m_s: expected a number > 0"),
+        ({"max_frame_lag": 1.5}, "max_frame_lag: expected an integer"),
+        ({"unequal_orientations": 1}, "unequal_orientations: expected true or false"),
+        ({"robot": 2}, "robot: the file says 2 but --id says 1"),
+        ({"swarm": "a/b"}, "swarm: expected 1-64 characters"),
+    ],
+)
 def test_errors_name_the_field(changes, field):
     with pytest.raises(ConfigError, match="^" + field.replace("[", r"\[").replace("(", r"\(")):
         parse(**changes)

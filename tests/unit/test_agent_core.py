@@ -19,16 +19,26 @@ REGION = [[0.0, 0.0], [5.0, 0.0], [5.0, 4.0], [0.0, 4.0]]
 SENSOR = {"a": 3.0, "b": 1.0, "c": 1.0, "theta": -math.pi / 2}
 POSITIONS = np.array([[0.6, 0.5], [1.4, 0.9], [0.8, 1.7], [2.9, 2.2], [4.1, 3.3], [3.6, 0.7]])
 # A wide arena where a robot needs only the tiles near it: 49 robots on a jittered grid.
-WIDE = {"region": [[0.0, 0.0], [20.0, 0.0], [20.0, 20.0], [0.0, 20.0]],
-        "sensor": {"a": 2.0, "b": 1.0, "c": 1.0, "theta": 0.3}}
-WIDE_POSITIONS = (np.stack(np.meshgrid(np.arange(7), np.arange(7)), -1).reshape(-1, 2) * 2.8
-                  + 1.6 + np.random.default_rng(5).uniform(-0.5, 0.5, (49, 2)))
+WIDE = {
+    "region": [[0.0, 0.0], [20.0, 0.0], [20.0, 20.0], [0.0, 20.0]],
+    "sensor": {"a": 2.0, "b": 1.0, "c": 1.0, "theta": 0.3},
+}
+WIDE_POSITIONS = (
+    np.stack(np.meshgrid(np.arange(7), np.arange(7)), -1).reshape(-1, 2) * 2.8
+    + 1.6
+    + np.random.default_rng(5).uniform(-0.5, 0.5, (49, 2))
+)
 MIDDLE = 24
 
 
 def make_config(robot=0, **overrides):
-    data = {"region": REGION, "density": {"kind": "uniform"}, "sensor": SENSOR,
-            "law": {"kind": "single_integrator", "k": 0.8}, "tile_size_m": 1.0}
+    data = {
+        "region": REGION,
+        "density": {"kind": "uniform"},
+        "sensor": SENSOR,
+        "law": {"kind": "single_integrator", "k": 0.8},
+        "tile_size_m": 1.0,
+    }
     data.update(overrides)
     return parse_agent_config(data, robot=robot)
 
@@ -40,8 +50,16 @@ class Agent:
         self.config = config
         self.grid = TileGrid.from_region(config.region, config.tile_size_m)
         self.drops = DropCounter(LOG)
-        self.book = PoseBook(config.robot, config.region, self.grid, config.region_tolerance_m,
-                             config.max_frame_lag, config.pose_timeout_s, self.drops, LOG)
+        self.book = PoseBook(
+            config.robot,
+            config.region,
+            self.grid,
+            config.region_tolerance_m,
+            config.max_frame_lag,
+            config.pose_timeout_s,
+            self.drops,
+            LOG,
+        )
         self.core = AgentCore(config, self.grid, LOG)
         self.seq = 0
 
@@ -57,11 +75,19 @@ class Agent:
         owner = self.grid.tiles_of(positions)
         for tile in self.grid.all_tiles() if tiles is None else tiles:
             mine = np.flatnonzero(np.all(owner == tile, axis=1))
-            self.book.add(tile, PoseFrame(stamp_s=self.seq / 30, seq=self.seq, tile=tile,
-                                          ids=ids[mine].tolist(),
-                                          x_m=positions[mine, 0].tolist(),
-                                          y_m=positions[mine, 1].tolist(),
-                                          theta_rad=headings[mine].tolist()), now_s)
+            self.book.add(
+                tile,
+                PoseFrame(
+                    stamp_s=self.seq / 30,
+                    seq=self.seq,
+                    tile=tile,
+                    ids=ids[mine].tolist(),
+                    x_m=positions[mine, 0].tolist(),
+                    y_m=positions[mine, 1].tolist(),
+                    theta_rad=headings[mine].tolist(),
+                ),
+                now_s,
+            )
         self.seq += 1
 
     def decide(self, now_s=0.0):
@@ -74,11 +100,17 @@ def swarm_agent(robot, positions=POSITIONS, **overrides):
     return agent
 
 
-@pytest.mark.parametrize("density", [
-    {"kind": "uniform"},
-    {"kind": "gaussian_mixture", "base": 0.2,
-     "components": [{"weight": 1.5, "mean": [3.5, 2.5], "cov": [[0.6, 0.1], [0.1, 0.4]]}]},
-])
+@pytest.mark.parametrize(
+    "density",
+    [
+        {"kind": "uniform"},
+        {
+            "kind": "gaussian_mixture",
+            "base": 0.2,
+            "components": [{"weight": 1.5, "mean": [3.5, 2.5], "cov": [[0.6, 0.1], [0.1, 0.4]]}],
+        },
+    ],
+)
 def test_decision_equals_centralized_partition(density):
     config = make_config(density=density)
     expected = partition(config.sensor, config.region, POSITIONS, config.density)
@@ -87,11 +119,10 @@ def test_decision_equals_centralized_partition(density):
         agent.frame(POSITIONS)
         decision = agent.decide()
         assert decision.certified and not decision.stale
-        np.testing.assert_allclose(decision.cell.centroid_m, expected.centroids[robot],
-                                   atol=1e-9)
-        np.testing.assert_allclose(decision.controls,
-                                   -0.8 * (POSITIONS[robot] - expected.centroids[robot]),
-                                   atol=1e-9)
+        np.testing.assert_allclose(decision.cell.centroid_m, expected.centroids[robot], atol=1e-9)
+        np.testing.assert_allclose(
+            decision.controls, -0.8 * (POSITIONS[robot] - expected.centroids[robot]), atol=1e-9
+        )
         assert decision.cell.mass == pytest.approx(expected.mass[robot], rel=1e-9)
         assert decision.cell.cost == pytest.approx(expected.cost[robot], rel=1e-9)
 
@@ -102,8 +133,11 @@ def test_neighbours_are_the_voronoi_neighbours():
     agent = swarm_agent(0)
     agent.frame(POSITIONS)
     neighbours = agent.decide().cell.neighbours.tolist()
-    shared = [j for j in range(1, len(POSITIONS))
-              if sum(np.min(np.linalg.norm(cells[j] - v, axis=1)) < 1e-9 for v in cells[0]) >= 2]
+    shared = [
+        j
+        for j in range(1, len(POSITIONS))
+        if sum(np.min(np.linalg.norm(cells[j] - v, axis=1)) < 1e-9 for v in cells[0]) >= 2
+    ]
     assert neighbours == shared and neighbours
 
 
@@ -242,11 +276,16 @@ def test_old_tiles_do_not_count_as_known():
 
 def test_converged_hysteresis():
     # A lone robot's cell is all of Q whatever its position: the centroid stays put.
-    agent = swarm_agent(0, POSITIONS[:1], converge_threshold_m=0.05,
-                        converge_release_factor=2.0)
+    agent = swarm_agent(0, POSITIONS[:1], converge_threshold_m=0.05, converge_release_factor=2.0)
     centroid = agent.config.region.centroid
-    for offset_m, converged in [(0.2, False), (0.04, True), (0.09, True), (0.11, False),
-                                (0.06, False), (0.05, True)]:
+    for offset_m, converged in [
+        (0.2, False),
+        (0.04, True),
+        (0.09, True),
+        (0.11, False),
+        (0.06, False),
+        (0.05, True),
+    ]:
         agent.frame([centroid + [offset_m, 0.0]])
         decision = agent.decide()
         assert decision.converged == converged, offset_m
@@ -259,8 +298,9 @@ def test_speed_limit_keeps_the_direction():
     decision = agent.decide()
     direction = decision.cell.centroid_m - POSITIONS[0]
     assert np.hypot(*decision.controls) == pytest.approx(0.01)
-    np.testing.assert_allclose(np.array(decision.controls) / 0.01,
-                               direction / np.linalg.norm(direction), atol=1e-12)
+    np.testing.assert_allclose(
+        np.array(decision.controls) / 0.01, direction / np.linalg.norm(direction), atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("heading, forward", [(None, True), ("away", False)])
@@ -286,8 +326,9 @@ def test_unicycle_drives_toward_the_centroid(heading, forward):
 
 def test_unicycle_turn_rate_limit():
     law = {"kind": "unicycle", "k_v": 0.5, "k_omega": 5.0}
-    agent = swarm_agent(0, law=law, max_turn_rate_rad_s=0.2, max_speed_m_s=0.01,
-                        initial_radius_m=100.0)
+    agent = swarm_agent(
+        0, law=law, max_turn_rate_rad_s=0.2, max_speed_m_s=0.01, initial_radius_m=100.0
+    )
     headings = np.zeros(len(POSITIONS))
     headings[0] = 2.0
     agent.frame(POSITIONS, headings)
@@ -302,10 +343,8 @@ def test_general_mode_uses_the_grid_partition_of_everyone():
     agent.frame(POSITIONS)
     decision = agent.decide()
     assert decision.tiles is None and decision.certified
-    sensors = [Sensor(**tilted) if i == 3 else agent.config.sensor
-               for i in range(len(POSITIONS))]
-    expected = grid_partition(sensors, agent.config.region, POSITIONS, agent.config.density,
-                              0.02)
+    sensors = [Sensor(**tilted) if i == 3 else agent.config.sensor for i in range(len(POSITIONS))]
+    expected = grid_partition(sensors, agent.config.region, POSITIONS, agent.config.density, 0.02)
     np.testing.assert_allclose(decision.cell.centroid_m, expected.centroids[0], atol=1e-9)
     assert set(decision.cell.neighbours.tolist()) >= {1, 2}
 
@@ -319,20 +358,33 @@ def test_general_mode_waits_for_every_tile():
 
 def test_book_drops_duplicates_old_frames_out_of_region_and_mismatched_tiles():
     agent = swarm_agent(0)
-    frame = PoseFrame(stamp_s=0.0, seq=5, tile=(0, 0), ids=[0], x_m=[0.5], y_m=[0.5],
-                      theta_rad=[0.0])
+    frame = PoseFrame(
+        stamp_s=0.0, seq=5, tile=(0, 0), ids=[0], x_m=[0.5], y_m=[0.5], theta_rad=[0.0]
+    )
     agent.book.add((0, 0), frame, 0.0)
     agent.book.add((0, 0), frame, 0.0)
     older = PoseFrame(stamp_s=0.0, seq=4, tile=(0, 0), ids=[], x_m=[], y_m=[], theta_rad=[])
     agent.book.add((0, 0), older, 0.0)
     agent.book.add((1, 0), older, 0.0)
-    outside = PoseFrame(stamp_s=0.1, seq=6, tile=(0, 0), ids=[0, 1], x_m=[0.5, -3.0],
-                        y_m=[0.6, 0.5], theta_rad=[0.0, 0.0])
+    outside = PoseFrame(
+        stamp_s=0.1,
+        seq=6,
+        tile=(0, 0),
+        ids=[0, 1],
+        x_m=[0.5, -3.0],
+        y_m=[0.6, 0.5],
+        theta_rad=[0.0, 0.0],
+    )
     agent.book.add((0, 0), outside, 0.0)
     beyond = PoseFrame(stamp_s=0.1, seq=6, tile=(9, 9), ids=[], x_m=[], y_m=[], theta_rad=[])
     agent.book.add((9, 9), beyond, 0.0)
-    assert agent.drops.snapshot() == {"duplicate": 1, "out_of_order": 1, "tile_mismatch": 1,
-                                      "out_of_region": 1, "tile_outside_grid": 1}
+    assert agent.drops.snapshot() == {
+        "duplicate": 1,
+        "out_of_order": 1,
+        "tile_mismatch": 1,
+        "out_of_region": 1,
+        "tile_outside_grid": 1,
+    }
     view = agent.book.view()
     np.testing.assert_allclose(view.own.xy_m, [0.5, 0.6])
     assert view.own.seq == 6 and view.ids.tolist() == []
@@ -340,8 +392,9 @@ def test_book_drops_duplicates_old_frames_out_of_region_and_mismatched_tiles():
 
 def test_pose_just_outside_the_region_is_projected_in():
     agent = swarm_agent(0, region_tolerance_m=0.05)
-    frame = PoseFrame(stamp_s=0.0, seq=0, tile=(0, 0), ids=[0], x_m=[-0.02], y_m=[0.5],
-                      theta_rad=[0.0])
+    frame = PoseFrame(
+        stamp_s=0.0, seq=0, tile=(0, 0), ids=[0], x_m=[-0.02], y_m=[0.5], theta_rad=[0.0]
+    )
     agent.book.add((0, 0), frame, 0.0)
     np.testing.assert_allclose(agent.book.view().own.xy_m, [0.0, 0.5])
     assert agent.drops.total == 0
