@@ -317,12 +317,17 @@ class Launcher:
             self._reported.discard(agent_name(robot))
             detail["pid"] = self.supervisor.start(self.spec(agent_name(robot))).pid
         elif action.action == "stop_tracker":
+            # announced when the camera goes dark, not after the tracker's graceful exit
             self._stopped.add("tracker")
-            detail["exit_code"] = self.supervisor.stop(["tracker"])["tracker"]
+            detail["pid"] = self.supervisor.children["tracker"].pid
+            self.publish(action.action, robot, **detail)
+            code = self.supervisor.stop(["tracker"])["tracker"]
+            log.info("tracker (pid %d) stopped with exit code %d", detail["pid"], code)
         else:
             self._stopped.discard("tracker")
             detail["pid"] = self.supervisor.start(self.spec("tracker")).pid
-        self.publish(action.action, robot, **detail)
+        if action.action != "stop_tracker":
+            self.publish(action.action, robot, **detail)
         self.schedule.undo_later(action, robot, sim_s)
         self.view.mark(time.monotonic())
         self.hold.reset()

@@ -1,0 +1,85 @@
+"""``anicov run`` life cycle: Ctrl-C, a SIGKILLed launcher, an existing router, events.
+
+Real processes on loopback; every wait is a condition with a deadline, and every test
+checks that no process of the run is left behind.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+
+import numpy as np
+import pytest
+
+from deploy.recording import read_recording
+from deploy.scenario import scenario_path
+
+from .conftest import free_port, wait_for
+from .launch import assert_no_orphans, launch
+
+pytestmark = pytest.mark.integration
+
+STARTUP_S = 120.0
+
+
+def test_ctrl_c_stops_a_run_on_an_existing_router(tmp_path, spawn):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = spawn("deploy.cli", "router", "--listen", endpoint, name="router")
+    wait_for(lambda: "router listening on" in router.stdout(), 30, "the router", abort=spawn.died)
+    out = tmp_path / "run"
+    run = launch("paper-5.1", out, "--connect", endpoint, "--max-time", "600")
+    wait_for(lambda: "alive 4/4" in run.output(), STARTUP_S, "all four agents alive")
+    run.signal(signal.SIGINT)
+    assert run.wait(120) == 130, run.output()[-3000:]
+    assert_no_orphans(out)
+    assert router.alive  # the launcher used the router, it did not own it
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stop_reason"] == "interrupted"
+    assert summary["recording_complete"]
+    assert set(summary["exit_codes"].values()) == {0}, summary["exit_codes"]
+
+
+def test_a_sigkilled_launcher_takes_its_children_along(tmp_path):
+    out = tmp_path / "run"
+    run = launch("paper-5.1", out, "--max-time", "600")
+    wait_for(lambda: "alive 4/4" in run.output(), STARTUP_S, "all four agents alive")
+    run.signal(signal.SIGKILL)
+    run.wait(30)
+    assert_no_orphans(out)  # PR_SET_PDEATHSIG, set by the exec stub of every child
+
+
+def test_scheduled_kill_restart_and_silent_tracker(tmp_path):
+    scenario = tmp_path / "events.toml"
+    scenario.write_text(scenario_path("paper-5.1").read_text() + """
+[[events]]
+at_s = 3.0
+action = "kill"
+robot = 3
+duration_s = 3.0   # restarted at 6 s
+
+[[events]]
+at_s = 8.0
+action = "stop_tracker"
+duration_s = 2.0   # started again at 10 s
+""")
+    out = tmp_path / "run"
+    run = launch(scenario, out, "--time-scale", "4")
+    assert run.wait() == 0, run.output()[-4000:]
+    assert_no_orphans(out)
+    summary = json.loads((out / "summary.json").read_text())
+    actions = [(e["action"], e["robot"]) for e in summary["events"]]
+    assert actions == [("kill", 3), ("restart", 3), ("stop_tracker", None),
+                       ("start_tracker", None)]
+    times = [e["t_s"] for e in summary["events"]]
+    assert times == pytest.approx([3.0, 6.0, 8.0, 10.0], abs=0.5)
+    assert summary["events"][0]["detection_s"] < 1.0
+    assert summary["failed_robots"] == [] and summary["converged"]
+    assert summary["exit_codes"]["agent-3"] == 0  # the restarted instance, stopped cleanly
+
+    # without camera frames the agents' poses go stale and every robot holds still
+    recording = read_recording(out / "run.mcap")
+    stale_s = times[2] + recording.scenario.agent.pose_timeout_s + 0.2
+    quiet = (recording.truth.sim_s > stale_s) & (recording.truth.sim_s < times[3])
+    assert np.count_nonzero(quiet) > 10
+    assert np.ptp(recording.truth.xy_m[quiet], axis=0).max() < 1e-9
