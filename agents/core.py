@@ -136,11 +136,6 @@ class AgentCore:
         # A listening radius this large covers every tile from anywhere in the grid.
         self._reach_all_m = grid.tile_size_m * math.hypot(grid.nx, grid.ny)
 
-    @property
-    def radius_m(self) -> float:
-        """The current listening radius, metres."""
-        return self._radius_m
-
     def decide(self, view: PoseView, now_s: float) -> Decision:
         """The command, status and listening tiles for ``view`` at ``now_s``.
 

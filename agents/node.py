@@ -32,6 +32,7 @@ from agents.core import AgentCore, Decision
 from agents.poses import PoseBook, Tile
 from anicov.config_errors import ConfigError
 from anicov.wire import (
+    LAW_SINGLE_INTEGRATOR,
     Command,
     DropCounter,
     PoseFrame,
@@ -242,7 +243,7 @@ class AgentNode:
         self, first: float, second: float, pose_stamp_s: float, stamp_s: float
     ) -> None:
         law = self._config.law.kind
-        pair = ("vx_m_s", "vy_m_s") if law == "single_integrator" else ("v_m_s", "omega_rad_s")
+        pair = ("vx_m_s", "vy_m_s") if law == LAW_SINGLE_INTEGRATOR else ("v_m_s", "omega_rad_s")
         command = Command(
             robot=self._config.robot,
             seq=self._cmd_seq,

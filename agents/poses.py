@@ -145,11 +145,6 @@ class PoseBook:
         self._version += 1
         self._logger.info("robot %d is %s", robot, "alive" if alive else "gone")
 
-    @property
-    def alive(self) -> frozenset[int]:
-        """Ids of the robots whose liveliness token is present."""
-        return frozenset(self._alive)
-
     def add(self, key_tile: Tile, frame: PoseFrame, received_s: float) -> None:
         """Store a decoded frame that arrived on tile key ``key_tile`` at ``received_s``.
 
