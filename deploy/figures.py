@@ -3,7 +3,7 @@
 - ``trajectories.png``: the robots' true paths over Q with the final anisotropic
   partition of the robots still in the swarm, as the paper's Figs. 6b and 15/16: squares
   at the start, circles at the end, ``+`` at the final centroids, ``x`` where a robot
-  failed.
+  failed and hollow diamonds where the others were at that moment.
 - ``cost.png``: ``H`` over simulated time (Fig. 8, here on a log axis so the tail
   shows), events as vertical lines.
 - ``min_distance.png``: the smallest distance between two robots over time (Fig. 7),
@@ -61,6 +61,14 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
             ax.plot(*xy[gone], "x", color=colour, ms=10, mew=2.5)
         ax.annotate(str(int(robot)), xy[0], textcoords="offset points", xytext=(5, -11),
                     fontsize=8, color=colour)
+    kills = [e for e in summary["events"] if e["action"] == "kill"]
+    for event in kills:
+        at = min(int(np.searchsorted(truth.sim_s[: run.frames], event["t_s"])), last)
+        others = run.alive[at] & (truth.ids != event["robot"])
+        ax.plot(truth.xy_m[at, others, 0], truth.xy_m[at, others, 1], "D", color="0.2",
+                mfc="none", ms=8, mew=1.0)
+    if kills:
+        ax.plot([], [], "D", color="0.2", mfc="none", label="at the failure")
     ax.plot([], [], "s", color="0.3", mfc="white", label="start")
     ax.plot([], [], "o", color="0.3", label="end")
     if not np.all(alive):
@@ -113,8 +121,8 @@ def cost(recording, run, summary: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def min_distance(recording, run, path: Path) -> None:
-    """Smallest pairwise distance between robots in the swarm over time."""
+def min_distance(recording, run, summary: dict, path: Path) -> None:
+    """Smallest pairwise distance between robots in the swarm over time, with the events."""
     sim_s = recording.truth.sim_s[: run.frames]
     distance = np.where(np.isfinite(run.min_distance_m), run.min_distance_m, np.nan)
     contact = 2 * recording.scenario.dynamics.radius_m
@@ -122,6 +130,7 @@ def min_distance(recording, run, path: Path) -> None:
     ax.plot(sim_s, distance, "-", color="tab:blue", lw=1.5, label="min distance")
     ax.axhline(contact, color="tab:red", ls="--", lw=1.0,
                label=f"bodies touch (2r = {contact:g} m)")
+    _mark_events(ax, summary)
     ax.set_ylim(bottom=0)
     ax.set_xlabel("t [s] (simulated)")
     ax.set_ylabel(r"$\min_{i<j} \|p_i - p_j\|$ [m]")

@@ -51,7 +51,7 @@ from anicov.wire.runtime import LOG_FORMAT, add_logging_argument, stop_on_signal
 from anicov.wire.session import make_config
 from deploy import process_configs, report
 from deploy.monitor import ConvergedHold, SimClock, SwarmView
-from deploy.progress import Progress, Snapshot
+from deploy.progress import AnnounceHandler, Progress, Snapshot
 from deploy.recorder import RUN_END_EVENT
 from deploy.router import open_router
 from deploy.scenario import Scenario, load_scenario
@@ -476,11 +476,14 @@ def _overridden(scenario: Scenario, args: argparse.Namespace) -> Scenario:
     return dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, **changes))
 
 
-def _configure_logging(level: str, folder: RunFolder) -> None:
-    logging.basicConfig(level=level, format=LOG_FORMAT)
-    handler = logging.FileHandler(folder.log("launcher"))
-    handler.setFormatter(logging.Formatter(LOG_FORMAT))
-    logging.getLogger().addHandler(handler)
+def _configure_logging(level: str, folder: RunFolder, progress: Progress, live: bool) -> None:
+    """Log to stderr (through the live line when it is on) and to ``logs/launcher.log``."""
+    root = logging.getLogger()
+    root.setLevel(level)
+    for handler in (AnnounceHandler(progress) if live else logging.StreamHandler(),
+                    logging.FileHandler(folder.log("launcher"))):
+        handler.setFormatter(logging.Formatter(LOG_FORMAT))
+        root.addHandler(handler)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -493,8 +496,7 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     swarm = scenario.swarm or f"{scenario.name}-{os.getpid()}-{time.strftime('%H%M%S')}"
     folder.write_configs(scenario, swarm)
-    _configure_logging(args.log_level, folder)
     live = sys.stderr.isatty() and not args.no_progress
-    launcher = Launcher(scenario, folder, swarm, list(args.connect),
-                        Progress(sys.stderr, live))
-    return launcher.execute()
+    progress = Progress(sys.stderr, live)
+    _configure_logging(args.log_level, folder, progress, live)
+    return Launcher(scenario, folder, swarm, list(args.connect), progress).execute()

@@ -2,12 +2,14 @@
 
 On a terminal it is one line redrawn in place (``\\r`` and erase-to-end-of-line) a few
 times a second; otherwise, or with ``--no-progress``, it is a plain line every few wall
-seconds, fit for a log file or CI. Announcements (events, warnings) are printed on a line
-of their own without breaking the live line.
+seconds, fit for a log file or CI. Announcements (events, and log records through
+:class:`AnnounceHandler`) are printed on a line of their own without breaking the live
+line.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass
@@ -98,3 +100,22 @@ class Progress:
         if self._live and self._line:
             self._stream.write("\n")
             self._stream.flush()
+        self._line = ""  # later announcements no longer redraw it
+
+
+class AnnounceHandler(logging.Handler):
+    """A logging handler that prints through :meth:`Progress.announce`.
+
+    Installed instead of the plain stderr handler while the live line is on, so a log
+    record never lands in the middle of the line.
+    """
+
+    def __init__(self, progress: Progress) -> None:
+        super().__init__()
+        self._progress = progress
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            self._progress.announce(self.format(record))
+        except Exception:  # noqa: BLE001 - logging must never raise
+            self.handleError(record)

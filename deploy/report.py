@@ -210,7 +210,7 @@ def build(run_dir: Path) -> dict:
                                           encoding="utf-8")
     figures.trajectories(recording, run, summary, run_dir / "trajectories.png")
     figures.cost(recording, run, summary, run_dir / "cost.png")
-    figures.min_distance(recording, run, run_dir / "min_distance.png")
+    figures.min_distance(recording, run, summary, run_dir / "min_distance.png")
     return summary
 
 
