@@ -11,6 +11,9 @@
   msgpack map ``{"v": 1, "kind": "liveliness", "alive": true | false}``.
 - Log time and publish time are the receive time (Unix nanoseconds); the sim time of a
   message is in its own ``stamp_s``.
+- Every :data:`FLUSH_PERIOD_S` the chunk in progress is written out, so a recorder that
+  dies (e.g. with a SIGKILLed launcher) leaves a readable file missing only the last
+  seconds.
 - The scenario file is attached (``scenario.toml``) and the run's identity is in the
   metadata record ``anicov.run``, so ``anicov report`` needs nothing but this file.
 
@@ -47,6 +50,7 @@ RUN_METADATA = "anicov.run"
 SCENARIO_ATTACHMENT = "scenario.toml"
 CHUNK_BYTES = 256 * 1024
 QUEUE_POLL_S = 0.1
+FLUSH_PERIOD_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -117,6 +121,10 @@ class McapLog:
         self.count += 1
         return kind
 
+    def flush(self) -> None:
+        """Write the chunk in progress to the file (so a crash loses only what follows)."""
+        self._writer.flush()
+
     def close(self) -> None:
         """Write the summary and footer and close the file."""
         self._writer.finish()
@@ -165,7 +173,11 @@ def main(out: Path, scenario: Path, swarm: str, zenoh_config: zenoh.Config,
                                                          history=True)
         print(f"recording anicov/{swarm}/** to {out}", flush=True)
         ended = False
+        next_flush_s = time.monotonic() + FLUSH_PERIOD_S
         while not (ended or stop.is_set()):
+            if time.monotonic() >= next_flush_s:
+                recording.flush()
+                next_flush_s += FLUSH_PERIOD_S
             try:
                 item = inbox.get(timeout=QUEUE_POLL_S)
             except queue.Empty:

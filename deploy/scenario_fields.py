@@ -71,7 +71,7 @@ class Table:
             return None
         bounds = [("> 0" if positive else None), (f">= {minimum}" if minimum is not None else None),
                   (f"<= {maximum}" if maximum is not None else None)]
-        expected = " and ".join(["a finite number", *filter(None, bounds)])
+        expected = _expected("a finite number", bounds)
         if isinstance(value, bool) or not isinstance(value, int | float) \
                 or not math.isfinite(value):
             raise self.error(key, expected, value)
@@ -86,7 +86,7 @@ class Table:
         value = self.raw(key, default)
         bounds = [(f">= {minimum}" if minimum is not None else None),
                   (f"<= {maximum}" if maximum is not None else None)]
-        expected = " and ".join(["an integer", *filter(None, bounds)])
+        expected = _expected("an integer", bounds)
         if isinstance(value, bool) or not isinstance(value, int) \
                 or (minimum is not None and value < minimum) \
                 or (maximum is not None and value > maximum):
@@ -151,6 +151,12 @@ class Table:
         if unknown:
             raise ConfigError(f"{self.name(unknown[0])}: unknown field; this table takes "
                               f"{sorted(self._read)}")
+
+
+def _expected(what: str, bounds: list[str | None]) -> str:
+    """``"an integer >= 0 and <= 9"``."""
+    given = [b for b in bounds if b]
+    return f"{what} {' and '.join(given)}" if given else what
 
 
 def _is_number(value: Any) -> bool:

@@ -1,0 +1,151 @@
+"""``anicov report`` on a synthetic recording written with the recorder's own MCAP writer.
+
+Three robots move in straight lines; robot 2 is killed at t = 2 s, its token vanishes,
+and the survivors drop it from their neighbours about 0.3 s later. Every figure the summary
+states is checked against the geometry core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+
+from anicov.geometry import partition
+from anicov.wire import Event, Status, TruthFrame, WorldStatus
+from deploy import report
+from deploy.recorder import McapLog, Received, liveliness_payload
+from deploy.recording import read_recording
+from deploy.scenario import parse_scenario
+
+SCENARIO = """
+name = "synthetic"
+region = [[0, 0], [2, 0], [2, 2], [0, 2]]
+sensor = { a = 2.0, b = 1.0, theta = 0.3 }
+[robots]
+poses = [[0.2, 0.2], [0.4, 0.3], [0.3, 0.6]]
+[agent]
+gain_1_s = 1.0
+"""
+SWARM = "synth"
+BASE_NS = 1_800_000_000 * 10**9
+FRAME_S = 0.1
+FRAMES = 51  # 0 .. 5 s
+KILL_S = 2.0
+DETECTED_S = 0.25  # the first status without robot 2 is the one of the frame at 2.3 s
+START = np.array([[0.2, 0.2], [0.4, 0.3], [0.3, 0.6]])
+END = np.array([[0.5, 1.5], [1.5, 0.5], [0.3, 0.6]])
+
+
+def ns(sim_s: float) -> int:
+    """Receive time of sim time ``sim_s`` (time scale 1)."""
+    return BASE_NS + round(sim_s * 1e9)
+
+
+def positions(sim_s: float) -> np.ndarray:
+    """Robots 0, 1 move linearly over 4 s; robot 2 never moves."""
+    return START + min(sim_s / 4.0, 1.0) * (END - START)
+
+
+def write_recording(path, complete: bool = True) -> None:
+    log = McapLog(path, {"swarm": SWARM}, SCENARIO)
+
+    def put(key, message, sim_s):
+        log.write(Received(f"anicov/{SWARM}/{key}", message.encode(), ns(sim_s)))
+
+    def event(name, sim_s, robot=None, **detail):
+        put("event", Event(stamp_s=sim_s, name=name, robot=robot, detail=json.dumps(detail)),
+            sim_s)
+
+    for robot in range(3):
+        log.write(Received(f"anicov/{SWARM}/alive/{robot}", liveliness_payload(True), ns(-1)))
+    event("run_start", 0.0)
+    for k in range(FRAMES):
+        t = k * FRAME_S
+        xy = positions(t)
+        put("truth", TruthFrame(stamp_s=t, seq=k, radius_m=0.05, ids=[0, 1, 2], x_m=xy[:, 0],
+                                y_m=xy[:, 1], theta_rad=[0, 0, 0]), t + 0.001)
+        for robot in (0, 1, 2) if t < KILL_S else (0, 1):
+            knows_2 = t < KILL_S + DETECTED_S or robot == 2
+            neighbours = [r for r in (0, 1, 2) if r != robot and (r != 2 or knows_2)]
+            put(f"status/{robot}", Status(
+                robot=robot, seq=k, stamp_s=t, position=xy[robot], centroid=xy[robot],
+                mass=1.0, cost=0.1, cell=np.zeros((0, 2)), neighbours=neighbours,
+                certified=True, converged=t > 4.0, stale=False, drops={}, rate_hz=10.0),
+                t + 0.002)
+        if k == 10:
+            put("world/status", WorldStatus(stamp_s=t, seq=0, halted=[], collisions=[[0, 1]],
+                                            drops={}, counters={}), t)
+        if t == KILL_S:
+            event("kill", t + 0.003, robot=2, trigger="at_s=2")
+            log.write(Received(f"anicov/{SWARM}/alive/2", liveliness_payload(False),
+                               ns(t + 0.01)))
+    log.flush()  # what a recorder has on disk when it dies here
+    event("run_stop", 5.0, reason="converged")
+    event("run_end", 5.1, exit_codes={"agent-0": 0, "agent-1": 0, "agent-2": -9})
+    if complete:
+        log.close()
+
+
+@pytest.fixture
+def run_dir(tmp_path):
+    write_recording(tmp_path / "run.mcap")
+    return tmp_path
+
+
+def test_the_summary_states_what_happened(run_dir):
+    summary = report.build(run_dir)
+    scenario = parse_scenario(SCENARIO)
+    final = positions(5.0)
+    expected = partition(scenario.shared_sensor, scenario.region, final[:2],
+                         scenario.density).total_cost
+    assert summary["final_cost"] == pytest.approx(expected, rel=1e-12)
+    assert summary["final_positions"] == {"0": final[0].tolist(), "1": final[1].tolist()}
+    assert summary["failed_robots"] == [2]
+    assert summary["converged"] and summary["stop_reason"] == "converged"
+    assert summary["exit_codes"]["agent-2"] == -9
+    assert summary["collisions"] == [[0, 1]]
+    assert summary["recording_complete"]
+    (kill,) = summary["events"]
+    assert (kill["action"], kill["robot"], kill["trigger"]) == ("kill", 2, "at_s=2")
+    assert kill["t_s"] == pytest.approx(KILL_S + 0.002, abs=1e-6)
+    assert kill["detection_s"] == pytest.approx(2.3 + 0.002 - (KILL_S + 0.003), abs=1e-6)
+    distances = np.linalg.norm(positions(0.0)[:, None] - positions(0.0)[None], axis=-1)
+    assert summary["min_distance_m"] <= distances[np.triu_indices(3, 1)].min() + 1e-12
+    for name in ("summary.json", "trajectories.png", "cost.png", "min_distance.png"):
+        assert (run_dir / name).stat().st_size > 0
+    assert json.loads((run_dir / "summary.json").read_text()) == summary
+
+
+def test_cost_is_the_exact_partition_of_the_robots_alive_at_each_instant(run_dir):
+    recording = read_recording(run_dir / "run.mcap")
+    run = report.series(recording)
+    scenario = recording.scenario
+    for index, cost in zip(run.cost_index, run.cost, strict=True):
+        t = recording.truth.sim_s[index]
+        alive = [0, 1] if recording.truth.log_ns[index] > ns(KILL_S + 0.01) else [0, 1, 2]
+        assert run.alive[index].tolist() == [r in alive for r in range(3)]
+        xy = positions(t)[alive]
+        assert cost == pytest.approx(partition(scenario.shared_sensor, scenario.region, xy,
+                                               scenario.density).total_cost, rel=1e-12)
+
+
+def test_settling_time_is_the_first_time_the_cost_stays_in_the_band():
+    sim_s = np.arange(6.0)
+    cost = np.array([10.0, 3.0, 1.2, 1.05, 1.09, 1.0])
+    assert report.settling_time_s(sim_s, cost, 1.0) == 3.0
+    assert report.settling_time_s(sim_s, np.ones(6), 1.0) == 0.0
+
+
+def test_a_recording_cut_short_still_reads(tmp_path):
+    write_recording(tmp_path / "run.mcap", complete=False)
+    recording = read_recording(tmp_path / "run.mcap")
+    assert not recording.complete
+    assert len(recording.truth.sim_s) > 0
+
+
+def test_a_folder_without_a_recording_is_a_clear_error(tmp_path, capsys):
+    assert report.run(argparse.Namespace(run_dir=tmp_path)) == 2
+    assert "run.mcap" in capsys.readouterr().err
