@@ -24,7 +24,8 @@ from matplotlib.patches import Polygon  # noqa: E402
 from anicov.geometry import partition  # noqa: E402
 
 DPI = 150
-ACTION_COLOURS = {"kill": "tab:red", "restart": "tab:green", "stop_tracker": "tab:orange",
+ACTION_COLOURS = {"kill": "tab:red", "exit": "tab:red", "restart": "tab:green",
+                  "respawn": "tab:green", "stop_tracker": "tab:orange",
                   "start_tracker": "tab:blue"}
 
 
@@ -61,7 +62,7 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
             ax.plot(*xy[gone], "x", color=colour, ms=10, mew=2.5)
         ax.annotate(str(int(robot)), xy[0], textcoords="offset points", xytext=(5, -11),
                     fontsize=8, color=colour)
-    kills = [e for e in summary["events"] if e["action"] == "kill"]
+    kills = [e for e in summary["events"] if e["action"] in ("kill", "exit")]
     for event in kills:
         at = min(int(np.searchsorted(truth.sim_s[: run.frames], event["t_s"])), last)
         others = run.alive[at] & (truth.ids != event["robot"])

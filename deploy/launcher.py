@@ -10,9 +10,10 @@
    first status). Starting the world last is the start gate: simulated time 0 is when
    every agent is already listening, so no robot gets a head start.
 4. Watch: live progress, the scheduled events (:mod:`deploy.schedule`), each announced
-   on ``anicov/{swarm}/event`` so it is recorded; stop at ``run.max_time_s``, at
-   convergence (``run.stop_when_converged``), on Ctrl-C, or when the world, tracker or
-   recorder dies.
+   on ``anicov/{swarm}/event`` so it is recorded; a process that exits by itself is
+   respawned if its table says ``respawn = true`` (the ros2-launch habit, at most
+   :data:`MAX_RESPAWNS` times); stop at ``run.max_time_s``, at convergence
+   (``run.stop_when_converged``), on Ctrl-C, or when the world, tracker or recorder dies.
 5. Stop (:mod:`deploy.supervisor`): agents, then tracker and world, each SIGINT ->
    SIGTERM -> SIGKILL; the ``run_end`` event carries the exit codes and tells the
    recorder to close ``run.mcap``; then the report is built from it (:mod:`deploy.report`).
@@ -61,6 +62,7 @@ from deploy.supervisor import ProcessSpec, Supervisor, wait_until
 log = logging.getLogger("anicov.run")
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 WATCH_PERIOD_S = 0.05
+MAX_RESPAWNS = 3  # per process, so a crash loop ends
 ESSENTIAL = ("recorder", "tracker", "world")
 
 
@@ -334,15 +336,26 @@ class Launcher:
         who = "" if robot is None else f" robot {robot}"
         self.progress.announce(f"t {sim_s:7.2f} s: {action.action}{who} ({action.trigger})")
 
+    def _respawns(self, name: str) -> bool:
+        """Whether ``name`` is declared ``respawn`` and has respawns left."""
+        declared = self.scenario.camera.respawn if name == "tracker" \
+            else name.startswith("agent-") and self.scenario.agent.respawn
+        return declared and self.supervisor.starts[name] <= MAX_RESPAWNS
+
     def _unexpected_exit(self) -> str | None:
-        """Stop reason if an essential process died; announces agents that died alone."""
+        """Respawn or report what exited by itself; a stop reason if it was essential."""
         for name, code in self.supervisor.exited().items():
             if name in self._killed or name in self._stopped or name in self._reported:
+                continue
+            robot = int(name.removeprefix("agent-")) if name.startswith("agent-") else None
+            if self._respawns(name):
+                pid = self.supervisor.start(self.spec(name)).pid
+                self.publish("respawn", robot, process=name, exit_code=code, pid=pid)
+                self.progress.announce(f"{name} exited with code {code}; respawned")
                 continue
             if name in ESSENTIAL:
                 return f"{name} exited with code {code} (see {self.folder.log(name)})"
             self._reported.add(name)  # once; the survivors carry on
-            robot = int(name.removeprefix("agent-"))
             self.publish("exit", robot, exit_code=code)
             self.progress.announce(f"{name} exited by itself with code {code}")
         return None

@@ -10,10 +10,11 @@ then the survivors' next control tick), which does not scale with ``time_scale``
   token vanishes), not summed from the agents' own, possibly stale, terms.
 - ``settling_time_s``: the first time from which ``H`` stays within 10 % of its final
   value (the paper's settling step, Sec. 5.2, in seconds).
-- ``events``: each scheduled action with its time; for a kill, ``detection_s`` is the
-  time from the kill until every survivor's status had dropped the robot from its
-  neighbours for good (``null`` if one never did), and ``settling_s`` the time from the
-  event until ``H`` stays within 10 % of the final value.
+- ``events``: each scheduled action (and each process exit or respawn the launcher saw)
+  with its time and ``settling_s``, the time from the event until ``H`` stays within
+  10 % of the final value; for a kill (or an agent's own exit), ``detection_s`` is the
+  time from the event until every survivor's status had dropped the robot from its
+  neighbours for good (``null`` if one never did).
 - ``converged``: the swarm was converged (:class:`deploy.monitor.SwarmView`) when the
   launcher stopped the run.
 """
@@ -33,7 +34,10 @@ from deploy import figures
 from deploy.monitor import SwarmView
 from deploy.recording import Recording, read_recording
 
-ACTIONS = ("kill", "restart", "stop_tracker", "start_tracker")
+ACTIONS = ("kill", "restart", "stop_tracker", "start_tracker", "exit", "respawn")
+"""Events of the summary: the scheduled actions, and processes that exited by themselves
+(``exit``: an agent the survivors must do without) or were respawned."""
+FAILURES = ("kill", "exit")
 SETTLING_BAND = 0.1
 MAX_COST_SAMPLES = 400
 GRID_PIXELS_PER_SIDE = 200
@@ -141,7 +145,7 @@ def event_entries(recording: Recording, costs_s: np.ndarray, cost: np.ndarray,
         later = costs_s >= at_s
         entry["settling_s"] = settling_time_s(costs_s[later], cost[later], final) - at_s \
             if np.any(later) else None
-        if event.name == "kill":
+        if event.name in FAILURES:
             next_ns = actions[k + 1][0] if k + 1 < len(actions) else stop_ns
             entry["detection_s"] = detection_s(recording, log_ns, event.robot, next_ns)
         entries.append(entry)
@@ -163,7 +167,7 @@ def converged_at_stop(recording: Recording) -> bool:
         elif kind == 1:
             view.on_liveliness(*item)
         else:
-            if item.name == "kill" and item.robot is not None:
+            if item.name in FAILURES and item.robot is not None:
                 view.on_liveliness(item.robot, False)
             view.mark(log_ns)
     return view.converged

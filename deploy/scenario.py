@@ -72,6 +72,7 @@ class AgentLaw:
     """The onboard controller: law, gains (1/s), rate (sim Hz), timeout (sim s), threshold (m).
 
     The agent computes and publishes one command and one status per control tick.
+    ``respawn``: restart an agent process that exits by itself (not one an event kills).
     """
 
     law: str
@@ -81,6 +82,7 @@ class AgentLaw:
     control_rate_hz: float
     pose_timeout_s: float
     converge_threshold_m: float
+    respawn: bool
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,7 @@ class Camera:
     noise (``pixel_noise_px``, ``heading_noise_rad``: standard deviations) on or off.
     ``tile_size_m`` is the side of the pose tiles (``anicov/{swarm}/poses/{tx}/{ty}``) the
     tracker publishes and the agents subscribe to; ``None`` lets the launcher choose.
+    ``respawn``: restart the tracker process if it exits by itself.
     """
 
     width_px: int
@@ -104,6 +107,7 @@ class Camera:
     miss_probability: float
     seed: int
     tile_size_m: float | None
+    respawn: bool
 
 
 @dataclass(frozen=True)
@@ -328,9 +332,10 @@ def _agent(table: Table, model: str) -> AgentLaw:
     control_rate = table.number("control_rate_hz", 20.0, positive=True)
     pose_timeout = table.number("pose_timeout_s", 0.5, positive=True)
     threshold = table.number("converge_threshold_m", 0.01, positive=True)
+    respawn = table.boolean("respawn", False)
     table.finish()
     return AgentLaw(law, values["gain_1_s"], values["gain_v_1_s"], values["gain_omega_1_s"],
-                    control_rate, pose_timeout, threshold)
+                    control_rate, pose_timeout, threshold, respawn)
 
 
 def _camera(table: Table) -> Camera:
@@ -346,6 +351,7 @@ def _camera(table: Table) -> Camera:
         miss_probability=table.number("miss_probability", 0.0, minimum=0.0, maximum=1.0),
         seed=table.integer("seed", 0, minimum=0),
         tile_size_m=table.number("tile_size_m", None, positive=True),
+        respawn=table.boolean("respawn", False),
     )
     table.finish()
     return camera

@@ -7,6 +7,7 @@ checks that no process of the run is left behind.
 from __future__ import annotations
 
 import json
+import os
 import signal
 
 import numpy as np
@@ -16,7 +17,7 @@ from deploy.recording import read_recording
 from deploy.scenario import scenario_path
 
 from .conftest import free_port, wait_for
-from .launch import assert_no_orphans, launch
+from .launch import assert_no_orphans, launch, processes_mentioning
 
 pytestmark = pytest.mark.integration
 
@@ -83,3 +84,21 @@ duration_s = 2.0   # started again at 10 s
     quiet = (recording.truth.sim_s > stale_s) & (recording.truth.sim_s < times[3])
     assert np.count_nonzero(quiet) > 10
     assert np.ptp(recording.truth.xy_m[quiet], axis=0).max() < 1e-9
+
+
+def test_an_agent_that_exits_by_itself_is_respawned_when_declared(tmp_path):
+    scenario = tmp_path / "respawn.toml"
+    scenario.write_text(scenario_path("paper-5.1").read_text().replace(
+        "[agent]\n", "[agent]\nrespawn = true\n"))
+    out = tmp_path / "run"
+    run = launch(scenario, out, "--time-scale", "4", "--max-time", "600")
+    wait_for(lambda: "alive 4/4" in run.output(), STARTUP_S, "all four agents alive")
+    (agent,) = processes_mentioning(str(out / "config" / "agent-1.json"))
+    os.kill(agent, signal.SIGTERM)  # from outside the launcher: a clean exit it did not ask for
+    wait_for(lambda: "agent-1 exited with code 0; respawned" in run.output(), 60,
+             "the respawn")
+    assert run.wait() == 0, run.output()[-4000:]  # and the run still converges
+    assert_no_orphans(out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert [(e["action"], e["robot"]) for e in summary["events"]] == [("respawn", 1)]
+    assert summary["converged"] and summary["failed_robots"] == []
