@@ -27,12 +27,18 @@ agent's monotonic clock) converts them to the agent's clock. Format (units in th
      "initial_radius_m": 1.0,                     # default: tile_size_m
      "radius_margin": 0.1,                        # widen to required * (1 + margin)
      "radius_shrink_factor": 2.0,                 # shrink once radius > factor * that
+     "listen_all_tiles": false,                   # listen to every tile, never scope
      "region_tolerance_m": 0.05,                  # poses farther out of Q are dropped
      "max_frame_lag": 2}                          # tile frames this much older still count
 
 A robot's sensor is ``sensors[str(robot)]`` if present, else ``sensor``. When any sensor
 differs from the agent's own (or ``unequal_orientations`` is true) the agent runs the
 general, non-distributed mode (Remarks 1-2): it needs every robot's pose.
+
+``listen_all_tiles`` keeps the agent subscribed to every pose tile (``poses/*/*``) even
+though its cell needs only the tiles near it: the unscoped baseline that
+``bench/bench_swarm.py`` compares the inbound traffic against. The cell and the command
+are the same either way (the extra poses are farther than the cell needs).
 """
 
 from __future__ import annotations
@@ -68,6 +74,7 @@ _OPTIONAL = (
     "initial_radius_m",
     "radius_margin",
     "radius_shrink_factor",
+    "listen_all_tiles",
     "region_tolerance_m",
     "max_frame_lag",
 )
@@ -129,6 +136,8 @@ class AgentConfig:
     max_speed_m_s, max_turn_rate_rad_s : float
         Limits, ``math.inf`` when unlimited.
     tile_size_m, initial_radius_m, radius_margin, radius_shrink_factor : float
+    listen_all_tiles : bool
+        Whether to listen to every pose tile instead of those near the agent.
     region_tolerance_m : float
     max_frame_lag : int
     """
@@ -156,6 +165,7 @@ class AgentConfig:
     max_turn_rate_rad_s: float = math.inf
     radius_margin: float = 0.1
     radius_shrink_factor: float = 2.0
+    listen_all_tiles: bool = False
     max_frame_lag: int = 2
 
     def sensor_of(self, robot: int) -> Sensor:
@@ -244,6 +254,7 @@ def parse_agent_config(
         radius_shrink_factor=fields.number(
             source.get("radius_shrink_factor", 2.0), "radius_shrink_factor", minimum=1.0
         ),
+        listen_all_tiles=fields.boolean(source.get("listen_all_tiles", False), "listen_all_tiles"),
         region_tolerance_m=fields.number(
             source.get("region_tolerance_m", REGION_TOLERANCE_FRACTION * region.diameter),
             "region_tolerance_m",

@@ -14,6 +14,7 @@ status reports and the tiles the agent must listen to next.
   exceeds it by ``radius_shrink_factor``. It listens to the tiles within that radius and
   keeps a tile until it is half a tile beyond it. An uncertified cell (``r`` above the
   known radius) is not trusted: the agent holds still until the tiles it needs arrive.
+  With ``listen_all_tiles`` it listens to every tile regardless (the unscoped baseline).
 - Unequal orientations (general mode, Remarks 1-2): :func:`grid_partition` of every alive
   robot, trusted only when every tile is fresh.
 - Converged (Sec. 6.2): within ``converge_threshold_m`` of the centroid the agent commands
@@ -161,7 +162,7 @@ class AgentCore:
             if not self._converged:
                 controls = self._law(own.xy_m, own.theta_rad, cell.centroid_m)
         tiles = None
-        if not (stale or self._config.general):
+        if not (stale or self._config.general or self._config.listen_all_tiles):
             tiles = self._scope(own.xy_m)
         return Decision(
             controls,

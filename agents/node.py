@@ -8,6 +8,9 @@ Inbound (Zenoh threads, kept short: decode, validate, store under a lock):
 - ``anicov/{swarm}/alive/*``: liveliness with history. A robot's pose counts only while
   its token is present; a vanished token drops it from the partition at once.
 
+Every inbound sample is counted, with its payload bytes, by channel (``poses``,
+``alive``); the status carries the cumulative counts (``rx_messages``, ``rx_bytes``).
+
 Outbound, every control tick on a drift-free schedule (main thread):
 ``anicov/{swarm}/cmd/{robot}`` (:class:`~anicov.wire.Command`) and
 ``anicov/{swarm}/status/{robot}`` (:class:`~anicov.wire.Status`), both from the first
@@ -57,6 +60,26 @@ RATE_WINDOW_TICKS = 40
 SUMMARY_PERIOD_S = 10.0
 
 
+class InboundCounter:
+    """Samples and payload bytes received so far, by channel (thread-safe)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._messages: dict[str, int] = {}
+        self._bytes: dict[str, int] = {}
+
+    def count(self, channel: str, size_bytes: int) -> None:
+        """Count one sample of ``size_bytes`` payload bytes on ``channel``."""
+        with self._lock:
+            self._messages[channel] = self._messages.get(channel, 0) + 1
+            self._bytes[channel] = self._bytes.get(channel, 0) + size_bytes
+
+    def snapshot(self) -> tuple[dict[str, int], dict[str, int]]:
+        """Copies of the counts: ``(messages, bytes)``, each channel -> total so far."""
+        with self._lock:
+            return dict(self._messages), dict(self._bytes)
+
+
 class AgentNode:
     """Subscriptions, publishers and the per-tick glue of one agent.
 
@@ -82,6 +105,7 @@ class AgentNode:
         self._clock = clock
         self._lock = threading.Lock()
         self.drops = DropCounter(logger)
+        self.inbound = InboundCounter()
         grid = TileGrid.from_region(config.region, config.tile_size_m)
         self._book = PoseBook(
             config.robot,
@@ -97,14 +121,14 @@ class AgentNode:
         self._cmd = session.declare_publisher(cmd_key(config.swarm, config.robot))
         self._status = session.declare_publisher(status_key(config.swarm, config.robot))
         self._alive = session.liveliness().declare_subscriber(
-            alive_wildcard(config.swarm), self._direct(self._on_alive), history=True
+            alive_wildcard(config.swarm), self._direct("alive", self._on_alive), history=True
         )
-        self._on_any_tile = lambda sample: self._on_pose(sample, True)
-        self._on_one_tile = lambda sample: self._on_pose(sample, False)
+        self._on_any_tile = lambda sample, payload: self._on_pose(sample, payload, True)
+        self._on_one_tile = lambda sample, payload: self._on_pose(sample, payload, False)
         self._tile_subs: dict[Tile, zenoh.Subscriber] = {}
         self._dedicated: frozenset[Tile] = frozenset()  # read by the wildcard callback
         self._wildcard: zenoh.Subscriber | None = session.declare_subscriber(
-            pose_wildcard(config.swarm), self._direct(self._on_any_tile)
+            pose_wildcard(config.swarm), self._direct("poses", self._on_any_tile)
         )
         self._control_period_s = 1.0 / (config.control_rate_hz * config.time_scale)
         self._status_period_s = 1.0 / (config.status_rate_hz * config.time_scale)
@@ -117,16 +141,23 @@ class AgentNode:
 
     # -- Zenoh callbacks (Zenoh threads) -------------------------------------------------
 
-    def _direct(self, handler: Callable[[zenoh.Sample], None]) -> Callback:
-        """``handler`` run on the Zenoh thread that received the sample, never raising.
+    def _direct(self, channel: str, handler: Callable[[zenoh.Sample, bytes], None]) -> Callback:
+        """``handler(sample, payload)`` run on the Zenoh thread that received the sample,
+        never raising, after counting the sample on ``channel``.
 
         Not ``indirect`` (one Python thread per subscriber): with a subscriber per tile
         that would be dozens of threads contending for the GIL, and samples of one tile
         could overtake each other across a re-declared subscriber.
         """
-        return Callback(self.drops.guarded(handler), indirect=False)
 
-    def _on_pose(self, sample: zenoh.Sample, via_wildcard: bool) -> None:
+        def counted(sample: zenoh.Sample) -> None:
+            payload = sample.payload.to_bytes()
+            self.inbound.count(channel, len(payload))
+            handler(sample, payload)
+
+        return Callback(self.drops.guarded(counted), indirect=False)
+
+    def _on_pose(self, sample: zenoh.Sample, payload: bytes, via_wildcard: bool) -> None:
         received_s = self._clock()
         key = str(sample.key_expr)
         try:
@@ -136,12 +167,12 @@ class AgentNode:
             return
         if via_wildcard and tile in self._dedicated:
             return  # a dedicated subscriber delivers this tile
-        frame = self.drops.decode(PoseFrame, sample.payload.to_bytes(), key)
+        frame = self.drops.decode(PoseFrame, payload, key)
         if frame is not None:
             with self._lock:
                 self._book.add(tile, frame, received_s)
 
-    def _on_alive(self, sample: zenoh.Sample) -> None:
+    def _on_alive(self, sample: zenoh.Sample, _payload: bytes) -> None:
         key = str(sample.key_expr)
         try:
             robot = robot_of_key(key, self._config.swarm, "alive")
@@ -187,7 +218,7 @@ class AgentNode:
         if tiles is None:
             if self._wildcard is None:
                 self._wildcard = self._session.declare_subscriber(
-                    pose_wildcard(swarm), self._direct(self._on_any_tile)
+                    pose_wildcard(swarm), self._direct("poses", self._on_any_tile)
                 )
             tiles = frozenset()
         added, removed = tiles - self._tile_subs.keys(), self._tile_subs.keys() - tiles
@@ -196,7 +227,7 @@ class AgentNode:
         for tile in sorted(added):
             self._dedicated = self._dedicated | {tile}
             self._tile_subs[tile] = self._session.declare_subscriber(
-                pose_key(swarm, *tile), self._direct(self._on_one_tile)
+                pose_key(swarm, *tile), self._direct("poses", self._on_one_tile)
             )
         for tile in sorted(removed):
             self._tile_subs.pop(tile).undeclare()
@@ -220,6 +251,7 @@ class AgentNode:
             self._next_status_s = now_s + self._status_period_s
         cell = decision.cell
         centroid = cell.centroid_m if np.all(np.isfinite(cell.centroid_m)) else decision.position_m
+        rx_messages, rx_bytes = self.inbound.snapshot()
         status = Status(
             robot=config.robot,
             seq=self._status_seq,
@@ -235,6 +267,8 @@ class AgentNode:
             stale=decision.stale,
             drops=self.drops.snapshot(),
             rate_hz=self.rate_hz,
+            rx_messages=rx_messages,
+            rx_bytes=rx_bytes,
         )
         self._status.put(status.encode())
         self._status_seq += 1

@@ -55,7 +55,9 @@ or ``v_m_s``, ``omega_rad_s`` float (the other pair absent).
 ``Status`` (kind ``"status"``): ``robot``, ``seq`` int, ``stamp_s`` float, ``position``,
 ``centroid`` [x, y], ``mass`` float >= 0, ``cost`` float, ``cell`` list of [x, y],
 ``neighbours`` list[int], ``certified``, ``converged``, ``stale`` bool, ``drops``
-map str -> int, ``rate_hz`` float >= 0.
+map str -> int, ``rate_hz`` float >= 0, and optional ``rx_messages``, ``rx_bytes`` map
+str -> int (inbound samples and payload bytes so far, by channel ``poses`` / ``alive``;
+absent means none counted).
 
 ``Event`` (kind ``"event"``): ``stamp_s`` float, ``name`` str (1-64 chars, e.g.
 ``"kill"``), optional ``robot`` int, ``detail`` str (default ``""``).

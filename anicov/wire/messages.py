@@ -91,13 +91,17 @@ def _open(data: Any, expected_kind: str | None) -> dict:
     return body
 
 
+def _required(field: dataclasses.Field) -> bool:
+    return field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING
+
+
 def _from_body(cls: type, body: dict) -> Any:
     values = {}
     try:
         for field in dataclasses.fields(cls):
             if field.name in body:
                 values[field.name] = body[field.name]
-            elif field.default is dataclasses.MISSING:
+            elif _required(field):
                 f.require(body, field.name, f"{cls.KIND}.{field.name}")
         return cls(**values)
     except WireError:
@@ -326,6 +330,10 @@ class Status(_Message):
         The agent's drop counts by kind.
     rate_hz : float
         Achieved control rate, hertz, >= 0.
+    rx_messages, rx_bytes : dict of str to int, optional
+        Inbound samples and their payload bytes received by the agent so far (cumulative),
+        by channel (``"poses"``, ``"alive"``); empty (every channel 0) by default, so a
+        payload without them still decodes.
     """
 
     KIND: ClassVar[str] = "status"
@@ -343,6 +351,8 @@ class Status(_Message):
     stale: bool
     drops: dict[str, int]
     rate_hz: float
+    rx_messages: dict[str, int] = dataclasses.field(default_factory=dict)
+    rx_bytes: dict[str, int] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         _set(self, "robot", _robot(self.robot, "status.robot"))
@@ -358,6 +368,8 @@ class Status(_Message):
             _set(self, name, f.boolean(getattr(self, name), f"status.{name}"))
         _set(self, "drops", f.counts(self.drops, "status.drops"))
         _set(self, "rate_hz", f.number(self.rate_hz, "status.rate_hz", minimum=0.0))
+        for name in ("rx_messages", "rx_bytes"):
+            _set(self, name, f.counts(getattr(self, name), f"status.{name}"))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -227,6 +227,8 @@ def test_commands_point_to_centroids_and_a_killed_agent_is_dropped_within_1_s(ri
         status = rig.seen.last_status(robot)
         np.testing.assert_allclose(status.centroid, expected[robot], atol=1e-9)
         assert not status.stale
+        assert status.rx_messages["poses"] > 0 and status.rx_bytes["poses"] > 0
+        assert status.rx_messages["alive"] >= 3 and status.rx_bytes["alive"] == 0
 
     os.killpg(agents[2].pid, signal.SIGKILL)
     killed_s = time.monotonic()

@@ -41,6 +41,7 @@ def test_defaults():
     assert config.converge_threshold_m == 0.0 and config.time_scale == 1.0
     assert config.region_tolerance_m == pytest.approx(0.05)
     assert config.grid_resolution_m == pytest.approx(4 / 200)
+    assert not config.listen_all_tiles
 
 
 def test_full_file_round_trip(tmp_path):
@@ -67,6 +68,7 @@ def test_full_file_round_trip(tmp_path):
         region_tolerance_m=0.01,
         max_frame_lag=1,
         time_scale=2.0,
+        listen_all_tiles=True,
     )
     path = tmp_path / "agent.json"
     path.write_text(json.dumps(data))
@@ -75,6 +77,7 @@ def test_full_file_round_trip(tmp_path):
     assert (config.law.kind, config.law.k_v, config.law.k_omega) == ("unicycle", 1.7, 0.5)
     assert config.max_speed_m_s == 0.3 and config.max_turn_rate_rad_s == math.inf
     assert (config.status_rate_hz, config.max_frame_lag, config.time_scale) == (10, 1, 2.0)
+    assert config.listen_all_tiles
     assert load_agent_config(path).robot == 3
 
 
@@ -126,6 +129,7 @@ def test_per_robot_sensors_select_the_general_mode():
         ({"max_speed_m_s": -1}, "max_speed_m_s: expected a number > 0"),
         ({"max_frame_lag": 1.5}, "max_frame_lag: expected an integer"),
         ({"unequal_orientations": 1}, "unequal_orientations: expected true or false"),
+        ({"listen_all_tiles": "yes"}, "listen_all_tiles: expected true or false"),
         ({"robot": 2}, "robot: the file says 2 but --id says 1"),
         ({"swarm": "a/b"}, "swarm: expected 1-64 characters"),
     ],

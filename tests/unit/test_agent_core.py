@@ -245,6 +245,19 @@ def test_radius_shrinks_with_hysteresis():
     assert again.radius_m == decision.radius_m
 
 
+def test_listen_all_tiles_keeps_every_tile_and_the_same_cell():
+    scoped = swarm_agent(MIDDLE, WIDE_POSITIONS, **WIDE)
+    unscoped = swarm_agent(MIDDLE, WIDE_POSITIONS, listen_all_tiles=True, **WIDE)
+    for _ in range(2):  # the scoped one widens its radius after the first frame
+        scoped.frame(WIDE_POSITIONS)
+        unscoped.frame(WIDE_POSITIONS)
+        mine, everyone = scoped.decide(), unscoped.decide()
+    assert everyone.tiles is None and everyone.certified and not everyone.stale
+    assert mine.certified and len(mine.tiles) < scoped.grid.nx * scoped.grid.ny / 2
+    np.testing.assert_allclose(everyone.cell.centroid_m, mine.cell.centroid_m, atol=1e-12)
+    assert everyone.controls == pytest.approx(mine.controls, abs=1e-12)
+
+
 def test_tiles_do_not_flap_while_the_position_wobbles():
     agent = swarm_agent(MIDDLE, WIDE_POSITIONS, initial_radius_m=100.0, **WIDE)
     agent.frame(WIDE_POSITIONS)

@@ -70,6 +70,8 @@ def _examples():
             stale=False,
             drops={"bad_type": 2},
             rate_hz=29.5,
+            rx_messages={"poses": 1200, "alive": 3},
+            rx_bytes={"poses": 190_000, "alive": 0},
         ),
         Status(
             robot=2,
@@ -223,6 +225,8 @@ def test_status_shapes_are_checked():
         ({"drops": {"x": -1}}, "status.drops"),
         ({"drops": [1]}, "status.drops"),
         ({"certified": 1}, "status.certified"),
+        ({"rx_messages": {"poses": -1}}, "status.rx_messages"),
+        ({"rx_bytes": {"poses": 1.5}}, "status.rx_bytes"),
     ]:
         with pytest.raises(WireError, match=field):
             Status.decode(_body(status, **changes))
@@ -249,3 +253,10 @@ def test_encode_refuses_payloads_the_readers_would_drop():
 def test_unknown_fields_are_ignored():
     data = _body(_examples()[8], extra_field=[1, 2, 3])
     assert Event.decode(data).name == "kill"
+
+
+def test_status_without_the_traffic_counters_still_decodes():
+    data = _body(_examples()[6], rx_messages=..., rx_bytes=...)
+    status = Status.decode(data)
+    assert status.rx_messages == {} and status.rx_bytes == {}
+    assert status.rate_hz == 29.5
