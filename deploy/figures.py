@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402 - after choosing the headless back
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
-from anicov.geometry import partition  # noqa: E402
+from deploy.coverage import exact_partition  # noqa: E402
 
 DPI = 150
 ACTION_COLOURS = {"kill": "tab:red", "exit": "tab:red", "restart": "tab:green",
@@ -43,7 +43,8 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
                          color="black"))
     sensor = scenario.shared_sensor
     if sensor is not None and np.any(alive):
-        cells = partition(sensor, scenario.region, truth.xy_m[last][alive], scenario.density)
+        cells = exact_partition(sensor, scenario.region, truth.xy_m[last][alive],
+                                scenario.density)
         columns = np.flatnonzero(alive)
         for cell, column in zip(cells.cells, columns, strict=True):
             ax.add_patch(Polygon(cell, closed=True, facecolor=_colour(column), alpha=0.12,
@@ -81,8 +82,9 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(f"{scenario.name}: trajectories and final partition "
-                 f"(H = {summary['final_cost']:.4g})", fontsize=10)
+    final = summary["final_cost"]
+    ax.set_title(f"{scenario.name}: trajectories and final partition"
+                 + ("" if final is None else f" (H = {final:.4g})"), fontsize=10)
     ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
@@ -106,10 +108,12 @@ def cost(recording, run, summary: dict, path: Path) -> None:
     sim_s = recording.truth.sim_s[run.cost_index]
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     ax.plot(sim_s, run.cost, "-", color="tab:blue", lw=1.5, label="H (true poses, exact cells)")
-    ax.axhline(summary["final_cost"], color="0.4", ls=":", lw=1.0,
-               label=f"final H = {summary['final_cost']:.4g}")
-    ax.axvline(summary["settling_time_s"], color="0.4", ls="-.", lw=1.0,
-               label=f"settled (10 %) at {summary['settling_time_s']:.1f} s")
+    if summary["final_cost"] is not None:
+        ax.axhline(summary["final_cost"], color="0.4", ls=":", lw=1.0,
+                   label=f"final H = {summary['final_cost']:.4g}")
+    if summary["settling_time_s"] is not None:
+        ax.axvline(summary["settling_time_s"], color="0.4", ls="-.", lw=1.0,
+                   label=f"settled (10 %) at {summary['settling_time_s']:.1f} s")
     _mark_events(ax, summary)
     ax.set_yscale("log")  # the start dwarfs the tail otherwise
     ax.set_xlabel("t [s] (simulated)")

@@ -23,10 +23,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import logging
 import os
-import queue
 import sys
 import time
 from pathlib import Path
@@ -34,27 +32,15 @@ from pathlib import Path
 import zenoh
 
 from anicov.config_errors import ConfigError
-from anicov.wire import (
-    DropCounter,
-    Event,
-    PoseFrame,
-    Status,
-    WireError,
-    WorldStatus,
-    alive_wildcard,
-    event_key,
-    pose_key,
-    robot_of_key,
-    status_wildcard,
-    world_status_key,
-)
 from anicov.wire.runtime import LOG_FORMAT, add_logging_argument, stop_on_signals
 from anicov.wire.session import make_config
-from deploy import process_configs, report
+from deploy import report
+from deploy.feed import LiveFeed
 from deploy.monitor import ConvergedHold, SimClock, SwarmView
 from deploy.progress import AnnounceHandler, Progress, Snapshot
 from deploy.recorder import RUN_END_EVENT
 from deploy.router import open_router
+from deploy.run_folder import RunFolder, agent_name, default_out
 from deploy.scenario import Scenario, load_scenario
 from deploy.schedule import Action, Schedule
 from deploy.supervisor import ProcessSpec, Supervisor, wait_until
@@ -68,57 +54,6 @@ ESSENTIAL = ("recorder", "tracker", "world")
 
 class StartupError(RuntimeError):
     """A process did not come up in time, or died while starting."""
-
-
-def agent_name(robot: int) -> str:
-    """Process name (and log file stem) of agent ``robot``."""
-    return f"agent-{robot}"
-
-
-class RunFolder:
-    """The files of one run under ``root``.
-
-    Parameters
-    ----------
-    root : Path
-        Created if missing; refused if it already holds a recording.
-    """
-
-    def __init__(self, root: Path) -> None:
-        self.root = root
-        if self.mcap.exists():
-            raise ConfigError(f"--out: {str(root)!r} already holds a run (run.mcap); choose a "
-                              "new folder")
-        (root / "config").mkdir(parents=True, exist_ok=True)
-        (root / "logs").mkdir(exist_ok=True)
-
-    @property
-    def mcap(self) -> Path:
-        """The recording."""
-        return self.root / "run.mcap"
-
-    @property
-    def scenario(self) -> Path:
-        """Copy of the scenario file."""
-        return self.root / "scenario.toml"
-
-    def config(self, name: str) -> Path:
-        """Config file of process ``name``."""
-        return self.root / "config" / f"{name}.json"
-
-    def log(self, name: str) -> Path:
-        """Log file of process ``name``."""
-        return self.root / "logs" / f"{name}.log"
-
-    def write_configs(self, scenario: Scenario, swarm: str) -> None:
-        """The scenario copy and every process's JSON config."""
-        self.scenario.write_text(scenario.source, encoding="utf-8")
-        configs = {"world": process_configs.world_config(scenario),
-                   "tracker": process_configs.tracker_config(scenario)}
-        for robot in range(scenario.n):
-            configs[agent_name(robot)] = process_configs.agent_config(scenario, robot, swarm)
-        for name, config in configs.items():
-            self.config(name).write_text(json.dumps(config, indent=1) + "\n", encoding="utf-8")
 
 
 class Launcher:
@@ -147,15 +82,11 @@ class Launcher:
         self.clock = SimClock(scenario.run.time_scale)
         self.hold = ConvergedHold()
         self.schedule = Schedule(scenario.events)
-        self.drops = DropCounter(log)
-        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
-        self._world_seen = False
-        self._poses_seen = False
         self._killed: set[str] = set()
         self._stopped: set[str] = set()
         self._reported: set[str] = set()
         self._endpoints: list[str] = []
-        self._events: zenoh.Publisher | None = None
+        self.feed: LiveFeed | None = None
 
     # -- zenoh ---------------------------------------------------------------------------
 
@@ -165,65 +96,6 @@ class Launcher:
             return zenoh.open(make_config("client", connect=self.connect))
         session, self._endpoints = open_router()
         return session
-
-    def _subscribe(self, session: zenoh.Session) -> list:
-        swarm, inbox, drops = self.swarm, self._inbox, self.drops
-
-        def on_status(sample: zenoh.Sample) -> None:
-            status = drops.decode(Status, sample.payload.to_bytes(), str(sample.key_expr))
-            if status is not None:
-                inbox.put(("status", status, time.monotonic()))
-
-        def on_world(sample: zenoh.Sample) -> None:
-            world = drops.decode(WorldStatus, sample.payload.to_bytes(), str(sample.key_expr))
-            if world is not None:
-                inbox.put(("clock", world.stamp_s, time.monotonic()))
-
-        def on_pose(sample: zenoh.Sample) -> None:
-            frame = drops.decode(PoseFrame, sample.payload.to_bytes(), str(sample.key_expr))
-            if frame is not None:
-                inbox.put(("pose", frame.stamp_s, time.monotonic()))
-
-        def on_token(sample: zenoh.Sample) -> None:
-            try:
-                robot = robot_of_key(str(sample.key_expr), swarm, "alive")
-            except WireError as exc:
-                drops.drop(exc.kind, str(exc))
-                return
-            inbox.put(("alive", robot, sample.kind == zenoh.SampleKind.PUT))
-
-        self._events = session.declare_publisher(event_key(swarm))
-        return [
-            session.declare_subscriber(status_wildcard(swarm), drops.guarded(on_status)),
-            session.declare_subscriber(world_status_key(swarm), drops.guarded(on_world)),
-            # every tile gets a frame per exposure, so one tile is the tracker's heartbeat
-            session.declare_subscriber(pose_key(swarm, 0, 0), drops.guarded(on_pose)),
-            session.liveliness().declare_subscriber(alive_wildcard(swarm),
-                                                    drops.guarded(on_token), history=True),
-        ]
-
-    def _drain(self) -> None:
-        """Apply what the Zenoh callbacks queued (the view is touched by this thread only)."""
-        while True:
-            try:
-                kind, first, second = self._inbox.get_nowait()
-            except queue.Empty:
-                return
-            if kind == "status":
-                self.view.on_status(first, second)
-            elif kind == "alive":
-                self.view.on_liveliness(first, second)
-            else:
-                self._world_seen |= kind == "clock"
-                self._poses_seen |= kind == "pose"
-                self.clock.observe(first, second)
-
-    def publish(self, name: str, robot: int | None = None, **detail) -> float:
-        """Announce an event on the event key (recorded); returns its sim time."""
-        sim_s = self.clock.now(time.monotonic())
-        event = Event(stamp_s=sim_s, name=name, robot=robot, detail=json.dumps(detail))
-        self._events.put(event.encode())
-        return sim_s
 
     # -- processes -----------------------------------------------------------------------
 
@@ -262,7 +134,7 @@ class Launcher:
                 f" while starting (see {self.folder.log(dead[0])})" if dead else None
 
         def ready() -> bool:
-            self._drain()
+            self.feed.drain()
             return predicate()
 
         try:
@@ -286,7 +158,8 @@ class Launcher:
         self._wait("the tracker", tracker.is_ready, ["tracker"], interrupt)
         self.supervisor.start(self.spec("world"))
         self._wait("the world and the first camera frame",
-                   lambda: self._world_seen and self._poses_seen, ["world", "tracker"], interrupt)
+                   lambda: self.feed.world_seen and self.feed.poses_seen, ["world", "tracker"],
+                   interrupt)
 
     def _resolve(self, robot: int | str | None) -> int | None:
         """A robot id, or the alive robot picked by a selector (``"bottom"``...)."""
@@ -322,14 +195,14 @@ class Launcher:
             # announced when the camera goes dark, not after the tracker's graceful exit
             self._stopped.add("tracker")
             detail["pid"] = self.supervisor.children["tracker"].pid
-            self.publish(action.action, robot, **detail)
+            self.feed.publish(action.action, robot, **detail)
             code = self.supervisor.stop(["tracker"])["tracker"]
             log.info("tracker (pid %d) stopped with exit code %d", detail["pid"], code)
         else:
             self._stopped.discard("tracker")
             detail["pid"] = self.supervisor.start(self.spec("tracker")).pid
         if action.action != "stop_tracker":
-            self.publish(action.action, robot, **detail)
+            self.feed.publish(action.action, robot, **detail)
         self.schedule.undo_later(action, robot, sim_s)
         self.view.mark(time.monotonic())
         self.hold.reset()
@@ -350,13 +223,13 @@ class Launcher:
             robot = int(name.removeprefix("agent-")) if name.startswith("agent-") else None
             if self._respawns(name):
                 pid = self.supervisor.start(self.spec(name)).pid
-                self.publish("respawn", robot, process=name, exit_code=code, pid=pid)
+                self.feed.publish("respawn", robot, process=name, exit_code=code, pid=pid)
                 self.progress.announce(f"{name} exited with code {code}; respawned")
                 continue
             if name in ESSENTIAL:
                 return f"{name} exited with code {code} (see {self.folder.log(name)})"
             self._reported.add(name)  # once; the survivors carry on
-            self.publish("exit", robot, exit_code=code)
+            self.feed.publish("exit", robot, exit_code=code)
             self.progress.announce(f"{name} exited by itself with code {code}")
         return None
 
@@ -364,7 +237,7 @@ class Launcher:
         """Run the schedule and the progress line until a stop condition; returns why."""
         run = self.scenario.run
         while True:
-            self._drain()
+            self.feed.drain()
             sim_s = self.clock.now(time.monotonic())
             held_s = self.hold.update(self.view.converged, sim_s)
             settled = self.view.converged and held_s >= run.converged_for_s
@@ -387,8 +260,8 @@ class Launcher:
 
     def shutdown(self, reason: str) -> dict[str, int]:
         """Stop every process in order; publish ``run_stop`` and ``run_end``; exit codes."""
-        self._drain()
-        self.publish("run_stop", reason=reason, alive=sorted(self.view.alive))
+        self.feed.drain()
+        self.feed.publish("run_stop", reason=reason, alive=sorted(self.view.alive))
         recorder = self.supervisor.children.get("recorder")
         if recorder is not None and recorder.exit_code is None and not wait_until(
                 lambda: "recorded event run_stop" in recorder.output(),
@@ -401,7 +274,7 @@ class Launcher:
             self.supervisor.stop(group)
         codes = {name: child.exit_code for name, child in self.supervisor.children.items()
                  if name != "recorder"}
-        self.publish(RUN_END_EVENT, reason=reason, exit_codes=codes)
+        self.feed.publish(RUN_END_EVENT, reason=reason, exit_codes=codes)
         if recorder is not None:
             if recorder.wait(self.scenario.run.stop_timeout_s) is None:
                 log.warning("the recorder did not finish after run_end; stopping it")
@@ -411,13 +284,13 @@ class Launcher:
     def execute(self) -> int:
         """The whole run; returns the exit code of ``anicov run``."""
         with stop_on_signals() as interrupt, self._open_network() as session:
-            subscriptions = self._subscribe(session)
+            self.feed = LiveFeed(session, self.swarm, self.view, self.clock)
             log.info("run %r: swarm %r on %s, folder %s", self.scenario.name, self.swarm,
                      " ".join(self._endpoints), self.folder.root)
             started = time.monotonic()
             try:
                 self.start_all(interrupt)
-                self.publish("run_start", scenario=self.scenario.name, n=self.scenario.n,
+                self.feed.publish("run_start", scenario=self.scenario.name, n=self.scenario.n,
                              time_scale=self.scenario.run.time_scale,
                              endpoints=self._endpoints)
                 reason = self.watch(interrupt)
@@ -427,14 +300,13 @@ class Launcher:
                 self.progress.close()
             log.info("stopping: %s", reason)
             codes = self.shutdown(reason)
-            for subscription in subscriptions:
-                subscription.undeclare()
+            self.feed.close()
         wall_s = time.monotonic() - started
         failed = {n: c for n, c in codes.items() if c != 0 and n not in self._killed}
         log.info("all processes stopped after %.1f s wall; exit codes %s", wall_s, codes)
         if self.folder.mcap.exists():
             summary = report.build(self.folder.root)
-            log.info("report: final cost %.6g, converged %s, in %s", summary["final_cost"],
+            log.info("report: final cost %s, converged %s, in %s", summary["final_cost"],
                      summary["converged"], self.folder.root)
         if reason == "interrupted":
             return EXIT_INTERRUPTED
@@ -442,17 +314,6 @@ class Launcher:
             log.error("run failed: %s%s", reason, f"; exit codes {failed}" if failed else "")
             return EXIT_FAILED
         return EXIT_OK
-
-
-def default_out(name: str) -> Path:
-    """``runs/<scenario>-<YYYYmmdd-HHMMSS>``, unique."""
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    path = Path("runs") / f"{name}-{stamp}"
-    suffix = 1
-    while path.exists():
-        suffix += 1
-        path = Path("runs") / f"{name}-{stamp}-{suffix}"
-    return path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -29,8 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from anicov.geometry import grid_partition, pairwise_distances, partition
+from anicov.geometry import grid_partition, pairwise_distances
 from deploy import figures
+from deploy.coverage import exact_partition
 from deploy.monitor import SwarmView
 from deploy.recording import Recording, read_recording
 
@@ -69,17 +70,25 @@ class Series:
 
 
 def coverage_cost(recording: Recording, xy_m: np.ndarray, alive: np.ndarray) -> float:
-    """Exact ``H`` of the robots ``alive`` (n,) at positions ``xy_m`` (n, 2)."""
+    """Exact ``H`` of the robots ``alive`` (n,) at positions ``xy_m`` (n, 2).
+
+    nan when it is undefined: nobody alive, or two robots on one point (bodies pressed
+    into the same corner of Q), which has no Voronoi partition.
+    """
     scenario = recording.scenario
     if not np.any(alive):
         return float("nan")
     sensor = scenario.shared_sensor
-    if sensor is not None:
-        return partition(sensor, scenario.region, xy_m[alive], scenario.density).total_cost
-    xmin, ymin, xmax, ymax = scenario.region.bounds
-    sensors = [scenario.sensors[int(r)] for r in recording.truth.ids[alive]]
-    return grid_partition(sensors, scenario.region, xy_m[alive], scenario.density,
-                          max(xmax - xmin, ymax - ymin) / GRID_PIXELS_PER_SIDE).total_cost
+    try:
+        if sensor is not None:
+            return exact_partition(sensor, scenario.region, xy_m[alive],
+                                   scenario.density).total_cost
+        xmin, ymin, xmax, ymax = scenario.region.bounds
+        sensors = [scenario.sensors[int(r)] for r in recording.truth.ids[alive]]
+        return grid_partition(sensors, scenario.region, xy_m[alive], scenario.density,
+                              max(xmax - xmin, ymax - ymin) / GRID_PIXELS_PER_SIDE).total_cost
+    except ValueError:
+        return float("nan")
 
 
 def end_ns(recording: Recording) -> int:
@@ -110,7 +119,9 @@ def series(recording: Recording) -> Series:
 
 
 def settling_time_s(sim_s: np.ndarray, cost: np.ndarray, final: float) -> float:
-    """First time from which ``cost`` stays within the band of ``final``."""
+    """First time from which ``cost`` stays within the band of ``final`` (nan if unknown)."""
+    if not np.isfinite(final):
+        return float("nan")
     above = np.flatnonzero(cost > (1 + SETTLING_BAND) * final)
     if len(above) == 0:
         return float(sim_s[0])
@@ -143,8 +154,8 @@ def event_entries(recording: Recording, costs_s: np.ndarray, cost: np.ndarray,
         entry = {"action": event.name, "robot": event.robot, "t_s": at_s,
                  "trigger": detail.get("trigger")}
         later = costs_s >= at_s
-        entry["settling_s"] = settling_time_s(costs_s[later], cost[later], final) - at_s \
-            if np.any(later) else None
+        entry["settling_s"] = _number_or_none(
+            settling_time_s(costs_s[later], cost[later], final) - at_s) if np.any(later) else None
         if event.name in FAILURES:
             next_ns = actions[k + 1][0] if k + 1 < len(actions) else stop_ns
             entry["detection_s"] = detection_s(recording, log_ns, event.robot, next_ns)
@@ -188,11 +199,11 @@ def summarize(recording: Recording, run: Series) -> dict:
         "swarm": recording.metadata.get("swarm"),
         "n_robots": int(len(truth.ids)),
         "final_time_s": float(truth.sim_s[last]),
-        "final_cost": final,
+        "final_cost": _number_or_none(final),
         "final_positions": {str(int(r)): truth.xy_m[last, c].tolist()
                             for c, r in enumerate(truth.ids) if final_alive[c]},
         "failed_robots": [int(r) for c, r in enumerate(truth.ids) if not final_alive[c]],
-        "settling_time_s": settling_time_s(cost_s, run.cost, final),
+        "settling_time_s": _number_or_none(settling_time_s(cost_s, run.cost, final)),
         "min_distance_m": float(np.min(run.min_distance_m)),
         "converged": converged_at_stop(recording),
         "stop_reason": recording.detail(stop_event[1]).get("reason") if stop_event else None,
@@ -202,6 +213,11 @@ def summarize(recording: Recording, run: Series) -> dict:
         "recording_complete": recording.complete,
         "messages": dict(sorted(recording.counts.items())),
     }
+
+
+def _number_or_none(value: float) -> float | None:
+    """JSON has no nan: an undefined figure is null."""
+    return value if np.isfinite(value) else None
 
 
 def build(run_dir: Path) -> dict:

@@ -13,9 +13,10 @@ import json
 import numpy as np
 import pytest
 
-from anicov.geometry import partition
+from anicov.geometry import grid_partition, partition
 from anicov.wire import Event, Status, TruthFrame, WorldStatus
 from deploy import report
+from deploy.coverage import exact_partition
 from deploy.recorder import McapLog, Received, liveliness_payload
 from deploy.recording import read_recording
 from deploy.scenario import parse_scenario
@@ -149,3 +150,16 @@ def test_a_recording_cut_short_still_reads(tmp_path):
 def test_a_folder_without_a_recording_is_a_clear_error(tmp_path, capsys):
     assert report.run(argparse.Namespace(run_dir=tmp_path)) == 2
     assert "run.mcap" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("corner", [[0.0, 0.0], [2.0, 1.0], [0.7, 0.0]])
+def test_robots_on_the_boundary_still_get_exact_cells(corner):
+    scenario = parse_scenario(SCENARIO)
+    xy = np.array([corner, [1.0, 1.2], [1.6, 0.4], [0.4, 1.7]])
+    cells = exact_partition(scenario.shared_sensor, scenario.region, xy, scenario.density)
+    assert np.sum(cells.mass) == pytest.approx(scenario.region.area, rel=1e-12)
+    for cell in cells.cells:
+        assert np.all(scenario.region.contains(cell, tol=1e-9))
+    grid = grid_partition([scenario.shared_sensor] * 4, scenario.region, xy, scenario.density,
+                          0.002)
+    assert cells.total_cost == pytest.approx(grid.total_cost, abs=grid.cost_error.sum())
