@@ -1,0 +1,324 @@
+"""Credentials and access control for a run whose router admits only the run's own processes.
+
+``python -m deploy.security --swarm NAME --robots N --out DIR`` writes, into ``DIR``
+(mode 0700, every file 0600):
+
+- ``users.txt``: the router's ``transport.auth.usrpwd.dictionary_file``, one
+  ``user:password`` line per process. Zenoh 1.x reads this file in clear text only (a
+  hashed entry is refused), so the file mode is the protection.
+- ``router.json5``: ``transport.auth.usrpwd`` with that dictionary and an
+  ``access_control`` block (default deny, then per user exactly what its role needs).
+- ``<user>.json5`` per process: its own ``transport.auth.usrpwd {user, password}``, to be
+  given as ``--config`` (it is merged into the session config, the flags still decide the
+  mode and endpoints).
+
+Users (one per process instance): ``world``, ``tracker``, ``launcher``, ``recorder`` and
+``agent-<i>`` for each robot id. Passwords are 32 random URL-safe characters from
+:mod:`secrets`, new on every call.
+
+The ACL is enforced by the router per connection (per authenticated user), on what it
+receives from that client (ingress) and what it sends to it (egress); a message between
+two clients passes the sender's ingress rules and the receiver's egress rules. Each role
+is granted capabilities (:class:`Grant`) and each capability becomes these
+(message, flow) entries, found necessary by ablation against zenoh 1.10
+(``docs/security.md``; ``tests/integration/test_access_control.py``):
+
+=================  ======================================  ==============================
+capability         ingress (from this user)                egress (to this user)
+=================  ======================================  ==============================
+publish K          ``put`` on K                            ``declare_subscriber`` on the
+                                                           swarm (``anicov/{swarm}/**``)
+subscribe K        ``declare_subscriber`` on K             ``put`` on K
+token K            ``liveliness_token`` on K               -
+watch_tokens K     ``declare_liveliness_subscriber`` on K  ``liveliness_token`` on K
+query_tokens K     ``liveliness_query`` on K               ``liveliness_token`` on K
+=================  ======================================  ==============================
+
+The egress ``declare_subscriber`` of *publish* is not optional: a declared Zenoh publisher
+sends only while it knows a matching subscriber (write-side filtering), and the router
+filters the subscriber declarations it forwards with the rule key *including* the
+subscriber's own key expression (e.g. ``cmd/*``, ``anicov/{swarm}/**``), not the
+publisher's key; without it a publisher goes silent once its subscriber list is known.
+It reveals which key expressions are subscribed in the swarm, never any data.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import secrets
+import sys
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from anicov.wire.keys import (
+    PREFIX,
+    alive_key,
+    alive_wildcard,
+    cmd_key,
+    cmd_wildcard,
+    event_key,
+    status_key,
+    truth_key,
+    validate_swarm,
+    world_status_key,
+)
+from anicov.wire.messages import MAX_ROBOT_ID
+
+WORLD, TRACKER, LAUNCHER, RECORDER = "world", "tracker", "launcher", "recorder"
+DICTIONARY_FILE = "users.txt"
+ROUTER_FILE = "router.json5"
+PASSWORD_BYTES = 24  # 32 URL-safe characters, never ':' (the dictionary's separator)
+FILE_MODE = 0o600
+FOLDER_MODE = 0o700
+INGRESS, EGRESS = "ingress", "egress"
+
+
+def agent_user(robot: int) -> str:
+    """User name of agent ``robot``: ``agent-<robot>`` (the launcher's process name)."""
+    return f"agent-{robot}"
+
+
+def swarm_wildcard(swarm: str) -> str:
+    """``anicov/{swarm}/**``: every key of the swarm."""
+    return f"{PREFIX}/{validate_swarm(swarm)}/**"
+
+
+def pose_keys(swarm: str) -> str:
+    """``anicov/{swarm}/poses/**``: every pose tile (and any wildcard over them)."""
+    return f"{PREFIX}/{validate_swarm(swarm)}/poses/**"
+
+
+@dataclass(frozen=True)
+class Grant:
+    """What one user may do: key expressions per capability (see the module table).
+
+    A key expression of a rule covers a message when it *includes* the message's key
+    expression, so ``poses/**`` covers a subscription on ``poses/*/*`` or ``poses/1/2``.
+    """
+
+    publish: tuple[str, ...] = ()
+    subscribe: tuple[str, ...] = ()
+    tokens: tuple[str, ...] = ()
+    watch_tokens: tuple[str, ...] = ()
+    query_tokens: tuple[str, ...] = ()
+
+    def entries(self, swarm: str) -> dict[tuple[str, str], tuple[str, ...]]:
+        """``{(flow, message): key expressions}`` this grant allows, in a stable order."""
+        wanted: list[tuple[str, str, Iterable[str]]] = [
+            (INGRESS, "put", self.publish),
+            (EGRESS, "declare_subscriber", (swarm_wildcard(swarm),) if self.publish else ()),
+            (INGRESS, "declare_subscriber", self.subscribe),
+            (EGRESS, "put", self.subscribe),
+            (INGRESS, "liveliness_token", self.tokens),
+            (INGRESS, "declare_liveliness_subscriber", self.watch_tokens),
+            (INGRESS, "liveliness_query", self.query_tokens),
+            (EGRESS, "liveliness_token", (*self.watch_tokens, *self.query_tokens)),
+        ]
+        entries: dict[tuple[str, str], tuple[str, ...]] = {}
+        for flow, message, keys in wanted:
+            unique = tuple(dict.fromkeys(keys))
+            if unique:
+                entries[(flow, message)] = unique
+        return entries
+
+
+def _robot_ids(robots: Iterable[int]) -> list[int]:
+    ids = list(robots)
+    for robot in ids:
+        if isinstance(robot, bool) or not isinstance(robot, int) or not 0 <= robot <= MAX_ROBOT_ID:
+            raise ValueError(f"robots: expected integers in [0, {MAX_ROBOT_ID}], got {robot!r}")
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"robots: expected unique ids, got {ids}")
+    return ids
+
+
+def grants(swarm: str, robots: Iterable[int]) -> dict[str, Grant]:
+    """Every user of a run and its :class:`Grant` (the ACL policy of the module docstring).
+
+    Parameters
+    ----------
+    swarm : str
+        Swarm (run) name; every key granted is under ``anicov/{swarm}/``.
+    robots : iterable of int
+        Robot ids, one agent user each.
+    """
+    everything = swarm_wildcard(swarm)
+    users = {
+        WORLD: Grant(publish=(truth_key(swarm), world_status_key(swarm)),
+                     subscribe=(cmd_wildcard(swarm),)),
+        TRACKER: Grant(publish=(pose_keys(swarm),), subscribe=(truth_key(swarm),)),
+        LAUNCHER: Grant(publish=(event_key(swarm),), subscribe=(everything,),
+                        watch_tokens=(alive_wildcard(swarm),)),
+        RECORDER: Grant(subscribe=(everything,), watch_tokens=(alive_wildcard(swarm),)),
+    }
+    for robot in _robot_ids(robots):
+        users[agent_user(robot)] = Grant(
+            publish=(cmd_key(swarm, robot), status_key(swarm, robot)),
+            subscribe=(pose_keys(swarm),),
+            tokens=(alive_key(swarm, robot),),
+            watch_tokens=(alive_wildcard(swarm),),
+            query_tokens=(alive_key(swarm, robot),),  # the duplicate-id check at start-up
+        )
+    return users
+
+
+def access_control(swarm: str, users: Mapping[str, Grant]) -> dict:
+    """The router's ``access_control`` block: default deny, one subject and policy per user.
+
+    Each user gets one rule per (flow, message) it needs, with id
+    ``"<user> <flow> <message>"``, so a denial in the router's log names who and what.
+    """
+    rules, subjects, policies = [], [], []
+    for user, grant in users.items():
+        rule_ids = []
+        for (flow, message), keys in grant.entries(swarm).items():
+            rule_id = f"{user} {flow} {message}"
+            rules.append({"id": rule_id, "permission": "allow", "flows": [flow],
+                          "messages": [message], "key_exprs": list(keys)})
+            rule_ids.append(rule_id)
+        subjects.append({"id": user, "usernames": [user]})
+        policies.append({"id": user, "rules": rule_ids, "subjects": [user]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules,
+            "subjects": subjects, "policies": policies}
+
+
+@dataclass(frozen=True)
+class Credentials:
+    """One user's name and password (the password never appears in ``repr``)."""
+
+    user: str
+    password: str
+
+    def __repr__(self) -> str:
+        return f"Credentials(user={self.user!r}, password=<hidden>)"
+
+
+def new_credentials(users: Iterable[str]) -> dict[str, Credentials]:
+    """A fresh random password (:func:`secrets.token_urlsafe`) for each user."""
+    return {user: Credentials(user, secrets.token_urlsafe(PASSWORD_BYTES)) for user in users}
+
+
+def dictionary_text(credentials: Iterable[Credentials]) -> str:
+    """The router's ``dictionary_file``: ``user:password`` lines."""
+    return "".join(f"{c.user}:{c.password}\n" for c in credentials)
+
+
+def router_config(dictionary_file: Path, acl: dict) -> dict:
+    """Router session config: user/password authentication against ``dictionary_file``, ACL.
+
+    Endpoints and mode come from the router's flags; the router has no credentials of its
+    own (it only accepts connections).
+    """
+    return {"transport": {"auth": {"usrpwd": {"dictionary_file": str(dictionary_file)}}},
+            "access_control": acl}
+
+
+def client_config(credentials: Credentials) -> dict:
+    """Client session config fragment: this process's own user and password."""
+    return {"transport": {"auth": {"usrpwd": {"user": credentials.user,
+                                              "password": credentials.password}}}}
+
+
+@dataclass(frozen=True)
+class SecurityFiles:
+    """Where :func:`generate` wrote a run's credentials.
+
+    Attributes
+    ----------
+    folder : Path
+    router : Path
+        The router's json5 config (auth + ACL).
+    dictionary : Path
+        ``user:password`` lines.
+    clients : dict of str to Path
+        Each user's json5 client config.
+    """
+
+    folder: Path
+    router: Path
+    dictionary: Path
+    clients: dict[str, Path]
+
+    def client(self, user: str) -> Path:
+        """The client config of ``user`` (``KeyError`` naming the known users otherwise)."""
+        try:
+            return self.clients[user]
+        except KeyError:
+            raise KeyError(f"user {user!r}: expected one of {sorted(self.clients)}") from None
+
+
+def _write_private(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` with mode 0600, whatever the umask or a previous file."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, FILE_MODE)
+    with os.fdopen(fd, "w", encoding="utf-8") as file:
+        os.fchmod(file.fileno(), FILE_MODE)
+        file.write(text)
+
+
+def _json5(config: dict) -> str:
+    return json.dumps(config, indent=2) + "\n"  # JSON is json5
+
+
+def generate(out: str | Path, swarm: str, robots: Iterable[int]) -> SecurityFiles:
+    """Write fresh credentials, the router config and one client config per user.
+
+    Parameters
+    ----------
+    out : path
+        Folder to write into (created with mode 0700; existing files are replaced).
+    swarm : str
+        Swarm (run) name.
+    robots : iterable of int
+        Robot ids (one ``agent-<i>`` user each).
+
+    Returns
+    -------
+    SecurityFiles
+        Absolute paths; the router config names the dictionary by its absolute path.
+    """
+    users = grants(swarm, robots)
+    folder = Path(out).resolve()
+    folder.mkdir(mode=FOLDER_MODE, parents=True, exist_ok=True)
+    folder.chmod(FOLDER_MODE)
+    credentials = new_credentials(users)
+    dictionary = folder / DICTIONARY_FILE
+    _write_private(dictionary, dictionary_text(credentials.values()))
+    router = folder / ROUTER_FILE
+    _write_private(router, _json5(router_config(dictionary, access_control(swarm, users))))
+    clients = {}
+    for user, creds in credentials.items():
+        clients[user] = folder / f"{user}.json5"
+        _write_private(clients[user], _json5(client_config(creds)))
+    return SecurityFiles(folder, router, dictionary, clients)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``python -m deploy.security``."""
+    parser.description = __doc__.splitlines()[0]
+    parser.add_argument("--swarm", required=True, type=validate_swarm, metavar="NAME",
+                        help="swarm (run) name the ACL is written for")
+    parser.add_argument("--robots", required=True, type=int, metavar="N",
+                        help="number of robots; agent users get ids 0 .. N-1")
+    parser.add_argument("--out", required=True, type=Path, metavar="DIR",
+                        help="folder to write the credentials and configs into")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Generate the files; exit code 0, or 2 on bad input."""
+    if args.robots < 0:
+        print(f"--robots: expected a number >= 0, got {args.robots}", file=sys.stderr)
+        return 2
+    files = generate(args.out, args.swarm, range(args.robots))
+    print(f"router config {files.router}")
+    for user, path in files.clients.items():
+        print(f"{user} {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    _parser = argparse.ArgumentParser(prog="python -m deploy.security")
+    add_arguments(_parser)
+    sys.exit(run(_parser.parse_args()))
