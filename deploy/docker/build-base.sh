@@ -98,7 +98,7 @@ else
         # debootstrap and apt may leave /proc or /dev mounted inside on failure.
         local m
         for m in proc sys dev/pts dev; do
-            mountpoint -q "$ROOT/$m" 2>/dev/null && umount -l "$ROOT/$m" || true
+            if mountpoint -q "$ROOT/$m" 2>/dev/null; then umount -l "$ROOT/$m" || true; fi
         done
         rm -rf "$WORK"
     }

@@ -102,46 +102,60 @@ import sys, tomllib
 with open(sys.argv[1], "rb") as f:
     print("\n".join(tomllib.load(f)["build-system"]["requires"]))' "$SRC/pyproject.toml")
 
-PIP=("$PY" -m pip --disable-pip-version-check)
-# A fixed timestamp (1980-01-01, the zip epoch) makes the project's wheel byte-identical
-# when its files are, so an unchanged tree rebuilds from Docker's layer cache.
-export SOURCE_DATE_EPOCH=315532800
-rm -rf "$WHEELHOUSE.new"
-mkdir -p "$WHEELHOUSE.new/deps" "$WHEELHOUSE.new/project"
-offline_ok=0
-if ((!REFRESH)) &&
-    "${PIP[@]}" wheel -q --no-index --find-links "$WHEEL_CACHE" -w "$WHEELHOUSE.new/deps" "$SRC" \
-        >"$WORK/pip-offline.log" 2>&1; then
-    offline_ok=1
-    log "  resolved offline from the wheel cache $WHEEL_CACHE"
+# An unchanged tree (same files, same Python) reuses the last wheelhouse without running
+# pip at all: the no-change rebuild is then a few seconds even on a loaded machine.
+SOURCE_HASH=$( {
+    echo "python $host_py"
+    tar -C "$SRC" --sort=name --mtime=@0 --owner=0 --group=0 --numeric-owner -c .
+} | sha256sum | cut -d' ' -f1)
+if ((!REFRESH)) && [[ "$(cat "$WHEELHOUSE/source.sha256" 2>/dev/null)" == "$SOURCE_HASH" ]] &&
+    compgen -G "$WHEELHOUSE/project/anicov-*.whl" >/dev/null; then
+    log "  source unchanged since the last build: wheelhouse reused"
+else
+    PIP=("$PY" -m pip --disable-pip-version-check)
+    # A fixed timestamp (1980-01-01, the zip epoch) makes the project's wheel byte-identical
+    # when its files are, so an unchanged tree rebuilds from Docker's layer cache.
+    export SOURCE_DATE_EPOCH=315532800
+    rm -rf "$WHEELHOUSE.new"
+    mkdir -p "$WHEELHOUSE.new/deps" "$WHEELHOUSE.new/project"
+    offline_ok=0
+    if ((!REFRESH)) &&
+        "${PIP[@]}" wheel -q --no-index --find-links "$WHEEL_CACHE" -w "$WHEELHOUSE.new/deps" "$SRC" \
+            >"$WORK/pip-offline.log" 2>&1; then
+        offline_ok=1
+        log "  resolved offline from the wheel cache $WHEEL_CACHE"
+    fi
+    if ((!offline_ok)); then
+        ((REFRESH)) || log "  the wheel cache lacks something; fetching from PyPI"
+        rm -rf "$WHEELHOUSE.new/deps"/*
+        "${PIP[@]}" wheel -q -w "$WHEEL_CACHE" "${BUILD_REQUIRES[@]}"
+        "${PIP[@]}" wheel -q --find-links "$WHEEL_CACHE" -w "$WHEELHOUSE.new/deps" "$SRC"
+    fi
+    mv "$WHEELHOUSE.new/deps"/anicov-*.whl "$WHEELHOUSE.new/project/"
+    # Keep every dependency wheel for the next offline run (never the project's own wheel).
+    cp -n "$WHEELHOUSE.new/deps"/*.whl "$WHEEL_CACHE/"
+    # Swap in the new set: deps/ must hold exactly one resolved set (the Dockerfile installs
+    # deps/*.whl as they are), so nothing of an earlier build may remain.
+    rm -rf "$WHEELHOUSE/source.sha256" "$WHEELHOUSE/deps" "$WHEELHOUSE/project"
+    mv "$WHEELHOUSE.new/deps" "$WHEELHOUSE.new/project" "$WHEELHOUSE/"
+    log "  $(find "$WHEELHOUSE/deps" -name '*.whl' | wc -l) dependency wheels," \
+        "$(du -sh "$WHEELHOUSE" | cut -f1) in $WHEELHOUSE"
+    echo "$SOURCE_HASH" >"$WHEELHOUSE/source.sha256"
 fi
-if ((!offline_ok)); then
-    ((REFRESH)) || log "  the wheel cache lacks something; fetching from PyPI"
-    rm -rf "$WHEELHOUSE.new/deps"/*
-    "${PIP[@]}" wheel -q -w "$WHEEL_CACHE" "${BUILD_REQUIRES[@]}"
-    "${PIP[@]}" wheel -q --find-links "$WHEEL_CACHE" -w "$WHEELHOUSE.new/deps" "$SRC"
-fi
-mv "$WHEELHOUSE.new/deps"/anicov-*.whl "$WHEELHOUSE.new/project/"
-# Keep every dependency wheel for the next offline run (never the project's own wheel).
-cp -n "$WHEELHOUSE.new/deps"/*.whl "$WHEEL_CACHE/"
-# Swap in the new set: deps/ must hold exactly one resolved set (the Dockerfile installs
-# deps/*.whl as they are), so nothing of an earlier build may remain.
-rm -rf "$WHEELHOUSE/deps" "$WHEELHOUSE/project"
-mv "$WHEELHOUSE.new/deps" "$WHEELHOUSE.new/project" "$WHEELHOUSE/"
-log "  $(find "$WHEELHOUSE/deps" -name '*.whl' | wc -l) dependency wheels," \
-    "$(du -sh "$WHEELHOUSE" | cut -f1) in $WHEELHOUSE"
 step_done
 
 # (3) The image. --network none proves the build needs nothing but its context.
 # Without the buildx plugin the docker CLI falls back to the legacy builder; say so
 # explicitly, so a DOCKER_BUILDKIT=1 in the environment does not turn that into an error.
+# (--force-rm: the legacy builder otherwise keeps the containers of failed steps.)
 BUILD_ENV=()
-docker buildx version >/dev/null 2>&1 || BUILD_ENV=(env DOCKER_BUILDKIT=0)
+BUILD_OPTS=()
+docker buildx version >/dev/null 2>&1 || { BUILD_ENV=(env DOCKER_BUILDKIT=0); BUILD_OPTS=(--force-rm); }
 REVISION=$(git -C "$REPO" rev-parse HEAD 2>/dev/null || echo unknown)
 git -C "$REPO" diff --quiet HEAD 2>/dev/null || REVISION="$REVISION-dirty"
 old_id=$(docker image inspect -f '{{.Id}}' "$TAG" 2>/dev/null || true)
 step_start "docker build $TAG (BASE=$BASE, --network none)"
-"${BUILD_ENV[@]}" docker build --network none \
+"${BUILD_ENV[@]}" docker build --network none "${BUILD_OPTS[@]}" \
     --build-arg "BASE=$BASE" \
     --label "org.opencontainers.image.revision=$REVISION" \
     --label "anicov.base=$BASE" \
