@@ -1,0 +1,969 @@
+"""Benchmark of the system: N agent processes, the tracker at 30 Hz, on this machine.
+
+For each swarm size N the benchmark runs the real processes through the launcher's
+Python API (:class:`deploy.launcher.Launcher`, exactly what ``anicov run`` does: recorder,
+N agents, tracker, world, each a separate OS process, and the report at the end) on a
+generated scenario at a FIXED robot density: the region is a square of area
+``N / density`` (10 x 10 m for 60 robots at 0.6 robots/m^2), the pose tiles have a fixed
+side, robots start at seeded uniform random positions over the whole region, single
+integrators, uniform density, tracker noise off, ``time_scale = 1``.
+
+The benchmark process hosts the Zenoh router itself (a router-mode session on a free
+loopback port, as the launcher would) and runs the launcher in a child process pointed at
+it (``connect``), so the measuring process holds nothing but the router and three
+subscribers whose callbacks only stamp and store each sample:
+``anicov/{swarm}/poses/*/*``, ``cmd/*`` and ``status/*``.
+
+A few agents per run (``--listen-all``, robots 0, 1, ...) get ``listen_all_tiles = true``
+in their config: they subscribe to every pose tile, the unscoped alternative, side by
+side with the scoped agents of the same run. They are reported apart.
+
+What is measured, over a fixed window of wall time after a warm-up (both counted from the
+first pose frame the benchmark receives, i.e. from the world's start):
+
+- control rate of an agent: its commands received on ``cmd/{i}`` in the window / window;
+- frame-to-command latency: for each command of the window, ``t_cmd - t_frame``, where
+  ``t_cmd`` is when the benchmark received the command and ``t_frame`` when it received
+  the pose tile that carried that robot in the frame with exposure ``pose_stamp_s`` (the
+  frame the command was computed from). Both are ``time.monotonic()`` in this process,
+  taken first thing in the Zenoh callback, so no sim/wall clock mix: the latency is
+  "tracker publish -> command delivered" up to the difference between the router's two
+  deliveries of that tile (to the agent and to the benchmark, both via the same router on
+  loopback). It includes the wait for the agent's next control tick (up to one period);
+- CPU (% of one core, utime + stime from ``/proc/PID/stat`` over the window) and memory
+  (``VmRSS`` from ``/proc/PID/status`` at the end of the window; also PSS from
+  ``/proc/PID/smaps_rollup``, which shares the library pages among the processes that map
+  them) of every agent process, found by its command line (its config file in the run
+  folder); the same for the world, tracker, recorder, launcher and this process; the CPU of
+  each agent's threads by thread name (where the time goes: main thread = control ticks,
+  Zenoh threads = sample callbacks and transport);
+- inbound traffic of an agent: the difference of the cumulative ``rx_messages`` /
+  ``rx_bytes`` of its first and last status in the window (counted by the agent itself on
+  every inbound sample: pose tiles and liveliness), divided by the time between those two
+  statuses' arrivals.
+
+Targets (issue 3): at N = 60 every agent >= 10 Hz, p99 latency <= 100 ms, RSS <= 60 MB per
+agent, and inbound traffic per agent that does not grow with N at fixed density.
+
+Run from the repository root (about 6 minutes)::
+
+    .venv/bin/python bench/bench_swarm.py
+
+It prints the machine and a table, and writes ``bench/results/swarm.json`` and
+``bench/results/swarm.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import importlib.metadata
+import json
+import math
+import os
+import platform
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+
+import msgpack
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # run as a script from anywhere
+    sys.path.insert(0, str(ROOT))
+
+SENSOR = {"a": 2.0, "b": 1.0, "c": 1.0, "theta": -math.pi / 6}  # paper Sec. 5.2
+CLOCK_TICKS_PER_S = os.sysconf("SC_CLK_TCK")
+TARGET_N = 60
+TARGET_RATE_HZ = 10.0
+TARGET_P99_MS = 100.0
+TARGET_RSS_MB = 60.0
+# Traffic "does not grow with N": the largest N's median at most this much above the
+# median of the smallest N whose grid is at least as wide as an agent's neighbourhood.
+TRAFFIC_GROWTH_TOLERANCE = 0.25
+
+
+# -- pure helpers --------------------------------------------------------------------------
+
+
+def percentile(values, q: float) -> float:
+    """The ``q``-th percentile (0-100, linear interpolation) of ``values``; NaN if empty."""
+    data = np.asarray(list(values), dtype=float)
+    return float(np.percentile(data, q)) if data.size else math.nan
+
+
+def region_side_m(n: int, density_per_m2: float) -> float:
+    """Side of the square holding ``n`` robots at ``density_per_m2`` robots per m^2."""
+    if n < 1 or not density_per_m2 > 0:
+        raise ValueError(f"n >= 1 and density > 0 expected, got {n}, {density_per_m2}")
+    return math.sqrt(n / density_per_m2)
+
+
+def scenario_toml(n: int, *, density_per_m2: float, tile_size_m: float, seed: int,
+                  control_rate_hz: float, frame_rate_hz: float, max_time_s: float,
+                  swarm: str, startup_timeout_s: float) -> str:
+    """The scenario of one run (see the module docstring) as TOML text."""
+    side = region_side_m(n, density_per_m2)
+    spacing = 1 / math.sqrt(density_per_m2)
+    sensor = ", ".join(f"{k} = {v!r}" for k, v in SENSOR.items())
+    return f"""\
+# Generated by bench/bench_swarm.py: {n} robots at {density_per_m2:g} robots/m^2.
+name = "bench-swarm-{n}"
+swarm = "{swarm}"
+description = "swarm benchmark: {n} robots, fixed density, tiles of {tile_size_m:g} m"
+region = [[0.0, 0.0], [{side!r}, 0.0], [{side!r}, {side!r}], [0.0, {side!r}]]
+density = {{ kind = "uniform", value = 1.0 }}
+sensor = {{ {sensor} }}
+
+[robots]
+n = {n}
+seed = {seed}
+box_m = [[0.0, 0.0], [{side!r}, {side!r}]]
+min_separation_m = {0.3 * spacing!r}
+
+[dynamics]
+model = "single_integrator"
+radius_m = 0.05
+
+[agent]
+law = "single_integrator"
+gain_1_s = 1.0
+control_rate_hz = {control_rate_hz!r}
+pose_timeout_s = 0.5
+converge_threshold_m = 0.01
+
+[tracker]
+frame_rate_hz = {frame_rate_hz!r}
+noise = false
+tile_size_m = {tile_size_m!r}
+
+[world]
+physics_rate_hz = 100.0
+
+[run]
+time_scale = 1.0
+max_time_s = {max_time_s!r}
+stop_when_converged = false
+startup_timeout_s = {startup_timeout_s!r}
+"""
+
+
+def parse_proc_stat(text: str) -> dict:
+    """``/proc/PID/stat`` (or ``.../task/TID/stat``): CPU seconds and thread count.
+
+    The command name (field 2) is in parentheses and may hold spaces or parentheses, so
+    the fields are counted from the last ``)``.
+    """
+    rest = text[text.rindex(")") + 2:].split()
+    # rest[0] is field 3 (state): utime is field 14, stime 15, num_threads 20.
+    return {"cpu_s": (int(rest[11]) + int(rest[12])) / CLOCK_TICKS_PER_S,
+            "threads": int(rest[17])}
+
+
+def parse_proc_status(text: str) -> dict[str, float]:
+    """The ``Vm*`` / ``Rss*`` lines of ``/proc/PID/status``, in MB (1e6 bytes)."""
+    values = {}
+    for line in text.splitlines():
+        match = re.match(r"(Vm\w+|Rss\w+):\s+(\d+) kB", line)
+        if match:
+            values[match[1]] = int(match[2]) * 1024 / 1e6
+    return values
+
+
+def parse_smaps_rollup(text: str) -> float:
+    """PSS of ``/proc/PID/smaps_rollup``, MB (1e6 bytes); NaN if absent."""
+    match = re.search(r"^Pss:\s+(\d+) kB", text, re.MULTILINE)
+    return int(match[1]) * 1024 / 1e6 if match else math.nan
+
+
+def parse_cpu_line(text: str) -> tuple[float, float]:
+    """``(busy, total)`` CPU seconds of all CPUs from ``/proc/stat`` (busy = not idle/iowait)."""
+    for line in text.splitlines():
+        if line.startswith("cpu "):
+            ticks = [int(x) for x in line.split()[1:]]
+            total = sum(ticks[:8])  # guest times are already in user / nice
+            return (total - ticks[3] - ticks[4]) / CLOCK_TICKS_PER_S, total / CLOCK_TICKS_PER_S
+    raise ValueError("no 'cpu' line in /proc/stat")
+
+
+def classify(argv: list[str], folder: str) -> str | None:
+    """Process name of a run (``agent-3``, ``world``, ...) from its command line, or None.
+
+    Only processes whose command line names ``folder`` (the run folder) count.
+    """
+    if not any(folder in arg for arg in argv):
+        return None
+    if "--child-run" in argv:
+        return "launcher"
+    for module, name in (("sim_world", "world"), ("tracker", "tracker"),
+                         ("deploy.recorder", "recorder")):
+        if "-m" in argv and module in argv:
+            return name
+    if "agents" in argv and "--id" in argv:
+        return f"agent-{int(argv[argv.index('--id') + 1])}"
+    return None
+
+
+def thread_group(comm: str, pid_comm: str) -> str:
+    """Coarse thread class of an agent: ``main`` (control ticks) or the Zenoh pool name.
+
+    Zenoh names its runtime threads ``app-0``, ``rx-1``, ``net-0``... (digits stripped).
+    """
+    if comm == pid_comm:
+        return "main"
+    return re.sub(r"[-_]?\d+$", "", comm) or comm
+
+
+def spread(values) -> dict:
+    """Median, minimum and maximum of ``values`` (NaN when empty)."""
+    data = [v for v in values if v is not None and not math.isnan(v)]
+    if not data:
+        return {"median": math.nan, "min": math.nan, "max": math.nan}
+    return {"median": float(np.median(data)), "min": float(min(data)),
+            "max": float(max(data))}
+
+
+# -- what the benchmark process records ----------------------------------------------------
+
+
+@dataclass
+class Capture:
+    """Samples of one run, each ``(receive time, key, payload)``; filled by Zenoh threads."""
+
+    poses: list = field(default_factory=list)
+    cmds: list = field(default_factory=list)
+    status: list = field(default_factory=list)
+    first_pose_s: float | None = None
+
+    def subscribe(self, session, swarm: str) -> list:
+        """Declare the three subscribers on ``session``; returns them."""
+        from zenoh.handlers import Callback
+
+        def store(into: list):
+            def callback(sample) -> None:
+                into.append((time.monotonic(), str(sample.key_expr), sample.payload.to_bytes()))
+            return Callback(callback, indirect=False)
+
+        def on_pose(sample) -> None:
+            now = time.monotonic()
+            if self.first_pose_s is None:
+                self.first_pose_s = now
+            self.poses.append((now, str(sample.key_expr), sample.payload.to_bytes()))
+
+        return [
+            session.declare_subscriber(f"anicov/{swarm}/poses/*/*",
+                                       Callback(on_pose, indirect=False)),
+            session.declare_subscriber(f"anicov/{swarm}/cmd/*", store(self.cmds)),
+            session.declare_subscriber(f"anicov/{swarm}/status/*", store(self.status)),
+        ]
+
+
+def frame_times(poses: list) -> tuple[dict, dict]:
+    """From the pose samples: ``(stamp, robot) -> receive time`` and ``stamp -> seq``."""
+    seen: dict[tuple[float, int], float] = {}
+    seqs: dict[float, int] = {}
+    for t, _key, payload in poses:
+        body = msgpack.unpackb(payload)
+        stamp = body["stamp_s"]
+        seqs[stamp] = body["seq"]
+        for robot in body["ids"]:
+            seen.setdefault((stamp, robot), t)
+    return seen, seqs
+
+
+def agent_figures(capture: Capture, start_s: float, end_s: float) -> dict[int, dict]:
+    """Rate, latencies and inbound traffic of every robot over ``[start_s, end_s)``."""
+    seen, _ = frame_times(capture.poses)
+    window_s = end_s - start_s
+    out: dict[int, dict] = defaultdict(lambda: {"commands": 0, "latency_ms": [],
+                                                 "unmatched": 0})
+    for t, _key, payload in capture.cmds:
+        if not start_s <= t < end_s:
+            continue
+        body = msgpack.unpackb(payload)
+        robot = body["robot"]
+        entry = out[robot]
+        entry["commands"] += 1
+        t_frame = seen.get((body["pose_stamp_s"], robot))
+        if t_frame is None:
+            entry["unmatched"] += 1
+        else:
+            entry["latency_ms"].append(1000 * (t - t_frame))
+    statuses: dict[int, list] = defaultdict(list)
+    for t, _key, payload in capture.status:
+        if start_s <= t < end_s:
+            body = msgpack.unpackb(payload)
+            statuses[body["robot"]].append((t, body.get("rx_messages", {}),
+                                            body.get("rx_bytes", {})))
+    for robot, history in statuses.items():
+        entry = out[robot]
+        (t0, m0, b0), (t1, m1, b1) = history[0], history[-1]
+        dt = t1 - t0
+        for name, first, last in (("rx_msgs_per_s", m0, m1), ("rx_bytes_per_s", b0, b1)):
+            entry[name] = (sum(last.values()) - sum(first.values())) / dt if dt > 0 else math.nan
+            channel = "poses"
+            entry[f"{name}_{channel}"] = (last.get(channel, 0) - first.get(channel, 0)) / dt \
+                if dt > 0 else math.nan
+    for entry in out.values():
+        entry["rate_hz"] = entry["commands"] / window_s
+    return dict(out)
+
+
+def tracker_figures(capture: Capture, start_s: float, end_s: float) -> dict:
+    """Frames per second received, and simulated seconds per wall second, in the window."""
+    stamps = sorted({(t, msgpack.unpackb(p)["stamp_s"]) for t, _, p in capture.poses
+                     if start_s <= t < end_s}, key=lambda x: x[1])
+    by_stamp: dict[float, float] = {}
+    for t, stamp in stamps:
+        by_stamp.setdefault(stamp, t)
+    if len(by_stamp) < 2:
+        return {"frames_per_s": math.nan, "sim_per_wall": math.nan, "tiles": 0}
+    pairs = sorted(by_stamp.items())
+    (s0, t0), (s1, t1) = pairs[0], pairs[-1]
+    tiles = {key for t, key, _ in capture.poses if start_s <= t < end_s}
+    return {"frames_per_s": len(pairs) / (end_s - start_s),
+            "sim_per_wall": (s1 - s0) / (t1 - t0) if t1 > t0 else math.nan,
+            "tiles": len(tiles)}
+
+
+# -- where an agent's time goes: its own code replayed on what it received -----------------
+
+
+def replay_agent(config_path: Path, poses: list, robots: int, profile: bool = False) -> dict:
+    """Feed the pose samples of a run through one agent's own code, as its node would.
+
+    The agent's pose book and core (:mod:`agents.poses`, :mod:`agents.core`) get the
+    samples of the tiles the core asks for, in their arrival order; the control ticks run
+    on the agent's schedule on the arrival clock and encode the command and status the
+    node would publish. Zenoh is left out: what is timed is the Python work per sample
+    (decode + book) and per tick (view + decision + encoding). With ``profile`` the replay
+    runs under cProfile and the functions with the largest own time are returned instead.
+    """
+    import cProfile
+    import logging
+    import pstats
+
+    from agents.config import load_agent_config
+    from agents.core import AgentCore
+    from agents.poses import PoseBook
+    from anicov.wire import Command, DropCounter, PoseFrame, Status, TileGrid, tile_of_key
+
+    config = load_agent_config(config_path)
+    logger = logging.getLogger("bench.replay")
+    logger.setLevel(logging.ERROR)
+    grid = TileGrid.from_region(config.region, config.tile_size_m)
+    drops = DropCounter(logger)
+    book = PoseBook(config.robot, config.region, grid, config.region_tolerance_m,
+                    config.max_frame_lag, config.pose_timeout_s / config.time_scale, drops,
+                    logger)
+    core = AgentCore(config, grid, logger)
+    for robot in range(robots):
+        book.set_alive(robot, True)
+    period_s = 1 / (config.control_rate_hz * config.time_scale)
+    clock = time.perf_counter
+    spent = defaultdict(float)
+    counts = defaultdict(int)
+    tiles = None
+    profiler = cProfile.Profile() if profile else None
+    next_tick_s = poses[0][0]
+
+    def tick(now_s: float) -> None:
+        nonlocal tiles
+        t0 = clock()
+        decision = core.decide(book.view(), now_s)
+        t1 = clock()
+        tiles = decision.tiles
+        if decision.position_m is not None:
+            vx, vy = decision.controls
+            Command(robot=config.robot, seq=counts["tick"], stamp_s=now_s,
+                    pose_stamp_s=decision.pose_stamp_s, law=config.law.kind, vx_m_s=vx,
+                    vy_m_s=vy).encode()
+            cell = decision.cell
+            Status(robot=config.robot, seq=counts["tick"], stamp_s=decision.pose_stamp_s,
+                   position=decision.position_m, centroid=cell.centroid_m, mass=cell.mass,
+                   cost=cell.cost, cell=cell.cell_m, neighbours=cell.neighbours,
+                   certified=decision.certified, converged=decision.converged,
+                   stale=decision.stale, drops=drops.snapshot(), rate_hz=20.0,
+                   rx_messages={"poses": 1}, rx_bytes={"poses": 1}).encode()
+        spent["decide"] += t1 - t0
+        spent["encode"] += clock() - t1
+        counts["tick"] += 1
+
+    if profiler is not None:
+        profiler.enable()
+    for t, key, payload in poses:
+        while t >= next_tick_s:
+            tick(next_tick_s)
+            next_tick_s += period_s
+        tile = tile_of_key(key, config.swarm)
+        if tiles is not None and tile not in tiles:
+            continue
+        t0 = clock()
+        frame = drops.decode(PoseFrame, payload, key)
+        t1 = clock()
+        if frame is not None:
+            book.add(tile, frame, t)
+        spent["book"] += clock() - t1
+        spent["decode"] += t1 - t0
+        counts["sample"] += 1
+    if profiler is not None:
+        profiler.disable()
+        stats = pstats.Stats(profiler)
+        total = sum(row[2] for row in stats.stats.values())
+        rows = sorted(stats.stats.items(), key=lambda kv: -kv[1][2])[:15]
+        return {"top_own_time": [
+            {"function": f"{Path(file).name}:{line}({name})", "own_pct": 100 * row[2] / total,
+             "calls": row[1]} for (file, line, name), row in rows]}
+    duration_s = poses[-1][0] - poses[0][0]
+    per_s = {"samples": counts["sample"] / duration_s, "ticks": counts["tick"] / duration_s}
+    return {
+        "samples_per_s": per_s["samples"], "ticks_per_s": per_s["ticks"],
+        "decode_us": 1e6 * spent["decode"] / max(counts["sample"], 1),
+        "book_us": 1e6 * spent["book"] / max(counts["sample"], 1),
+        "decide_ms": 1e3 * spent["decide"] / max(counts["tick"], 1),
+        "encode_ms": 1e3 * spent["encode"] / max(counts["tick"], 1),
+        "cpu_pct": {
+            "samples": 100 * (spent["decode"] + spent["book"]) / duration_s,
+            "ticks": 100 * (spent["decide"] + spent["encode"]) / duration_s,
+        },
+    }
+
+
+# -- /proc ---------------------------------------------------------------------------------
+
+
+def find_processes(folder: Path) -> dict[str, int]:
+    """Name -> pid of the processes of the run in ``folder`` (by their command lines)."""
+    found = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / "cmdline").read_bytes().decode(errors="replace").split("\0")
+        except OSError:
+            continue
+        name = classify([a for a in argv if a], str(folder))
+        if name is not None:
+            found[name] = int(entry.name)
+    return found
+
+
+def cpu_snapshot(pids: dict[str, int]) -> dict[str, dict]:
+    """Per process: CPU seconds so far, and per thread group of its threads."""
+    snap = {}
+    for name, pid in pids.items():
+        try:
+            total = parse_proc_stat(Path(f"/proc/{pid}/stat").read_text())["cpu_s"]
+            pid_comm = Path(f"/proc/{pid}/comm").read_text().strip()
+            groups: dict[str, float] = defaultdict(float)
+            for task in Path(f"/proc/{pid}/task").iterdir():
+                try:
+                    comm = (task / "comm").read_text().strip()
+                    cpu = parse_proc_stat((task / "stat").read_text())["cpu_s"]
+                except OSError:
+                    continue
+                groups[thread_group(comm, pid_comm) if task.name != str(pid) else "main"] += cpu
+        except OSError:
+            continue
+        snap[name] = {"cpu_s": total, "threads": dict(groups), "t": time.monotonic()}
+    return snap
+
+
+def memory_snapshot(pids: dict[str, int]) -> dict[str, dict]:
+    """Per process: RSS, peak RSS and PSS, MB."""
+    snap = {}
+    for name, pid in pids.items():
+        try:
+            status = parse_proc_status(Path(f"/proc/{pid}/status").read_text())
+            try:
+                pss = parse_smaps_rollup(Path(f"/proc/{pid}/smaps_rollup").read_text())
+            except OSError:
+                pss = math.nan
+        except OSError:
+            continue
+        snap[name] = {"rss_mb": status.get("VmRSS", math.nan),
+                      "peak_rss_mb": status.get("VmHWM", math.nan),
+                      "anon_mb": status.get("RssAnon", math.nan), "pss_mb": pss}
+    return snap
+
+
+def cpu_percent(before: dict, after: dict) -> dict[str, dict]:
+    """CPU % of one core per process, and per thread group, between two snapshots."""
+    out = {}
+    for name, first in before.items():
+        last = after.get(name)
+        if last is None:
+            continue
+        dt = last["t"] - first["t"]
+        out[name] = {
+            "cpu_pct": 100 * (last["cpu_s"] - first["cpu_s"]) / dt,
+            "threads_pct": {g: 100 * (last["threads"].get(g, 0.0) - c) / dt
+                            for g, c in first["threads"].items()},
+        }
+    return out
+
+
+# -- one run -------------------------------------------------------------------------------
+
+
+def launch_child(folder: Path, endpoint: str, listen_all: list[int], with_report: bool) -> int:
+    """The launcher half (runs in the child process): configs, then ``Launcher.execute``.
+
+    Exactly ``anicov run SCENARIO --out FOLDER --connect ENDPOINT --no-progress``, except
+    that agents ``listen_all`` get ``listen_all_tiles = true`` in their config and, unless
+    ``with_report``, the report is not built at the end: its figures are not needed here,
+    and building them from the recording takes up to a minute of CPU that the next run
+    would compete with (``anicov report FOLDER`` builds them later from ``run.mcap``).
+    """
+    import logging
+
+    from anicov.wire.runtime import LOG_FORMAT
+    from deploy import launcher as launcher_module
+    from deploy.launcher import Launcher
+    from deploy.progress import Progress
+    from deploy.run_folder import RunFolder, agent_name
+    from deploy.scenario import load_scenario
+
+    try:  # die with the benchmark: SIGINT, so the launcher still stops its children
+        import ctypes
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGINT))
+    except (AttributeError, OSError):
+        pass
+    scenario = load_scenario(folder / "bench-scenario.toml")
+    run = RunFolder(folder)
+    run.write_configs(scenario, scenario.swarm)
+    for robot in listen_all:
+        path = run.config(agent_name(robot))
+        config = json.loads(path.read_text(encoding="utf-8"))
+        config["listen_all_tiles"] = True
+        path.write_text(json.dumps(config, indent=1) + "\n", encoding="utf-8")
+    logging.basicConfig(level="INFO", format=LOG_FORMAT,
+                        filename=str(run.log("launcher")))
+    if not with_report:
+        launcher_module.report = SimpleNamespace(
+            build=lambda root: {"final_cost": math.nan, "converged": None})
+    with run.log("progress").open("w", encoding="utf-8") as stream:
+        return Launcher(scenario, run, scenario.swarm, [endpoint],
+                        Progress(stream, False)).execute()
+
+
+@dataclass
+class RunSettings:
+    density_per_m2: float
+    tile_size_m: float
+    control_rate_hz: float
+    frame_rate_hz: float
+    warmup_s: float
+    window_s: float
+    listen_all: int
+    seed: int
+    startup_timeout_s: float
+    report: bool = False
+    profile_sizes: tuple[int, ...] = (TARGET_N,)
+
+
+def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
+    """One swarm of ``n`` robots: launch, warm up, measure, stop; its figures."""
+    from deploy.router import open_router
+    from deploy.scenario import parse_scenario
+
+    swarm = f"bench-{n}-{os.getpid()}"
+    max_time_s = settings.warmup_s + settings.window_s + 2.0
+    text = scenario_toml(n, density_per_m2=settings.density_per_m2,
+                         tile_size_m=settings.tile_size_m, seed=settings.seed + n,
+                         control_rate_hz=settings.control_rate_hz,
+                         frame_rate_hz=settings.frame_rate_hz, max_time_s=max_time_s,
+                         swarm=swarm, startup_timeout_s=settings.startup_timeout_s)
+    parse_scenario(text)  # fail here, not in the child, on a bad scenario
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "bench-scenario.toml").write_text(text, encoding="utf-8")
+    listen_all = list(range(min(settings.listen_all, n)))
+    load_before = list(os.getloadavg())
+    capture = Capture()
+    session, endpoints = open_router()
+    with session:
+        subscriptions = capture.subscribe(session, swarm)
+        launched_s = time.monotonic()
+        with (folder / "child.log").open("wb") as child_log:
+            child = subprocess.Popen(
+                [sys.executable, str(Path(__file__).resolve()), "--child-run", str(folder),
+                 "--child-connect", endpoints[0],
+                 "--child-listen-all", ",".join(map(str, listen_all)),
+                 *(["--child-report"] if settings.report else [])],
+                stdin=subprocess.DEVNULL, stdout=child_log, stderr=subprocess.STDOUT,
+                cwd=ROOT)
+        try:
+            deadline = launched_s + settings.startup_timeout_s + 30
+            while capture.first_pose_s is None and child.poll() is None \
+                    and time.monotonic() < deadline:
+                time.sleep(0.05)
+            if capture.first_pose_s is None:
+                raise RuntimeError(f"N = {n}: no pose frame within "
+                                   f"{time.monotonic() - launched_s:.0f} s (child exit "
+                                   f"{child.poll()}); see {folder}")
+            startup_s = capture.first_pose_s - launched_s
+            log(f"  N = {n}: world started {startup_s:.1f} s after launch; warm-up "
+                f"{settings.warmup_s:g} s, window {settings.window_s:g} s")
+            start_s = capture.first_pose_s + settings.warmup_s
+            time.sleep(max(0.0, start_s - time.monotonic()))
+            pids = find_processes(folder)
+            pids["bench"] = os.getpid()
+            machine_before = parse_cpu_line(Path("/proc/stat").read_text())
+            cpu_before = cpu_snapshot(pids)
+            end_s = start_s + settings.window_s
+            time.sleep(max(0.0, end_s - time.monotonic()))
+            cpu_after = cpu_snapshot(pids)
+            machine_after = parse_cpu_line(Path("/proc/stat").read_text())
+            memory = memory_snapshot(pids)
+            load_window = list(os.getloadavg())
+            code = child.wait(timeout=settings.startup_timeout_s + 60)
+        except BaseException:
+            if child.poll() is None:
+                child.send_signal(signal.SIGINT)
+                child.wait(timeout=60)
+            raise
+        finally:
+            for subscription in subscriptions:
+                subscription.undeclare()
+    total_s = time.monotonic() - launched_s
+    cpu = cpu_percent(cpu_before, cpu_after)
+    window_wall_s = cpu_after["bench"]["t"] - cpu_before["bench"]["t"]
+    busy_pct = 100 * (machine_after[0] - machine_before[0]) / window_wall_s
+    ours_pct = sum(c["cpu_pct"] for c in cpu.values())
+    agents = agent_figures(capture, start_s, end_s)
+    replay = None
+    if n in settings.profile_sizes:
+        # the scoped agent of median CPU: what one typical agent spends its time on
+        scoped = sorted((cpu.get(f"agent-{r}", {}).get("cpu_pct", math.nan), r)
+                        for r in range(len(listen_all), n))
+        robot = scoped[len(scoped) // 2][1]
+        window = [p for p in capture.poses if start_s <= p[0] < end_s]
+        config_path = folder / "config" / f"agent-{robot}.json"
+        replay = {"robot": robot, **replay_agent(config_path, window, n),
+                  **replay_agent(config_path, window, n, profile=True)}
+    per_agent = []
+    for robot in range(n):
+        name = f"agent-{robot}"
+        figures = agents.get(robot, {"commands": 0, "latency_ms": [], "unmatched": 0,
+                                     "rate_hz": 0.0})
+        latencies = figures["latency_ms"]
+        per_agent.append({
+            "robot": robot, "listen_all": robot in listen_all,
+            "rate_hz": figures["rate_hz"], "commands": figures["commands"],
+            "unmatched_commands": figures["unmatched"],
+            "latency_p50_ms": percentile(latencies, 50),
+            "latency_p99_ms": percentile(latencies, 99),
+            "cpu_pct": cpu.get(name, {}).get("cpu_pct", math.nan),
+            "threads_pct": cpu.get(name, {}).get("threads_pct", {}),
+            **{k: memory.get(name, {}).get(k, math.nan)
+               for k in ("rss_mb", "peak_rss_mb", "anon_mb", "pss_mb")},
+            **{k: figures.get(k, math.nan)
+               for k in ("rx_msgs_per_s", "rx_bytes_per_s", "rx_msgs_per_s_poses",
+                         "rx_bytes_per_s_poses")},
+        })
+    groups = {}
+    for label, members in (("scoped", [a for a in per_agent if not a["listen_all"]]),
+                           ("listen_all", [a for a in per_agent if a["listen_all"]])):
+        robots = {a["robot"] for a in members}
+        latencies = [x for r in robots for x in agents.get(r, {}).get("latency_ms", [])]
+        groups[label] = {
+            "agents": len(members),
+            "rate_hz": spread(a["rate_hz"] for a in members),
+            "latency_ms": {"p50": percentile(latencies, 50), "p99": percentile(latencies, 99),
+                           "max": max(latencies, default=math.nan),
+                           "commands": len(latencies)},
+            "cpu_pct": spread(a["cpu_pct"] for a in members),
+            "rss_mb": spread(a["rss_mb"] for a in members),
+            "pss_mb": spread(a["pss_mb"] for a in members),
+            "rx_msgs_per_s": spread(a["rx_msgs_per_s"] for a in members),
+            "rx_bytes_per_s": spread(a["rx_bytes_per_s"] for a in members),
+            "threads_pct": {g: float(np.median([a["threads_pct"].get(g, 0.0)
+                                                 for a in members]))
+                            for g in sorted({g for a in members for g in a["threads_pct"]})},
+        } if members else {"agents": 0}
+    others = {name: {"cpu_pct": cpu.get(name, {}).get("cpu_pct", math.nan),
+                     "rss_mb": memory.get(name, {}).get("rss_mb", math.nan)}
+              for name in ("world", "tracker", "recorder", "launcher", "bench")}
+    side = region_side_m(n, settings.density_per_m2)
+    tiles_per_side = max(1, math.ceil(side / settings.tile_size_m - 1e-9))
+    return {
+        "n": n, "region_side_m": side, "tiles": tiles_per_side ** 2,
+        "listen_all_robots": listen_all, "exit_code": code,
+        "startup_s": startup_s, "total_wall_s": total_s,
+        "load_average_before": load_before, "load_average_window_end": load_window,
+        "machine_busy_pct": busy_pct, "run_cpu_pct": ours_pct,
+        "foreign_cpu_pct": busy_pct - ours_pct,
+        "agents_found": sum(name.startswith("agent-") for name in pids),
+        "agent_cpu_total_pct": sum(a["cpu_pct"] for a in per_agent
+                                   if not math.isnan(a["cpu_pct"])),
+        "tracker_stream": tracker_figures(capture, start_s, end_s),
+        "unmatched_commands": sum(a["unmatched_commands"] for a in per_agent),
+        "groups": groups, "others": others, "replay": replay, "per_agent": per_agent,
+    }
+
+
+# -- report --------------------------------------------------------------------------------
+
+
+def machine_info() -> dict:
+    """CPU, cores, platform, Python and the versions of the libraries on the hot path."""
+    cpu = "unknown"
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            cpu = line.split(":", 1)[1].strip()
+            break
+    versions = {}
+    for package in ("eclipse-zenoh", "numpy", "scipy", "shapely", "msgpack"):
+        try:
+            versions[package] = importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            versions[package] = None
+    memory_kb = int(re.search(r"MemTotal:\s+(\d+)", Path("/proc/meminfo").read_text())[1])
+    return {"cpu": cpu, "logical_cpus": os.cpu_count(),
+            "usable_cpus": len(os.sched_getaffinity(0)), "memory_gb": memory_kb / 1e6 * 1.024,
+            "platform": platform.platform(), "python": platform.python_version(),
+            "versions": versions}
+
+
+def git_state() -> dict:
+    """HEAD and the uncommitted changes of the measured code."""
+    def git(*args: str) -> str | None:
+        try:
+            return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
+                                  check=True).stdout
+        except (OSError, subprocess.CalledProcessError):
+            return None
+
+    commit = git("rev-parse", "--short", "HEAD")
+    paths = [":/agents", ":/anicov", ":/tracker", ":/sim_world", ":/deploy"]
+    status = git("status", "--porcelain", "--", *paths) or ""
+    return {"commit": commit.strip() if commit else None,
+            "uncommitted": [line[3:] for line in status.splitlines()]}
+
+
+def _f(value: float, digits: int = 1) -> str:
+    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) \
+        else f"{value:.{digits}f}"
+
+
+def targets(runs: list[dict]) -> list[dict]:
+    """The four targets of issue 3, each met or not with its figure."""
+    by_n = {run["n"]: run for run in runs if "groups" in run}
+    out = []
+    at = by_n.get(TARGET_N)
+    if at is None:
+        return [{"target": f"N = {TARGET_N} ran", "met": False, "detail": "no run at N = 60"}]
+    scoped = at["groups"]["scoped"]
+    every = [a for a in at["per_agent"]]
+    slow = [a["robot"] for a in every if a["rate_hz"] < TARGET_RATE_HZ]
+    out.append({"target": f"N = {TARGET_N}: every agent >= {TARGET_RATE_HZ:g} Hz",
+                "met": not slow,
+                "detail": f"min {min(a['rate_hz'] for a in every):.2f} Hz over all {len(every)} "
+                          f"agents (scoped: median {scoped['rate_hz']['median']:.2f}, min "
+                          f"{scoped['rate_hz']['min']:.2f}); {len(slow)} below"})
+    p99 = scoped["latency_ms"]["p99"]
+    out.append({"target": f"N = {TARGET_N}: p99 latency <= {TARGET_P99_MS:g} ms",
+                "met": p99 <= TARGET_P99_MS,
+                "detail": f"p99 {p99:.1f} ms (p50 {scoped['latency_ms']['p50']:.1f} ms, "
+                          f"{scoped['latency_ms']['commands']} commands of the scoped agents)"})
+    rss = max(a["rss_mb"] for a in every)
+    out.append({"target": f"N = {TARGET_N}: RSS <= {TARGET_RSS_MB:g} MB per agent",
+                "met": rss <= TARGET_RSS_MB,
+                "detail": f"max {rss:.1f} MB, median {scoped['rss_mb']['median']:.1f} MB "
+                          f"(PSS median {scoped['pss_mb']['median']:.1f} MB)"})
+    sizes = sorted(by_n)
+    traffic = {s: by_n[s]["groups"]["scoped"]["rx_msgs_per_s"]["median"] for s in sizes}
+    baseline = {s: by_n[s]["groups"].get("listen_all", {}).get("rx_msgs_per_s", {})
+                .get("median", math.nan) for s in sizes}
+    growth = traffic[sizes[-1]] / traffic[TARGET_N] - 1 if sizes[-1] > TARGET_N \
+        else math.nan
+    text = ", ".join(f"N={s}: {traffic[s]:.0f}" for s in sizes)
+    base = ", ".join(f"N={s}: {baseline[s]:.0f}" for s in sizes)
+    met = not math.isnan(growth) and growth <= TRAFFIC_GROWTH_TOLERANCE
+    out.append({"target": "inbound traffic per agent does not grow with N (fixed density)",
+                "met": met,
+                "detail": f"scoped median msgs/s {text}; listen-all {base}; from N = "
+                          f"{TARGET_N} to {sizes[-1]}: {100 * growth:+.0f} % scoped "
+                          f"(tolerance +{100 * TRAFFIC_GROWTH_TOLERANCE:.0f} %)"})
+    return out
+
+
+def format_report(report: dict) -> str:
+    """Markdown: machine, settings, the table, other processes, targets."""
+    m, s = report["machine"], report["settings"]
+    v = m["versions"]
+    lines = [
+        "# Swarm benchmark: N agent processes, tracker at 30 Hz", "",
+        f"Command: `{report['command']}`  ",
+        f"Date (UTC): {report['date_utc']}; commit {report['git']['commit']}; uncommitted "
+        f"changes: {', '.join(report['git']['uncommitted']) or 'none'}  ",
+        f"Machine: {m['cpu']}, {m['logical_cpus']} logical CPUs ({m['usable_cpus']} usable), "
+        f"{m['memory_gb']:.0f} GB, {m['platform']}, Python {m['python']}, "
+        f"eclipse-zenoh {v['eclipse-zenoh']}, numpy {v['numpy']}, scipy {v['scipy']}, "
+        f"shapely {v['shapely']}, msgpack {v['msgpack']}  ",
+        f"Setup: {s['density_per_m2']:g} robots/m^2 (square of area N / density), tiles of "
+        f"{s['tile_size_m']:g} m, sensor (2, 1, 1, -pi/6), uniform density, single "
+        f"integrators, control {s['control_rate_hz']:g} Hz, camera {s['frame_rate_hz']:g} "
+        f"frames/s, noise off; warm-up {s['warmup_s']:g} s then a {s['window_s']:g} s "
+        f"window (wall); {s['listen_all']} agents per run listen to every tile.", "",
+        "Scoped agents (the system as designed); rate and CPU/RSS/traffic are median / min or "
+        "max over agents, latency p50 / p99 over all their commands. CPU is % of one core "
+        f"(the machine has {100 * m['usable_cpus']} %); *other CPU* is what processes "
+        "outside the run used meanwhile (the machine is shared):", "",
+        "| N | region | tiles | rate Hz med / min | latency ms p50 / p99 | CPU % med / max "
+        "| RSS MB med / max | PSS MB med | rx msg/s med / max | rx kB/s med / max "
+        "| all-tiles rx msg/s med | all-tiles rx kB/s med | all agents CPU % | other CPU % |",
+        "|---:|---|---:|---|---|---|---|---:|---|---|---:|---:|---:|---:|",
+    ]
+    for run in report["runs"]:
+        if "groups" not in run:
+            lines.append(f"| {run['n']} | failed: {run['error']} |" + " |" * 13)
+            continue
+        g, a = run["groups"]["scoped"], run["groups"].get("listen_all", {})
+        side = run["region_side_m"]
+        lines.append(
+            f"| {run['n']} | {side:.2f} x {side:.2f} m | {run['tiles']} "
+            f"| {_f(g['rate_hz']['median'], 2)} / {_f(g['rate_hz']['min'], 2)} "
+            f"| {_f(g['latency_ms']['p50'])} / {_f(g['latency_ms']['p99'])} "
+            f"| {_f(g['cpu_pct']['median'])} / {_f(g['cpu_pct']['max'])} "
+            f"| {_f(g['rss_mb']['median'])} / {_f(g['rss_mb']['max'])} "
+            f"| {_f(g['pss_mb']['median'])} "
+            f"| {_f(g['rx_msgs_per_s']['median'], 0)} / {_f(g['rx_msgs_per_s']['max'], 0)} "
+            f"| {_f(g['rx_bytes_per_s']['median'] / 1e3)} / "
+            f"{_f(g['rx_bytes_per_s']['max'] / 1e3)} "
+            f"| {_f(a.get('rx_msgs_per_s', {}).get('median', math.nan), 0)} "
+            f"| {_f(a.get('rx_bytes_per_s', {}).get('median', math.nan) / 1e3)} "
+            f"| {_f(run['agent_cpu_total_pct'], 0)} "
+            f"| {_f(run['foreign_cpu_pct'], 0)} |")
+    lines += ["", "The all-tiles agents (`listen_all_tiles = true`) of the same runs:", "",
+              "| N | agents | rate Hz med / min | latency ms p50 / p99 | CPU % med | "
+              "rx msg/s med | rx kB/s med |", "|---:|---:|---|---|---:|---:|---:|"]
+    for run in report["runs"]:
+        a = run.get("groups", {}).get("listen_all", {})
+        if not a.get("agents"):
+            continue
+        lines.append(
+            f"| {run['n']} | {a['agents']} "
+            f"| {_f(a['rate_hz']['median'], 2)} / {_f(a['rate_hz']['min'], 2)} "
+            f"| {_f(a['latency_ms']['p50'])} / {_f(a['latency_ms']['p99'])} "
+            f"| {_f(a['cpu_pct']['median'])} | {_f(a['rx_msgs_per_s']['median'], 0)} "
+            f"| {_f(a['rx_bytes_per_s']['median'] / 1e3)} |")
+    lines += ["", "Other processes (CPU % of one core over the window / RSS MB), tracker "
+              "stream as received, where a scoped agent's CPU goes (median % by thread):", "",
+              "| N | world | tracker | recorder | launcher | bench + router | frames/s "
+              "| sim s per wall s | startup s | agent threads % |",
+              "|---:|---|---|---|---|---|---:|---:|---:|---|"]
+    for run in report["runs"]:
+        if "groups" not in run:
+            continue
+        o = run["others"]
+        cells = " | ".join(f"{_f(o[k]['cpu_pct'], 0)} / {_f(o[k]['rss_mb'], 0)}"
+                           for k in ("world", "tracker", "recorder", "launcher", "bench"))
+        threads = ", ".join(f"{k} {v:.1f}" for k, v in
+                            sorted(run["groups"]["scoped"]["threads_pct"].items(),
+                                   key=lambda kv: -kv[1]) if v >= 0.05)
+        stream = run["tracker_stream"]
+        lines.append(f"| {run['n']} | {cells} | {_f(stream['frames_per_s'])} "
+                     f"| {_f(stream['sim_per_wall'], 3)} | {_f(run['startup_s'])} "
+                     f"| {threads} |")
+    for run in report["runs"]:
+        replay = run.get("replay")
+        if not replay:
+            continue
+        agent = run["per_agent"][replay["robot"]]
+        threads = ", ".join(f"{k} {v:.1f}" for k, v in sorted(
+            agent["threads_pct"].items(), key=lambda kv: -kv[1]) if v >= 0.05)
+        lines += [
+            "", f"Where the time of a scoped agent goes at N = {run['n']} (robot "
+            f"{replay['robot']}, the median CPU): its measured CPU {agent['cpu_pct']:.1f} % "
+            f"(by thread: {threads}). Its own code replayed in-process on the pose samples "
+            f"it was subscribed to (no Zenoh): {replay['samples_per_s']:.0f} samples/s x "
+            f"({replay['decode_us']:.0f} us decode + {replay['book_us']:.0f} us pose book) = "
+            f"{replay['cpu_pct']['samples']:.1f} %, and {replay['ticks_per_s']:.1f} ticks/s x "
+            f"({replay['decide_ms']:.2f} ms decision + {replay['encode_ms']:.2f} ms encoding) "
+            f"= {replay['cpu_pct']['ticks']:.1f} %. Largest own time under cProfile:", "",
+            "| function | own time % | calls |", "|---|---:|---:|"]
+        lines += [f"| `{row['function']}` | {row['own_pct']:.1f} | {row['calls']} |"
+                  for row in replay["top_own_time"][:10]]
+    lines += ["", "Targets:", ""]
+    for t in report["targets"]:
+        lines.append(f"- **{'Met' if t['met'] else 'Missed'}**: {t['target']}: {t['detail']}")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[10, 30, 60, 100])
+    parser.add_argument("--density", type=float, default=0.6, help="robots per m^2")
+    parser.add_argument("--tile-size", type=float, default=2.5, help="pose tile side, m")
+    parser.add_argument("--control-rate", type=float, default=20.0, help="agent Hz")
+    parser.add_argument("--frame-rate", type=float, default=30.0, help="camera frames/s")
+    parser.add_argument("--warmup", type=float, default=10.0, help="wall s before the window")
+    parser.add_argument("--window", type=float, default=20.0, help="measurement window, s")
+    parser.add_argument("--listen-all", type=int, default=2,
+                        help="agents per run that listen to every tile (robots 0, 1, ...)")
+    parser.add_argument("--profile-sizes", type=int, nargs="*", default=[TARGET_N],
+                        help="sizes at which a median agent's code is replayed and profiled")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--startup-timeout", type=float, default=300.0)
+    parser.add_argument("--report", action="store_true",
+                        help="build each run's report (figures) as anicov run does")
+    parser.add_argument("--keep-runs", type=Path, metavar="DIR",
+                        help="keep the run folders (logs, recordings, reports) under DIR")
+    parser.add_argument("--out-dir", type=Path, default=ROOT / "bench" / "results")
+    parser.add_argument("--child-run", type=Path, help=argparse.SUPPRESS)
+    parser.add_argument("--child-connect", help=argparse.SUPPRESS)
+    parser.add_argument("--child-listen-all", default="", help=argparse.SUPPRESS)
+    parser.add_argument("--child-report", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child_run is not None:
+        listen_all = [int(x) for x in args.child_listen_all.split(",") if x]
+        return launch_child(args.child_run, args.child_connect, listen_all, args.child_report)
+
+    settings = RunSettings(args.density, args.tile_size, args.control_rate, args.frame_rate,
+                           args.warmup, args.window, args.listen_all, args.seed,
+                           args.startup_timeout, args.report, tuple(args.profile_sizes))
+    command = " ".join([".venv/bin/python", "bench/bench_swarm.py", *(argv or sys.argv[1:])])
+    machine = machine_info()
+    v = machine["versions"]
+    print(f"machine: {machine['cpu']}, {machine['logical_cpus']} logical CPUs, "
+          f"{machine['platform']}, Python {machine['python']}, eclipse-zenoh "
+          f"{v['eclipse-zenoh']}, numpy {v['numpy']}; load {os.getloadavg()[0]:.2f}", flush=True)
+    started = time.monotonic()
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="bench-swarm-") as scratch:
+        root = args.keep_runs or Path(scratch)
+        for n in args.sizes:
+            folder = root / f"n{n}-{time.strftime('%H%M%S')}"
+            try:
+                runs.append(run_once(n, settings, folder, lambda text: print(text, flush=True)))
+            except (RuntimeError, subprocess.TimeoutExpired) as exc:
+                print(f"  N = {n}: failed: {exc}", flush=True)
+                runs.append({"n": n, "error": str(exc)})
+    report = {
+        "benchmark": "swarm", "command": command,
+        "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "git": git_state(), "machine": machine, "settings": vars(settings) | {
+            "sensor": SENSOR, "time_scale": 1.0, "noise": False},
+        "wall_s": time.monotonic() - started, "runs": runs,
+    }
+    report["targets"] = targets(runs)
+    text = format_report(report)
+    print(text)
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    (args.out_dir / "swarm.json").write_text(json.dumps(report, indent=1) + "\n",
+                                             encoding="utf-8")
+    (args.out_dir / "swarm.md").write_text(text, encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

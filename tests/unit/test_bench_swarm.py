@@ -1,0 +1,164 @@
+"""Smoke test of bench/bench_swarm.py's pure helpers, so the benchmark never rots.
+
+Not a timed test and no processes: percentiles, /proc parsing, the generated scenario,
+the figures computed from a synthetic capture, and the in-process replay of one agent.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import pytest
+
+from anicov.wire import Command, PoseFrame, Status, TileGrid, pose_key
+from deploy import process_configs
+from deploy.scenario import parse_scenario
+
+BENCH = Path(__file__).resolve().parents[2] / "bench" / "bench_swarm.py"
+
+
+@pytest.fixture(scope="module")
+def bench():
+    spec = importlib.util.spec_from_file_location("bench_swarm", BENCH)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    yield module
+    sys.modules.pop(spec.name, None)
+
+
+def make_scenario(bench, n=12, tile_size_m=1.5):
+    text = bench.scenario_toml(n, density_per_m2=0.6, tile_size_m=tile_size_m, seed=3,
+                               control_rate_hz=20.0, frame_rate_hz=30.0, max_time_s=12.0,
+                               swarm="bench-test", startup_timeout_s=100.0)
+    return parse_scenario(text)
+
+
+def test_percentile_and_spread(bench):
+    values = list(range(1, 101))
+    assert bench.percentile(values, 50) == pytest.approx(50.5)
+    assert bench.percentile(values, 99) == pytest.approx(99.01)
+    assert math.isnan(bench.percentile([], 50))
+    assert bench.spread([3.0, math.nan, 1.0, 2.0]) == {"median": 2.0, "min": 1.0, "max": 3.0}
+    assert math.isnan(bench.spread([])["median"])
+
+
+def test_fixed_density_scenario(bench):
+    assert bench.region_side_m(60, 0.6) == pytest.approx(10.0)
+    with pytest.raises(ValueError):
+        bench.region_side_m(0, 0.6)
+    scenario = make_scenario(bench, n=30)
+    assert scenario.n == 30 and scenario.swarm == "bench-test"
+    assert scenario.region.area == pytest.approx(30 / 0.6)
+    assert all(scenario.region.contains(p) for p in scenario.robots.xy_m)
+    assert scenario.camera.tile_size_m == 1.5 and scenario.camera.frame_rate_hz == 30.0
+    assert not scenario.camera.noise and scenario.agent.control_rate_hz == 20.0
+    assert scenario.run.time_scale == 1.0 and not scenario.run.stop_when_converged
+    assert scenario.dynamics.model == "single_integrator"
+
+
+def test_proc_parsing(bench):
+    # a command name with spaces and parentheses, then fields 3..22
+    fields = ["S", *map(str, range(4, 14)), "250", "150", *map(str, range(16, 20)), "7", "0",
+              "99"]
+    stat = bench.parse_proc_stat(f"4242 (odd (name) x) {' '.join(fields)}")
+    assert stat == {"cpu_s": 400 / bench.CLOCK_TICKS_PER_S, "threads": 7}
+    own = bench.parse_proc_stat(Path(f"/proc/{os.getpid()}/stat").read_text())
+    assert own["cpu_s"] > 0 and own["threads"] >= 1
+    status = bench.parse_proc_status("Name:\tpython\nVmHWM:\t  81000 kB\nVmRSS:\t   80000 kB\n"
+                                     "RssAnon:\t   39000 kB\nThreads:\t12\n")
+    assert status["VmRSS"] == pytest.approx(80000 * 1024 / 1e6)
+    assert set(status) == {"VmHWM", "VmRSS", "RssAnon"}
+    assert bench.parse_smaps_rollup("Rss:  80000 kB\nPss:   40000 kB\n") == \
+        pytest.approx(40000 * 1024 / 1e6)
+    assert math.isnan(bench.parse_smaps_rollup("Rss: 1 kB\n"))
+    busy, total = bench.parse_cpu_line("cpu  100 5 50 800 20 1 4 0 0 0\ncpu0 1 2 3 4 5 6 7 8\n")
+    assert (busy, total) == (160 / bench.CLOCK_TICKS_PER_S, 980 / bench.CLOCK_TICKS_PER_S)
+
+
+def test_classify_and_thread_groups(bench):
+    folder = "/tmp/run-7"
+    agent = ["python", "-m", "agents", "--id", "12", "--agent-config",
+             f"{folder}/config/agent-12.json", "--mode", "client"]
+    assert bench.classify(agent, folder) == "agent-12"
+    assert bench.classify(["python", "-m", "sim_world", "--world-config",
+                           f"{folder}/config/world.json"], folder) == "world"
+    assert bench.classify(["python", "-m", "deploy.recorder", "--out", f"{folder}/run.mcap"],
+                          folder) == "recorder"
+    assert bench.classify(["python", "bench_swarm.py", "--child-run", folder], folder) == \
+        "launcher"
+    assert bench.classify(agent, "/tmp/other") is None
+    assert bench.thread_group("python3", "python3") == "main"
+    assert bench.thread_group("rx-2", "python3") == "rx"
+    assert bench.thread_group("net-0", "python3") == "net"
+
+
+def frames_of(scenario, t0_s, count, rate_hz=30.0):
+    """One camera frame per period: every tile of the scenario's initial poses."""
+    grid = TileGrid.from_region(scenario.region, scenario.camera.tile_size_m)
+    xy = scenario.robots.xy_m
+    owner = grid.tiles_of(xy)
+    samples = []
+    for seq in range(count):
+        t = t0_s + seq / rate_hz
+        for tile in grid.all_tiles():
+            mine = np.flatnonzero(np.all(owner == tile, axis=1))
+            frame = PoseFrame(stamp_s=seq / rate_hz, seq=seq, tile=tile, ids=mine.tolist(),
+                              x_m=xy[mine, 0].tolist(), y_m=xy[mine, 1].tolist(),
+                              theta_rad=[0.0] * len(mine))
+            samples.append((t + 0.0001 * tile[0], pose_key(scenario.swarm, *tile),
+                            frame.encode()))
+    return samples
+
+
+def test_agent_figures_from_a_capture(bench):
+    scenario = make_scenario(bench, n=4, tile_size_m=10.0)
+    capture = bench.Capture()
+    capture.poses = frames_of(scenario, 100.0, 60)  # 2 s of frames, one tile
+    for k in range(20):  # robot 1 at 10 Hz, 15 ms after frame 3k was received
+        t = 100.0 + 3 * k / 30 + 0.015
+        command = Command(robot=1, seq=k, stamp_s=0.0, pose_stamp_s=3 * k / 30,
+                          law="single_integrator", vx_m_s=0.0, vy_m_s=0.0)
+        capture.cmds.append((t, "anicov/bench-test/cmd/1", command.encode()))
+    for k, t in enumerate((100.0, 101.0, 101.5)):
+        status = Status(robot=1, seq=k, stamp_s=0.0, position=[0, 0], centroid=[0, 0],
+                        mass=1.0, cost=0.0, cell=[], neighbours=[], certified=True,
+                        converged=False, stale=False, drops={}, rate_hz=10.0,
+                        rx_messages={"poses": 30 * k * (k + 1), "alive": 4},
+                        rx_bytes={"poses": 3000 * k * (k + 1)})
+        capture.status.append((t, "anicov/bench-test/status/1", status.encode()))
+    figures = bench.agent_figures(capture, 100.0, 102.0)
+    entry = figures[1]
+    assert entry["commands"] == 20 and entry["rate_hz"] == pytest.approx(10.0)
+    assert entry["unmatched"] == 0
+    np.testing.assert_allclose(entry["latency_ms"], 15.0, atol=1e-6)
+    assert entry["rx_msgs_per_s"] == pytest.approx(180 / 1.5)
+    assert entry["rx_bytes_per_s_poses"] == pytest.approx(18000 / 1.5)
+    stream = bench.tracker_figures(capture, 100.0, 102.0)
+    assert stream["frames_per_s"] == pytest.approx(30.0)
+    assert stream["sim_per_wall"] == pytest.approx(1.0)
+    assert stream["tiles"] == 1
+
+
+def test_replay_of_one_agent(bench, tmp_path):
+    scenario = make_scenario(bench, n=12)
+    path = tmp_path / "agent-5.json"
+    path.write_text(json.dumps(process_configs.agent_config(scenario, 5, scenario.swarm)))
+    poses = frames_of(scenario, 50.0, 30)
+    timed = bench.replay_agent(path, poses, scenario.n)
+    assert timed["ticks_per_s"] == pytest.approx(20.0, rel=0.1)
+    assert 0 < timed["samples_per_s"] <= 30.0 * len(TileGrid.from_region(
+        scenario.region, scenario.camera.tile_size_m).all_tiles()) * 1.05
+    assert timed["decode_us"] > 0 and timed["decide_ms"] > 0
+    profiled = bench.replay_agent(path, poses, scenario.n, profile=True)
+    assert profiled["top_own_time"] and all(
+        row["own_pct"] >= 0 for row in profiled["top_own_time"])
+    body = msgpack.unpackb(poses[0][2])
+    assert body["kind"] == "poses"
