@@ -283,7 +283,13 @@ class Launcher:
 
     def execute(self) -> int:
         """The whole run; returns the exit code of ``anicov run``."""
-        with stop_on_signals() as interrupt, self._open_network() as session:
+        try:
+            session = self._open_network()
+        except zenoh.ZError as exc:
+            where = " ".join(self.connect) or "a free loopback port"
+            log.error("cannot open the Zenoh network on %s: %s", where, exc)
+            return EXIT_FAILED
+        with stop_on_signals() as interrupt, session:
             self.feed = LiveFeed(session, self.swarm, self.view, self.clock)
             log.info("run %r: swarm %r on %s, folder %s", self.scenario.name, self.swarm,
                      " ".join(self._endpoints), self.folder.root)

@@ -35,11 +35,10 @@ CENTRAL_TOLERANCE_M = 1e-7
 FLIGHT_S = 0.1  # a message sent just before the SIGKILL may arrive just after the event
 
 
-def centralized_final_cost(scenario, positions, gain_1_s: float = 1.0) -> float:
-    """Final H of the centralized Euler-discretised eq. 20 from ``positions`` (n, 2)."""
+def centralized_final_cost(scenario, positions, law: Law) -> float:
+    """Final H of the centralized simulation of ``law`` from ``positions`` (n, 2)."""
     problem = Problem(scenario.region, scenario.density, sensor=scenario.shared_sensor)
-    result = simulate(problem, positions, Law("euler", gain_1_s, CENTRAL_DT_S),
-                      CENTRAL_TOLERANCE_M, 100_000)
+    result = simulate(problem, positions, law, CENTRAL_TOLERANCE_M, 100_000)
     assert result.converged
     return result.final_cost
 
@@ -61,8 +60,9 @@ def test_paper_5_1_reaches_the_centralized_configuration(tmp_path):
     out = tmp_path / "paper-5.1"
     summary = finished(launch("paper-5.1", out, "--time-scale", "4"), out)
     scenario = load_scenario("paper-5.1")
-    reference = centralized_final_cost(scenario, scenario.robots.xy_m,
-                                       scenario.agent.gain_1_s)
+    # the continuous descent of eq. 20 (Euler, k dt = 0.02), as the agents run it
+    reference = centralized_final_cost(
+        scenario, scenario.robots.xy_m, Law("euler", scenario.agent.gain_1_s, CENTRAL_DT_S))
     assert abs(summary["final_cost"] - reference) <= 0.01 * reference, (summary, reference)
     assert summary["exit_codes"] == {**{f"agent-{i}": 0 for i in range(4)},
                                      "tracker": 0, "world": 0}
@@ -97,7 +97,7 @@ def test_experiment_6_3_survivors_detect_the_failure_and_redeploy(failure_run):
     assert truth.xy_m[at_kill, column, 1] == pytest.approx(truth.xy_m[at_kill, :, 1].min())
 
     survivors = np.delete(truth.xy_m[at_kill], column, axis=0)
-    reference = centralized_final_cost(scenario, survivors)
+    reference = centralized_final_cost(scenario, survivors, Law("lloyd"))
     assert abs(summary["final_cost"] - reference) <= 0.02 * reference, (summary, reference)
 
     # its controller is gone: nothing from it after the kill (but what it sent just before
