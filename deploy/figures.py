@@ -24,6 +24,7 @@ from matplotlib.patches import Polygon  # noqa: E402
 from deploy.coverage import exact_partition  # noqa: E402
 
 DPI = 150
+MAX_LABELLED = 12  # robot ids at the start squares, for small swarms only
 ACTION_COLOURS = {"kill": "tab:red", "exit": "tab:red", "restart": "tab:green",
                   "respawn": "tab:green", "stop_tracker": "tab:orange",
                   "start_tracker": "tab:blue"}
@@ -61,8 +62,9 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
         else:
             gone = int(np.argmin(run.alive[:, column]))
             ax.plot(*xy[gone], "x", color=colour, ms=10, mew=2.5)
-        ax.annotate(str(int(robot)), xy[0], textcoords="offset points", xytext=(5, -11),
-                    fontsize=8, color=colour)
+        if len(truth.ids) <= MAX_LABELLED:
+            ax.annotate(str(int(robot)), xy[0], textcoords="offset points", xytext=(5, -11),
+                        fontsize=8, color=colour)
     kills = [e for e in summary["events"] if e["action"] in ("kill", "exit")]
     for event in kills:
         at = min(int(np.searchsorted(truth.sim_s[: run.frames], event["t_s"])), last)
