@@ -1,0 +1,391 @@
+"""Authentication and access control over real Zenoh sessions (:mod:`deploy.security`).
+
+The router is a real process (:mod:`tests.integration.secure_router`) opened from the
+generated ``router.json5``; every other session is a client with one user's generated
+config, as a run's processes are. The last test runs the real world, tracker and agent
+processes under the ACL.
+
+How "never arrives" is shown without sleeping: a forbidden message is sent *before* an
+allowed one from the same session, and the test waits until the allowed one has arrived
+at the same receiving session. Messages from one session through the router to one
+session keep their order (one reliable link each way), so a forbidden message that the
+router had let through would have arrived first. When the forbidden and the allowed
+message come from different sessions, the allowed one is sent only after the router has
+visibly handled the forbidden one (a later message of its sender arrived elsewhere).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+import zenoh
+
+from anicov.wire import (
+    PoseFrame,
+    Status,
+    WorldStatus,
+    alive_key,
+    alive_wildcard,
+    cmd_key,
+    cmd_wildcard,
+    event_key,
+    pose_key,
+    pose_wildcard,
+    status_key,
+    status_wildcard,
+    truth_key,
+    world_status_key,
+)
+from anicov.wire.session import make_config
+from deploy.security import SecurityFiles, agent_user, generate, swarm_wildcard
+
+from .conftest import LOOPBACK, Inbox, free_port, wait_for
+
+pytestmark = pytest.mark.integration
+
+ROBOTS = (2, 3)
+STARTUP_S = 30.0  # interpreter start and imports on a loaded two-core machine
+DELIVERY_S = 10.0
+REFUSED_CONNECT_TIMEOUT_MS = 1000  # a refused client retries until this timeout
+ROUTER_ATTEMPTS = 3
+
+
+def raw(payload: bytes) -> bytes:
+    """Inbox decoder keeping the payload as bytes (the ACL does not look at payloads)."""
+    return payload
+
+
+@dataclass
+class SecureNet:
+    """A secured router process and the client sessions a test opened on it."""
+
+    endpoint: str
+    files: SecurityFiles
+    swarm: str
+    sessions: list[zenoh.Session] = field(default_factory=list)
+
+    def config(self, user: str | None = None, password: str | None = None,
+               mode: str = "client") -> zenoh.Config:
+        """A session config on the router: ``user``'s generated file, or given credentials.
+
+        With ``password`` (or no ``user``) the credentials are written in directly (a
+        rogue, a wrong password), and a refused client gives up after
+        :data:`REFUSED_CONNECT_TIMEOUT_MS`.
+        """
+        if user is not None and password is None:
+            return make_config(mode, connect=[self.endpoint], config_file=self.files.client(user))
+        config = make_config(mode, connect=[self.endpoint])
+        if user is not None:
+            config.insert_json5("transport/auth/usrpwd",
+                                json.dumps({"user": user, "password": password}))
+        if mode == "client":
+            config.insert_json5("connect/timeout_ms", str(REFUSED_CONNECT_TIMEOUT_MS))
+        return config
+
+    def open(self, config: zenoh.Config) -> zenoh.Session:
+        """Open a session (closed at teardown)."""
+        session = zenoh.open(config)
+        self.sessions.append(session)
+        return session
+
+    def open_as(self, user: str) -> zenoh.Session:
+        """A client session authenticated as ``user``."""
+        return self.open(self.config(user))
+
+    def password(self, user: str) -> str:
+        """``user``'s generated password (from the router's dictionary)."""
+        for line in self.files.dictionary.read_text().splitlines():
+            name, _, password = line.partition(":")
+            if name == user:
+                return password
+        raise KeyError(user)
+
+
+@pytest.fixture
+def net(tmp_path, swarm, spawn):
+    """Credentials for robots 2 and 3 and a router process enforcing them."""
+    files = generate(tmp_path / "security", swarm, ROBOTS)
+    for _ in range(ROUTER_ATTEMPTS):  # the free port may be taken before the router binds it
+        endpoint = f"tcp/{LOOPBACK}:{free_port()}"
+        router = spawn("tests.integration.secure_router", "--config", files.router,
+                       "--listen", endpoint, name="router")
+        wait_for(lambda r=router: "router listening" in r.stdout() or not r.alive, STARTUP_S,
+                 "the secured router to listen")
+        if router.alive:
+            break
+    else:
+        raise AssertionError(f"the secured router did not start:\n{router.tail()}")
+    secure = SecureNet(endpoint, files, swarm)
+    try:
+        yield secure
+    finally:
+        for session in reversed(secure.sessions):
+            session.close()
+
+
+def subscribe(session: zenoh.Session, key_expr: str) -> Inbox:
+    """An :class:`Inbox` of raw payloads on ``key_expr`` (undeclared with its session)."""
+    box = Inbox(raw)
+    session.declare_subscriber(key_expr, box.on_sample)
+    return box
+
+
+def watch_tokens(session: zenoh.Session, key_expr: str) -> Inbox:
+    """An :class:`Inbox` of liveliness samples (with history) on ``key_expr``."""
+    box = Inbox(raw)
+    session.liveliness().declare_subscriber(key_expr, box.on_sample, history=True)
+    return box
+
+
+def keys(box: Inbox) -> set[str]:
+    """The keys of everything ``box`` received."""
+    return {key for key, _ in box.snapshot()}
+
+
+def delivered(box: Inbox, key: str, payload: bytes | None = None) -> bool:
+    """Whether ``box`` received ``payload`` (or anything) on ``key``."""
+    return any(k == key and (payload is None or p == payload) for k, p in box.snapshot())
+
+
+def keep_sending(send: Callable[[], None], arrived: Callable[[], bool], what: str) -> None:
+    """Call ``send`` until ``arrived`` (a lost first message must not fail the test)."""
+    wait_for(lambda: (send(), arrived())[1], DELIVERY_S, what, interval_s=0.05)
+
+
+# -- authentication ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("config", [
+    pytest.param(lambda net: net.config(), id="no-credentials"),
+    pytest.param(lambda net: net.config("agent-2", "not-the-password"), id="wrong-password"),
+    pytest.param(lambda net: net.config("mallory", "whatever"), id="unknown-user"),
+    pytest.param(lambda net: net.config("agent-3", net.password("agent-2")),
+                 id="another-users-password"),
+])
+def test_a_client_without_valid_credentials_is_refused(net, config):
+    with pytest.raises(zenoh.ZError):
+        net.open(config(net))
+    assert net.open_as("agent-2").info.routers_zid(), "the legitimate user is admitted"
+
+
+def test_a_rogue_peer_without_credentials_neither_publishes_nor_reads(net):
+    swarm = net.swarm
+    world, tracker, agent = net.open_as("world"), net.open_as("tracker"), net.open_as("agent-2")
+    commands = subscribe(world, cmd_wildcard(swarm))
+    truths = subscribe(tracker, truth_key(swarm))
+    rogue = net.open(net.config(mode="peer"))  # a peer session opens even when refused
+    seen_by_rogue = subscribe(rogue, swarm_wildcard(swarm))
+    tokens_seen_by_rogue = watch_tokens(rogue, alive_wildcard(swarm))
+    token = agent.liveliness().declare_token(alive_key(swarm, 2))  # kept: dropped = undeclared
+
+    def send() -> None:
+        rogue.put(cmd_key(swarm, 2), b"rogue")
+        agent.put(cmd_key(swarm, 2), b"legit")
+        world.put(truth_key(swarm), b"truth")
+
+    keep_sending(send, lambda: delivered(commands, cmd_key(swarm, 2), b"legit")
+                 and delivered(truths, truth_key(swarm)), "legitimate traffic")
+    assert not delivered(commands, cmd_key(swarm, 2), b"rogue")
+    # the rogue hears only itself (a session delivers its own puts locally)
+    assert {payload for _, payload in seen_by_rogue.snapshot()} <= {b"rogue"}
+    assert not tokens_seen_by_rogue.snapshot()
+    assert not rogue.info.routers_zid() and not rogue.info.peers_zid()
+    token.undeclare()
+
+
+# -- what agent 2's credentials allow ------------------------------------------------------
+
+
+def test_agent_2_commands_robot_2_only(net):
+    swarm = net.swarm
+    world, observer = net.open_as("world"), net.open_as("launcher")
+    tracker, agent_3 = net.open_as("tracker"), net.open_as("agent-3")
+    commands = subscribe(world, cmd_wildcard(swarm))
+    everything = subscribe(observer, swarm_wildcard(swarm))
+    truths = subscribe(tracker, truth_key(swarm))
+    poses = subscribe(agent_3, pose_wildcard(swarm))
+    agent_2 = net.open_as("agent-2")
+    forbidden = [cmd_key(swarm, 3), status_key(swarm, 3), pose_key(swarm, 0, 0),
+                 truth_key(swarm), world_status_key(swarm), event_key(swarm)]
+
+    def send() -> None:
+        for key in forbidden:  # plain puts: they leave the client, the router must drop them
+            agent_2.put(key, b"forged")
+        agent_2.put(cmd_key(swarm, 2), b"legit")
+        agent_2.put(status_key(swarm, 2), b"legit")
+
+    keep_sending(send, lambda: delivered(commands, cmd_key(swarm, 2))
+                 and delivered(everything, status_key(swarm, 2)), "agent 2's own command")
+    assert keys(commands) == {cmd_key(swarm, 2)}
+    assert keys(everything) == {cmd_key(swarm, 2), status_key(swarm, 2)}
+    # agent 2's forged truth and poses were handled by the router before its legit messages
+    # arrived; what the world and the tracker send now reaches the same receivers after it
+    keep_sending(lambda: world.put(truth_key(swarm), b"world"),
+                 lambda: delivered(truths, truth_key(swarm), b"world"), "the world's truth")
+    keep_sending(lambda: tracker.put(pose_key(swarm, 0, 0), b"tracker"),
+                 lambda: delivered(poses, pose_key(swarm, 0, 0), b"tracker"), "the tracker's poses")
+    assert {p for _, p in truths.snapshot()} == {b"world"}
+    assert {p for _, p in poses.snapshot()} == {b"tracker"}
+
+
+def test_agent_2_cannot_declare_the_liveliness_of_agent_3(net):
+    swarm = net.swarm
+    launcher = net.open_as("launcher")
+    tokens = watch_tokens(launcher, alive_wildcard(swarm))
+    agent_2 = net.open_as("agent-2")
+    forged = agent_2.liveliness().declare_token(alive_key(swarm, 3))
+    own = agent_2.liveliness().declare_token(alive_key(swarm, 2))
+    wait_for(lambda: delivered(tokens, alive_key(swarm, 2)), DELIVERY_S, "agent 2's token")
+    assert keys(tokens) == {alive_key(swarm, 2)}
+    # the real agent 3's duplicate-id check finds no robot 3, while agent 2's twin sees robot 2
+    agent_3, twin = net.open_as("agent-3"), net.open_as("agent-2")
+    assert [r.ok for r in twin.liveliness().get(alive_key(swarm, 2), timeout=2.0)
+            if r.ok is not None], "a liveliness query of one's own id is answered"
+    assert not [r.ok for r in agent_3.liveliness().get(alive_key(swarm, 3), timeout=2.0)
+                if r.ok is not None]
+    own.undeclare()
+    forged.undeclare()
+
+
+def test_agent_2_reads_poses_but_not_truth_or_commands(net):
+    swarm = net.swarm
+    world, tracker = net.open_as("world"), net.open_as("tracker")
+    truths = subscribe(tracker, truth_key(swarm))
+    agent_2 = net.open_as("agent-2")
+    spied = [subscribe(agent_2, key) for key in
+             (truth_key(swarm), cmd_wildcard(swarm), swarm_wildcard(swarm))]
+    poses = subscribe(agent_2, pose_wildcard(swarm))
+    agent_3 = net.open_as("agent-3")
+
+    def send() -> None:
+        world.put(truth_key(swarm), b"truth")
+        agent_3.put(cmd_key(swarm, 3), b"cmd")
+
+    keep_sending(send, lambda: delivered(truths, truth_key(swarm)), "the truth at the tracker")
+    # the router routed that truth before the tracker got it, so it was routed before this
+    keep_sending(lambda: tracker.put(pose_key(swarm, 1, 0), b"poses"),
+                 lambda: delivered(poses, pose_key(swarm, 1, 0)), "poses at agent 2")
+    truth_spy, cmd_spy, swarm_spy = spied
+    assert not truth_spy.snapshot() and not cmd_spy.snapshot()
+    # the session hands the poses it may receive to every matching subscriber of its own,
+    # the denied ``anicov/{swarm}/**`` one included; nothing else reaches it
+    assert keys(swarm_spy) <= {pose_key(swarm, 1, 0)}
+
+
+# -- every role can do its job -------------------------------------------------------------
+
+
+def test_each_role_publishes_what_it_owns_to_whoever_needs_it(net):
+    """Declared publishers, as the processes use: each one must learn its subscribers.
+
+    (A publisher sends only while it knows a matching subscriber, so
+    ``matching_status`` is what the publish grant's egress ``declare_subscriber`` buys.)
+    """
+    swarm = net.swarm
+    sessions = {user: net.open_as(user) for user in net.files.clients}
+    inboxes = {
+        "world cmd": subscribe(sessions["world"], cmd_wildcard(swarm)),
+        "tracker truth": subscribe(sessions["tracker"], truth_key(swarm)),
+        "agent-3 poses": subscribe(sessions["agent-3"], pose_wildcard(swarm)),
+        "launcher status": subscribe(sessions["launcher"], status_wildcard(swarm)),
+        "launcher world": subscribe(sessions["launcher"], world_status_key(swarm)),
+        "recorder": subscribe(sessions["recorder"], swarm_wildcard(swarm)),
+    }
+    flows = [  # publisher, key, receivers
+        ("agent-2", cmd_key(swarm, 2), ["world cmd", "recorder"]),
+        ("agent-2", status_key(swarm, 2), ["launcher status", "recorder"]),
+        ("world", truth_key(swarm), ["tracker truth", "recorder"]),
+        ("world", world_status_key(swarm), ["launcher world", "recorder"]),
+        ("tracker", pose_key(swarm, 1, 1), ["agent-3 poses", "recorder"]),
+        ("launcher", event_key(swarm), ["recorder"]),
+    ]
+    for user, key, receivers in flows:
+        publisher = sessions[user].declare_publisher(key)
+        wait_for(lambda p=publisher: p.matching_status, DELIVERY_S,
+                 f"{user}'s publisher on {key} to see its subscribers")
+        for receiver in receivers:
+            keep_sending(lambda p=publisher: p.put(b"x"),
+                         lambda b=inboxes[receiver], k=key: delivered(b, k),
+                         f"{key} from {user} at {receiver}")
+
+
+def test_liveliness_reaches_the_agents_the_launcher_and_the_recorder(net):
+    swarm = net.swarm
+    watchers = {user: watch_tokens(net.open_as(user), alive_wildcard(swarm))
+                for user in ("agent-3", "launcher", "recorder")}
+    agent_2 = net.open_as("agent-2")
+    token = agent_2.liveliness().declare_token(alive_key(swarm, 2))
+    for user, box in watchers.items():
+        wait_for(lambda b=box: delivered(b, alive_key(swarm, 2)), DELIVERY_S,
+                 f"agent 2's token at {user}")
+    token.undeclare()
+    for user, box in watchers.items():
+        wait_for(lambda b=box: len(b) >= 2, DELIVERY_S, f"agent 2's token gone at {user}")
+
+
+# -- the real processes under the ACL ------------------------------------------------------
+
+
+REGION = [[0.0, 0.0], [3.0, 0.0], [3.0, 2.0], [0.0, 2.0]]
+
+
+def test_world_tracker_and_agents_run_under_the_acl(net, spawn, tmp_path):
+    swarm = net.swarm
+    world_config = {"region": REGION, "model": "single_integrator",
+                    "robots": [{"id": 2, "x_m": 0.7, "y_m": 0.6, "theta_rad": 0.0},
+                               {"id": 3, "x_m": 2.2, "y_m": 1.3, "theta_rad": 0.0}],
+                    "max_speed_m_s": 1.0, "command_timeout_s": 0.5, "status_period_s": 0.25}
+    tracker_config = {"region": REGION, "tile_size_m": 1.0}
+    agent_config = {"swarm": swarm, "region": REGION, "density": {"kind": "uniform"},
+                    "sensor": {"a": 2.0, "b": 1.0, "c": 1.0, "theta": 0.0},
+                    "law": {"kind": "single_integrator", "k": 0.5}, "tile_size_m": 1.0,
+                    "control_rate_hz": 20, "pose_timeout_s": 0.5}
+    paths = {}
+    for name, config in (("world", world_config), ("tracker", tracker_config),
+                         ("agent", agent_config)):
+        paths[name] = tmp_path / f"{name}.json"
+        paths[name].write_text(json.dumps(config))
+
+    def flags(user: str) -> list:
+        return ["--mode", "client", "--connect", net.endpoint, "--swarm", swarm,
+                "--config", net.files.client(user)]
+
+    observer = net.open_as("recorder")
+    poses = subscribe(observer, pose_wildcard(swarm))
+    world_status = subscribe(observer, world_status_key(swarm))
+    status = subscribe(observer, status_wildcard(swarm))
+    commands = subscribe(observer, cmd_wildcard(swarm))
+    tokens = watch_tokens(observer, alive_wildcard(swarm))
+    spawn("sim_world", "--world-config", paths["world"], *flags("world"), name="world")
+    spawn("tracker", "--tracker-config", paths["tracker"], *flags("tracker"), name="tracker")
+    for robot in ROBOTS:
+        spawn("agents", "--id", robot, "--agent-config", paths["agent"],
+              *flags(agent_user(robot)), name=agent_user(robot))
+    started = time.monotonic()
+
+    def moving(robot: int) -> bool:
+        statuses = [Status.decode(p) for k, p in status.snapshot() if k == status_key(swarm, robot)]
+        return len(statuses) >= 2 and not np.allclose(statuses[0].position,
+                                                      statuses[-1].position)
+
+    for what, condition in [
+        ("both agents' liveliness tokens",
+         lambda: {alive_key(swarm, r) for r in ROBOTS} <= keys(tokens)),
+        ("the world's status", lambda: len(world_status) > 0),
+        ("both robots moving on their agents' commands",
+         lambda: all(moving(robot) for robot in ROBOTS)),
+    ]:
+        wait_for(condition, STARTUP_S, what, abort=spawn.died)
+    assert PoseFrame.decode(poses.snapshot()[-1][1]).ids
+    assert WorldStatus.decode(world_status.snapshot()[-1][1])
+    assert {cmd_key(swarm, robot) for robot in ROBOTS} <= keys(commands)
+    print(f"secured swarm up and moving {time.monotonic() - started:.1f} s after spawning")
+    twin = spawn("agents", "--id", 2, "--agent-config", paths["agent"], *flags("agent-2"),
+                 name="agent-2-twin")
+    assert twin.wait(timeout_s=STARTUP_S) == 2, twin.tail()
+    assert "refusing to start" in twin.stderr()
