@@ -1,0 +1,223 @@
+"""deploy.security: the grants, the ACL block, the generated files (no network)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import stat
+
+import pytest
+import zenoh
+
+from deploy import security
+from deploy.security import (
+    Credentials,
+    Grant,
+    access_control,
+    agent_user,
+    generate,
+    grants,
+    router_config,
+)
+
+SWARM = "s1"
+ROBOTS = (0, 2, 3)
+ALL_MESSAGES = {"put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
+                "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"}
+
+
+def allowed(acl: dict, user: str, flow: str, message: str, key: str) -> bool:
+    """What the router decides for ``user`` under ``acl`` (default deny, allow rules only).
+
+    A rule covers a message when one of its key expressions includes the message's.
+    """
+    policy = next(p for p in acl["policies"] if user in p["subjects"])
+    rules = {rule["id"]: rule for rule in acl["rules"]}
+    return any(
+        flow in rule["flows"] and message in rule["messages"]
+        and any(zenoh.KeyExpr(k).includes(key) for k in rule["key_exprs"])
+        for rule in map(rules.__getitem__, policy["rules"])
+    )
+
+
+@pytest.fixture(scope="module")
+def acl() -> dict:
+    return access_control(SWARM, grants(SWARM, ROBOTS))
+
+
+def key(suffix: str) -> str:
+    return f"anicov/{SWARM}/{suffix}"
+
+
+# -- the policy ----------------------------------------------------------------------------
+
+
+def test_one_user_per_process():
+    assert list(grants(SWARM, ROBOTS)) == ["world", "tracker", "launcher", "recorder",
+                                           "agent-0", "agent-2", "agent-3"]
+
+
+@pytest.mark.parametrize("user, suffix, expected", [
+    ("world", "truth", True),
+    ("world", "world/status", True),
+    ("world", "cmd/2", False),
+    ("tracker", "poses/3/4", True),
+    ("tracker", "truth", False),
+    ("agent-2", "cmd/2", True),
+    ("agent-2", "status/2", True),
+    ("agent-2", "cmd/3", False),
+    ("agent-2", "status/3", False),
+    ("agent-2", "poses/0/0", False),
+    ("agent-2", "truth", False),
+    ("agent-2", "event", False),
+    ("launcher", "event", True),
+    ("launcher", "cmd/2", False),
+    ("recorder", "event", False),
+])
+def test_who_may_publish_what(acl, user, suffix, expected):
+    assert allowed(acl, user, "ingress", "put", key(suffix)) is expected
+
+
+@pytest.mark.parametrize("user, key_expr, expected", [
+    ("world", "cmd/*", True),
+    ("world", "truth", False),
+    ("tracker", "truth", True),
+    ("tracker", "cmd/*", False),
+    ("agent-2", "poses/*/*", True),
+    ("agent-2", "poses/1/2", True),
+    ("agent-2", "truth", False),
+    ("agent-2", "cmd/*", False),
+    ("agent-2", "**", False),
+    ("launcher", "**", True),
+    ("recorder", "status/*", True),
+])
+def test_who_may_subscribe_to_what(acl, user, key_expr, expected):
+    declared = allowed(acl, user, "ingress", "declare_subscriber", key(key_expr))
+    assert declared is expected
+
+
+def test_a_subscription_receives_the_samples_it_covers(acl):
+    assert allowed(acl, "agent-2", "egress", "put", key("poses/1/2"))
+    assert not allowed(acl, "agent-2", "egress", "put", key("truth"))
+    assert allowed(acl, "recorder", "egress", "put", key("cmd/3"))
+
+
+def test_publishers_see_every_subscription_of_the_swarm_and_only_them(acl):
+    for user in ("world", "tracker", "launcher", "agent-2"):
+        for declared in ("cmd/*", "**", "poses/*/*", "truth"):
+            assert allowed(acl, user, "egress", "declare_subscriber", key(declared))
+        assert not allowed(acl, user, "egress", "declare_subscriber", "anicov/other/**")
+    assert not allowed(acl, "recorder", "egress", "declare_subscriber", key("**"))
+
+
+def test_liveliness_only_for_ones_own_id(acl):
+    assert allowed(acl, "agent-2", "ingress", "liveliness_token", key("alive/2"))
+    assert not allowed(acl, "agent-2", "ingress", "liveliness_token", key("alive/3"))
+    assert allowed(acl, "agent-2", "ingress", "liveliness_query", key("alive/2"))
+    assert not allowed(acl, "agent-2", "ingress", "liveliness_query", key("alive/*"))
+    for user in ("agent-3", "launcher", "recorder"):
+        assert allowed(acl, user, "ingress", "declare_liveliness_subscriber", key("alive/*"))
+        assert allowed(acl, user, "egress", "liveliness_token", key("alive/2"))
+    for user in ("world", "tracker", "launcher", "recorder"):
+        assert not allowed(acl, user, "ingress", "liveliness_token", key("alive/2"))
+
+
+def test_nothing_outside_the_swarm_and_no_queries(acl):
+    assert acl["enabled"] is True and acl["default_permission"] == "deny"
+    unused = {"delete", "query", "reply", "declare_queryable"}
+    for rule in acl["rules"]:
+        assert rule["permission"] == "allow"
+        assert all(k.startswith(f"anicov/{SWARM}/") for k in rule["key_exprs"]), rule
+        assert set(rule["messages"]) <= ALL_MESSAGES - unused, rule
+
+
+def test_every_policy_names_existing_rules_and_one_subject(acl):
+    rule_ids = [rule["id"] for rule in acl["rules"]]
+    assert len(rule_ids) == len(set(rule_ids))
+    subjects = {subject["id"]: subject for subject in acl["subjects"]}
+    for policy in acl["policies"]:
+        assert set(policy["rules"]) <= set(rule_ids)
+        (subject,) = policy["subjects"]
+        assert subjects[subject]["usernames"] == [subject]
+
+
+def test_zenoh_accepts_the_router_config(acl, tmp_path):
+    zenoh.Config.from_json5(json.dumps(router_config(tmp_path / "users.txt", acl)))
+
+
+def test_an_empty_grant_allows_nothing():
+    assert Grant().entries(SWARM) == {}
+
+
+@pytest.mark.parametrize("robots, field", [
+    ([1, 1], "unique"),
+    ([-1], "integers"),
+    ([True], "integers"),
+    (["2"], "integers"),
+])
+def test_bad_robot_ids_are_named(robots, field):
+    with pytest.raises(ValueError, match=f"robots: expected .*{field}"):
+        grants(SWARM, robots)
+
+
+def test_a_bad_swarm_name_is_refused():
+    with pytest.raises(ValueError, match="swarm"):
+        grants("a/b", ROBOTS)
+
+
+# -- the files -----------------------------------------------------------------------------
+
+
+def _mode(path) -> int:
+    return stat.S_IMODE(path.stat().st_mode)
+
+
+def test_files_are_private_and_consistent(tmp_path):
+    files = generate(tmp_path / "sec", SWARM, ROBOTS)
+    assert _mode(files.folder) == 0o700
+    written = [files.router, files.dictionary, *files.clients.values()]
+    assert sorted(p.name for p in files.folder.iterdir()) == sorted(p.name for p in written)
+    assert all(_mode(path) == 0o600 for path in written)
+    dictionary = dict(line.split(":") for line in files.dictionary.read_text().splitlines())
+    assert set(dictionary) == set(files.clients) == set(grants(SWARM, ROBOTS))
+    for user, path in files.clients.items():
+        usrpwd = json.loads(path.read_text())["transport"]["auth"]["usrpwd"]
+        assert usrpwd == {"user": user, "password": dictionary[user]}
+        zenoh.Config.from_file(path)
+    assert len(set(dictionary.values())) == len(dictionary)
+    assert all(len(password) >= 32 for password in dictionary.values())
+    router = json.loads(files.router.read_text())
+    assert router["transport"]["auth"]["usrpwd"] == {"dictionary_file": str(files.dictionary)}
+    zenoh.Config.from_file(files.router)
+
+
+def test_regenerating_replaces_passwords_and_tightens_modes(tmp_path):
+    first = generate(tmp_path, SWARM, ROBOTS)
+    before = first.dictionary.read_text()
+    first.dictionary.chmod(0o644)
+    second = generate(tmp_path, SWARM, ROBOTS)
+    assert second.dictionary.read_text() != before
+    assert _mode(second.dictionary) == 0o600
+
+
+def test_an_unknown_user_is_named(tmp_path):
+    files = generate(tmp_path, SWARM, ROBOTS)
+    assert files.client(agent_user(2)).name == "agent-2.json5"
+    with pytest.raises(KeyError, match="agent-9.*expected one of"):
+        files.client("agent-9")
+
+
+def test_passwords_stay_out_of_reprs():
+    assert "hunter2" not in repr(Credentials("world", "hunter2"))
+
+
+def test_command_line(tmp_path, capsys):
+    parser = argparse.ArgumentParser()
+    security.add_arguments(parser)
+    args = parser.parse_args(["--swarm", SWARM, "--robots", "2", "--out", str(tmp_path)])
+    assert security.run(args) == 0
+    assert "agent-1" in capsys.readouterr().out
+    assert (tmp_path / "agent-1.json5").exists()
+    bad = parser.parse_args(["--swarm", SWARM, "--robots", "-1", "--out", str(tmp_path)])
+    assert security.run(bad) == 2
+    assert "--robots" in capsys.readouterr().err
