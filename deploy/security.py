@@ -295,6 +295,33 @@ def generate(out: str | Path, swarm: str, robots: Iterable[int]) -> SecurityFile
     return SecurityFiles(folder, router, dictionary, clients)
 
 
+def existing(folder: str | Path, users: Iterable[str] = ()) -> SecurityFiles:
+    """The files :func:`generate` wrote into ``folder`` earlier (e.g. for a shared router).
+
+    Parameters
+    ----------
+    folder : path
+    users : iterable of str
+        Users that must have a client config there.
+
+    Raises
+    ------
+    ValueError
+        Naming the folder and what is missing.
+    """
+    folder = Path(folder).resolve()
+    router, dictionary = folder / ROUTER_FILE, folder / DICTIONARY_FILE
+    if not router.is_file() or not dictionary.is_file():
+        raise ValueError(f"{folder}: expected {ROUTER_FILE} and {DICTIONARY_FILE} written by "
+                         "python -m deploy.security")
+    names = [line.partition(":")[0] for line in dictionary.read_text().splitlines() if line]
+    clients = {name: folder / f"{name}.json5" for name in names}
+    missing = sorted({*users} - {name for name, path in clients.items() if path.is_file()})
+    if missing:
+        raise ValueError(f"{folder}: no credentials for {missing}")
+    return SecurityFiles(folder, router, dictionary, clients)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``python -m deploy.security``."""
     parser.description = __doc__.splitlines()[0]

@@ -221,3 +221,13 @@ def test_command_line(tmp_path, capsys):
     bad = parser.parse_args(["--swarm", SWARM, "--robots", "-1", "--out", str(tmp_path)])
     assert security.run(bad) == 2
     assert "--robots" in capsys.readouterr().err
+
+
+def test_existing_files_are_found_again(tmp_path):
+    written = generate(tmp_path, SWARM, ROBOTS)
+    found = security.existing(tmp_path, ["world", "agent-3"])
+    assert found == written
+    with pytest.raises(ValueError, match=r"no credentials for \['agent-9'\]"):
+        security.existing(tmp_path, ["agent-9"])
+    with pytest.raises(ValueError, match="router.json5"):
+        security.existing(tmp_path / "elsewhere")
