@@ -22,8 +22,6 @@ from anicov.wire import Event, Status, TruthFrame, WireError, WorldStatus
 from deploy.recorder import LIVELINESS_KIND, RUN_METADATA, SCENARIO_ATTACHMENT
 from deploy.scenario import Scenario, parse_scenario
 
-NS = 1e-9
-
 
 @dataclass(frozen=True, eq=False)
 class Truth:

@@ -84,7 +84,6 @@ class Child:
                 stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
                 start_new_session=True,
             )
-        self.started_s = time.monotonic()
 
     @property
     def pid(self) -> int:
