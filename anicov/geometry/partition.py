@@ -23,6 +23,7 @@ from .region import ConvexRegion
 from .sensor import Sensor
 
 _MIRROR_ALL_BELOW = 160  # sites x edges under which mirroring everything beats two passes
+_ON_BOUNDARY = 1e-9  # a site this close (relative to Q's diameter) to an edge line is on it
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,32 +90,37 @@ def measure(sensor: Sensor, positions: np.ndarray, cells: PolygonSoup,
 def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
     """Euclidean Voronoi cells of ``sites`` (n, 2) clipped to the convex ``region``.
 
-    With few sites, every site is mirrored across every edge and one Qhull pass does.
-    Otherwise two passes: the first, with four far-away guard sites that bound every cell
-    without touching the region, finds the sites whose cells leave the region and through
-    which edges. The second adds the mirror image of each such site across each such edge
-    line: the bisector of a site and its mirror is the edge line itself, and a mirror is
-    never closer than its original to a point of the region, so every cell of the second
-    diagram is exactly its Voronoi cell clipped to the region.
+    Each site is mirrored across the region's edge lines its cell crosses: the bisector
+    of a site and its mirror is the edge line itself, and a mirror is never closer than
+    its original to a point of the region, so the cells of the augmented Qhull diagram
+    are exactly the clipped cells. With few sites, every site is mirrored across every
+    edge in one pass; otherwise a first pass, with four far guard sites bounding every
+    cell, finds which edges each cell crosses. A site on an edge line would coincide
+    with its mirror; its cell is clipped directly (:func:`clip_cell`) instead.
     """
     n = len(sites)
     if n <= 2 or _collinear(sites):
         return PolygonSoup.from_polygons(
             [clip_cell(region, sites[i], np.delete(sites, i, axis=0)) for i in range(n)])
-    if n * len(region.offsets) <= _MIRROR_ALL_BELOW:  # few sites: one pass, all mirrored
-        signed = sites @ region.normals.T - region.offsets  # (n, k), <= 0 inside
-        mirrors = sites[None, :, :] - 2 * signed.T[:, :, None] * region.normals[:, None, :]
-        return PolygonSoup.from_flat(*_cells_of(np.concatenate([sites, *mirrors]), n))
+    signed = sites @ region.normals.T - region.offsets  # (n, k), <= 0 inside
+    on_boundary = np.any(signed > -_ON_BOUNDARY * region.diameter, axis=1)
     far = 10.0 * (region.diameter + float(np.max(np.abs(region.vertices))))
     guards = np.array([[-far, -far], [far, -far], [far, far], [-far, far]])
-    guarded = PolygonSoup(*_cells_of(np.concatenate([sites, guards]), n))
-    outside = (guarded.vertices @ region.normals.T - region.offsets) > 0  # (V, k)
-    crosses = guarded.sum_by_polygon(outside) > 0  # (n, k)
-    site_idx, edge_idx = np.nonzero(crosses)
-    signed = np.einsum("ij,ij->i", sites[site_idx], region.normals[edge_idx]) \
-        - region.offsets[edge_idx]
-    mirrors = sites[site_idx] - 2 * signed[:, None] * region.normals[edge_idx]
-    return PolygonSoup.from_flat(*_cells_of(np.concatenate([sites, guards, mirrors]), n))
+    if n * len(region.offsets) <= _MIRROR_ALL_BELOW:
+        crosses = np.ones_like(signed, dtype=bool)
+    else:
+        guarded = PolygonSoup(*_cells_of(np.concatenate([sites, guards]), n))
+        outside = (guarded.vertices @ region.normals.T - region.offsets) > 0  # (V, k)
+        crosses = guarded.sum_by_polygon(outside) > 0  # (n, k)
+    site_idx, edge_idx = np.nonzero(crosses & ~on_boundary[:, None])
+    mirrors = sites[site_idx] - 2 * signed[site_idx, edge_idx, None] * region.normals[edge_idx]
+    cells = PolygonSoup.from_flat(*_cells_of(np.concatenate([sites, guards, mirrors]), n))
+    if not np.any(on_boundary):
+        return cells
+    polygons = cells.polygons()
+    for i in np.flatnonzero(on_boundary):
+        polygons[i] = clip_cell(region, sites[i], np.delete(sites, i, axis=0))
+    return PolygonSoup.from_polygons(polygons)
 
 
 def _cells_of(points: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -134,8 +140,11 @@ def clip_cell(region: ConvexRegion, site: np.ndarray, others: np.ndarray) -> np.
     """
     polygon = region.vertices
     others = np.asarray(others, dtype=float).reshape(-1, 2)
-    order = np.argsort(np.einsum("ij,ij->i", others - site, others - site))
-    for other in others[order]:
+    gap = np.linalg.norm(others - site, axis=1)
+    order = np.argsort(gap)
+    for other, distance in zip(others[order], gap[order], strict=True):
+        if distance > 2 * np.max(np.linalg.norm(polygon - site, axis=1)):
+            break  # this bisector, and every farther one, misses the cell
         normal = other - site
         offset = 0.5 * (other @ other - site @ site)  # keep {q : normal . q <= offset}
         polygon = _clip_halfplane(polygon, normal, offset)

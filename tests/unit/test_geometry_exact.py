@@ -263,3 +263,20 @@ def test_grid_partition_handles_unequal_orientations():
     np.testing.assert_array_equal(labels[ys, xs], np.argmin(dist, axis=0))
     with pytest.raises(ValueError, match="sensors"):
         grid_partition(sensors[:2], region, positions, UniformDensity(), 0.1)
+
+
+@pytest.mark.parametrize("count", [3, 60])
+def test_agents_on_the_boundary_of_the_region_get_exact_cells(count):
+    """The world clips bodies onto the walls: a site on an edge must not break the cells."""
+    region, sensor = ConvexRegion.rectangle(2, 2), Sensor(2, 1, 1, 0.4)
+    rng = np.random.default_rng(count)
+    positions = rng.uniform(0.1, 1.9, size=(count, 2))
+    positions[0] = [0.0, 0.7]
+    positions[1] = [2.0, 2.0]
+    positions[2] = [1.3, 0.0]
+    cells = partition(sensor, region, positions, UniformDensity())
+    assert cells.mass.sum() == pytest.approx(4.0, rel=1e-12)
+    for i in range(count):
+        mine = local_cell(sensor, region, positions[i], np.delete(positions, i, axis=0),
+                          UniformDensity())
+        assert mine.mass == pytest.approx(cells.mass[i], rel=1e-9, abs=1e-14)
