@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402 - after choosing the headless back
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
-from deploy.coverage import exact_partition  # noqa: E402
+from anicov.geometry import partition  # noqa: E402
 
 DPI = 150
 MAX_LABELLED = 12  # robot ids at the start squares, for small swarms only
@@ -44,7 +44,7 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
                          color="black"))
     sensor = scenario.shared_sensor
     if sensor is not None and np.any(alive):
-        cells = exact_partition(sensor, scenario.region, truth.xy_m[last][alive],
+        cells = partition(sensor, scenario.region, truth.xy_m[last][alive],
                                 scenario.density)
         columns = np.flatnonzero(alive)
         for cell, column in zip(cells.cells, columns, strict=True):

@@ -29,9 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from anicov.geometry import grid_partition, pairwise_distances
+from anicov.geometry import grid_partition, pairwise_distances, partition
 from deploy import figures
-from deploy.coverage import exact_partition
 from deploy.monitor import SwarmView
 from deploy.recording import Recording, read_recording
 
@@ -81,7 +80,7 @@ def coverage_cost(recording: Recording, xy_m: np.ndarray, alive: np.ndarray) -> 
     sensor = scenario.shared_sensor
     try:
         if sensor is not None:
-            return exact_partition(sensor, scenario.region, xy_m[alive],
+            return partition(sensor, scenario.region, xy_m[alive],
                                    scenario.density).total_cost
         xmin, ymin, xmax, ymax = scenario.region.bounds
         sensors = [scenario.sensors[int(r)] for r in recording.truth.ids[alive]]

@@ -16,7 +16,6 @@ import pytest
 from anicov.geometry import grid_partition, partition
 from anicov.wire import Event, Status, TruthFrame, WorldStatus
 from deploy import report
-from deploy.coverage import exact_partition
 from deploy.recorder import McapLog, Received, liveliness_payload
 from deploy.recording import read_recording
 from deploy.scenario import parse_scenario
@@ -156,7 +155,7 @@ def test_a_folder_without_a_recording_is_a_clear_error(tmp_path, capsys):
 def test_robots_on_the_boundary_still_get_exact_cells(corner):
     scenario = parse_scenario(SCENARIO)
     xy = np.array([corner, [1.0, 1.2], [1.6, 0.4], [0.4, 1.7]])
-    cells = exact_partition(scenario.shared_sensor, scenario.region, xy, scenario.density)
+    cells = partition(scenario.shared_sensor, scenario.region, xy, scenario.density)
     assert np.sum(cells.mass) == pytest.approx(scenario.region.area, rel=1e-12)
     for cell in cells.cells:
         assert np.all(scenario.region.contains(cell, tol=1e-9))
