@@ -10,7 +10,6 @@ format is in :mod:`tracker.config`; start with ``python -m tracker --tracker-con
 from __future__ import annotations
 
 import logging
-import queue
 import threading
 
 import numpy as np
@@ -23,8 +22,36 @@ from tracker.frames import FrameMaker
 
 log = logging.getLogger("tracker")
 
-INBOX_FRAMES = 1000
 _POLL_S = 0.1  # how often an idle loop looks at the stop event
+
+
+class _NewestTruth:
+    """The newest truth frame not yet filmed; older unfilmed ones are superseded.
+
+    A camera films the present: when the tracker falls behind (an overloaded machine),
+    a queue of old truth would make every pose late by the length of the queue. Keeping
+    only the newest frame bounds the latency by one frame; the camera frames that fall
+    between are counted as skipped by :class:`~tracker.frames.FrameMaker`.
+    """
+
+    def __init__(self) -> None:
+        self._ready = threading.Condition()
+        self._truth: TruthFrame | None = None
+        self.superseded = 0
+
+    def put(self, truth: TruthFrame) -> None:
+        with self._ready:
+            if self._truth is not None:
+                self.superseded += 1
+            self._truth = truth
+            self._ready.notify()
+
+    def take(self, timeout_s: float) -> TruthFrame | None:
+        with self._ready:
+            if self._truth is None:
+                self._ready.wait(timeout_s)
+            truth, self._truth = self._truth, None
+            return truth
 
 
 def main(
@@ -47,17 +74,13 @@ def main(
         Set (e.g. by SIGINT/SIGTERM) to stop cleanly.
     """
     drops = DropCounter(log)
-    inbox: queue.Queue[TruthFrame] = queue.Queue(maxsize=INBOX_FRAMES)
+    newest = _NewestTruth()
     truth_key = wire.truth_key(swarm)
 
     def on_truth(sample: zenoh.Sample) -> None:
         truth = drops.decode(TruthFrame, sample.payload.to_bytes(), truth_key)
-        if truth is None:
-            return
-        try:
-            inbox.put_nowait(truth)
-        except queue.Full:
-            drops.drop("overflow", f"{INBOX_FRAMES} truth frames waiting: the tracker is late")
+        if truth is not None:
+            newest.put(truth)
 
     maker = FrameMaker(config.camera, config.grid, np.random.default_rng(config.seed))
     frames = 0
@@ -77,9 +100,8 @@ def main(
             config.camera.latency_s,
         )
         while not stop.is_set():
-            try:
-                truth = inbox.get(timeout=_POLL_S)
-            except queue.Empty:
+            truth = newest.take(_POLL_S)
+            if truth is None:
                 continue
             for frame in maker.on_truth(truth):
                 for pose_frame in frame:
@@ -87,9 +109,11 @@ def main(
                 frames += 1
         subscriber.undeclare()
     log.info(
-        "tracker stopped after %d frames (%d skipped, %d world restarts); drops %s",
+        "tracker stopped after %d frames (%d skipped, %d truth frames superseded, "
+        "%d world restarts); drops %s",
         frames,
         maker.skipped_frames,
+        newest.superseded,
         maker.restarts,
         drops.snapshot(),
     )
