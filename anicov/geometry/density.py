@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.special import erf, erfc, owens_t
 
 from .moments import Moments, PolygonSoup, uniform_moments
 
@@ -191,6 +190,10 @@ def standard_normal_moments(soup: PolygonSoup, u1: np.ndarray, u2: np.ndarray):
     does not lose its small mass to cancellation. ``int u g = -oint g n ds`` and
     ``int u u^T g = I int g - oint u n^T g ds`` are integrals of ``erf`` along each edge.
     """
+    # Imported here, not at the top: scipy.special costs each robot process ~20 MB of
+    # memory, and a robot with a uniform density never needs it.
+    from scipy.special import owens_t
+
     edge = u2 - u1
     length = np.hypot(edge[..., 0], edge[..., 1])
     # Qhull can repeat a vertex where four sites are cocircular; such an edge adds nothing.
@@ -230,6 +233,8 @@ def standard_normal_moments(soup: PolygonSoup, u1: np.ndarray, u2: np.ndarray):
 
 def _erf_diff(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """``erf(hi) - erf(lo)`` without cancellation in the tails."""
+    from scipy.special import erf, erfc  # see standard_normal_moments
+
     both_pos = lo > 0
     both_neg = hi < 0
     plain = erf(hi) - erf(lo)

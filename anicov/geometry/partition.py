@@ -15,7 +15,6 @@ from functools import cached_property
 from itertools import chain
 
 import numpy as np
-from scipy.spatial import Voronoi
 
 from .density import Density
 from .moments import Moments, PolygonSoup, cell_centroids
@@ -125,6 +124,9 @@ def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
 
 def _cells_of(points: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Voronoi cells of the first ``n`` points, as flat vertices and sizes (any orientation)."""
+    # Imported here: a robot process only clips its own cell and is spared scipy.spatial.
+    from scipy.spatial import Voronoi
+
     diagram = Voronoi(points)
     regions = [diagram.regions[r] for r in diagram.point_region[:n]]
     sizes = np.fromiter(map(len, regions), dtype=np.intp, count=n)
