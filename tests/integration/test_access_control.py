@@ -3,7 +3,7 @@
 The router is a real process (:mod:`tests.integration.secure_router`) opened from the
 generated ``router.json5``; every other session is a client with one user's generated
 config, as a run's processes are. The last test runs the real world, tracker and agent
-processes under the ACL.
+processes under the ACL while a session with agent 2's credentials attacks them.
 
 How "never arrives" is shown without sleeping: a forbidden message is sent *before* an
 allowed one from the same session, and the test waits until the allowed one has arrived
@@ -17,7 +17,7 @@ visibly handled the forbidden one (a later message of its sender arrived elsewhe
 from __future__ import annotations
 
 import json
-import time
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -26,13 +26,15 @@ import pytest
 import zenoh
 
 from anicov.wire import (
-    PoseFrame,
+    Command,
     Status,
+    TruthFrame,
     WorldStatus,
     alive_key,
     alive_wildcard,
     cmd_key,
     cmd_wildcard,
+    decode_message,
     event_key,
     pose_key,
     pose_wildcard,
@@ -306,7 +308,7 @@ def test_each_role_publishes_what_it_owns_to_whoever_needs_it(net):
     ]
     for user, key, receivers in flows:
         publisher = sessions[user].declare_publisher(key)
-        wait_for(lambda p=publisher: p.matching_status, DELIVERY_S,
+        wait_for(lambda p=publisher: p.matching_status.matching, DELIVERY_S,
                  f"{user}'s publisher on {key} to see its subscribers")
         for receiver in receivers:
             keep_sending(lambda p=publisher: p.put(b"x"),
@@ -332,9 +334,46 @@ def test_liveliness_reaches_the_agents_the_launcher_and_the_recorder(net):
 
 
 REGION = [[0.0, 0.0], [3.0, 0.0], [3.0, 2.0], [0.0, 2.0]]
+FORGED_SEQ = 2**30  # above any real sequence number, so the world would take it
+FLOOD_PERIOD_S = 0.02
 
 
-def test_world_tracker_and_agents_run_under_the_acl(net, spawn, tmp_path):
+class Flood:
+    """Forged commands for robot 3, truth and poses from ``session``, every 20 ms."""
+
+    def __init__(self, session: zenoh.Session, swarm: str) -> None:
+        self._session = session
+        self._swarm = swarm
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self.sent = 0
+
+    def _run(self) -> None:
+        swarm = self._swarm
+        while not self._stop.wait(FLOOD_PERIOD_S):
+            command = Command(robot=3, seq=FORGED_SEQ + self.sent, stamp_s=0.0,
+                              pose_stamp_s=0.0, law="single_integrator", vx_m_s=-1.0,
+                              vy_m_s=-1.0)
+            self._session.put(cmd_key(swarm, 3), command.encode())
+            self._session.put(truth_key(swarm), b"forged")
+            self._session.put(pose_key(swarm, 0, 0), b"forged")
+            self.sent += 1
+
+    def __enter__(self) -> Flood:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *_) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+
+
+def test_the_swarm_runs_under_the_acl_while_agent_2s_credentials_attack(net, spawn, tmp_path):
+    """World, tracker and agents 2 and 3 as real processes, each with its own credentials.
+
+    Meanwhile a second session with agent 2's credentials forges robot 3's commands (with
+    sequence numbers the world would prefer), the ground truth and a pose tile.
+    """
     swarm = net.swarm
     world_config = {"region": REGION, "model": "single_integrator",
                     "robots": [{"id": 2, "x_m": 0.7, "y_m": 0.6, "theta_rad": 0.0},
@@ -356,35 +395,37 @@ def test_world_tracker_and_agents_run_under_the_acl(net, spawn, tmp_path):
                 "--config", net.files.client(user)]
 
     observer = net.open_as("recorder")
-    poses = subscribe(observer, pose_wildcard(swarm))
-    world_status = subscribe(observer, world_status_key(swarm))
-    status = subscribe(observer, status_wildcard(swarm))
-    commands = subscribe(observer, cmd_wildcard(swarm))
+    everything = subscribe(observer, swarm_wildcard(swarm))
     tokens = watch_tokens(observer, alive_wildcard(swarm))
-    spawn("sim_world", "--world-config", paths["world"], *flags("world"), name="world")
-    spawn("tracker", "--tracker-config", paths["tracker"], *flags("tracker"), name="tracker")
-    for robot in ROBOTS:
-        spawn("agents", "--id", robot, "--agent-config", paths["agent"],
-              *flags(agent_user(robot)), name=agent_user(robot))
-    started = time.monotonic()
 
-    def moving(robot: int) -> bool:
-        statuses = [Status.decode(p) for k, p in status.snapshot() if k == status_key(swarm, robot)]
-        return len(statuses) >= 2 and not np.allclose(statuses[0].position,
-                                                      statuses[-1].position)
+    def received(key: str, decoder: Callable[[bytes], object]) -> list:
+        return [decoder(p) for k, p in everything.snapshot() if k == key]
 
-    for what, condition in [
-        ("both agents' liveliness tokens",
-         lambda: {alive_key(swarm, r) for r in ROBOTS} <= keys(tokens)),
-        ("the world's status", lambda: len(world_status) > 0),
-        ("both robots moving on their agents' commands",
-         lambda: all(moving(robot) for robot in ROBOTS)),
-    ]:
-        wait_for(condition, STARTUP_S, what, abort=spawn.died)
-    assert PoseFrame.decode(poses.snapshot()[-1][1]).ids
-    assert WorldStatus.decode(world_status.snapshot()[-1][1])
-    assert {cmd_key(swarm, robot) for robot in ROBOTS} <= keys(commands)
-    print(f"secured swarm up and moving {time.monotonic() - started:.1f} s after spawning")
+    def distance_to_centroid_m(robot: int) -> list[float]:
+        return [float(np.linalg.norm(s.position - s.centroid))
+                for s in received(status_key(swarm, robot), Status.decode)]
+
+    with Flood(net.open_as("agent-2"), swarm) as flood:
+        spawn("sim_world", "--world-config", paths["world"], *flags("world"), name="world")
+        spawn("tracker", "--tracker-config", paths["tracker"], *flags("tracker"),
+              name="tracker")
+        for robot in ROBOTS:
+            spawn("agents", "--id", robot, "--agent-config", paths["agent"],
+                  *flags(agent_user(robot)), name=agent_user(robot))
+        for what, condition in [
+            ("both agents' liveliness tokens",
+             lambda: {alive_key(swarm, r) for r in ROBOTS} <= keys(tokens)),
+            ("the world's status", lambda: received(world_status_key(swarm), WorldStatus.decode)),
+            ("both robots halfway to their centroids", lambda: all(
+                (d := distance_to_centroid_m(robot)) and d[-1] < 0.5 * d[0] for robot in ROBOTS)),
+        ]:
+            wait_for(condition, STARTUP_S, what, abort=spawn.died)
+    assert flood.sent > 0
+    forged_commands = [c for c in received(cmd_key(swarm, 3), Command.decode)
+                       if c.seq >= FORGED_SEQ]
+    assert received(cmd_key(swarm, 2), Command.decode) and not forged_commands
+    assert all(isinstance(t, TruthFrame) for t in received(truth_key(swarm), decode_message))
+    assert b"forged" not in {p for _, p in everything.snapshot()}
     twin = spawn("agents", "--id", 2, "--agent-config", paths["agent"], *flags("agent-2"),
                  name="agent-2-twin")
     assert twin.wait(timeout_s=STARTUP_S) == 2, twin.tail()
