@@ -7,7 +7,10 @@
 #   --base IMAGE   base image with Python 3.11 (default anicov-base:bookworm, which
 #                  build-base.sh makes from Debian packages first; with a registry,
 #                  e.g. python:3.11-slim)
-#   --tag NAME:TAG the image to build (default anicov:latest)
+#   --tag NAME:TAG the image to build (default anicov:latest); repeatable: every tag
+#                  is applied by the same `docker build` (the tests add a tag of their
+#                  own, so a concurrent build that moves anicov:latest cannot take the
+#                  image they test away from under them)
 #   --python PY    host Python 3.11 that builds the wheels (default .venv/bin/python,
 #                  else python3)
 #   --refresh      resolve dependencies against PyPI again, even if the wheel cache
@@ -24,17 +27,17 @@ HERE=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 REPO=$(cd "$HERE/../.." && pwd)
 DEFAULT_BASE="anicov-base:bookworm"
 BASE="$DEFAULT_BASE"
-TAG="anicov:latest"
+TAGS=()
 PY=""
 REFRESH=0
 FORCE_BASE=()
 
-usage() { sed -n '2,21p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; }
 
 while (($#)); do
     case "$1" in
         --base) BASE="$2"; shift ;;
-        --tag) TAG="$2"; shift ;;
+        --tag) TAGS+=("$2"); shift ;;
         --python) PY="$2"; shift ;;
         --refresh) REFRESH=1 ;;
         --force-base) FORCE_BASE=(--force) ;;
@@ -153,20 +156,24 @@ BUILD_OPTS=()
 docker buildx version >/dev/null 2>&1 || { BUILD_ENV=(env DOCKER_BUILDKIT=0); BUILD_OPTS=(--force-rm); }
 REVISION=$(git -C "$REPO" rev-parse HEAD 2>/dev/null || echo unknown)
 git -C "$REPO" diff --quiet HEAD 2>/dev/null || REVISION="$REVISION-dirty"
+((${#TAGS[@]})) || TAGS=(anicov:latest)
+TAG="${TAGS[0]}"
+TAG_ARGS=()
+for t in "${TAGS[@]}"; do TAG_ARGS+=(-t "$t"); done
 old_id=$(docker image inspect -f '{{.Id}}' "$TAG" 2>/dev/null || true)
 step_start "docker build $TAG (BASE=$BASE, --network none)"
 "${BUILD_ENV[@]}" docker build --network none "${BUILD_OPTS[@]}" \
     --build-arg "BASE=$BASE" \
     --label "org.opencontainers.image.revision=$REVISION" \
     --label "anicov.base=$BASE" \
-    -f "$REPO/deploy/Dockerfile" -t "$TAG" "$REPO" >"$CACHE_DIR/docker-build.log" 2>&1 ||
+    -f "$REPO/deploy/Dockerfile" "${TAG_ARGS[@]}" "$REPO" >"$CACHE_DIR/docker-build.log" 2>&1 ||
     { tail -n 40 "$CACHE_DIR/docker-build.log" >&2; die "docker build failed (log above; whole log: $CACHE_DIR/docker-build.log)"; }
 step_done
 # The image TAG pointed to before is now untagged; drop it unless something still uses
-# it (a container, another tag: then rmi refuses, which is fine).
+# it (a container, or another tag such as a test session's: then rmi refuses, fine).
 new_id=$(docker image inspect -f '{{.Id}}' "$TAG")
 if [[ -n "$old_id" && "$old_id" != "$new_id" ]]; then
     docker rmi "$old_id" >/dev/null 2>&1 || true
 fi
 size=$(docker image inspect -f '{{.Size}}' "$TAG" | awk '{printf "%.0f MB", $1 / 1e6}')
-log "built $TAG ($size) in $((SECONDS - T0)) s"
+log "built ${TAGS[*]} ($size) in $((SECONDS - T0)) s"

@@ -21,6 +21,7 @@ import os
 import shutil
 import subprocess
 import time
+import uuid
 from collections.abc import Iterator
 
 import pytest
@@ -51,19 +52,29 @@ def docker_engine() -> str:
 
 
 @pytest.fixture(scope="session")
-def anicov_image(docker_engine: str, tmp_path_factory: pytest.TempPathFactory) -> str:
-    """Tag of the project image: built by the script (cached), or ``$ANICOV_TEST_IMAGE``."""
+def anicov_image(
+    docker_engine: str, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[str]:
+    """Tag of the project image: built by the script (cached), or ``$ANICOV_TEST_IMAGE``.
+
+    The build tags ``anicov:latest`` and, in the same ``docker build``, a tag of this
+    session's own (``anicov:test-XXXXXXXX``), which the tests use: another checkout or
+    session rebuilding ``anicov:latest`` meanwhile cannot swap or delete the image under
+    test. The session tag is removed at the end.
+    """
     given = os.environ.get(IMAGE_ENV)
     if given:
         if docker("image", "inspect", given, check=False).returncode != 0:
             pytest.fail(f"{IMAGE_ENV}={given}: no such image on this engine")
-        return given
+        yield given
+        return
+    session_tag = f"{IMAGE_TAG.split(':')[0]}:test-{uuid.uuid4().hex[:8]}"
     log = tmp_path_factory.mktemp("docker-build") / "build.log"
     started = time.monotonic()
     with log.open("w") as out:
         try:
             done = subprocess.run(
-                [str(BUILD_SCRIPT), "--tag", IMAGE_TAG],
+                [str(BUILD_SCRIPT), "--tag", IMAGE_TAG, "--tag", session_tag],
                 stdout=out, stderr=subprocess.STDOUT, timeout=BUILD_TIMEOUT_S, check=False,
             )
         except subprocess.TimeoutExpired:
@@ -76,7 +87,9 @@ def anicov_image(docker_engine: str, tmp_path_factory: pytest.TempPathFactory) -
             f"{BUILD_SCRIPT.name} failed (exit {done.returncode}) after "
             f"{time.monotonic() - started:.0f} s; log ({log}):\n" + log.read_text()[-6000:]
         )
-    return IMAGE_TAG
+    yield session_tag
+    # Untags; deletes the image too if nothing else (a tag, a container) still uses it.
+    docker("rmi", session_tag, check=False)
 
 
 @pytest.fixture
