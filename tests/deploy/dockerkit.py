@@ -165,10 +165,25 @@ class DockerScope:
         return done.stdout + done.stderr
 
     def wait_log(self, container: str, pattern: str, timeout_s: float) -> re.Match[str]:
-        """Wait until the container's output matches the regex ``pattern``."""
+        """Wait until the container's output matches the regex ``pattern``.
+
+        Fails at once, with the output, if the container exits without printing it.
+        """
         regex = re.compile(pattern)
+
+        def matched() -> re.Match[str] | None:
+            found = regex.search(self.logs(container))
+            if found is None and self.inspect(container, "{{.State.Running}}") != "true":
+                found = regex.search(self.logs(container))  # it may have printed, then exited
+                if found is None:
+                    pytest.fail(
+                        f"{container} exited without printing {pattern!r}; output:\n"
+                        + self.logs(container)
+                    )
+            return found
+
         return wait_until(
-            lambda: regex.search(self.logs(container)),
+            matched,
             timeout_s,
             f"{pattern!r} in the output of {container}",
             details=lambda: f"{container} output:\n{self.logs(container)}",

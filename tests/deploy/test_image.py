@@ -11,6 +11,7 @@ import pytest
 
 from tests.deploy.dockerkit import (
     BASE_SCRIPT,
+    BUILD_TIMEOUT_S,
     DOCKER_TEST_TIMEOUT_S,
     IMAGE_ENV,
     DockerScope,
@@ -144,7 +145,9 @@ def test_zenoh_message_crosses_containers_via_router_service_name(
 @pytest.mark.skipif(bool(os.environ.get(IMAGE_ENV)), reason=f"{IMAGE_ENV} given: no build")
 def test_second_base_build_is_cached(anicov_image: str) -> None:
     done = subprocess.run(
-        [str(BASE_SCRIPT)], capture_output=True, text=True, timeout=120, check=False
+        # (the timeout allows for a concurrent build from another checkout holding the lock)
+        [str(BASE_SCRIPT)], capture_output=True, text=True, timeout=BUILD_TIMEOUT_S,
+        check=False,
     )
     assert done.returncode == 0, done.stderr
     assert "cached, nothing to do" in done.stderr, done.stderr
