@@ -8,7 +8,7 @@
 #   deploy/docker/build-image.sh                            # base built from Debian packages
 #   deploy/docker/build-image.sh --base python:3.11-slim    # with a registry
 #
-# or by hand (Python 3.11 on the host; see deploy/docker/README.md):
+# or by hand, into empty directories (Python 3.11 on the host; see deploy/docker/README.md):
 #
 #   python3.11 -m pip wheel . -w deploy/docker/wheelhouse/deps
 #   mkdir -p deploy/docker/wheelhouse/project
