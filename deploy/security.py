@@ -206,7 +206,7 @@ def dictionary_text(credentials: Iterable[Credentials]) -> str:
     return "".join(f"{c.user}:{c.password}\n" for c in credentials)
 
 
-def router_config(dictionary_file: Path, acl: dict) -> dict:
+def secured_router_config(dictionary_file: Path, acl: dict) -> dict:
     """Router session config: user/password authentication against ``dictionary_file``, ACL.
 
     Endpoints and mode come from the router's flags; the router has no credentials of its
@@ -216,7 +216,7 @@ def router_config(dictionary_file: Path, acl: dict) -> dict:
             "access_control": acl}
 
 
-def client_config(credentials: Credentials) -> dict:
+def client_credentials_config(credentials: Credentials) -> dict:
     """Client session config fragment: this process's own user and password."""
     return {"transport": {"auth": {"usrpwd": {"user": credentials.user,
                                               "password": credentials.password}}}}
@@ -287,11 +287,11 @@ def generate(out: str | Path, swarm: str, robots: Iterable[int]) -> SecurityFile
     dictionary = folder / DICTIONARY_FILE
     _write_private(dictionary, dictionary_text(credentials.values()))
     router = folder / ROUTER_FILE
-    _write_private(router, _json5(router_config(dictionary, access_control(swarm, users))))
+    _write_private(router, _json5(secured_router_config(dictionary, access_control(swarm, users))))
     clients = {}
     for user, creds in credentials.items():
         clients[user] = folder / f"{user}.json5"
-        _write_private(clients[user], _json5(client_config(creds)))
+        _write_private(clients[user], _json5(client_credentials_config(creds)))
     return SecurityFiles(folder, router, dictionary, clients)
 
 

@@ -17,7 +17,7 @@ from deploy.security import (
     agent_user,
     generate,
     grants,
-    router_config,
+    secured_router_config,
 )
 
 SWARM = "s1"
@@ -142,7 +142,7 @@ def test_every_policy_names_existing_rules_and_one_subject(acl):
 
 
 def test_zenoh_accepts_the_router_config(acl, tmp_path):
-    zenoh.Config.from_json5(json.dumps(router_config(tmp_path / "users.txt", acl)))
+    zenoh.Config.from_json5(json.dumps(secured_router_config(tmp_path / "users.txt", acl)))
 
 
 def test_an_empty_grant_allows_nothing():
