@@ -20,6 +20,7 @@ from anicov.wire.keys import validate_swarm
 MODES = ("peer", "client", "router")
 DEFAULT_SWARM = "default"
 CLIENT_CONNECT_TIMEOUT_S = 10.0
+LEASE_S = 2.0  # Zenoh's default is 10 s: a hung (SIGSTOPped) agent went unnoticed that long
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
@@ -65,6 +66,9 @@ def make_config(
         Zenoh endpoints (``tcp/HOST:PORT``); they replace the file's lists when non-empty.
         A client given ``connect`` endpoints waits up to :data:`CLIENT_CONNECT_TIMEOUT_S`
         for one to accept (retrying every 0.1 to 1 s) instead of failing at once.
+        Every session uses a link lease of :data:`LEASE_S` (keep-alives every quarter of
+        it), so a peer that stops answering (a SIGSTOPped agent) loses its session, and
+        with it its liveliness token, within about ``LEASE_S``.
     config_file : path, optional
         A json5 Zenoh config loaded first.
 
@@ -88,6 +92,7 @@ def make_config(
     if listen:
         config.insert_json5("listen/endpoints", json.dumps(list(listen)))
     config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("transport/link/tx/lease", str(int(LEASE_S * 1000)))
     if mode == "client" and not connect and not config_file:
         raise ValueError("connect: a client needs at least one --connect endpoint")
     return config
