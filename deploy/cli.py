@@ -18,6 +18,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "report": ("deploy.report", "rebuild a run's summary and figures from its run.mcap"),
     "router": ("deploy.router", "serve a Zenoh router on explicit endpoints"),
     "agent": ("agents.node", "run one robot's onboard controller"),
+    "world": ("sim_world.node", "run the world simulator (the robots' dynamics)"),
+    "tracker": ("tracker.node", "run the camera tracker (poses from the world's truth)"),
+    "recorder": ("deploy.recorder", "record every message of a run to an MCAP file"),
+    "compose": ("deploy.compose", "write a scenario's docker-compose folder"),
 }
 
 

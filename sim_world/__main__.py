@@ -5,34 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-import zenoh
-
-from anicov.wire.runtime import add_logging_argument, configure_logging, stop_on_signals
-from anicov.wire.session import add_zenoh_arguments, config_from_args
-from sim_world import node
-from sim_world.config import load_world_config
+from sim_world.node import add_arguments, run
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Parse the flags, load the config file and run the world until SIGINT/SIGTERM."""
+    """Parse the flags and run the world until SIGINT/SIGTERM; the exit code."""
     parser = argparse.ArgumentParser(prog="sim_world", description=__doc__)
-    parser.add_argument(
-        "--world-config",
-        required=True,
-        metavar="FILE",
-        help="world config JSON file (format: sim_world.config)",
-    )
-    add_zenoh_arguments(parser)
-    add_logging_argument(parser)
-    args = parser.parse_args(argv)
-    configure_logging(args.log_level)
-    try:
-        config = load_world_config(args.world_config)
-        zenoh_config = config_from_args(args)
-    except (ValueError, zenoh.ZError) as exc:
-        parser.error(str(exc))
-    with stop_on_signals() as stop:
-        return node.main(config, zenoh_config, args.swarm, stop)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
 
 
 if __name__ == "__main__":

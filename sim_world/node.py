@@ -15,6 +15,7 @@ mismatch, out of order) are counted by kind and dropped. The config file format 
 
 from __future__ import annotations
 
+import argparse
 import logging
 import threading
 
@@ -23,9 +24,10 @@ import zenoh
 
 from anicov import wire
 from anicov.wire import Command, DropCounter, TruthFrame, WireError, WorldStatus
-from anicov.wire.runtime import Ticker
+from anicov.wire.runtime import Ticker, add_logging_argument, configure_logging, stop_on_signals
+from anicov.wire.session import add_zenoh_arguments, config_from_args
 from sim_world.commands import CommandTable
-from sim_world.config import WorldConfig
+from sim_world.config import WorldConfig, load_world_config
 from sim_world.dynamics import WorldState, collisions, step
 
 log = logging.getLogger("sim_world")
@@ -154,3 +156,29 @@ def main(
         drops.snapshot(),
     )
     return 0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``anicov world`` / ``python -m sim_world``."""
+    parser.description = "The world simulator: integrates the robots from their commands."
+    parser.add_argument(
+        "--world-config",
+        required=True,
+        metavar="FILE",
+        help="world config JSON file (format: sim_world.config)",
+    )
+    add_zenoh_arguments(parser)
+    add_logging_argument(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``anicov world``: runs until SIGINT/SIGTERM; 0, or 2 on bad input."""
+    configure_logging(args.log_level)
+    try:
+        config = load_world_config(args.world_config)
+        zenoh_config = config_from_args(args)
+    except (OSError, ValueError, zenoh.ZError) as exc:
+        log.error("%s", exc)
+        return 2
+    with stop_on_signals() as stop:
+        return main(config, zenoh_config, args.swarm, stop)

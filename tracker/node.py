@@ -9,6 +9,7 @@ format is in :mod:`tracker.config`; start with ``python -m tracker --tracker-con
 
 from __future__ import annotations
 
+import argparse
 import logging
 import threading
 
@@ -17,7 +18,9 @@ import zenoh
 
 from anicov import wire
 from anicov.wire import DropCounter, TruthFrame
-from tracker.config import TrackerConfig
+from anicov.wire.runtime import add_logging_argument, configure_logging, stop_on_signals
+from anicov.wire.session import add_zenoh_arguments, config_from_args
+from tracker.config import TrackerConfig, load_tracker_config
 from tracker.frames import FrameMaker
 
 log = logging.getLogger("tracker")
@@ -118,3 +121,29 @@ def main(
         drops.snapshot(),
     )
     return 0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``anicov tracker`` / ``python -m tracker``."""
+    parser.description = "The camera tracker: films the world's truth, publishes tiled pose frames."
+    parser.add_argument(
+        "--tracker-config",
+        required=True,
+        metavar="FILE",
+        help="tracker config JSON file (format: tracker.config)",
+    )
+    add_zenoh_arguments(parser)
+    add_logging_argument(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``anicov tracker``: runs until SIGINT/SIGTERM; 0, or 2 on bad input."""
+    configure_logging(args.log_level)
+    try:
+        config = load_tracker_config(args.tracker_config)
+        zenoh_config = config_from_args(args)
+    except (OSError, ValueError, zenoh.ZError) as exc:
+        log.error("%s", exc)
+        return 2
+    with stop_on_signals() as stop:
+        return main(config, zenoh_config, args.swarm, stop)

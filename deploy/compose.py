@@ -1,0 +1,215 @@
+"""``anicov compose SCENARIO --out DIR``: a scenario as a docker-compose project.
+
+Writes ``DIR/compose.yaml`` and the files it mounts read-only into every container as
+``/config``: ``config/scenario.toml`` (the recorder attaches it to the recording) and
+one JSON config per process, made by :mod:`deploy.process_configs` exactly as
+``anicov run`` makes them, so the compose files cannot drift from the scenario (the
+committed folders under ``deploy/compose/`` are checked against this generator).
+
+Services, all from one image (``${ANICOV_IMAGE:-anicov:latest}``) and all with
+``init: true`` (Docker's tini as PID 1 forwards SIGTERM, so ``docker-compose down`` is
+a clean stop and every process exits 0):
+
+- ``router``: ``anicov router --listen tcp/0.0.0.0:7447``; every other process is a
+  client of ``tcp/router:7447`` (multicast scouting is off in every anicov process);
+- ``recorder``: every message into ``/results/run.mcap`` on the named volume
+  ``results``, closed cleanly on SIGTERM;
+- ``agent-0`` ... ``agent-{n-1}``: one service per robot, so a robot id is a service
+  name (``docker-compose kill agent-2`` fails robot 2);
+- ``tracker`` and ``world``;
+- ``report`` (profile ``report``, no network): ``anicov report /results``, run after
+  the swarm is stopped with ``docker-compose run --rm report``.
+
+``depends_on`` chains the start order of ``anicov run`` (router, recorder, agents,
+tracker, world), and compose stops in the reverse order: the world first, so the
+recording ends with every robot still in the swarm, and the recorder last but one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from anicov.config_errors import ConfigError
+from anicov.wire.keys import validate_swarm
+from deploy import process_configs
+from deploy.run_folder import agent_name
+from deploy.scenario import Scenario, load_scenario
+
+COMPOSE_FILE = "compose.yaml"
+CONFIG_DIR = "config"
+SCENARIO_FILE = "scenario.toml"
+IMAGE = "${ANICOV_IMAGE:-anicov:latest}"
+ROUTER_PORT = 7447
+ROUTER_ENDPOINT = f"tcp/router:{ROUTER_PORT}"
+NETWORK = "swarm"
+RESULTS_VOLUME = "results"
+RESULTS_DIR = "/results"
+MOUNTED_CONFIG_DIR = "/config"
+REPORT_PROFILE = "report"
+SHIPPED = ("paper-5.1", "experiment-6.2", "experiment-6.3")
+"""Scenarios whose folders are committed as ``deploy/compose/<name>/`` (regenerate with
+``anicov compose NAME --out deploy/compose/NAME``)."""
+
+
+def swarm_name(scenario: Scenario) -> str:
+    """The swarm of the compose run: the scenario's ``swarm``, else its name.
+
+    Raises
+    ------
+    ConfigError
+        If the name is not a valid swarm name (set ``swarm`` in the scenario).
+    """
+    swarm = scenario.swarm or scenario.name
+    try:
+        return validate_swarm(swarm)
+    except ValueError as exc:
+        raise ConfigError(f"{exc}; set 'swarm' in the scenario") from None
+
+
+def _service(command: list[str], depends_on: list[str], *mounts: str) -> dict:
+    return {
+        "image": IMAGE,
+        "init": True,
+        "command": command,
+        "volumes": [f"./{CONFIG_DIR}:{MOUNTED_CONFIG_DIR}:ro", *mounts],
+        "networks": [NETWORK],
+        **({"depends_on": depends_on} if depends_on else {}),
+    }
+
+
+def compose_document(scenario: Scenario) -> dict:
+    """The compose file of ``scenario`` as plain data (see the module docstring)."""
+    swarm = swarm_name(scenario)
+    flags = ["--mode", "client", "--connect", ROUTER_ENDPOINT, "--swarm", swarm]
+    results = f"{RESULTS_VOLUME}:{RESULTS_DIR}"
+    agents = [agent_name(robot) for robot in range(scenario.n)]
+    services = {
+        "router": {
+            "image": IMAGE,
+            "init": True,
+            "command": ["router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}"],
+            "networks": [NETWORK],
+        },
+        "recorder": _service(
+            ["recorder", "--out", f"{RESULTS_DIR}/run.mcap",
+             "--scenario", f"{MOUNTED_CONFIG_DIR}/{SCENARIO_FILE}", *flags],
+            ["router"], results),
+    }
+    for robot, name in enumerate(agents):
+        services[name] = _service(
+            ["agent", "--id", str(robot), "--agent-config",
+             f"{MOUNTED_CONFIG_DIR}/{name}.json", *flags], ["recorder"])
+    services["tracker"] = _service(
+        ["tracker", "--tracker-config", f"{MOUNTED_CONFIG_DIR}/tracker.json", *flags], agents)
+    services["world"] = _service(
+        ["world", "--world-config", f"{MOUNTED_CONFIG_DIR}/world.json", *flags], ["tracker"])
+    services["report"] = {
+        "image": IMAGE,
+        "init": True,
+        "profiles": [REPORT_PROFILE],
+        "command": ["report", RESULTS_DIR],
+        "volumes": [results],
+        "network_mode": "none",
+    }
+    return {"services": services, "networks": {NETWORK: {}}, "volumes": {RESULTS_VOLUME: {}}}
+
+
+def to_yaml(value: object, indent: int = 0) -> str:
+    """Block YAML of nested dicts whose leaves are scalars or lists of scalars.
+
+    Strings are written as JSON strings and lists as JSON arrays (both valid YAML), so
+    nothing needs YAML quoting rules; an empty dict is ``{}``.
+    """
+    pad = "  " * indent
+    lines = []
+    for key, item in value.items():
+        if isinstance(item, dict) and item:
+            lines.append(f"{pad}{key}:\n{to_yaml(item, indent + 1)}")
+        else:
+            lines.append(f"{pad}{key}: {json.dumps(item)}")
+    return "\n".join(lines)
+
+
+def with_time_scale(scenario: Scenario, time_scale: float | None) -> Scenario:
+    """``scenario`` with ``run.time_scale`` replaced (unchanged for None)."""
+    if time_scale is None:
+        return scenario
+    if not time_scale > 0:
+        raise ConfigError(f"--time-scale: expected a number > 0, got {time_scale!r}")
+    return dataclasses.replace(scenario,
+                               run=dataclasses.replace(scenario.run, time_scale=time_scale))
+
+
+def project_files(scenario: Scenario, command: str) -> dict[str, str]:
+    """Every file of the compose folder: relative path -> text.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    command : str
+        The ``anicov compose`` arguments that made it, for the header comment.
+    """
+    swarm = swarm_name(scenario)
+    configs = {"world": process_configs.world_config(scenario),
+               "tracker": process_configs.tracker_config(scenario)}
+    for robot in range(scenario.n):
+        configs[agent_name(robot)] = process_configs.agent_config(scenario, robot, swarm)
+    header = (
+        f"# Generated by `anicov compose {command}` (deploy/compose.py): do not edit, "
+        "regenerate.\n"
+        f"# {scenario.description or scenario.name}: {scenario.n} robots, swarm {swarm!r}, "
+        f"time scale {scenario.run.time_scale:g}.\n"
+        "#   docker-compose up -d            # the swarm runs until stopped\n"
+        "#   docker-compose stop             # world first, recorder closes run.mcap\n"
+        f"#   docker-compose run --rm {REPORT_PROFILE}   # summary.json + figures in the "
+        f"'{RESULTS_VOLUME}' volume\n"
+        "#   docker-compose down -v          # containers, network and volume\n"
+    )
+    files = {COMPOSE_FILE: header + to_yaml(compose_document(scenario)) + "\n",
+             f"{CONFIG_DIR}/{SCENARIO_FILE}": scenario.source}
+    for name, config in configs.items():
+        files[f"{CONFIG_DIR}/{name}.json"] = json.dumps(config, indent=1) + "\n"
+    return files
+
+
+def write(files: dict[str, str], out: Path) -> None:
+    """Write ``files`` under ``out``, world-readable (the containers run as uid 10001)."""
+    for relative, text in files.items():
+        path = out / relative
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.parent.chmod(0o755)
+        path.write_text(text, encoding="utf-8")
+        path.chmod(0o644)
+    out.chmod(0o755)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``anicov compose``."""
+    parser.description = ("Write a scenario's docker-compose folder: compose.yaml and the "
+                          "process configs it mounts.")
+    parser.add_argument("scenario", metavar="SCENARIO",
+                        help="a name under deploy/scenarios/ (e.g. paper-5.1) or a TOML path")
+    parser.add_argument("--out", type=Path, metavar="DIR", required=True,
+                        help="output folder, e.g. deploy/compose/paper-5.1")
+    parser.add_argument("--time-scale", type=float, metavar="X",
+                        help="override run.time_scale (simulated seconds per wall second)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``anicov compose``: 0, or 2 on bad input."""
+    command = args.scenario
+    if args.time_scale is not None:
+        command += f" --time-scale {args.time_scale:g}"
+    try:
+        scenario = with_time_scale(load_scenario(args.scenario), args.time_scale)
+        files = project_files(scenario, command)
+    except ConfigError as exc:
+        print(f"anicov compose: {exc}", file=sys.stderr)
+        return 2
+    write(files, args.out)
+    print(f"wrote {args.out / COMPOSE_FILE} and {len(files) - 1} mounted files")
+    return 0
