@@ -86,9 +86,15 @@ TARGET_N = 60
 TARGET_RATE_HZ = 10.0
 TARGET_P99_MS = 100.0
 TARGET_RSS_MB = 60.0
-# Traffic "does not grow with N": the largest N's median at most this much above the
-# median of the smallest N whose grid is at least as wide as an agent's neighbourhood.
+# Traffic "does not grow with N": the median scoped traffic at any larger N at most this
+# much above...
 TRAFFIC_GROWTH_TOLERANCE = 0.25
+# ...from the first N whose region is wider than an agent's neighbourhood (smaller grids
+# clip the neighbourhoods at their edges, so the scoped traffic still grows up to there).
+TRAFFIC_REFERENCE_N = 100
+STOP_GRACE_S = 10.0  # wall seconds the run may take to end by itself after the window
+QUIET_BUSY_PCT = 25.0  # a run starts once the machine's other load is below this...
+QUIET_TIMEOUT_S = 120.0  # ...or after this long
 
 
 # -- pure helpers --------------------------------------------------------------------------
@@ -334,6 +340,65 @@ def tracker_figures(capture: Capture, start_s: float, end_s: float) -> dict:
             "tiles": len(tiles)}
 
 
+def scoping_model(scenario, frames: int = 3, lloyd_steps: int = 30, max_agents: int = 60,
+                  seed: int = 0) -> dict:
+    """Which tiles the agents ask for, from their own cores fed whole camera frames (pure).
+
+    The robots are first moved by ``lloyd_steps`` centralized Lloyd steps from their start
+    (near the configuration the swarm converges to). Then each agent's
+    :class:`~agents.core.AgentCore` (with the config the launcher writes for it) gets
+    ``frames`` camera frames of every tile; after its radius has adapted, the tiles of its
+    decision are what it subscribes to. At most ``max_agents`` agents (seeded choice) are
+    asked. No processes and no clock: the traffic an agent needs at this density,
+    whatever the load of the machine. Frames per second times these counts (and the
+    tiles' payload sizes) is its inbound pose traffic.
+    """
+    import logging
+
+    from agents.config import parse_agent_config
+    from agents.core import AgentCore
+    from agents.poses import PoseBook
+    from anicov.geometry import lloyd_step
+    from anicov.wire import DropCounter, PoseFrame, TileGrid
+    from deploy import process_configs
+
+    logger = logging.getLogger("bench.model")
+    logger.setLevel(logging.ERROR)
+    grid = TileGrid.from_region(scenario.region, process_configs.tile_size_m(scenario))
+    xy = scenario.robots.xy_m
+    for _ in range(lloyd_steps):
+        xy, _ = lloyd_step(scenario.sensors[0], scenario.region, xy, scenario.density)
+    owner = grid.tiles_of(xy)
+
+    def frame(tile, seq):
+        mine = np.flatnonzero(np.all(owner == tile, axis=1))
+        return PoseFrame(stamp_s=seq / scenario.camera.frame_rate_hz, seq=seq, tile=tile,
+                         ids=mine.tolist(), x_m=xy[mine, 0].tolist(),
+                         y_m=xy[mine, 1].tolist(), theta_rad=[0.0] * len(mine))
+
+    size = {tile: len(frame(tile, 0).encode()) for tile in grid.all_tiles()}
+    counts, sizes = [], []
+    robots = range(scenario.n) if scenario.n <= max_agents else sorted(
+        np.random.default_rng(seed).choice(scenario.n, max_agents, replace=False).tolist())
+    for robot in robots:
+        config = parse_agent_config(process_configs.agent_config(scenario, robot, "model"))
+        book = PoseBook(robot, config.region, grid, config.region_tolerance_m,
+                        config.max_frame_lag, config.pose_timeout_s, DropCounter(logger), logger)
+        core = AgentCore(config, grid, logger)
+        for other in range(scenario.n):
+            book.set_alive(other, True)
+        for seq in range(frames):
+            for tile in grid.all_tiles():
+                book.add(tile, frame(tile, seq), 0.0)
+            decision = core.decide(book.view(), 0.0)
+        tiles = grid.all_tiles() if decision.tiles is None else sorted(decision.tiles)
+        counts.append(len(tiles))
+        sizes.append(sum(size[tile] for tile in tiles))
+    return {"n": scenario.n, "tiles": len(size), "agents_asked": len(counts),
+            "scoped_tiles": counts, "scoped_bytes_per_frame": sizes,
+            "all_bytes_per_frame": sum(size.values())}
+
+
 # -- where an agent's time goes: its own code replayed on what it received -----------------
 
 
@@ -344,8 +409,10 @@ def replay_agent(config_path: Path, poses: list, robots: int, profile: bool = Fa
     samples of the tiles the core asks for, in their arrival order; the control ticks run
     on the agent's schedule on the arrival clock and encode the command and status the
     node would publish. Zenoh is left out: what is timed is the Python work per sample
-    (decode + book) and per tick (view + decision + encoding). With ``profile`` the replay
-    runs under cProfile and the functions with the largest own time are returned instead.
+    (decode + book) and per tick (view + decision + encoding), in CPU time of this thread
+    (``time.thread_time``), so other load on the machine does not inflate it. With
+    ``profile`` the replay runs under cProfile and the functions with the largest own time
+    are returned instead.
     """
     import cProfile
     import logging
@@ -368,7 +435,7 @@ def replay_agent(config_path: Path, poses: list, robots: int, profile: bool = Fa
     for robot in range(robots):
         book.set_alive(robot, True)
     period_s = 1 / (config.control_rate_hz * config.time_scale)
-    clock = time.perf_counter
+    clock = time.thread_time
     spent = defaultdict(float)
     counts = defaultdict(int)
     tiles = None
@@ -435,6 +502,11 @@ def replay_agent(config_path: Path, poses: list, robots: int, profile: bool = Fa
             "ticks": 100 * (spent["decide"] + spent["encode"]) / duration_s,
         },
     }
+
+
+def healthy(stream: dict, frame_rate_hz: float) -> bool:
+    """Whether the pose pipeline kept up: the camera rate and the world's clock within 5 %."""
+    return stream["frames_per_s"] >= 0.95 * frame_rate_hz and stream["sim_per_wall"] >= 0.95
 
 
 # -- /proc ---------------------------------------------------------------------------------
@@ -568,24 +640,54 @@ class RunSettings:
     startup_timeout_s: float
     report: bool = False
     profile_sizes: tuple[int, ...] = (TARGET_N,)
+    quiet_busy_pct: float = QUIET_BUSY_PCT
+    quiet_timeout_s: float = QUIET_TIMEOUT_S
+
+
+def wait_for_quiet(max_busy_pct: float, timeout_s: float, sample_s: float = 3.0) -> float:
+    """Wait until the machine's CPU use (all processes) over ``sample_s`` is below
+    ``max_busy_pct`` (% of one core), at most ``timeout_s``; returns the last sample."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        first = parse_cpu_line(Path("/proc/stat").read_text())
+        time.sleep(sample_s)
+        last = parse_cpu_line(Path("/proc/stat").read_text())
+        busy_pct = 100 * (last[0] - first[0]) / sample_s
+        if busy_pct < max_busy_pct or time.monotonic() >= deadline:
+            return busy_pct
+
+
+def scenario_of(n: int, settings: RunSettings, swarm: str = "bench") -> str:
+    """The scenario text of the run of ``n`` robots."""
+    return scenario_toml(n, density_per_m2=settings.density_per_m2,
+                         tile_size_m=settings.tile_size_m, seed=settings.seed + n,
+                         control_rate_hz=settings.control_rate_hz,
+                         frame_rate_hz=settings.frame_rate_hz,
+                         max_time_s=settings.warmup_s + settings.window_s + 2.0,
+                         swarm=swarm, startup_timeout_s=settings.startup_timeout_s)
+
+
+def model_of(n: int, settings: RunSettings) -> dict:
+    """:func:`scoping_model` of the scenario of ``n`` robots."""
+    from deploy.scenario import parse_scenario
+
+    model = scoping_model(parse_scenario(scenario_of(n, settings)), seed=settings.seed)
+    return model | {"frames_per_s": settings.frame_rate_hz}
 
 
 def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
     """One swarm of ``n`` robots: launch, warm up, measure, stop; its figures."""
     from deploy.router import open_router
-    from deploy.scenario import parse_scenario
 
     swarm = f"bench-{n}-{os.getpid()}"
-    max_time_s = settings.warmup_s + settings.window_s + 2.0
-    text = scenario_toml(n, density_per_m2=settings.density_per_m2,
-                         tile_size_m=settings.tile_size_m, seed=settings.seed + n,
-                         control_rate_hz=settings.control_rate_hz,
-                         frame_rate_hz=settings.frame_rate_hz, max_time_s=max_time_s,
-                         swarm=swarm, startup_timeout_s=settings.startup_timeout_s)
-    parse_scenario(text)  # fail here, not in the child, on a bad scenario
+    text = scenario_of(n, settings, swarm)
+    model = model_of(n, settings)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "bench-scenario.toml").write_text(text, encoding="utf-8")
     listen_all = list(range(min(settings.listen_all, n)))
+    quiet_wait_s = time.monotonic()
+    busy_before_pct = wait_for_quiet(settings.quiet_busy_pct, settings.quiet_timeout_s)
+    quiet_wait_s = time.monotonic() - quiet_wait_s
     load_before = list(os.getloadavg())
     capture = Capture()
     session, endpoints = open_router()
@@ -624,7 +726,11 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
             machine_after = parse_cpu_line(Path("/proc/stat").read_text())
             memory = memory_snapshot(pids)
             load_window = list(os.getloadavg())
-            code = child.wait(timeout=settings.startup_timeout_s + 60)
+            try:  # the run ends 2 simulated seconds later, unless the world fell behind
+                code = child.wait(timeout=STOP_GRACE_S)
+            except subprocess.TimeoutExpired:
+                child.send_signal(signal.SIGINT)  # the launcher's Ctrl-C: a graceful stop
+                code = child.wait(timeout=settings.startup_timeout_s)
         except BaseException:
             if child.poll() is None:
                 child.send_signal(signal.SIGINT)
@@ -692,20 +798,24 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
     others = {name: {"cpu_pct": cpu.get(name, {}).get("cpu_pct", math.nan),
                      "rss_mb": memory.get(name, {}).get("rss_mb", math.nan)}
               for name in ("world", "tracker", "recorder", "launcher", "bench")}
+    stream = tracker_figures(capture, start_s, end_s)
     side = region_side_m(n, settings.density_per_m2)
     tiles_per_side = max(1, math.ceil(side / settings.tile_size_m - 1e-9))
     return {
         "n": n, "region_side_m": side, "tiles": tiles_per_side ** 2,
         "listen_all_robots": listen_all, "exit_code": code,
         "startup_s": startup_s, "total_wall_s": total_s,
+        "busy_before_pct": busy_before_pct, "quiet_wait_s": quiet_wait_s,
         "load_average_before": load_before, "load_average_window_end": load_window,
         "machine_busy_pct": busy_pct, "run_cpu_pct": ours_pct,
         "foreign_cpu_pct": busy_pct - ours_pct,
         "agents_found": sum(name.startswith("agent-") for name in pids),
         "agent_cpu_total_pct": sum(a["cpu_pct"] for a in per_agent
                                    if not math.isnan(a["cpu_pct"])),
-        "tracker_stream": tracker_figures(capture, start_s, end_s),
+        "tracker_stream": stream,
         "unmatched_commands": sum(a["unmatched_commands"] for a in per_agent),
+        "healthy": healthy(stream, settings.frame_rate_hz),
+        "model": model,
         "groups": groups, "others": others, "replay": replay, "per_agent": per_agent,
     }
 
@@ -754,13 +864,49 @@ def _f(value: float, digits: int = 1) -> str:
         else f"{value:.{digits}f}"
 
 
-def targets(runs: list[dict]) -> list[dict]:
+def model_rates(model: dict) -> dict:
+    """Inbound pose traffic implied by a :func:`scoping_model`: per agent per second."""
+    fps = model["frames_per_s"]
+    return {"scoped_msgs": fps * float(np.median(model["scoped_tiles"])),
+            "scoped_msgs_max": fps * max(model["scoped_tiles"]),
+            "scoped_bytes": fps * float(np.median(model["scoped_bytes_per_frame"])),
+            "all_msgs": fps * model["tiles"], "all_bytes": fps * model["all_bytes_per_frame"]}
+
+
+def traffic_target(by_n: dict, models: dict) -> dict:
+    """Scoped inbound traffic flat in N: judged on the model from N = 100 on (see below)."""
+    sizes = sorted(models)
+    rates = {n: model_rates(models[n]) for n in sizes}
+    far = [n for n in sizes if n >= TRAFFIC_REFERENCE_N]
+    growth = max(rates[n]["scoped_msgs"] for n in far) / rates[far[0]]["scoped_msgs"] - 1 \
+        if len(far) > 1 else math.nan
+    every = rates[far[-1]]["all_msgs"] / rates[far[0]]["all_msgs"] if len(far) > 1 \
+        else math.nan
+    def median_rx(run: dict, group: str) -> float:
+        return run["groups"].get(group, {}).get("rx_msgs_per_s", {}).get("median", math.nan)
+
+    measured = ", ".join(
+        f"N={n}: {median_rx(run, 'scoped'):.0f} (all tiles {median_rx(run, 'listen_all'):.0f}"
+        f"{'' if run['healthy'] else ', pipeline behind'})" for n, run in sorted(by_n.items()))
+    model = ", ".join(f"N={n}: {rates[n]['scoped_msgs']:.0f} (all tiles "
+                      f"{rates[n]['all_msgs']:.0f})" for n in sizes)
+    return {"target": "inbound traffic per agent does not grow with N (fixed density)",
+            "met": not math.isnan(growth) and growth <= TRAFFIC_GROWTH_TOLERANCE,
+            "detail": f"model (each agent's own core at the converged configuration), median "
+                      f"msg/s: {model}; from N = {far[0] if far else '-'} to "
+                      f"{far[-1] if far else '-'} at most {100 * growth:+.0f} % scoped "
+                      f"(tolerance +{100 * TRAFFIC_GROWTH_TOLERANCE:.0f} %) while every tile "
+                      f"grows x{every:.1f}. Measured median rx msg/s: {measured}"}
+
+
+def targets(runs: list[dict], models: dict) -> list[dict]:
     """The four targets of issue 3, each met or not with its figure."""
     by_n = {run["n"]: run for run in runs if "groups" in run}
     out = []
     at = by_n.get(TARGET_N)
     if at is None:
-        return [{"target": f"N = {TARGET_N} ran", "met": False, "detail": "no run at N = 60"}]
+        return [{"target": f"N = {TARGET_N} ran", "met": False, "detail": "no run at N = 60"},
+                traffic_target(by_n, models)]
     scoped = at["groups"]["scoped"]
     every = [a for a in at["per_agent"]]
     slow = [a["robot"] for a in every if a["rate_hz"] < TARGET_RATE_HZ]
@@ -779,20 +925,7 @@ def targets(runs: list[dict]) -> list[dict]:
                 "met": rss <= TARGET_RSS_MB,
                 "detail": f"max {rss:.1f} MB, median {scoped['rss_mb']['median']:.1f} MB "
                           f"(PSS median {scoped['pss_mb']['median']:.1f} MB)"})
-    sizes = sorted(by_n)
-    traffic = {s: by_n[s]["groups"]["scoped"]["rx_msgs_per_s"]["median"] for s in sizes}
-    baseline = {s: by_n[s]["groups"].get("listen_all", {}).get("rx_msgs_per_s", {})
-                .get("median", math.nan) for s in sizes}
-    growth = traffic[sizes[-1]] / traffic[TARGET_N] - 1 if sizes[-1] > TARGET_N \
-        else math.nan
-    text = ", ".join(f"N={s}: {traffic[s]:.0f}" for s in sizes)
-    base = ", ".join(f"N={s}: {baseline[s]:.0f}" for s in sizes)
-    met = not math.isnan(growth) and growth <= TRAFFIC_GROWTH_TOLERANCE
-    out.append({"target": "inbound traffic per agent does not grow with N (fixed density)",
-                "met": met,
-                "detail": f"scoped median msgs/s {text}; listen-all {base}; from N = "
-                          f"{TARGET_N} to {sizes[-1]}: {100 * growth:+.0f} % scoped "
-                          f"(tolerance +{100 * TRAFFIC_GROWTH_TOLERANCE:.0f} %)"})
+    out.append(traffic_target(by_n, models))
     return out
 
 
@@ -856,11 +989,33 @@ def format_report(report: dict) -> str:
             f"| {_f(a['latency_ms']['p50'])} / {_f(a['latency_ms']['p99'])} "
             f"| {_f(a['cpu_pct']['median'])} | {_f(a['rx_msgs_per_s']['median'], 0)} "
             f"| {_f(a['rx_bytes_per_s']['median'] / 1e3)} |")
+    measured = {run["n"]: run for run in report["runs"] if "groups" in run}
+    lines += ["", "Inbound pose traffic per agent: the model (each agent's own core asked "
+              "which tiles it needs at the converged configuration, times the camera rate; "
+              "no processes) beside what the agents counted in the runs:", "",
+              "| N | tiles | scoped tiles med / max | scoped msg/s | scoped kB/s "
+              "| every tile msg/s | every tile kB/s | measured scoped msg/s "
+              "| measured all-tiles msg/s |",
+              "|---:|---:|---|---:|---:|---:|---:|---:|---:|"]
+    for model in report["models"]:
+        rates, run = model_rates(model), measured.get(model["n"])
+        if run is None:
+            seen = "| - | - |"
+        else:
+            g, a = run["groups"]["scoped"], run["groups"].get("listen_all", {})
+            behind = "" if run["healthy"] else " (behind)"
+            seen = (f"| {_f(g['rx_msgs_per_s']['median'], 0)}{behind} "
+                    f"| {_f(a.get('rx_msgs_per_s', {}).get('median', math.nan), 0)}{behind} |")
+        lines.append(
+            f"| {model['n']} | {model['tiles']} | {np.median(model['scoped_tiles']):g} / "
+            f"{max(model['scoped_tiles'])} | {rates['scoped_msgs']:.0f} "
+            f"| {rates['scoped_bytes'] / 1e3:.1f} | {rates['all_msgs']:.0f} "
+            f"| {rates['all_bytes'] / 1e3:.1f} {seen}")
     lines += ["", "Other processes (CPU % of one core over the window / RSS MB), tracker "
               "stream as received, where a scoped agent's CPU goes (median % by thread):", "",
               "| N | world | tracker | recorder | launcher | bench + router | frames/s "
-              "| sim s per wall s | startup s | agent threads % |",
-              "|---:|---|---|---|---|---|---:|---:|---:|---|"]
+              "| sim s per wall s | startup s | machine busy before % | agent threads % |",
+              "|---:|---|---|---|---|---|---:|---:|---:|---:|---|"]
     for run in report["runs"]:
         if "groups" not in run:
             continue
@@ -873,7 +1028,7 @@ def format_report(report: dict) -> str:
         stream = run["tracker_stream"]
         lines.append(f"| {run['n']} | {cells} | {_f(stream['frames_per_s'])} "
                      f"| {_f(stream['sim_per_wall'], 3)} | {_f(run['startup_s'])} "
-                     f"| {threads} |")
+                     f"| {_f(run['busy_before_pct'], 0)} | {threads} |")
     for run in report["runs"]:
         replay = run.get("replay")
         if not replay:
@@ -910,8 +1065,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--window", type=float, default=20.0, help="measurement window, s")
     parser.add_argument("--listen-all", type=int, default=2,
                         help="agents per run that listen to every tile (robots 0, 1, ...)")
+    parser.add_argument("--model-sizes", type=int, nargs="*", default=[200, 400],
+                        help="further sizes for the tile model only (no processes)")
     parser.add_argument("--profile-sizes", type=int, nargs="*", default=[TARGET_N],
                         help="sizes at which a median agent's code is replayed and profiled")
+    parser.add_argument("--quiet", type=float, nargs=2, default=[QUIET_BUSY_PCT,
+                        QUIET_TIMEOUT_S], metavar=("PCT", "SECONDS"),
+                        help="before each run, wait until the machine uses less than PCT %% "
+                             "of one core, at most SECONDS (default %(default)s)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--startup-timeout", type=float, default=300.0)
     parser.add_argument("--report", action="store_true",
@@ -930,7 +1091,8 @@ def main(argv: list[str] | None = None) -> int:
 
     settings = RunSettings(args.density, args.tile_size, args.control_rate, args.frame_rate,
                            args.warmup, args.window, args.listen_all, args.seed,
-                           args.startup_timeout, args.report, tuple(args.profile_sizes))
+                           args.startup_timeout, args.report, tuple(args.profile_sizes),
+                           *args.quiet)
     command = " ".join([".venv/bin/python", "bench/bench_swarm.py", *(argv or sys.argv[1:])])
     machine = machine_info()
     v = machine["versions"]
@@ -944,7 +1106,15 @@ def main(argv: list[str] | None = None) -> int:
         for n in args.sizes:
             folder = root / f"n{n}-{time.strftime('%H%M%S')}"
             try:
-                runs.append(run_once(n, settings, folder, lambda text: print(text, flush=True)))
+                run = run_once(n, settings, folder, lambda text: print(text, flush=True))
+                runs.append(run)
+                g = run["groups"]["scoped"]
+                print(f"  N = {n}: rate {g['rate_hz']['median']:.1f} / {g['rate_hz']['min']:.1f}"
+                      f" Hz, latency p50 {g['latency_ms']['p50']:.0f} / p99 "
+                      f"{g['latency_ms']['p99']:.0f} ms, CPU {g['cpu_pct']['median']:.1f} %, "
+                      f"RSS {g['rss_mb']['median']:.0f} MB, rx {g['rx_msgs_per_s']['median']:.0f}"
+                      f" msg/s, frames {run['tracker_stream']['frames_per_s']:.1f}/s, other CPU "
+                      f"{run['foreign_cpu_pct']:.0f} %", flush=True)
             except (RuntimeError, subprocess.TimeoutExpired) as exc:
                 print(f"  N = {n}: failed: {exc}", flush=True)
                 runs.append({"n": n, "error": str(exc)})
@@ -955,7 +1125,12 @@ def main(argv: list[str] | None = None) -> int:
             "sensor": SENSOR, "time_scale": 1.0, "noise": False},
         "wall_s": time.monotonic() - started, "runs": runs,
     }
-    report["targets"] = targets(runs)
+    models = {run["n"]: run["model"] for run in runs if "model" in run}
+    for n in args.model_sizes:
+        if n not in models:
+            models[n] = model_of(n, settings)
+    report["models"] = [models[n] for n in sorted(models)]
+    report["targets"] = targets(runs, models)
     text = format_report(report)
     print(text)
     args.out_dir.mkdir(parents=True, exist_ok=True)

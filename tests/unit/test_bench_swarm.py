@@ -162,3 +162,29 @@ def test_replay_of_one_agent(bench, tmp_path):
         row["own_pct"] >= 0 for row in profiled["top_own_time"])
     body = msgpack.unpackb(poses[0][2])
     assert body["kind"] == "poses"
+
+
+def test_scoping_model_asks_fewer_tiles_than_exist_on_a_wide_region(bench):
+    scenario = make_scenario(bench, n=40, tile_size_m=1.0)
+    model = bench.scoping_model(scenario, lloyd_steps=5, max_agents=12)
+    assert model["n"] == 40 and model["agents_asked"] == 12
+    assert model["tiles"] == 9 * 9  # sqrt(40 / 0.6) = 8.2 m
+    assert all(1 <= k < model["tiles"] for k in model["scoped_tiles"])
+    assert all(0 < b < model["all_bytes_per_frame"] for b in model["scoped_bytes_per_frame"])
+    rates = bench.model_rates(model | {"frames_per_s": 30.0})
+    assert rates["all_msgs"] == 30.0 * 81
+    assert rates["scoped_msgs"] <= rates["scoped_msgs_max"] < rates["all_msgs"]
+
+
+def test_traffic_target_from_models(bench):
+    def model(n, tiles, scoped):
+        return {"n": n, "tiles": tiles, "scoped_tiles": [scoped], "frames_per_s": 30.0,
+                "scoped_bytes_per_frame": [100 * scoped], "all_bytes_per_frame": 100 * tiles}
+
+    flat = {60: model(60, 16, 6), 100: model(100, 36, 8), 400: model(400, 121, 9)}
+    result = bench.traffic_target({}, flat)
+    assert result["met"] and "+12 %" in result["detail"] and "x3.4" in result["detail"]
+    growing = flat | {400: model(400, 121, 40)}
+    assert not bench.traffic_target({}, growing)["met"]
+    assert bench.healthy({"frames_per_s": 29.9, "sim_per_wall": 0.99}, 30.0)
+    assert not bench.healthy({"frames_per_s": 12.0, "sim_per_wall": 0.4}, 30.0)
