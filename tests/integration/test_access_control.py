@@ -406,12 +406,13 @@ def test_the_swarm_runs_under_the_acl_while_agent_2s_credentials_attack(net, spa
                 for s in received(status_key(swarm, robot), Status.decode)]
 
     with Flood(net.open_as("agent-2"), swarm) as flood:
-        spawn("sim_world", "--world-config", paths["world"], *flags("world"), name="world")
-        spawn("tracker", "--tracker-config", paths["tracker"], *flags("tracker"),
-              name="tracker")
-        for robot in ROBOTS:
-            spawn("agents", "--id", robot, "--agent-config", paths["agent"],
-                  *flags(agent_user(robot)), name=agent_user(robot))
+        children = [
+            spawn("sim_world", "--world-config", paths["world"], *flags("world"), name="world"),
+            spawn("tracker", "--tracker-config", paths["tracker"], *flags("tracker"),
+                  name="tracker"),
+            *(spawn("agents", "--id", robot, "--agent-config", paths["agent"],
+                    *flags(agent_user(robot)), name=agent_user(robot)) for robot in ROBOTS),
+        ]
         for what, condition in [
             ("both agents' liveliness tokens",
              lambda: {alive_key(swarm, r) for r in ROBOTS} <= keys(tokens)),
@@ -430,3 +431,5 @@ def test_the_swarm_runs_under_the_acl_while_agent_2s_credentials_attack(net, spa
                  name="agent-2-twin")
     assert twin.wait(timeout_s=STARTUP_S) == 2, twin.tail()
     assert "refusing to start" in twin.stderr()
+    stopped = {child.name: (child.stop(), child.stopped_by) for child in children}
+    assert stopped == {child.name: (0, "SIGINT") for child in children}
