@@ -206,7 +206,7 @@ def dictionary_text(credentials: Iterable[Credentials]) -> str:
     return "".join(f"{c.user}:{c.password}\n" for c in credentials)
 
 
-def secured_router_config(dictionary_file: Path, acl: dict) -> dict:
+def secured_router_config(dictionary_file: str | Path, acl: dict) -> dict:
     """Router session config: user/password authentication against ``dictionary_file``, ACL.
 
     Endpoints and mode come from the router's flags; the router has no credentials of its
@@ -262,7 +262,8 @@ def _json5(config: dict) -> str:
     return json.dumps(config, indent=2) + "\n"  # JSON is json5
 
 
-def generate(out: str | Path, swarm: str, robots: Iterable[int]) -> SecurityFiles:
+def generate(out: str | Path, swarm: str, robots: Iterable[int],
+             dictionary_path: str | None = None) -> SecurityFiles:
     """Write fresh credentials, the router config and one client config per user.
 
     Parameters
@@ -273,11 +274,14 @@ def generate(out: str | Path, swarm: str, robots: Iterable[int]) -> SecurityFile
         Swarm (run) name.
     robots : iterable of int
         Robot ids (one ``agent-<i>`` user each).
+    dictionary_path : str, optional
+        The dictionary's path as the router will open it (e.g. where it is mounted in the
+        router's container); default: its absolute path here.
 
     Returns
     -------
     SecurityFiles
-        Absolute paths; the router config names the dictionary by its absolute path.
+        Absolute paths of the files written.
     """
     users = grants(swarm, robots)
     folder = Path(out).resolve()
@@ -287,7 +291,8 @@ def generate(out: str | Path, swarm: str, robots: Iterable[int]) -> SecurityFile
     dictionary = folder / DICTIONARY_FILE
     _write_private(dictionary, dictionary_text(credentials.values()))
     router = folder / ROUTER_FILE
-    _write_private(router, _json5(secured_router_config(dictionary, access_control(swarm, users))))
+    acl = access_control(swarm, users)
+    _write_private(router, _json5(secured_router_config(dictionary_path or dictionary, acl)))
     clients = {}
     for user, creds in credentials.items():
         clients[user] = folder / f"{user}.json5"

@@ -231,3 +231,10 @@ def test_existing_files_are_found_again(tmp_path):
         security.existing(tmp_path, ["agent-9"])
     with pytest.raises(ValueError, match="router.json5"):
         security.existing(tmp_path / "elsewhere")
+
+
+def test_the_router_may_see_the_dictionary_elsewhere(tmp_path):
+    files = generate(tmp_path, SWARM, ROBOTS, dictionary_path="/secrets/users.txt")
+    usrpwd = json.loads(files.router.read_text())["transport"]["auth"]["usrpwd"]
+    assert usrpwd == {"dictionary_file": "/secrets/users.txt"}
+    assert files.dictionary == tmp_path.resolve() / "users.txt"
