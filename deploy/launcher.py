@@ -5,6 +5,10 @@
 2. The Zenoh network: by default a router-mode session inside this process, listening on
    a free ``tcp/127.0.0.1`` port; every child connects to it as a client with that
    explicit endpoint (no multicast). ``--connect ENDPOINT`` uses an existing router.
+   With ``[security] enabled = true`` the router admits only the run's processes: each
+   gets its own user and password (``--config security/<name>.json5``) and the router
+   applies the access control of :mod:`deploy.security` (fresh credentials in the run
+   folder's ``security/``, or ``--credentials DIR`` for an existing router).
 3. Start order, each step waited for with a deadline: the recorder (its ready line),
    the agents (every liveliness token), the tracker (its ready line), the world (its
    first status). Starting the world last is the start gate: simulated time 0 is when
@@ -34,7 +38,7 @@ import zenoh
 from anicov.config_errors import ConfigError
 from anicov.wire.runtime import LOG_FORMAT, add_logging_argument, stop_on_signals
 from anicov.wire.session import make_config
-from deploy import report
+from deploy import report, security
 from deploy.feed import LiveFeed
 from deploy.monitor import ConvergedHold, SimClock, SwarmView
 from deploy.progress import AnnounceHandler, Progress, Snapshot
@@ -68,15 +72,18 @@ class Launcher:
     connect : list of str
         Existing router endpoints; empty to host the router in this process.
     progress : Progress
+    credentials : SecurityFiles, optional
+        A secured run's router config and per-process client configs.
     """
 
     def __init__(self, scenario: Scenario, folder: RunFolder, swarm: str, connect: list[str],
-                 progress: Progress) -> None:
+                 progress: Progress, credentials: security.SecurityFiles | None = None) -> None:
         self.scenario = scenario
         self.folder = folder
         self.swarm = swarm
         self.connect = connect
         self.progress = progress
+        self.credentials = credentials
         self.supervisor = Supervisor(scenario.run.stop_timeout_s)
         self.view = SwarmView()
         self.clock = SimClock(scenario.run.time_scale)
@@ -91,18 +98,24 @@ class Launcher:
     # -- zenoh ---------------------------------------------------------------------------
 
     def _open_network(self) -> zenoh.Session:
+        secured = self.credentials
         if self.connect:
             self._endpoints = list(self.connect)
-            return zenoh.open(make_config("client", connect=self.connect))
-        session, self._endpoints = open_router()
+            return zenoh.open(make_config("client", connect=self.connect,
+                                          config_file=secured.client("launcher") if secured
+                                          else None))
+        # the router's own session is not subject to its access control
+        session, self._endpoints = open_router(config_file=secured.router if secured else None)
         return session
 
     # -- processes -----------------------------------------------------------------------
 
-    def _zenoh_flags(self) -> list[str]:
+    def _zenoh_flags(self, name: str) -> list[str]:
         flags = ["--mode", "client", "--swarm", self.swarm]
         for endpoint in self._endpoints:
             flags += ["--connect", endpoint]
+        if self.credentials:
+            flags += ["--config", str(self.credentials.client(name))]
         return flags
 
     def spec(self, name: str) -> ProcessSpec:
@@ -123,7 +136,7 @@ class Launcher:
             argv = [python, "-m", "agents", "--id", str(robot),
                     "--agent-config", str(folder.config(name))]
             ready = None
-        return ProcessSpec(name, (*argv, *self._zenoh_flags()), folder.log(name), ready)
+        return ProcessSpec(name, (*argv, *self._zenoh_flags(name)), folder.log(name), ready)
 
     def _wait(self, what: str, predicate, names: list[str], interrupt) -> None:
         def give_up() -> str | None:
@@ -333,6 +346,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                         help="use the router at ENDPOINT (e.g. tcp/127.0.0.1:7447) instead of "
                              "hosting one on a free loopback port (repeatable)")
+    parser.add_argument("--credentials", type=Path, metavar="DIR",
+                        help="for a scenario with [security] enabled: the credentials written "
+                             "by python -m deploy.security that the router (--connect) was "
+                             "started with (default: fresh ones in the run folder)")
     parser.add_argument("--no-progress", action="store_true",
                         help="plain progress lines instead of a live terminal line")
     parser.add_argument("--time-scale", type=float, metavar="X",
@@ -356,6 +373,30 @@ def _overridden(scenario: Scenario, args: argparse.Namespace) -> Scenario:
     return dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, **changes))
 
 
+def _credentials(scenario: Scenario, swarm: str, folder: RunFolder,
+                 args: argparse.Namespace) -> security.SecurityFiles | None:
+    """A secured run's credentials: given (``--credentials``), or fresh in ``security/``."""
+    if not scenario.security.enabled:
+        if args.credentials is not None:
+            raise ConfigError("--credentials: the scenario has no [security] enabled = true")
+        return None
+    if args.credentials is None:
+        if args.connect:
+            raise ConfigError("--credentials: a secured scenario on an existing router needs "
+                              "the credentials that router was started with (python -m "
+                              "deploy.security --swarm NAME --robots N --out DIR, then anicov "
+                              "router --config DIR/router.json5)")
+        return security.generate(folder.root / "security", swarm, range(scenario.n))
+    if scenario.swarm is None:
+        raise ConfigError("swarm: a secured scenario with --credentials needs the swarm name "
+                          "the credentials were written for")
+    users = ["launcher", "recorder", "world", "tracker", *map(agent_name, range(scenario.n))]
+    try:
+        return security.existing(args.credentials, users)
+    except ValueError as exc:
+        raise ConfigError(f"--credentials: {exc}") from None
+
+
 def _configure_logging(level: str, folder: RunFolder, progress: Progress, live: bool) -> None:
     """Log to stderr (through the live line when it is on) and to ``logs/launcher.log``."""
     root = logging.getLogger()
@@ -375,8 +416,14 @@ def run(args: argparse.Namespace) -> int:
         print(f"anicov run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     swarm = scenario.swarm or f"{scenario.name}-{os.getpid()}-{time.strftime('%H%M%S')}"
+    try:
+        credentials = _credentials(scenario, swarm, folder, args)
+    except ConfigError as exc:
+        print(f"anicov run: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     folder.write_configs(scenario, swarm)
     live = sys.stderr.isatty() and not args.no_progress
     progress = Progress(sys.stderr, live)
     _configure_logging(args.log_level, folder, progress, live)
-    return Launcher(scenario, folder, swarm, list(args.connect), progress).execute()
+    return Launcher(scenario, folder, swarm, list(args.connect), progress,
+                    credentials).execute()

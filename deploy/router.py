@@ -13,11 +13,12 @@ import argparse
 import logging
 import socket
 from collections.abc import Sequence
+from pathlib import Path
 
 import zenoh
 
 from anicov.wire.runtime import add_logging_argument, configure_logging, stop_on_signals
-from anicov.wire.session import router_config
+from anicov.wire.session import make_config
 
 log = logging.getLogger("anicov.router")
 LOOPBACK = "127.0.0.1"
@@ -31,8 +32,12 @@ def free_loopback_endpoint() -> str:
         return f"tcp/{LOOPBACK}:{probe.getsockname()[1]}"
 
 
-def open_router(listen: Sequence[str] = ()) -> tuple[zenoh.Session, list[str]]:
+def open_router(listen: Sequence[str] = (),
+                config_file: str | Path | None = None) -> tuple[zenoh.Session, list[str]]:
     """A router-mode session listening on ``listen``, or on a free loopback port.
+
+    ``config_file`` is a json5 Zenoh config loaded first (e.g. the authentication and
+    access control of :mod:`deploy.security`); the endpoints still come from ``listen``.
 
     The free port is probed, then bound by Zenoh; should another process take it in
     between, a new port is tried (up to :data:`OPEN_ATTEMPTS` times).
@@ -44,16 +49,19 @@ def open_router(listen: Sequence[str] = ()) -> tuple[zenoh.Session, list[str]]:
     endpoints : list of str
         The endpoints it listens on, for the clients' ``--connect``.
     """
+    def config(endpoints: list[str]) -> zenoh.Config:
+        return make_config("router", listen=endpoints, config_file=config_file)
+
     if listen:
-        return zenoh.open(router_config(list(listen))), list(listen)
+        return zenoh.open(config(list(listen))), list(listen)
     for _ in range(OPEN_ATTEMPTS - 1):
         endpoint = free_loopback_endpoint()
         try:
-            return zenoh.open(router_config([endpoint])), [endpoint]
+            return zenoh.open(config([endpoint])), [endpoint]
         except zenoh.ZError:
             log.info("port of %s was taken meanwhile; trying another", endpoint)
     endpoint = free_loopback_endpoint()
-    return zenoh.open(router_config([endpoint])), [endpoint]
+    return zenoh.open(config([endpoint])), [endpoint]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -62,6 +70,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                         help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable; "
                              "default: a free port on 127.0.0.1)")
+    parser.add_argument("--config", metavar="FILE",
+                        help="json5 Zenoh config loaded first, e.g. router.json5 of "
+                             "python -m deploy.security (authentication and access control)")
     add_logging_argument(parser)
 
 
@@ -69,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT/SIGTERM; exit code 0, or 1 if the endpoints cannot be bound."""
     configure_logging(args.log_level)
     try:
-        session, endpoints = open_router(args.listen)
+        session, endpoints = open_router(args.listen, args.config)
     except (zenoh.ZError, ValueError) as exc:
         log.error("cannot open the router on %s: %s", args.listen or "loopback", exc)
         return 1

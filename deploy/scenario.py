@@ -164,6 +164,17 @@ class ScheduledEvent:
 
 
 @dataclass(frozen=True)
+class Security:
+    """``[security]``: whether the router admits only the run's processes.
+
+    ``enabled = true``: user/password authentication with one user per process and the
+    access control of :mod:`deploy.security` (default off).
+    """
+
+    enabled: bool
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario; ``source`` is the TOML text it was read from."""
 
@@ -180,6 +191,7 @@ class Scenario:
     world: World
     run: RunControl
     events: tuple[ScheduledEvent, ...]
+    security: Security
     source: str
 
     @property
@@ -242,9 +254,10 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
     world = _world(top.table("world"))
     run = _run(top.table("run"))
     events = tuple(_event(t, robots.n) for t in top.tables("events"))
+    security = _security(top.table("security"))
     top.finish()
     return Scenario(name, description, swarm, region, density, sensors, robots, dynamics,
-                    agent, camera, world, run, events, text)
+                    agent, camera, world, run, events, security, text)
 
 
 def _sensors(top: Table, n: int) -> tuple[Sensor, ...]:
@@ -376,6 +389,12 @@ def _run(table: Table) -> RunControl:
     )
     table.finish()
     return run
+
+
+def _security(table: Table) -> Security:
+    security = Security(enabled=table.boolean("enabled", False))
+    table.finish()
+    return security
 
 
 def _event(table: Table, n: int) -> ScheduledEvent:

@@ -1,0 +1,184 @@
+"""Benchmark of a secured network: what user/password authentication and the ACL cost.
+
+Three routers, each a real ``anicov router`` process on a free loopback port:
+
+- *open*: no authentication, no access control (an ordinary run);
+- *usrpwd*: the dictionary of :mod:`deploy.security`, no access control;
+- *usrpwd + ACL*: the full ``router.json5`` of :mod:`deploy.security` for N robots.
+
+For each: the time ``zenoh.open`` takes to open a router-mode session with that config
+(in this process, ``--router-repeats`` times), the time a client session takes to open
+(connect and authenticate as ``agent-7``), and the latency from ``put`` on a declared
+publisher (agent 7's ``cmd/7``) to the callback of a subscriber (the world's ``cmd/*``),
+both clients in this process, one sample in flight at a time, 100-byte payloads.
+
+Run from the repository root::
+
+    .venv/bin/python bench/bench_security.py
+
+It prints the machine and a table, and writes ``bench/results/security.json`` and
+``bench/results/security.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import zenoh
+
+from anicov.wire.session import make_config
+from deploy.router import free_loopback_endpoint
+from deploy.security import DICTIONARY_FILE, generate, secured_router_config
+
+ROOT = Path(__file__).resolve().parents[1]
+READY_TIMEOUT_S = 60.0
+DELIVERY_TIMEOUT_S = 1.0
+PAYLOAD = b"x" * 100
+
+
+def machine_info() -> dict:
+    """CPU model, logical CPUs, OS, Python, load average."""
+    cpu = "unknown"
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            cpu = line.split(":", 1)[1].strip()
+            break
+    return {"cpu": cpu, "logical_cpus": os.cpu_count(), "platform": platform.platform(),
+            "python": platform.python_version(), "load_average": os.getloadavg()}
+
+
+def quantiles_ms(samples_s: list[float]) -> dict:
+    """Median, 99th percentile and maximum, milliseconds."""
+    ordered = sorted(samples_s)
+    return {"p50_ms": 1e3 * statistics.median(ordered),
+            "p99_ms": 1e3 * ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))],
+            "max_ms": 1e3 * ordered[-1], "n": len(ordered)}
+
+
+def router_open_s(config_file: Path | None, repeats: int) -> list[float]:
+    """Seconds to open (and then close) a router-mode session with ``config_file``."""
+    samples = []
+    for _ in range(repeats):
+        config = make_config("router", listen=[free_loopback_endpoint()],
+                             config_file=config_file)
+        start = time.perf_counter()
+        session = zenoh.open(config)
+        samples.append(time.perf_counter() - start)
+        session.close()
+    return samples
+
+
+def start_router(config_file: Path | None, log: Path) -> tuple[subprocess.Popen, str]:
+    """An ``anicov router`` process with ``config_file``; it and its endpoint."""
+    endpoint = free_loopback_endpoint()
+    argv = [sys.executable, "-m", "deploy.cli", "router", "--listen", endpoint]
+    if config_file is not None:
+        argv += ["--config", str(config_file)]
+    with log.open("wb") as out:
+        router = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
+    deadline = time.monotonic() + READY_TIMEOUT_S
+    while "router listening" not in log.read_text():
+        if router.poll() is not None or time.monotonic() > deadline:
+            router.kill()
+            raise RuntimeError(f"the router did not start:\n{log.read_text()}")
+        time.sleep(0.05)  # ok: polling a child's output within a deadline
+    return router, endpoint
+
+
+def measure(endpoint: str, client_files: dict[str, Path] | None, opens: int,
+            messages: int) -> dict:
+    """Client open times and put -> subscriber latency on the router at ``endpoint``."""
+    def config(user: str) -> zenoh.Config:
+        return make_config("client", connect=[endpoint],
+                           config_file=client_files[user] if client_files else None)
+
+    open_s = []
+    for _ in range(opens):
+        start = time.perf_counter()
+        session = zenoh.open(config("agent-7"))
+        open_s.append(time.perf_counter() - start)
+        session.close()
+    arrived = threading.Event()
+    with zenoh.open(config("world")) as world, zenoh.open(config("agent-7")) as agent:
+        world.declare_subscriber("anicov/bench/cmd/*", lambda _: arrived.set())
+        publisher = agent.declare_publisher("anicov/bench/cmd/7")
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while not publisher.matching_status.matching:
+            if time.monotonic() > deadline:
+                raise RuntimeError("the publisher never saw its subscriber")
+            time.sleep(0.01)  # ok: polling a condition within a deadline
+        latency_s, lost = [], 0
+        for _ in range(messages):
+            arrived.clear()
+            start = time.perf_counter()
+            publisher.put(PAYLOAD)
+            if arrived.wait(DELIVERY_TIMEOUT_S):
+                latency_s.append(time.perf_counter() - start)
+            else:
+                lost += 1
+    return {"client_open": quantiles_ms(open_s), "latency": quantiles_ms(latency_s),
+            "lost": lost}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", type=int, default=60, help="agents in the ACL (60)")
+    parser.add_argument("--router-repeats", type=int, default=5)
+    parser.add_argument("--opens", type=int, default=50)
+    parser.add_argument("--messages", type=int, default=1000)
+    parser.add_argument("--out-dir", type=Path, default=ROOT / "bench" / "results")
+    args = parser.parse_args()
+    results = {"machine": machine_info(), "command": " ".join(sys.argv),
+               "date": time.strftime("%Y-%m-%d %H:%M:%S"), "robots": args.robots,
+               "variants": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        files = generate(folder / "security", "bench", range(args.robots))
+        usrpwd_only = folder / "usrpwd-only.json5"
+        usrpwd_only.write_text(json.dumps(
+            {"transport": secured_router_config(folder / "security" / DICTIONARY_FILE,
+                                                {})["transport"]}))
+        variants = {"open": (None, None), "usrpwd": (usrpwd_only, files.clients),
+                    f"usrpwd + ACL ({args.robots} robots)": (files.router, files.clients)}
+        for name, (router_file, clients) in variants.items():
+            router, endpoint = start_router(router_file, folder / "router.log")
+            try:
+                figures = measure(endpoint, clients, args.opens, args.messages)
+            finally:
+                router.terminate()
+                router.wait(timeout=10)
+            figures["router_open"] = quantiles_ms(router_open_s(router_file,
+                                                                args.router_repeats))
+            results["variants"][name] = figures
+    m = results["machine"]
+    lines = [f"Machine: {m['cpu']}, {m['logical_cpus']} logical CPUs, {m['platform']}, "
+             f"Python {m['python']}, load average {m['load_average'][0]:.1f}",
+             f"Command: {results['command']} ({results['date']})", "",
+             "| router | router open p50 (ms) | client open p50 / p99 (ms) | "
+             "put -> callback p50 / p99 (ms) | lost |",
+             "|---|---|---|---|---|"]
+    for name, f in results["variants"].items():
+        lines.append(f"| {name} | {f['router_open']['p50_ms']:.1f} | "
+                     f"{f['client_open']['p50_ms']:.2f} / {f['client_open']['p99_ms']:.2f} | "
+                     f"{f['latency']['p50_ms']:.3f} / {f['latency']['p99_ms']:.3f} | "
+                     f"{f['lost']} |")
+    table = "\n".join(lines)
+    print(table)
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    (args.out_dir / "security.json").write_text(json.dumps(results, indent=1) + "\n")
+    (args.out_dir / "security.md").write_text(table + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""``anicov run`` with ``[security] enabled = true``: the router admits only the run's processes.
+
+- Hosted router: fresh credentials in the run folder (0600), every process joins with its
+  own, and paper-5.1 converges as it does on an open network.
+- An existing router (``anicov router --config``) with credentials written beforehand
+  (``python -m deploy.security``) and ``--credentials``; without them the run is bad
+  input (exit code 2).
+"""
+
+from __future__ import annotations
+
+import json
+import stat
+import subprocess
+import sys
+
+import pytest
+
+from .conftest import LOOPBACK, REPO_ROOT, free_port, wait_for
+from .launch import assert_no_orphans, launch
+
+pytestmark = pytest.mark.integration
+
+SWARM = "secured-5-1"
+PAPER_5_1 = REPO_ROOT / "deploy" / "scenarios" / "paper-5.1.toml"
+
+
+def secured_scenario(tmp_path):
+    """paper-5.1 with a fixed swarm name and ``[security] enabled = true``."""
+    text = PAPER_5_1.read_text().replace('name = "paper-5.1"',
+                                         f'name = "paper-5.1"\nswarm = "{SWARM}"', 1)
+    path = tmp_path / "secured.toml"
+    path.write_text(f"{text}\n[security]\nenabled = true\n")
+    return path
+
+
+def converged(run, out_dir) -> dict:
+    code = run.wait()
+    assert code == 0, run.output()[-4000:]
+    assert_no_orphans(out_dir)
+    summary = json.loads((out_dir / "summary.json").read_text())
+    assert summary["converged"], summary
+    assert set(summary["exit_codes"].values()) == {0}, summary["exit_codes"]
+    return summary
+
+
+def test_a_secured_run_on_the_hosted_router_converges(tmp_path):
+    out = tmp_path / "run"
+    converged(launch(secured_scenario(tmp_path), out, "--time-scale", "4"), out)
+    files = sorted((out / "security").iterdir())
+    assert {f.name for f in files} >= {"router.json5", "users.txt", "world.json5",
+                                       "tracker.json5", "recorder.json5", "agent-3.json5"}
+    assert all(stat.S_IMODE(f.stat().st_mode) == 0o600 for f in files)
+
+
+def test_a_secured_run_on_an_existing_router_needs_its_credentials(tmp_path):
+    endpoint = f"tcp/{LOOPBACK}:{free_port()}"
+    credentials = tmp_path / "credentials"
+    subprocess.run([sys.executable, "-m", "deploy.security", "--swarm", SWARM, "--robots",
+                    "4", "--out", str(credentials)], check=True, cwd=REPO_ROOT,
+                   capture_output=True)
+    log = (tmp_path / "router.txt").open("wb")
+    router = subprocess.Popen([sys.executable, "-m", "deploy.cli", "router", "--listen",
+                               endpoint, "--config", str(credentials / "router.json5")],
+                              stdout=log, stderr=subprocess.STDOUT, cwd=REPO_ROOT)
+    try:
+        wait_for(lambda: "router listening" in (tmp_path / "router.txt").read_text(), 30.0,
+                 "the secured router")
+        scenario = secured_scenario(tmp_path)
+        refused = launch(scenario, tmp_path / "refused", "--connect", endpoint)
+        assert refused.wait() == 2
+        assert "--credentials" in refused.output()
+        out = tmp_path / "run"
+        converged(launch(scenario, out, "--connect", endpoint, "--credentials",
+                         str(credentials), "--time-scale", "4"), out)
+        assert not (out / "security").exists()
+    finally:
+        router.terminate()
+        router.wait(timeout=10)
+        log.close()
