@@ -43,9 +43,15 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
     ax.add_patch(Polygon(scenario.region.vertices, closed=True, fill=False, lw=1.5,
                          color="black"))
     sensor = scenario.shared_sensor
+    cells = None
     if sensor is not None and np.any(alive):
-        cells = partition(sensor, scenario.region, truth.xy_m[last][alive],
-                                scenario.density)
+        try:
+            cells = partition(sensor, scenario.region, truth.xy_m[last][alive],
+                              scenario.density)
+        except ValueError as exc:  # e.g. bodies pressed onto one point: no partition
+            ax.text(0.5, 0.01, f"no final partition: {exc}", transform=ax.transAxes,
+                    ha="center", va="bottom", fontsize=8, color="tab:red")
+    if cells is not None:
         columns = np.flatnonzero(alive)
         for cell, column in zip(cells.cells, columns, strict=True):
             ax.add_patch(Polygon(cell, closed=True, facecolor=_colour(column), alpha=0.12,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -162,3 +163,13 @@ def test_robots_on_the_boundary_still_get_exact_cells(corner):
     grid = grid_partition([scenario.shared_sensor] * 4, scenario.region, xy, scenario.density,
                           0.002)
     assert cells.total_cost == pytest.approx(grid.total_cost, abs=grid.cost_error.sum())
+
+
+def test_the_report_survives_robots_pressed_onto_one_point(tmp_path, monkeypatch):
+    """Two bodies on one spot have no partition; the figures say so instead of failing."""
+    monkeypatch.setattr(sys.modules[__name__], "END",
+                        np.array([[1.0, 1.0], [1.0, 1.0], [0.3, 0.6]]))
+    write_recording(tmp_path / "run.mcap")
+    summary = report.build(tmp_path)
+    assert (tmp_path / "trajectories.png").stat().st_size > 0
+    assert summary["final_positions"]
