@@ -26,7 +26,9 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="anicov", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="anicov",
+        description="Voronoi coverage control with anisotropic sensors, as processes over Zenoh.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     chosen = (argv if argv is not None else sys.argv[1:])[:1]
     for name, (module_name, help_text) in SUBCOMMANDS.items():

@@ -71,7 +71,7 @@ def test_help_runs_without_network(anicov_image: str, docker_scope: DockerScope)
     done = docker_scope.run(anicov_image, "help", "--help")
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith("usage: anicov"), done.stdout
-    for role in ("router", "agent", "run", "report"):
+    for role in ("router", "world", "tracker", "agent", "recorder", "run", "report", "compose"):
         assert role in done.stdout, f"subcommand {role!r} missing from:\n{done.stdout}"
 
 
