@@ -94,7 +94,7 @@ TRAFFIC_GROWTH_TOLERANCE = 0.25
 TRAFFIC_REFERENCE_N = 100
 STOP_GRACE_S = 10.0  # wall seconds the run may take to end by itself after the window
 QUIET_BUSY_PCT = 25.0  # a run starts once the machine's other load is below this...
-QUIET_TIMEOUT_S = 120.0  # ...or after this long
+QUIET_TIMEOUT_S = 45.0  # ...or after this long
 
 
 # -- pure helpers --------------------------------------------------------------------------
@@ -639,7 +639,7 @@ class RunSettings:
     seed: int
     startup_timeout_s: float
     report: bool = False
-    profile_sizes: tuple[int, ...] = (TARGET_N,)
+    profile_sizes: tuple[int, ...] = (10, TARGET_N)
     quiet_busy_pct: float = QUIET_BUSY_PCT
     quiet_timeout_s: float = QUIET_TIMEOUT_S
 
@@ -899,6 +899,37 @@ def traffic_target(by_n: dict, models: dict) -> dict:
                       f"grows x{every:.1f}. Measured median rx msg/s: {measured}"}
 
 
+def demand(runs: list[dict], models: dict, settings: dict) -> dict | None:
+    """CPU the agents would need at full rate, from a healthy run's costs and the model.
+
+    The reference is the smallest healthy run with a replay (else the smallest run with
+    one, flagged): its Python cost per pose
+    sample and per control tick (replayed, thread CPU time), and the rest of its agents'
+    measured CPU (Zenoh, GIL hand-overs) per sample. At size N an agent then needs
+    ``samples/s x (per-sample + rest) + ticks/s x per-tick``, with samples/s = the model's
+    median tiles x the camera rate and ticks/s = the control rate.
+    """
+    replayed = sorted((r for r in runs if r.get("replay")), key=lambda r: r["n"])
+    reference = next((r for r in replayed if r["healthy"]), replayed[0] if replayed else None)
+    if reference is None:
+        return None
+    replay = reference["replay"]
+    agent = reference["per_agent"][replay["robot"]]
+    sample_s = (replay["decode_us"] + replay["book_us"]) / 1e6
+    tick_s = (replay["decide_ms"] + replay["encode_ms"]) / 1e3
+    rest_s = max(0.0, agent["cpu_pct"] / 100 - replay["cpu_pct"]["samples"] / 100
+                 - replay["cpu_pct"]["ticks"] / 100) / max(agent["rx_msgs_per_s"], 1.0)
+    per_n = {}
+    for n, model in sorted(models.items()):
+        samples = model_rates(model)["scoped_msgs"]
+        agent_pct = 100 * (samples * (sample_s + rest_s) + settings["control_rate_hz"] * tick_s)
+        per_n[n] = {"samples_per_s": samples, "agent_pct": agent_pct, "agents_pct": n * agent_pct}
+    return {"reference_n": reference["n"], "reference_healthy": reference["healthy"],
+            "robot": replay["robot"],
+            "sample_us": 1e6 * sample_s, "rest_us": 1e6 * rest_s, "tick_ms": 1e3 * tick_s,
+            "per_n": per_n}
+
+
 def targets(runs: list[dict], models: dict) -> list[dict]:
     """The four targets of issue 3, each met or not with its figure."""
     by_n = {run["n"]: run for run in runs if "groups" in run}
@@ -1048,6 +1079,22 @@ def format_report(report: dict) -> str:
             "| function | own time % | calls |", "|---|---:|---:|"]
         lines += [f"| `{row['function']}` | {row['own_pct']:.1f} | {row['calls']} |"
                   for row in replay["top_own_time"][:10]]
+    estimate = report.get("demand")
+    if estimate:
+        cores = 100 * m["usable_cpus"]
+        lines += [
+            "", f"CPU the agents need at full rate (estimate): from the "
+            f"{'healthy' if estimate['reference_healthy'] else '(behind!)'} N = "
+            f"{estimate['reference_n']} run, a pose sample costs an agent "
+            f"{estimate['sample_us']:.0f} us of Python (decode + pose book, replayed) plus "
+            f"{estimate['rest_us']:.0f} us of the rest of its measured CPU (Zenoh, GIL), a "
+            f"control tick {estimate['tick_ms']:.2f} ms; with the model's samples/s and "
+            f"{s['control_rate_hz']:g} ticks/s:", "",
+            "| N | samples/s per agent | CPU % per agent | all agents CPU % | x the machine |",
+            "|---:|---:|---:|---:|---:|"]
+        lines += [f"| {n} | {e['samples_per_s']:.0f} | {e['agent_pct']:.1f} "
+                  f"| {e['agents_pct']:.0f} | {e['agents_pct'] / cores:.1f} |"
+                  for n, e in sorted(estimate["per_n"].items(), key=lambda kv: int(kv[0]))]
     lines += ["", "Targets:", ""]
     for t in report["targets"]:
         lines.append(f"- **{'Met' if t['met'] else 'Missed'}**: {t['target']}: {t['detail']}")
@@ -1067,7 +1114,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="agents per run that listen to every tile (robots 0, 1, ...)")
     parser.add_argument("--model-sizes", type=int, nargs="*", default=[200, 400],
                         help="further sizes for the tile model only (no processes)")
-    parser.add_argument("--profile-sizes", type=int, nargs="*", default=[TARGET_N],
+    parser.add_argument("--profile-sizes", type=int, nargs="*", default=[10, TARGET_N],
                         help="sizes at which a median agent's code is replayed and profiled")
     parser.add_argument("--quiet", type=float, nargs=2, default=[QUIET_BUSY_PCT,
                         QUIET_TIMEOUT_S], metavar=("PCT", "SECONDS"),
@@ -1131,6 +1178,7 @@ def main(argv: list[str] | None = None) -> int:
             models[n] = model_of(n, settings)
     report["models"] = [models[n] for n in sorted(models)]
     report["targets"] = targets(runs, models)
+    report["demand"] = demand(runs, models, report["settings"])
     text = format_report(report)
     print(text)
     args.out_dir.mkdir(parents=True, exist_ok=True)

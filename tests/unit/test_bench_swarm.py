@@ -188,3 +188,21 @@ def test_traffic_target_from_models(bench):
     assert not bench.traffic_target({}, growing)["met"]
     assert bench.healthy({"frames_per_s": 29.9, "sim_per_wall": 0.99}, 30.0)
     assert not bench.healthy({"frames_per_s": 12.0, "sim_per_wall": 0.4}, 30.0)
+
+
+def test_demand_estimate_from_a_replayed_run(bench):
+    replay = {"robot": 0, "decode_us": 100.0, "book_us": 100.0, "decide_ms": 1.0,
+              "encode_ms": 0.5, "cpu_pct": {"samples": 2.4, "ticks": 3.0}}
+    run = {"n": 10, "healthy": True, "replay": replay,
+           "per_agent": [{"cpu_pct": 6.6, "rx_msgs_per_s": 120.0}]}
+    models = {60: {"n": 60, "tiles": 16, "scoped_tiles": [6, 6], "frames_per_s": 30.0,
+                   "scoped_bytes_per_frame": [900, 900], "all_bytes_per_frame": 2800}}
+    estimate = bench.demand([run], models, {"control_rate_hz": 20.0})
+    assert estimate["reference_n"] == 10 and estimate["reference_healthy"]
+    assert estimate["sample_us"] == pytest.approx(200.0)
+    assert estimate["rest_us"] == pytest.approx(1.2e-2 / 120 * 1e6)  # 1.2 % over 120/s
+    per = estimate["per_n"][60]
+    assert per["samples_per_s"] == 180.0
+    assert per["agent_pct"] == pytest.approx(100 * (180 * (200e-6 + 1e-4) + 20 * 1.5e-3))
+    assert per["agents_pct"] == pytest.approx(60 * per["agent_pct"])
+    assert bench.demand([], models, {"control_rate_hz": 20.0}) is None
