@@ -10,8 +10,9 @@ Services, all from one image (``${ANICOV_IMAGE:-anicov:latest}``) and all with
 ``init: true`` (Docker's tini as PID 1 forwards SIGTERM, so ``docker-compose down`` is
 a clean stop and every process exits 0):
 
-- ``router``: ``anicov router --listen tcp/0.0.0.0:7447``; every other process is a
-  client of ``tcp/router:7447`` (multicast scouting is off in every anicov process);
+- ``router``: ``anicov router --listen tcp/0.0.0.0:7447 --config /security/router.json5``;
+  every other process is a client of ``tcp/router:7447`` (multicast scouting is off in
+  every anicov process);
 - ``recorder``: every message into ``/results/run.mcap`` on the named volume
   ``results``, closed cleanly on SIGTERM;
 - ``agent-0`` ... ``agent-{n-1}``: one service per robot, so a robot id is a service
@@ -23,6 +24,17 @@ a clean stop and every process exits 0):
 ``depends_on`` chains the start order of ``anicov run`` (router, recorder, agents,
 tracker, world), and compose stops in the reverse order: the world first, so the
 recording ends with every robot still in the swarm, and the recorder last but one.
+
+Secured by default (``--insecure`` opts out): the router requires a user and password
+and applies the access control of :mod:`deploy.security`. The credentials are never part
+of the generated (committed) files: :func:`write_credentials` makes fresh ones in
+``DIR/security/`` each time ``anicov compose`` runs (the folder's ``.gitignore`` keeps
+them out of git). The router mounts ``router.json5`` and ``users.txt`` read-only as
+``/security/``; every other service (but ``report``, which only reads the volume) mounts
+only its own ``<user>.json5``, read-only, as ``/run/anicov/<user>.json5`` and gets it as
+``--config``. The files stay 0600 in a 0700 folder and, when ``anicov compose`` runs as
+root, are owned by the containers' uid 10001 (:data:`CONTAINER_UID`); otherwise it says
+how to hand them over (``docs/compose.md``).
 """
 
 from __future__ import annotations
@@ -30,12 +42,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 
 from anicov.config_errors import ConfigError
 from anicov.wire.keys import validate_swarm
-from deploy import process_configs
+from deploy import process_configs, security
 from deploy.run_folder import agent_name
 from deploy.scenario import Scenario, load_scenario
 
@@ -50,6 +63,11 @@ RESULTS_VOLUME = "results"
 RESULTS_DIR = "/results"
 MOUNTED_CONFIG_DIR = "/config"
 REPORT_PROFILE = "report"
+SECURITY_DIR = "security"
+ROUTER_SECURITY_DIR = "/security"
+CLIENT_CONFIG_DIR = "/run/anicov"
+CONTAINER_UID = 10001
+GITIGNORE = ".gitignore"
 SHIPPED = ("paper-5.1", "experiment-6.2", "experiment-6.3")
 """Scenarios whose folders are committed as ``deploy/compose/<name>/`` (regenerate with
 ``anicov compose NAME --out deploy/compose/NAME``)."""
@@ -70,7 +88,13 @@ def swarm_name(scenario: Scenario) -> str:
         raise ConfigError(f"{exc}; set 'swarm' in the scenario") from None
 
 
-def _service(command: list[str], depends_on: list[str], *mounts: str) -> dict:
+def _service(command: list[str], depends_on: list[str], user: str | None,
+             *mounts: str) -> dict:
+    """A client service; with ``user``, its own credentials mounted and given as --config."""
+    if user is not None:
+        client = f"{CLIENT_CONFIG_DIR}/{user}.json5"
+        command = [*command, "--config", client]
+        mounts = (f"./{SECURITY_DIR}/{user}.json5:{client}:ro", *mounts)
     return {
         "image": IMAGE,
         "init": True,
@@ -81,32 +105,44 @@ def _service(command: list[str], depends_on: list[str], *mounts: str) -> dict:
     }
 
 
-def compose_document(scenario: Scenario) -> dict:
+def compose_document(scenario: Scenario, secure: bool = True) -> dict:
     """The compose file of ``scenario`` as plain data (see the module docstring)."""
     swarm = swarm_name(scenario)
+
+    def user(name: str) -> str | None:
+        return name if secure else None
+
+    router = {
+        "image": IMAGE,
+        "init": True,
+        "command": ["router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}"],
+        "networks": [NETWORK],
+    }
+    if secure:
+        router["command"] += ["--config", f"{ROUTER_SECURITY_DIR}/{security.ROUTER_FILE}"]
+        router["volumes"] = [
+            f"./{SECURITY_DIR}/{name}:{ROUTER_SECURITY_DIR}/{name}:ro"
+            for name in (security.ROUTER_FILE, security.DICTIONARY_FILE)]
     flags = ["--mode", "client", "--connect", ROUTER_ENDPOINT, "--swarm", swarm]
     results = f"{RESULTS_VOLUME}:{RESULTS_DIR}"
     agents = [agent_name(robot) for robot in range(scenario.n)]
     services = {
-        "router": {
-            "image": IMAGE,
-            "init": True,
-            "command": ["router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}"],
-            "networks": [NETWORK],
-        },
+        "router": router,
         "recorder": _service(
             ["recorder", "--out", f"{RESULTS_DIR}/run.mcap",
              "--scenario", f"{MOUNTED_CONFIG_DIR}/{SCENARIO_FILE}", *flags],
-            ["router"], results),
+            ["router"], user(security.RECORDER), results),
     }
     for robot, name in enumerate(agents):
         services[name] = _service(
             ["agent", "--id", str(robot), "--agent-config",
-             f"{MOUNTED_CONFIG_DIR}/{name}.json", *flags], ["recorder"])
+             f"{MOUNTED_CONFIG_DIR}/{name}.json", *flags], ["recorder"], user(name))
     services["tracker"] = _service(
-        ["tracker", "--tracker-config", f"{MOUNTED_CONFIG_DIR}/tracker.json", *flags], agents)
+        ["tracker", "--tracker-config", f"{MOUNTED_CONFIG_DIR}/tracker.json", *flags], agents,
+        user(security.TRACKER))
     services["world"] = _service(
-        ["world", "--world-config", f"{MOUNTED_CONFIG_DIR}/world.json", *flags], ["tracker"])
+        ["world", "--world-config", f"{MOUNTED_CONFIG_DIR}/world.json", *flags], ["tracker"],
+        user(security.WORLD))
     services["report"] = {
         "image": IMAGE,
         "init": True,
@@ -144,14 +180,17 @@ def with_time_scale(scenario: Scenario, time_scale: float | None) -> Scenario:
                                run=dataclasses.replace(scenario.run, time_scale=time_scale))
 
 
-def project_files(scenario: Scenario, command: str) -> dict[str, str]:
-    """Every file of the compose folder: relative path -> text.
+def project_files(scenario: Scenario, command: str, secure: bool = True) -> dict[str, str]:
+    """Every file of the compose folder but the credentials: relative path -> text.
 
     Parameters
     ----------
     scenario : Scenario
     command : str
         The ``anicov compose`` arguments that made it, for the header comment.
+    secure : bool
+        Services authenticate with the credentials :func:`write_credentials` makes in
+        ``security/`` (listed in the folder's ``.gitignore``).
     """
     swarm = swarm_name(scenario)
     configs = {"world": process_configs.world_config(scenario),
@@ -163,14 +202,20 @@ def project_files(scenario: Scenario, command: str) -> dict[str, str]:
         "regenerate.\n"
         f"# {scenario.description or scenario.name}: {scenario.n} robots, swarm {swarm!r}, "
         f"time scale {scenario.run.time_scale:g}.\n"
+        + (f"#   anicov compose {command} --out DIR   # fresh credentials in DIR/"
+           f"{SECURITY_DIR}/ (never committed)\n" if secure else
+           "#   insecure: the router admits anyone who reaches it\n") +
         "#   docker-compose up -d            # the swarm runs until stopped\n"
         "#   docker-compose stop             # world first, recorder closes run.mcap\n"
         f"#   docker-compose run --rm {REPORT_PROFILE}   # summary.json + figures in the "
         f"'{RESULTS_VOLUME}' volume\n"
         "#   docker-compose down -v          # containers, network and volume\n"
     )
-    files = {COMPOSE_FILE: header + to_yaml(compose_document(scenario)) + "\n",
+    files = {COMPOSE_FILE: header + to_yaml(
+        compose_document(scenario, secure)) + "\n",
              f"{CONFIG_DIR}/{SCENARIO_FILE}": scenario.source}
+    if secure:
+        files[GITIGNORE] = f"{SECURITY_DIR}/\n"
     for name, config in configs.items():
         files[f"{CONFIG_DIR}/{name}.json"] = json.dumps(config, indent=1) + "\n"
     return files
@@ -187,6 +232,29 @@ def write(files: dict[str, str], out: Path) -> None:
     out.chmod(0o755)
 
 
+def write_credentials(scenario: Scenario, out: Path) -> security.SecurityFiles:
+    """Fresh credentials of the compose run in ``out/security/`` (0700 folder, 0600 files).
+
+    The router's ``dictionary_file`` is where its service mounts ``users.txt``. As root,
+    the folder and files are handed to the containers' uid :data:`CONTAINER_UID` (nobody
+    else on the host but root can read them); otherwise they stay the caller's, which the
+    containers can read only if the caller is uid 10001 (a warning says what to do).
+    """
+    files = security.generate(out / SECURITY_DIR, swarm_name(scenario), range(scenario.n),
+                              dictionary_path=f"{ROUTER_SECURITY_DIR}/"
+                                              f"{security.DICTIONARY_FILE}")
+    paths = [files.folder, files.router, files.dictionary, *files.clients.values()]
+    if os.geteuid() == 0:
+        for path in paths:
+            os.chown(path, CONTAINER_UID, CONTAINER_UID)
+    elif os.geteuid() != CONTAINER_UID:
+        print(f"anicov compose: {files.folder} is yours with mode 0600, unreadable by the "
+              f"containers (uid {CONTAINER_UID}): run `sudo chown -R "
+              f"{CONTAINER_UID}:{CONTAINER_UID} {files.folder}` (docs/compose.md)",
+              file=sys.stderr)
+    return files
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``anicov compose``."""
     parser.description = ("Write a scenario's docker-compose folder: compose.yaml and the "
@@ -197,6 +265,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="output folder, e.g. deploy/compose/paper-5.1")
     parser.add_argument("--time-scale", type=float, metavar="X",
                         help="override run.time_scale (simulated seconds per wall second)")
+    parser.add_argument("--insecure", action="store_true",
+                        help="no credentials and no access control: the router admits anyone "
+                             "who reaches it (default: secured, fresh credentials in "
+                             "DIR/security/)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -204,12 +276,17 @@ def run(args: argparse.Namespace) -> int:
     command = args.scenario
     if args.time_scale is not None:
         command += f" --time-scale {args.time_scale:g}"
+    if args.insecure:
+        command += " --insecure"
     try:
         scenario = with_time_scale(load_scenario(args.scenario), args.time_scale)
-        files = project_files(scenario, command)
+        files = project_files(scenario, command, secure=not args.insecure)
     except ConfigError as exc:
         print(f"anicov compose: {exc}", file=sys.stderr)
         return 2
     write(files, args.out)
-    print(f"wrote {args.out / COMPOSE_FILE} and {len(files) - 1} mounted files")
+    print(f"wrote {args.out / COMPOSE_FILE} and {len(files) - 1} more files")
+    if not args.insecure:
+        credentials = write_credentials(scenario, args.out)
+        print(f"wrote fresh credentials in {credentials.folder} (never commit them)")
     return 0

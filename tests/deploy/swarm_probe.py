@@ -1,7 +1,9 @@
 """A watcher of a running swarm, run *inside* a container on the compose network.
 
-``python -c "$(cat swarm_probe.py)" ENDPOINT SWARM``: a Zenoh client of the router that
-prints, every :data:`PERIOD_S`, one line ``probe {json}`` with what the tests decide on:
+``python -c "$(cat swarm_probe.py)" ENDPOINT SWARM [CONFIG]``: a Zenoh client of the
+router (with the json5 credentials CONFIG of a secured router: the recorder's, which may
+subscribe to everything and publish nothing, is enough) that prints, every
+:data:`PERIOD_S`, one line ``probe {json}`` with what the tests decide on:
 
 - ``alive``: robots whose liveliness token is present;
 - ``converged``: :class:`deploy.monitor.SwarmView`'s test (every alive agent converged,
@@ -37,7 +39,7 @@ from deploy.monitor import SwarmView
 PERIOD_S = 0.25
 
 
-def main(endpoint: str, swarm: str) -> int:
+def main(endpoint: str, swarm: str, config_file: str | None = None) -> int:
     """Print the swarm's state every :data:`PERIOD_S` until SIGTERM."""
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
@@ -66,7 +68,7 @@ def main(endpoint: str, swarm: str) -> int:
             latest["positions"] = {int(r): [float(x), float(y)] for r, x, y
                                    in zip(truth.ids, truth.x_m, truth.y_m, strict=True)}
 
-    with zenoh.open(make_config("client", connect=[endpoint])) as session:
+    with zenoh.open(make_config("client", connect=[endpoint], config_file=config_file)) as session:
         subscribers = [
             session.declare_subscriber(status_wildcard(swarm), on_status),
             session.declare_subscriber(world_status_key(swarm), on_world),
@@ -90,4 +92,4 @@ def main(endpoint: str, swarm: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1], sys.argv[2]))
+    sys.exit(main(*sys.argv[1:4]))

@@ -1,7 +1,8 @@
 """The generated compose projects on a real Docker engine (``docker-compose`` 1.29).
 
 Each test generates its scenario's folder with ``anicov compose`` (time scale > 1 only
-where the laws run on simulated time and the result does not change), brings it up under
+where the laws run on simulated time and the result does not change) and its fresh
+credentials (secured: the router admits only the project's services), brings it up under
 a compose project name of its own, and watches the swarm with ``swarm_probe.py`` in a
 container on the project's network. Everything (probe, containers, network, results
 volume, generated folder) is removed after each test, also when it fails.
@@ -13,16 +14,21 @@ volume, generated folder) is removed after each test, also when it fails.
   survivors drop it and end within 2 % of the centralized optimum from where they were;
 - ``docker network disconnect`` of an agent: its poses go stale (zero command), the world
   halts it and the others treat it as failed; after ``docker network connect`` it rejoins
-  and the swarm converges again.
+  and the swarm converges again;
+- a rogue container without credentials on the project's network, trying all along to
+  publish ``cmd/0``, gets no session: the swarm converges as if it were not there and
+  robot 0 stays where its agent put it.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import subprocess
 import tempfile
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -38,6 +44,9 @@ from tests.deploy.dockerkit import DOCKER_TEST_TIMEOUT_S, DockerScope, docker, w
 pytestmark = [pytest.mark.docker, pytest.mark.timeout(DOCKER_TEST_TIMEOUT_S)]
 
 PROBE = Path(__file__).with_name("swarm_probe.py")
+ROGUE = Path(__file__).with_name("rogue_commander.py")
+PROBE_CREDENTIALS = "/run/anicov/probe.json5"
+ATTACK_S = 5.0
 COMPOSE_TIMEOUT_S = 180.0
 CONVERGE_TIMEOUT_S = 150.0
 DETECT_TIMEOUT_S = 30.0
@@ -121,9 +130,12 @@ class Probe:
     """``swarm_probe.py`` running in a container on the project's network."""
 
     def __init__(self, scope: DockerScope, project: ComposeProject) -> None:
+        # the recorder's credentials: subscribe to everything, publish nothing
+        recorder = project.folder / compose.SECURITY_DIR / "recorder.json5"
         self.container = scope.start(
             project.image, "probe", "-c", PROBE.read_text(encoding="utf-8"),
-            compose.ROUTER_ENDPOINT, project.swarm, network=project.network,
+            compose.ROUTER_ENDPOINT, project.swarm, PROBE_CREDENTIALS,
+            network=project.network, volumes=[f"{recorder}:{PROBE_CREDENTIALS}:ro"],
             entrypoint="python")
         self._scope = scope
 
@@ -168,6 +180,7 @@ def bring_up(anicov_image: str, docker_scope: DockerScope
         folder = Path(tempfile.mkdtemp(prefix=f"{docker_scope.prefix}-"))
         compose.write(compose.project_files(scenario, f"{name} --time-scale {time_scale:g}"),
                       folder)
+        compose.write_credentials(scenario, folder)
         project = ComposeProject(scenario, folder, docker_scope.prefix.replace("-", ""),
                                  anicov_image)
         projects.append(project)
@@ -273,3 +286,25 @@ def test_network_partition_of_one_agent_and_its_return(
         scenario, np.array([rejoined["positions"][r] for r in everyone]), Law("lloyd"))
     reached = cost(scenario, final["positions"], everyone)
     assert abs(reached - reference) <= 0.02 * reference, (reached, reference)
+
+
+def test_a_rogue_without_credentials_cannot_steer_a_robot_while_the_swarm_converges(
+        bring_up, docker_scope: DockerScope) -> None:
+    project, probe = bring_up("paper-5.1", 4.0)
+    scenario = project.scenario
+    robots = list(range(scenario.n))
+    rogue = docker_scope.start(
+        project.image, "rogue", "-c", ROGUE.read_text(encoding="utf-8"),
+        compose.ROUTER_ENDPOINT, project.swarm, scenario.agent.law,
+        network=project.network, entrypoint="python")
+    docker_scope.wait_log(rogue, r"rogue refused", DETECT_TIMEOUT_S)
+    converged = probe.converged(robots)
+    time.sleep(ATTACK_S)  # the rogue keeps trying on a converged swarm
+    after = probe.wait("a state after the attack", lambda s: s["converged"], DETECT_TIMEOUT_S)
+    log = docker_scope.logs(rogue)
+    assert "rogue published" not in log, log
+    assert log.count("rogue refused") >= 2, log
+    assert after["alive"] == robots and 0 not in after["halted"], after
+    # 1 m/s for 50 x 20 ms would move robot 0 by a metre; it stays put
+    moved = math.dist(converged["positions"][0], after["positions"][0])
+    assert moved < 0.02, (converged["positions"][0], after["positions"][0])

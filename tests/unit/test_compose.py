@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -26,7 +27,8 @@ COMMITTED = Path(__file__).resolve().parents[2] / "deploy" / "compose"
 def committed_files(name: str) -> dict[str, str]:
     folder = COMMITTED / name
     return {str(p.relative_to(folder)): p.read_text(encoding="utf-8")
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+            for p in sorted(folder.rglob("*"))
+            if p.is_file() and p.relative_to(folder).parts[0] != compose.SECURITY_DIR}
 
 
 @pytest.mark.parametrize("name", compose.SHIPPED)
@@ -51,7 +53,8 @@ def test_every_service_runs_under_init_on_explicit_endpoints(name):
             assert command[command.index("--connect") + 1] == "tcp/router:7447", service
             assert command[command.index("--mode") + 1] == "client", service
             assert "./config:/config:ro" in spec["volumes"], service
-    assert services["router"]["command"] == ["router", "--listen", "tcp/0.0.0.0:7447"]
+    assert services["router"]["command"] == ["router", "--listen", "tcp/0.0.0.0:7447",
+                                             "--config", "/security/router.json5"]
     for robot, agent in enumerate(agents):
         command = services[agent]["command"]
         assert command[command.index("--id") + 1] == str(robot)
@@ -100,3 +103,53 @@ def test_docker_compose_accepts_the_file(name):
     assert done.returncode == 0, done.stderr
     services = done.stdout.split()
     assert "world" in services and "router" in services
+
+
+@pytest.mark.parametrize("name", compose.SHIPPED)
+def test_each_service_mounts_only_its_own_credentials_read_only(name):
+    scenario = load_scenario(name)
+    services = compose.compose_document(scenario)["services"]
+    assert services["router"]["volumes"] == [
+        "./security/router.json5:/security/router.json5:ro",
+        "./security/users.txt:/security/users.txt:ro"]
+    for service, spec in services.items():
+        if service in ("router", "report"):
+            continue
+        secrets = [v for v in spec["volumes"] if v.startswith("./security/")]
+        assert secrets == [f"./security/{service}.json5:/run/anicov/{service}.json5:ro"]
+        command = spec["command"]
+        assert command[command.index("--config") + 1] == f"/run/anicov/{service}.json5"
+    assert not any("security" in v for v in services["report"]["volumes"])
+    files = compose.project_files(scenario, name)
+    assert files[".gitignore"] == "security/\n"
+    assert not any(path.startswith("security/") for path in files)
+
+
+def test_insecure_has_no_credentials(tmp_path):
+    scenario = load_scenario("paper-5.1")
+    services = compose.compose_document(scenario, secure=False)["services"]
+    assert services["router"]["command"] == ["router", "--listen", "tcp/0.0.0.0:7447"]
+    assert "volumes" not in services["router"]
+    assert all("--config" not in spec["command"] for spec in services.values())
+    out = tmp_path / "p"
+    assert cli(["compose", "paper-5.1", "--out", str(out), "--insecure"]) == 0
+    assert not (out / "security").exists() and not (out / ".gitignore").exists()
+    assert "--insecure" in (out / "compose.yaml").read_text()
+
+
+def test_cli_writes_fresh_private_credentials_for_the_containers(tmp_path):
+    out = tmp_path / "p"
+    assert cli(["compose", "paper-5.1", "--out", str(out)]) == 0
+    folder = out / "security"
+    first = (folder / "agent-0.json5").read_text()
+    router = json.loads((folder / "router.json5").read_text())
+    assert router["transport"]["auth"]["usrpwd"]["dictionary_file"] == "/security/users.txt"
+    users = [line.partition(":")[0] for line in (folder / "users.txt").read_text().splitlines()]
+    assert users == ["world", "tracker", "launcher", "recorder", *(f"agent-{r}" for r in range(4))]
+    owner = compose.CONTAINER_UID if os.geteuid() == 0 else os.geteuid()
+    assert folder.stat().st_mode & 0o777 == 0o700 and folder.stat().st_uid == owner
+    for path in folder.iterdir():
+        assert path.stat().st_mode & 0o777 == 0o600, path
+        assert path.stat().st_uid == owner, path
+    assert cli(["compose", "paper-5.1", "--out", str(out)]) == 0
+    assert (folder / "agent-0.json5").read_text() != first  # new every time
