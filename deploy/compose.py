@@ -34,7 +34,7 @@ them out of git). The router mounts ``router.json5`` and ``users.txt`` read-only
 only its own ``<user>.json5``, read-only, as ``/run/anicov/<user>.json5`` and gets it as
 ``--config``. The files stay 0600 in a 0700 folder and, when ``anicov compose`` runs as
 root, are owned by the containers' uid 10001 (:data:`CONTAINER_UID`); otherwise it says
-how to hand them over (``docs/compose.md``).
+how to hand them over (README.md, *The swarm on docker-compose*).
 """
 
 from __future__ import annotations
@@ -250,7 +250,7 @@ def write_credentials(scenario: Scenario, out: Path) -> security.SecurityFiles:
     elif os.geteuid() != CONTAINER_UID:
         print(f"anicov compose: {files.folder} is yours with mode 0600, unreadable by the "
               f"containers (uid {CONTAINER_UID}): run `sudo chown -R "
-              f"{CONTAINER_UID}:{CONTAINER_UID} {files.folder}` (docs/compose.md)",
+              f"{CONTAINER_UID}:{CONTAINER_UID} {files.folder}` (README: docker-compose)",
               file=sys.stderr)
     return files
 

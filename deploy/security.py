@@ -21,7 +21,7 @@ receives from that client (ingress) and what it sends to it (egress); a message 
 two clients passes the sender's ingress rules and the receiver's egress rules. Each role
 is granted capabilities (:class:`Grant`) and each capability becomes these
 (message, flow) entries, found necessary by ablation against zenoh 1.10
-(``docs/security.md``; ``tests/integration/test_access_control.py``):
+(README.md, *Security*; ``tests/integration/test_access_control.py``):
 
 =================  ======================================  ==============================
 capability         ingress (from this user)                egress (to this user)

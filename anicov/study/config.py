@@ -4,7 +4,7 @@ A study is one run (``agents.n`` or ``agents.initial_positions``), optionally re
 with isotropic sensors from the same start (``isotropic_comparison``), or a sweep over
 the number of agents (``sweep``) with seeded random starts. Every field is checked and
 an unknown key is an error, so a typo never silently falls back to a default. The field
-reference is in ``docs/study.md``.
+reference is in README.md (*Partitions and numerical studies*).
 """
 
 from __future__ import annotations
