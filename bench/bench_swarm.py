@@ -42,10 +42,26 @@ first pose frame the benchmark receives, i.e. from the world's start):
   every inbound sample: pose tiles and liveliness), divided by the time between those two
   statuses' arrivals.
 
+Besides the processes, load-independent figures:
+
+- the tile model (:func:`scoping_model`): each agent's own core asked which tiles it
+  needs at the converged configuration, for the run sizes and larger ones no machine
+  here can run as processes (``--model-sizes``); times the camera rate, that is its
+  inbound pose traffic when the pipeline keeps up;
+- the replay (:func:`replay_agent`): at ``--profile-sizes``, the median-CPU scoped agent's
+  code is fed what it received, timed in thread CPU time and under cProfile;
+- the demand estimate (:func:`demand`): those per-sample and per-tick costs times the
+  model's traffic: the CPU the agents would need at full rate.
+
+The machine is shared: before each run the benchmark waits (``--quiet``) for the other
+load to drop, and it reports the CPU used outside the run during every window. A run whose
+tracker stream fell below 95 % of the camera rate (or whose world clock fell behind) is
+marked as behind: its figures measure an overloaded machine.
+
 Targets (issue 3): at N = 60 every agent >= 10 Hz, p99 latency <= 100 ms, RSS <= 60 MB per
 agent, and inbound traffic per agent that does not grow with N at fixed density.
 
-Run from the repository root (about 6 minutes)::
+Run from the repository root (6 to 9 minutes)::
 
     .venv/bin/python bench/bench_swarm.py
 
@@ -56,6 +72,7 @@ It prints the machine and a table, and writes ``bench/results/swarm.json`` and
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import importlib.metadata
 import json
@@ -528,6 +545,18 @@ def find_processes(folder: Path) -> dict[str, int]:
     return found
 
 
+def renice_agents(folder: Path, nice: int) -> None:
+    """Lower the priority of the run's agents by ``nice`` (a what-if: the world, tracker and
+    router keep theirs). Each agent leads its own process group, and ``PRIO_PGRP`` reaches
+    every thread of the group (Linux nice values are per thread)."""
+    for name, pid in find_processes(folder).items():
+        if name.startswith("agent-"):
+            try:
+                os.setpriority(os.PRIO_PGRP, pid, nice)
+            except OSError:
+                pass
+
+
 def cpu_snapshot(pids: dict[str, int]) -> dict[str, dict]:
     """Per process: CPU seconds so far, and per thread group of its threads."""
     snap = {}
@@ -642,6 +671,9 @@ class RunSettings:
     profile_sizes: tuple[int, ...] = (10, TARGET_N)
     quiet_busy_pct: float = QUIET_BUSY_PCT
     quiet_timeout_s: float = QUIET_TIMEOUT_S
+    nice_agents: int = 0
+    router_drop_wait_us: int | None = None
+    router: str = "embedded"
 
 
 def wait_for_quiet(max_busy_pct: float, timeout_s: float, sample_s: float = 3.0) -> float:
@@ -675,10 +707,63 @@ def model_of(n: int, settings: RunSettings) -> dict:
     return model | {"frames_per_s": settings.frame_rate_hz}
 
 
+def open_bench_router(drop_wait_us: int | None):
+    """The run's router in this process, on a free loopback port, as the launcher opens it;
+    with ``drop_wait_us``, its congestion-control wait before dropping a sample for a
+    subscriber whose queue is full is that many microseconds (Zenoh's default: 1000)."""
+    import zenoh
+
+    from anicov.wire.session import router_config
+    from deploy.router import free_loopback_endpoint, open_router
+
+    if drop_wait_us is None:
+        return open_router()
+    endpoint = free_loopback_endpoint()
+    config = router_config([endpoint])
+    config.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop",
+                        str(int(drop_wait_us)))
+    return zenoh.open(config), [endpoint]
+
+
+class RouterProcess:
+    """``anicov router`` in a process of its own on a free loopback port (what
+    ``anicov run --connect`` uses), and a client session of this process connected to it."""
+
+    def __init__(self, log_path: Path) -> None:
+        import zenoh
+
+        from anicov.wire.session import make_config
+        from deploy.router import free_loopback_endpoint
+
+        self.endpoint = free_loopback_endpoint()
+        self._log = log_path.open("w", encoding="utf-8")
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "deploy.cli", "router", "--listen", self.endpoint],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._log, text=True,
+            cwd=ROOT)
+        line = self.process.stdout.readline()  # "router listening on ..." once bound
+        if "router listening on" not in line:
+            self.close()
+            raise RuntimeError(f"anicov router did not start (said {line!r}); see {log_path}")
+        self.session = zenoh.open(make_config("client", connect=[self.endpoint]))
+
+    def close(self) -> None:
+        """Close the session, then stop the router (SIGINT, as its Ctrl-C)."""
+        session = getattr(self, "session", None)
+        if session is not None:
+            session.close()
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self._log.close()
+
+
 def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
     """One swarm of ``n`` robots: launch, warm up, measure, stop; its figures."""
-    from deploy.router import open_router
-
     swarm = f"bench-{n}-{os.getpid()}"
     text = scenario_of(n, settings, swarm)
     model = model_of(n, settings)
@@ -690,8 +775,14 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
     quiet_wait_s = time.monotonic() - quiet_wait_s
     load_before = list(os.getloadavg())
     capture = Capture()
-    session, endpoints = open_router()
-    with session:
+    router = None
+    if settings.router == "process":
+        router = RouterProcess(folder / "router.log")
+        session, endpoints = router.session, [router.endpoint]
+    else:
+        session, endpoints = open_bench_router(settings.router_drop_wait_us)
+    with contextlib.ExitStack() as stack:
+        stack.callback(router.close if router is not None else session.close)
         subscriptions = capture.subscribe(session, swarm)
         launched_s = time.monotonic()
         with (folder / "child.log").open("wb") as child_log:
@@ -712,18 +803,22 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
                                    f"{time.monotonic() - launched_s:.0f} s (child exit "
                                    f"{child.poll()}); see {folder}")
             startup_s = capture.first_pose_s - launched_s
+            if settings.nice_agents:
+                renice_agents(folder, settings.nice_agents)
             log(f"  N = {n}: world started {startup_s:.1f} s after launch; warm-up "
                 f"{settings.warmup_s:g} s, window {settings.window_s:g} s")
             start_s = capture.first_pose_s + settings.warmup_s
             time.sleep(max(0.0, start_s - time.monotonic()))
             pids = find_processes(folder)
             pids["bench"] = os.getpid()
-            machine_before = parse_cpu_line(Path("/proc/stat").read_text())
+            if router is not None:
+                pids["router"] = router.process.pid
+            machine_before = (time.monotonic(), parse_cpu_line(Path("/proc/stat").read_text()))
             cpu_before = cpu_snapshot(pids)
             end_s = start_s + settings.window_s
             time.sleep(max(0.0, end_s - time.monotonic()))
             cpu_after = cpu_snapshot(pids)
-            machine_after = parse_cpu_line(Path("/proc/stat").read_text())
+            machine_after = (time.monotonic(), parse_cpu_line(Path("/proc/stat").read_text()))
             memory = memory_snapshot(pids)
             load_window = list(os.getloadavg())
             try:  # the run ends 2 simulated seconds later, unless the world fell behind
@@ -741,8 +836,8 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
                 subscription.undeclare()
     total_s = time.monotonic() - launched_s
     cpu = cpu_percent(cpu_before, cpu_after)
-    window_wall_s = cpu_after["bench"]["t"] - cpu_before["bench"]["t"]
-    busy_pct = 100 * (machine_after[0] - machine_before[0]) / window_wall_s
+    busy_pct = 100 * (machine_after[1][0] - machine_before[1][0]) / (
+        machine_after[0] - machine_before[0])
     ours_pct = sum(c["cpu_pct"] for c in cpu.values())
     agents = agent_figures(capture, start_s, end_s)
     replay = None
@@ -797,7 +892,7 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
         } if members else {"agents": 0}
     others = {name: {"cpu_pct": cpu.get(name, {}).get("cpu_pct", math.nan),
                      "rss_mb": memory.get(name, {}).get("rss_mb", math.nan)}
-              for name in ("world", "tracker", "recorder", "launcher", "bench")}
+              for name in ("world", "tracker", "recorder", "launcher", "bench", "router")}
     stream = tracker_figures(capture, start_s, end_s)
     side = region_side_m(n, settings.density_per_m2)
     tiles_per_side = max(1, math.ceil(side / settings.tile_size_m - 1e-9))
@@ -964,6 +1059,11 @@ def format_report(report: dict) -> str:
     """Markdown: machine, settings, the table, other processes, targets."""
     m, s = report["machine"], report["settings"]
     v = m["versions"]
+    nice = (f"; what-if: the agents run at nice +{s['nice_agents']} (world, tracker, router "
+            "at 0)") if s.get("nice_agents") else ""
+    if s.get("router_drop_wait_us") is not None:
+        nice += (f"; what-if: the router drops a sample for a congested subscriber after "
+                 f"{s['router_drop_wait_us']} us (Zenoh default 1000 us)")
     lines = [
         "# Swarm benchmark: N agent processes, tracker at 30 Hz", "",
         f"Command: `{report['command']}`  ",
@@ -977,7 +1077,7 @@ def format_report(report: dict) -> str:
         f"{s['tile_size_m']:g} m, sensor (2, 1, 1, -pi/6), uniform density, single "
         f"integrators, control {s['control_rate_hz']:g} Hz, camera {s['frame_rate_hz']:g} "
         f"frames/s, noise off; warm-up {s['warmup_s']:g} s then a {s['window_s']:g} s "
-        f"window (wall); {s['listen_all']} agents per run listen to every tile.", "",
+        f"window (wall); {s['listen_all']} agents per run listen to every tile{nice}.", "",
         "Scoped agents (the system as designed); rate and CPU/RSS/traffic are median / min or "
         "max over agents, latency p50 / p99 over all their commands. CPU is % of one core "
         f"(the machine has {100 * m['usable_cpus']} %); *other CPU* is what processes "
@@ -1120,6 +1220,18 @@ def main(argv: list[str] | None = None) -> int:
                         QUIET_TIMEOUT_S], metavar=("PCT", "SECONDS"),
                         help="before each run, wait until the machine uses less than PCT %% "
                              "of one core, at most SECONDS (default %(default)s)")
+    parser.add_argument("--nice-agents", type=int, default=0, metavar="K",
+                        help="what-if: run the agents K nice levels below the world, tracker "
+                             "and router (set once the world starts)")
+    parser.add_argument("--router", choices=("embedded", "process"), default="embedded",
+                        help="embedded: this process hosts the router, as anicov run does by "
+                             "default; process: anicov router in a process of its own, as "
+                             "with anicov run --connect (default %(default)s)")
+    parser.add_argument("--router-drop-wait-us", type=int, metavar="US",
+                        help="what-if: the router waits this long (Zenoh default 1000 us) "
+                             "before dropping a sample for a subscriber that does not keep up")
+    parser.add_argument("--results-name", default="swarm",
+                        help="stem of the result files in --out-dir (default %(default)s)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--startup-timeout", type=float, default=300.0)
     parser.add_argument("--report", action="store_true",
@@ -1139,7 +1251,8 @@ def main(argv: list[str] | None = None) -> int:
     settings = RunSettings(args.density, args.tile_size, args.control_rate, args.frame_rate,
                            args.warmup, args.window, args.listen_all, args.seed,
                            args.startup_timeout, args.report, tuple(args.profile_sizes),
-                           *args.quiet)
+                           *args.quiet, args.nice_agents, args.router_drop_wait_us,
+                           args.router)
     command = " ".join([".venv/bin/python", "bench/bench_swarm.py", *(argv or sys.argv[1:])])
     machine = machine_info()
     v = machine["versions"]
@@ -1182,9 +1295,9 @@ def main(argv: list[str] | None = None) -> int:
     text = format_report(report)
     print(text)
     args.out_dir.mkdir(parents=True, exist_ok=True)
-    (args.out_dir / "swarm.json").write_text(json.dumps(report, indent=1) + "\n",
+    (args.out_dir / f"{args.results_name}.json").write_text(json.dumps(report, indent=1) + "\n",
                                              encoding="utf-8")
-    (args.out_dir / "swarm.md").write_text(text, encoding="utf-8")
+    (args.out_dir / f"{args.results_name}.md").write_text(text, encoding="utf-8")
     return 0
 
 
