@@ -547,12 +547,19 @@ def find_processes(folder: Path) -> dict[str, int]:
 
 def renice_agents(folder: Path, nice: int) -> None:
     """Lower the priority of the run's agents by ``nice`` (a what-if: the world, tracker and
-    router keep theirs). Each agent leads its own process group, and ``PRIO_PGRP`` reaches
-    every thread of the group (Linux nice values are per thread)."""
+    router keep theirs).
+
+    Each agent leads its own session and process group. ``PRIO_PGRP`` reaches every thread
+    of the group (Linux nice values are per thread); but with the kernel's autogroup
+    scheduling (``/proc/sys/kernel/sched_autogroup_enabled``) every session is a group of
+    its own that competes with the others as one, whatever its threads' nice values, so
+    the group's nice (``/proc/PID/autogroup``) is set too.
+    """
     for name, pid in find_processes(folder).items():
         if name.startswith("agent-"):
             try:
                 os.setpriority(os.PRIO_PGRP, pid, nice)
+                Path(f"/proc/{pid}/autogroup").write_text(str(nice))
             except OSError:
                 pass
 
