@@ -61,7 +61,7 @@ marked as behind: its figures measure an overloaded machine.
 Targets (issue 3): at N = 60 every agent >= 10 Hz, p99 latency <= 100 ms, RSS <= 60 MB per
 agent, and inbound traffic per agent that does not grow with N at fixed density.
 
-Run from the repository root (6 to 9 minutes)::
+Run from the repository root (4 to 7 minutes)::
 
     .venv/bin/python bench/bench_swarm.py
 
