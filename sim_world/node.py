@@ -24,8 +24,8 @@ import zenoh
 
 from anicov import wire
 from anicov.wire import Command, DropCounter, TruthFrame, WireError, WorldStatus
-from anicov.wire.runtime import Ticker, add_logging_argument, configure_logging, stop_on_signals
-from anicov.wire.session import add_zenoh_arguments, config_from_args
+from anicov.wire.runtime import Ticker, add_logging_argument, run_node
+from anicov.wire.session import add_zenoh_arguments
 from sim_world.commands import CommandTable
 from sim_world.config import WorldConfig, load_world_config
 from sim_world.dynamics import WorldState, collisions, step
@@ -173,12 +173,4 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``anicov world``: runs until SIGINT/SIGTERM; 0, or 2 on bad input."""
-    configure_logging(args.log_level)
-    try:
-        config = load_world_config(args.world_config)
-        zenoh_config = config_from_args(args)
-    except (OSError, ValueError, zenoh.ZError) as exc:
-        log.error("%s", exc)
-        return 2
-    with stop_on_signals() as stop:
-        return main(config, zenoh_config, args.swarm, stop)
+    return run_node(args, lambda: load_world_config(args.world_config), main, log)

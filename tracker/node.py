@@ -18,8 +18,8 @@ import zenoh
 
 from anicov import wire
 from anicov.wire import DropCounter, TruthFrame
-from anicov.wire.runtime import add_logging_argument, configure_logging, stop_on_signals
-from anicov.wire.session import add_zenoh_arguments, config_from_args
+from anicov.wire.runtime import add_logging_argument, run_node
+from anicov.wire.session import add_zenoh_arguments
 from tracker.config import TrackerConfig, load_tracker_config
 from tracker.frames import FrameMaker
 
@@ -138,12 +138,4 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``anicov tracker``: runs until SIGINT/SIGTERM; 0, or 2 on bad input."""
-    configure_logging(args.log_level)
-    try:
-        config = load_tracker_config(args.tracker_config)
-        zenoh_config = config_from_args(args)
-    except (OSError, ValueError, zenoh.ZError) as exc:
-        log.error("%s", exc)
-        return 2
-    with stop_on_signals() as stop:
-        return main(config, zenoh_config, args.swarm, stop)
+    return run_node(args, lambda: load_tracker_config(args.tracker_config), main, log)

@@ -88,3 +88,31 @@ class Ticker:
             self._start_s += skipped * self.period_s
             due_s = self._start_s + self._tick * self.period_s
         return not stop.wait(max(0.0, due_s - self._clock()))
+
+
+def run_node(
+    args: argparse.Namespace,
+    load_config: Callable[[], object],
+    node_main: Callable[..., int],
+    log: logging.Logger,
+) -> int:
+    """Shared entry point of a node process (``anicov world``, ``anicov tracker``).
+
+    Configures logging from ``args.log_level``, loads the node's config with
+    ``load_config()`` and the Zenoh config from ``args``; a bad config is logged and
+    gives exit code 2. Otherwise runs ``node_main(config, zenoh_config, args.swarm, stop)``
+    until SIGINT/SIGTERM sets ``stop``, and returns its exit code.
+    """
+    import zenoh  # here, so that the clock and signal helpers above import no Zenoh
+
+    from anicov.wire.session import config_from_args
+
+    configure_logging(args.log_level)
+    try:
+        config = load_config()
+        zenoh_config = config_from_args(args)
+    except (OSError, ValueError, zenoh.ZError) as exc:
+        log.error("%s", exc)
+        return 2
+    with stop_on_signals() as stop:
+        return node_main(config, zenoh_config, args.swarm, stop)
