@@ -69,7 +69,7 @@ def wait_until(
         if time.monotonic() >= deadline:
             extra = f"\n{details()}" if details is not None else ""
             pytest.fail(f"timed out after {timeout_s:.0f} s waiting for {what}{extra}")
-        time.sleep(interval_s)
+        time.sleep(interval_s)  # ok: poll interval inside a deadline loop
 
 
 class DockerScope:

@@ -28,7 +28,6 @@ import os
 import shutil
 import subprocess
 import tempfile
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -46,7 +45,7 @@ pytestmark = [pytest.mark.docker, pytest.mark.timeout(DOCKER_TEST_TIMEOUT_S)]
 PROBE = Path(__file__).with_name("swarm_probe.py")
 ROGUE = Path(__file__).with_name("rogue_commander.py")
 PROBE_CREDENTIALS = "/run/anicov/probe.json5"
-ATTACK_S = 5.0
+ATTACKS = 3  # refused attempts of the rogue on the converged swarm
 COMPOSE_TIMEOUT_S = 180.0
 CONVERGE_TIMEOUT_S = 150.0
 DETECT_TIMEOUT_S = 30.0
@@ -299,7 +298,11 @@ def test_a_rogue_without_credentials_cannot_steer_a_robot_while_the_swarm_conver
         network=project.network, entrypoint="python")
     docker_scope.wait_log(rogue, r"rogue refused", DETECT_TIMEOUT_S)
     converged = probe.converged(robots)
-    time.sleep(ATTACK_S)  # the rogue keeps trying on a converged swarm
+    # the rogue keeps trying on the converged swarm: wait for more of its attempts
+    tried = docker_scope.logs(rogue).count("rogue refused")
+    wait_until(lambda: docker_scope.logs(rogue).count("rogue refused") >= tried + ATTACKS,
+               DETECT_TIMEOUT_S, f"{ATTACKS} more refused rogue attempts after convergence",
+               details=lambda: docker_scope.logs(rogue))
     after = probe.wait("a state after the attack", lambda s: s["converged"], DETECT_TIMEOUT_S)
     log = docker_scope.logs(rogue)
     assert "rogue published" not in log, log
