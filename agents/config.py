@@ -17,7 +17,8 @@ agent's monotonic clock) converts them to the agent's clock. Format (units in th
      "law": {"kind": "single_integrator", "k": 1.0} |          # k in 1/s (eq. 20)
             {"kind": "unicycle", "k_v": 0.5, "k_omega": 0.5},  # 1/s each (eqs. 24-25)
      "control_rate_hz": 20,                       # command rate
-     "status_rate_hz": 10,                        # default: control_rate_hz
+     "status_rate_hz": 5,                         # default: min(5, control_rate_hz)
+     "pose_queue_frames": 4,                      # frames kept per tile between ticks
      "time_scale": 1.0,                           # sim seconds per agent-clock second
      "pose_timeout_s": 0.5,                       # own pose older -> zero, stale
      "converge_threshold_m": 0.02,                # 0 disables the converged stop
@@ -30,6 +31,16 @@ agent's monotonic clock) converts them to the agent's clock. Format (units in th
      "listen_all_tiles": false,                   # listen to every tile, never scope
      "region_tolerance_m": 0.05,                  # poses farther out of Q are dropped
      "max_frame_lag": 2}                          # tile frames this much older still count
+
+The status goes out ``status_rate_hz`` times a second and, besides, on the tick where
+the agent's neighbours, ``certified``, ``converged`` or ``stale`` change, so a failure
+shows on the wire at once without a full-rate status stream.
+
+Poses are taken at each control tick, not as they arrive: each subscription keeps the
+newest ``pose_queue_frames`` samples per tile (per tile of the grid for the all-tiles
+subscription) and older ones are overwritten unseen. A slow agent therefore acts on the
+newest frame, never works through a backlog, and examines at most that many samples of a
+tile per tick (bad payloads beyond that are superseded unseen, not counted).
 
 A robot's sensor is ``sensors[str(robot)]`` if present, else ``sensor``. When any sensor
 differs from the agent's own (or ``unequal_orientations`` is true) the agent runs the
@@ -65,6 +76,7 @@ _OPTIONAL = (
     "grid_resolution_m",
     "control_rate_hz",
     "status_rate_hz",
+    "pose_queue_frames",
     "time_scale",
     "pose_timeout_s",
     "converge_threshold_m",
@@ -80,6 +92,8 @@ _OPTIONAL = (
 )
 #: Default general-mode pixel side: this fraction of Q's longest bounding-box side.
 GRID_RESOLUTION_FRACTION = 1 / 200
+#: Default periodic status rate, simulated hertz (capped by the control rate).
+DEFAULT_STATUS_RATE_HZ = 5.0
 #: Default tolerance for poses outside Q: this fraction of Q's diameter.
 REGION_TOLERANCE_FRACTION = 0.01
 
@@ -128,6 +142,8 @@ class AgentConfig:
     law : Law
     control_rate_hz, status_rate_hz : float
         Simulated hertz.
+    pose_queue_frames : int
+        Pose samples kept per tile between two ticks (older ones are overwritten).
     time_scale : float
         Simulated seconds per second of the agent's clock.
     pose_timeout_s : float
@@ -156,7 +172,8 @@ class AgentConfig:
     sensors: dict[int, Sensor] = field(default_factory=dict)
     general: bool = False
     control_rate_hz: float = 20.0
-    status_rate_hz: float = 20.0
+    status_rate_hz: float = 5.0
+    pose_queue_frames: int = 4
     time_scale: float = 1.0
     pose_timeout_s: float = 0.5
     converge_threshold_m: float = 0.0
@@ -239,7 +256,12 @@ def parse_agent_config(
         ),
         law=_law(source["law"]),
         control_rate_hz=control_rate_hz,
-        status_rate_hz=_positive(source, "status_rate_hz", control_rate_hz),
+        status_rate_hz=_positive(
+            source, "status_rate_hz", min(DEFAULT_STATUS_RATE_HZ, control_rate_hz)
+        ),
+        pose_queue_frames=fields.integer(
+            source.get("pose_queue_frames", 4), "pose_queue_frames", minimum=1, maximum=100_000
+        ),
         time_scale=_positive(source, "time_scale", 1.0),
         pose_timeout_s=_positive(source, "pose_timeout_s", 0.5),
         converge_threshold_m=threshold_m,

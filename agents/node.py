@@ -1,20 +1,27 @@
 """The agent process: the pure core (:mod:`agents.core`) behind a Zenoh shell.
 
-Inbound (Zenoh threads, kept short: decode, validate, store under a lock):
+Inbound:
 
-- ``anicov/{swarm}/poses/{tx}/{ty}``: every tile (``poses/*/*``) until the agent has seen
-  itself and whenever its own pose is stale, or in the general mode; otherwise one
-  subscriber per tile within its listening radius, re-declared as that set changes.
-- ``anicov/{swarm}/alive/*``: liveliness with history. A robot's pose counts only while
-  its token is present; a vanished token drops it from the partition at once.
+- ``anicov/{swarm}/poses/{tx}/{ty}``: every tile (one ``poses/*/*`` subscription) until
+  the agent has seen itself and whenever its own pose is stale, or in the general mode;
+  otherwise one subscription per tile within its listening radius, re-declared as that
+  set changes. Each is a Zenoh ring channel (``pose_queue_frames`` samples per tile): no
+  Python runs when a sample arrives; the control tick takes what is there, oldest
+  first, decodes and validates it and stores it in the pose book. So the Python cost per
+  second is bounded by the tick rate, and a slow agent acts on the newest frames instead
+  of working through a backlog.
+- ``anicov/{swarm}/alive/*``: liveliness with history (a callback: rare). A robot's pose
+  counts only while its token is present; a vanished token drops it from the partition.
 
-Every inbound sample is counted, with its payload bytes, by channel (``poses``,
-``alive``); the status carries the cumulative counts (``rx_messages``, ``rx_bytes``).
+Every pose sample taken and every liveliness sample is counted, with its payload bytes,
+by channel (``poses``, ``alive``); the status carries the cumulative counts
+(``rx_messages``, ``rx_bytes``).
 
-Outbound, every control tick on a drift-free schedule (main thread):
-``anicov/{swarm}/cmd/{robot}`` (:class:`~anicov.wire.Command`) and
-``anicov/{swarm}/status/{robot}`` (:class:`~anicov.wire.Status`), both from the first
-own pose on; and the liveliness token ``anicov/{swarm}/alive/{robot}``.
+Outbound, every control tick on a drift-free schedule (main thread), from the first own
+pose on: ``anicov/{swarm}/cmd/{robot}`` (:class:`~anicov.wire.Command`); and
+``anicov/{swarm}/status/{robot}`` (:class:`~anicov.wire.Status`) at ``status_rate_hz``
+and on any tick where the neighbours, ``certified``, ``converged`` or ``stale`` changed.
+The liveliness token ``anicov/{swarm}/alive/{robot}`` is held for the agent's life.
 """
 
 from __future__ import annotations
@@ -28,7 +35,7 @@ from collections.abc import Callable
 
 import numpy as np
 import zenoh
-from zenoh.handlers import Callback
+from zenoh.handlers import Callback, RingChannel
 
 from agents.config import AgentConfig, load_agent_config
 from agents.core import AgentCore, Decision
@@ -121,58 +128,69 @@ class AgentNode:
         self._cmd = session.declare_publisher(cmd_key(config.swarm, config.robot))
         self._status = session.declare_publisher(status_key(config.swarm, config.robot))
         self._alive = session.liveliness().declare_subscriber(
-            alive_wildcard(config.swarm), self._direct("alive", self._on_alive), history=True
+            alive_wildcard(config.swarm), self._counted_callback("alive", self._on_alive),
+            history=True,
         )
-        self._on_any_tile = lambda sample, payload: self._on_pose(sample, payload, True)
-        self._on_one_tile = lambda sample, payload: self._on_pose(sample, payload, False)
-        self._tile_subs: dict[Tile, zenoh.Subscriber] = {}
-        self._dedicated: frozenset[Tile] = frozenset()  # read by the wildcard callback
-        self._wildcard: zenoh.Subscriber | None = session.declare_subscriber(
-            pose_wildcard(config.swarm), self._direct("poses", self._on_any_tile)
-        )
+        self._all_tiles = len(grid.all_tiles())
+        # Key: a tile, or None for the every-tile subscription; at most one kind at a time.
+        self._pose_subs: dict[Tile | None, zenoh.Subscriber] = {}
+        self._scope(None)
+        self._take_pose = self.drops.guarded(self._take_pose_unguarded)
+        self._taken_s = clock()  # the receive time of the samples being taken
         self._control_period_s = 1.0 / (config.control_rate_hz * config.time_scale)
         self._status_period_s = 1.0 / (config.status_rate_hz * config.time_scale)
         self._next_status_s = clock()
         self._cmd_seq = 0
         self._status_seq = 0
         self._last: Decision | None = None
+        self._last_flags: tuple | None = None
         self._tick_times_s: deque[float] = deque(maxlen=RATE_WINDOW_TICKS)
         self._next_summary_s = clock() + SUMMARY_PERIOD_S
 
-    # -- Zenoh callbacks (Zenoh threads) -------------------------------------------------
+    # -- inbound ----------------------------------------------------------------------
 
-    def _direct(self, channel: str, handler: Callable[[zenoh.Sample, bytes], None]) -> Callback:
-        """``handler(sample, payload)`` run on the Zenoh thread that received the sample,
-        never raising, after counting the sample on ``channel``.
+    def _counted_callback(
+        self, channel: str, handler: Callable[[zenoh.Sample], None]
+    ) -> Callback:
+        """``handler(sample)`` run on the Zenoh thread that received the sample, never
+        raising, after counting the sample on ``channel``.
 
-        Not ``indirect`` (one Python thread per subscriber): with a subscriber per tile
-        that would be dozens of threads contending for the GIL, and samples of one tile
-        could overtake each other across a re-declared subscriber.
+        Not ``indirect`` (a Python thread of its own per subscriber): not needed for the
+        rare liveliness samples.
         """
 
         def counted(sample: zenoh.Sample) -> None:
-            payload = sample.payload.to_bytes()
-            self.inbound.count(channel, len(payload))
-            handler(sample, payload)
+            self.inbound.count(channel, len(sample.payload.to_bytes()))
+            handler(sample)
 
         return Callback(self.drops.guarded(counted), indirect=False)
 
-    def _on_pose(self, sample: zenoh.Sample, payload: bytes, via_wildcard: bool) -> None:
-        received_s = self._clock()
+    def _take_poses(self, now_s: float) -> None:
+        """Take every pose sample waiting in the rings, oldest first, into the book.
+
+        ``now_s`` (the tick's time) stands for their receive time: a sample waited at most
+        one control period, far below ``pose_timeout_s``.
+        """
+        self._taken_s = now_s
+        for subscriber in self._pose_subs.values():
+            while (sample := subscriber.try_recv()) is not None:
+                self._take_pose(sample)
+
+    def _take_pose_unguarded(self, sample: zenoh.Sample) -> None:
+        payload = sample.payload.to_bytes()
+        self.inbound.count("poses", len(payload))
         key = str(sample.key_expr)
         try:
             tile = tile_of_key(key, self._config.swarm)
         except WireError as exc:
             self.drops.drop(exc.kind, str(exc))
             return
-        if via_wildcard and tile in self._dedicated:
-            return  # a dedicated subscriber delivers this tile
         frame = self.drops.decode(PoseFrame, payload, key)
         if frame is not None:
             with self._lock:
-                self._book.add(tile, frame, received_s)
+                self._book.add(tile, frame, self._taken_s)
 
-    def _on_alive(self, sample: zenoh.Sample, _payload: bytes) -> None:
+    def _on_alive(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         try:
             robot = robot_of_key(key, self._config.swarm, "alive")
@@ -185,7 +203,8 @@ class AgentNode:
     # -- control tick (main thread) ------------------------------------------------------
 
     def tick(self, now_s: float) -> Decision:
-        """Decide, re-scope the subscriptions, publish command and status."""
+        """Take the poses, decide, re-scope the subscriptions, publish command and status."""
+        self._take_poses(now_s)
         with self._lock:
             view = self._book.view()
         decision = self._core.decide(view, now_s)
@@ -213,29 +232,30 @@ class AgentNode:
         return (len(times) - 1) / (times[-1] - times[0]) / self._config.time_scale
 
     def _scope(self, tiles: frozenset[Tile] | None) -> None:
-        """Listen to ``tiles`` (None: every tile), declaring before undeclaring."""
-        swarm = self._config.swarm
+        """Listen to ``tiles`` (None: every tile), declaring before undeclaring.
+
+        Samples still waiting in an undeclared ring are dropped with it: the tiles kept
+        lose nothing, and the poses of the others are no longer needed.
+        """
+        swarm, depth = self._config.swarm, self._config.pose_queue_frames
+        wanted: set[Tile | None] = {None} if tiles is None else set(tiles)
+        added, removed = wanted - self._pose_subs.keys(), self._pose_subs.keys() - wanted
+        if not (added or removed):
+            return
+        for tile in added:
+            if tile is None:
+                key, ring = pose_wildcard(swarm), RingChannel(depth * self._all_tiles)
+            else:
+                key, ring = pose_key(swarm, *tile), RingChannel(depth)
+            self._pose_subs[tile] = self._session.declare_subscriber(key, ring)
+        for tile in removed:
+            self._pose_subs.pop(tile).undeclare()
         if tiles is None:
-            if self._wildcard is None:
-                self._wildcard = self._session.declare_subscriber(
-                    pose_wildcard(swarm), self._direct("poses", self._on_any_tile)
-                )
-            tiles = frozenset()
-        added, removed = tiles - self._tile_subs.keys(), self._tile_subs.keys() - tiles
-        if added or removed:
+            self._logger.info("listening to every pose tile")
+        elif None in removed:
+            self._logger.info("scoped to %d of the %d pose tiles", len(tiles), self._all_tiles)
+        else:
             self._logger.debug("pose tiles: +%s -%s", sorted(added), sorted(removed))
-        for tile in sorted(added):
-            self._dedicated = self._dedicated | {tile}
-            self._tile_subs[tile] = self._session.declare_subscriber(
-                pose_key(swarm, *tile), self._direct("poses", self._on_one_tile)
-            )
-        for tile in sorted(removed):
-            self._tile_subs.pop(tile).undeclare()
-            self._dedicated = self._dedicated - {tile}
-        if tiles and self._wildcard is not None:
-            self._wildcard.undeclare()
-            self._wildcard = None
-            self._logger.info("scoped to %d of the pose tiles", len(tiles))
 
     def _publish(self, decision: Decision, now_s: float) -> None:
         config = self._config
@@ -243,13 +263,22 @@ class AgentNode:
         self._put_command(
             first, second, decision.pose_stamp_s, decision.pose_stamp_s + decision.pose_age_s
         )
-        # Half a control period of slack, so equal rates publish on every tick.
-        if now_s < self._next_status_s - 0.5 * self._control_period_s:
-            return
-        self._next_status_s += self._status_period_s
-        if self._next_status_s < now_s:  # after a stall: restart the schedule from now
-            self._next_status_s = now_s + self._status_period_s
         cell = decision.cell
+        flags = (
+            tuple(cell.neighbours.tolist()),
+            decision.certified,
+            decision.converged,
+            decision.stale,
+        )
+        changed, self._last_flags = flags != self._last_flags, flags
+        # Half a control period of slack, so equal rates publish on every tick.
+        due = now_s >= self._next_status_s - 0.5 * self._control_period_s
+        if not (due or changed):
+            return
+        if due:
+            self._next_status_s += self._status_period_s
+            if self._next_status_s < now_s:  # after a stall: restart the schedule from now
+                self._next_status_s = now_s + self._status_period_s
         centroid = cell.centroid_m if np.all(np.isfinite(cell.centroid_m)) else decision.position_m
         rx_messages, rx_bytes = self.inbound.snapshot()
         status = Status(
@@ -309,11 +338,9 @@ class AgentNode:
         last = self._last
         pose_stamp_s = 0.0 if last is None or last.position_m is None else last.pose_stamp_s
         self._put_command(0.0, 0.0, pose_stamp_s, pose_stamp_s)
-        for subscriber in (*self._tile_subs.values(), self._wildcard, self._alive):
-            if subscriber is not None:
-                subscriber.undeclare()
-        self._tile_subs.clear()
-        self._wildcard = None
+        for subscriber in (*self._pose_subs.values(), self._alive):
+            subscriber.undeclare()
+        self._pose_subs.clear()
         self._cmd.undeclare()
         self._status.undeclare()
 

@@ -92,6 +92,8 @@ def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
         "sensor": sensor_to_dict(scenario.sensors[robot]),
         "law": law,
         "control_rate_hz": agent.control_rate_hz * scenario.run.time_scale,
+        "status_rate_hz": agent.status_rate_hz * scenario.run.time_scale,
+        "pose_queue_frames": agent.pose_queue_frames,
         "pose_timeout_s": agent.pose_timeout_s / scenario.run.time_scale,
         "converge_threshold_m": agent.converge_threshold_m,
         "max_speed_m_s": _finite_or_none(dynamics.max_speed_m_s),

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.config import DEFAULT_STATUS_RATE_HZ
 from anicov.config_errors import ConfigError
 from anicov.geometry import ConvexRegion, Sensor
 from anicov.geometry.density import Density
@@ -69,9 +70,11 @@ class Dynamics:
 
 @dataclass(frozen=True)
 class AgentLaw:
-    """The onboard controller: law, gains (1/s), rate (sim Hz), timeout (sim s), threshold (m).
+    """The onboard controller: law, gains (1/s), rates (sim Hz), timeout (sim s), threshold (m).
 
-    The agent computes and publishes one command and one status per control tick.
+    The agent computes and publishes one command per control tick, and its status at
+    ``status_rate_hz`` and whenever its neighbours or flags change. ``pose_queue_frames``:
+    pose samples an agent keeps per tile between two ticks (older ones are overwritten).
     ``respawn``: restart an agent process that exits by itself (not one an event kills).
     """
 
@@ -80,6 +83,8 @@ class AgentLaw:
     gain_v_1_s: float | None
     gain_omega_1_s: float | None
     control_rate_hz: float
+    status_rate_hz: float
+    pose_queue_frames: int
     pose_timeout_s: float
     converge_threshold_m: float
     respawn: bool
@@ -343,12 +348,15 @@ def _agent(table: Table, model: str) -> AgentLaw:
             other = "unicycle" if law == "single_integrator" else "single_integrator"
             raise ConfigError(f"{table.name(name)}: only for law {other!r}")
     control_rate = table.number("control_rate_hz", 20.0, positive=True)
+    status_rate = table.number("status_rate_hz", min(DEFAULT_STATUS_RATE_HZ, control_rate),
+                               positive=True)
+    queue = table.integer("pose_queue_frames", 4, minimum=1, maximum=100_000)
     pose_timeout = table.number("pose_timeout_s", 0.5, positive=True)
     threshold = table.number("converge_threshold_m", 0.01, positive=True)
     respawn = table.boolean("respawn", False)
     table.finish()
     return AgentLaw(law, values["gain_1_s"], values["gain_v_1_s"], values["gain_omega_1_s"],
-                    control_rate, pose_timeout, threshold, respawn)
+                    control_rate, status_rate, queue, pose_timeout, threshold, respawn)
 
 
 def _camera(table: Table) -> Camera:

@@ -63,9 +63,15 @@ N = 3
 
 
 def scenario_text(swarm: str) -> str:
-    """paper-5.1 with three of its robots, on the test's swarm name."""
+    """paper-5.1 with three of its robots, on the test's swarm name.
+
+    The agents keep every pose sample between two ticks (a deep ``pose_queue_frames``):
+    by default they examine only the newest few per tile, and this test wants every
+    malformed one examined and counted.
+    """
     text = scenario_path("paper-5.1").read_text()
     text = text.replace('name = "paper-5.1"', f'name = "bad-input"\nswarm = "{swarm}"')
+    text = text.replace("[agent]\n", "[agent]\npose_queue_frames = 5000\n")
     return text.replace(
         "poses = [[0.30, 0.20, 0.0], [0.80, 0.35, 0.0], [0.25, 0.70, 0.0], [0.65, 0.85, 0.0]]",
         "poses = [[0.30, 0.20, 0.0], [0.80, 0.35, 0.0], [0.25, 0.70, 0.0]]")

@@ -35,7 +35,9 @@ def test_defaults():
     config = parse()
     assert (config.robot, config.swarm) == (1, "default")
     assert config.sensor == Sensor(2, 1, 1, 0) and not config.general
-    assert config.control_rate_hz == config.status_rate_hz == 20.0
+    assert (config.control_rate_hz, config.status_rate_hz) == (20.0, 5.0)
+    assert parse(control_rate_hz=2.0).status_rate_hz == 2.0  # never above the control rate
+    assert config.pose_queue_frames == 4
     assert config.initial_radius_m == 0.5
     assert config.max_speed_m_s == math.inf and config.max_turn_rate_rad_s == math.inf
     assert config.converge_threshold_m == 0.0 and config.time_scale == 1.0
@@ -128,6 +130,7 @@ def test_per_robot_sensors_select_the_general_mode():
         ({"converge_release_factor": 0.5}, "converge_release_factor: expected a number >= 1"),
         ({"max_speed_m_s": -1}, "max_speed_m_s: expected a number > 0"),
         ({"max_frame_lag": 1.5}, "max_frame_lag: expected an integer"),
+        ({"pose_queue_frames": 0}, "pose_queue_frames: expected an integer >= 1"),
         ({"unequal_orientations": 1}, "unequal_orientations: expected true or false"),
         ({"listen_all_tiles": "yes"}, "listen_all_tiles: expected true or false"),
         ({"robot": 2}, "robot: the file says 2 but --id says 1"),
