@@ -17,6 +17,7 @@ vanishing from the partition.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,10 +79,58 @@ class PoseView:
     xy_m: np.ndarray
 
 
-@dataclass(frozen=True)
-class _TileFrame:
-    seq: int
-    received_s: float
+class _PlainRegion:
+    """Q in plain Python floats, for the few poses of one frame.
+
+    ``admit`` gives the same answers as :meth:`ConvexRegion.contains` and
+    :meth:`ConvexRegion.project` up to rounding, without numpy's per-call overhead (which
+    dominates for a handful of points).
+
+    Parameters
+    ----------
+    region : ConvexRegion
+        Q.
+    tolerance_m : float
+        Metres a pose may lie outside Q and still be admitted (projected into Q).
+    """
+
+    def __init__(self, region: ConvexRegion, tolerance_m: float) -> None:
+        # (nx, ny, offset, offset + tolerance): Q = {p : nx px + ny py <= offset}.
+        self._halfplanes = tuple(
+            (nx, ny, offset, offset + tolerance_m)
+            for (nx, ny), offset in zip(
+                region.normals.tolist(), region.offsets.tolist(), strict=True
+            )
+        )
+        # (x0, y0, dx, dy, dx^2 + dy^2) of each edge (x0, y0) -> (x0 + dx, y0 + dy).
+        vertices = region.vertices.tolist()
+        self._edges = tuple(
+            (x0, y0, x1 - x0, y1 - y0, (x1 - x0) ** 2 + (y1 - y0) ** 2)
+            for (x0, y0), (x1, y1) in zip(vertices, vertices[1:] + vertices[:1], strict=True)
+        )
+
+    def admit(self, x_m: float, y_m: float) -> tuple[float, float] | None:
+        """``(x_m, y_m)`` if it lies in Q, its projection into Q if it lies at most the
+        tolerance outside, else None (metres)."""
+        inside = True
+        for nx, ny, offset, limit in self._halfplanes:
+            distance = nx * x_m + ny * y_m
+            if distance > limit:
+                return None
+            if distance > offset:
+                inside = False
+        return (x_m, y_m) if inside else self._project(x_m, y_m)
+
+    def _project(self, x_m: float, y_m: float) -> tuple[float, float]:
+        """The nearest point of Q's boundary to a point outside Q, metres."""
+        best, nearest = math.inf, (x_m, y_m)
+        for x0, y0, dx, dy, length2 in self._edges:
+            t = min(max(((x_m - x0) * dx + (y_m - y0) * dy) / length2, 0.0), 1.0)
+            px, py = x0 + t * dx, y0 + t * dy
+            gap = (px - x_m) * (px - x_m) + (py - y_m) * (py - y_m)
+            if gap < best:
+                best, nearest = gap, (px, py)
+        return nearest
 
 
 class PoseBook:
@@ -121,15 +170,14 @@ class PoseBook:
         logger: logging.Logger,
     ) -> None:
         self._robot = robot
-        self._region = region
+        self._region = _PlainRegion(region, tolerance_m)
         self._grid = grid
-        self._tolerance_m = tolerance_m
         self._max_frame_lag = max_frame_lag
         self._restart_after_s = restart_after_s
         self._drops = drops
         self._logger = logger
-        self._tiles: dict[Tile, _TileFrame] = {}
-        self._seen: dict[int, tuple[int, np.ndarray]] = {}  # robot -> (seq, xy) last seen
+        self._tiles: dict[Tile, tuple[int, float]] = {}  # tile -> latest (seq, received_s)
+        self._seen: dict[int, tuple[int, tuple[float, float]]] = {}  # robot -> last (seq, xy)
         self._alive: set[int] = set()
         self._own: OwnPose | None = None
         self._version = 0
@@ -163,39 +211,43 @@ class PoseBook:
                 f"{self._grid.nx} x {self._grid.ny} grid (check tile_size_m)",
             )
             return
+        seq = frame.seq
         last = self._tiles.get(key_tile)
-        if last is not None and frame.seq <= last.seq:
-            if received_s - last.received_s <= self._restart_after_s:
-                kind = "duplicate" if frame.seq == last.seq else "out_of_order"
-                self._drops.drop(kind, f"tile {key_tile}: seq {frame.seq} after {last.seq}")
+        if last is not None and seq <= last[0]:
+            last_seq, last_received_s = last
+            if received_s - last_received_s <= self._restart_after_s:
+                kind = "duplicate" if seq == last_seq else "out_of_order"
+                self._drops.drop(kind, f"tile {key_tile}: seq {seq} after {last_seq}")
                 return
             self._logger.info(
                 "pose stream restarted (tile %s: seq %d after %d); starting afresh",
                 key_tile,
-                frame.seq,
-                last.seq,
+                seq,
+                last_seq,
             )
             self._tiles.clear()
             self._seen.clear()
             self._own = None
-        xy = frame.xy_m
-        inside = self._region.contains(xy, tol=self._tolerance_m)
-        for robot in frame.ids[~inside]:
-            self._drops.drop("out_of_region", f"tile {key_tile}: robot {robot} outside Q")
-        ids, xy, theta = (
-            frame.ids[inside],
-            self._region.project(xy[inside]),
-            frame.theta_rad[inside],
-        )
-        self._tiles[key_tile] = _TileFrame(frame.seq, received_s)
+        self._tiles[key_tile] = (seq, received_s)
         self._version += 1
-        for i, robot in enumerate(ids.tolist()):
-            seen = self._seen.get(robot)
-            if seen is not None and frame.seq <= seen[0]:
+        # Plain floats: a frame holds a handful of robots, too few for numpy to pay off.
+        for robot, x, y, theta in zip(
+            frame.ids.tolist(),
+            frame.x_m.tolist(),
+            frame.y_m.tolist(),
+            frame.theta_rad.tolist(),
+            strict=True,
+        ):
+            xy = self._region.admit(x, y)
+            if xy is None:
+                self._drops.drop("out_of_region", f"tile {key_tile}: robot {robot} outside Q")
                 continue
-            self._seen[robot] = (frame.seq, xy[i])
+            seen = self._seen.get(robot)
+            if seen is not None and seq <= seen[0]:
+                continue
+            self._seen[robot] = (seq, xy)
             if robot == self._robot:
-                self._own = OwnPose(xy[i], float(theta[i]), frame.stamp_s, frame.seq, received_s)
+                self._own = OwnPose(np.array(xy), theta, frame.stamp_s, seq, received_s)
 
     def view(self) -> PoseView:
         """The current snapshot (cheap: one pass over the tiles and the robots seen)."""
@@ -205,7 +257,7 @@ class PoseBook:
                 self._version, None, frozenset(), np.zeros(0, np.int64), np.zeros((0, 2))
             )
         oldest = own.seq - self._max_frame_lag
-        fresh = frozenset(t for t, f in self._tiles.items() if f.seq >= oldest)
+        fresh = frozenset(t for t, (seq, _) in self._tiles.items() if seq >= oldest)
         others = sorted(
             robot
             for robot, (seq, _) in self._seen.items()

@@ -1,9 +1,11 @@
 """Checkers for untrusted values: wire messages and process config files.
 
 Each checker takes the value and its qualified field name (``"cmd.vx_m_s"``,
-``"world-config.robots[2].x_m"``) and returns the value normalised (Python scalars,
-read-only numpy arrays) or raises :class:`FieldError` whose ``kind`` says what was wrong
-and whose message names the field and the expected value.
+``"world-config.robots[2].x_m"``) and returns the value normalised (Python scalars and
+lists, read-only numpy arrays) or raises :class:`FieldError` whose ``kind`` says what was
+wrong and whose message names the field and the expected value. They are on the hot path
+of every wire message, so they work on plain Python values and touch numpy only to build
+the arrays they return.
 """
 
 from __future__ import annotations
@@ -65,6 +67,19 @@ def reject_unknown(source: Mapping, allowed: Iterable[str], name: str) -> None:
         )
 
 
+def _scalar(value: Any, name: str, integral: bool) -> int | float:
+    """``value`` as a Python ``int`` (``integral``) or ``float``; bools are refused."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, Integral if integral else Real):
+        what = "an integer" if integral else "a number"
+        raise FieldError("bad_type", f"{name}: expected {what}, got {_describe(value)}")
+    if integral:
+        return int(value)
+    try:
+        return float(value)
+    except OverflowError:
+        raise FieldError("not_finite", f"{name}: expected a finite number") from None
+
+
 def number(
     value: Any,
     name: str,
@@ -74,30 +89,28 @@ def number(
     positive: bool = False,
 ) -> float:
     """A finite real number (not a bool), optionally bounded; returned as ``float``."""
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise FieldError("bad_type", f"{name}: expected a number, got {_describe(value)}")
-    result = float(value)
-    if not math.isfinite(result):
-        raise FieldError("not_finite", f"{name}: expected a finite number, got {result!r}")
-    if positive and result <= 0:
-        raise FieldError("bad_value", f"{name}: expected a number > 0, got {result!r}")
-    if minimum is not None and result < minimum:
-        raise FieldError("bad_value", f"{name}: expected a number >= {minimum}, got {result!r}")
-    if maximum is not None and result > maximum:
-        raise FieldError("bad_value", f"{name}: expected a number <= {maximum}, got {result!r}")
-    return result
+    if type(value) is not float:  # a Python float needs no conversion
+        value = _scalar(value, name, False)
+    if not math.isfinite(value):
+        raise FieldError("not_finite", f"{name}: expected a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise FieldError("bad_value", f"{name}: expected a number > 0, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise FieldError("bad_value", f"{name}: expected a number >= {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise FieldError("bad_value", f"{name}: expected a number <= {maximum}, got {value!r}")
+    return value
 
 
 def integer(value: Any, name: str, *, minimum: int = 0, maximum: int = INT64_MAX) -> int:
     """An integer (not a bool) in ``[minimum, maximum]``; returned as ``int``."""
-    if isinstance(value, bool) or not isinstance(value, Integral):
-        raise FieldError("bad_type", f"{name}: expected an integer, got {_describe(value)}")
-    result = int(value)
-    if not minimum <= result <= maximum:
+    if type(value) is not int:  # a Python int needs no conversion
+        value = _scalar(value, name, True)
+    if not minimum <= value <= maximum:
         raise FieldError(
-            "bad_value", f"{name}: expected an integer in [{minimum}, {maximum}], got {result}"
+            "bad_value", f"{name}: expected an integer in [{minimum}, {maximum}], got {value}"
         )
-    return result
+    return value
 
 
 def boolean(value: Any, name: str) -> bool:
@@ -119,29 +132,96 @@ def text(value: Any, name: str, *, max_length: int = 4096, choices: Iterable[str
     return value
 
 
-def _array(value: Any, name: str, kinds: str, what: str) -> np.ndarray:
-    if not isinstance(value, list | tuple | np.ndarray):
-        raise FieldError("bad_type", f"{name}: expected a list of {what}, got {_describe(value)}")
-    try:
-        array = np.array(value)
-    except (ValueError, OverflowError):
-        raise FieldError("bad_shape", f"{name}: expected a regular list of {what}") from None
-    if array.size == 0:
-        return array
-    if array.dtype.kind not in kinds:
-        raise FieldError("bad_type", f"{name}: expected a list of {what}, got {_describe(value)}")
-    return array
+_FLOATS = frozenset({float})
+_INTS = frozenset({int})
 
 
-def _shaped(array: np.ndarray, name: str, columns: int | None, length: int | None) -> np.ndarray:
-    want_ndim = 1 if columns is None else 2
-    if array.size == 0:
-        array = array.reshape((0,) if columns is None else (0, columns))
-    if array.ndim != want_ndim or (columns is not None and array.shape[1] != columns):
-        shape = "(n,)" if columns is None else f"(n, {columns})"
-        raise FieldError("bad_shape", f"{name}: expected shape {shape}, got {array.shape}")
-    if length is not None and array.shape[0] != length:
-        raise FieldError("bad_shape", f"{name}: expected {length} entries, got {array.shape[0]}")
+_LISTS = (list, tuple)  # isinstance with a tuple of types is faster than with a union
+
+
+def _as_list(value: Any, name: str, integral: bool) -> list:
+    """A list, tuple or numpy array as a list (nested rows stay as they are)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()  # a 0-d array gives a scalar, refused below
+    if not isinstance(value, _LISTS):
+        what = "integers" if integral else "numbers"
+        raise FieldError("bad_type", f"{name}: expected a list of {what}, got {_describe(value)}")
+    return list(value)
+
+
+def _numbers(
+    value: Any,
+    name: str,
+    integral: bool,
+    columns: int | None,
+    length: int | None,
+    minimum: int = 0,
+    maximum: int = INT64_MAX,
+) -> list:
+    """The validated entries of a list (or array) of shape (n,) or (n, columns).
+
+    The one checker behind the list and array checkers below: it works on plain Python
+    values (cheap for the few entries of a wire message) and returns the entries
+    flattened row by row, as ``int`` (``integral``, in ``[minimum, maximum]``) or finite
+    ``float``; a list of shape (n,) that needs no conversion is returned itself.
+    """
+    if type(value) is not list:  # msgpack gives lists; the constructors may get more
+        value = _as_list(value, name, integral)
+    count = len(value)
+    if columns is None:
+        items = value
+    else:
+        items = []
+        for row in value:
+            if isinstance(row, np.ndarray):
+                row = row.tolist()
+            if not isinstance(row, _LISTS) or len(row) != columns:
+                raise FieldError(
+                    "bad_shape", f"{name}: expected shape (n, {columns}), got row {_describe(row)}"
+                )
+            items += row
+    if not (_INTS if integral else _FLOATS).issuperset(map(type, items)):
+        # Other entries (ints for floats, numpy scalars, bools, strings, lists) are rare:
+        # convert or refuse them one by one.
+        for item in items:
+            if isinstance(item, list | tuple | np.ndarray):
+                raise FieldError(
+                    "bad_shape", f"{name}: expected a flat list, got {_describe(item)}"
+                )
+        items = [_scalar(item, name, integral) for item in items]
+    if length is not None and count != length:
+        raise FieldError("bad_shape", f"{name}: expected {length} entries, got {count}")
+    if integral:
+        if items and not (minimum <= min(items) and max(items) <= maximum):
+            raise FieldError("bad_value", f"{name}: integers must be in [{minimum}, {maximum}]")
+    elif not all(map(math.isfinite, items)):
+        raise FieldError("not_finite", f"{name}: expected finite numbers")
+    return items
+
+
+def float_list(value: Any, name: str, *, length: int | None = None) -> list[float]:
+    """A list of finite numbers, shape (n,), as Python floats; ``length`` fixes n when given."""
+    return _numbers(value, name, False, None, length)
+
+
+def int_list(
+    value: Any,
+    name: str,
+    *,
+    minimum: int = 0,
+    maximum: int = INT64_MAX,
+    length: int | None = None,
+) -> list[int]:
+    """A list of integers in ``[minimum, maximum]``, shape (n,), as Python ints."""
+    return _numbers(value, name, True, None, length, minimum, maximum)
+
+
+def frozen_array(items: list, dtype: type, columns: int | None = None) -> np.ndarray:
+    """Read-only array of already validated entries, shape (n,) or (n, columns)."""
+    array = np.array(items, dtype=dtype)
+    if columns is not None:
+        array = array.reshape(-1, columns)
+    array.setflags(write=False)
     return array
 
 
@@ -152,12 +232,7 @@ def float_array(
 
     ``length`` fixes n when given.
     """
-    array = _array(value, name, "iuf", "numbers")
-    array = _shaped(array.astype(np.float64), name, columns, length)
-    if not np.all(np.isfinite(array)):
-        raise FieldError("not_finite", f"{name}: expected finite numbers")
-    array.setflags(write=False)
-    return array
+    return frozen_array(_numbers(value, name, False, columns, length), np.float64, columns)
 
 
 def int_array(
@@ -170,14 +245,8 @@ def int_array(
     length: int | None = None,
 ) -> np.ndarray:
     """A read-only int64 array with entries in ``[minimum, maximum]``, shape (n,) or (n, c)."""
-    array = _array(value, name, "iu", "integers")
-    if array.size and array.dtype.kind == "u" and int(array.max()) > INT64_MAX:
-        raise FieldError("bad_value", f"{name}: integers must be <= {maximum}")
-    array = _shaped(array.astype(np.int64), name, columns, length)
-    if array.size and not (minimum <= int(array.min()) and int(array.max()) <= maximum):
-        raise FieldError("bad_value", f"{name}: integers must be in [{minimum}, {maximum}]")
-    array.setflags(write=False)
-    return array
+    items = _numbers(value, name, True, columns, length, minimum, maximum)
+    return frozen_array(items, np.int64, columns)
 
 
 def counts(value: Any, name: str) -> dict[str, int]:

@@ -9,7 +9,7 @@ them back, raising only :class:`WireError`.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, ClassVar, Self
+from typing import Any, ClassVar, NamedTuple, Self
 
 import msgpack
 import numpy as np
@@ -36,16 +36,14 @@ class WireError(FieldError):
     """
 
 
-def _set(message: Any, name: str, value: Any) -> None:
-    object.__setattr__(message, name, value)
+_set = object.__setattr__  # (message, name, value): store a validated field of a frozen message
 
 
-def _to_wire(value: Any) -> Any:
+def _array_to_wire(value: Any) -> list:
+    """msgpack's hook for the values it cannot write itself: the numpy array fields."""
     if isinstance(value, np.ndarray):
         return value.tolist()
-    if isinstance(value, tuple):
-        return list(value)
-    return value
+    raise TypeError(f"cannot encode {type(value).__name__}")
 
 
 class _Message:
@@ -56,11 +54,11 @@ class _Message:
     def encode(self) -> bytes:
         """The message as msgpack bytes (at most :data:`MAX_PAYLOAD_BYTES`)."""
         body = {"v": WIRE_VERSION, "kind": self.KIND}
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
+        for name in _SCHEMAS[type(self)].fields:
+            value = getattr(self, name)
             if value is not None:
-                body[field.name] = _to_wire(value)
-        data = msgpack.packb(body, use_bin_type=True)
+                body[name] = value
+        data = msgpack.packb(body, use_bin_type=True, default=_array_to_wire)
         if len(data) > MAX_PAYLOAD_BYTES:
             raise WireError("too_large", f"{self.KIND}: {len(data)} bytes > {MAX_PAYLOAD_BYTES}")
         return data
@@ -72,7 +70,7 @@ class _Message:
 
 
 def _open(data: Any, expected_kind: str | None) -> dict:
-    if not isinstance(data, bytes | bytearray | memoryview):
+    if not isinstance(data, (bytes, bytearray, memoryview)):  # a tuple is faster than a union
         raise WireError("bad_type", f"payload: expected bytes, got {type(data).__name__}")
     if len(data) > MAX_PAYLOAD_BYTES:
         raise WireError("too_large", f"payload: {len(data)} bytes > {MAX_PAYLOAD_BYTES}")
@@ -91,19 +89,33 @@ def _open(data: Any, expected_kind: str | None) -> dict:
     return body
 
 
-def _required(field: dataclasses.Field) -> bool:
-    return field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING
+class _Schema(NamedTuple):
+    """A message type's field names, all and those without a default, in declaration order."""
+
+    fields: tuple[str, ...]
+    required: tuple[str, ...]
+
+    @classmethod
+    def of(cls, message_type: type) -> _Schema:
+        fields = dataclasses.fields(message_type)
+        return cls(
+            tuple(field.name for field in fields),
+            tuple(
+                field.name
+                for field in fields
+                if field.default is dataclasses.MISSING
+                and field.default_factory is dataclasses.MISSING
+            ),
+        )
 
 
 def _from_body(cls: type, body: dict) -> Any:
-    values = {}
+    fields, required = _SCHEMAS[cls]
     try:
-        for field in dataclasses.fields(cls):
-            if field.name in body:
-                values[field.name] = body[field.name]
-            elif _required(field):
-                f.require(body, field.name, f"{cls.KIND}.{field.name}")
-        return cls(**values)
+        for name in required:
+            if name not in body:  # (checked first: the qualified name is only for the error)
+                f.require(body, name, f"{cls.KIND}.{name}")
+        return cls(**{name: body[name] for name in fields if name in body})
     except WireError:
         raise
     except FieldError as exc:
@@ -129,17 +141,27 @@ def _robots(value: Any, name: str, **shape: int) -> np.ndarray:
     return f.int_array(value, name, maximum=MAX_ROBOT_ID, **shape)
 
 
+_POSE_FLOATS = ("x_m", "y_m", "theta_rad")
+
+
 def _poses(message: Any) -> None:
-    """Validate the ``ids, x_m, y_m, theta_rad`` columns shared by truth and pose frames."""
+    """Validate the ``ids, x_m, y_m, theta_rad`` columns shared by truth and pose frames.
+
+    The float columns are views of one read-only array (one allocation instead of three).
+    """
     kind = message.KIND
-    ids = _robots(message.ids, f"{kind}.ids")
-    if len(np.unique(ids)) != len(ids):
+    ids = f.int_list(message.ids, f"{kind}.ids", maximum=MAX_ROBOT_ID)
+    n = len(ids)
+    if len(set(ids)) != n:
         raise FieldError("bad_value", f"{kind}.ids: robot ids must be unique")
-    _set(message, "ids", ids)
-    for name in ("x_m", "y_m", "theta_rad"):
-        _set(
-            message, name, f.float_array(getattr(message, name), f"{kind}.{name}", length=len(ids))
-        )
+    x_m, y_m, theta_rad = (
+        f.float_list(getattr(message, name), f"{kind}.{name}", length=n) for name in _POSE_FLOATS
+    )
+    columns = f.frozen_array(x_m + y_m + theta_rad, np.float64)
+    _set(message, "ids", f.frozen_array(ids, np.int64))
+    _set(message, "x_m", columns[:n])
+    _set(message, "y_m", columns[n : 2 * n])
+    _set(message, "theta_rad", columns[2 * n :])
 
 
 class _PoseColumns:
@@ -228,8 +250,8 @@ class PoseFrame(_PoseColumns, _Message):
     def __post_init__(self) -> None:
         _set(self, "stamp_s", f.number(self.stamp_s, "poses.stamp_s"))
         _set(self, "seq", f.integer(self.seq, "poses.seq"))
-        tile = f.int_array(self.tile, "poses.tile", maximum=MAX_TILE_INDEX, length=2)
-        _set(self, "tile", (int(tile[0]), int(tile[1])))
+        tx, ty = f.int_list(self.tile, "poses.tile", maximum=MAX_TILE_INDEX, length=2)
+        _set(self, "tile", (tx, ty))
         _poses(self)
 
 
@@ -444,3 +466,4 @@ class WorldStatus(_Message):
 MESSAGE_TYPES: dict[str, type] = {
     cls.KIND: cls for cls in (TruthFrame, PoseFrame, Command, Status, Event, WorldStatus)
 }
+_SCHEMAS: dict[type, _Schema] = {cls: _Schema.of(cls) for cls in MESSAGE_TYPES.values()}

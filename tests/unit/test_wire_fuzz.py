@@ -1,6 +1,10 @@
-"""Decoders raise nothing but WireError, whatever the bytes."""
+"""Decoders raise nothing but WireError, whatever the bytes; column checkers agree with numpy."""
+
+import math
 
 import msgpack
+import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -8,11 +12,13 @@ from anicov.wire import (
     MESSAGE_TYPES,
     WIRE_VERSION,
     Command,
+    FieldError,
     PoseFrame,
     Status,
     WireError,
     WorldStatus,
     decode_message,
+    fields,
 )
 
 DECODERS = [decode_message, *(cls.decode for cls in MESSAGE_TYPES.values())]
@@ -109,3 +115,38 @@ def test_truncated_and_corrupted_valid_payloads(noise, cut):
     data = _VALID[0].encode()
     _decodes_or_wire_error(data[: cut % len(data)])
     _decodes_or_wire_error(data[:cut] + noise + data[cut:])
+
+
+_finite_numbers = st.floats(allow_nan=False, allow_infinity=False) | st.integers(-(2**53), 2**53)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(_finite_numbers, max_size=12), st.sampled_from([list, tuple, np.array]))
+def test_float_columns_hold_what_numpy_would(values, container):
+    array = fields.float_array(container(values), "x")
+    expected = np.array(values, dtype=np.float64).reshape(-1)
+    assert array.dtype == np.float64 and not array.flags.writeable
+    np.testing.assert_array_equal(array, expected)
+    floats = fields.float_list(container(values), "x")
+    assert floats == expected.tolist() and all(type(v) is float for v in floats)
+    for bad in (math.nan, math.inf, -math.inf):
+        with pytest.raises(FieldError) as info:
+            fields.float_array(container([*values, bad]), "x")
+        assert info.value.kind == "not_finite"
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(st.integers(-(2**63), 2**63 - 1), max_size=12),
+    st.integers(-(2**63), 0),
+    st.integers(0, 2**63 - 1),
+)
+def test_int_columns_are_bounded_like_numpy_would(values, minimum, maximum):
+    within = all(minimum <= v <= maximum for v in values)
+    try:
+        array = fields.int_array(values, "ids", minimum=minimum, maximum=maximum)
+    except FieldError as exc:
+        assert not within and exc.kind == "bad_value"
+    else:
+        assert within and array.dtype == np.int64 and not array.flags.writeable
+        np.testing.assert_array_equal(array, np.array(values, dtype=np.int64).reshape(-1))

@@ -260,3 +260,47 @@ def test_status_without_the_traffic_counters_still_decodes():
     status = Status.decode(data)
     assert status.rx_messages == {} and status.rx_bytes == {}
     assert status.rate_hz == 29.5
+
+
+def test_columns_are_normalised_alike_from_any_container():
+    values = [0.5, 2, -1.25]  # an int among the floats
+    ids = [4, 1, 7]
+    for x, i in [
+        (values, ids),
+        (tuple(values), tuple(ids)),
+        (np.array(values), np.array(ids, dtype=np.int32)),
+        (np.array(values, dtype=np.float32), np.array(ids, dtype=np.uint16)),
+        ([np.float64(v) for v in values], [np.int64(v) for v in ids]),
+    ]:
+        frame = TruthFrame(stamp_s=0, seq=0, radius_m=1, ids=i, x_m=x, y_m=x, theta_rad=x)
+        assert type(frame.stamp_s) is float and type(frame.radius_m) is float
+        for column, expected in [(frame.ids, ids), (frame.x_m, [0.5, 2.0, -1.25])]:
+            assert column.dtype == (np.int64 if column is frame.ids else np.float64)
+            assert column.tolist() == expected and not column.flags.writeable
+        _assert_same(TruthFrame.decode(frame.encode()), frame)
+
+
+@pytest.mark.parametrize(
+    ("message", "changes", "kind", "field"),
+    [
+        (0, {"x_m": [1.0, True, 2.0]}, "bad_type", "truth.x_m"),
+        (0, {"ids": [0, True, 2]}, "bad_type", "truth.ids"),
+        (0, {"x_m": [[1.0], 2.0, 3.0]}, "bad_shape", "truth.x_m"),
+        (0, {"x_m": [1.0, None, 2.0]}, "bad_type", "truth.x_m"),
+        (0, {"theta_rad": [1.0, 2.0, -math.inf]}, "not_finite", "truth.theta_rad"),
+        (2, {"tile": [1]}, "bad_shape", "poses.tile"),
+        (2, {"tile": [1, 2.0]}, "bad_type", "poses.tile"),
+        (2, {"tile": [1, 2**31]}, "bad_value", "poses.tile"),
+        (6, {"cell": [[0.0, 0.0], [1.0]]}, "bad_shape", "status.cell"),
+        (6, {"cell": [0.0, 1.0]}, "bad_shape", "status.cell"),
+        (6, {"cell": [[0.0, 0.0], [1.0, math.nan]]}, "not_finite", "status.cell"),
+        (10, {"collisions": [[0, 1.5]]}, "bad_type", "world_status.collisions"),
+        (10, {"collisions": [[0, -1]]}, "bad_value", "world_status.collisions"),
+    ],
+)
+def test_column_entries_are_checked_one_by_one(message, changes, kind, field):
+    example = _examples()[message]
+    with pytest.raises(WireError) as info:
+        type(example).decode(_body(example, **changes))
+    assert info.value.kind == kind
+    assert field in str(info.value)
