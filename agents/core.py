@@ -17,6 +17,11 @@ status reports and the tiles the agent must listen to next.
   With ``listen_all_tiles`` it listens to every tile regardless (the unscoped baseline).
 - Unequal orientations (general mode, Remarks 1-2): :func:`grid_partition` of every alive
   robot, trusted only when every tile is fresh.
+- The cell is recomputed only when its inputs change in value: the own position, the
+  ids and positions of the known robots and the fresh tiles (which fix the known radius).
+  A view that differs only in frame numbers (a converged swarm under a noise-free
+  tracker) reuses the last cell, and the listening tiles are reused while the position
+  and the radius stay put.
 - Converged (Sec. 6.2): within ``converge_threshold_m`` of the centroid the agent commands
   zero; it restarts once the centroid is more than ``converge_release_factor`` times the
   threshold away.
@@ -33,10 +38,8 @@ import numpy as np
 
 from agents.config import AgentConfig
 from agents.poses import PoseView, Tile
-from anicov.geometry import grid_partition, local_cell, single_integrator, unicycle
+from anicov.geometry import grid_partition, local_cell, unicycle
 from anicov.wire import LAW_SINGLE_INTEGRATOR, TileGrid, tiles_within
-
-_ON_BISECTOR_REL = 1e-7
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,11 +132,15 @@ class AgentCore:
         self._logger = logger
         self._radius_m = config.initial_radius_m
         self._converged = False
-        self._cache: tuple[int, CellEstimate] | None = None
+        # The last cell and the inputs it came from (see _cell_inputs).
+        self._cache: tuple[tuple, CellEstimate] | None = None
         self._tiles: frozenset[Tile] = frozenset()
+        # The (x, y, radius) the tiles were last scoped for, metres.
+        self._scoped_for: tuple[float, float, float] | None = None
         tiles = grid.all_tiles()
         self._tile_index = {tile: i for i, tile in enumerate(tiles)}
-        self._tile_bounds = np.array([grid.tile_bounds(*tile) for tile in tiles])
+        # (xmin, ymin, xmax, ymax) rows of every tile's bounds, shape (4, nx * ny), metres.
+        self._tile_bounds = np.array([grid.tile_bounds(*tile) for tile in tiles]).T
         # A listening radius this large covers every tile from anywhere in the grid.
         self._reach_all_m = grid.tile_size_m * math.hypot(grid.nx, grid.ny)
 
@@ -155,15 +162,17 @@ class AgentCore:
         cell = self._cell(view)
         age_s = (now_s - own.received_s) * self._config.time_scale
         stale = age_s > self._config.pose_timeout_s
-        trusted = cell.certified and bool(np.all(np.isfinite(cell.centroid_m)))
+        x_m, y_m = own.xy_m.tolist()
+        cx_m, cy_m = cell.centroid_m.tolist()
+        trusted = cell.certified and math.isfinite(cx_m) and math.isfinite(cy_m)
         controls = (0.0, 0.0)
         if trusted and not stale:
-            self._update_converged(own.xy_m, cell.centroid_m)
+            self._update_converged(math.hypot(cx_m - x_m, cy_m - y_m))
             if not self._converged:
-                controls = self._law(own.xy_m, own.theta_rad, cell.centroid_m)
+                controls = self._law(x_m, y_m, own.theta_rad, cx_m, cy_m)
         tiles = None
         if not (stale or self._config.general or self._config.listen_all_tiles):
-            tiles = self._scope(own.xy_m)
+            tiles = self._scope(x_m, y_m)
         return Decision(
             controls,
             stale,
@@ -178,53 +187,61 @@ class AgentCore:
             self._radius_m,
         )
 
-    def _scope(self, position_m: np.ndarray) -> frozenset[Tile]:
-        """Tiles within the listening radius, keeping those still within half a tile more.
+    def _scope(self, x_m: float, y_m: float) -> frozenset[Tile]:
+        """Tiles within the listening radius of ``(x_m, y_m)``, keeping those still within
+        half a tile more.
 
         The band keeps a subscription from flapping while a noisy position or radius
-        wobbles across a tile's edge.
+        wobbles across a tile's edge. Scoping twice for the same position and radius
+        gives the same tiles, so that case returns the last ones.
         """
-        wanted = tiles_within(position_m, self._radius_m, self._grid)
-        kept = tiles_within(position_m, self._radius_m + 0.5 * self._grid.tile_size_m, self._grid)
+        scoped_for = (x_m, y_m, self._radius_m)
+        if scoped_for == self._scoped_for:
+            return self._tiles
+        center = (x_m, y_m)
+        wanted = tiles_within(center, self._radius_m, self._grid)
+        kept = tiles_within(center, self._radius_m + 0.5 * self._grid.tile_size_m, self._grid)
         self._tiles = frozenset(wanted) | (self._tiles & frozenset(kept))
+        self._scoped_for = scoped_for
         return self._tiles
 
     def _cell(self, view: PoseView) -> CellEstimate:
-        if self._cache is not None and self._cache[0] == view.version:
-            return self._cache[1]
+        inputs = _cell_inputs(view)
+        if self._cache is not None and self._cache[0] == inputs:
+            return self._cache[1]  # the radius already adapted to this very cell
         known_radius_m = self._known_radius(view)
         if self._config.general:
             cell = self._general_cell(view, known_radius_m)
         else:
             cell = self._local_cell(view, known_radius_m)
             self._adapt_radius(cell.required_radius_m)
-        self._cache = (view.version, cell)
+        self._cache = (inputs, cell)
         return cell
 
     def _known_radius(self, view: PoseView) -> float:
-        missing = np.ones(len(self._tile_index), dtype=bool)
-        for tile in view.fresh_tiles:
-            missing[self._tile_index[tile]] = False
-        if not np.any(missing):
+        """Distance from the agent to the nearest tile that is not fresh, metres."""
+        fresh = view.fresh_tiles  # tiles of the grid (the book drops any other)
+        if len(fresh) == len(self._tile_index):
             return math.inf
-        x, y = view.own.xy_m
-        bounds = self._tile_bounds[missing]
-        gap_x = np.maximum.reduce([bounds[:, 0] - x, np.zeros(len(bounds)), x - bounds[:, 2]])
-        gap_y = np.maximum.reduce([bounds[:, 1] - y, np.zeros(len(bounds)), y - bounds[:, 3]])
-        return float(np.min(np.hypot(gap_x, gap_y)))
+        missing = np.ones(len(self._tile_index), dtype=bool)
+        missing[[self._tile_index[tile] for tile in fresh]] = False
+        x_m, y_m = view.own.xy_m.tolist()
+        x0, y0, x1, y1 = self._tile_bounds[:, missing]
+        gap_x = np.maximum(np.maximum(x0 - x_m, x_m - x1), 0.0)
+        gap_y = np.maximum(np.maximum(y0 - y_m, y_m - y1), 0.0)
+        return float(np.hypot(gap_x, gap_y).min())
 
     def _local_cell(self, view: PoseView, known_radius_m: float) -> CellEstimate:
-        sensor = self._config.sensor
-        own = view.own.xy_m
+        config = self._config
         local = local_cell(
-            sensor, self._config.region, own, view.xy_m, self._config.density, known_radius_m
+            config.sensor, config.region, view.own.xy_m, view.xy_m, config.density, known_radius_m
         )
         return CellEstimate(
             local.cell,
             local.centroid,
             local.mass,
             local.cost,
-            _voronoi_neighbours(sensor.L, own, view.ids, view.xy_m, local.cell),
+            view.ids[local.neighbours],
             local.certified,
             local.required_radius_m,
             known_radius_m,
@@ -259,50 +276,50 @@ class AgentCore:
             self._logger.debug("listening radius %.3f m -> %.3f m", self._radius_m, target_m)
             self._radius_m = target_m
 
-    def _update_converged(self, position_m: np.ndarray, centroid_m: np.ndarray) -> None:
+    def _update_converged(self, distance_m: float) -> None:
+        """Update the converged flag from the distance to the centroid, metres."""
         threshold_m = self._config.converge_threshold_m
-        distance_m = float(np.hypot(*(centroid_m - position_m)))
         if self._converged:
             self._converged = distance_m <= self._config.converge_release_factor * threshold_m
         else:
             self._converged = distance_m <= threshold_m
 
     def _law(
-        self, position_m: np.ndarray, heading_rad: float, centroid_m: np.ndarray
+        self, x_m: float, y_m: float, heading_rad: float, cx_m: float, cy_m: float
     ) -> tuple[float, float]:
+        """The clipped command at position ``(x_m, y_m)`` toward the centroid ``(cx_m, cy_m)``."""
         config = self._config
         law = config.law
         if law.kind == LAW_SINGLE_INTEGRATOR:
-            velocity = single_integrator(position_m[None, :], centroid_m[None, :], law.k)[0]
-            speed = float(np.hypot(*velocity))
+            # Eq. 20 on plain floats (numpy costs more than the arithmetic on a 2-vector).
+            vx, vy = -law.k * (x_m - cx_m), -law.k * (y_m - cy_m)
+            speed = math.hypot(vx, vy)
             if speed > config.max_speed_m_s:
-                velocity = velocity * (config.max_speed_m_s / speed)
-            return float(velocity[0]), float(velocity[1])
+                scale = config.max_speed_m_s / speed
+                vx, vy = vx * scale, vy * scale
+            return vx, vy
         v, omega = unicycle(
-            position_m[None, :], np.array([heading_rad]), centroid_m[None, :], law.k_v, law.k_omega
+            np.array([[x_m, y_m]]), np.array([heading_rad]), np.array([[cx_m, cy_m]]),
+            law.k_v, law.k_omega,
         )
         return (
-            float(np.clip(v[0], -config.max_speed_m_s, config.max_speed_m_s)),
-            float(np.clip(omega[0], -config.max_turn_rate_rad_s, config.max_turn_rate_rad_s)),
+            _limited(float(v[0]), config.max_speed_m_s),
+            _limited(float(omega[0]), config.max_turn_rate_rad_s),
         )
 
 
-def _voronoi_neighbours(
-    metric: np.ndarray, own_m: np.ndarray, ids: np.ndarray, others_m: np.ndarray, cell_m: np.ndarray
-) -> np.ndarray:
-    """Ids of the robots that share an edge of ``cell_m`` (k, 2) with the agent.
+def _limited(value: float, limit: float) -> float:
+    """``value`` clipped to ``[-limit, limit]``."""
+    return min(max(value, -limit), limit)
 
-    A robot j is a neighbour when at least two cell vertices lie on the bisector
-    ``||q - p_i||_L = ||q - p_j||_L`` (``metric`` is L, shape (2, 2)).
+
+def _cell_inputs(view: PoseView) -> tuple:
+    """What the cell depends on, by value: own position, known robots, fresh tiles.
+
+    The fresh tiles and the own position fix the known radius; the mode is fixed by the
+    config. Exact bytes compare equal floats as equal (a -0.0 would only cost a recompute).
     """
-    if len(cell_m) == 0 or len(ids) == 0:
-        return np.zeros(0, dtype=np.int64)
-    d_own = np.einsum("ki,ij,kj->k", cell_m - own_m, metric, cell_m - own_m)
-    rel = cell_m[:, None, :] - others_m[None, :, :]
-    d_other = np.einsum("kmi,ij,kmj->km", rel, metric, rel)
-    tol = _ON_BISECTOR_REL * max(float(np.max(d_own)), np.finfo(float).tiny)
-    on_bisector = np.abs(d_other - d_own[:, None]) <= tol
-    return ids[np.sum(on_bisector, axis=0) >= 2]
+    return (view.own.xy_m.tobytes(), view.ids.tobytes(), view.xy_m.tobytes(), view.fresh_tiles)
 
 
 def _grid_neighbours(labels: np.ndarray) -> list[int]:

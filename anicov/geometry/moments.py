@@ -10,10 +10,14 @@ Moments of a polygon P under density phi:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+
+#: One small polygon (or point set) as plain floats: a list of ``(x, y)`` pairs.
+Vertices = list[Sequence[float]]
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,18 +179,46 @@ def uniform_moments(soup: PolygonSoup, origins: np.ndarray | None = None) -> Mom
     start, end = soup.start, soup.end
     if origins is not None:
         start, end = start - origins[soup.owner], end - origins[soup.owner]
-    x0, y0 = start[:, 0], start[:, 1]
-    x1, y1 = end[:, 0], end[:, 1]
+    sums = soup.sum_by_polygon(np.column_stack(
+        _edge_terms(start[:, 0], start[:, 1], end[:, 0], end[:, 1])))
+    second = np.stack([np.stack([sums[:, 3], sums[:, 4]], axis=-1),
+                       np.stack([sums[:, 4], sums[:, 5]], axis=-1)], axis=-2)
+    return Moments(sums[:, 0], sums[:, 1:3], second)
+
+
+def polygon_moments(polygon: Vertices) -> tuple[float, ...]:
+    """Exact moments of the unit density over one counter-clockwise polygon, plain floats.
+
+    The single-polygon counterpart of :func:`uniform_moments`, for the one small cell a
+    robot measures per tick, where numpy's per-call overhead would dominate.
+
+    Parameters
+    ----------
+    polygon : list of (x, y)
+        Vertices (k >= 1), in the frame the moments are taken about.
+
+    Returns
+    -------
+    (mass, first_x, first_y, second_xx, second_xy, second_yy)
+        ``int 1``, ``int q`` and the entries of ``int q q^T`` over the polygon.
+    """
+    ends = polygon[1:] + polygon[:1]
+    terms = [_edge_terms(x0, y0, x1, y1) for (x0, y0), (x1, y1) in zip(polygon, ends, strict=True)]
+    return tuple(map(sum, zip(*terms, strict=True)))
+
+
+def _edge_terms(x0, y0, x1, y1):
+    """Green's theorem terms of the edge ``(x0, y0) -> (x1, y1)`` (floats or arrays).
+
+    Its shares of the area, of ``int x``, ``int y`` and of ``int x^2``, ``int x y``,
+    ``int y^2``; summed over a closed polygon's edges they are its moments.
+    """
     cross = x0 * y1 - x1 * y0
-    terms = np.column_stack([
+    return (
         cross / 2,
         (x0 + x1) * cross / 6,
         (y0 + y1) * cross / 6,
         (x0 * x0 + x0 * x1 + x1 * x1) * cross / 12,
         (x0 * y1 + 2 * x0 * y0 + 2 * x1 * y1 + x1 * y0) * cross / 24,
         (y0 * y0 + y0 * y1 + y1 * y1) * cross / 12,
-    ])
-    sums = soup.sum_by_polygon(terms)
-    second = np.stack([np.stack([sums[:, 3], sums[:, 4]], axis=-1),
-                       np.stack([sums[:, 4], sums[:, 5]], axis=-1)], axis=-2)
-    return Moments(sums[:, 0], sums[:, 1:3], second)
+    )

@@ -17,7 +17,7 @@ from itertools import chain
 import numpy as np
 
 from .density import Density
-from .moments import Moments, PolygonSoup, cell_centroids
+from .moments import Moments, PolygonSoup, Vertices, cell_centroids
 from .region import ConvexRegion
 from .sensor import Sensor
 
@@ -99,8 +99,7 @@ def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
     """
     n = len(sites)
     if n <= 2 or _collinear(sites):
-        return PolygonSoup.from_polygons(
-            [clip_cell(region, sites[i], np.delete(sites, i, axis=0)) for i in range(n)])
+        return PolygonSoup.from_polygons([_clipped(region, sites, i) for i in range(n)])
     signed = sites @ region.normals.T - region.offsets  # (n, k), <= 0 inside
     on_boundary = np.any(signed > -_ON_BOUNDARY * region.diameter, axis=1)
     far = 10.0 * (region.diameter + float(np.max(np.abs(region.vertices))))
@@ -118,8 +117,15 @@ def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
         return cells
     polygons = cells.polygons()
     for i in np.flatnonzero(on_boundary):
-        polygons[i] = clip_cell(region, sites[i], np.delete(sites, i, axis=0))
+        polygons[i] = _clipped(region, sites, i)
     return PolygonSoup.from_polygons(polygons)
+
+
+def _clipped(region: ConvexRegion, sites: np.ndarray, i: int) -> np.ndarray:
+    """The cell (k, 2) of ``sites[i]`` among ``sites`` (n, 2) by :func:`clip_cell`."""
+    site = sites[i]
+    cell = clip_cell((region.vertices - site).tolist(), np.delete(sites, i, axis=0) - site)
+    return np.array(cell).reshape(-1, 2) + site
 
 
 def _cells_of(points: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -134,43 +140,68 @@ def _cells_of(points: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return diagram.vertices[index], sizes
 
 
-def clip_cell(region: ConvexRegion, site: np.ndarray, others: np.ndarray) -> np.ndarray:
-    """The Voronoi cell of ``site`` against ``others`` (m, 2), clipped to ``region``.
+def clip_cell(polygon: Vertices, others: np.ndarray) -> Vertices:
+    """The Voronoi cell of the origin against the sites ``others``, within ``polygon``.
 
-    Half-plane clipping (Sutherland-Hodgman against each bisector); (k, 2) vertices,
-    counter-clockwise, or an empty (0, 2) array if a coincident site leaves nothing.
+    Coordinates are relative to the cell's own site, which keeps the bisectors
+    ``{q : o . q <= |o|^2 / 2}`` free of cancellation. Sutherland-Hodgman against each
+    bisector, nearest first; once a site is farther than twice the cell's reach, its
+    bisector and every farther one miss the cell. The clipping runs on plain floats: a
+    robot clips one small cell per tick, where numpy's per-call overhead would dominate.
+
+    Parameters
+    ----------
+    polygon : list of (x, y)
+        Counter-clockwise convex polygon (the region), k >= 3 vertices.
+    others : ndarray, shape (m, 2)
+        The other sites, any order (m may be 0).
+
+    Returns
+    -------
+    list of (x, y)
+        The counter-clockwise cell, or an empty list if nothing is left.
     """
-    polygon = region.vertices
-    others = np.asarray(others, dtype=float).reshape(-1, 2)
-    gap = np.linalg.norm(others - site, axis=1)
-    order = np.argsort(gap)
-    for other, distance in zip(others[order], gap[order], strict=True):
-        if distance > 2 * np.max(np.linalg.norm(polygon - site, axis=1)):
+    distance_sq = np.einsum("ij,ij->i", others, others)
+    order = distance_sq.argsort()
+    coordinates = iter(others.take(order, axis=0).ravel().tolist())  # x0, y0, x1, y1, ...
+    reach_sq = _reach_sq(polygon)
+    nearest_first = zip(distance_sq.take(order).tolist(), coordinates, coordinates, strict=True)
+    for other_sq, x, y in nearest_first:
+        if other_sq > 4 * reach_sq:
             break  # this bisector, and every farther one, misses the cell
-        normal = other - site
-        offset = 0.5 * (other @ other - site @ site)  # keep {q : normal . q <= offset}
-        polygon = _clip_halfplane(polygon, normal, offset)
-        if len(polygon) == 0:
-            break
+        clipped = _clip_halfplane(polygon, x, y, 0.5 * other_sq)
+        if clipped is not polygon:
+            if not clipped:
+                return clipped
+            polygon, reach_sq = clipped, _reach_sq(clipped)
     return polygon
 
 
-def _clip_halfplane(polygon: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
-    side = polygon @ normal - offset
-    inside = side <= 0
-    if np.all(inside):
+def _reach_sq(polygon: Vertices) -> float:
+    """Largest squared distance from the origin to a vertex of ``polygon``."""
+    return max([x * x + y * y for x, y in polygon])
+
+
+def _clip_halfplane(polygon: Vertices, nx: float, ny: float, offset: float) -> Vertices:
+    """``polygon`` cut to ``{q : (nx, ny) . q <= offset}``; the same list if it is inside."""
+    sides = [x * nx + y * ny - offset for x, y in polygon]
+    if max(sides) <= 0:
         return polygon
-    if not np.any(inside):
-        return np.zeros((0, 2))
-    nxt = np.roll(np.arange(len(polygon)), -1)
+    if min(sides) > 0:
+        return []
     out = []
-    for i, j in zip(range(len(polygon)), nxt, strict=True):
-        if inside[i]:
+    count = len(polygon)
+    for i in range(count):  # edge i -> j
+        side_i = sides[i]
+        if side_i <= 0:
             out.append(polygon[i])
-        if inside[i] != inside[j]:
-            t = side[i] / (side[i] - side[j])
-            out.append(polygon[i] + t * (polygon[j] - polygon[i]))
-    return np.array(out)
+        j = i + 1 if i + 1 < count else 0
+        side_j = sides[j]
+        if (side_i <= 0) != (side_j <= 0):
+            (xi, yi), (xj, yj) = polygon[i], polygon[j]
+            t = side_i / (side_i - side_j)
+            out.append((xi + t * (xj - xi), yi + t * (yj - yi)))
+    return out
 
 
 def _collinear(sites: np.ndarray) -> bool:

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from agents.config import parse_agent_config
 from agents.core import AgentCore
@@ -139,6 +141,67 @@ def test_neighbours_are_the_voronoi_neighbours():
         if sum(np.min(np.linalg.norm(cells[j] - v, axis=1)) < 1e-9 for v in cells[0]) >= 2
     ]
     assert neighbours == shared and neighbours
+
+
+def test_a_frame_where_nobody_moved_reuses_the_cell():
+    agent = swarm_agent(MIDDLE, WIDE_POSITIONS, initial_radius_m=100.0, **WIDE)
+    agent.frame(WIDE_POSITIONS)
+    first = agent.decide()
+    agent.frame(WIDE_POSITIONS)  # a new frame (new version), the same poses
+    again = agent.decide()
+    assert again.cell is first.cell
+    assert again.tiles == first.tiles and again.controls == first.controls
+    moved = WIDE_POSITIONS.copy()
+    moved[first.cell.neighbours[0]] += [0.05, 0.0]
+    agent.frame(moved)
+    after = agent.decide()
+    assert after.cell is not first.cell and after.cell.mass != first.cell.mass
+    # Its own position unchanged, a wider cell widens the radius, and the tiles follow.
+    for robot in after.cell.neighbours[:3].tolist():
+        agent.book.set_alive(robot, False)
+    agent.frame(moved)
+    wider = agent.decide()
+    assert wider.radius_m > after.radius_m
+    assert wider.tiles == frozenset(tiles_within(moved[MIDDLE], wider.radius_m, agent.grid))
+    assert wider.tiles != after.tiles
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.lists(st.sampled_from(["same", "neighbour moves", "own moves"]), min_size=1, max_size=6),
+    st.sampled_from(["single_integrator", "unicycle"]),
+)
+def test_content_cache_decides_as_a_recompute(seed, steps, law):
+    """Fed the same frames, an agent that reuses its cell decides as one that recomputes."""
+    rng = np.random.default_rng(seed)
+    positions = WIDE_POSITIONS + rng.uniform(-0.3, 0.3, WIDE_POSITIONS.shape)
+    robot = int(rng.integers(len(positions)))
+    laws = {
+        "single_integrator": {"kind": "single_integrator", "k": 0.8},
+        "unicycle": {"kind": "unicycle", "k_v": 0.5, "k_omega": 0.5},
+    }
+    cached, recomputed = (
+        swarm_agent(robot, positions, initial_radius_m=3.0, law=laws[law], **WIDE)
+        for _ in range(2)
+    )
+    tiles = None
+    for step in ["same", *steps]:
+        if step != "same":
+            mover = robot if step == "own moves" else int(rng.integers(len(positions)))
+            positions[mover] = np.clip(positions[mover] + rng.uniform(-0.2, 0.2, 2), 0.1, 19.9)
+        for agent in (cached, recomputed):
+            agent.frame(positions, tiles=None if tiles is None else sorted(tiles))
+        recomputed.core._cache = None  # forget the last cell and scope: recompute both
+        recomputed.core._scoped_for = None
+        mine, expected = cached.decide(), recomputed.decide()
+        for field in ("controls", "stale", "certified", "converged", "tiles", "radius_m"):
+            assert getattr(mine, field) == getattr(expected, field), field
+        for field in ("cell_m", "centroid_m", "neighbours"):
+            np.testing.assert_array_equal(getattr(mine.cell, field), getattr(expected.cell, field))
+        for field in ("mass", "cost", "certified", "required_radius_m", "known_radius_m"):
+            assert getattr(mine.cell, field) == getattr(expected.cell, field), field
+        tiles = mine.tiles
 
 
 def test_never_seen_is_stale_and_listens_everywhere():

@@ -24,6 +24,8 @@ from anicov.geometry import (
     single_integrator,
     unicycle,
 )
+from anicov.geometry.moments import polygon_moments
+from anicov.geometry.partition import clip_cell
 
 
 def test_sensor_matrices_follow_eq_2():
@@ -202,6 +204,46 @@ def test_local_cell_needs_the_neighbours_that_cut_it():
     assert mine.certified
     assert mine.mass == pytest.approx(full.mass[0], rel=1e-12)
     assert mine.required_radius_m < alone.required_radius_m
+
+
+def test_local_cell_is_exact_far_from_the_origin():
+    """Moved 1e4 m away, the cells keep their moments: clipping and moments are relative
+    to the agent (the shifted inputs themselves are rounded to ~2e-12 m)."""
+    sensor, region = Sensor(2, 1, 1, 0.3), ConvexRegion.rectangle(10, 10)
+    shift = np.array([1e4, -1e4])
+    positions = np.random.default_rng(3).uniform(0.5, 9.5, size=(30, 2))
+    far = ConvexRegion.rectangle(10, 10, origin=shift)
+    for i in range(len(positions)):
+        others = np.delete(positions, i, axis=0)
+        near_cell = local_cell(sensor, region, positions[i], others, UniformDensity())
+        far_cell = local_cell(sensor, far, positions[i] + shift, others + shift, UniformDensity())
+        for name in ("mass", "cost", "polar"):
+            assert getattr(far_cell, name) == pytest.approx(getattr(near_cell, name), rel=1e-9)
+        np.testing.assert_allclose(far_cell.centroid - shift, near_cell.centroid, atol=1e-9)
+        np.testing.assert_array_equal(far_cell.neighbours, near_cell.neighbours)
+
+
+def test_polygon_moments_of_a_rectangle():
+    x0, y0, x1, y1 = -0.7, 0.4, 1.9, 2.5
+    moments = polygon_moments([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+    expected = (
+        (x1 - x0) * (y1 - y0),
+        (x1**2 - x0**2) / 2 * (y1 - y0),
+        (x1 - x0) * (y1**2 - y0**2) / 2,
+        (x1**3 - x0**3) / 3 * (y1 - y0),
+        (x1**2 - x0**2) * (y1**2 - y0**2) / 4,
+        (x1 - x0) * (y1**3 - y0**3) / 3,
+    )
+    assert moments == pytest.approx(expected, rel=1e-14)
+
+
+def test_clip_cell_keeps_an_uncut_polygon_and_empties_a_cut_away_one():
+    square = [(1.0, 1.0), (2.0, 1.0), (2.0, 2.0), (1.0, 2.0)]
+    assert clip_cell(square, np.zeros((0, 2))) is square
+    assert clip_cell(square, np.array([[10.0, 0.0], [0.0, -5.0]])) is square  # bisectors miss
+    assert clip_cell(square, np.array([[0.5, 0.5]])) == []  # all of it is nearer (0.5, 0.5)
+    assert clip_cell(square, np.array([[3.0, 0.0]])) == [
+        (1.0, 1.0), (1.5, 1.0), (1.5, 2.0), (1.0, 2.0)]
 
 
 def test_lloyd_converges_to_a_centroidal_configuration():

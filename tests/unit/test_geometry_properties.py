@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
+import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -17,6 +19,7 @@ from anicov.geometry import (
     local_cell,
     partition,
 )
+from anicov.geometry.partition import clip_cell
 
 from .strategies import convex_regions, mixtures, positions_in, sensors
 
@@ -138,6 +141,9 @@ def test_certified_neighbour_cell_equals_the_all_agent_cell(case, seed):
     sensor, region, positions, density = case
     full = partition(sensor, region, positions, density)
     rng = np.random.default_rng(seed)
+    # Moments are accurate to ~1e-13 of this absolutely, so a centroid to that over the mass
+    # (a Gaussian-mixture cell far in a tail holds almost nothing: see density.py).
+    scale = density.max_value * region.area * region.diameter
     for i in range(len(positions)):
         others = np.delete(positions, i, axis=0)
         distance = np.linalg.norm(others - positions[i], axis=1)
@@ -146,7 +152,8 @@ def test_certified_neighbour_cell_equals_the_all_agent_cell(case, seed):
                           known_radius_m=radius)
         if mine.certified:
             np.testing.assert_allclose(mine.mass, full.mass[i], rtol=1e-9, atol=1e-12)
-            np.testing.assert_allclose(mine.centroid, full.centroids[i], atol=1e-9)
+            np.testing.assert_allclose(mine.centroid, full.centroids[i],
+                                       atol=1e-9 + 1e-13 * scale / mine.mass)
             np.testing.assert_allclose(mine.cost, full.cost[i], rtol=1e-9, atol=1e-12)
         everyone = local_cell(sensor, region, positions[i], others, density)
         assert everyone.certified
@@ -165,3 +172,76 @@ def test_grid_method_agrees_with_exact_within_its_stated_bound(case):
     err = np.linalg.norm(grid.centroids[big] - exact.centroids[big], axis=1)
     assert np.all(err <= grid.centroid_error[big])
     assert np.all(np.abs(grid.cost - exact.cost) <= grid.cost_error)
+
+
+def _nearer_halfplane(sensor: Sensor, own: np.ndarray, other: np.ndarray) -> shapely.Polygon:
+    """``{q : ||q - own||_L <= ||q - other||_L}`` within 100 of the bisector's foot point."""
+    normal = 2 * sensor.L @ (other - own)  # the half-plane is normal . q <= offset
+    offset = other @ sensor.L @ other - own @ sensor.L @ own
+    unit = normal / np.linalg.norm(normal)
+    foot = unit * offset / np.linalg.norm(normal)
+    along, back = 100 * np.array([-unit[1], unit[0]]), 200 * unit
+    return shapely.Polygon([foot - along, foot + along, foot + along - back, foot - along - back])
+
+
+def _reference_cell(sensor, region, own, known) -> shapely.Polygon:
+    """The cell as shapely's intersection of Q with every bisector half-plane."""
+    cell = shapely.Polygon(region.vertices)
+    for other in known:
+        cell = cell.intersection(_nearer_halfplane(sensor, own, other))
+    return cell
+
+
+@PROPERTY
+@given(uniform_cases(), st.integers(0, 2**32 - 1))
+def test_local_cell_is_the_intersection_of_the_bisector_halfplanes(case, seed):
+    """The one-cell clip against an independent reference: shapely, in physical space."""
+    sensor, region, positions, density = case
+    rng = np.random.default_rng(seed)
+    for i in range(len(positions)):
+        others = np.delete(positions, i, axis=0)
+        known = others[rng.random(len(others)) < 0.7]
+        mine = local_cell(sensor, region, positions[i], known, density)
+        reference = _reference_cell(sensor, region, positions[i], known)
+        cell = shapely.Polygon(mine.cell)
+        assert cell.is_valid and shapely.is_ccw(cell.exterior)
+        # Hausdorff, not an overlay: GEOS overlays of two near-identical polygons can fail.
+        assert cell.hausdorff_distance(reference) <= 1e-9 * region.diameter
+        assert abs(cell.area - reference.area) <= 1e-10 * region.area
+        assert mine.mass == pytest.approx(density.value * reference.area, rel=1e-9)
+        np.testing.assert_allclose(mine.centroid, np.array(reference.centroid.coords[0]),
+                                   atol=1e-9 * region.diameter)
+
+
+@PROPERTY
+@given(uniform_cases(), st.integers(0, 2**32 - 1))
+def test_clip_cell_in_the_site_frame_is_the_isotropic_intersection(case, seed):
+    """clip_cell itself (site at the origin, plain Euclidean bisectors) against shapely."""
+    _, region, positions, _ = case
+    rng = np.random.default_rng(seed)
+    i = int(rng.integers(len(positions)))
+    others = np.delete(positions, i, axis=0) - positions[i]
+    cell = clip_cell((region.vertices - positions[i]).tolist(), others)
+    reference = _reference_cell(Sensor(1.0, 1.0), region.translated(-positions[i]),
+                                np.zeros(2), others)
+    polygon = shapely.Polygon(cell)
+    assert shapely.is_ccw(polygon.exterior)
+    assert polygon.hausdorff_distance(reference) <= 1e-9 * region.diameter
+    assert abs(polygon.area - reference.area) <= 1e-10 * region.area
+
+
+@PROPERTY
+@given(any_density_cases(), st.integers(0, 2**32 - 1))
+def test_local_neighbours_have_two_cell_vertices_on_their_bisector(case, seed):
+    """Against the rule evaluated on every known agent, in physical space and metric L."""
+    sensor, region, positions, density = case
+    rng = np.random.default_rng(seed)
+    for i in range(len(positions)):
+        others = np.delete(positions, i, axis=0)
+        known = others[rng.random(len(others)) < 0.7]
+        mine = local_cell(sensor, region, positions[i], known, density)
+        own_sq = sensor.distance_sq(mine.cell, positions[i])
+        other_sq = sensor.distance_sq(mine.cell[:, None, :], known[None, :, :])
+        on_bisector = np.abs(other_sq - own_sq[:, None]) <= 1e-7 * own_sq.max()
+        np.testing.assert_array_equal(mine.neighbours,
+                                      np.flatnonzero(on_bisector.sum(axis=0) >= 2))
