@@ -1,10 +1,13 @@
 """The launcher's Zenoh side: what it listens to, and the events it announces.
 
 In: agent statuses, liveliness tokens, the world's status (the sim clock) and one pose
-tile (the tracker's heartbeat: every tile gets a frame per exposure). Zenoh callbacks
-only decode and queue; :meth:`LiveFeed.drain`, called from the launcher's main thread,
-applies the queue to the :class:`~deploy.monitor.SwarmView` and the
-:class:`~deploy.monitor.SimClock`, so those are touched by one thread only.
+tile (the tracker's heartbeat: every tile gets a frame per exposure). No Python runs on
+Zenoh's threads for the frequent ones: Zenoh queues them in ring channels, which never
+block (the launcher's session is usually the run's router), and :meth:`LiveFeed.drain`,
+called from the launcher's main thread, takes them and applies them to the
+:class:`~deploy.monitor.SwarmView` and the :class:`~deploy.monitor.SimClock`, so those
+are touched by one thread only. Liveliness changes are rare and must not be lost: a
+callback queues each one, in order.
 Out: :class:`~anicov.wire.Event` on ``anicov/{swarm}/event``.
 """
 
@@ -34,6 +37,7 @@ from anicov.wire import (
 from deploy.monitor import SimClock, SwarmView
 
 log = logging.getLogger("anicov.run")
+STATUS_RING = 4096  # statuses; about 3.4 s of 60 agents at 20 Hz between two drains
 
 
 class LiveFeed:
@@ -56,35 +60,20 @@ class LiveFeed:
         self.world_seen = False
         self.poses_seen = False
         self._swarm = swarm
-        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._tokens: queue.SimpleQueue[tuple[int, bool]] = queue.SimpleQueue()
         self._drops = DropCounter(log)
-        guarded = self._drops.guarded
         self._events = session.declare_publisher(event_key(swarm))
-        self._subscriptions = [
-            session.declare_subscriber(status_wildcard(swarm), guarded(self._on_status)),
-            session.declare_subscriber(world_status_key(swarm), guarded(self._on_world)),
-            session.declare_subscriber(pose_key(swarm, 0, 0), guarded(self._on_pose)),
-            session.liveliness().declare_subscriber(alive_wildcard(swarm),
-                                                    guarded(self._on_token), history=True),
-        ]
+        # only the newest world status and pose frame matter: rings of one
+        self._statuses, self._world, self._pose = (
+            session.declare_subscriber(key, zenoh.handlers.RingChannel(capacity))
+            for key, capacity in ((status_wildcard(swarm), STATUS_RING),
+                                  (world_status_key(swarm), 1), (pose_key(swarm, 0, 0), 1)))
+        self._liveliness = session.liveliness().declare_subscriber(
+            alive_wildcard(swarm), self._drops.guarded(self._on_token), history=True)
+        self._arrived_after_s = time.monotonic()  # what the status ring holds arrived later
 
     def _decode(self, kind: type, sample: zenoh.Sample):
         return self._drops.decode(kind, sample.payload.to_bytes(), str(sample.key_expr))
-
-    def _on_status(self, sample: zenoh.Sample) -> None:
-        status = self._decode(Status, sample)
-        if status is not None:
-            self._inbox.put(("status", status, time.monotonic()))
-
-    def _on_world(self, sample: zenoh.Sample) -> None:
-        world = self._decode(WorldStatus, sample)
-        if world is not None:
-            self._inbox.put(("world", world.stamp_s, time.monotonic()))
-
-    def _on_pose(self, sample: zenoh.Sample) -> None:
-        frame = self._decode(PoseFrame, sample)
-        if frame is not None:
-            self._inbox.put(("pose", frame.stamp_s, time.monotonic()))
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         try:
@@ -92,23 +81,51 @@ class LiveFeed:
         except WireError as exc:
             self._drops.drop(exc.kind, str(exc))
             return
-        self._inbox.put(("alive", robot, sample.kind == zenoh.SampleKind.PUT))
+        self._tokens.put((robot, sample.kind == zenoh.SampleKind.PUT))
 
     def drain(self) -> None:
-        """Apply everything the callbacks queued so far (main thread)."""
+        """Apply what arrived since the last call (main thread).
+
+        Liveliness changes are applied one by one, in order. Of the statuses only the
+        newest sample of each robot's key is decoded and applied (the view keeps only the
+        newest anyway; an invalid newest one is counted and the robot keeps its previous
+        status). Arrival times are known only to the launcher's loop period (the interval
+        between two calls, :data:`deploy.launcher.WATCH_PERIOD_S` plus the loop's work):
+        a status is taken as received at the start of the previous call that emptied the
+        ring, no later than its true arrival, so one that arrived before an event marked
+        between two calls (:meth:`SwarmView.mark`) never counts as newer than the event
+        (convergence after an event is seen up to one period late); the world's and the
+        tracker's stamps are observed when taken, after their arrival, so the
+        :class:`SimClock` never runs ahead of the world.
+        """
+        now_s = time.monotonic()
         while True:
             try:
-                kind, first, second = self._inbox.get_nowait()
+                robot, alive = self._tokens.get_nowait()
             except queue.Empty:
-                return
-            if kind == "status":
-                self.view.on_status(first, second)
-            elif kind == "alive":
-                self.view.on_liveliness(first, second)
-            else:
-                self.world_seen |= kind == "world"
-                self.poses_seen |= kind == "pose"
-                self.clock.observe(first, second)
+                break
+            self.view.on_liveliness(robot, alive)
+        newest: dict[str, zenoh.Sample] = {}
+        emptied = False
+        for _ in range(STATUS_RING):  # bounded: the loop ends even under a flood
+            sample = self._statuses.try_recv()
+            if sample is None:
+                emptied = True
+                break
+            newest[str(sample.key_expr)] = sample
+        for sample in newest.values():
+            status = self._decode(Status, sample)
+            if status is not None:
+                self.view.on_status(status, self._arrived_after_s)
+        if emptied:
+            self._arrived_after_s = now_s
+        for subscriber, kind in ((self._world, WorldStatus), (self._pose, PoseFrame)):
+            sample = subscriber.try_recv()
+            message = None if sample is None else self._decode(kind, sample)
+            if message is not None:
+                self.world_seen |= kind is WorldStatus
+                self.poses_seen |= kind is PoseFrame
+                self.clock.observe(message.stamp_s, time.monotonic())
 
     def publish(self, name: str, robot: int | None = None, **detail) -> float:
         """Announce event ``name`` (``detail`` as JSON); returns its sim time, seconds."""
@@ -119,6 +136,6 @@ class LiveFeed:
 
     def close(self) -> None:
         """Undeclare the subscriptions and the publisher."""
-        for subscription in self._subscriptions:
+        for subscription in (self._statuses, self._world, self._pose, self._liveliness):
             subscription.undeclare()
         self._events.undeclare()

@@ -7,10 +7,26 @@
 - One MCAP channel per key expression (and per message kind seen on it), message
   encoding ``msgpack``, schema name = the wire message kind (``"poses"``, ``"status"``,
   ...; ``"invalid"`` for a payload that is not a wire message). The payload is stored
-  exactly as received. Liveliness changes are recorded on their token's key as the
-  msgpack map ``{"v": 1, "kind": "liveliness", "alive": true | false}``.
-- Log time and publish time are the receive time (Unix nanoseconds); the sim time of a
-  message is in its own ``stamp_s``.
+  exactly as received, unvalidated: once a key has carried a wire message, a payload
+  that starts with the same head (map header, ``"v"``, ``"kind"``; see :meth:`McapLog.kind`)
+  is filed under that kind without being unpacked, so one broken past its head is filed
+  there too (the report's decoders refuse it). Liveliness changes are recorded on their
+  token's key as the msgpack map ``{"v": 1, "kind": "liveliness", "alive": true | false}``.
+- No Python runs on Zenoh's threads: Zenoh queues the samples in ring channels (data
+  :data:`DATA_RING`, tokens :data:`TOKEN_RING` samples), and the main loop takes them in
+  batches, every :data:`POLL_S` when idle. Every message is recorded, in arrival order
+  per subscription (a batch's token changes are written before its data). Rings, not
+  FIFO channels: a full FIFO channel blocks the session's reception (both subscriptions
+  stall) and what follows is lost upstream, unseen, the newest first (``run_end``
+  too); a full ring loses the oldest samples and keeps the newest. Only a recorder
+  stalled for a ring's worth (about 10 s of a 60-robot run) loses any; a batch that
+  takes a whole ring's worth is logged as possibly lossy.
+- Log time and publish time are the receive time (Unix nanoseconds), read when the
+  sample is taken from its channel: never before its arrival, and late by at most one
+  loop cycle: :data:`POLL_S` plus the time to write the previous batch (at 3000
+  messages/s about 0.1 ms, up to about 3 ms when it completes a compressed chunk). They
+  increase in the order of the file. The sim time of a message is in its own
+  ``stamp_s``.
 - Every :data:`FLUSH_PERIOD_S` the chunk in progress is written out, so a recorder that
   dies (e.g. with a SIGKILLed launcher) leaves a readable file missing only the last
   seconds.
@@ -27,11 +43,11 @@ from __future__ import annotations
 
 import argparse
 import logging
-import queue
 import sys
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 import msgpack
 import zenoh
@@ -49,12 +65,13 @@ RUN_END_EVENT = "run_end"
 RUN_METADATA = "anicov.run"
 SCENARIO_ATTACHMENT = "scenario.toml"
 CHUNK_BYTES = 256 * 1024
-QUEUE_POLL_S = 0.1
+DATA_RING = 1 << 15  # samples; about 10 s of a 60-robot run (3000 messages/s)
+TOKEN_RING = 1 << 12  # liveliness changes
+POLL_S = 0.01
 FLUSH_PERIOD_S = 2.0
 
 
-@dataclass(frozen=True)
-class Received:
+class Received(NamedTuple):
     """One sample as it arrived: key, payload bytes, receive time (Unix ns)."""
 
     key: str
@@ -75,6 +92,21 @@ def message_kind(payload: bytes) -> str:
 def liveliness_payload(alive: bool) -> bytes:
     """The recorded form of a liveliness change."""
     return msgpack.packb({"v": WIRE_VERSION, "kind": LIVELINESS_KIND, "alive": alive})
+
+
+def wire_head(payload: bytes, kind: str) -> bytes | None:
+    """``payload``'s head up to its kind, if it starts the way the wire encoders write.
+
+    That is a msgpack map header, then ``"v": WIRE_VERSION`` and ``"kind": kind`` (as
+    :mod:`anicov.wire.messages` encodes); ``None`` for any other layout.
+    """
+    first = payload[:1]
+    header = 1 if b"\x80" <= first <= b"\x8f" else {b"\xde": 3, b"\xdf": 5}.get(first)
+    if header is None:
+        return None
+    head = payload[:header] + msgpack.packb("v") + msgpack.packb(WIRE_VERSION) \
+        + msgpack.packb("kind") + msgpack.packb(kind)
+    return head if payload.startswith(head) else None
 
 
 class McapLog:
@@ -102,11 +134,29 @@ class McapLog:
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
         self._sequence: dict[int, int] = {}
+        self._heads: dict[str, tuple[bytes, str]] = {}
         self.count = 0
+
+    def kind(self, key: str, payload: bytes) -> str:
+        """The kind a message on ``key`` is filed under.
+
+        A key carries one message type, but any payload may arrive on it: the kind of the
+        last wire message seen on the key is reused, unpacking nothing, for a payload that
+        starts with that message's :func:`wire_head`; any other payload is unpacked
+        (:func:`message_kind`, "invalid" if it is not a wire message).
+        """
+        known = self._heads.get(key)
+        if known is not None and payload.startswith(known[0]):
+            return known[1]
+        kind = message_kind(payload)
+        head = None if kind == INVALID_KIND else wire_head(payload, kind)
+        if head is not None:
+            self._heads[key] = (head, kind)
+        return kind
 
     def write(self, item: Received) -> str:
         """Append one message; returns its kind."""
-        kind = message_kind(item.payload)
+        kind = self.kind(item.key, item.payload)
         channel = self._channels.get((item.key, kind))
         if channel is None:
             schema = self._schemas.get(kind)
@@ -139,6 +189,50 @@ def event_name(item: Received, kind: str) -> str | None:
     return name if isinstance(name, str) else None
 
 
+class _Intake:
+    """One subscription's ring channel, taken from in batches.
+
+    Parameters
+    ----------
+    subscriber : zenoh.Subscriber
+        Declared with ``zenoh.handlers.RingChannel(capacity)``.
+    capacity : int
+        The ring's capacity, samples.
+    payload : callable
+        Sample -> the bytes to record.
+    """
+
+    def __init__(self, subscriber: zenoh.Subscriber, capacity: int,
+                 payload: Callable[[zenoh.Sample], bytes]) -> None:
+        self._subscriber = subscriber
+        self._capacity = capacity
+        self._payload = payload
+        self.full = 0
+
+    def take(self, batch: list[Received]) -> None:
+        """Append what is queued to ``batch``, each stamped when taken.
+
+        At most one ring's worth, so this ends even while samples arrive faster than
+        they are taken; taking that many means the ring was, or became, full: its oldest
+        samples may be lost (counted in :attr:`full`, the first time logged).
+        """
+        receive, payload = self._subscriber.try_recv, self._payload
+        for _ in range(self._capacity):
+            sample = receive()
+            if sample is None:
+                return
+            batch.append(Received(str(sample.key_expr), payload(sample), time.time_ns()))
+        self.full += 1
+        if self.full == 1:
+            log.warning("%s: a whole ring of %d samples queued; older ones may be lost "
+                        "(further ones are only counted)", self._subscriber.key_expr,
+                        self._capacity)
+
+    def undeclare(self) -> None:
+        """Undeclare the subscription (what is still queued is lost: take it first)."""
+        self._subscriber.undeclare()
+
+
 def main(out: Path, scenario: Path, swarm: str, zenoh_config: zenoh.Config,
          stop) -> int:
     """Record until ``stop`` is set or the ``run_end`` event arrives; exit code 0.
@@ -155,22 +249,23 @@ def main(out: Path, scenario: Path, swarm: str, zenoh_config: zenoh.Config,
     stop : threading.Event
         Set by SIGINT/SIGTERM.
     """
-    inbox: queue.SimpleQueue[Received] = queue.SimpleQueue()
+    alive, gone = liveliness_payload(True), liveliness_payload(False)
 
-    def on_sample(sample: zenoh.Sample) -> None:
-        inbox.put(Received(str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
-
-    def on_token(sample: zenoh.Sample) -> None:
-        alive = sample.kind == zenoh.SampleKind.PUT
-        inbox.put(Received(str(sample.key_expr), liveliness_payload(alive), time.time_ns()))
+    def token(sample: zenoh.Sample) -> bytes:
+        return alive if sample.kind == zenoh.SampleKind.PUT else gone
 
     metadata = {"swarm": swarm, "wire_version": str(WIRE_VERSION),
                 "started_unix_ns": str(time.time_ns())}
     recording = McapLog(out, metadata, scenario.read_text(encoding="utf-8"))
     with zenoh.open(zenoh_config) as session:
-        subscriber = session.declare_subscriber(f"anicov/{swarm}/**", on_sample)
-        tokens = session.liveliness().declare_subscriber(alive_wildcard(swarm), on_token,
-                                                         history=True)
+        intakes = (  # a batch's token changes first: they are rare, and order the data
+            _Intake(session.liveliness().declare_subscriber(
+                alive_wildcard(swarm), zenoh.handlers.RingChannel(TOKEN_RING), history=True),
+                TOKEN_RING, token),
+            _Intake(session.declare_subscriber(f"anicov/{swarm}/**",
+                                               zenoh.handlers.RingChannel(DATA_RING)),
+                    DATA_RING, lambda sample: sample.payload.to_bytes()),
+        )
         print(f"recording anicov/{swarm}/** to {out}", flush=True)
         ended = False
         next_flush_s = time.monotonic() + FLUSH_PERIOD_S
@@ -178,22 +273,28 @@ def main(out: Path, scenario: Path, swarm: str, zenoh_config: zenoh.Config,
             if time.monotonic() >= next_flush_s:
                 recording.flush()
                 next_flush_s += FLUSH_PERIOD_S
-            try:
-                item = inbox.get(timeout=QUEUE_POLL_S)
-            except queue.Empty:
-                continue
-            name = event_name(item, recording.write(item))
-            if name is not None:
-                # the launcher waits for this line before it acts on what follows an event
-                print(f"recorded event {name}", flush=True)
-            ended = name == RUN_END_EVENT
-        subscriber.undeclare()
-        tokens.undeclare()
-    while not inbox.empty():
-        recording.write(inbox.get())
+            batch: list[Received] = []
+            for intake in intakes:
+                intake.take(batch)
+            if not batch:
+                stop.wait(POLL_S)
+            for item in batch:
+                name = event_name(item, recording.write(item))
+                if name is not None:
+                    # the launcher waits for this line before it acts on what follows an event
+                    print(f"recorded event {name}", flush=True)
+                    ended |= name == RUN_END_EVENT
+        batch = []
+        for intake in intakes:
+            intake.take(batch)
+            intake.undeclare()
+        for item in batch:
+            recording.write(item)
     recording.close()
-    log.info("recorded %d messages to %s (%s)", recording.count, out,
-             "run ended" if ended else "stopped by signal")
+    full = sum(intake.full for intake in intakes)
+    log.info("recorded %d messages to %s (%s)%s", recording.count, out,
+             "run ended" if ended else "stopped by signal",
+             f"; {full} batches took a whole ring (possibly lossy)" if full else "")
     return 0
 
 

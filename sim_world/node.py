@@ -7,9 +7,15 @@ dynamics at the fixed physics rate on a drift-free monotonic schedule (wall peri
 steps (and one at time 0) and a :class:`~anicov.wire.WorldStatus` on
 ``anicov/{swarm}/world/status`` every ``status_period_s`` of simulation time.
 
-A robot whose newest command is older than ``command_timeout_s`` (world time since
-receipt) is halted. Bad commands (bad payload, unknown robot, wrong law, key/robot
-mismatch, out of order) are counted by kind and dropped. The config file format is in
+Zenoh queues the commands in a ring channel (no Python runs on its threads); the physics
+loop takes them at the start of each step, so a command counts as received at the world
+time of the first step it drives. A robot whose newest command is older than
+``command_timeout_s`` (world time since receipt) is halted. Bad commands (bad payload,
+unknown robot, wrong law, key/robot mismatch, out of order) are counted by kind and
+dropped. The status counters are ``steps``, ``commands`` (accepted), ``commands_lost``
+(missing from the ``seq`` run of a robot's accepted commands), ``command_ring_full``
+(steps that found the ring full: its oldest commands may be lost, see :class:`_Inbox`),
+``truth_frames`` and ``late_ticks``. The config file format is in
 :mod:`sim_world.config`; start with ``python -m sim_world --world-config FILE ...``.
 """
 
@@ -31,20 +37,49 @@ from sim_world.config import WorldConfig, load_world_config
 from sim_world.dynamics import WorldState, collisions, step
 
 log = logging.getLogger("sim_world")
+COMMAND_RING = 1 << 14  # commands; about 3.4 s of 60 robots at 80 Hz (20 Hz at time scale 4)
 
 
 class _Inbox:
-    """Command intake shared by the Zenoh callback thread and the physics loop."""
+    """The command intake of the physics loop: drained from a ring channel once per step.
+
+    Every sample is examined, in arrival order: bad ones are counted by drop kind and
+    :class:`~sim_world.commands.CommandTable` refuses the out-of-order ones, so the drop
+    counts are exact per sample. Commands are not coalesced per robot before decoding: at
+    the shipped rates a step almost never holds two commands of one robot (physics runs
+    at 5 to 20 times the control rate), and older ones skipped undecoded would leave the
+    bad ones among them uncounted.
+
+    A command is received at the world time of the step that drains it, the first step it
+    drives (its timeout runs from there). The ring keeps the newest :data:`COMMAND_RING`
+    samples and never blocks the Zenoh threads: a world stalled for more than that many
+    commands loses the oldest (bad ones among them go uncounted). :attr:`ring_full`
+    counts the steps that took a whole ring's worth (it was, or became, full: possibly
+    lost), :attr:`lost` the ``seq`` numbers skipped between two accepted commands of a
+    robot (lost on the way, or in the ring; one overtaken by a newer command counts here
+    and, when it comes, as ``out_of_order``); :attr:`accepted` the commands the table
+    took.
+
+    Parameters
+    ----------
+    config : WorldConfig
+    swarm : str
+    drops : DropCounter
+        Where bad commands are counted, by kind.
+    """
 
     def __init__(self, config: WorldConfig, swarm: str, drops: DropCounter) -> None:
         self._swarm = swarm
         self._drops = drops
-        self._lock = threading.Lock()
         self._table = CommandTable(config.initial.ids, config.model, config.command_timeout_s)
-        self.now_s = 0.0
+        self._last_seq: dict[int, int] = {}
+        self._take = drops.guarded(self._offer)
+        self._now_s = 0.0
         self.accepted = 0
+        self.lost = 0
+        self.ring_full = 0
 
-    def on_sample(self, sample: zenoh.Sample) -> None:
+    def _offer(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         try:
             key_robot = wire.robot_of_key(key, self._swarm, "cmd")
@@ -57,16 +92,36 @@ class _Inbox:
         if command.robot != key_robot:
             self._drops.drop("key_mismatch", f"{key}: carries a command for robot {command.robot}")
             return
-        with self._lock:
-            refused = self._table.offer(command, self.now_s)
-            self.accepted += refused is None
+        refused = self._table.offer(command, self._now_s)
         if refused:
             self._drops.drop(refused, f"{key}: seq {command.seq}, law {command.law!r}")
+            return
+        self.accepted += 1
+        last = self._last_seq.get(command.robot, command.seq - 1)
+        self.lost += max(0, command.seq - last - 1)  # (a restarted agent counts from 0)
+        self._last_seq[command.robot] = command.seq
 
-    def controls(self, now_s: float) -> tuple[np.ndarray, np.ndarray]:
-        with self._lock:
-            self.now_s = now_s
-            return self._table.controls(now_s)
+    def controls(self, commands: zenoh.Subscriber, now_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Take the commands queued in ``commands``' channel, then the controls at ``now_s``.
+
+        Takes at most :data:`COMMAND_RING` samples, so the drain ends even while commands
+        arrive faster than they are taken (the rest waits for the next step).
+
+        Returns
+        -------
+        controls : ndarray, shape (n, 2)
+        halted : ndarray of bool, shape (n,)
+            As :meth:`~sim_world.commands.CommandTable.controls`.
+        """
+        self._now_s = now_s
+        for _ in range(COMMAND_RING):
+            sample = commands.try_recv()
+            if sample is None:
+                break
+            self._take(sample)
+        else:
+            self.ring_full += 1
+        return self._table.controls(now_s)
 
 
 def _truth(state: WorldState, stamp_s: float, seq: int, radius_m: float) -> TruthFrame:
@@ -109,8 +164,8 @@ def main(
     with zenoh.open(zenoh_config) as session:
         truth_pub = session.declare_publisher(wire.truth_key(swarm))
         status_pub = session.declare_publisher(wire.world_status_key(swarm))
-        subscriber = session.declare_subscriber(
-            wire.cmd_wildcard(swarm), drops.guarded(inbox.on_sample)
+        commands = session.declare_subscriber(
+            wire.cmd_wildcard(swarm), zenoh.handlers.RingChannel(COMMAND_RING)
         )
         log.info(
             "world %r: %d robots, %s, %.0f Hz physics, time scale %g",
@@ -123,7 +178,7 @@ def main(
         truth_pub.put(_truth(state, 0.0, 0, config.radius_m).encode())
         ticker = Ticker(config.dt_s / config.time_scale)
         while ticker.wait(stop):
-            controls, halted = inbox.controls(steps * config.dt_s)
+            controls, halted = inbox.controls(commands, steps * config.dt_s)
             state = step(state, controls, config.dt_s, config.model, config.limits, config.region)
             steps += 1
             now_s = steps * config.dt_s
@@ -140,6 +195,8 @@ def main(
                     counters={
                         "steps": steps,
                         "commands": inbox.accepted,
+                        "commands_lost": inbox.lost,
+                        "command_ring_full": inbox.ring_full,
                         "truth_frames": steps // every + 1,
                         "late_ticks": ticker.late_ticks,
                     },
@@ -148,7 +205,7 @@ def main(
                 status_seq += 1
                 contacts.clear()
                 next_status_s += config.status_period_s
-        subscriber.undeclare()
+        commands.undeclare()
     log.info(
         "world stopped at t = %.3f s after %d steps; drops %s",
         steps * config.dt_s,

@@ -75,9 +75,13 @@ class Poses:
 
 
 class Commander:
-    """Publishes a robot's command at 20 Hz from a background thread until stopped."""
+    """Publishes a robot's command at 20 Hz from a background thread until stopped.
+
+    ``sent`` counts the commands published (their ``seq`` runs 0, 1, ...).
+    """
 
     def __init__(self, router, swarm, robot, **velocity):
+        self.sent = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(
             target=self._run, args=(router.session, swarm, robot, velocity), daemon=True
@@ -92,6 +96,7 @@ class Commander:
             )
             session.put(wire.cmd_key(swarm, robot), command.encode())
             seq += 1
+            self.sent = seq
 
     def __enter__(self):
         self._thread.start()
@@ -128,13 +133,22 @@ def test_world_and_tracker_single_integrator(tmp_path, spawn, zenoh_router, swar
         assert abs(mx - x) <= PIXEL_M and abs(my - y) <= PIXEL_M
 
     # A commanded robot moves in the commanded direction, into the next tile.
-    with Commander(zenoh_router, swarm, 0, vx_m_s=0.4, vy_m_s=0.0):
+    with Commander(zenoh_router, swarm, 0, vx_m_s=0.4, vy_m_s=0.0) as commander:
         wait_for(
             lambda: poses.robot(0)[1] == (2, 1) and poses.robot(0)[2] > 2.3,
             15.0,
             "robot 0 to drive +x into tile (2, 1)",
             abort=spawn.died,
         )
+    # Every command was taken from the world's channel and accepted; none went missing.
+    wait_for(
+        lambda: status.latest().counters["commands"] == commander.sent,
+        5.0,
+        f"the world to count the {commander.sent} commands sent",
+        abort=spawn.died,
+    )
+    counters = status.latest().counters
+    assert counters["commands_lost"] == 0 and counters["command_ring_full"] == 0, counters
     _, _, x, y, _ = poses.robot(0)
     assert abs(y - 1.5) <= PIXEL_M
     _, _, x1, y1, _ = poses.robot(1)

@@ -11,6 +11,7 @@ import argparse
 import json
 import sys
 
+import msgpack
 import numpy as np
 import pytest
 
@@ -145,6 +146,29 @@ def test_a_recording_cut_short_still_reads(tmp_path):
     recording = read_recording(tmp_path / "run.mcap")
     assert not recording.complete
     assert len(recording.truth.sim_s) > 0
+
+
+def test_payloads_are_filed_by_kind_and_bad_ones_are_counted_on_reading(tmp_path):
+    log = McapLog(tmp_path / "run.mcap", {"swarm": SWARM}, SCENARIO)
+    key = f"anicov/{SWARM}/status/0"
+    status = Status(robot=0, seq=0, stamp_s=0.0, position=[0.2, 0.2], centroid=[0.2, 0.2],
+                    mass=1.0, cost=0.1, cell=np.zeros((0, 2)), neighbours=[1], certified=True,
+                    converged=False, stale=False, drops={}, rate_hz=10.0).encode()
+    filed = [log.write(Received(key, payload, ns(0.1 * k))) for k, payload in enumerate([
+        status,
+        b"\x93garbage",  # not a wire message, on a key that carried statuses
+        msgpack.packb({"kind": "status", "v": 1}),  # another layout: unpacked to find out
+        status[:-1],  # the head of a status: filed under its kind without being unpacked
+        status,
+    ])]
+    assert filed == ["status", "invalid", "status", "status", "status"]
+    truth = TruthFrame(stamp_s=0.0, seq=0, radius_m=0.05, ids=[0, 1, 2], x_m=[0.2, 0.4, 0.3],
+                       y_m=[0.2, 0.3, 0.6], theta_rad=[0, 0, 0])
+    log.write(Received(f"anicov/{SWARM}/truth", truth.encode(), ns(0.0)))
+    log.close()
+    recording = read_recording(tmp_path / "run.mcap")
+    assert recording.counts == {"status": 4, "invalid": 1, "truth": 1, "undecodable": 2}
+    assert len(recording.statuses) == 2
 
 
 def test_a_folder_without_a_recording_is_a_clear_error(tmp_path, capsys):
