@@ -18,7 +18,7 @@ agent's monotonic clock) converts them to the agent's clock. Format (units in th
             {"kind": "unicycle", "k_v": 0.5, "k_omega": 0.5},  # 1/s each (eqs. 24-25)
      "control_rate_hz": 20,                       # command rate
      "status_rate_hz": 5,                         # default: min(5, control_rate_hz)
-     "pose_queue_frames": 4,                      # frames kept per tile between ticks
+     "pose_queue_frames": 1,                      # frames kept per tile between ticks
      "time_scale": 1.0,                           # sim seconds per agent-clock second
      "pose_timeout_s": 0.5,                       # own pose older -> zero, stale
      "converge_threshold_m": 0.02,                # 0 disables the converged stop
@@ -173,7 +173,7 @@ class AgentConfig:
     general: bool = False
     control_rate_hz: float = 20.0
     status_rate_hz: float = 5.0
-    pose_queue_frames: int = 4
+    pose_queue_frames: int = 1
     time_scale: float = 1.0
     pose_timeout_s: float = 0.5
     converge_threshold_m: float = 0.0
@@ -260,7 +260,7 @@ def parse_agent_config(
             source, "status_rate_hz", min(DEFAULT_STATUS_RATE_HZ, control_rate_hz)
         ),
         pose_queue_frames=fields.integer(
-            source.get("pose_queue_frames", 4), "pose_queue_frames", minimum=1, maximum=100_000
+            source.get("pose_queue_frames", 1), "pose_queue_frames", minimum=1, maximum=100_000
         ),
         time_scale=_positive(source, "time_scale", 1.0),
         pose_timeout_s=_positive(source, "pose_timeout_s", 0.5),

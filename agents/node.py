@@ -14,8 +14,10 @@ Inbound:
   counts only while its token is present; a vanished token drops it from the partition.
 
 Every pose sample taken and every liveliness sample is counted, with its payload bytes,
-by channel (``poses``, ``alive``); the status carries the cumulative counts
-(``rx_messages``, ``rx_bytes``).
+by channel (``poses``, ``alive``); so are the frames a ring overwrote before the tick
+could take them (``poses_superseded``: from the gaps in a tile's frame numbers, bytes at
+the size of the frame taken). Delivered pose traffic is ``poses + poses_superseded``.
+The status carries the cumulative counts (``rx_messages``, ``rx_bytes``).
 
 Outbound, every control tick on a drift-free schedule (main thread), from the first own
 pose on: ``anicov/{swarm}/cmd/{robot}`` (:class:`~anicov.wire.Command`); and
@@ -75,10 +77,10 @@ class InboundCounter:
         self._messages: dict[str, int] = {}
         self._bytes: dict[str, int] = {}
 
-    def count(self, channel: str, size_bytes: int) -> None:
-        """Count one sample of ``size_bytes`` payload bytes on ``channel``."""
+    def count(self, channel: str, size_bytes: int, messages: int = 1) -> None:
+        """Count ``messages`` samples of ``size_bytes`` payload bytes in all on ``channel``."""
         with self._lock:
-            self._messages[channel] = self._messages.get(channel, 0) + 1
+            self._messages[channel] = self._messages.get(channel, 0) + messages
             self._bytes[channel] = self._bytes.get(channel, 0) + size_bytes
 
     def snapshot(self) -> tuple[dict[str, int], dict[str, int]]:
@@ -134,6 +136,8 @@ class AgentNode:
         self._all_tiles = len(grid.all_tiles())
         # Key: a tile, or None for the every-tile subscription; at most one kind at a time.
         self._pose_subs: dict[Tile | None, zenoh.Subscriber] = {}
+        # Newest frame number taken per tile since its subscription was declared.
+        self._taken_seq: dict[Tile, int] = {}
         self._scope(None)
         self._take_pose = self.drops.guarded(self._take_pose_unguarded)
         self._taken_s = clock()  # the receive time of the samples being taken
@@ -172,23 +176,33 @@ class AgentNode:
         one control period, far below ``pose_timeout_s``.
         """
         self._taken_s = now_s
-        for subscriber in self._pose_subs.values():
+        for tile, subscriber in self._pose_subs.items():
             while (sample := subscriber.try_recv()) is not None:
-                self._take_pose(sample)
+                self._take_pose((tile, sample))
 
-    def _take_pose_unguarded(self, sample: zenoh.Sample) -> None:
+    def _take_pose_unguarded(self, item: tuple[Tile | None, zenoh.Sample]) -> None:
+        """Decode and store one sample of ``tile``'s subscription (None: the wildcard's)."""
+        tile, sample = item
         payload = sample.payload.to_bytes()
         self.inbound.count("poses", len(payload))
         key = str(sample.key_expr)
-        try:
-            tile = tile_of_key(key, self._config.swarm)
-        except WireError as exc:
-            self.drops.drop(exc.kind, str(exc))
-            return
+        if tile is None:
+            try:
+                tile = tile_of_key(key, self._config.swarm)
+            except WireError as exc:
+                self.drops.drop(exc.kind, str(exc))
+                return
         frame = self.drops.decode(PoseFrame, payload, key)
-        if frame is not None:
-            with self._lock:
-                self._book.add(tile, frame, self._taken_s)
+        if frame is None:
+            return
+        last_seq = self._taken_seq.get(tile)
+        if last_seq is not None and frame.seq > last_seq + 1:
+            # Frames the one-slot ring overwrote unseen (every tile gets every frame).
+            superseded = frame.seq - last_seq - 1
+            self.inbound.count("poses_superseded", superseded * len(payload), superseded)
+        self._taken_seq[tile] = max(frame.seq, last_seq or 0)
+        with self._lock:
+            self._book.add(tile, frame, self._taken_s)
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -245,8 +259,10 @@ class AgentNode:
         for tile in added:
             if tile is None:
                 key, ring = pose_wildcard(swarm), RingChannel(depth * self._all_tiles)
+                self._taken_seq.clear()
             else:
                 key, ring = pose_key(swarm, *tile), RingChannel(depth)
+                self._taken_seq.pop(tile, None)
             self._pose_subs[tile] = self._session.declare_subscriber(key, ring)
         for tile in removed:
             self._pose_subs.pop(tile).undeclare()

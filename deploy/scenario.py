@@ -350,7 +350,7 @@ def _agent(table: Table, model: str) -> AgentLaw:
     control_rate = table.number("control_rate_hz", 20.0, positive=True)
     status_rate = table.number("status_rate_hz", min(DEFAULT_STATUS_RATE_HZ, control_rate),
                                positive=True)
-    queue = table.integer("pose_queue_frames", 4, minimum=1, maximum=100_000)
+    queue = table.integer("pose_queue_frames", 1, minimum=1, maximum=100_000)
     pose_timeout = table.number("pose_timeout_s", 0.5, positive=True)
     threshold = table.number("converge_threshold_m", 0.01, positive=True)
     respawn = table.boolean("respawn", False)

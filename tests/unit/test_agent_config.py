@@ -37,7 +37,7 @@ def test_defaults():
     assert config.sensor == Sensor(2, 1, 1, 0) and not config.general
     assert (config.control_rate_hz, config.status_rate_hz) == (20.0, 5.0)
     assert parse(control_rate_hz=2.0).status_rate_hz == 2.0  # never above the control rate
-    assert config.pose_queue_frames == 4
+    assert config.pose_queue_frames == 1
     assert config.initial_radius_m == 0.5
     assert config.max_speed_m_s == math.inf and config.max_turn_rate_rad_s == math.inf
     assert config.converge_threshold_m == 0.0 and config.time_scale == 1.0
