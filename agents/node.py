@@ -136,6 +136,7 @@ class AgentNode:
         self._all_tiles = len(grid.all_tiles())
         # Key: a tile, or None for the every-tile subscription; at most one kind at a time.
         self._pose_subs: dict[Tile | None, zenoh.Subscriber] = {}
+        self._tile_keys = {tile: pose_key(config.swarm, *tile) for tile in grid.all_tiles()}
         # Newest frame number taken per tile since its subscription was declared.
         self._taken_seq: dict[Tile, int] = {}
         self._scope(None)
@@ -185,8 +186,10 @@ class AgentNode:
         tile, sample = item
         payload = sample.payload.to_bytes()
         self.inbound.count("poses", len(payload))
-        key = str(sample.key_expr)
-        if tile is None:
+        if tile is not None:
+            key = self._tile_keys[tile]
+        else:
+            key = str(sample.key_expr)
             try:
                 tile = tile_of_key(key, self._config.swarm)
             except WireError as exc:
@@ -261,7 +264,7 @@ class AgentNode:
                 key, ring = pose_wildcard(swarm), RingChannel(depth * self._all_tiles)
                 self._taken_seq.clear()
             else:
-                key, ring = pose_key(swarm, *tile), RingChannel(depth)
+                key, ring = self._tile_keys[tile], RingChannel(depth)
                 self._taken_seq.pop(tile, None)
             self._pose_subs[tile] = self._session.declare_subscriber(key, ring)
         for tile in removed:
