@@ -23,6 +23,7 @@ from .sensor import Sensor
 
 _MIRROR_ALL_BELOW = 160  # sites x edges under which mirroring everything beats two passes
 _ON_BOUNDARY = 1e-9  # a site this close (relative to Q's diameter) to an edge line is on it
+_NEAR_PARALLEL = 1e-2  # sine of the angle under which two edge lines are almost parallel
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,31 +95,51 @@ def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
     its original to a point of the region, so the cells of the augmented Qhull diagram
     are exactly the clipped cells. With few sites, every site is mirrored across every
     edge in one pass; otherwise a first pass, with four far guard sites bounding every
-    cell, finds which edges each cell crosses. A site on an edge line would coincide
-    with its mirror; its cell is clipped directly (:func:`clip_cell`) instead.
+    cell, finds which edges each cell crosses. Only a site's own mirrors bound its cell.
+
+    Two cases are ill-conditioned for Qhull, and those cells are clipped directly
+    (:func:`clip_cell`, exact in the site's frame) instead, their sites mirrored nowhere:
+    a site on an edge line (it would coincide with its mirror), and a cell that crosses
+    two almost parallel edge lines (less than ~1e-2 rad apart, as at a vertex that barely
+    turns). Its two mirrors then almost coincide, and the cell's corner where the lines
+    meet is their intersection at that small angle, found by Qhull only to
+    ``~eps |z| / angle``; Qhull may even merge the two mirrors and lose one line. Such
+    regions take the two-pass route, to know which cells cross which edges.
     """
     n = len(sites)
     if n <= 2 or _collinear(sites):
         return PolygonSoup.from_polygons([_clipped(region, sites, i) for i in range(n)])
     signed = sites @ region.normals.T - region.offsets  # (n, k), <= 0 inside
-    on_boundary = np.any(signed > -_ON_BOUNDARY * region.diameter, axis=1)
+    exact = np.any(signed > -_ON_BOUNDARY * region.diameter, axis=1)  # on an edge line
+    parallel = _near_parallel_edges(region)
     far = 10.0 * (region.diameter + float(np.max(np.abs(region.vertices))))
     guards = np.array([[-far, -far], [far, -far], [far, far], [-far, far]])
-    if n * len(region.offsets) <= _MIRROR_ALL_BELOW:
+    if n * len(region.offsets) <= _MIRROR_ALL_BELOW and not len(parallel):
         crosses = np.ones_like(signed, dtype=bool)
     else:
         guarded = PolygonSoup(*_cells_of(np.concatenate([sites, guards]), n))
         outside = (guarded.vertices @ region.normals.T - region.offsets) > 0  # (V, k)
         crosses = guarded.sum_by_polygon(outside) > 0  # (n, k)
-    site_idx, edge_idx = np.nonzero(crosses & ~on_boundary[:, None])
+        # Two almost coincident mirrors (see above): clip that cell instead.
+        exact |= np.any(crosses[:, parallel[:, 0]] & crosses[:, parallel[:, 1]], axis=1)
+    site_idx, edge_idx = np.nonzero(crosses & ~exact[:, None])
     mirrors = sites[site_idx] - 2 * signed[site_idx, edge_idx, None] * region.normals[edge_idx]
     cells = PolygonSoup.from_flat(*_cells_of(np.concatenate([sites, guards, mirrors]), n))
-    if not np.any(on_boundary):
+    if not np.any(exact):
         return cells
     polygons = cells.polygons()
-    for i in np.flatnonzero(on_boundary):
+    for i in np.flatnonzero(exact):
         polygons[i] = _clipped(region, sites, i)
     return PolygonSoup.from_polygons(polygons)
+
+
+def _near_parallel_edges(region: ConvexRegion) -> np.ndarray:
+    """Pairs (p, 2) of edges ``i < j`` whose outward normals are less than ~1e-2 rad apart."""
+    normals = region.normals
+    cross = np.abs(normals[:, None, 0] * normals[None, :, 1]
+                   - normals[:, None, 1] * normals[None, :, 0])
+    close = (cross < _NEAR_PARALLEL) & (normals @ normals.T > 0)
+    return np.argwhere(np.triu(close, 1))
 
 
 def _clipped(region: ConvexRegion, sites: np.ndarray, i: int) -> np.ndarray:

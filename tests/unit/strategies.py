@@ -20,7 +20,37 @@ def sensors(draw) -> Sensor:
 
 @st.composite
 def convex_regions(draw) -> ConvexRegion:
-    """Convex hull of 3 to 10 random points in [0, 10]^2 with a non-trivial area."""
+    """Convex hull of 3 to 10 random points in [0, 10]^2 with a non-trivial area; half of
+    them with one edge bent outwards through vertices that barely turn."""
+    region = draw(_hulls())
+    return draw(_bent(region)) if draw(st.booleans()) else region
+
+
+@st.composite
+def _bent(draw, region: ConvexRegion) -> ConvexRegion:
+    """``region`` with one to three vertices added on a flat arc over one of its edges.
+
+    The arc rises ``10**-9`` to ``10**-2`` of the edge's length, so the new vertices turn
+    by ~1e-9 (dropped as collinear) to ~1e-2 rad: almost parallel edge lines, adjacent or
+    not, which random hulls only rarely have.
+    """
+    vertices = region.vertices
+    edge = draw(st.integers(0, len(vertices) - 1))
+    start, end = vertices[edge], vertices[(edge + 1) % len(vertices)]
+    rise = 10 ** draw(st.floats(-9, -2)) * float(np.linalg.norm(end - start))
+    along = np.sort(draw(st.lists(st.floats(0.05, 0.95), min_size=1, max_size=3,
+                                  unique=True)))
+    assume(np.all(np.diff(along) > 0.02))
+    arc = (start + along[:, None] * (end - start)
+           + (4 * rise * along * (1 - along))[:, None] * region.normals[edge])
+    try:
+        return ConvexRegion(np.insert(vertices, edge + 1, arc, axis=0))
+    except ValueError:  # a neighbouring vertex that turned less than the arc's slope
+        assume(False)
+
+
+@st.composite
+def _hulls(draw) -> ConvexRegion:
     count = draw(st.integers(3, 10))
     points = np.array(draw(st.lists(st.tuples(st.floats(0, 10, **finite),
                                               st.floats(0, 10, **finite)),

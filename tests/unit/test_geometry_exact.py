@@ -189,6 +189,29 @@ def test_collinear_agents_get_exact_strips():
     np.testing.assert_allclose(cells.mass, [1, 1, 1], rtol=1e-14)
 
 
+@pytest.mark.parametrize("count", [3, 12, 60])  # one Qhull pass, and two (n x edges > 160)
+@pytest.mark.parametrize("drop", [5e-8, 1e-7, 1e-6])
+def test_cells_are_exact_at_a_vertex_that_barely_turns(count, drop):
+    # The bottom edge bends by ~4 drop / 10 rad at (5, -drop), just above the 1e-8 rad under
+    # which a vertex is dropped as collinear. Mirrored across both almost parallel halves,
+    # a site got two almost coincident mirrors, and Qhull's corner at the bend was ~5e-9 off.
+    region = ConvexRegion([[0, 0], [5, -drop], [10, 0], [10, 6], [0, 6]])
+    rng = np.random.default_rng(7)
+    near = [5, 0] + rng.uniform([-2, 1e-3], [2, 0.5], (count // 2, 2))  # cells at the bend
+    spread = rng.uniform([0.5, 0.5], [9.5, 5.5], (count - count // 2, 2))
+    positions = np.concatenate([near, spread])
+    sensor = Sensor(2.0, 0.5, 1.0, 0.3)
+    cells = partition(sensor, region, positions, UniformDensity())
+    z, solution_region = sensor.to_solution(positions), region.transformed(sensor.F)
+    for i, cell in enumerate(cells.cells):
+        exact = np.array(clip_cell((solution_region.vertices - z[i]).tolist(),
+                                   np.delete(z, i, axis=0) - z[i])) + z[i]
+        gap = np.linalg.norm(sensor.to_solution(cell)[:, None] - exact[None], axis=2)
+        assert gap.shape[0] == gap.shape[1]
+        assert max(gap.min(axis=0).max(), gap.min(axis=1).max()) <= 1e-12 * region.diameter
+    assert cells.mass.sum() == pytest.approx(region.area, rel=1e-13)
+
+
 def test_local_cell_needs_the_neighbours_that_cut_it():
     sensor, region = Sensor(2, 1, 1, 0.3), ConvexRegion.rectangle(10, 10)
     rng = np.random.default_rng(7)

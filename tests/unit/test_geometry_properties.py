@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from anicov.geometry import (
+    ConvexRegion,
     GaussianBump,
     GaussianMixture,
     PolygonSoup,
@@ -24,6 +25,43 @@ from anicov.geometry.partition import clip_cell
 from .strategies import convex_regions, mixtures, positions_in, sensors
 
 PROPERTY = settings(max_examples=60, deadline=None)
+UNIFORM = UniformDensity()
+
+# Cases that random seeds found failing, kept as @example regressions (positions rounded
+# as hypothesis printed them; each still failed before its fix). BENT_*: a vertex turning
+# just above the 1e-8 rad collinearity cutoff, where the Qhull partition put the corner
+# of a cell off by ~1e-8 (two almost coincident mirror sites) before it clipped those
+# cells directly.
+BENT_VORONOI = (Sensor(a=2.0, b=0.5, c=1.0, theta=1.0),
+                ConvexRegion([[0, 0], [1, 0], [7, 1e-7], [0, 4]]),
+                np.array([[4.45873181, 1.07914686], [0.28681467, 0.06611054],
+                          [5.71097488, 0.010954], [6.00182994, 0.1343423]]), UNIFORM)
+BENT_OUTSIDE = (Sensor(a=2.0, b=0.625, c=1.0, theta=0.375),  # a cell corner outside Q
+                ConvexRegion([[0, 0], [4, 0], [9, 1e-7], [0, 4]]),
+                np.array([[5.73265519, 1.07914686], [0.36876172, 0.06611054],
+                          [7.34268199, 0.010954]]), UNIFORM)
+BENT_MASS = (Sensor(a=1.0, b=2.0, c=1.0, theta=0.0),
+             ConvexRegion([[0, 1], [4, 1e-8], [4.5, 0], [5, 0], [0, 2]]),
+             np.array([[3.18480844, 0.53957343], [4.07926777, 0.005477],
+                       [4.28702138, 0.06717115]]), UNIFORM)
+BENT_MOVED = (Sensor(a=1.90625, b=2.8125, c=1.0, theta=3.0),
+              ConvexRegion([[0, 9.75], [1, 0], [3.5625, 0], [5.6875, 5.96046448e-08]]),
+              np.array([[3.6227196, 2.63042046], [4.64016709, 0.02670038],
+                        [4.87648682, 0.32745936], [4.14991535, 1.7126423]]), UNIFORM)
+# A Gaussian-mixture cell far in the tail: its mass is rounding noise, 0 or negative.
+TAIL_TRIANGLE = ConvexRegion([[3, 0], [0, 2], [0, 0]])
+TAIL_POSITIONS = np.array([[1.91088506, 0.53957343], [0.12292057, 0.03305527],
+                           [2.44756066, 0.005477]])
+TAIL_ZERO = (Sensor(1.0, 1.0), TAIL_TRIANGLE, TAIL_POSITIONS, GaussianMixture(0.0, (
+    GaussianBump(1.0, (0.0, 0.0), ((0.0478515625, 0.0), (0.0, 1.0))),)))
+TAIL_NEGATIVE = (Sensor(1.0, 1.0), TAIL_TRIANGLE, TAIL_POSITIONS, GaussianMixture(0.0, (
+    GaussianBump(1.0, (0.0, 3.0), ((1.0, 0.0), (0.0, 0.0625))),)))
+# Subnormal vertex coordinates: GEOS, the reference, lost a corner of a cell.
+SUBNORMAL = (Sensor(1.0, 1.0), ConvexRegion([[0, 2], [0, 2.22507386e-311],
+                                             [3, 2.22507386e-311]]),
+             np.array([[1.91088506, 0.53957343], [0.12292057, 0.03305527],
+                       [2.44756066, 0.005477], [2.57221283, 0.06717115],
+                       [2.18896634, 0.35131124]]), UNIFORM)
 
 
 def _rotation(angle: float) -> np.ndarray:
@@ -45,6 +83,7 @@ def any_density_cases(draw):
 
 @PROPERTY
 @given(any_density_cases())
+@example(BENT_MASS)
 def test_cell_masses_sum_to_the_mass_of_the_region(case):
     sensor, region, positions, density = case
     cells = partition(sensor, region, positions, density)
@@ -69,6 +108,8 @@ def test_every_centroid_lies_in_its_cell(case):
 
 @PROPERTY
 @given(any_density_cases())
+@example(BENT_VORONOI)
+@example(BENT_OUTSIDE)
 def test_cells_are_the_anisotropic_voronoi_cells(case):
     """Each cell's vertices are no farther, in the sensor metric, from its own agent."""
     sensor, region, positions, density = case
@@ -78,6 +119,26 @@ def test_cells_are_the_anisotropic_voronoi_cells(case):
         others = sensor.distance_sq(cell[:, None, :], positions[None, :, :])
         assert np.all(own <= others.min(axis=1) + 1e-9 * (1 + own))
         assert np.all(region.contains(cell, tol=1e-9))
+
+
+@PROPERTY
+@given(uniform_cases())
+@example(BENT_VORONOI)
+def test_partition_cells_are_the_one_cell_clips(case):
+    """The Qhull partition against clip_cell, cell by cell (``local_cell`` with everyone).
+
+    Both are exact to ~1e-14 of Q's size; 1e-11 leaves room for an ill-conditioned
+    corner. On bent edges (see ``convex_regions``) the Qhull-only partition was off by up
+    to ~1e-9 and failed this in most runs.
+    """
+    sensor, region, positions, density = case
+    cells = partition(sensor, region, positions, density)
+    for i in range(len(positions)):
+        mine = local_cell(sensor, region, positions[i], np.delete(positions, i, axis=0),
+                          density)
+        assert abs(mine.mass - cells.mass[i]) <= 1e-11 * region.area
+        np.testing.assert_allclose(mine.centroid, cells.centroids[i],
+                                   atol=1e-11 * region.diameter)
 
 
 @PROPERTY
@@ -114,6 +175,7 @@ def test_anisotropic_equals_isotropic_in_solution_space_mapped_back(case):
 
 @PROPERTY
 @given(any_density_cases(), st.floats(-np.pi, np.pi), st.floats(-5, 5), st.floats(-5, 5))
+@example(BENT_MOVED, 0.0, 0.0, 1.0)
 def test_invariant_under_a_rigid_motion_of_everything(case, angle, dx, dy):
     sensor, region, positions, density = case
     rot, shift = _rotation(angle), np.array([dx, dy])
@@ -137,6 +199,8 @@ def test_invariant_under_a_rigid_motion_of_everything(case, angle, dx, dy):
 
 @PROPERTY
 @given(any_density_cases(), st.integers(0, 2**32 - 1))
+@example(TAIL_ZERO, 2)
+@example(TAIL_NEGATIVE, 2)
 def test_certified_neighbour_cell_equals_the_all_agent_cell(case, seed):
     sensor, region, positions, density = case
     full = partition(sensor, region, positions, density)
@@ -144,6 +208,7 @@ def test_certified_neighbour_cell_equals_the_all_agent_cell(case, seed):
     # Moments are accurate to ~1e-13 of this absolutely, so a centroid to that over the mass
     # (a Gaussian-mixture cell far in a tail holds almost nothing: see density.py).
     scale = density.max_value * region.area * region.diameter
+    areas = full.soup.signed_areas()
     for i in range(len(positions)):
         others = np.delete(positions, i, axis=0)
         distance = np.linalg.norm(others - positions[i], axis=1)
@@ -152,8 +217,13 @@ def test_certified_neighbour_cell_equals_the_all_agent_cell(case, seed):
                           known_radius_m=radius)
         if mine.certified:
             np.testing.assert_allclose(mine.mass, full.mass[i], rtol=1e-9, atol=1e-12)
+            # Below 1e-13 of max_value x its area a cell's mass is noise (it may be 0 or
+            # negative) and its centroid the area centroid; where the two computations
+            # fall on either side of that, the bound is the cell's size, as here.
+            negligible = 1e-13 * density.max_value * areas[i]
             np.testing.assert_allclose(mine.centroid, full.centroids[i],
-                                       atol=1e-9 + 1e-13 * scale / mine.mass)
+                                       atol=1e-9 + 1e-13 * scale / max(abs(mine.mass),
+                                                                       negligible))
             np.testing.assert_allclose(mine.cost, full.cost[i], rtol=1e-9, atol=1e-12)
         everyone = local_cell(sensor, region, positions[i], others, density)
         assert everyone.certified
@@ -185,8 +255,14 @@ def _nearer_halfplane(sensor: Sensor, own: np.ndarray, other: np.ndarray) -> sha
 
 
 def _reference_cell(sensor, region, own, known) -> shapely.Polygon:
-    """The cell as shapely's intersection of Q with every bisector half-plane."""
-    cell = shapely.Polygon(region.vertices)
+    """The cell as shapely's intersection of Q with every bisector half-plane.
+
+    Subnormal coordinates (hypothesis draws 2.2e-311) are flushed to 0 first: GEOS
+    overlays mishandle them (a whole corner of the cell went missing), and the shift is
+    far below every tolerance.
+    """
+    vertices = np.where(np.abs(region.vertices) < np.finfo(float).tiny, 0.0, region.vertices)
+    cell = shapely.Polygon(vertices)
     for other in known:
         cell = cell.intersection(_nearer_halfplane(sensor, own, other))
     return cell
@@ -194,6 +270,7 @@ def _reference_cell(sensor, region, own, known) -> shapely.Polygon:
 
 @PROPERTY
 @given(uniform_cases(), st.integers(0, 2**32 - 1))
+@example(SUBNORMAL, 0)
 def test_local_cell_is_the_intersection_of_the_bisector_halfplanes(case, seed):
     """The one-cell clip against an independent reference: shapely, in physical space."""
     sensor, region, positions, density = case
