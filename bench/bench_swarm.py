@@ -6,13 +6,24 @@ N agents, tracker, world, each a separate OS process, and the report at the end)
 generated scenario at a FIXED robot density: the region is a square of area
 ``N / density`` (10 x 10 m for 60 robots at 0.6 robots/m^2), the pose tiles have a fixed
 side, robots start at seeded uniform random positions over the whole region, single
-integrators, uniform density, tracker noise off, ``time_scale = 1``.
+integrators, uniform density, tracker noise off, ``time_scale = 1``, the agents at
+``--control-rate`` (default 12 Hz: the target is >= 10 Hz, and at 20 Hz this 2-core
+machine saturates at N = 60) with the status rate and pose queue of the scenario defaults
+(statuses at 5 Hz and on every change of neighbours or flags; one pose frame kept per
+tile).
+
+An agent takes its poses at its control ticks (:mod:`agents.node`): each pose-tile
+subscription is a Zenoh ring of ``pose_queue_frames`` samples (one by default), filled by
+Zenoh's threads without Python; each tick takes what waits there (so at most one sample
+per tile per tick), decodes it into the pose book and counts the frames the ring
+overwrote unseen as superseded.
 
 The benchmark process hosts the Zenoh router itself (a router-mode session on a free
 loopback port, as the launcher would) and runs the launcher in a child process pointed at
 it (``connect``), so the measuring process holds nothing but the router and three
-subscribers whose callbacks only stamp and store each sample:
-``anicov/{swarm}/poses/*/*``, ``cmd/*`` and ``status/*``.
+subscribers, ``anicov/{swarm}/poses/*/*``, ``cmd/*`` and ``status/*``. Unlike the
+system's processes these are callbacks, on purpose: each only stamps the sample's arrival
+time and stores it, which a ring drained later could not do.
 
 A few agents per run (``--listen-all``, robots 0, 1, ...) get ``listen_all_tiles = true``
 in their config: they subscribe to every pose tile, the unscoped alternative, side by
@@ -36,22 +47,30 @@ first pose frame the benchmark receives, i.e. from the world's start):
   them) of every agent process, found by its command line (its config file in the run
   folder); the same for the world, tracker, recorder, launcher and this process; the CPU of
   each agent's threads by thread name (where the time goes: main thread = control ticks,
-  Zenoh threads = sample callbacks and transport);
+  i.e. taking and decoding the poses, deciding, publishing; Zenoh threads = transport,
+  filling the rings, the rare liveliness callbacks);
 - inbound traffic of an agent: the difference of the cumulative ``rx_messages`` /
-  ``rx_bytes`` of its first and last status in the window (counted by the agent itself on
-  every inbound sample: pose tiles and liveliness), divided by the time between those two
-  statuses' arrivals.
+  ``rx_bytes`` of its first and last status in the window, divided by the time between
+  those two statuses' arrivals. The agent counts by channel: ``poses`` (samples taken at
+  its ticks), ``poses_superseded`` (overwritten in a ring before a tick, from the gaps in
+  the frame numbers) and ``alive``. Their sum, ``rx_msgs_per_s``, is every sample Zenoh
+  delivered to the agent; ``rx_msgs_per_s_poses`` the pose samples delivered (taken +
+  superseded) and ``rx_msgs_per_s_taken`` those it decoded (:data:`RX_FIGURES`; the same
+  for ``rx_bytes_per_s``).
 
 Besides the processes, load-independent figures:
 
 - the tile model (:func:`scoping_model`): each agent's own core asked which tiles it
   needs at the converged configuration, for the run sizes and larger ones no machine
-  here can run as processes (``--model-sizes``); times the camera rate, that is its
-  inbound pose traffic when the pipeline keeps up;
+  here can run as processes (``--model-sizes``); times the camera rate, that is the pose
+  traffic delivered to it when the pipeline keeps up;
 - the replay (:func:`replay_agent`): at ``--profile-sizes``, the median-CPU scoped agent's
-  code is fed what it received, timed in thread CPU time and under cProfile;
-- the demand estimate (:func:`demand`): those per-sample and per-tick costs times the
-  model's traffic: the CPU the agents would need at full rate.
+  code is fed the pose samples of the window as its rings would hold them (the newest of
+  each tile it listens to, taken at each control tick), timed in thread CPU time and
+  under cProfile: cost per taken sample and per tick;
+- the demand estimate (:func:`demand`): those costs times the model's taken samples
+  (tiles x min(camera rate, control rate)) and ticks, plus the rest of the measured CPU
+  per delivered sample: the CPU the agents would need at full rate.
 
 The machine is shared: before each run the benchmark waits (``--quiet``) for the other
 load to drop, and it reports the CPU used outside the run during every window. A run whose
@@ -112,6 +131,13 @@ TRAFFIC_REFERENCE_N = 100
 STOP_GRACE_S = 10.0  # wall seconds the run may take to end by itself after the window
 QUIET_BUSY_PCT = 25.0  # a run starts once the machine's other load is below this...
 QUIET_TIMEOUT_S = 45.0  # ...or after this long
+#: An agent's inbound traffic figures: suffix of ``rx_msgs_per_s`` / ``rx_bytes_per_s`` ->
+#: the status channels summed (None: every channel). Every channel is what Zenoh
+#: delivered to the agent: the pose samples it took at its ticks (``poses``), those its
+#: rings overwrote before a tick (``poses_superseded``, bytes at the size of the frame then
+#: taken) and liveliness (``alive``); ``_poses`` is the pose samples delivered, ``_taken``
+#: those the agent decoded.
+RX_FIGURES = {"": None, "_poses": ("poses", "poses_superseded"), "_taken": ("poses",)}
 
 
 # -- pure helpers --------------------------------------------------------------------------
@@ -236,7 +262,8 @@ def classify(argv: list[str], folder: str) -> str | None:
 
 
 def thread_group(comm: str, pid_comm: str) -> str:
-    """Coarse thread class of an agent: ``main`` (control ticks) or the Zenoh pool name.
+    """Coarse thread class of an agent: ``main`` (control ticks: taking and decoding the
+    poses, deciding, publishing) or the Zenoh pool name (transport, filling the rings).
 
     Zenoh names its runtime threads ``app-0``, ``rx-1``, ``net-0``... (digits stripped).
     """
@@ -303,7 +330,13 @@ def frame_times(poses: list) -> tuple[dict, dict]:
 
 
 def agent_figures(capture: Capture, start_s: float, end_s: float) -> dict[int, dict]:
-    """Rate, latencies and inbound traffic of every robot over ``[start_s, end_s)``."""
+    """Rate, latencies and inbound traffic of every robot over ``[start_s, end_s)``.
+
+    The traffic is what the agent counted itself (its statuses' cumulative
+    ``rx_messages`` / ``rx_bytes``), per second between its first and last status of the
+    window: ``rx_msgs_per_s`` and ``rx_bytes_per_s`` and the same with the suffixes of
+    :data:`RX_FIGURES` (messages/s, bytes/s).
+    """
     seen, _ = frame_times(capture.poses)
     window_s = end_s - start_s
     out: dict[int, dict] = defaultdict(lambda: {"commands": 0, "latency_ms": [],
@@ -331,10 +364,10 @@ def agent_figures(capture: Capture, start_s: float, end_s: float) -> dict[int, d
         (t0, m0, b0), (t1, m1, b1) = history[0], history[-1]
         dt = t1 - t0
         for name, first, last in (("rx_msgs_per_s", m0, m1), ("rx_bytes_per_s", b0, b1)):
-            entry[name] = (sum(last.values()) - sum(first.values())) / dt if dt > 0 else math.nan
-            channel = "poses"
-            entry[f"{name}_{channel}"] = (last.get(channel, 0) - first.get(channel, 0)) / dt \
-                if dt > 0 else math.nan
+            for suffix, channels in RX_FIGURES.items():
+                delta = sum(last.get(c, 0) - first.get(c, 0)
+                            for c in (channels or first.keys() | last.keys()))
+                entry[name + suffix] = delta / dt if dt > 0 else math.nan
     for entry in out.values():
         entry["rate_hz"] = entry["commands"] / window_s
     return dict(out)
@@ -420,25 +453,57 @@ def scoping_model(scenario, frames: int = 3, lloyd_steps: int = 30, max_agents: 
 
 
 def replay_agent(config_path: Path, poses: list, robots: int, profile: bool = False) -> dict:
-    """Feed the pose samples of a run through one agent's own code, as its node would.
+    """Feed the pose samples of a run through one agent's own code, as its node takes them.
 
-    The agent's pose book and core (:mod:`agents.poses`, :mod:`agents.core`) get the
-    samples of the tiles the core asks for, in their arrival order; the control ticks run
-    on the agent's schedule on the arrival clock and encode the command and status the
-    node would publish. Zenoh is left out: what is timed is the Python work per sample
-    (decode + book) and per tick (view + decision + encoding), in CPU time of this thread
+    ``poses`` are ``(arrival time s, key, payload)`` in arrival order (the benchmark's
+    capture of every tile). As in :class:`agents.node.AgentNode`, a sample reaches the agent
+    only if it is subscribed to its tile, and goes into that subscription's ring:
+    ``pose_queue_frames`` samples for a tile's own subscription, that many times the
+    number of tiles for the every-tile one (before the agent is scoped). A sample that
+    arrives at a full ring overwrites its oldest one, which is superseded: never decoded.
+    The control ticks run at the config's control rate on the arrival clock, from the
+    first arrival. Each takes what waits in the rings, oldest first (with the default one
+    frame per tile: the newest sample of each tile since the previous tick), decodes it and
+    adds it to the pose book at the tick's time; then decides; then re-scopes (a new
+    subscription starts empty, a dropped one loses what waited in it); then encodes the
+    command and, on the node's schedule, the status: ``status_rate_hz`` and on every tick
+    where the neighbours, ``certified``, ``converged`` or ``stale`` changed.
+
+    Zenoh is left out: what is timed is the Python work per taken sample (decode + book)
+    and per tick (view + decision, encoding), in CPU time of this thread
     (``time.thread_time``), so other load on the machine does not inflate it. With
     ``profile`` the replay runs under cProfile and the functions with the largest own time
     are returned instead.
+
+    Returns
+    -------
+    dict
+        Per second of arrival time (first to last sample): ``delivered_per_s`` (samples
+        that reached a ring), ``taken_per_s``, ``superseded_per_s``, ``ticks_per_s`` and
+        ``statuses_per_s``; ``decode_us`` and ``book_us`` per taken sample,
+        microseconds; ``decide_ms`` and ``encode_ms`` per tick, milliseconds (encoding:
+        the command every tick, the status when due); ``cpu_pct``: ``taken`` and
+        ``ticks``, those costs in % of one core. With ``profile``: ``top_own_time``, the
+        15 functions of largest own time (``function``, ``own_pct`` of the profiled
+        total, ``calls``).
     """
     import cProfile
     import logging
     import pstats
+    from collections import deque
 
     from agents.config import load_agent_config
     from agents.core import AgentCore
     from agents.poses import PoseBook
-    from anicov.wire import Command, DropCounter, PoseFrame, Status, TileGrid, tile_of_key
+    from anicov.wire import (
+        LAW_SINGLE_INTEGRATOR,
+        Command,
+        DropCounter,
+        PoseFrame,
+        Status,
+        TileGrid,
+        tile_of_key,
+    )
 
     config = load_agent_config(config_path)
     logger = logging.getLogger("bench.replay")
@@ -452,52 +517,99 @@ def replay_agent(config_path: Path, poses: list, robots: int, profile: bool = Fa
     for robot in range(robots):
         book.set_alive(robot, True)
     period_s = 1 / (config.control_rate_hz * config.time_scale)
+    status_period_s = 1 / (config.status_rate_hz * config.time_scale)
+    depth, every_tile = config.pose_queue_frames, config.pose_queue_frames * len(
+        grid.all_tiles())
+    pair = ("vx_m_s", "vy_m_s") if config.law.kind == LAW_SINGLE_INTEGRATOR \
+        else ("v_m_s", "omega_rad_s")
     clock = time.thread_time
     spent = defaultdict(float)
-    counts = defaultdict(int)
-    tiles = None
-    profiler = cProfile.Profile() if profile else None
-    next_tick_s = poses[0][0]
+    counts = defaultdict(int)  # samples and ticks; payload bytes as *_bytes
+    # Subscription -> its ring of (tile, key, payload); key None: the every-tile one.
+    rings: dict = {None: deque(maxlen=every_tile)}
+    tile_of: dict[str, tuple[int, int]] = {}  # key -> tile: Zenoh's routing, not timed
+    next_tick_s = next_status_s = poses[0][0]
+    last_flags = None
+
+    def scope(tiles) -> None:
+        wanted = {None} if tiles is None else set(tiles)
+        for tile in rings.keys() - wanted:
+            del rings[tile]
+        for tile in wanted - rings.keys():
+            rings[tile] = deque(maxlen=every_tile if tile is None else depth)
+
+    def publish(decision, now_s: float) -> None:
+        nonlocal next_status_s, last_flags
+        Command(robot=config.robot, seq=counts["tick"],
+                stamp_s=decision.pose_stamp_s + decision.pose_age_s,
+                pose_stamp_s=decision.pose_stamp_s, law=config.law.kind,
+                **dict(zip(pair, decision.controls, strict=True))).encode()
+        cell = decision.cell
+        flags = (tuple(cell.neighbours.tolist()), decision.certified, decision.converged,
+                 decision.stale)
+        changed, last_flags = flags != last_flags, flags
+        # The node's schedule: half a period of slack, restarted from now after a stall.
+        due = now_s >= next_status_s - 0.5 * period_s
+        if not (due or changed):
+            return
+        if due:
+            next_status_s += status_period_s
+            if next_status_s < now_s:
+                next_status_s = now_s + status_period_s
+        centroid = cell.centroid_m if np.all(np.isfinite(cell.centroid_m)) \
+            else decision.position_m
+        Status(robot=config.robot, seq=counts["status"], stamp_s=decision.pose_stamp_s,
+               position=decision.position_m, centroid=centroid, mass=cell.mass,
+               cost=cell.cost, cell=cell.cell_m, neighbours=cell.neighbours,
+               certified=decision.certified, converged=decision.converged,
+               stale=decision.stale, drops=drops.snapshot(), rate_hz=config.control_rate_hz,
+               rx_messages={"poses": counts["taken"], "alive": robots,
+                            "poses_superseded": counts["superseded"]},
+               rx_bytes={"poses": counts["taken_bytes"], "alive": 0,
+                         "poses_superseded": counts["superseded_bytes"]}).encode()
+        counts["status"] += 1
 
     def tick(now_s: float) -> None:
-        nonlocal tiles
+        for ring in rings.values():
+            while ring:
+                tile, key, payload = ring.popleft()
+                t0 = clock()
+                frame = drops.decode(PoseFrame, payload, key)
+                t1 = clock()
+                if frame is not None:
+                    book.add(tile, frame, now_s)
+                spent["book"] += clock() - t1
+                spent["decode"] += t1 - t0
+                counts["taken"] += 1
+                counts["taken_bytes"] += len(payload)
         t0 = clock()
         decision = core.decide(book.view(), now_s)
         t1 = clock()
-        tiles = decision.tiles
         if decision.position_m is not None:
-            vx, vy = decision.controls
-            Command(robot=config.robot, seq=counts["tick"], stamp_s=now_s,
-                    pose_stamp_s=decision.pose_stamp_s, law=config.law.kind, vx_m_s=vx,
-                    vy_m_s=vy).encode()
-            cell = decision.cell
-            Status(robot=config.robot, seq=counts["tick"], stamp_s=decision.pose_stamp_s,
-                   position=decision.position_m, centroid=cell.centroid_m, mass=cell.mass,
-                   cost=cell.cost, cell=cell.cell_m, neighbours=cell.neighbours,
-                   certified=decision.certified, converged=decision.converged,
-                   stale=decision.stale, drops=drops.snapshot(), rate_hz=20.0,
-                   rx_messages={"poses": 1}, rx_bytes={"poses": 1}).encode()
+            publish(decision, now_s)
         spent["decide"] += t1 - t0
         spent["encode"] += clock() - t1
         counts["tick"] += 1
+        scope(decision.tiles)
 
+    profiler = cProfile.Profile() if profile else None
     if profiler is not None:
         profiler.enable()
     for t, key, payload in poses:
         while t >= next_tick_s:
             tick(next_tick_s)
             next_tick_s += period_s
-        tile = tile_of_key(key, config.swarm)
-        if tiles is not None and tile not in tiles:
+        tile = tile_of.get(key)
+        if tile is None:
+            tile = tile_of[key] = tile_of_key(key, config.swarm)
+        ring = rings.get(None if None in rings else tile)
+        if ring is None:
             continue
-        t0 = clock()
-        frame = drops.decode(PoseFrame, payload, key)
-        t1 = clock()
-        if frame is not None:
-            book.add(tile, frame, t)
-        spent["book"] += clock() - t1
-        spent["decode"] += t1 - t0
-        counts["sample"] += 1
+        if len(ring) == ring.maxlen:
+            counts["superseded"] += 1
+            counts["superseded_bytes"] += len(ring[0][2])
+        ring.append((tile, key, payload))
+        counts["delivered"] += 1
     if profiler is not None:
         profiler.disable()
         stats = pstats.Stats(profiler)
@@ -507,15 +619,15 @@ def replay_agent(config_path: Path, poses: list, robots: int, profile: bool = Fa
             {"function": f"{Path(file).name}:{line}({name})", "own_pct": 100 * row[2] / total,
              "calls": row[1]} for (file, line, name), row in rows]}
     duration_s = poses[-1][0] - poses[0][0]
-    per_s = {"samples": counts["sample"] / duration_s, "ticks": counts["tick"] / duration_s}
+    taken, ticks = max(counts["taken"], 1), max(counts["tick"], 1)
     return {
-        "samples_per_s": per_s["samples"], "ticks_per_s": per_s["ticks"],
-        "decode_us": 1e6 * spent["decode"] / max(counts["sample"], 1),
-        "book_us": 1e6 * spent["book"] / max(counts["sample"], 1),
-        "decide_ms": 1e3 * spent["decide"] / max(counts["tick"], 1),
-        "encode_ms": 1e3 * spent["encode"] / max(counts["tick"], 1),
+        **{f"{name}_per_s": counts[count] / duration_s for name, count in (
+            ("delivered", "delivered"), ("taken", "taken"), ("superseded", "superseded"),
+            ("ticks", "tick"), ("statuses", "status"))},
+        "decode_us": 1e6 * spent["decode"] / taken, "book_us": 1e6 * spent["book"] / taken,
+        "decide_ms": 1e3 * spent["decide"] / ticks, "encode_ms": 1e3 * spent["encode"] / ticks,
         "cpu_pct": {
-            "samples": 100 * (spent["decode"] + spent["book"]) / duration_s,
+            "taken": 100 * (spent["decode"] + spent["book"]) / duration_s,
             "ticks": 100 * (spent["decide"] + spent["encode"]) / duration_s,
         },
     }
@@ -873,9 +985,8 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
             "threads_pct": cpu.get(name, {}).get("threads_pct", {}),
             **{k: memory.get(name, {}).get(k, math.nan)
                for k in ("rss_mb", "peak_rss_mb", "anon_mb", "pss_mb")},
-            **{k: figures.get(k, math.nan)
-               for k in ("rx_msgs_per_s", "rx_bytes_per_s", "rx_msgs_per_s_poses",
-                         "rx_bytes_per_s_poses")},
+            **{f"{k}{suffix}": figures.get(f"{k}{suffix}", math.nan)
+               for k in ("rx_msgs_per_s", "rx_bytes_per_s") for suffix in RX_FIGURES},
         })
     groups = {}
     for label, members in (("scoped", [a for a in per_agent if not a["listen_all"]]),
@@ -892,6 +1003,7 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
             "rss_mb": spread(a["rss_mb"] for a in members),
             "pss_mb": spread(a["pss_mb"] for a in members),
             "rx_msgs_per_s": spread(a["rx_msgs_per_s"] for a in members),
+            "rx_msgs_per_s_taken": spread(a["rx_msgs_per_s_taken"] for a in members),
             "rx_bytes_per_s": spread(a["rx_bytes_per_s"] for a in members),
             "threads_pct": {g: float(np.median([a["threads_pct"].get(g, 0.0)
                                                  for a in members]))
@@ -967,7 +1079,9 @@ def _f(value: float, digits: int = 1) -> str:
 
 
 def model_rates(model: dict) -> dict:
-    """Inbound pose traffic implied by a :func:`scoping_model`: per agent per second."""
+    """Inbound pose traffic implied by a :func:`scoping_model`, per agent: the samples
+    (``*_msgs``, per second) and payload bytes (``*_bytes``, per second) delivered, every
+    frame of each tile listened to (what the agent takes of them: :func:`demand`)."""
     fps = model["frames_per_s"]
     return {"scoped_msgs": fps * float(np.median(model["scoped_tiles"])),
             "scoped_msgs_max": fps * max(model["scoped_tiles"]),
@@ -1002,14 +1116,33 @@ def traffic_target(by_n: dict, models: dict) -> dict:
 
 
 def demand(runs: list[dict], models: dict, settings: dict) -> dict | None:
-    """CPU the agents would need at full rate, from a healthy run's costs and the model.
+    """CPU the agents would need at full rate, from a reference run's costs and the model.
 
     The reference is the smallest healthy run with a replay (else the smallest run with
-    one, flagged): its Python cost per pose
-    sample and per control tick (replayed, thread CPU time), and the rest of its agents'
-    measured CPU (Zenoh, GIL hand-overs) per sample. At size N an agent then needs
-    ``samples/s x (per-sample + rest) + ticks/s x per-tick``, with samples/s = the model's
-    median tiles x the camera rate and ticks/s = the control rate.
+    one, flagged). Its replay gives the Python cost per taken pose sample (decode + pose
+    book) and per control tick (decision + encoding: the command every tick, the status
+    at the status rate), in thread CPU time. The rest of its replayed agent's measured CPU
+    (measured minus both replayed parts: Zenoh's transport filling the rings, the calls
+    that empty them, the GIL hand-overs) is charged per pose sample delivered, the agent's
+    own ``rx_msgs_per_s_poses`` (taken + superseded): the transport handles every
+    delivered sample whether or not a tick takes it.
+
+    At size N an agent, taking at most one sample per tile per tick (one frame kept per
+    tile), then needs, in % of one core::
+
+        100 x (taken/s x per-taken + delivered/s x rest + ticks/s x per-tick)
+
+    with delivered/s = the model's median tiles x the camera rate, taken/s = those tiles
+    x min(camera rate, control rate) and ticks/s = the control rate (all per second).
+
+    Returns
+    -------
+    dict or None
+        None without a replayed run. Else ``reference_n``, ``reference_healthy``,
+        ``robot``; ``sample_us`` (per taken sample) and ``rest_us`` (per delivered
+        sample), microseconds; ``tick_ms``, milliseconds; ``per_n``: N ->
+        ``delivered_per_s``, ``taken_per_s``, ``agent_pct`` (% of one core per agent) and
+        ``agents_pct`` (N agents).
     """
     replayed = sorted((r for r in runs if r.get("replay")), key=lambda r: r["n"])
     reference = next((r for r in replayed if r["healthy"]), replayed[0] if replayed else None)
@@ -1019,13 +1152,17 @@ def demand(runs: list[dict], models: dict, settings: dict) -> dict | None:
     agent = reference["per_agent"][replay["robot"]]
     sample_s = (replay["decode_us"] + replay["book_us"]) / 1e6
     tick_s = (replay["decide_ms"] + replay["encode_ms"]) / 1e3
-    rest_s = max(0.0, agent["cpu_pct"] / 100 - replay["cpu_pct"]["samples"] / 100
-                 - replay["cpu_pct"]["ticks"] / 100) / max(agent["rx_msgs_per_s"], 1.0)
+    python_pct = replay["cpu_pct"]["taken"] + replay["cpu_pct"]["ticks"]
+    rest_s = max(0.0, agent["cpu_pct"] - python_pct) / 100 / max(
+        agent["rx_msgs_per_s_poses"], 1.0)
+    control_hz = settings["control_rate_hz"]
     per_n = {}
     for n, model in sorted(models.items()):
-        samples = model_rates(model)["scoped_msgs"]
-        agent_pct = 100 * (samples * (sample_s + rest_s) + settings["control_rate_hz"] * tick_s)
-        per_n[n] = {"samples_per_s": samples, "agent_pct": agent_pct, "agents_pct": n * agent_pct}
+        delivered = model_rates(model)["scoped_msgs"]
+        taken = delivered * min(1.0, control_hz / model["frames_per_s"])
+        agent_pct = 100 * (taken * sample_s + delivered * rest_s + control_hz * tick_s)
+        per_n[n] = {"delivered_per_s": delivered, "taken_per_s": taken,
+                    "agent_pct": agent_pct, "agents_pct": n * agent_pct}
     return {"reference_n": reference["n"], "reference_healthy": reference["healthy"],
             "robot": replay["robot"],
             "sample_us": 1e6 * sample_s, "rest_us": 1e6 * rest_s, "tick_ms": 1e3 * tick_s,
@@ -1088,11 +1225,15 @@ def format_report(report: dict) -> str:
         "Scoped agents (the system as designed); rate and CPU/RSS/traffic are median / min or "
         "max over agents, latency p50 / p99 over all their commands. CPU is % of one core "
         f"(the machine has {100 * m['usable_cpus']} %); *other CPU* is what processes "
-        "outside the run used meanwhile (the machine is shared):", "",
+        "outside the run used meanwhile (the machine is shared). Inbound traffic as the "
+        "agents counted it: *rx* is every sample Zenoh delivered (pose samples taken at a "
+        "tick + those a one-frame ring overwrote first + liveliness), *taken* the pose "
+        "samples decoded (at most one per tile per tick):", "",
         "| N | region | tiles | rate Hz med / min | latency ms p50 / p99 | CPU % med / max "
-        "| RSS MB med / max | PSS MB med | rx msg/s med / max | rx kB/s med / max "
-        "| all-tiles rx msg/s med | all-tiles rx kB/s med | all agents CPU % | other CPU % |",
-        "|---:|---|---:|---|---|---|---|---:|---|---|---:|---:|---:|---:|",
+        "| RSS MB med / max | PSS MB med | rx msg/s med / max | taken msg/s med "
+        "| rx kB/s med / max | all-tiles rx msg/s med | all-tiles rx kB/s med "
+        "| all agents CPU % | other CPU % |",
+        "|---:|---|---:|---|---|---|---|---:|---|---:|---|---:|---:|---:|---:|",
     ]
     for run in report["runs"]:
         if "groups" not in run:
@@ -1108,6 +1249,7 @@ def format_report(report: dict) -> str:
             f"| {_f(g['rss_mb']['median'])} / {_f(g['rss_mb']['max'])} "
             f"| {_f(g['pss_mb']['median'])} "
             f"| {_f(g['rx_msgs_per_s']['median'], 0)} / {_f(g['rx_msgs_per_s']['max'], 0)} "
+            f"| {_f(g['rx_msgs_per_s_taken']['median'], 0)} "
             f"| {_f(g['rx_bytes_per_s']['median'] / 1e3)} / "
             f"{_f(g['rx_bytes_per_s']['max'] / 1e3)} "
             f"| {_f(a.get('rx_msgs_per_s', {}).get('median', math.nan), 0)} "
@@ -1116,7 +1258,8 @@ def format_report(report: dict) -> str:
             f"| {_f(run['foreign_cpu_pct'], 0)} |")
     lines += ["", "The all-tiles agents (`listen_all_tiles = true`) of the same runs:", "",
               "| N | agents | rate Hz med / min | latency ms p50 / p99 | CPU % med | "
-              "rx msg/s med | rx kB/s med |", "|---:|---:|---|---|---:|---:|---:|"]
+              "rx msg/s med | taken msg/s med | rx kB/s med |",
+              "|---:|---:|---|---|---:|---:|---:|---:|"]
     for run in report["runs"]:
         a = run.get("groups", {}).get("listen_all", {})
         if not a.get("agents"):
@@ -1126,14 +1269,16 @@ def format_report(report: dict) -> str:
             f"| {_f(a['rate_hz']['median'], 2)} / {_f(a['rate_hz']['min'], 2)} "
             f"| {_f(a['latency_ms']['p50'])} / {_f(a['latency_ms']['p99'])} "
             f"| {_f(a['cpu_pct']['median'])} | {_f(a['rx_msgs_per_s']['median'], 0)} "
+            f"| {_f(a['rx_msgs_per_s_taken']['median'], 0)} "
             f"| {_f(a['rx_bytes_per_s']['median'] / 1e3)} |")
     measured = {run["n"]: run for run in report["runs"] if "groups" in run}
-    lines += ["", "Inbound pose traffic per agent: the model (each agent's own core asked "
-              "which tiles it needs at the converged configuration, times the camera rate; "
-              "no processes) beside what the agents counted in the runs:", "",
+    lines += ["", "Inbound pose traffic delivered per agent: the model (each agent's own "
+              "core asked which tiles it needs at the converged configuration, times the "
+              "camera rate; no processes) beside what the agents counted in the runs (rx: "
+              "every sample delivered):", "",
               "| N | tiles | scoped tiles med / max | scoped msg/s | scoped kB/s "
-              "| every tile msg/s | every tile kB/s | measured scoped msg/s "
-              "| measured all-tiles msg/s |",
+              "| every tile msg/s | every tile kB/s | measured scoped rx msg/s "
+              "| measured all-tiles rx msg/s |",
               "|---:|---:|---|---:|---:|---:|---:|---:|---:|"]
     for model in report["models"]:
         rates, run = model_rates(model), measured.get(model["n"])
@@ -1177,12 +1322,16 @@ def format_report(report: dict) -> str:
         lines += [
             "", f"Where the time of a scoped agent goes at N = {run['n']} (robot "
             f"{replay['robot']}, the median CPU): its measured CPU {agent['cpu_pct']:.1f} % "
-            f"(by thread: {threads}). Its own code replayed in-process on the pose samples "
-            f"it was subscribed to (no Zenoh): {replay['samples_per_s']:.0f} samples/s x "
-            f"({replay['decode_us']:.0f} us decode + {replay['book_us']:.0f} us pose book) = "
-            f"{replay['cpu_pct']['samples']:.1f} %, and {replay['ticks_per_s']:.1f} ticks/s x "
-            f"({replay['decide_ms']:.2f} ms decision + {replay['encode_ms']:.2f} ms encoding) "
-            f"= {replay['cpu_pct']['ticks']:.1f} %. Largest own time under cProfile:", "",
+            f"(by thread: {threads}). Its own code replayed in-process (no Zenoh) on the "
+            f"{replay['delivered_per_s']:.0f} pose samples/s delivered to the tiles it "
+            f"subscribed to, each tick taking what its rings kept (the newest per tile; "
+            f"{replay['superseded_per_s']:.0f}/s superseded unseen): "
+            f"{replay['taken_per_s']:.0f} taken/s x ({replay['decode_us']:.0f} us decode + "
+            f"{replay['book_us']:.0f} us pose book) = {replay['cpu_pct']['taken']:.1f} %, and "
+            f"{replay['ticks_per_s']:.1f} ticks/s x ({replay['decide_ms']:.2f} ms decision + "
+            f"{replay['encode_ms']:.2f} ms encoding the command, and the status "
+            f"{replay['statuses_per_s']:.1f} times/s) = {replay['cpu_pct']['ticks']:.1f} %. "
+            "Largest own time under cProfile:", "",
             "| function | own time % | calls |", "|---|---:|---:|"]
         lines += [f"| `{row['function']}` | {row['own_pct']:.1f} | {row['calls']} |"
                   for row in replay["top_own_time"][:10]]
@@ -1192,14 +1341,18 @@ def format_report(report: dict) -> str:
         lines += [
             "", f"CPU the agents need at full rate (estimate): from the "
             f"{'healthy' if estimate['reference_healthy'] else '(behind!)'} N = "
-            f"{estimate['reference_n']} run, a pose sample costs an agent "
-            f"{estimate['sample_us']:.0f} us of Python (decode + pose book, replayed) plus "
-            f"{estimate['rest_us']:.0f} us of the rest of its measured CPU (Zenoh, GIL), a "
-            f"control tick {estimate['tick_ms']:.2f} ms; with the model's samples/s and "
-            f"{s['control_rate_hz']:g} ticks/s:", "",
-            "| N | samples/s per agent | CPU % per agent | all agents CPU % | x the machine |",
-            "|---:|---:|---:|---:|---:|"]
-        lines += [f"| {n} | {e['samples_per_s']:.0f} | {e['agent_pct']:.1f} "
+            f"{estimate['reference_n']} run, a pose sample taken costs an agent "
+            f"{estimate['sample_us']:.0f} us of Python (decode + pose book, replayed), a "
+            f"pose sample delivered {estimate['rest_us']:.0f} us of the rest of its measured "
+            f"CPU (Zenoh transport and rings, GIL), a control tick "
+            f"{estimate['tick_ms']:.2f} ms; with the model's tiles x {s['frame_rate_hz']:g} "
+            f"frames/s delivered, tiles x {min(s['frame_rate_hz'], s['control_rate_hz']):g}/s "
+            f"taken (one per tile per tick at most) and {s['control_rate_hz']:g} ticks/s:", "",
+            "| N | delivered/s per agent | taken/s per agent | CPU % per agent "
+            "| all agents CPU % | x the machine |",
+            "|---:|---:|---:|---:|---:|---:|"]
+        lines += [f"| {n} | {e['delivered_per_s']:.0f} | {e['taken_per_s']:.0f} "
+                  f"| {e['agent_pct']:.1f} "
                   f"| {e['agents_pct']:.0f} | {e['agents_pct'] / cores:.1f} |"
                   for n, e in sorted(estimate["per_n"].items(), key=lambda kv: int(kv[0]))]
     lines += ["", "Targets:", ""]
@@ -1213,7 +1366,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 30, 60, 100])
     parser.add_argument("--density", type=float, default=0.6, help="robots per m^2")
     parser.add_argument("--tile-size", type=float, default=2.5, help="pose tile side, m")
-    parser.add_argument("--control-rate", type=float, default=20.0, help="agent Hz")
+    parser.add_argument("--control-rate", type=float, default=12.0,
+                        help="agent control rate, Hz (default %(default)s: the target is "
+                             ">= 10 Hz; at 20 Hz this 2-core machine saturates at N = 60)")
     parser.add_argument("--frame-rate", type=float, default=30.0, help="camera frames/s")
     parser.add_argument("--warmup", type=float, default=10.0, help="wall s before the window")
     parser.add_argument("--window", type=float, default=20.0, help="measurement window, s")
@@ -1280,7 +1435,8 @@ def main(argv: list[str] | None = None) -> int:
                       f" Hz, latency p50 {g['latency_ms']['p50']:.0f} / p99 "
                       f"{g['latency_ms']['p99']:.0f} ms, CPU {g['cpu_pct']['median']:.1f} %, "
                       f"RSS {g['rss_mb']['median']:.0f} MB, rx {g['rx_msgs_per_s']['median']:.0f}"
-                      f" msg/s, frames {run['tracker_stream']['frames_per_s']:.1f}/s, other CPU "
+                      f" msg/s (taken {g['rx_msgs_per_s_taken']['median']:.0f}), frames "
+                      f"{run['tracker_stream']['frames_per_s']:.1f}/s, other CPU "
                       f"{run['foreign_cpu_pct']:.0f} %", flush=True)
             except (RuntimeError, subprocess.TimeoutExpired) as exc:
                 print(f"  N = {n}: failed: {exc}", flush=True)

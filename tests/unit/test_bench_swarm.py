@@ -1,7 +1,9 @@
 """Smoke test of bench/bench_swarm.py's pure helpers, so the benchmark never rots.
 
 Not a timed test and no processes: percentiles, /proc parsing, the generated scenario,
-the figures computed from a synthetic capture, and the in-process replay of one agent.
+the figures computed from a synthetic capture (delivered and taken traffic), the
+in-process replay of one agent (taking the newest frame per tile at each tick, as its
+rings keep them), the demand estimate and the report.
 """
 
 from __future__ import annotations
@@ -34,10 +36,10 @@ def bench():
     sys.modules.pop(spec.name, None)
 
 
-def make_scenario(bench, n=12, tile_size_m=1.5):
+def make_scenario(bench, n=12, tile_size_m=1.5, control_rate_hz=12.0):
     text = bench.scenario_toml(n, density_per_m2=0.6, tile_size_m=tile_size_m, seed=3,
-                               control_rate_hz=20.0, frame_rate_hz=30.0, max_time_s=12.0,
-                               swarm="bench-test", startup_timeout_s=100.0)
+                               control_rate_hz=control_rate_hz, frame_rate_hz=30.0,
+                               max_time_s=12.0, swarm="bench-test", startup_timeout_s=100.0)
     return parse_scenario(text)
 
 
@@ -59,7 +61,7 @@ def test_fixed_density_scenario(bench):
     assert scenario.region.area == pytest.approx(30 / 0.6)
     assert all(scenario.region.contains(p) for p in scenario.robots.xy_m)
     assert scenario.camera.tile_size_m == 1.5 and scenario.camera.frame_rate_hz == 30.0
-    assert not scenario.camera.noise and scenario.agent.control_rate_hz == 20.0
+    assert not scenario.camera.noise and scenario.agent.control_rate_hz == 12.0
     assert scenario.run.time_scale == 1.0 and not scenario.run.stop_when_converged
     assert scenario.dynamics.model == "single_integrator"
 
@@ -128,19 +130,26 @@ def test_agent_figures_from_a_capture(bench):
                           law="single_integrator", vx_m_s=0.0, vy_m_s=0.0)
         capture.cmds.append((t, "anicov/bench-test/cmd/1", command.encode()))
     for k, t in enumerate((100.0, 101.0, 101.5)):
+        grown = k * (k + 1)  # 0, 2, 6: 72 taken and 108 superseded over the window
         status = Status(robot=1, seq=k, stamp_s=0.0, position=[0, 0], centroid=[0, 0],
                         mass=1.0, cost=0.0, cell=[], neighbours=[], certified=True,
                         converged=False, stale=False, drops={}, rate_hz=10.0,
-                        rx_messages={"poses": 30 * k * (k + 1), "alive": 4},
-                        rx_bytes={"poses": 3000 * k * (k + 1)})
+                        rx_messages={"poses": 12 * grown, "poses_superseded": 18 * grown,
+                                     "alive": 4 + k},
+                        rx_bytes={"poses": 1200 * grown, "poses_superseded": 1800 * grown,
+                                  "alive": 40})
         capture.status.append((t, "anicov/bench-test/status/1", status.encode()))
     figures = bench.agent_figures(capture, 100.0, 102.0)
     entry = figures[1]
     assert entry["commands"] == 20 and entry["rate_hz"] == pytest.approx(10.0)
     assert entry["unmatched"] == 0
     np.testing.assert_allclose(entry["latency_ms"], 15.0, atol=1e-6)
-    assert entry["rx_msgs_per_s"] == pytest.approx(180 / 1.5)
-    assert entry["rx_bytes_per_s_poses"] == pytest.approx(18000 / 1.5)
+    # delivered = taken + superseded + liveliness; pose samples delivered; taken alone
+    assert entry["rx_msgs_per_s"] == pytest.approx((72 + 108 + 2) / 1.5)
+    assert entry["rx_msgs_per_s_poses"] == pytest.approx((72 + 108) / 1.5)
+    assert entry["rx_msgs_per_s_taken"] == pytest.approx(72 / 1.5)
+    assert entry["rx_bytes_per_s"] == entry["rx_bytes_per_s_poses"] == pytest.approx(18000 / 1.5)
+    assert entry["rx_bytes_per_s_taken"] == pytest.approx(7200 / 1.5)
     stream = bench.tracker_figures(capture, 100.0, 102.0)
     assert stream["frames_per_s"] == pytest.approx(30.0)
     assert stream["sim_per_wall"] == pytest.approx(1.0)
@@ -152,16 +161,71 @@ def test_replay_of_one_agent(bench, tmp_path):
     path = tmp_path / "agent-5.json"
     path.write_text(json.dumps(process_configs.agent_config(scenario, 5, scenario.swarm)))
     poses = frames_of(scenario, 50.0, 30)
+    tiles = len(TileGrid.from_region(scenario.region, scenario.camera.tile_size_m).all_tiles())
     timed = bench.replay_agent(path, poses, scenario.n)
-    assert timed["ticks_per_s"] == pytest.approx(20.0, rel=0.1)
-    assert 0 < timed["samples_per_s"] <= 30.0 * len(TileGrid.from_region(
-        scenario.region, scenario.camera.tile_size_m).all_tiles()) * 1.05
-    assert timed["decode_us"] > 0 and timed["decide_ms"] > 0
+    assert timed["ticks_per_s"] == pytest.approx(12.0, rel=0.1)
+    assert 0 < timed["delivered_per_s"] <= 30.0 * tiles * 1.05
+    # at most one sample per tile per tick: about 12 of every 30 frames of a tile
+    assert timed["taken_per_s"] <= timed["ticks_per_s"] * tiles
+    assert timed["taken_per_s"] / timed["delivered_per_s"] == pytest.approx(12 / 30, abs=0.05)
+    waiting_s = tiles / (poses[-1][0] - poses[0][0])  # what the rings hold at the end
+    assert timed["taken_per_s"] + timed["superseded_per_s"] == pytest.approx(
+        timed["delivered_per_s"], abs=waiting_s)
+    assert timed["decode_us"] > 0 and timed["book_us"] > 0 and timed["decide_ms"] > 0
+    assert timed["cpu_pct"]["taken"] > 0 and timed["cpu_pct"]["ticks"] > 0
     profiled = bench.replay_agent(path, poses, scenario.n, profile=True)
     assert profiled["top_own_time"] and all(
         row["own_pct"] >= 0 for row in profiled["top_own_time"])
     body = msgpack.unpackb(poses[0][2])
     assert body["kind"] == "poses"
+
+
+def test_replay_decodes_only_the_newest_frame_of_a_tile_per_tick(bench, tmp_path,
+                                                                 monkeypatch):
+    """One tile at 30 frames/s, ticks at 10 Hz: three frames of the tile arrive between two
+    ticks and the second tick decodes only the newest of them; commands go out every
+    tick, statuses at the status rate (5 Hz)."""
+    scenario = make_scenario(bench, n=4, tile_size_m=10.0, control_rate_hz=10.0)
+    config = process_configs.agent_config(scenario, 1, scenario.swarm)
+    assert config["pose_queue_frames"] == 1 and config["status_rate_hz"] == 5.0
+    path = tmp_path / "agent-1.json"
+    path.write_text(json.dumps(config))
+    # frame k at k/30 s, delayed 10 ms after the first so none arrives on a tick (k/10 s)
+    poses = [(t + (0.01 if seq else 0.0), key, payload)
+             for seq, (t, key, payload) in enumerate(frames_of(scenario, 50.0, 90))]
+    assert len({key for _, key, _ in poses}) == 1
+    decoded, encoded = [], []
+    decode = PoseFrame.decode
+
+    def recording_decode(payload):
+        frame = decode(payload)
+        decoded.append(frame.seq)
+        return frame
+
+    def counting(cls):
+        encode = cls.encode
+
+        def counted(self):
+            encoded.append(cls.__name__)
+            return encode(self)
+        return counted
+
+    monkeypatch.setattr(PoseFrame, "decode", staticmethod(recording_decode))
+    for cls in (Command, Status):
+        monkeypatch.setattr(cls, "encode", counting(cls))
+    timed = bench.replay_agent(path, poses, scenario.n)
+    # tick j (at j/10 s, j = 1..29) takes frame 3j - 1: frames 3j - 3 and 3j - 2 were
+    # overwritten in the one-frame ring; frames 87-89 arrive after the last tick
+    assert decoded == list(range(2, 87, 3))
+    duration_s = poses[-1][0] - poses[0][0]
+    assert timed["delivered_per_s"] * duration_s == pytest.approx(90)
+    assert timed["taken_per_s"] * duration_s == pytest.approx(29)
+    assert timed["superseded_per_s"] * duration_s == pytest.approx(60)  # 89 still waits
+    assert timed["ticks_per_s"] * duration_s == pytest.approx(30)  # 29 with a position
+    assert encoded.count("Command") == 29
+    statuses = encoded.count("Status")
+    assert timed["statuses_per_s"] * duration_s == pytest.approx(statuses)
+    assert 15 <= statuses <= 18  # every other tick, plus any change of neighbours or flags
 
 
 def test_scoping_model_asks_fewer_tiles_than_exist_on_a_wide_region(bench):
@@ -192,17 +256,63 @@ def test_traffic_target_from_models(bench):
 
 def test_demand_estimate_from_a_replayed_run(bench):
     replay = {"robot": 0, "decode_us": 100.0, "book_us": 100.0, "decide_ms": 1.0,
-              "encode_ms": 0.5, "cpu_pct": {"samples": 2.4, "ticks": 3.0}}
+              "encode_ms": 0.5, "cpu_pct": {"taken": 2.4, "ticks": 3.0}}
     run = {"n": 10, "healthy": True, "replay": replay,
-           "per_agent": [{"cpu_pct": 6.6, "rx_msgs_per_s": 120.0}]}
+           "per_agent": [{"cpu_pct": 6.6, "rx_msgs_per_s_poses": 120.0}]}
     models = {60: {"n": 60, "tiles": 16, "scoped_tiles": [6, 6], "frames_per_s": 30.0,
                    "scoped_bytes_per_frame": [900, 900], "all_bytes_per_frame": 2800}}
-    estimate = bench.demand([run], models, {"control_rate_hz": 20.0})
+    estimate = bench.demand([run], models, {"control_rate_hz": 12.0})
     assert estimate["reference_n"] == 10 and estimate["reference_healthy"]
     assert estimate["sample_us"] == pytest.approx(200.0)
-    assert estimate["rest_us"] == pytest.approx(1.2e-2 / 120 * 1e6)  # 1.2 % over 120/s
+    # the rest: 1.2 % of a core over 120 delivered samples/s
+    assert estimate["rest_us"] == pytest.approx(1.2e-2 / 120 * 1e6)
     per = estimate["per_n"][60]
-    assert per["samples_per_s"] == 180.0
-    assert per["agent_pct"] == pytest.approx(100 * (180 * (200e-6 + 1e-4) + 20 * 1.5e-3))
+    # 6 tiles: 180 samples/s delivered, one per tile per tick taken (12 Hz < 30 frames/s)
+    assert per["delivered_per_s"] == 180.0 and per["taken_per_s"] == pytest.approx(72.0)
+    assert per["agent_pct"] == pytest.approx(100 * (72 * 200e-6 + 180 * 1e-4 + 12 * 1.5e-3))
     assert per["agents_pct"] == pytest.approx(60 * per["agent_pct"])
-    assert bench.demand([], models, {"control_rate_hz": 20.0}) is None
+    # ticking faster than the camera, every delivered sample is taken
+    fast = bench.demand([run], models, {"control_rate_hz": 40.0})["per_n"][60]
+    assert fast["taken_per_s"] == pytest.approx(180.0)
+    assert fast["agent_pct"] == pytest.approx(100 * (180 * (200e-6 + 1e-4) + 40 * 1.5e-3))
+    assert bench.demand([], models, {"control_rate_hz": 12.0}) is None
+
+
+def test_report_shows_delivered_and_taken(bench):
+    """format_report on a synthetic one-run report: the new traffic and replay figures."""
+    spread = {"median": 150.0, "min": 100.0, "max": 200.0}
+    group = {"agents": 3, "rate_hz": spread, "cpu_pct": spread, "rss_mb": spread,
+             "pss_mb": spread, "rx_msgs_per_s": spread, "rx_bytes_per_s": spread,
+             "rx_msgs_per_s_taken": {"median": 72.0, "min": 60.0, "max": 80.0},
+             "latency_ms": {"p50": 20.0, "p99": 50.0, "max": 60.0, "commands": 10},
+             "threads_pct": {"main": 3.0}}
+    replay = {"robot": 0, "delivered_per_s": 180.0, "taken_per_s": 72.0,
+              "superseded_per_s": 108.0, "ticks_per_s": 12.0, "statuses_per_s": 5.0,
+              "decode_us": 20.0, "book_us": 5.0, "decide_ms": 0.1, "encode_ms": 0.05,
+              "cpu_pct": {"taken": 0.18, "ticks": 0.18},
+              "top_own_time": [{"function": "f", "own_pct": 1.0, "calls": 3}]}
+    model = {"n": 60, "tiles": 16, "scoped_tiles": [6, 6], "frames_per_s": 30.0,
+             "scoped_bytes_per_frame": [900, 900], "all_bytes_per_frame": 2800}
+    run = {"n": 60, "region_side_m": 10.0, "tiles": 16, "healthy": True,
+           "groups": {"scoped": group, "listen_all": group}, "agent_cpu_total_pct": 90.0,
+           "foreign_cpu_pct": 1.0, "startup_s": 3.0, "busy_before_pct": 2.0,
+           "others": {k: {"cpu_pct": 1.0, "rss_mb": 40.0}
+                      for k in ("world", "tracker", "recorder", "launcher", "bench")},
+           "tracker_stream": {"frames_per_s": 30.0, "sim_per_wall": 1.0}, "replay": replay,
+           "per_agent": [{"cpu_pct": 2.0, "threads_pct": {"main": 1.5},
+                          "rx_msgs_per_s_poses": 180.0}]}
+    settings = {"density_per_m2": 0.6, "tile_size_m": 2.5, "control_rate_hz": 12.0,
+                "frame_rate_hz": 30.0, "warmup_s": 10.0, "window_s": 20.0, "listen_all": 2}
+    versions = dict.fromkeys(("eclipse-zenoh", "numpy", "scipy", "shapely", "msgpack"), "1")
+    report = {"command": "bench", "date_utc": "today", "git": {"commit": "abc", "uncommitted": []},
+              "machine": {"cpu": "cpu", "logical_cpus": 2, "usable_cpus": 2, "memory_gb": 8.0,
+                          "platform": "linux", "python": "3", "versions": versions},
+              "settings": settings, "runs": [run, {"n": 100, "error": "boom"}],
+              "models": [model], "demand": bench.demand([run], {60: model}, settings),
+              "targets": [{"met": True, "target": "t", "detail": "d"}]}
+    text = bench.format_report(report)
+    assert "| rx msg/s med / max | taken msg/s med |" in text
+    assert "| 150 / 200 | 72 |" in text  # delivered, then taken, of the scoped agents
+    assert "72 taken/s x (20 us decode + 5 us pose book)" in text
+    assert "108/s superseded unseen" in text
+    assert "| 60 | 180 | 72 |" in text  # the estimate: delivered and taken per agent
