@@ -268,18 +268,24 @@ def _reference_cell(sensor, region, own, known) -> shapely.Polygon:
     return cell
 
 
-@PROPERTY
-@given(uniform_cases(), st.integers(0, 2**32 - 1))
-@example(SUBNORMAL, 0)
-def test_local_cell_is_the_intersection_of_the_bisector_halfplanes(case, seed):
-    """The one-cell clip against an independent reference: shapely, in physical space."""
+def _local_cells_of_random_subsets(case, seed):
+    """``(own, known, local_cell)`` for every agent of ``case``, each knowing a seeded
+    random ~70 % of the others."""
     sensor, region, positions, density = case
     rng = np.random.default_rng(seed)
     for i in range(len(positions)):
         others = np.delete(positions, i, axis=0)
         known = others[rng.random(len(others)) < 0.7]
-        mine = local_cell(sensor, region, positions[i], known, density)
-        reference = _reference_cell(sensor, region, positions[i], known)
+        yield positions[i], known, local_cell(sensor, region, positions[i], known, density)
+
+@PROPERTY
+@given(uniform_cases(), st.integers(0, 2**32 - 1))
+@example(SUBNORMAL, 0)
+def test_local_cell_is_the_intersection_of_the_bisector_halfplanes(case, seed):
+    """The one-cell clip against an independent reference: shapely, in physical space."""
+    sensor, region, _, density = case
+    for own, known, mine in _local_cells_of_random_subsets(case, seed):
+        reference = _reference_cell(sensor, region, own, known)
         cell = shapely.Polygon(mine.cell)
         assert cell.is_valid and shapely.is_ccw(cell.exterior)
         # Hausdorff, not an overlay: GEOS overlays of two near-identical polygons can fail.
@@ -311,13 +317,9 @@ def test_clip_cell_in_the_site_frame_is_the_isotropic_intersection(case, seed):
 @given(any_density_cases(), st.integers(0, 2**32 - 1))
 def test_local_neighbours_have_two_cell_vertices_on_their_bisector(case, seed):
     """Against the rule evaluated on every known agent, in physical space and metric L."""
-    sensor, region, positions, density = case
-    rng = np.random.default_rng(seed)
-    for i in range(len(positions)):
-        others = np.delete(positions, i, axis=0)
-        known = others[rng.random(len(others)) < 0.7]
-        mine = local_cell(sensor, region, positions[i], known, density)
-        own_sq = sensor.distance_sq(mine.cell, positions[i])
+    sensor = case[0]
+    for own, known, mine in _local_cells_of_random_subsets(case, seed):
+        own_sq = sensor.distance_sq(mine.cell, own)
         other_sq = sensor.distance_sq(mine.cell[:, None, :], known[None, :, :])
         on_bisector = np.abs(other_sq - own_sq[:, None]) <= 1e-7 * own_sq.max()
         np.testing.assert_array_equal(mine.neighbours,
