@@ -30,8 +30,7 @@ import zenoh
 
 from anicov import wire
 from anicov.wire import Command, DropCounter, TruthFrame, WireError, WorldStatus
-from anicov.wire.runtime import Ticker, add_logging_argument, run_node
-from anicov.wire.session import add_zenoh_arguments
+from anicov.wire.runtime import Ticker, add_node_arguments, run_node
 from sim_world.commands import CommandTable
 from sim_world.config import WorldConfig, load_world_config
 from sim_world.dynamics import WorldState, collisions, step
@@ -217,15 +216,12 @@ def main(
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``anicov world`` / ``python -m sim_world``."""
-    parser.description = "The world simulator: integrates the robots from their commands."
-    parser.add_argument(
+    add_node_arguments(
+        parser,
+        "The world simulator: integrates the robots from their commands.",
         "--world-config",
-        required=True,
-        metavar="FILE",
-        help="world config JSON file (format: sim_world.config)",
+        "world config JSON file (format: sim_world.config)",
     )
-    add_zenoh_arguments(parser)
-    add_logging_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -18,8 +18,7 @@ import zenoh
 
 from anicov import wire
 from anicov.wire import DropCounter, TruthFrame
-from anicov.wire.runtime import add_logging_argument, run_node
-from anicov.wire.session import add_zenoh_arguments
+from anicov.wire.runtime import add_node_arguments, run_node
 from tracker.config import TrackerConfig, load_tracker_config
 from tracker.frames import FrameMaker
 
@@ -125,15 +124,12 @@ def main(
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``anicov tracker`` / ``python -m tracker``."""
-    parser.description = "The camera tracker: films the world's truth, publishes tiled pose frames."
-    parser.add_argument(
+    add_node_arguments(
+        parser,
+        "The camera tracker: films the world's truth, publishes tiled pose frames.",
         "--tracker-config",
-        required=True,
-        metavar="FILE",
-        help="tracker config JSON file (format: tracker.config)",
+        "tracker config JSON file (format: tracker.config)",
     )
-    add_zenoh_arguments(parser)
-    add_logging_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
