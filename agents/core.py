@@ -38,7 +38,7 @@ import numpy as np
 
 from agents.config import AgentConfig
 from agents.poses import PoseView, Tile
-from anicov.geometry import grid_partition, local_cell, unicycle
+from anicov.geometry import grid_partition, local_cell, single_integrator, unicycle
 from anicov.wire import LAW_SINGLE_INTEGRATOR, TileGrid, tiles_within
 
 
@@ -291,8 +291,7 @@ class AgentCore:
         config = self._config
         law = config.law
         if law.kind == LAW_SINGLE_INTEGRATOR:
-            # Eq. 20 on plain floats (numpy costs more than the arithmetic on a 2-vector).
-            vx, vy = -law.k * (x_m - cx_m), -law.k * (y_m - cy_m)
+            vx, vy = single_integrator((x_m, y_m), (cx_m, cy_m), law.k).tolist()
             speed = math.hypot(vx, vy)
             if speed > config.max_speed_m_s:
                 scale = config.max_speed_m_s / speed

@@ -141,7 +141,6 @@ class AgentNode:
         self._taken_seq: dict[Tile, int] = {}
         self._scope(None)
         self._take_pose = self.drops.guarded(self._take_pose_unguarded)
-        self._taken_s = clock()  # the receive time of the samples being taken
         self._control_period_s = 1.0 / (config.control_rate_hz * config.time_scale)
         self._status_period_s = 1.0 / (config.status_rate_hz * config.time_scale)
         self._next_status_s = clock()
@@ -176,14 +175,12 @@ class AgentNode:
         ``now_s`` (the tick's time) stands for their receive time: a sample waited at most
         one control period, far below ``pose_timeout_s``.
         """
-        self._taken_s = now_s
         for tile, subscriber in self._pose_subs.items():
             while (sample := subscriber.try_recv()) is not None:
-                self._take_pose((tile, sample))
+                self._take_pose(tile, sample, now_s)
 
-    def _take_pose_unguarded(self, item: tuple[Tile | None, zenoh.Sample]) -> None:
+    def _take_pose_unguarded(self, tile: Tile | None, sample: zenoh.Sample, now_s: float) -> None:
         """Decode and store one sample of ``tile``'s subscription (None: the wildcard's)."""
-        tile, sample = item
         payload = sample.payload.to_bytes()
         self.inbound.count("poses", len(payload))
         if tile is not None:
@@ -203,9 +200,9 @@ class AgentNode:
             # Frames the one-slot ring overwrote unseen (every tile gets every frame).
             superseded = frame.seq - last_seq - 1
             self.inbound.count("poses_superseded", superseded * len(payload), superseded)
-        self._taken_seq[tile] = max(frame.seq, last_seq or 0)
+        self._taken_seq[tile] = frame.seq if last_seq is None else max(frame.seq, last_seq)
         with self._lock:
-            self._book.add(tile, frame, self._taken_s)
+            self._book.add(tile, frame, now_s)
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)

@@ -73,12 +73,11 @@ class _Inbox:
         self._table = CommandTable(config.initial.ids, config.model, config.command_timeout_s)
         self._last_seq: dict[int, int] = {}
         self._take = drops.guarded(self._offer)
-        self._now_s = 0.0
         self.accepted = 0
         self.lost = 0
         self.ring_full = 0
 
-    def _offer(self, sample: zenoh.Sample) -> None:
+    def _offer(self, sample: zenoh.Sample, now_s: float) -> None:
         key = str(sample.key_expr)
         try:
             key_robot = wire.robot_of_key(key, self._swarm, "cmd")
@@ -91,7 +90,7 @@ class _Inbox:
         if command.robot != key_robot:
             self._drops.drop("key_mismatch", f"{key}: carries a command for robot {command.robot}")
             return
-        refused = self._table.offer(command, self._now_s)
+        refused = self._table.offer(command, now_s)
         if refused:
             self._drops.drop(refused, f"{key}: seq {command.seq}, law {command.law!r}")
             return
@@ -112,12 +111,11 @@ class _Inbox:
         halted : ndarray of bool, shape (n,)
             As :meth:`~sim_world.commands.CommandTable.controls`.
         """
-        self._now_s = now_s
         for _ in range(COMMAND_RING):
             sample = commands.try_recv()
             if sample is None:
                 break
-            self._take(sample)
+            self._take(sample, now_s)
         else:
             self.ring_full += 1
         return self._table.controls(now_s)

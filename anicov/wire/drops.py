@@ -10,7 +10,6 @@ from typing import Any, TypeVar
 from anicov.wire.messages import WireError
 
 _M = TypeVar("_M")
-_A = TypeVar("_A")
 
 
 class DropCounter:
@@ -42,13 +41,14 @@ class DropCounter:
                 "dropped %s: %s (further drops of this kind are only counted)", kind, detail
             )
 
-    def guarded(self, handler: Callable[[_A], object]) -> Callable[[_A], None]:
-        """``handler`` made safe as a Zenoh callback: an unexpected exception is counted as
-        ``"handler_error"`` (the first one logged with its traceback) instead of escaping."""
+    def guarded(self, handler: Callable[..., object]) -> Callable[..., None]:
+        """``handler`` made safe as a Zenoh callback or per-sample step: an unexpected
+        exception is counted as ``"handler_error"`` (the first one logged with its
+        traceback) instead of escaping. The arguments are passed through."""
 
-        def safe(arg: _A) -> None:
+        def safe(*args: Any) -> None:
             try:
-                handler(arg)
+                handler(*args)
             except Exception:
                 if self._count("handler_error") == 1:
                     self._logger.exception("handler error (further ones are only counted)")
