@@ -149,6 +149,9 @@ class Rig:
                     "initial_radius_m": 0.5,
                     "control_rate_hz": 20,
                     "pose_timeout_s": 0.3,
+                    # every sample examined: a one-off bad payload must not be overwritten
+                    # by the next frame before the agent's tick takes it
+                    "pose_queue_frames": 8,
                 }
             )
         )
