@@ -5,13 +5,18 @@
 - :class:`UniformDensity`, :class:`GaussianMixture`: phi, with exact polygon moments.
 - :func:`partition`: the exact equal-orientation partition (all agents, Qhull).
 - :func:`local_cell`: one agent's cell from its neighbours, with a certificate.
-- :func:`grid_partition`: the general (unequal orientations) partition on a grid.
+- :func:`general_cell`: one agent's general (unequal metrics) cell, certified, by an
+  adaptive quadtree with a rigorous error bound; :func:`general_partition` for all.
+- :func:`grid_partition`: the general partition on a pixel grid (label images).
+- :mod:`orientation <anicov.geometry.orientation>`: dH/dtheta, the best orientation,
+  rate-limited turns and orientation consensus (Remark 4).
 - :mod:`control <anicov.geometry.control>`: eqs. 20, 24-25, Lloyd and Euler steps.
 - :mod:`metrics <anicov.geometry.metrics>`: settling step, pairwise distances.
 """
 
 from .control import euler_step, lloyd_step, single_integrator, unicycle
 from .density import Density, GaussianBump, GaussianMixture, UniformDensity
+from .general import GeneralCell, GeneralPartition, general_cell, general_partition, metric_floor
 from .grid import GridPartition, grid_partition
 from .local import LocalCell, local_cell
 from .metrics import min_pairwise_distance, pairwise_distances, settling_step
@@ -21,8 +26,10 @@ from .region import ConvexRegion
 from .sensor import Sensor
 
 __all__ = [
-    "ConvexRegion", "Density", "GaussianBump", "GaussianMixture", "GridPartition",
+    "ConvexRegion", "Density", "GaussianBump", "GaussianMixture", "GeneralCell",
+    "GeneralPartition", "GridPartition",
     "LocalCell", "Moments", "Partition", "PolygonSoup", "Sensor", "UniformDensity",
-    "euler_step", "grid_partition", "local_cell", "lloyd_step", "min_pairwise_distance",
+    "euler_step", "general_cell", "general_partition", "grid_partition", "local_cell",
+    "lloyd_step", "metric_floor", "min_pairwise_distance",
     "pairwise_distances", "partition", "settling_step", "single_integrator", "unicycle",
 ]

@@ -180,7 +180,7 @@ def uniform_moments(soup: PolygonSoup, origins: np.ndarray | None = None) -> Mom
     if origins is not None:
         start, end = start - origins[soup.owner], end - origins[soup.owner]
     sums = soup.sum_by_polygon(np.column_stack(
-        _edge_terms(start[:, 0], start[:, 1], end[:, 0], end[:, 1])))
+        edge_terms(start[:, 0], start[:, 1], end[:, 0], end[:, 1])))
     second = np.stack([np.stack([sums[:, 3], sums[:, 4]], axis=-1),
                        np.stack([sums[:, 4], sums[:, 5]], axis=-1)], axis=-2)
     return Moments(sums[:, 0], sums[:, 1:3], second)
@@ -203,11 +203,11 @@ def polygon_moments(polygon: Vertices) -> tuple[float, ...]:
         ``int 1``, ``int q`` and the entries of ``int q q^T`` over the polygon.
     """
     ends = polygon[1:] + polygon[:1]
-    terms = [_edge_terms(x0, y0, x1, y1) for (x0, y0), (x1, y1) in zip(polygon, ends, strict=True)]
+    terms = [edge_terms(x0, y0, x1, y1) for (x0, y0), (x1, y1) in zip(polygon, ends, strict=True)]
     return tuple(map(sum, zip(*terms, strict=True)))
 
 
-def _edge_terms(x0, y0, x1, y1):
+def edge_terms(x0, y0, x1, y1):
     """Green's theorem terms of the edge ``(x0, y0) -> (x1, y1)`` (floats or arrays).
 
     Its shares of the area, of ``int x``, ``int y`` and of ``int x^2``, ``int x y``,
