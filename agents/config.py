@@ -10,10 +10,15 @@ agent's monotonic clock) converts them to the agent's clock. Format (units in th
      "density": {"kind": "uniform", "value": 1.0} |
                 {"kind": "gaussian_mixture", "base": 0.1,
                  "components": [{"weight": 1.0, "mean": [x, y], "cov": [[..], [..]]}]},
-     "sensor": {"a": 2, "b": 1, "c": 1, "theta": 0},   # the default sensor (radians)
-     "sensors": {"3": {"a": .., "b": .., "c": .., "theta": ..}},  # optional overrides by id
-     "unequal_orientations": false,               # force the general (grid) mode
-     "grid_resolution_m": 0.01,                   # general mode pixel side (optional)
+     "sensor": {"a": 2, "b": 1, "c": 1, "theta": 0},   # this robot's sensor at the start
+     "cells": "exact",                            # or "general" (see below)
+     "metric_floor": 0.11,                        # general: 1/m^2 (default: own sensor's)
+     "cell_resolution_m": 0.05,                   # general: finest box side (optional)
+     "orientation": "fixed",                      # or "optimise", "consensus" (turret)
+     "orientation_law": "discrete",               # optimise: or "gradient"
+     "gain_theta_1_s": 1.0,                       # gradient: rad/s per (cost/rad)
+     "mount": {"kind": "world", "offset_rad": 0.0, "max_rate_rad_s": 1.0},
+     "sensor_period_s": 0.5,                      # general: republish own sensor, sim s
      "law": {"kind": "single_integrator", "k": 1.0} |          # k in 1/s (eq. 20)
             {"kind": "unicycle", "k_v": 0.5, "k_omega": 0.5},  # 1/s each (eqs. 24-25)
      "control_rate_hz": 20,                       # command rate
@@ -42,9 +47,26 @@ subscription) and older ones are overwritten unseen. A slow agent therefore acts
 newest frame, never works through a backlog, and examines at most that many samples of a
 tile per tick (bad payloads beyond that are superseded unseen, not counted).
 
-A robot's sensor is ``sensors[str(robot)]`` if present, else ``sensor``. When any sensor
-differs from the agent's own (or ``unequal_orientations`` is true) the agent runs the
-general, non-distributed mode (Remarks 1-2): it needs every robot's pose.
+Cells. ``"exact"`` (the paper's distributed mode, Remark 2): every robot carries this
+very sensor and never turns it, so the cell is the exact polygon of
+:func:`~anicov.geometry.local_cell`. ``"general"``: metrics may differ and change; the
+agent reads its neighbours' :class:`~anicov.wire.SensorState` from the tiles it listens
+to, publishes its own (on every change and every ``sensor_period_s``) and computes its
+cell with :func:`~anicov.geometry.general_cell`, certified against ``metric_floor``: a
+lower bound on the smallest eigenvalue of every robot's metric in the swarm
+(``min (c / max(a, b))^2``; the launcher takes it over the scenario's sensors). A known
+robot whose sensor has not arrived yet leaves the cell uncertified (the agent holds).
+
+Orientation (general cells only; it needs ``mount.kind = "turret"``). ``"fixed"``: the
+sensor keeps its orientation (or, on a ``"body"`` mount, turns with the heading plus
+``offset_rad``). ``"optimise"``: the agent steers it to lower H, by the ``"discrete"``
+law (toward ``theta*``, the principal axis of its cell's second moment) or the
+``"gradient"`` law ``theta_dot = -gain_theta_1_s dH/dtheta``; ``"consensus"``: toward
+the common orientation of doubled-angle averaging with its neighbours. Either way the
+turn is limited to ``mount.max_rate_rad_s`` (simulated time) and sent to the world as
+the command's ``sensor_theta_rad``. A body mount cannot optimise: on a unicycle the
+heading is the steering input of eqs. 24-25, so the sensor would turn with every
+manoeuvre and no law keeps H from rising.
 
 ``listen_all_tiles`` keeps the agent subscribed to every pose tile (``poses/*/*``) even
 though its cell needs only the tiles near it: the unscoped baseline that
@@ -65,15 +87,20 @@ from anicov.config_errors import ConfigError
 from anicov.geometry import ConvexRegion, Sensor
 from anicov.geometry.density import Density
 from anicov.study import fields
-from anicov.wire import LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE, MAX_ROBOT_ID, validate_swarm
+from anicov.wire import LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE, MAX_ROBOT_ID, MOUNTS, validate_swarm
 
 _REQUIRED = ("region", "density", "sensor", "law", "tile_size_m")
 _OPTIONAL = (
     "robot",
     "swarm",
-    "sensors",
-    "unequal_orientations",
-    "grid_resolution_m",
+    "cells",
+    "metric_floor",
+    "cell_resolution_m",
+    "orientation",
+    "orientation_law",
+    "gain_theta_1_s",
+    "mount",
+    "sensor_period_s",
     "control_rate_hz",
     "status_rate_hz",
     "pose_queue_frames",
@@ -90,8 +117,11 @@ _OPTIONAL = (
     "region_tolerance_m",
     "max_frame_lag",
 )
-#: Default general-mode pixel side: this fraction of Q's longest bounding-box side.
-GRID_RESOLUTION_FRACTION = 1 / 200
+#: Default general-cell finest box side: this fraction of Q's longest bounding-box side.
+CELL_RESOLUTION_FRACTION = 1 / 128
+CELLS = ("exact", "general")
+ORIENTATIONS = ("fixed", "optimise", "consensus")
+ORIENTATION_LAWS = ("discrete", "gradient")
 #: Default periodic status rate, simulated hertz (capped by the control rate).
 DEFAULT_STATUS_RATE_HZ = 5.0
 #: Default tolerance for poses outside Q: this fraction of Q's diameter.
@@ -117,6 +147,43 @@ class Law:
     k_omega: float = 0.0
 
 
+@dataclass(frozen=True)
+class Mount:
+    """How the sensor sits on the robot.
+
+    Attributes
+    ----------
+    kind : {"world", "turret", "body"}
+        Fixed in the world frame, actuated, or turning with the body.
+    offset_rad : float
+        Body mount: sensor orientation minus heading, radians.
+    max_rate_rad_s : float
+        Turret: the largest turn rate, simulated rad/s.
+    """
+
+    kind: str = "world"
+    offset_rad: float = 0.0
+    max_rate_rad_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class OrientationControl:
+    """How the agent steers its sensor (see the module docstring).
+
+    Attributes
+    ----------
+    mode : {"fixed", "optimise", "consensus"}
+    law : {"discrete", "gradient"}
+        For ``optimise``.
+    gain_theta_1_s : float
+        ``k_theta`` of the gradient law, rad/s per unit of dH/dtheta.
+    """
+
+    mode: str = "fixed"
+    law: str = "discrete"
+    gain_theta_1_s: float = 0.0
+
+
 @dataclass(frozen=True, eq=False)
 class AgentConfig:
     """A validated agent configuration (see the module docstring for the file format).
@@ -130,15 +197,17 @@ class AgentConfig:
     region : ConvexRegion
     density : UniformDensity or GaussianMixture
     sensor : Sensor
-        This robot's sensor.
-    sensors : dict of int to Sensor
-        Per-robot sensors that override ``default_sensor``.
-    default_sensor : Sensor
-        The sensor of a robot absent from ``sensors``.
+        This robot's sensor at the start.
     general : bool
-        Whether the general (unequal orientations, grid) mode is used.
-    grid_resolution_m : float
-        Pixel side of the general mode, metres.
+        Whether cells are ``"general"`` (unequal or changing metrics).
+    metric_floor : float
+        Lower bound on every robot's metric eigenvalues, 1/m^2 (general cells).
+    cell_resolution_m : float
+        Finest quadtree box side of the general cells, metres.
+    orientation : OrientationControl
+    mount : Mount
+    sensor_period_s : float
+        Longest time between two publications of the own sensor state, simulated s.
     law : Law
     control_rate_hz, status_rate_hz : float
         Simulated hertz.
@@ -163,14 +232,16 @@ class AgentConfig:
     region: ConvexRegion
     density: Density
     sensor: Sensor
-    default_sensor: Sensor
     law: Law
     tile_size_m: float
     initial_radius_m: float
-    grid_resolution_m: float
+    cell_resolution_m: float
     region_tolerance_m: float
-    sensors: dict[int, Sensor] = field(default_factory=dict)
     general: bool = False
+    metric_floor: float = 1.0
+    orientation: OrientationControl = field(default_factory=OrientationControl)
+    mount: Mount = field(default_factory=Mount)
+    sensor_period_s: float = 0.5
     control_rate_hz: float = 20.0
     status_rate_hz: float = 5.0
     pose_queue_frames: int = 1
@@ -184,10 +255,6 @@ class AgentConfig:
     radius_shrink_factor: float = 2.0
     listen_all_tiles: bool = False
     max_frame_lag: int = 2
-
-    def sensor_of(self, robot: int) -> Sensor:
-        """The sensor of robot ``robot``."""
-        return self.sensors.get(robot, self.default_sensor)
 
 
 def load_agent_config(
@@ -231,11 +298,10 @@ def parse_agent_config(
     robot = _robot(source, robot)
     swarm = _swarm(source, swarm)
     region = fields.region(source["region"], "region")
-    default_sensor = fields.sensor(source["sensor"], "sensor")
-    sensors = _sensors(source.get("sensors", {}))
-    own = sensors.get(robot, default_sensor)
-    general = fields.boolean(source.get("unequal_orientations", False), "unequal_orientations")
-    general = general or any(s != own for s in (default_sensor, *sensors.values()))
+    own = fields.sensor(source["sensor"], "sensor")
+    general = fields.string(source.get("cells", "exact"), "cells", choices=CELLS) == "general"
+    mount = _mount(source.get("mount", {}))
+    orientation = _orientation(source, general, mount)
     xmin, ymin, xmax, ymax = region.bounds
     tile_size_m = _positive(source, "tile_size_m", None)
     control_rate_hz = _positive(source, "control_rate_hz", 20.0)
@@ -248,12 +314,14 @@ def parse_agent_config(
         region=region,
         density=fields.density(source["density"], "density"),
         sensor=own,
-        default_sensor=default_sensor,
-        sensors=sensors,
         general=general,
-        grid_resolution_m=_positive(
-            source, "grid_resolution_m", GRID_RESOLUTION_FRACTION * max(xmax - xmin, ymax - ymin)
+        metric_floor=_metric_floor(source, own),
+        cell_resolution_m=_positive(
+            source, "cell_resolution_m", CELL_RESOLUTION_FRACTION * max(xmax - xmin, ymax - ymin)
         ),
+        orientation=orientation,
+        mount=mount,
+        sensor_period_s=_positive(source, "sensor_period_s", 0.5),
         law=_law(source["law"]),
         control_rate_hz=control_rate_hz,
         status_rate_hz=_positive(
@@ -315,17 +383,51 @@ def _swarm(source: Mapping, swarm: str | None) -> str:
     return swarm or in_file or "default"
 
 
-def _sensors(value: Any) -> dict[int, Sensor]:
-    source = fields.table(value, "sensors")
-    result = {}
-    for key, raw in source.items():
-        path = f"sensors[{key!r}]"
-        if not (
-            isinstance(key, str) and key.isdigit() and key.isascii() and int(key) <= MAX_ROBOT_ID
-        ):
-            raise ConfigError(f"{path}: expected a robot id (a decimal integer) as the key")
-        result[int(key)] = fields.sensor(raw, path)
-    return result
+def _metric_floor(source: Mapping, own: Sensor) -> float:
+    floor = _positive(source, "metric_floor", own.min_stretch**2)
+    if floor > own.min_stretch**2 * (1 + 1e-12):
+        raise ConfigError(
+            f"metric_floor: expected at most this robot's own smallest metric eigenvalue "
+            f"{own.min_stretch**2!r} (a bound over every robot's), got {floor!r}"
+        )
+    return floor
+
+
+def _mount(value: Any) -> Mount:
+    source = fields.table(value, "mount")
+    fields.check_keys(source, "mount", optional=("kind", "offset_rad", "max_rate_rad_s"))
+    return Mount(
+        kind=fields.string(source.get("kind", "world"), "mount.kind", choices=MOUNTS),
+        offset_rad=fields.number(source.get("offset_rad", 0.0), "mount.offset_rad"),
+        max_rate_rad_s=fields.number(
+            source.get("max_rate_rad_s", 1.0), "mount.max_rate_rad_s", positive=True
+        ),
+    )
+
+
+def _orientation(source: Mapping, general: bool, mount: Mount) -> OrientationControl:
+    mode = fields.string(source.get("orientation", "fixed"), "orientation", choices=ORIENTATIONS)
+    law = fields.string(
+        source.get("orientation_law", "discrete"), "orientation_law", choices=ORIENTATION_LAWS
+    )
+    if mode != "fixed" and not general:
+        raise ConfigError(f"orientation: {mode!r} needs cells = 'general' (the exact cells "
+                          "assume every sensor equal and fixed)")
+    if mode != "fixed" and mount.kind != "turret":
+        raise ConfigError(
+            f"orientation: {mode!r} needs mount.kind = 'turret', got {mount.kind!r} (a "
+            "world mount cannot turn; a body mount turns with the unicycle's steering)"
+        )
+    if mode != "optimise" and "orientation_law" in source:
+        raise ConfigError("orientation_law: only used with orientation = 'optimise'")
+    if not (mode == "optimise" and law == "gradient"):
+        if "gain_theta_1_s" in source:
+            raise ConfigError("gain_theta_1_s: only used with orientation_law = 'gradient'")
+        return OrientationControl(mode, law)
+    if "gain_theta_1_s" not in source:
+        raise ConfigError("gain_theta_1_s: required with orientation_law = 'gradient'")
+    gain = fields.number(source["gain_theta_1_s"], "gain_theta_1_s", positive=True)
+    return OrientationControl(mode, law, gain)
 
 
 def _law(value: Any) -> Law:

@@ -15,10 +15,20 @@ status reports and the tiles the agent must listen to next.
   keeps a tile until it is half a tile beyond it. An uncertified cell (``r`` above the
   known radius) is not trusted: the agent holds still until the tiles it needs arrive.
   With ``listen_all_tiles`` it listens to every tile regardless (the unscoped baseline).
-- Unequal orientations (general mode, Remarks 1-2): :func:`grid_partition` of every alive
-  robot, trusted only when every tile is fresh.
-- The cell is recomputed only when its inputs change in value: the own position, the
-  ids and positions of the known robots and the fresh tiles (which fix the known radius).
+- General cells (unequal or changing metrics): :func:`general_cell` from the neighbours in
+  fresh tiles with the sensors they published (:class:`~agents.sensors.SensorBook`),
+  certified against the scenario's metric floor, and the same adaptive listening radius.
+  A known robot whose sensor is unknown and lies within the required radius leaves the
+  cell uncertified.
+- Orientation (general cells, turret mount): on a trusted tick the agent turns its sensor
+  toward ``theta*`` (discrete law), down ``dH/dtheta`` (gradient law) or toward the
+  doubled-angle consensus of its neighbours, at most ``max_rate_rad_s`` times the time
+  since the last tick (capped at one and a half control periods). On a body mount it is
+  the heading plus the offset. ``converged`` also needs the orientation to have settled
+  (its next turn below :data:`ORIENTATION_SETTLED_RAD`).
+- The cell is recomputed only when its inputs change in value: the own position and
+  sensor, the ids, positions and sensors of the known robots and the fresh tiles (which
+  fix the known radius).
   A view that differs only in frame numbers (a converged swarm under a noise-free
   tracker) reuses the last cell, and the listening tiles are reused while the position
   and the radius stay put.
@@ -38,8 +48,21 @@ import numpy as np
 
 from agents.config import AgentConfig
 from agents.poses import PoseView, Tile
-from anicov.geometry import grid_partition, local_cell, single_integrator, unicycle
+from agents.sensors import SensorBook
+from anicov.geometry import Sensor, general_cell, local_cell, single_integrator, unicycle
+from anicov.geometry.orientation import (
+    axis_difference,
+    consensus_orientation,
+    consensus_state,
+    consensus_update,
+    optimal_orientation,
+    orientation_gradient,
+    turn_toward,
+)
 from anicov.wire import LAW_SINGLE_INTEGRATOR, TileGrid, tiles_within
+
+#: An orientation whose next turn is at most this has settled, radians.
+ORIENTATION_SETTLED_RAD = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,19 +72,23 @@ class CellEstimate:
     Attributes
     ----------
     cell_m : ndarray, shape (k, 2)
-        Cell polygon, metres (k = 0 in the general mode or when empty).
+        Cell polygon, metres (k = 0 for general cells, which may be curved, or when empty).
     centroid_m : ndarray, shape (2,)
         Centroid, metres (NaN if the cell is empty).
     mass : float
         Integral of the density over the cell.
     cost : float
         The agent's term of H: integral of ``||q - p||_L^2 phi`` over the cell.
+    second : ndarray, shape (2, 2)
+        Second moment of the cell about the own position, ``int (q - p)(q - p)^T phi``.
+    cost_error : float
+        Stated bound on the error of ``cost`` (0 for exact cells).
     neighbours : ndarray of int, shape (m,)
         Ids of the robots whose cells touch this one.
     certified : bool
         Whether the cell is exact (every robot that could cut it was known).
     required_radius_m : float
-        Euclidean radius within which every robot must be known (``inf`` in general mode).
+        Euclidean radius within which every robot must be known.
     known_radius_m : float
         Radius around the agent fully covered by fresh tiles, metres.
     """
@@ -70,6 +97,8 @@ class CellEstimate:
     centroid_m: np.ndarray
     mass: float
     cost: float
+    second: np.ndarray
+    cost_error: float
     neighbours: np.ndarray
     certified: bool
     required_radius_m: float
@@ -100,6 +129,10 @@ class Decision:
         The tiles to listen to next; None means every tile.
     radius_m : float
         The listening radius, metres.
+    sensor : Sensor
+        The own sensor after this tick: its ``theta`` is the mount's set point.
+    consensus : ndarray, shape (2,), or None
+        The own orientation-consensus state (None unless orientation is "consensus").
     """
 
     controls: tuple[float, float]
@@ -113,6 +146,8 @@ class Decision:
     cell: CellEstimate | None
     tiles: frozenset[Tile] | None
     radius_m: float
+    sensor: Sensor
+    consensus: np.ndarray | None
 
 
 class AgentCore:
@@ -132,6 +167,10 @@ class AgentCore:
         self._logger = logger
         self._radius_m = config.initial_radius_m
         self._converged = False
+        self._sensor = config.sensor
+        self._consensus = (consensus_state(config.sensor.theta)
+                           if config.orientation.mode == "consensus" else None)
+        self._last_tick_s: float | None = None
         # The last cell and the inputs it came from (see _cell_inputs).
         self._cache: tuple[tuple, CellEstimate] | None = None
         self._tiles: frozenset[Tile] = frozenset()
@@ -144,7 +183,13 @@ class AgentCore:
         # A listening radius this large covers every tile from anywhere in the grid.
         self._reach_all_m = grid.tile_size_m * math.hypot(grid.nx, grid.ny)
 
-    def decide(self, view: PoseView, now_s: float) -> Decision:
+    @property
+    def sensor(self) -> Sensor:
+        """The own sensor as last decided."""
+        return self._sensor
+
+    def decide(self, view: PoseView, now_s: float, sensors: SensorBook | None = None
+               ) -> Decision:
         """The command, status and listening tiles for ``view`` at ``now_s``.
 
         Parameters
@@ -153,31 +198,40 @@ class AgentCore:
             What the agent knows now.
         now_s : float
             The agent's monotonic clock, seconds (same clock as ``OwnPose.received_s``).
+        sensors : SensorBook, optional
+            The neighbours' sensors (general cells; None counts as none known).
         """
         own = view.own
+        elapsed_s = 0.0 if self._last_tick_s is None else now_s - self._last_tick_s
+        self._last_tick_s = now_s
         if own is None:
             return Decision(
-                (0.0, 0.0), True, False, False, None, 0.0, 0.0, math.inf, None, None, self._radius_m
+                (0.0, 0.0), True, False, False, None, 0.0, 0.0, math.inf, None, None,
+                self._radius_m, self._sensor, self._consensus,
             )
-        cell = self._cell(view)
+        if self._config.mount.kind == "body":
+            self._sensor = _turned(self._sensor, own.theta_rad + self._config.mount.offset_rad)
+        cell = self._cell(view, sensors or SensorBook(self._config.robot))
         age_s = (now_s - own.received_s) * self._config.time_scale
         stale = age_s > self._config.pose_timeout_s
         x_m, y_m = own.xy_m.tolist()
         cx_m, cy_m = cell.centroid_m.tolist()
         trusted = cell.certified and math.isfinite(cx_m) and math.isfinite(cy_m)
         controls = (0.0, 0.0)
+        settled = True
         if trusted and not stale:
             self._update_converged(math.hypot(cx_m - x_m, cy_m - y_m))
             if not self._converged:
                 controls = self._law(x_m, y_m, own.theta_rad, cx_m, cy_m)
+            settled = self._steer(cell, view, sensors, elapsed_s * self._config.time_scale)
         tiles = None
-        if not (stale or self._config.general or self._config.listen_all_tiles):
+        if not (stale or self._config.listen_all_tiles):
             tiles = self._scope(x_m, y_m)
         return Decision(
             controls,
             stale,
             cell.certified,
-            self._converged,
+            self._converged and settled,
             own.xy_m,
             own.theta_rad,
             own.stamp_s,
@@ -185,7 +239,43 @@ class AgentCore:
             cell,
             tiles,
             self._radius_m,
+            self._sensor,
+            self._consensus,
         )
+
+    def _steer(self, cell: CellEstimate, view: PoseView, sensors: SensorBook | None,
+               elapsed_s: float) -> bool:
+        """Turn the own sensor by this tick's law; whether its orientation has settled.
+
+        ``elapsed_s``: simulated time since the last tick.
+        """
+        control, mount = self._config.orientation, self._config.mount
+        if control.mode == "fixed":
+            return True
+        dt_s = min(elapsed_s, 1.5 * self._config.time_scale * self._control_period_s())
+        sensor = self._sensor
+        max_step = mount.max_rate_rad_s * dt_s
+        if control.mode == "optimise" and control.law == "gradient":
+            turn = -dt_s * control.gain_theta_1_s * orientation_gradient(sensor, cell.second)
+            theta = sensor.theta + min(max(turn, -max_step), max_step)
+        else:
+            if control.mode == "consensus":
+                self._consensus = consensus_update(self._consensus, np.array(
+                    [state.consensus for robot in cell.neighbours.tolist()
+                     if sensors is not None and (state := sensors.state(robot)) is not None
+                     and state.consensus is not None]))
+                target = consensus_orientation(self._consensus, sensor.theta)
+            else:
+                target = optimal_orientation(sensor, cell.second)
+            turn = axis_difference(target, sensor.theta)
+            theta = turn_toward(sensor.theta, target, max_step)
+        settled = abs(turn) <= ORIENTATION_SETTLED_RAD
+        self._sensor = _turned(sensor, theta)
+        return settled
+
+    def _control_period_s(self) -> float:
+        """Control period on the agent's clock, seconds."""
+        return 1.0 / self._config.control_rate_hz
 
     def _scope(self, x_m: float, y_m: float) -> frozenset[Tile]:
         """Tiles within the listening radius of ``(x_m, y_m)``, keeping those still within
@@ -205,16 +295,18 @@ class AgentCore:
         self._scoped_for = scoped_for
         return self._tiles
 
-    def _cell(self, view: PoseView) -> CellEstimate:
-        inputs = _cell_inputs(view)
+    def _cell(self, view: PoseView, sensors: SensorBook) -> CellEstimate:
+        known_sensors = ([sensors.sensor(robot) for robot in view.ids.tolist()]
+                         if self._config.general else None)
+        inputs = _cell_inputs(view, self._sensor, known_sensors)
         if self._cache is not None and self._cache[0] == inputs:
             return self._cache[1]  # the radius already adapted to this very cell
         known_radius_m = self._known_radius(view)
-        if self._config.general:
-            cell = self._general_cell(view, known_radius_m)
-        else:
+        if known_sensors is None:
             cell = self._local_cell(view, known_radius_m)
-            self._adapt_radius(cell.required_radius_m)
+        else:
+            cell = self._general_cell(view, known_sensors, known_radius_m)
+        self._adapt_radius(cell.required_radius_m)
         self._cache = (inputs, cell)
         return cell
 
@@ -241,31 +333,41 @@ class AgentCore:
             local.centroid,
             local.mass,
             local.cost,
+            local.second,
+            0.0,
             view.ids[local.neighbours],
             local.certified,
             local.required_radius_m,
             known_radius_m,
         )
 
-    def _general_cell(self, view: PoseView, known_radius_m: float) -> CellEstimate:
+    def _general_cell(self, view: PoseView, known_sensors: list[Sensor | None],
+                      known_radius_m: float) -> CellEstimate:
+        """The general cell from the known robots whose sensor is known.
+
+        A robot without a known sensor within the required radius voids the certificate.
+        """
         config = self._config
-        robots = [config.robot, *view.ids.tolist()]
-        positions = np.vstack([view.own.xy_m[None, :], view.xy_m])
-        grid = grid_partition(
-            [config.sensor_of(r) for r in robots],
-            config.region,
-            positions,
-            config.density,
-            config.grid_resolution_m,
+        have = np.array([s is not None for s in known_sensors], dtype=bool)
+        own_xy = view.own.xy_m
+        cell = general_cell(
+            self._sensor, config.region, own_xy, view.xy_m[have],
+            [s for s in known_sensors if s is not None], config.density, config.metric_floor,
+            config.cell_resolution_m, known_radius_m,
         )
+        unknown = view.xy_m[~have]
+        blind = bool(len(unknown)) and bool(
+            np.min(np.hypot(*(unknown - own_xy).T)) <= cell.required_radius_m)
         return CellEstimate(
             np.zeros((0, 2)),
-            grid.centroids[0],
-            float(grid.mass[0]),
-            float(grid.cost[0]),
-            np.array([robots[i] for i in _grid_neighbours(grid.labels)], dtype=np.int64),
-            math.isinf(known_radius_m),
-            math.inf,
+            cell.centroid,
+            cell.mass,
+            cell.cost,
+            cell.second,
+            cell.cost_error,
+            view.ids[have][cell.neighbours],
+            cell.certified and not blind,
+            cell.required_radius_m,
             known_radius_m,
         )
 
@@ -312,20 +414,17 @@ def _limited(value: float, limit: float) -> float:
     return min(max(value, -limit), limit)
 
 
-def _cell_inputs(view: PoseView) -> tuple:
-    """What the cell depends on, by value: own position, known robots, fresh tiles.
+def _cell_inputs(view: PoseView, sensor: Sensor, known_sensors: list | None) -> tuple:
+    """What the cell depends on, by value: own position and sensor, known robots and their
+    sensors, fresh tiles.
 
     The fresh tiles and the own position fix the known radius; the mode is fixed by the
     config. Exact bytes compare equal floats as equal (a -0.0 would only cost a recompute).
     """
-    return (view.own.xy_m.tobytes(), view.ids.tobytes(), view.xy_m.tobytes(), view.fresh_tiles)
+    return (view.own.xy_m.tobytes(), view.ids.tobytes(), view.xy_m.tobytes(), view.fresh_tiles,
+            sensor, None if known_sensors is None else tuple(known_sensors))
 
 
-def _grid_neighbours(labels: np.ndarray) -> list[int]:
-    """Indices of the agents whose pixels touch agent 0's (4-neighbourhood), sorted."""
-    pairs = [(labels[:, :-1], labels[:, 1:]), (labels[:-1, :], labels[1:, :])]
-    touching: set[int] = set()
-    for first, second in pairs:
-        for mine, other in ((first, second), (second, first)):
-            touching.update(np.unique(other[(mine == 0) & (other > 0)]).tolist())
-    return sorted(touching)
+def _turned(sensor: Sensor, theta_rad: float) -> Sensor:
+    """``sensor`` pointed at ``theta_rad``."""
+    return Sensor(sensor.a, sensor.b, sensor.c, theta_rad)

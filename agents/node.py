@@ -10,6 +10,10 @@ Inbound:
   first, decodes and validates it and stores it in the pose book. So the Python cost per
   second is bounded by the tick rate, and a slow agent acts on the newest frames instead
   of working through a backlog.
+- ``anicov/{swarm}/sensor/{tx}/{ty}/*`` (general cells only): the sensor states of the
+  robots in the same tiles as the pose subscriptions (``sensor/*/*/*`` with the every-tile
+  one), each a ring of :data:`SENSOR_RING_SAMPLES`, taken at the tick into the
+  :class:`~agents.sensors.SensorBook`.
 - ``anicov/{swarm}/alive/*``: liveliness with history (a callback: rare). A robot's pose
   counts only while its token is present; a vanished token drops it from the partition.
 
@@ -24,6 +28,10 @@ pose on: ``anicov/{swarm}/cmd/{robot}`` (:class:`~anicov.wire.Command`); and
 ``anicov/{swarm}/status/{robot}`` (:class:`~anicov.wire.Status`) at ``status_rate_hz``
 and on any tick where the neighbours, ``certified``, ``converged`` or ``stale`` changed.
 The liveliness token ``anicov/{swarm}/alive/{robot}`` is held for the agent's life.
+With general cells the agent also publishes its own sensor
+(``anicov/{swarm}/sensor/{tx}/{ty}/{robot}``, the tile it stands in) on every change and
+every ``sensor_period_s``; with a turret its command carries the mount's set point
+``sensor_theta_rad``.
 """
 
 from __future__ import annotations
@@ -42,12 +50,14 @@ from zenoh.handlers import Callback, RingChannel
 from agents.config import AgentConfig, load_agent_config
 from agents.core import AgentCore, Decision
 from agents.poses import PoseBook, Tile
+from agents.sensors import SensorBook, SensorSchedule
 from anicov.config_errors import ConfigError
 from anicov.wire import (
     LAW_SINGLE_INTEGRATOR,
     Command,
     DropCounter,
     PoseFrame,
+    SensorState,
     Status,
     TileGrid,
     WireError,
@@ -57,6 +67,10 @@ from anicov.wire import (
     pose_key,
     pose_wildcard,
     robot_of_key,
+    sensor_key,
+    sensor_key_parts,
+    sensor_tile_wildcard,
+    sensor_wildcard,
     status_key,
     tile_of_key,
 )
@@ -67,6 +81,8 @@ EXIT_OK, EXIT_ERROR, EXIT_BAD_INPUT = 0, 1, 2
 LIVELINESS_QUERY_TIMEOUT_S = 2.0
 RATE_WINDOW_TICKS = 40
 SUMMARY_PERIOD_S = 10.0
+#: Sensor states kept per tile between two ticks (a few robots, a few changes each).
+SENSOR_RING_SAMPLES = 64
 
 
 class InboundCounter:
@@ -127,6 +143,12 @@ class AgentNode:
             logger,
         )
         self._core = AgentCore(config, grid, logger)
+        self._grid = grid
+        self._sensors = SensorBook(config.robot)
+        self._sensor_schedule = SensorSchedule(config.sensor_period_s / config.time_scale)
+        self._sensor_seq = 0
+        # Sensor-state subscriptions by tile (None: every tile), general cells only.
+        self._sensor_subs: dict[Tile | None, zenoh.Subscriber] = {}
         self._cmd = session.declare_publisher(cmd_key(config.swarm, config.robot))
         self._status = session.declare_publisher(status_key(config.swarm, config.robot))
         self._alive = session.liveliness().declare_subscriber(
@@ -141,6 +163,7 @@ class AgentNode:
         self._taken_seq: dict[Tile, int] = {}
         self._scope(None)
         self._take_pose = self.drops.guarded(self._take_pose_unguarded)
+        self._take_sensor = self.drops.guarded(self._take_sensor_unguarded)
         self._control_period_s = 1.0 / (config.control_rate_hz * config.time_scale)
         self._status_period_s = 1.0 / (config.status_rate_hz * config.time_scale)
         self._next_status_s = clock()
@@ -204,6 +227,30 @@ class AgentNode:
         with self._lock:
             self._book.add(tile, frame, now_s)
 
+    def _take_sensors(self) -> None:
+        """Take every sensor state waiting in the rings into the sensor book."""
+        for subscriber in self._sensor_subs.values():
+            while (sample := subscriber.try_recv()) is not None:
+                self._take_sensor(sample)
+
+    def _take_sensor_unguarded(self, sample: zenoh.Sample) -> None:
+        payload = sample.payload.to_bytes()
+        self.inbound.count("sensors", len(payload))
+        key = str(sample.key_expr)
+        try:
+            _, _, robot = sensor_key_parts(key, self._config.swarm)
+        except WireError as exc:
+            self.drops.drop(exc.kind, str(exc))
+            return
+        state = self.drops.decode(SensorState, payload, key)
+        if state is None:
+            return
+        if state.robot != robot:
+            self.drops.drop("bad_key", f"key {key!r}: carries robot {state.robot}'s sensor")
+            return
+        with self._lock:
+            self._sensors.add(state)
+
     def _on_alive(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         try:
@@ -211,21 +258,27 @@ class AgentNode:
         except WireError as exc:
             self.drops.drop(exc.kind, str(exc))
             return
+        alive = sample.kind == zenoh.SampleKind.PUT
         with self._lock:
-            self._book.set_alive(robot, sample.kind == zenoh.SampleKind.PUT)
+            self._book.set_alive(robot, alive)
+            if not alive:
+                self._sensors.forget(robot)
 
     # -- control tick (main thread) ------------------------------------------------------
 
     def tick(self, now_s: float) -> Decision:
         """Take the poses, decide, re-scope the subscriptions, publish command and status."""
         self._take_poses(now_s)
+        self._take_sensors()
         with self._lock:
             view = self._book.view()
-        decision = self._core.decide(view, now_s)
+            decision = self._core.decide(view, now_s, self._sensors)
         self._tick_times_s.append(now_s)
         self._scope(decision.tiles)
         if decision.position_m is not None:
             self._publish(decision, now_s)
+            if self._config.general:
+                self._publish_sensor(decision, now_s)
         if now_s >= self._next_summary_s:
             self._next_summary_s = now_s + SUMMARY_PERIOD_S
             self._log_summary(decision)
@@ -264,8 +317,15 @@ class AgentNode:
                 key, ring = self._tile_keys[tile], RingChannel(depth)
                 self._taken_seq.pop(tile, None)
             self._pose_subs[tile] = self._session.declare_subscriber(key, ring)
+            if self._config.general:
+                key = sensor_wildcard(swarm) if tile is None else sensor_tile_wildcard(
+                    swarm, *tile)
+                self._sensor_subs[tile] = self._session.declare_subscriber(
+                    key, RingChannel(SENSOR_RING_SAMPLES * (1 if tile else self._all_tiles)))
         for tile in removed:
             self._pose_subs.pop(tile).undeclare()
+            if tile in self._sensor_subs:
+                self._sensor_subs.pop(tile).undeclare()
         if tiles is None:
             self._logger.info("listening to every pose tile")
         elif None in removed:
@@ -318,17 +378,40 @@ class AgentNode:
         self._status.put(status.encode())
         self._status_seq += 1
 
+    def _publish_sensor(self, decision: Decision, now_s: float) -> None:
+        """The own sensor state, on the own tile, if it changed or is due."""
+        sensor = decision.sensor
+        tile = self._grid.tile_of(*decision.position_m.tolist())
+        if not self._sensor_schedule.due(sensor, tile, now_s):
+            return
+        state = SensorState(
+            robot=self._config.robot,
+            seq=self._sensor_seq,
+            stamp_s=decision.pose_stamp_s + decision.pose_age_s,
+            a=sensor.a,
+            b=sensor.b,
+            c=sensor.c,
+            theta_rad=sensor.theta,
+            mount=self._config.mount.kind,
+            consensus=decision.consensus,
+        )
+        self._session.put(sensor_key(self._config.swarm, *tile, self._config.robot),
+                          state.encode())
+        self._sensor_seq += 1
+
     def _put_command(
         self, first: float, second: float, pose_stamp_s: float, stamp_s: float
     ) -> None:
         law = self._config.law.kind
         pair = ("vx_m_s", "vy_m_s") if law == LAW_SINGLE_INTEGRATOR else ("v_m_s", "omega_rad_s")
+        turret = self._config.mount.kind == "turret"
         command = Command(
             robot=self._config.robot,
             seq=self._cmd_seq,
             stamp_s=stamp_s,
             pose_stamp_s=pose_stamp_s,
             law=law,
+            sensor_theta_rad=self._core.sensor.theta if turret else None,
             **dict(zip(pair, (first, second), strict=True)),
         )
         self._cmd.put(command.encode())
@@ -354,9 +437,10 @@ class AgentNode:
         last = self._last
         pose_stamp_s = 0.0 if last is None or last.position_m is None else last.pose_stamp_s
         self._put_command(0.0, 0.0, pose_stamp_s, pose_stamp_s)
-        for subscriber in (*self._pose_subs.values(), self._alive):
+        for subscriber in (*self._pose_subs.values(), *self._sensor_subs.values(), self._alive):
             subscriber.undeclare()
         self._pose_subs.clear()
+        self._sensor_subs.clear()
         self._cmd.undeclare()
         self._status.undeclare()
 
@@ -402,11 +486,6 @@ def main(
             return EXIT_BAD_INPUT
         token = session.liveliness().declare_token(token_key)
         node = AgentNode(session, config, logger, clock)
-        if config.general:
-            logger.warning(
-                "unequal orientations: running the general, non-distributed mode; "
-                "this agent needs every robot's pose (Remarks 1-2)"
-            )
         logger.info(
             "started: swarm %r, law %s, %.1f Hz",
             config.swarm,

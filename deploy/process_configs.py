@@ -5,7 +5,8 @@ run on it already (the world steps ``dt_s`` of sim time per ``dt_s / time_scale`
 wall time, the tracker is clocked by the truth stamps). The agents run on their wall
 clock, so their control rate is multiplied and their pose timeout divided by
 ``time_scale``: at any time scale an agent ticks ``control_rate_hz`` times per simulated
-second, and a pose goes stale after ``pose_timeout_s`` of simulated time.
+second, and a pose goes stale after ``pose_timeout_s`` of simulated time. Likewise its
+turret rate and orientation gain are multiplied and its sensor period divided.
 
 Formats: :mod:`sim_world.config`, :mod:`tracker.config`, :mod:`agents.config`.
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import math
 
+from anicov.geometry import metric_floor
 from anicov.study.fields import density_to_dict, sensor_to_dict
 from deploy.scenario import Scenario
 
@@ -43,9 +45,11 @@ def world_config(scenario: Scenario) -> dict:
     return {
         "region": scenario.region.to_list(),
         "model": dynamics.model,
-        "robots": [{"id": i, "x_m": x, "y_m": y, "theta_rad": theta}
+        "robots": [{"id": i, "x_m": x, "y_m": y, "theta_rad": theta,
+                    "mount": _mount(scenario, i)}
                    for i, (x, y, theta) in enumerate(scenario.robots.poses)],
         "radius_m": dynamics.radius_m,
+        "max_sensor_rate_rad_s": scenario.mount.max_sensor_rate_rad_s,
         "max_speed_m_s": speed if math.isfinite(speed)
         else scenario.region.diameter * world.physics_rate_hz,
         "max_turn_rate_rad_s": turn if math.isfinite(turn) else math.pi * world.physics_rate_hz,
@@ -54,6 +58,14 @@ def world_config(scenario: Scenario) -> dict:
         "command_timeout_s": world.command_timeout_s,
         "time_scale": scenario.run.time_scale,
     }
+
+
+def _mount(scenario: Scenario, robot: int) -> dict:
+    """Robot ``robot``'s sensor mount in the world's format (:mod:`sim_world.config`)."""
+    mount = scenario.mount
+    if mount.kind == "body":
+        return {"kind": "body", "offset_rad": mount.offset_rad}
+    return {"kind": mount.kind, "theta_rad": scenario.sensors[robot].theta}
 
 
 def tracker_config(scenario: Scenario) -> dict:
@@ -78,8 +90,7 @@ def tracker_config(scenario: Scenario) -> dict:
 
 def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
     """Agent ``robot``'s config (:mod:`agents.config`), with its rates on the wall clock."""
-    agent, dynamics = scenario.agent, scenario.dynamics
-    shared = scenario.shared_sensor
+    agent, dynamics, mount = scenario.agent, scenario.dynamics, scenario.mount
     if agent.law == "single_integrator":
         law = {"kind": agent.law, "k": agent.gain_1_s}
     else:
@@ -100,8 +111,21 @@ def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
         "max_turn_rate_rad_s": _finite_or_none(dynamics.max_turn_rate_rad_s),
         "tile_size_m": tile_size_m(scenario),
     }
-    if shared is None:
-        config["sensors"] = {str(i): sensor_to_dict(s) for i, s in enumerate(scenario.sensors)}
+    if scenario.general_cells:
+        config.update(
+            cells="general",
+            metric_floor=metric_floor(scenario.sensors),
+            mount={"kind": mount.kind, "offset_rad": mount.offset_rad,
+                   "max_rate_rad_s": mount.max_sensor_rate_rad_s * scenario.run.time_scale},
+            orientation=agent.orientation,
+            sensor_period_s=agent.sensor_period_s / scenario.run.time_scale,
+        )
+        if agent.orientation == "optimise":
+            config["orientation_law"] = agent.orientation_law
+        if agent.gain_theta_1_s is not None:
+            config["gain_theta_1_s"] = agent.gain_theta_1_s * scenario.run.time_scale
+        if agent.cell_resolution_m is not None:
+            config["cell_resolution_m"] = agent.cell_resolution_m
     return config
 
 

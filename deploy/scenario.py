@@ -22,13 +22,16 @@ from anicov.geometry import ConvexRegion, Sensor
 from anicov.geometry.density import Density
 from anicov.geometry.metrics import pairwise_distances
 from anicov.study import fields
+from anicov.wire import MOUNTS
 from anicov.wire.keys import validate_swarm
-from deploy.scenario_fields import Table
+from deploy.scenario_fields import REQUIRED, Table
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 MODELS = ("single_integrator", "unicycle")
 ACTIONS = ("kill", "restart", "stop_tracker", "start_tracker")
 SELECTORS = ("bottom", "top", "left", "right")
+ORIENTATIONS = ("fixed", "optimise", "consensus")
+ORIENTATION_LAWS = ("discrete", "gradient")
 """Symbolic robots for ``kill``: the alive robot with the lowest / highest y / x."""
 
 
@@ -76,6 +79,10 @@ class AgentLaw:
     ``status_rate_hz`` and whenever its neighbours or flags change. ``pose_queue_frames``:
     pose samples an agent keeps per tile between two ticks (older ones are overwritten).
     ``respawn``: restart an agent process that exits by itself (not one an event kills).
+    ``orientation``: ``"fixed"``, ``"optimise"`` (by ``orientation_law``, ``"discrete"``
+    or ``"gradient"`` with ``gain_theta_1_s``) or ``"consensus"``; ``cell_resolution_m``:
+    the finest box side of general cells (None: the agent's default);
+    ``sensor_period_s``: the longest gap between two sensor-state publications (sim s).
     """
 
     law: str
@@ -88,6 +95,25 @@ class AgentLaw:
     pose_timeout_s: float
     converge_threshold_m: float
     respawn: bool
+    orientation: str = "fixed"
+    orientation_law: str = "discrete"
+    gain_theta_1_s: float | None = None
+    cell_resolution_m: float | None = None
+    sensor_period_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class Mount:
+    """``[mount]``: how every robot carries its sensor.
+
+    ``kind``: ``"world"`` (fixed in the world frame, the paper's case), ``"turret"``
+    (actuated, at most ``max_sensor_rate_rad_s``) or ``"body"`` (the heading plus
+    ``offset_rad``).
+    """
+
+    kind: str = "world"
+    max_sensor_rate_rad_s: float = 1.0
+    offset_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -191,6 +217,7 @@ class Scenario:
     sensors: tuple[Sensor, ...]
     robots: Robots
     dynamics: Dynamics
+    mount: Mount
     agent: AgentLaw
     camera: Camera
     world: World
@@ -209,6 +236,12 @@ class Scenario:
         """The one sensor every robot has, or ``None`` if they differ (unequal orientations)."""
         first = self.sensors[0]
         return first if all(s == first for s in self.sensors) else None
+
+    @property
+    def general_cells(self) -> bool:
+        """Whether the agents need general cells: sensors differ or orientations move."""
+        return self.shared_sensor is None or self.agent.orientation != "fixed" or (
+            self.mount.kind == "body")
 
 
 def scenario_names() -> list[str]:
@@ -254,7 +287,8 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
     dynamics = _dynamics(top.table("dynamics"))
     robots = _robots(top.table("robots", optional=False), region, dynamics.radius_m)
     sensors = _sensors(top, robots.n)
-    agent = _agent(top.table("agent"), dynamics.model)
+    mount = _mount(top.table("mount"), dynamics.model)
+    agent = _agent(top.table("agent"), dynamics.model, mount)
     camera = _camera(top.table("tracker"))
     world = _world(top.table("world"))
     run = _run(top.table("run"))
@@ -262,19 +296,56 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
     security = _security(top.table("security"))
     top.finish()
     return Scenario(name, description, swarm, region, density, sensors, robots, dynamics,
-                    agent, camera, world, run, events, security, text)
+                    mount, agent, camera, world, run, events, security, text)
 
 
 def _sensors(top: Table, n: int) -> tuple[Sensor, ...]:
+    given = [key for key in ("sensor", "sensors", "random_sensors") if top.has(key)]
+    if len(given) > 1:
+        raise ConfigError(f"{given[1]}: give sensor (shared), sensors (one per robot) or "
+                          f"random_sensors, not both {given[0]} and {given[1]}")
     if top.has("sensors"):
-        if top.has("sensor"):
-            raise ConfigError("sensors: give sensor (shared) or sensors (one per robot), "
-                              "not both")
         raw = top.raw("sensors")
         if not isinstance(raw, list) or len(raw) != n:
             raise top.error("sensors", f"a list of {n} sensor tables (one per robot)", raw)
         return tuple(fields.sensor(item, f"sensors[{i}]") for i, item in enumerate(raw))
+    if top.has("random_sensors"):
+        return _random_sensors(top.table("random_sensors"), n)
     return (fields.sensor(top.raw("sensor"), "sensor"),) * n
+
+
+def _random_sensors(table: Table, n: int) -> tuple[Sensor, ...]:
+    """``[random_sensors]``: ``a``, ``b`` (m) and ``theta_rad`` drawn uniformly from their
+    ``[lo, hi]`` ranges with ``seed``; ``c`` shared (default 1)."""
+    ranges = {}
+    for key in ("a", "b", "theta_rad"):
+        lo, hi = table.point(key, [-math.pi / 2, math.pi / 2] if key == "theta_rad"
+                             else REQUIRED)
+        if hi < lo or (key != "theta_rad" and lo <= 0):
+            raise table.error(key, "[lo, hi] with lo <= hi" + ("" if key == "theta_rad"
+                                                                 else " and lo > 0"), [lo, hi])
+        ranges[key] = (lo, hi)
+    c = table.number("c", 1.0, positive=True)
+    rng = np.random.default_rng(table.integer("seed", 0, minimum=0))
+    table.finish()
+    draws = {key: rng.uniform(lo, hi, n) for key, (lo, hi) in ranges.items()}
+    return tuple(Sensor(float(a), float(b), c, float(t))
+                 for a, b, t in zip(draws["a"], draws["b"], draws["theta_rad"], strict=True))
+
+
+def _mount(table: Table, model: str) -> Mount:
+    kind = table.text("kind", "world", choices=MOUNTS)
+    if kind == "body" and model != "unicycle":
+        raise table.error("kind", "'world' or 'turret' ('body' turns with the heading of a "
+                          "unicycle; dynamics.model is 'single_integrator')", kind)
+    rate = table.number("max_sensor_rate_rad_s", 1.0, positive=True)
+    offset = table.number("offset_rad", 0.0)
+    if kind != "turret" and table.has("max_sensor_rate_rad_s"):
+        raise ConfigError(f"{table.name('max_sensor_rate_rad_s')}: only for kind 'turret'")
+    if kind != "body" and table.has("offset_rad"):
+        raise ConfigError(f"{table.name('offset_rad')}: only for kind 'body'")
+    table.finish()
+    return Mount(kind, rate, offset)
 
 
 def _robots(table: Table, region: ConvexRegion, radius_m: float) -> Robots:
@@ -335,7 +406,7 @@ def _dynamics(table: Table) -> Dynamics:
                     math.inf if turn is None else turn, radius)
 
 
-def _agent(table: Table, model: str) -> AgentLaw:
+def _agent(table: Table, model: str, mount: Mount) -> AgentLaw:
     law = table.text("law", model, choices=MODELS)
     if law != model:
         raise table.error("law", f"{model!r} (the law must match dynamics.model)", law)
@@ -354,9 +425,28 @@ def _agent(table: Table, model: str) -> AgentLaw:
     pose_timeout = table.number("pose_timeout_s", 0.5, positive=True)
     threshold = table.number("converge_threshold_m", 0.01, positive=True)
     respawn = table.boolean("respawn", False)
+    orientation = table.text("orientation", "fixed", choices=ORIENTATIONS)
+    if orientation != "fixed" and mount.kind != "turret":
+        raise table.error("orientation", f"'fixed' with mount.kind {mount.kind!r} (only a "
+                          "turret can steer its sensor; a body mount turns with the "
+                          "unicycle's steering input)", orientation)
+    orientation_law = table.text("orientation_law", "discrete", choices=ORIENTATION_LAWS)
+    if orientation != "optimise" and table.has("orientation_law"):
+        raise ConfigError(f"{table.name('orientation_law')}: only for orientation 'optimise'")
+    gradient = orientation == "optimise" and orientation_law == "gradient"
+    if gradient or table.has("gain_theta_1_s"):
+        if not gradient:
+            raise ConfigError(f"{table.name('gain_theta_1_s')}: only for orientation_law "
+                              "'gradient'")
+        gain_theta = table.number("gain_theta_1_s", positive=True)
+    else:
+        gain_theta = None
+    resolution = table.number("cell_resolution_m", None, positive=True)
+    sensor_period = table.number("sensor_period_s", 0.5, positive=True)
     table.finish()
     return AgentLaw(law, values["gain_1_s"], values["gain_v_1_s"], values["gain_omega_1_s"],
-                    control_rate, status_rate, queue, pose_timeout, threshold, respawn)
+                    control_rate, status_rate, queue, pose_timeout, threshold, respawn,
+                    orientation, orientation_law, gain_theta, resolution, sensor_period)
 
 
 def _camera(table: Table) -> Camera:

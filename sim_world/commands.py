@@ -1,4 +1,5 @@
-"""The newest velocity command of each robot, and which robots are halted (pure)."""
+"""The newest velocity command of each robot, which robots are halted, and the newest
+sensor set point of each robot (pure)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,11 @@ class CommandTable:
     ``timeout_s``; a dead controller must not leave its robot driving. Commands may arrive
     out of order: one whose ``seq`` is not newer than the held one is refused, unless the
     held one has expired (a restarted agent counts from 0 again).
+
+    An accepted command carrying ``sensor_theta_rad`` replaces the robot's sensor set
+    point, which, unlike the velocity, does not expire: a turret whose controller died
+    completes its last slew and holds there. Whether the robot has a turret is not the
+    table's business (see :func:`~sim_world.dynamics.step_mounts`).
 
     Not thread-safe: the caller serialises :meth:`offer` and :meth:`controls`.
 
@@ -35,6 +41,7 @@ class CommandTable:
         self._seq = np.full(n, -1, dtype=np.int64)
         self._received_s = np.full(n, -np.inf)
         self._controls = np.zeros((n, 2))
+        self._set_points = np.full(n, np.nan)
 
     def offer(self, command: Command, now_s: float) -> str | None:
         """Take ``command`` received at world time ``now_s``, seconds.
@@ -56,7 +63,13 @@ class CommandTable:
         self._seq[row] = command.seq
         self._received_s[row] = now_s
         self._controls[row] = command.controls
+        if command.sensor_theta_rad is not None:
+            self._set_points[row] = command.sensor_theta_rad
         return None
+
+    def set_points(self) -> np.ndarray:
+        """Newest sensor set point of each robot (a copy), radians, shape (n,); NaN: none yet."""
+        return self._set_points.copy()
 
     def controls(self, now_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Controls to apply at world time ``now_s``.

@@ -5,10 +5,12 @@ Format (``--world-config FILE``; fields with a default may be left out)::
     {
       "region": [[0, 0], [5, 0], [5, 4], [0, 4]],   // convex polygon Q, metres
       "model": "single_integrator",                 // or "unicycle"
-      "robots": [{"id": 0, "x_m": 0.5, "y_m": 0.5, "theta_rad": 0.0}, ...],
+      "robots": [{"id": 0, "x_m": 0.5, "y_m": 0.5, "theta_rad": 0.0,  // heading, rad
+                  "mount": {"kind": "turret", "theta_rad": 0.3}}, ...],
       "radius_m": 0.05,              // robot disc radius, m (default 0.05)
       "max_speed_m_s": 0.5,          // default 0.5
       "max_turn_rate_rad_s": 3.0,    // default 3.0 (unicycle)
+      "max_sensor_rate_rad_s": 1.0,  // turret turn rate limit, rad/s (default 1.0)
       "physics_rate_hz": 100.0,      // integration rate, sim Hz (default 100)
       "truth_rate_hz": 100.0,        // truth publish rate, sim Hz, <= physics (default 100)
       "command_timeout_s": 0.5,      // halt a robot whose command is older, sim s
@@ -17,7 +19,20 @@ Format (``--world-config FILE``; fields with a default may be left out)::
     }
 
 Robot ids are unique integers in ``[0, 2**31 - 1]``; initial positions must lie in Q.
-Unknown fields are refused (they are usually typos).
+A robot's optional ``"mount"`` says how its sensor is mounted (the dynamics are in
+:mod:`sim_world.dynamics`):
+
+- ``{"kind": "world", "theta_rad": T}`` (the default when ``"mount"`` or its ``"kind"`` is
+  absent): fixed in the world frame at orientation ``T``, radians (default 0.0).
+- ``{"kind": "turret", "theta_rad": T}``: actuated, starting at ``T`` (default 0.0); it
+  follows the newest ``sensor_theta_rad`` set point of the robot's commands at most
+  ``max_sensor_rate_rad_s``, the shorter way modulo pi, and holds until the first one
+  (a set point does not expire with its command: the turret completes its last slew).
+- ``{"kind": "body", "offset_rad": D}``: turns with the robot, at heading + ``D``
+  (default 0.0).
+
+Unknown fields are refused (they are usually typos), and so are the mount fields another
+kind uses (``offset_rad`` on a turret, ``theta_rad`` on a body mount).
 """
 
 from __future__ import annotations
@@ -27,14 +42,15 @@ from pathlib import Path
 from typing import Any
 
 from anicov.geometry.region import ConvexRegion
-from anicov.wire import MAX_ROBOT_ID
+from anicov.wire import MAX_ROBOT_ID, MOUNT_BODY, MOUNT_TURRET, MOUNT_WORLD, MOUNTS
 from anicov.wire import fields as f
-from sim_world.dynamics import MODELS, Limits, WorldState, wrap_angle
+from sim_world.dynamics import MODELS, Limits, SensorMounts, WorldState, wrap_angle
 
 _DEFAULTS = {
     "radius_m": 0.05,
     "max_speed_m_s": 0.5,
     "max_turn_rate_rad_s": 3.0,
+    "max_sensor_rate_rad_s": 1.0,
     "physics_rate_hz": 100.0,
     "truth_rate_hz": 100.0,
     "command_timeout_s": 0.5,
@@ -42,7 +58,12 @@ _DEFAULTS = {
     "status_period_s": 0.5,
 }
 _REQUIRED = ("region", "model", "robots")
-_ROBOT_FIELDS = ("id", "x_m", "y_m", "theta_rad")
+_ROBOT_FIELDS = ("id", "x_m", "y_m", "theta_rad", "mount")
+_MOUNT_FIELDS = {  # the fields of a "mount" map, by kind
+    MOUNT_WORLD: ("kind", "theta_rad"),
+    MOUNT_TURRET: ("kind", "theta_rad"),
+    MOUNT_BODY: ("kind", "offset_rad"),
+}
 
 
 @dataclass(frozen=True)
@@ -55,8 +76,11 @@ class WorldConfig:
     model : str
     initial : WorldState
         Robot poses at simulation time 0.
+    mounts : SensorMounts
+        The robots' sensor mounts and sensor orientations at time 0, in state order.
     radius_m : float
     limits : Limits
+        Including ``max_sensor_rate_rad_s``.
     physics_rate_hz, truth_rate_hz : float
     command_timeout_s, time_scale, status_period_s : float
     """
@@ -64,6 +88,7 @@ class WorldConfig:
     region: ConvexRegion
     model: str
     initial: WorldState
+    mounts: SensorMounts
     radius_m: float
     limits: Limits
     physics_rate_hz: float
@@ -98,12 +123,18 @@ def world_config_from_dict(data: Any, name: str = "world-config") -> WorldConfig
             "bad_value",
             f"{name}.truth_rate_hz: must not exceed physics_rate_hz ({numbers['physics_rate_hz']})",
         )
+    initial, mounts = _robots(data["robots"], f"{name}.robots", region)
     return WorldConfig(
         region=region,
         model=model,
-        initial=_robots(data["robots"], f"{name}.robots", region),
+        initial=initial,
+        mounts=mounts,
         radius_m=numbers["radius_m"],
-        limits=Limits(numbers["max_speed_m_s"], numbers["max_turn_rate_rad_s"]),
+        limits=Limits(
+            numbers["max_speed_m_s"],
+            numbers["max_turn_rate_rad_s"],
+            numbers["max_sensor_rate_rad_s"],
+        ),
         physics_rate_hz=numbers["physics_rate_hz"],
         truth_rate_hz=numbers["truth_rate_hz"],
         command_timeout_s=numbers["command_timeout_s"],
@@ -112,10 +143,10 @@ def world_config_from_dict(data: Any, name: str = "world-config") -> WorldConfig
     )
 
 
-def _robots(value: Any, name: str, region: ConvexRegion) -> WorldState:
+def _robots(value: Any, name: str, region: ConvexRegion) -> tuple[WorldState, SensorMounts]:
     if not isinstance(value, list) or not value:
         raise f.FieldError("bad_type", f"{name}: expected a non-empty list of robots")
-    ids, xy, theta = [], [], []
+    ids, xy, theta, kinds, offsets, sensors = [], [], [], [], [], []
     for index, robot in enumerate(value):
         where = f"{name}[{index}]"
         robot = f.mapping(robot, where)
@@ -129,10 +160,26 @@ def _robots(value: Any, name: str, region: ConvexRegion) -> WorldState:
         y = f.number(f.require(robot, "y_m", f"{where}.y_m"), f"{where}.y_m")
         if not region.contains([x, y]):
             raise f.FieldError("bad_value", f"{where}: ({x}, {y}) lies outside the region")
+        heading = f.number(robot.get("theta_rad", 0.0), f"{where}.theta_rad")
+        kind, offset, sensor = _mount(robot.get("mount", {}), f"{where}.mount", heading)
         ids.append(robot_id)
         xy.append((x, y))
-        theta.append(f.number(robot.get("theta_rad", 0.0), f"{where}.theta_rad"))
-    return WorldState(ids, xy, wrap_angle(theta))
+        theta.append(heading)
+        kinds.append(kind)
+        offsets.append(offset)
+        sensors.append(sensor)
+    return WorldState(ids, xy, wrap_angle(theta)), SensorMounts(kinds, offsets, wrap_angle(sensors))
+
+
+def _mount(value: Any, name: str, heading_rad: float) -> tuple[str, float, float]:
+    """``(kind, offset_rad, sensor theta_rad at time 0)`` of a robot's ``"mount"`` map."""
+    mount = f.mapping(value, name)
+    kind = f.text(mount.get("kind", MOUNT_WORLD), f"{name}.kind", choices=MOUNTS)
+    f.reject_unknown(mount, _MOUNT_FIELDS[kind], f"{name} (kind {kind!r})")
+    if kind == MOUNT_BODY:
+        offset = f.number(mount.get("offset_rad", 0.0), f"{name}.offset_rad")
+        return kind, offset, heading_rad + offset
+    return kind, 0.0, f.number(mount.get("theta_rad", 0.0), f"{name}.theta_rad")
 
 
 def load_world_config(path: str | Path) -> WorldConfig:

@@ -8,6 +8,17 @@ Two models (paper eq. 5 and eq. 23):
 
 Robots are discs of radius ``radius_m`` whose centres are kept inside the region Q by
 projection; overlaps are detected (:func:`collisions`), not resolved.
+
+Each robot carries an elliptic sensor on a mount (:func:`step_mounts`):
+
+- ``"world"``: fixed in the world frame (the paper's case); it never turns.
+- ``"turret"``: actuated; it turns toward the newest set point at most
+  ``max_sensor_rate_rad_s``, and holds while it has none. An orientation is an axis
+  (``theta`` and ``theta + pi`` give the same ellipse), so the turret takes the shorter
+  way modulo pi: the signed gap to the set point wrapped into (-pi/2, pi/2]
+  (:func:`wrap_axis`). It therefore reaches the set point modulo pi; the angle it reports
+  is wrapped into (-pi, pi] like every other.
+- ``"body"``: fixed on the robot, ``theta_sensor = heading + offset_rad``.
 """
 
 from __future__ import annotations
@@ -18,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from anicov.wire import fields
+from anicov.wire import MOUNT_BODY, MOUNT_TURRET, MOUNT_WORLD, MOUNTS, fields
 
 SINGLE_INTEGRATOR = "single_integrator"
 UNICYCLE = "unicycle"
@@ -71,20 +82,139 @@ class Limits:
         Largest speed, m/s, > 0 (norm of ``(vx, vy)``, or ``|v|`` for the unicycle).
     max_turn_rate_rad_s : float
         Largest ``|omega|``, rad/s, > 0 (unicycle only).
+    max_sensor_rate_rad_s : float
+        Largest turn rate of a sensor turret, rad/s, > 0 (default 1.0).
     """
 
     max_speed_m_s: float
     max_turn_rate_rad_s: float
+    max_sensor_rate_rad_s: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("max_speed_m_s", "max_turn_rate_rad_s"):
+        for name in ("max_speed_m_s", "max_turn_rate_rad_s", "max_sensor_rate_rad_s"):
             value = fields.number(getattr(self, name), f"limits.{name}", positive=True)
             object.__setattr__(self, name, value)
 
 
+@dataclass(frozen=True, eq=False)
+class SensorMounts:
+    """How each robot's sensor is mounted (see the module docstring), in state order.
+
+    Parameters
+    ----------
+    kinds : array_like of str, shape (n,)
+        ``"world"``, ``"turret"`` or ``"body"``.
+    offset_rad : array_like of float, shape (n,)
+        Sensor orientation relative to the heading, radians (``"body"``; 0 for the others).
+    theta_rad : array_like of float, shape (n,)
+        Sensor orientations at time 0, radians in (-pi, pi], counter-clockwise from the
+        world x axis.
+    """
+
+    kinds: np.ndarray
+    offset_rad: np.ndarray
+    theta_rad: np.ndarray
+
+    def __post_init__(self) -> None:
+        kinds = np.array(self.kinds, dtype=str).reshape(-1)
+        offset = np.array(self.offset_rad, dtype=float).reshape(-1)
+        theta = np.array(self.theta_rad, dtype=float).reshape(-1)
+        _check_mounts(kinds, offset, theta)
+        for name, value in (("kinds", kinds), ("offset_rad", offset), ("theta_rad", theta)):
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+    @property
+    def turret(self) -> np.ndarray:
+        """Which robots have a turret, bool, shape (n,)."""
+        return self.kinds == MOUNT_TURRET
+
+
+def _check_mounts(kinds: np.ndarray, *angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The turret and body masks of ``kinds``, shape (n,); refuses unknown mount kinds and
+    angle arrays not of shape ``kinds.shape`` or not finite."""
+    turret, body = kinds == MOUNT_TURRET, kinds == MOUNT_BODY
+    if not np.all(turret | body | (kinds == MOUNT_WORLD)):
+        raise ValueError(f"mounts.kinds: expected entries of {list(MOUNTS)}, got {kinds.tolist()}")
+    for angle in angles:
+        if angle.shape != kinds.shape:
+            raise ValueError(f"mounts: expected angles of shape {kinds.shape}, got {angle.shape}")
+        if not np.all(np.isfinite(angle)):
+            raise ValueError("mounts: angles must be finite")
+    return turret, body
+
+
+def _wrap(theta_rad: np.ndarray, half_period: float) -> np.ndarray:
+    """Angles wrapped into (-half_period, half_period]; those already there unchanged (so
+    wrapping is exact where it has nothing to do)."""
+    theta = np.asarray(theta_rad, dtype=float)
+    wrapped = half_period - np.mod(half_period - theta, 2 * half_period)
+    return np.where((theta > -half_period) & (theta <= half_period), theta, wrapped)
+
+
 def wrap_angle(theta_rad: np.ndarray) -> np.ndarray:
-    """Angles wrapped into (-pi, pi], same shape."""
-    return math.pi - np.mod(math.pi - np.asarray(theta_rad, dtype=float), 2 * math.pi)
+    """Angles wrapped into (-pi, pi], same shape; angles already there are unchanged."""
+    return _wrap(theta_rad, math.pi)
+
+
+def wrap_axis(theta_rad: np.ndarray) -> np.ndarray:
+    """Axis angles (orientations modulo pi) wrapped into (-pi/2, pi/2], same shape; angles
+    already there are unchanged."""
+    return _wrap(theta_rad, 0.5 * math.pi)
+
+
+def step_mounts(
+    kinds: np.ndarray,
+    sensor_theta_rad: np.ndarray,
+    set_point_rad: np.ndarray,
+    heading_rad: np.ndarray,
+    offset_rad: np.ndarray,
+    max_rate_rad_s: float,
+    dt_s: float,
+) -> np.ndarray:
+    """Advance every robot's sensor mount by ``dt_s`` (see the module docstring).
+
+    Parameters
+    ----------
+    kinds : array_like of str, shape (n,)
+        Mount of each robot: ``"world"``, ``"turret"`` or ``"body"``.
+    sensor_theta_rad : array_like of float, shape (n,)
+        Sensor orientations at time t, radians.
+    set_point_rad : array_like of float, shape (n,)
+        Turret set points, radians; NaN where there is none (the turret holds). Ignored
+        for the other mounts.
+    heading_rad : array_like of float, shape (n,)
+        Robot headings at time ``t + dt_s``, radians (used by ``"body"`` mounts).
+    offset_rad : array_like of float, shape (n,)
+        Sensor orientation relative to the heading, radians (used by ``"body"`` mounts).
+    max_rate_rad_s : float
+        Largest turret turn rate, rad/s, > 0.
+    dt_s : float
+        Time step, seconds, >= 0.
+
+    Returns
+    -------
+    ndarray of float, shape (n,)
+        Sensor orientations at time ``t + dt_s``, radians in (-pi, pi] (``"world"`` mounts
+        keep theirs as given).
+    """
+    kinds = np.asarray(kinds).reshape(-1)
+    theta = np.asarray(sensor_theta_rad, dtype=float)
+    set_point = np.asarray(set_point_rad, dtype=float)
+    heading = np.asarray(heading_rad, dtype=float)
+    offset = np.asarray(offset_rad, dtype=float)
+    turret, body = _check_mounts(kinds, theta, heading, offset)
+    if set_point.shape != kinds.shape or np.any(np.isinf(set_point)):
+        raise ValueError(f"set_point_rad: expected shape {kinds.shape}, finite or NaN")
+    if not (math.isfinite(max_rate_rad_s) and max_rate_rad_s > 0):
+        raise ValueError(f"max_rate_rad_s: expected a finite number > 0, got {max_rate_rad_s!r}")
+    if not (math.isfinite(dt_s) and dt_s >= 0):
+        raise ValueError(f"dt_s: expected a finite number >= 0, got {dt_s!r}")
+    aiming = turret & ~np.isnan(set_point)
+    gap = wrap_axis(np.where(aiming, set_point, theta) - theta)  # 0 where not aiming
+    turn = np.clip(gap, -max_rate_rad_s * dt_s, max_rate_rad_s * dt_s)
+    theta = np.where(aiming, wrap_angle(theta + turn), theta)
+    return np.where(body, wrap_angle(heading + offset), theta)
 
 
 def clip_controls(controls: np.ndarray, model: str, limits: Limits) -> np.ndarray:

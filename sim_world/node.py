@@ -12,7 +12,11 @@ loop takes them at the start of each step, so a command counts as received at th
 time of the first step it drives. A robot whose newest command is older than
 ``command_timeout_s`` (world time since receipt) is halted. Bad commands (bad payload,
 unknown robot, wrong law, key/robot mismatch, out of order) are counted by kind and
-dropped. The status counters are ``steps``, ``commands`` (accepted), ``commands_lost``
+dropped. An accepted command's ``sensor_theta_rad`` becomes the robot's turret set point
+(:mod:`sim_world.dynamics`: the mounts are stepped with the robots every physics step,
+and every truth frame carries their ``sensor_theta_rad``); for a robot without a turret
+the set point is counted as dropped, kind ``no_turret``, and the velocity still applies.
+The status counters are ``steps``, ``commands`` (accepted), ``commands_lost``
 (missing from the ``seq`` run of a robot's accepted commands), ``command_ring_full``
 (steps that found the ring full: its oldest commands may be lost, see :class:`_Inbox`),
 ``truth_frames`` and ``late_ticks``. The config file format is in
@@ -33,7 +37,7 @@ from anicov.wire import Command, DropCounter, TruthFrame, WireError, WorldStatus
 from anicov.wire.runtime import Ticker, add_node_arguments, run_node
 from sim_world.commands import CommandTable
 from sim_world.config import WorldConfig, load_world_config
-from sim_world.dynamics import WorldState, collisions, step
+from sim_world.dynamics import WorldState, collisions, step, step_mounts
 
 log = logging.getLogger("sim_world")
 COMMAND_RING = 1 << 14  # commands; about 3.4 s of 60 robots at 80 Hz (20 Hz at time scale 4)
@@ -71,6 +75,7 @@ class _Inbox:
         self._swarm = swarm
         self._drops = drops
         self._table = CommandTable(config.initial.ids, config.model, config.command_timeout_s)
+        self._turrets = set(config.initial.ids[config.mounts.turret].tolist())
         self._last_seq: dict[int, int] = {}
         self._take = drops.guarded(self._offer)
         self.accepted = 0
@@ -98,6 +103,10 @@ class _Inbox:
         last = self._last_seq.get(command.robot, command.seq - 1)
         self.lost += max(0, command.seq - last - 1)  # (a restarted agent counts from 0)
         self._last_seq[command.robot] = command.seq
+        if command.sensor_theta_rad is not None and command.robot not in self._turrets:
+            self._drops.drop(
+                "no_turret", f"{key}: a sensor set point for robot {command.robot}, no turret"
+            )
 
     def controls(self, commands: zenoh.Subscriber, now_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Take the commands queued in ``commands``' channel, then the controls at ``now_s``.
@@ -120,8 +129,15 @@ class _Inbox:
             self.ring_full += 1
         return self._table.controls(now_s)
 
+    def set_points(self) -> np.ndarray:
+        """Sensor set points, radians, shape (n,), NaN: none (as
+        :meth:`~sim_world.commands.CommandTable.set_points`)."""
+        return self._table.set_points()
 
-def _truth(state: WorldState, stamp_s: float, seq: int, radius_m: float) -> TruthFrame:
+
+def _truth(
+    state: WorldState, sensor_rad: np.ndarray, stamp_s: float, seq: int, radius_m: float
+) -> TruthFrame:
     return TruthFrame(
         stamp_s=stamp_s,
         seq=seq,
@@ -130,6 +146,7 @@ def _truth(state: WorldState, stamp_s: float, seq: int, radius_m: float) -> Trut
         x_m=state.xy_m[:, 0],
         y_m=state.xy_m[:, 1],
         theta_rad=state.theta_rad,
+        sensor_theta_rad=sensor_rad,
     )
 
 
@@ -155,6 +172,8 @@ def main(
     drops = DropCounter(log)
     inbox = _Inbox(config, swarm, drops)
     state, steps, status_seq = config.initial, 0, 0
+    mounts = config.mounts
+    sensor_rad = mounts.theta_rad
     every = config.truth_every_steps
     contacts: set[tuple[int, int]] = set()
     next_status_s = config.status_period_s
@@ -172,16 +191,26 @@ def main(
             config.physics_rate_hz,
             config.time_scale,
         )
-        truth_pub.put(_truth(state, 0.0, 0, config.radius_m).encode())
+        truth_pub.put(_truth(state, sensor_rad, 0.0, 0, config.radius_m).encode())
         ticker = Ticker(config.dt_s / config.time_scale)
         while ticker.wait(stop):
             controls, halted = inbox.controls(commands, steps * config.dt_s)
             state = step(state, controls, config.dt_s, config.model, config.limits, config.region)
+            sensor_rad = step_mounts(
+                mounts.kinds,
+                sensor_rad,
+                inbox.set_points(),
+                state.theta_rad,
+                mounts.offset_rad,
+                config.limits.max_sensor_rate_rad_s,
+                config.dt_s,
+            )
             steps += 1
             now_s = steps * config.dt_s
             contacts.update(map(tuple, collisions(state, config.radius_m).tolist()))
             if steps % every == 0:
-                truth_pub.put(_truth(state, now_s, steps // every, config.radius_m).encode())
+                truth = _truth(state, sensor_rad, now_s, steps // every, config.radius_m)
+                truth_pub.put(truth.encode())
             if now_s >= next_status_s - 1e-9:
                 status = WorldStatus(
                     stamp_s=now_s,

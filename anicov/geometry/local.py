@@ -38,6 +38,8 @@ class LocalCell:
     mass, polar, cost : float
         As in :class:`~anicov.geometry.partition.Partition`, for this agent.
     centroid : ndarray, shape (2,)
+    second : ndarray, shape (2, 2)
+        ``int (q - p_i)(q - p_i)^T phi`` over the cell: its second moment about ``own``.
     neighbours : ndarray of int, shape (r,)
         Indices into ``known``, ascending, of the agents that share an edge with the
         cell: at least two of its vertices lie on their bisector
@@ -55,6 +57,7 @@ class LocalCell:
     cell: np.ndarray
     mass: float
     centroid: np.ndarray
+    second: np.ndarray
     neighbours: np.ndarray
     polar: float
     cost: float
@@ -90,8 +93,8 @@ def local_cell(sensor: Sensor, region: ConvexRegion, own, known, density: Densit
     known_z = sensor.to_solution(np.asarray(known, dtype=float).reshape(-1, 2) - own)
     cell_z = clip_cell(sensor.to_solution(region.vertices - own).tolist(), known_z)
     if not cell_z:
-        return LocalCell(np.zeros((0, 2)), 0.0, np.full(2, np.nan), np.zeros(0, dtype=np.intp),
-                         0.0, 0.0, 0.0, 0.0, True)
+        return LocalCell(np.zeros((0, 2)), 0.0, np.full(2, np.nan), np.zeros((2, 2)),
+                         np.zeros(0, dtype=np.intp), 0.0, 0.0, 0.0, 0.0, True)
     reach_sq = max([x * x + y * y for x, y in cell_z])
     about_own = sensor.to_physical(np.array(cell_z))  # q - p_i, (k, 2)
     cell = own + about_own
@@ -105,6 +108,7 @@ def local_cell(sensor: Sensor, region: ConvexRegion, own, known, density: Densit
         cell=cell,
         mass=mass,
         centroid=np.array([own_x + dx, own_y + dy]),
+        second=np.array([[s_xx, s_xy], [s_xy, s_yy]]),
         neighbours=_bisector_neighbours(cell_z, reach_sq, known_z),
         polar=cost - mass * ((dx * l_xx + dy * l_yx) * dx + (dx * l_xy + dy * l_yy) * dy),
         cost=cost,

@@ -49,6 +49,30 @@ def pose_wildcard(swarm: str) -> str:
     return _key(swarm, "poses", "*", "*")
 
 
+def sensor_key(swarm: str, tx: int, ty: int, robot: int) -> str:
+    """``anicov/{swarm}/sensor/{tx}/{ty}/{robot}``: :class:`SensorState` of agent ``robot``,
+    published on the tile ``(tx, ty)`` of the robot's current position."""
+    return _key(
+        swarm,
+        "sensor",
+        _index(tx, "tx", MAX_TILE_INDEX),
+        _index(ty, "ty", MAX_TILE_INDEX),
+        _index(robot, "robot", MAX_ROBOT_ID),
+    )
+
+
+def sensor_tile_wildcard(swarm: str, tx: int, ty: int) -> str:
+    """``anicov/{swarm}/sensor/{tx}/{ty}/*``: the sensor states of the robots in one tile."""
+    return _key(
+        swarm, "sensor", _index(tx, "tx", MAX_TILE_INDEX), _index(ty, "ty", MAX_TILE_INDEX), "*"
+    )
+
+
+def sensor_wildcard(swarm: str) -> str:
+    """``anicov/{swarm}/sensor/*/*/*``: the sensor states of every robot in every tile."""
+    return _key(swarm, "sensor", "*", "*", "*")
+
+
 def cmd_key(swarm: str, robot: int) -> str:
     """``anicov/{swarm}/cmd/{robot}``: :class:`Command` from agent ``robot`` to the world."""
     return _key(swarm, "cmd", _index(robot, "robot", MAX_ROBOT_ID))
@@ -115,3 +139,16 @@ def tile_of_key(key: str, swarm: str) -> tuple[int, int]:
     """``(tx, ty)`` of a ``anicov/{swarm}/poses/{tx}/{ty}`` key; ``WireError`` otherwise."""
     tx, ty = _chunks(key, swarm, "poses", 2)
     return _parse_index(tx, key, MAX_TILE_INDEX), _parse_index(ty, key, MAX_TILE_INDEX)
+
+
+def sensor_key_parts(key: str, swarm: str) -> tuple[int, int, int]:
+    """``(tx, ty, robot)`` of a ``anicov/{swarm}/sensor/{tx}/{ty}/{robot}`` key.
+
+    Raises :class:`WireError` of kind ``"bad_key"`` for any other key.
+    """
+    tx, ty, robot = _chunks(key, swarm, "sensor", 3)
+    return (
+        _parse_index(tx, key, MAX_TILE_INDEX),
+        _parse_index(ty, key, MAX_TILE_INDEX),
+        _parse_index(robot, key, MAX_ROBOT_ID),
+    )

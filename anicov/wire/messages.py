@@ -14,10 +14,11 @@ from typing import Any, ClassVar, NamedTuple, Self
 import msgpack
 import numpy as np
 
+from anicov.geometry.sensor import Sensor
 from anicov.wire import fields as f
 from anicov.wire.fields import FieldError
 
-WIRE_VERSION = 1
+WIRE_VERSION = 2
 MAX_PAYLOAD_BYTES = 1 << 20
 MAX_ROBOT_ID = 2**31 - 1
 MAX_TILE_INDEX = 2**31 - 1
@@ -25,6 +26,11 @@ MAX_TILE_INDEX = 2**31 - 1
 LAW_SINGLE_INTEGRATOR = "single_integrator"
 LAW_UNICYCLE = "unicycle"
 LAWS = (LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE)
+
+MOUNT_WORLD = "world"
+MOUNT_TURRET = "turret"
+MOUNT_BODY = "body"
+MOUNTS = (MOUNT_WORLD, MOUNT_TURRET, MOUNT_BODY)
 
 
 class WireError(FieldError):
@@ -144,10 +150,11 @@ def _robots(value: Any, name: str, **shape: int) -> np.ndarray:
 _POSE_FLOATS = ("x_m", "y_m", "theta_rad")
 
 
-def _poses(message: Any) -> None:
-    """Validate the ``ids, x_m, y_m, theta_rad`` columns shared by truth and pose frames.
+def _poses(message: Any, optional: tuple[str, ...] = ()) -> None:
+    """Validate the ``ids, x_m, y_m, theta_rad`` columns shared by truth and pose frames,
+    and the ``optional`` float columns of the message that are not ``None``.
 
-    The float columns are views of one read-only array (one allocation instead of three).
+    The float columns are views of one read-only array (one allocation for all of them).
     """
     kind = message.KIND
     ids = f.int_list(message.ids, f"{kind}.ids", maximum=MAX_ROBOT_ID)
@@ -157,11 +164,17 @@ def _poses(message: Any) -> None:
     x_m, y_m, theta_rad = (
         f.float_list(getattr(message, name), f"{kind}.{name}", length=n) for name in _POSE_FLOATS
     )
-    columns = f.frozen_array(x_m + y_m + theta_rad, np.float64)
+    floats = x_m + y_m + theta_rad
+    present = [name for name in optional if getattr(message, name) is not None]
+    for name in present:
+        floats += f.float_list(getattr(message, name), f"{kind}.{name}", length=n)
+    columns = f.frozen_array(floats, np.float64)
     _set(message, "ids", f.frozen_array(ids, np.int64))
     _set(message, "x_m", columns[:n])
     _set(message, "y_m", columns[n : 2 * n])
-    _set(message, "theta_rad", columns[2 * n :])
+    _set(message, "theta_rad", columns[2 * n : 3 * n])
+    for index, name in enumerate(present, start=3):
+        _set(message, name, columns[index * n : (index + 1) * n])
 
 
 class _PoseColumns:
@@ -198,6 +211,9 @@ class TruthFrame(_PoseColumns, _Message):
         Positions, metres.
     theta_rad : array_like of float, shape (n,)
         Headings, radians, counter-clockwise from the world x axis.
+    sensor_theta_rad : array_like of float, shape (n,), or None
+        Actual orientation of each robot's sensor, radians, counter-clockwise from the
+        world x axis; ``None`` (absent on the wire): unknown.
     """
 
     KIND: ClassVar[str] = "truth"
@@ -208,12 +224,13 @@ class TruthFrame(_PoseColumns, _Message):
     x_m: np.ndarray
     y_m: np.ndarray
     theta_rad: np.ndarray
+    sensor_theta_rad: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         _set(self, "stamp_s", f.number(self.stamp_s, "truth.stamp_s"))
         _set(self, "seq", f.integer(self.seq, "truth.seq"))
         _set(self, "radius_m", f.number(self.radius_m, "truth.radius_m", positive=True))
-        _poses(self)
+        _poses(self, ("sensor_theta_rad",))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -257,10 +274,11 @@ class PoseFrame(_PoseColumns, _Message):
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Command(_Message):
-    """Velocity command from agent ``robot`` to the world.
+    """Velocity command from agent ``robot`` to the world, optionally with a sensor set point.
 
     Exactly the pair of velocity fields of ``law`` is set: ``vx_m_s, vy_m_s`` for
     ``"single_integrator"`` (eq. 5), ``v_m_s, omega_rad_s`` for ``"unicycle"`` (eq. 23).
+    ``sensor_theta_rad`` is allowed with both laws.
 
     Parameters
     ----------
@@ -280,6 +298,9 @@ class Command(_Message):
         Forward speed, metres per second (unicycle).
     omega_rad_s : float or None
         Turn rate, radians per second, counter-clockwise (unicycle).
+    sensor_theta_rad : float or None
+        Set point of the robot's sensor mount (a turret), radians, counter-clockwise from
+        the world x axis; ``None``: no mount command.
     """
 
     KIND: ClassVar[str] = "cmd"
@@ -292,6 +313,7 @@ class Command(_Message):
     vy_m_s: float | None = None
     v_m_s: float | None = None
     omega_rad_s: float | None = None
+    sensor_theta_rad: float | None = None
 
     def __post_init__(self) -> None:
         _set(self, "robot", _robot(self.robot, "cmd.robot"))
@@ -308,6 +330,8 @@ class Command(_Message):
         for name in unused:
             if getattr(self, name) is not None:
                 raise FieldError("bad_value", f"cmd.{name}: not allowed with law {self.law!r}")
+        if self.sensor_theta_rad is not None:
+            _set(self, "sensor_theta_rad", f.number(self.sensor_theta_rad, "cmd.sensor_theta_rad"))
 
     @property
     def controls(self) -> tuple[float, float]:
@@ -320,6 +344,62 @@ _COMMAND_PAIRS = {
     LAW_SINGLE_INTEGRATOR: (("vx_m_s", "vy_m_s"), ("v_m_s", "omega_rad_s")),
     LAW_UNICYCLE: (("v_m_s", "omega_rad_s"), ("vx_m_s", "vy_m_s")),
 }
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SensorState(_Message):
+    """Agent ``robot``'s own elliptic sensor (eq. 2) and how it is mounted.
+
+    The camera cannot see where a sensor points, so each agent publishes its own, on the
+    key of the tile it is in (:func:`~anicov.wire.keys.sensor_key`).
+
+    Parameters
+    ----------
+    robot : int
+        Id of the robot carrying the sensor, in ``[0, MAX_ROBOT_ID]``.
+    seq : int
+        Sensor-state sequence number of this agent, >= 0, increasing.
+    stamp_s : float
+        Simulation time of the state (the agent's estimate), seconds.
+    a, b : float
+        Axes of the ellipse along the sensor's own x and y, metres, > 0.
+    c : float
+        Scale of the sensing performance on a level set, dimensionless, > 0.
+    theta_rad : float
+        Orientation of the sensor, radians, counter-clockwise from the world x axis.
+    mount : str
+        ``"world"`` (fixed in the world frame), ``"turret"`` (actuated) or ``"body"``
+        (turns with the robot).
+    consensus : array_like of float, shape (2,), or None
+        The agent's doubled-angle orientation-consensus state; ``None`` when the agent
+        does not run the consensus.
+    """
+
+    KIND: ClassVar[str] = "sensor"
+    robot: int
+    seq: int
+    stamp_s: float
+    a: float
+    b: float
+    c: float
+    theta_rad: float
+    mount: str
+    consensus: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        _set(self, "robot", _robot(self.robot, "sensor.robot"))
+        _set(self, "seq", f.integer(self.seq, "sensor.seq"))
+        _set(self, "stamp_s", f.number(self.stamp_s, "sensor.stamp_s"))
+        for name in ("a", "b", "c"):
+            _set(self, name, f.number(getattr(self, name), f"sensor.{name}", positive=True))
+        _set(self, "theta_rad", f.number(self.theta_rad, "sensor.theta_rad"))
+        _set(self, "mount", f.text(self.mount, "sensor.mount", choices=MOUNTS))
+        if self.consensus is not None:
+            _set(self, "consensus", f.float_array(self.consensus, "sensor.consensus", length=2))
+
+    def to_sensor(self) -> Sensor:
+        """The sensor as geometry sees it: ``Sensor(a, b, c, theta_rad)``."""
+        return Sensor(self.a, self.b, self.c, self.theta_rad)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -464,6 +544,7 @@ class WorldStatus(_Message):
 
 
 MESSAGE_TYPES: dict[str, type] = {
-    cls.KIND: cls for cls in (TruthFrame, PoseFrame, Command, Status, Event, WorldStatus)
+    cls.KIND: cls
+    for cls in (TruthFrame, PoseFrame, Command, SensorState, Status, Event, WorldStatus)
 }
 _SCHEMAS: dict[type, _Schema] = {cls: _Schema.of(cls) for cls in MESSAGE_TYPES.values()}

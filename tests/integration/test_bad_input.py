@@ -98,9 +98,10 @@ def _mutations(rng: random.Random, body: dict) -> bytes:
         numeric = [k for k in fields if isinstance(body[k], float)]
         body[rng.choice(numeric)] = rng.choice([float("nan"), float("inf"), -float("inf")])
     elif choice == 5:  # wrong wire version
-        body["v"] = rng.choice([0, 2, WIRE_VERSION + 7, "1", None, True])
+        body["v"] = rng.choice([0, WIRE_VERSION - 1, WIRE_VERSION + 7, "1", None, True])
     elif choice == 6:  # wrong kind, or not a map at all
-        return msgpack.packb(rng.choice([[1, 2], "poses", 3.5, {"v": 1, "kind": "nope"}]))
+        wrong = [[1, 2], "poses", 3.5, {"v": WIRE_VERSION, "kind": "nope"}]
+        return msgpack.packb(rng.choice(wrong))
     elif choice == 7:  # columns of inconsistent length
         arrays = [k for k in fields if isinstance(body[k], list)]
         if arrays:
@@ -126,11 +127,12 @@ def decode_kind(message_type, payload: bytes) -> str | None:
     return None
 
 
-def command_body(robot: int, seq: int = 0, law: str = "single_integrator") -> dict:
+def command_body(robot: int, seq: int = 0, law: str = "single_integrator",
+                 sensor_theta_rad: float | None = None) -> dict:
     pair = {"vx_m_s": 0.0, "vy_m_s": 0.0} if law == "single_integrator" else \
         {"v_m_s": 0.0, "omega_rad_s": 0.0}
     return msgpack.unpackb(Command(robot=robot, seq=seq, stamp_s=0.5, pose_stamp_s=0.4, law=law,
-                                   **pair).encode())
+                                   sensor_theta_rad=sensor_theta_rad, **pair).encode())
 
 
 def pose_body(tile, seq: int = 0, ids=(1,), xy=(0.5, 0.5)) -> dict:
@@ -142,8 +144,8 @@ def pose_body(tile, seq: int = 0, ids=(1,), xy=(0.5, 0.5)) -> dict:
 
 def truth_body() -> dict:
     return msgpack.unpackb(TruthFrame(stamp_s=0.1, seq=3, radius_m=0.05, ids=[0, 1],
-                                      x_m=[0.1, 0.2], y_m=[0.3, 0.4],
-                                      theta_rad=[0.0, 0.0]).encode())
+                                      x_m=[0.1, 0.2], y_m=[0.3, 0.4], theta_rad=[0.0, 0.0],
+                                      sensor_theta_rad=[0.5, -0.5]).encode())
 
 
 class Fuzzer:
@@ -185,8 +187,8 @@ class Fuzzer:
             elif i < 4:
                 payload = _huge(command_body(robot))
                 kind = decode_kind(Command, payload)
-            else:
-                payload = _mutations(rng, command_body(robot))
+            else:  # (the sensor set point too is a field to spoil)
+                payload = _mutations(rng, command_body(robot, sensor_theta_rad=0.25))
                 kind = decode_kind(Command, payload)
             if kind is None:
                 continue  # a mutation that happens to be valid: not sent (it would steer)

@@ -7,12 +7,14 @@ import math
 import signal
 import threading
 from collections import defaultdict
+from itertools import pairwise
 
 import msgpack
+import numpy as np
 import pytest
 
 from anicov import wire
-from anicov.wire import Command, PoseFrame, TileGrid, WorldStatus
+from anicov.wire import Command, PoseFrame, TileGrid, TruthFrame, WorldStatus
 
 from .conftest import wait_for
 
@@ -77,22 +79,30 @@ class Poses:
 class Commander:
     """Publishes a robot's command at 20 Hz from a background thread until stopped.
 
-    ``sent`` counts the commands published (their ``seq`` runs 0, 1, ...).
+    ``fields`` are the command's velocity (and optional ``sensor_theta_rad``) fields;
+    :meth:`update` changes them from the next command on. ``sent`` counts the commands
+    published (their ``seq`` runs 0, 1, ...).
     """
 
-    def __init__(self, router, swarm, robot, **velocity):
+    def __init__(self, router, swarm, robot, **fields):
         self.sent = 0
+        self._fields = fields
         self._stop = threading.Event()
         self._thread = threading.Thread(
-            target=self._run, args=(router.session, swarm, robot, velocity), daemon=True
+            target=self._run, args=(router.session, swarm, robot), daemon=True
         )
 
-    def _run(self, session, swarm, robot, velocity):
-        law = "unicycle" if "v_m_s" in velocity else "single_integrator"
+    def update(self, **changes):
+        """Publish ``changes`` to the fields from the next command on."""
+        self._fields = {**self._fields, **changes}
+
+    def _run(self, session, swarm, robot):
         seq = 0
         while not self._stop.wait(0.05):
+            fields = self._fields
+            law = "unicycle" if "v_m_s" in fields else "single_integrator"
             command = Command(
-                robot=robot, seq=seq, stamp_s=0.0, pose_stamp_s=0.0, law=law, **velocity
+                robot=robot, seq=seq, stamp_s=0.0, pose_stamp_s=0.0, law=law, **fields
             )
             session.put(wire.cmd_key(swarm, robot), command.encode())
             seq += 1
@@ -253,3 +263,115 @@ def test_world_and_tracker_unicycle(tmp_path, spawn, zenoh_router, swarm, inbox)
     world.send(signal.SIGTERM)
     assert world.wait(10.0) == 0, world.tail()
     assert tracker.stop() == 0 and tracker.stopped_by == "SIGINT"
+
+
+def test_world_steps_the_sensor_mounts_and_reports_them_in_the_truth(
+    tmp_path, spawn, zenoh_router, swarm, inbox
+):
+    """Robot 0 has a turret, 1 a body mount, 2 a world-fixed sensor; truth reports them all.
+
+    The turret turns to the commanded angle at the rate limit, the shorter way modulo pi;
+    a set point for a robot without a turret is counted as ``no_turret`` and moves nothing.
+    """
+    rate_rad_s, dt_s = 0.8, 0.01
+    world = {
+        "region": REGION,
+        "model": "unicycle",
+        "robots": [
+            {"id": 0, "x_m": 1.5, "y_m": 1.5, "mount": {"kind": "turret", "theta_rad": 0.2}},
+            {
+                "id": 1,
+                "x_m": 3.5,
+                "y_m": 2.5,
+                "theta_rad": 1.0,
+                "mount": {"kind": "body", "offset_rad": 0.5},
+            },
+            {"id": 2, "x_m": 0.5, "y_m": 0.5, "mount": {"kind": "world", "theta_rad": -0.7}},
+        ],
+        "max_sensor_rate_rad_s": rate_rad_s,
+        "physics_rate_hz": 1 / dt_s,
+        "truth_rate_hz": 1 / dt_s,
+        "command_timeout_s": 0.3,
+        "status_period_s": 0.25,
+    }
+    (tmp_path / "world.json").write_text(json.dumps(world))
+    truth = inbox(wire.truth_key(swarm), TruthFrame.decode)
+    status = inbox(wire.world_status_key(swarm), WorldStatus.decode)
+    flags = [*zenoh_router.client_args, "--swarm", swarm]
+    spawn("sim_world", "--world-config", tmp_path / "world.json", *flags, name="world")
+    wait_for(lambda: len(truth), STARTUP_S, "a truth frame", abort=spawn.died)
+
+    def history(robot):
+        """``[(stamp_s, heading, sensor_theta_rad)]`` of ``robot`` in the truth so far."""
+        rows = []
+        for frame in truth.messages():
+            i = frame.ids.tolist().index(robot)
+            rows.append((frame.stamp_s, frame.theta_rad[i], frame.sensor_theta_rad[i]))
+        return sorted(rows)
+
+    def turret_at(angle_rad):
+        return lambda: next((row for row in history(0) if abs(row[2] - angle_rad) < 1e-9), None)
+
+    def slewed(start_rad, end_rad):
+        """Simulated seconds the turret took from ``start_rad`` to ``end_rad``."""
+        rows = history(0)
+        reached = next(t for t, _, a in rows if abs(a - end_rad) < 1e-9)
+        left = max(t for t, _, a in rows if abs(a - start_rad) < 1e-9 and t < reached)
+        return reached - left
+
+    assert [history(robot)[0][2] for robot in (0, 1, 2)] == pytest.approx([0.2, 1.5, -0.7])
+    wait_for(lambda: history(0)[-1][0] >= 0.3, 10.0, "0.3 s of truth", abort=spawn.died)
+    assert {a for _, _, a in history(0)} == {0.2}  # no set point yet: the turret holds
+
+    with (
+        Commander(zenoh_router, swarm, 0, v_m_s=0.0, omega_rad_s=0.0, sensor_theta_rad=1.2) as aim,
+        Commander(zenoh_router, swarm, 1, v_m_s=0.0, omega_rad_s=1.0, sensor_theta_rad=0.0) as spin,
+    ):
+        wait_for(turret_at(1.2), 10.0, "the turret to reach 1.2 rad", abort=spawn.died)
+        # -1.2 rad is the axis of pi - 1.2 = 1.94 rad: the shorter way is +0.74 rad, not -2.4
+        aim.update(sensor_theta_rad=-1.2)
+        wait_for(
+            turret_at(math.pi - 1.2), 10.0, "the turret to reach pi - 1.2 rad", abort=spawn.died
+        )
+    session = zenoh_router.session
+    robot_2 = Command(
+        robot=2,
+        seq=0,
+        stamp_s=0.0,
+        pose_stamp_s=0.0,
+        law="unicycle",
+        v_m_s=0.0,
+        omega_rad_s=0.0,
+        sensor_theta_rad=1.0,
+    )
+    session.put(wire.cmd_key(swarm, 2), robot_2.encode())
+    wait_for(
+        lambda: status.latest().counters["commands"] == aim.sent + spin.sent + 1,
+        5.0,
+        "the world to count every command sent",
+        abort=spawn.died,
+    )
+
+    # the turret: never faster than the limit; each slew took its gap over the rate
+    rows = history(0)
+    slopes = [abs(a1 - a0) / (t1 - t0) for (t0, _, a0), (t1, _, a1) in pairwise(rows)]
+    assert max(slopes) == pytest.approx(rate_rad_s, rel=1e-6)
+    for start, end in ((0.2, 1.2), (1.2, math.pi - 1.2)):
+        assert abs(end - start) / rate_rad_s - 1e-6 <= slewed(start, end)
+        assert slewed(start, end) <= abs(end - start) / rate_rad_s + 2 * dt_s
+    assert all(0.2 <= a <= math.pi - 1.2 + 1e-9 for _, _, a in rows)  # never the long way
+    # the body mount turned with the robot; the world mount never moved
+    spun = history(1)
+    headings = np.unwrap([heading for _, heading, _ in spun])
+    assert headings[-1] - headings[0] > 1.0  # the robot turned by more than a radian
+    for _, heading, sensor in spun:
+        assert abs(math.remainder(sensor - heading - 0.5, 2 * math.pi)) < 1e-9
+    assert {a for _, _, a in history(2)} == {-0.7}
+    # set points for robots without a turret: counted, the rest of the command applied
+    wait_for(
+        lambda: status.latest().drops.get("no_turret") == spin.sent + 1,
+        5.0,
+        f"the world to count {spin.sent + 1} no_turret drops",
+        abort=spawn.died,
+    )
+    assert set(status.latest().drops) == {"no_turret"}

@@ -42,7 +42,9 @@ def test_defaults():
     assert config.max_speed_m_s == math.inf and config.max_turn_rate_rad_s == math.inf
     assert config.converge_threshold_m == 0.0 and config.time_scale == 1.0
     assert config.region_tolerance_m == pytest.approx(0.05)
-    assert config.grid_resolution_m == pytest.approx(4 / 200)
+    assert config.cell_resolution_m == pytest.approx(4 / 128)
+    assert config.metric_floor == pytest.approx(0.25)  # own (c / max(a, b))^2
+    assert (config.orientation.mode, config.mount.kind) == ("fixed", "world")
     assert not config.listen_all_tiles
 
 
@@ -83,16 +85,17 @@ def test_full_file_round_trip(tmp_path):
     assert load_agent_config(path).robot == 3
 
 
-def test_per_robot_sensors_select_the_general_mode():
-    tilted = {"a": 2, "b": 1, "c": 1, "theta": 0.5}
-    config = parse(sensors={"2": tilted})
-    assert config.general and config.sensor_of(2) == Sensor(2, 1, 1, 0.5)
-    assert config.sensor_of(7) == config.sensor
-    own = parse(cli_robot=2, sensors={"2": tilted})
-    assert own.sensor == Sensor(2, 1, 1, 0.5) and own.general
-    same = parse(sensors={"1": BASE["sensor"], "2": BASE["sensor"]})
-    assert not same.general
-    assert parse(unequal_orientations=True).general
+def test_general_cells_and_orientation_control():
+    config = parse(cells="general", metric_floor=0.1, mount={"kind": "turret",
+                   "max_rate_rad_s": 0.5}, orientation="optimise")
+    assert config.general and config.metric_floor == 0.1
+    assert (config.orientation.mode, config.orientation.law) == ("optimise", "discrete")
+    assert (config.mount.kind, config.mount.max_rate_rad_s) == ("turret", 0.5)
+    gradient = parse(cells="general", mount={"kind": "turret"}, orientation="optimise",
+                     orientation_law="gradient", gain_theta_1_s=2.0)
+    assert gradient.orientation.gain_theta_1_s == 2.0
+    body = parse(cells="general", mount={"kind": "body", "offset_rad": 0.3})
+    assert body.mount.offset_rad == 0.3 and body.orientation.mode == "fixed"
 
 
 @pytest.mark.parametrize(
@@ -125,13 +128,25 @@ def test_per_robot_sensors_select_the_general_mode():
             "density.components[0].cov: expected a positive definite",
         ),
         ({"sensor": {"a": 2, "b": 0}}, "sensor.b: expected a number > 0"),
-        ({"sensors": {"x": {"a": 1, "b": 1}}}, "sensors['x']: expected a robot id"),
-        ({"sensors": {"4": {"a": 1}}}, "sensors['4'].b: required field is missing"),
+        ({"sensors": {"4": {"a": 1}}}, "sensors: unknown field"),
+        ({"cells": "curved"}, "cells: expected one of 'exact', 'general'"),
+        ({"cells": "general", "metric_floor": 0.5}, "metric_floor: expected at most"),
+        ({"orientation": "optimise"}, "orientation: 'optimise' needs cells = 'general'"),
+        ({"cells": "general", "orientation": "consensus"},
+         "orientation: 'consensus' needs mount.kind = 'turret'"),
+        ({"cells": "general", "mount": {"kind": "body"}, "orientation": "optimise"},
+         "orientation: 'optimise' needs mount.kind = 'turret', got 'body'"),
+        ({"mount": {"kind": "gimbal"}}, "mount.kind: expected one of"),
+        ({"mount": {"max_rate_rad_s": 0}}, "mount.max_rate_rad_s: expected a number > 0"),
+        ({"mount": {"speed": 1}}, "mount.speed: unknown field"),
+        ({"orientation_law": "gradient"}, "orientation_law: only used with orientation"),
+        ({"cells": "general", "mount": {"kind": "turret"}, "orientation": "optimise",
+          "orientation_law": "gradient"}, "gain_theta_1_s: required with orientation_law"),
+        ({"gain_theta_1_s": 1}, "gain_theta_1_s: only used with orientation_law"),
         ({"converge_release_factor": 0.5}, "converge_release_factor: expected a number >= 1"),
         ({"max_speed_m_s": -1}, "max_speed_m_s: expected a number > 0"),
         ({"max_frame_lag": 1.5}, "max_frame_lag: expected an integer"),
         ({"pose_queue_frames": 0}, "pose_queue_frames: expected an integer >= 1"),
-        ({"unequal_orientations": 1}, "unequal_orientations: expected true or false"),
         ({"listen_all_tiles": "yes"}, "listen_all_tiles: expected true or false"),
         ({"robot": 2}, "robot: the file says 2 but --id says 1"),
         ({"swarm": "a/b"}, "swarm: expected 1-64 characters"),

@@ -13,8 +13,15 @@ from hypothesis import strategies as st
 from agents.config import parse_agent_config
 from agents.core import AgentCore
 from agents.poses import PoseBook
-from anicov.geometry import Sensor, grid_partition, partition
-from anicov.wire import DropCounter, PoseFrame, TileGrid, tiles_within
+from agents.sensors import SensorBook
+from anicov.geometry import Sensor, general_partition, metric_floor, partition
+from anicov.geometry.orientation import (
+    axis_difference,
+    consensus_state,
+    optimal_orientation,
+    orientation_gradient,
+)
+from anicov.wire import DropCounter, PoseFrame, SensorState, TileGrid, tiles_within
 
 LOG = logging.getLogger("test-agent")
 REGION = [[0.0, 0.0], [5.0, 0.0], [5.0, 4.0], [0.0, 4.0]]
@@ -412,24 +419,109 @@ def test_unicycle_turn_rate_limit():
     assert abs(omega) == pytest.approx(0.2) and abs(v) <= 0.01
 
 
-def test_general_mode_uses_the_grid_partition_of_everyone():
-    tilted = dict(SENSOR, theta=0.4)
-    agent = swarm_agent(0, sensors={"3": tilted}, grid_resolution_m=0.02)
-    assert agent.config.general
+HETERO = [Sensor(3.0, 1.0, 1.0, -math.pi / 2), Sensor(2.0, 1.0, 1.0, 0.4),
+          Sensor(1.5, 0.8, 1.0, 1.1), Sensor(2.5, 1.2, 1.0, -0.3), Sensor(1.0, 1.0, 1.0, 0.0),
+          Sensor(2.0, 0.7, 1.0, 2.0)]
+FLOOR = metric_floor(HETERO)
+GENERAL = {"cells": "general", "metric_floor": FLOOR, "cell_resolution_m": 0.02}
+TURRET = dict(GENERAL, mount={"kind": "turret", "max_rate_rad_s": 0.5})
+
+
+def sensor_book(robot, sensors=HETERO, robots=None, consensus=None):
+    book = SensorBook(robot)
+    for other in range(len(sensors)) if robots is None else robots:
+        s = sensors[other]
+        book.add(SensorState(robot=other, seq=0, stamp_s=0.0, a=s.a, b=s.b, c=s.c,
+                             theta_rad=s.theta, mount="turret",
+                             consensus=None if consensus is None else consensus[other]))
+    return book
+
+
+def general_agent(robot, **overrides):
+    s = HETERO[robot]
+    settings = {**GENERAL, "initial_radius_m": 100.0, **overrides}
+    return swarm_agent(robot, sensor={"a": s.a, "b": s.b, "c": s.c, "theta": s.theta},
+                       **settings)
+
+
+def test_general_cells_equal_the_centralized_general_partition():
+    expected = general_partition(HETERO, make_config().region, POSITIONS,
+                                 make_config().density, 0.02)
+    for robot in range(len(POSITIONS)):
+        agent = general_agent(robot)
+        agent.frame(POSITIONS)
+        decision = agent.core.decide(agent.book.view(), 0.0, sensor_book(robot))
+        assert decision.certified and decision.tiles is not None
+        np.testing.assert_allclose(decision.cell.centroid_m, expected.centroids[robot],
+                                   atol=1e-12)
+        assert decision.cell.cost == pytest.approx(expected.cost[robot], rel=1e-12)
+        assert decision.cell.cost_error == expected.cells[robot].cost_error
+        np.testing.assert_allclose(
+            decision.controls, -0.8 * (POSITIONS[robot] - expected.centroids[robot]), atol=1e-12)
+
+
+def test_a_known_robot_without_its_sensor_voids_the_certificate():
+    agent = general_agent(0)
     agent.frame(POSITIONS)
-    decision = agent.decide()
-    assert decision.tiles is None and decision.certified
-    sensors = [Sensor(**tilted) if i == 3 else agent.config.sensor for i in range(len(POSITIONS))]
-    expected = grid_partition(sensors, agent.config.region, POSITIONS, agent.config.density, 0.02)
-    np.testing.assert_allclose(decision.cell.centroid_m, expected.centroids[0], atol=1e-9)
-    assert set(decision.cell.neighbours.tolist()) >= {1, 2}
-
-
-def test_general_mode_waits_for_every_tile():
-    agent = swarm_agent(0, unequal_orientations=True)
-    agent.frame(POSITIONS, tiles=[(0, 0), (1, 0)])
-    decision = agent.decide()
+    decision = agent.core.decide(agent.book.view(), 0.0, sensor_book(0, robots=[2, 3, 4, 5]))
     assert not decision.certified and decision.controls == (0.0, 0.0)
+
+
+def test_general_cells_wait_for_the_tiles_they_need():
+    agent = general_agent(0, initial_radius_m=0.5)
+    agent.frame(POSITIONS, tiles=[(0, 0)])
+    decision = agent.core.decide(agent.book.view(), 0.0, sensor_book(0))
+    assert not decision.certified and decision.controls == (0.0, 0.0)
+
+
+def test_discrete_orientation_law_turns_toward_theta_star_at_the_rate_limit():
+    agent = general_agent(0, **TURRET, orientation="optimise")
+    agent.frame(POSITIONS)
+    book = sensor_book(0)
+    first = agent.core.decide(agent.book.view(), 0.0, book)
+    assert first.sensor.theta == HETERO[0].theta  # no time has passed yet
+    target = optimal_orientation(first.sensor, first.cell.second)
+    second = agent.core.decide(agent.book.view(), 0.05, book)  # one period at 20 Hz
+    step = second.sensor.theta - first.sensor.theta
+    assert abs(step) == pytest.approx(min(0.5 * 0.05, abs(axis_difference(
+        target, first.sensor.theta))))
+    assert np.sign(step) == np.sign(axis_difference(target, first.sensor.theta))
+    assert not second.converged  # still turning
+
+
+def test_gradient_orientation_law_steps_down_dh_dtheta():
+    agent = general_agent(0, **TURRET, orientation="optimise", orientation_law="gradient",
+                          gain_theta_1_s=0.01)
+    agent.frame(POSITIONS)
+    book = sensor_book(0)
+    first = agent.core.decide(agent.book.view(), 0.0, book)
+    second = agent.core.decide(agent.book.view(), 0.05, book)
+    gradient = orientation_gradient(first.sensor, first.cell.second)
+    expected = -0.05 * 0.01 * gradient
+    assert second.sensor.theta - first.sensor.theta == pytest.approx(
+        max(min(expected, 0.025), -0.025), rel=1e-12)
+
+
+def test_consensus_averages_the_neighbours_doubled_angles():
+    states = [consensus_state(s.theta) for s in HETERO]
+    agent = general_agent(0, **TURRET, orientation="consensus")
+    agent.frame(POSITIONS)
+    book = sensor_book(0, consensus=states)
+    agent.core.decide(agent.book.view(), 0.0, book)
+    decision = agent.core.decide(agent.book.view(), 0.05, book)
+    neighbours = decision.cell.neighbours.tolist()
+    assert neighbours
+    # Two updates: s <- mean(s, s_j), then again with the same neighbour states.
+    once = np.mean([states[0], *[states[j] for j in neighbours]], axis=0)
+    np.testing.assert_allclose(
+        decision.consensus, np.mean([once, *[states[j] for j in neighbours]], axis=0))
+
+
+def test_a_body_mount_points_with_the_heading():
+    agent = general_agent(0, mount={"kind": "body", "offset_rad": 0.25})
+    agent.frame(POSITIONS, headings=np.full(len(POSITIONS), 1.0))
+    decision = agent.core.decide(agent.book.view(), 0.0, sensor_book(0))
+    assert decision.sensor.theta == pytest.approx(1.25)
 
 
 def test_book_drops_duplicates_old_frames_out_of_region_and_mismatched_tiles():

@@ -14,7 +14,9 @@ from anicov.wire import (
     Command,
     FieldError,
     PoseFrame,
+    SensorState,
     Status,
+    TruthFrame,
     WireError,
     WorldStatus,
     decode_message,
@@ -97,6 +99,37 @@ _VALID = [
         rate_hz=29.5,
     ),
     WorldStatus(stamp_s=4.0, seq=8, halted=[1], collisions=[[0, 1]], drops={}, counters={}),
+    SensorState(
+        robot=3,
+        seq=1,
+        stamp_s=0.5,
+        a=0.4,
+        b=0.1,
+        c=1.0,
+        theta_rad=0.2,
+        mount="turret",
+        consensus=[0.5, 0.5],
+    ),
+    TruthFrame(
+        stamp_s=0.5,
+        seq=1,
+        radius_m=0.05,
+        ids=[0, 1],
+        x_m=[0.1, 0.2],
+        y_m=[0.3, 0.4],
+        theta_rad=[0.0, 1.0],
+        sensor_theta_rad=[0.5, -0.5],
+    ),
+    Command(
+        robot=1,
+        seq=3,
+        stamp_s=0.5,
+        pose_stamp_s=0.4,
+        law="single_integrator",
+        vx_m_s=0.1,
+        vy_m_s=0.0,
+        sensor_theta_rad=0.7,
+    ),
 ]
 
 
@@ -150,3 +183,59 @@ def test_int_columns_are_bounded_like_numpy_would(values, minimum, maximum):
     else:
         assert within and array.dtype == np.int64 and not array.flags.writeable
         np.testing.assert_array_equal(array, np.array(values, dtype=np.int64).reshape(-1))
+
+
+_angles = st.floats(-10.0, 10.0)
+_lengths = st.floats(1e-3, 1e3)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(0, 2**31 - 1),
+    st.integers(0, 2**63 - 1),
+    _finite_numbers,
+    _lengths,
+    _lengths,
+    _lengths,
+    _angles,
+    st.sampled_from(["world", "turret", "body"]),
+    st.none() | st.tuples(_finite_numbers, _finite_numbers),
+)
+def test_sensor_states_round_trip(robot, seq, stamp_s, a, b, c, theta_rad, mount, consensus):
+    state = SensorState(
+        robot=robot,
+        seq=seq,
+        stamp_s=stamp_s,
+        a=a,
+        b=b,
+        c=c,
+        theta_rad=theta_rad,
+        mount=mount,
+        consensus=consensus,
+    )
+    back = decode_message(state.encode())
+    assert type(back) is SensorState and back.to_sensor() == state.to_sensor()
+    assert (back.robot, back.seq, back.stamp_s, back.mount) == (robot, seq, float(stamp_s), mount)
+    if consensus is None:
+        assert back.consensus is None
+    else:
+        np.testing.assert_array_equal(back.consensus, np.array(consensus, dtype=np.float64))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(_angles, _angles), max_size=12))
+def test_truth_sensor_columns_round_trip(rows):
+    n = len(rows)
+    frame = TruthFrame(
+        stamp_s=0.0,
+        seq=0,
+        radius_m=0.1,
+        ids=list(range(n)),
+        x_m=[0.0] * n,
+        y_m=[0.0] * n,
+        theta_rad=[heading for heading, _ in rows],
+        sensor_theta_rad=[sensor for _, sensor in rows],
+    )
+    back = TruthFrame.decode(frame.encode())
+    np.testing.assert_array_equal(back.theta_rad, frame.theta_rad)
+    np.testing.assert_array_equal(back.sensor_theta_rad, [sensor for _, sensor in rows])

@@ -19,6 +19,10 @@ from anicov.wire import (
     pose_key,
     pose_wildcard,
     robot_of_key,
+    sensor_key,
+    sensor_key_parts,
+    sensor_tile_wildcard,
+    sensor_wildcard,
     status_key,
     status_wildcard,
     tile_of_key,
@@ -41,6 +45,9 @@ def test_keys_are_scoped_by_swarm():
     assert alive_wildcard("s") == "anicov/s/alive/*"
     assert event_key("s") == "anicov/s/event"
     assert world_status_key("s") == "anicov/s/world/status"
+    assert sensor_key("s", 2, 3, 7) == "anicov/s/sensor/2/3/7"
+    assert sensor_tile_wildcard("s", 2, 3) == "anicov/s/sensor/2/3/*"
+    assert sensor_wildcard("s") == "anicov/s/sensor/*/*/*"
 
 
 @pytest.mark.parametrize("swarm", ["", "a/b", "a*", "$x", "a?", "a#", "a b", "x" * 65, None])
@@ -132,3 +139,48 @@ def test_tiles_within_is_exactly_the_tiles_of_points_in_the_disk(cx, cy, radius,
         ymax = math.inf if ty == grid.ny - 1 else ymax
         nearest = (min(max(cx, xmin), xmax), min(max(cy, ymin), ymax))
         assert math.dist(nearest, (cx, cy)) <= radius + 1e-9
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(0, 2**31 - 1), st.integers(0, 2**31 - 1))
+def test_sensor_keys_parse_back(tx, ty, robot):
+    key = sensor_key("run.1", tx, ty, robot)
+    assert sensor_key_parts(key, "run.1") == (tx, ty, robot)
+    assert key.startswith(sensor_tile_wildcard("run.1", tx, ty)[:-1])
+
+
+@pytest.mark.parametrize(
+    "key",
+    [
+        "anicov/s/sensor/1/2",  # too few chunks
+        "anicov/s/sensor/1/2/3/4",  # too many
+        "anicov/t/sensor/1/2/3",  # another swarm
+        "anicov/s/poses/1/2/3",  # another channel
+        "anicov/s/sensor/-1/2/3",
+        "anicov/s/sensor/1/x/3",
+        "anicov/s/sensor/1/2/1.5",
+        "anicov/s/sensor/1/2/*",
+        "anicov/s/sensor/1/2/",
+        "anicov/s/sensor/1/2/2147483648",  # robot over MAX_ROBOT_ID
+        "anicov/s/sensor/2147483648/0/0",  # tile over MAX_TILE_INDEX
+        "anicov/s/sensor/\u0661/0/0",  # a non-ASCII digit
+        "sensor/1/2/3",
+        "",
+    ],
+)
+def test_bad_sensor_keys_are_refused(key):
+    with pytest.raises(WireError) as info:
+        sensor_key_parts(key, "s")
+    assert info.value.kind == "bad_key"
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [((-1, 0, 0), "tx"), ((0, 1.0, 0), "ty"), ((0, 0, True), "robot"), ((0, 0, 2**31), "robot")],
+)
+def test_bad_sensor_key_parts_are_refused(args, field):
+    with pytest.raises(ValueError, match=field):
+        sensor_key("s", *args)
+    if field != "robot":
+        with pytest.raises(ValueError, match=field):
+            sensor_tile_wildcard("s", *args[:2])

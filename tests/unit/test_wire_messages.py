@@ -7,6 +7,7 @@ import msgpack
 import numpy as np
 import pytest
 
+from anicov.geometry import Sensor
 from anicov.wire import (
     MAX_PAYLOAD_BYTES,
     MESSAGE_TYPES,
@@ -15,6 +16,7 @@ from anicov.wire import (
     Event,
     FieldError,
     PoseFrame,
+    SensorState,
     Status,
     TruthFrame,
     WireError,
@@ -100,6 +102,59 @@ def _examples():
             counters={"steps": 400},
         ),
         WorldStatus(stamp_s=0.5, seq=0, halted=[], collisions=[], drops={}, counters={}),
+        # -- 12: wire version 2 --
+        SensorState(
+            robot=4,
+            seq=9,
+            stamp_s=2.5,
+            a=0.6,
+            b=0.2,
+            c=1.5,
+            theta_rad=-0.4,
+            mount="turret",
+            consensus=[0.3, -0.8],
+        ),
+        SensorState(robot=0, seq=0, stamp_s=0.0, a=1, b=1, c=1, theta_rad=0, mount="world"),
+        TruthFrame(
+            stamp_s=1.25,
+            seq=7,
+            radius_m=0.05,
+            ids=[0, 3, 9],
+            x_m=[0.1, 2.0, 3.5],
+            y_m=[1.0, -2.0, 0.0],
+            theta_rad=[0.0, math.pi / 2, -3.0],
+            sensor_theta_rad=[0.5, math.pi / 2 + 0.25, 3.0],
+        ),
+        TruthFrame(
+            stamp_s=0.0,
+            seq=0,
+            radius_m=0.1,
+            ids=[],
+            x_m=[],
+            y_m=[],
+            theta_rad=[],
+            sensor_theta_rad=[],
+        ),
+        Command(
+            robot=3,
+            seq=12,
+            stamp_s=1.0,
+            pose_stamp_s=0.96,
+            law="single_integrator",
+            vx_m_s=0.1,
+            vy_m_s=-0.2,
+            sensor_theta_rad=1.25,
+        ),
+        Command(
+            robot=0,
+            seq=1,
+            stamp_s=1.0,
+            pose_stamp_s=0.9,
+            law="unicycle",
+            v_m_s=0.3,
+            omega_rad_s=-1.5,
+            sensor_theta_rad=-2.0,
+        ),
     ]
 
 
@@ -124,7 +179,7 @@ def test_round_trip(message):
 @pytest.mark.parametrize("message", _examples(), ids=lambda m: type(m).__name__)
 def test_every_payload_carries_version_and_kind(message):
     body = msgpack.unpackb(message.encode())
-    assert body["v"] == WIRE_VERSION == 1
+    assert body["v"] == WIRE_VERSION == 2
     assert body["kind"] == message.KIND
 
 
@@ -161,7 +216,8 @@ def _body(message, **changes):
 @pytest.mark.parametrize(
     ("changes", "kind", "field"),
     [
-        ({"v": 2}, "version", "v"),
+        ({"v": 1}, "version", "v"),
+        ({"v": WIRE_VERSION + 1}, "version", "v"),
         ({"v": ...}, "version", "v"),
         ({"v": True}, "version", "v"),
         ({"kind": "cmd"}, "wrong_kind", "kind"),
@@ -304,3 +360,125 @@ def test_column_entries_are_checked_one_by_one(message, changes, kind, field):
         type(example).decode(_body(example, **changes))
     assert info.value.kind == kind
     assert field in str(info.value)
+
+
+# -- wire version 2: sensor states, sensor set points, sensor truth -----------------------
+
+
+def test_version_1_payloads_are_dropped_as_version():
+    for message in _examples():
+        with pytest.raises(WireError) as info:
+            type(message).decode(_body(message, v=1))
+        assert info.value.kind == "version"
+
+
+def test_sensor_state_gives_the_geometry_sensor():
+    state = _examples()[12]
+    assert state.to_sensor() == Sensor(a=0.6, b=0.2, c=1.5, theta=-0.4)
+    assert type(state.a) is float and state.consensus.tolist() == [0.3, -0.8]
+    assert not state.consensus.flags.writeable
+    assert _examples()[13].consensus is None
+    assert "consensus" not in msgpack.unpackb(_examples()[13].encode())
+
+
+def test_sensor_truth_column_shares_the_one_allocation_of_the_columns():
+    frame = _examples()[14]
+    assert frame.sensor_theta_rad.dtype == np.float64 and not frame.sensor_theta_rad.flags.writeable
+    assert frame.sensor_theta_rad.base is frame.x_m.base is not None
+    np.testing.assert_array_equal(frame.theta_rad, [0.0, math.pi / 2, -3.0])
+    np.testing.assert_array_equal(frame.sensor_theta_rad, [0.5, math.pi / 2 + 0.25, 3.0])
+    # absent, or nil on the wire: unknown
+    assert _examples()[0].sensor_theta_rad is None
+    assert "sensor_theta_rad" not in msgpack.unpackb(_examples()[0].encode())
+    assert TruthFrame.decode(_body(frame, sensor_theta_rad=None)).sensor_theta_rad is None
+
+
+def test_a_sensor_set_point_goes_with_either_law_and_leaves_the_controls_alone():
+    single, unicycle = _examples()[16:18]
+    assert single.controls == (0.1, -0.2) and single.sensor_theta_rad == 1.25
+    assert unicycle.controls == (0.3, -1.5) and unicycle.sensor_theta_rad == -2.0
+    assert _examples()[4].sensor_theta_rad is None
+    assert "sensor_theta_rad" not in msgpack.unpackb(_examples()[4].encode())
+    assert Command.decode(_body(single, sensor_theta_rad=None)).sensor_theta_rad is None
+    assert type(Command.decode(_body(single, sensor_theta_rad=2)).sensor_theta_rad) is float
+
+
+@pytest.mark.parametrize(
+    ("message", "changes", "kind", "field"),
+    [
+        (12, {"a": 0.0}, "bad_value", "sensor.a"),
+        (12, {"b": -0.5}, "bad_value", "sensor.b"),
+        (12, {"c": 0}, "bad_value", "sensor.c"),
+        (12, {"a": "1"}, "bad_type", "sensor.a"),
+        (12, {"b": True}, "bad_type", "sensor.b"),
+        (12, {"c": [1.0]}, "bad_type", "sensor.c"),
+        (12, {"a": math.inf}, "not_finite", "sensor.a"),
+        (12, {"c": math.nan}, "not_finite", "sensor.c"),
+        (12, {"theta_rad": math.nan}, "not_finite", "sensor.theta_rad"),
+        (12, {"theta_rad": -math.inf}, "not_finite", "sensor.theta_rad"),
+        (12, {"theta_rad": "north"}, "bad_type", "sensor.theta_rad"),
+        (12, {"theta_rad": ...}, "missing_field", "sensor.theta_rad"),
+        (12, {"mount": "gimbal"}, "bad_value", "sensor.mount"),
+        (12, {"mount": "World"}, "bad_value", "sensor.mount"),
+        (12, {"mount": 1}, "bad_type", "sensor.mount"),
+        (12, {"mount": ...}, "missing_field", "sensor.mount"),
+        (12, {"consensus": [1.0]}, "bad_shape", "sensor.consensus"),
+        (12, {"consensus": [1.0, 2.0, 3.0]}, "bad_shape", "sensor.consensus"),
+        (12, {"consensus": [[1.0, 2.0]]}, "bad_shape", "sensor.consensus"),
+        (12, {"consensus": [1.0, math.nan]}, "not_finite", "sensor.consensus"),
+        (12, {"consensus": [math.inf, 0.0]}, "not_finite", "sensor.consensus"),
+        (12, {"consensus": [1.0, "x"]}, "bad_type", "sensor.consensus"),
+        (12, {"consensus": [1.0, False]}, "bad_type", "sensor.consensus"),
+        (12, {"consensus": 1.0}, "bad_type", "sensor.consensus"),
+        (12, {"consensus": {"x": 1}}, "bad_type", "sensor.consensus"),
+        (12, {"robot": -1}, "bad_value", "sensor.robot"),
+        (12, {"robot": 2**31}, "bad_value", "sensor.robot"),
+        (12, {"seq": -1}, "bad_value", "sensor.seq"),
+        (12, {"stamp_s": math.nan}, "not_finite", "sensor.stamp_s"),
+        (14, {"sensor_theta_rad": [0.0, 1.0]}, "bad_shape", "truth.sensor_theta_rad"),
+        (14, {"sensor_theta_rad": [0.0] * 4}, "bad_shape", "truth.sensor_theta_rad"),
+        (14, {"sensor_theta_rad": [[0.0], [1.0], [2.0]]}, "bad_shape", "truth.sensor_theta_rad"),
+        (14, {"sensor_theta_rad": [0.0, math.nan, 1.0]}, "not_finite", "truth.sensor_theta_rad"),
+        (14, {"sensor_theta_rad": [0.0, 1.0, math.inf]}, "not_finite", "truth.sensor_theta_rad"),
+        (14, {"sensor_theta_rad": [0.0, "a", 1.0]}, "bad_type", "truth.sensor_theta_rad"),
+        (14, {"sensor_theta_rad": [0.0, True, 1.0]}, "bad_type", "truth.sensor_theta_rad"),
+        (14, {"sensor_theta_rad": 0.5}, "bad_type", "truth.sensor_theta_rad"),
+        (14, {"sensor_theta_rad": "abc"}, "bad_type", "truth.sensor_theta_rad"),
+        (16, {"sensor_theta_rad": math.nan}, "not_finite", "cmd.sensor_theta_rad"),
+        (16, {"sensor_theta_rad": math.inf}, "not_finite", "cmd.sensor_theta_rad"),
+        (16, {"sensor_theta_rad": "1.0"}, "bad_type", "cmd.sensor_theta_rad"),
+        (16, {"sensor_theta_rad": True}, "bad_type", "cmd.sensor_theta_rad"),
+        (17, {"sensor_theta_rad": [1.0]}, "bad_type", "cmd.sensor_theta_rad"),
+        (17, {"sensor_theta_rad": {"set": 1.0}}, "bad_type", "cmd.sensor_theta_rad"),
+    ],
+)
+def test_sensor_fields_are_checked(message, changes, kind, field):
+    example = _examples()[message]
+    with pytest.raises(WireError) as info:
+        type(example).decode(_body(example, **changes))
+    assert info.value.kind == kind
+    assert field in str(info.value)
+    with pytest.raises(WireError) as info:
+        decode_message(_body(example, **changes))
+    assert info.value.kind == kind
+
+
+def test_sensor_state_constructor_refuses_bad_values():
+    base = dict(robot=1, seq=0, stamp_s=0.0, a=1.0, b=0.5, c=1.0, theta_rad=0.0, mount="body")
+    with pytest.raises(FieldError, match="sensor.a"):
+        SensorState(**{**base, "a": -1.0})
+    with pytest.raises(FieldError, match="sensor.mount"):
+        SensorState(**{**base, "mount": "gimbal"})
+    with pytest.raises(FieldError, match="sensor.consensus"):
+        SensorState(**base, consensus=np.zeros(3))
+    with pytest.raises(FieldError, match="truth.sensor_theta_rad"):
+        TruthFrame(
+            stamp_s=0,
+            seq=0,
+            radius_m=1,
+            ids=[1],
+            x_m=[0],
+            y_m=[0],
+            theta_rad=[0],
+            sensor_theta_rad=[0.0, 1.0],
+        )
