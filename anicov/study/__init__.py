@@ -1,8 +1,11 @@
-"""Centralized numerical studies of the paper's Section 5 (``anicov study``).
+"""Centralized numerical studies of the paper's Section 5, and beyond it orientation as a
+control variable (Remark 4) with heterogeneous sensors (``anicov study``).
 
 - :mod:`~anicov.study.config`: study TOML files, loaded and validated.
-- :mod:`~anicov.study.simulate`: the pure simulation (positions in, histories out).
+- :mod:`~anicov.study.simulate`: the pure simulation (positions and orientations in,
+  histories out; exact cells for equal sensors, the certified quadtree otherwise).
 - :mod:`~anicov.study.runner`: a whole study (runs, sweeps, comparisons) as data.
-- :mod:`~anicov.study.figures`: the paper's Figs. 6-11 from that data (matplotlib, Agg).
+- :mod:`~anicov.study.figures`: the paper's Figs. 6-11 and the orientation comparison's
+  figures from that data (matplotlib, Agg).
 - :mod:`~anicov.study.cli`: the command.
 """

@@ -1,4 +1,4 @@
-"""``anicov study paper-5.1 | paper-5.2 | FILE.toml [--out DIR] [--no-progress]``.
+"""``anicov study NAME | FILE.toml [--out DIR] [--no-progress] [--no-figures]``.
 
 Runs a centralized study in this process and writes ``results.json`` and the figures
 into ``--out`` (default ``out/<study name>``). Exit codes: 0 done, 2 bad study file.
@@ -90,13 +90,27 @@ def summary_text(document: dict, elapsed_s: float) -> str:
     """A short table of the runs for the terminal."""
     lines = [f"study {document['study']['name']}: {len(document['runs'])} run(s) in "
              f"{elapsed_s:.1f} s",
-             f"{'run':>12} {'N':>4} {'steps':>6} {'conv':>5} {'settle':>6} "
-             f"{'final H':>12} {'min dist':>9} {'max|p-C|':>9}"]
+             f"{'run':>14} {'N':>4} {'steps':>6} {'conv':>5} {'settle':>6} "
+             f"{'final H':>12} {'± bound':>8} {'min dist':>9} {'max|p-C|':>9} {'s':>6}"]
     for r in document["runs"]:
         min_d = r["min_distance"]
-        lines.append(f"{r['label']:>12} {r['n']:>4} {r['steps']:>6} "
+        label = r["label"]
+        if r.get("common_theta") is not None:
+            label = f"common {r['common_theta']:.3f}"
+        lines.append(f"{label:>14} {r['n']:>4} {r['steps']:>6} "
                      f"{'yes' if r['converged'] else 'no':>5} {r['settling_step']:>6} "
-                     f"{r['final_cost']:>12.6g} "
+                     f"{r['final_cost']:>12.6g} {r['final_cost_error_bound']:>8.2g} "
                      f"{(f'{min_d:.3g}' if min_d is not None else '-'):>9} "
-                     f"{r['final_centroid_gap']:>9.2g}")
+                     f"{r['final_centroid_gap']:>9.2g} {r['elapsed_s']:>6.1f}")
+    comparison = document.get("orientation_comparison")
+    if comparison is not None:
+        parts = [f"fixed H = {comparison['fixed']['final_cost']:.6g}"]
+        if "best_common" in comparison:
+            best = comparison["best_common"]
+            parts.append(f"best common θ = {best['theta']:.4f} rad: H = "
+                         f"{best['final_cost']:.6g}")
+        parts.append(f"optimised H = {comparison['optimised']['final_cost']:.6g}")
+        certain = "" if comparison["best_is_certain"] else " (within the error bounds)"
+        lines.append("orientation: " + "; ".join(parts) + f"; best: {comparison['best']}"
+                     + certain)
     return "\n".join(lines)

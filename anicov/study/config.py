@@ -1,8 +1,9 @@
 """Study files: TOML that sets every parameter of a centralized study, validated.
 
 A study is one run (``agents.n`` or ``agents.initial_positions``), optionally repeated
-with isotropic sensors from the same start (``isotropic_comparison``), or a sweep over
-the number of agents (``sweep``) with seeded random starts. Every field is checked and
+with isotropic sensors from the same start (``isotropic_comparison``) or with the
+orientations held and optimised from the same start (``orientation_comparison``), or a
+sweep over the number of agents (``sweep``) with seeded random starts. Every field is checked and
 an unknown key is an error, so a typo never silently falls back to a default. The field
 reference is in README.md (*Partitions and numerical studies*).
 """
@@ -25,12 +26,16 @@ from anicov.geometry import ConvexRegion, Sensor
 from . import fields
 
 LAWS = ("lloyd", "euler")
+ORIENTATIONS = ("fixed", "optimise")
+#: Default number of common orientations ``k pi / K`` an orientation comparison tries.
+DEFAULT_COMMON_ORIENTATIONS = 12
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
-#: Default grid pixel side for ``sensors`` studies: this fraction of Q's longest side.
+#: Default finest quadtree box side (general case): this fraction of Q's longest side.
 DEFAULT_RESOLUTION_FRACTION = 1.0 / 250
 TOP_LEVEL_KEYS = ("name", "description", "region", "density", "sensor", "sensors",
                   "resolution", "agents", "sweep", "law", "gain", "dt_s", "tolerance",
-                  "max_steps", "isotropic_comparison")
+                  "max_steps", "isotropic_comparison", "orientation", "gain_theta_1_s",
+                  "tolerance_theta_rad", "orientation_comparison", "common_orientations")
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,11 +70,13 @@ class StudyConfig:
     region : ConvexRegion
     density : UniformDensity or GaussianMixture
     sensor : Sensor or None
-        The sensor every agent shares (exact partition), or None when ``sensors`` is set.
+        The sensor every agent starts with (exact partition while they stay equal), or
+        None when ``sensors`` is set.
     sensors : tuple of Sensor or None
-        One sensor per agent (general case, grid partition of pixel side ``resolution``).
+        One sensor per agent (general case, quadtree of finest box side ``resolution``).
     resolution : float or None
-        Grid pixel side (length units) for ``sensors`` studies.
+        Finest quadtree box side (length units) whenever the sensors may differ
+        (``sensors``, or orientations optimised); None otherwise.
     agents : AgentsConfig
     sweep : tuple of int or None
         Numbers of agents, one run each.
@@ -86,6 +93,18 @@ class StudyConfig:
         Also run ``a = b = c = 1`` from the same start (paper Fig. 6c).
     region_vertices : tuple of (x, y)
         The region as the file gave it (``region.vertices`` is normalised to CCW order).
+    orientation : {"fixed", "optimise"}
+        Whether the sensors' orientations are control variables (beyond Remark 4).
+    gain_theta_1_s : float or None
+        ``k_theta`` of ``theta_dot = -k_theta dH/dtheta`` (euler with turning runs only),
+        rad/s per (cost/rad).
+    tolerance_theta_rad : float or None
+        With turning runs, a run also needs its largest turn in a step below this.
+    orientation_comparison : bool
+        Run the same start with orientations fixed and optimised (and, with a shared
+        sensor, every common fixed orientation of ``common_orientations``).
+    common_orientations : int or None
+        K: the comparison tries the common orientations ``k pi / K``, k = 0 .. K - 1.
     """
 
     name: str
@@ -104,6 +123,16 @@ class StudyConfig:
     max_steps: int
     isotropic_comparison: bool
     region_vertices: tuple[tuple[float, float], ...] = ()
+    orientation: str = "fixed"
+    gain_theta_1_s: float | None = None
+    tolerance_theta_rad: float | None = None
+    orientation_comparison: bool = False
+    common_orientations: int | None = None
+
+    @property
+    def turning(self) -> bool:
+        """Whether some run optimises the orientations."""
+        return self.orientation == "optimise" or self.orientation_comparison
 
     @property
     def agent_counts(self) -> tuple[int, ...]:
@@ -131,6 +160,7 @@ class StudyConfig:
             out["sensor"] = fields.sensor_to_dict(self.sensor)
         else:
             out["sensors"] = [fields.sensor_to_dict(s) for s in self.sensors]
+        if self.resolution is not None:
             out["resolution"] = self.resolution
         out["agents"] = agents
         if self.sweep is not None:
@@ -141,6 +171,16 @@ class StudyConfig:
             out["dt_s"] = self.dt_s
         out.update(tolerance=self.tolerance, max_steps=self.max_steps,
                    isotropic_comparison=self.isotropic_comparison)
+        if self.orientation_comparison:
+            out["orientation_comparison"] = True
+            if self.common_orientations is not None:
+                out["common_orientations"] = self.common_orientations
+        else:
+            out["orientation"] = self.orientation
+        if self.gain_theta_1_s is not None:
+            out["gain_theta_1_s"] = self.gain_theta_1_s
+        if self.tolerance_theta_rad is not None:
+            out["tolerance_theta_rad"] = self.tolerance_theta_rad
         return out
 
 
@@ -211,12 +251,15 @@ def parse_study(data: Mapping) -> StudyConfig:
         raise ConfigError("sensor: expected exactly one of 'sensor' (shared by all agents) "
                           "or 'sensors' (one per agent), got "
                           + ("both" if "sensor" in source else "neither"))
+    orientation, comparison = _orientation(source, sweep)
+    turning = orientation == "optimise" or comparison
     sensor, sensors, resolution = None, None, None
     if "sensor" in source:
         sensor = fields.sensor(source["sensor"], "sensor")
-        if "resolution" in source:
-            raise ConfigError("resolution: only used with 'sensors' (the general, grid case); "
-                              "a shared 'sensor' is computed exactly")
+        if "resolution" in source and not turning:
+            raise ConfigError("resolution: only used with 'sensors' (the general case) or "
+                              "orientation = \"optimise\"; a shared 'sensor' with fixed "
+                              "orientations is computed exactly")
     else:
         if sweep is not None:
             raise ConfigError("sensors: one sensor per agent cannot go with 'sweep' (N "
@@ -225,6 +268,7 @@ def parse_study(data: Mapping) -> StudyConfig:
         if len(raw) != agents.n:
             raise ConfigError(f"sensors: expected one per agent ({agents.n}), got {len(raw)}")
         sensors = tuple(fields.sensor(s, f"sensors[{i}]") for i, s in enumerate(raw))
+    if sensors is not None or turning:
         if "resolution" in source:
             resolution = fields.number(source["resolution"], "resolution", positive=True)
         else:
@@ -247,13 +291,74 @@ def parse_study(data: Mapping) -> StudyConfig:
             if key in source:
                 raise ConfigError(f"{key}: only used with law = \"euler\" (law = \"lloyd\" "
                                   "jumps to the centroid)")
+    gain_theta = _gain_theta(source, law, orientation, comparison)
     tolerance = fields.number(source["tolerance"], "tolerance", positive=True)
     max_steps = fields.integer(source["max_steps"], "max_steps", minimum=1)
+    tolerance_theta = None
+    if "tolerance_theta_rad" in source:
+        if not turning:
+            raise ConfigError("tolerance_theta_rad: only used with orientation = \"optimise\" "
+                              "or orientation_comparison = true (fixed orientations do not "
+                              "turn)")
+        tolerance_theta = fields.number(source["tolerance_theta_rad"], "tolerance_theta_rad",
+                                        positive=True)
+    elif turning:
+        tolerance_theta = tolerance / region.diameter
+    common = None
+    if "common_orientations" in source:
+        if not comparison:
+            raise ConfigError("common_orientations: only used with orientation_comparison = "
+                              "true")
+        if sensor is None:
+            raise ConfigError("common_orientations: only used with a shared 'sensor' (every "
+                              "agent turned to one common orientation), not with 'sensors'")
+        common = fields.integer(source["common_orientations"], "common_orientations",
+                                minimum=1, maximum=360)
+    elif comparison and sensor is not None:
+        common = DEFAULT_COMMON_ORIENTATIONS
     isotropic = fields.boolean(source.get("isotropic_comparison", False),
                                "isotropic_comparison")
     return StudyConfig(name, description, region, density, sensor, sensors, resolution,
                        agents, sweep, law, gain, dt_s, tolerance, max_steps, isotropic,
-                       tuple(map(tuple, region_vertices.tolist())))
+                       tuple(map(tuple, region_vertices.tolist())), orientation, gain_theta,
+                       tolerance_theta, comparison, common)
+
+
+def _orientation(source: Mapping, sweep: tuple[int, ...] | None) -> tuple[str, bool]:
+    """(``orientation``, ``orientation_comparison``) of a study table."""
+    comparison = fields.boolean(source.get("orientation_comparison", False),
+                                "orientation_comparison")
+    if comparison and sweep is not None:
+        raise ConfigError("orientation_comparison: cannot go with 'sweep' (N varies); compare "
+                          "one set of starts at a time")
+    if "orientation" in source and comparison:
+        raise ConfigError("orientation: not used with orientation_comparison = true (it runs "
+                          "both 'fixed' and 'optimise'); remove one")
+    orientation = fields.string(source.get("orientation", "fixed"), "orientation",
+                                choices=ORIENTATIONS)
+    return orientation, comparison
+
+
+def _gain_theta(source: Mapping, law: str, orientation: str, comparison: bool) -> float | None:
+    """``gain_theta_1_s``: required by euler runs that turn, refused everywhere else."""
+    turning = orientation == "optimise" or comparison
+    if law == "euler" and turning:
+        if "gain_theta_1_s" not in source:
+            why = ("orientation_comparison = true" if comparison
+                   else "orientation = \"optimise\"")
+            raise ConfigError(f"gain_theta_1_s: required field is missing (law = \"euler\" "
+                              f"with {why}: k_theta of theta_dot = -k_theta dH/dtheta, "
+                              "rad/s per (cost/rad))")
+        return fields.number(source["gain_theta_1_s"], "gain_theta_1_s", positive=True)
+    if "gain_theta_1_s" in source:
+        if law != "euler":
+            raise ConfigError("gain_theta_1_s: only used with law = \"euler\" (law = "
+                              "\"lloyd\" turns each sensor straight to its cell's best "
+                              "orientation)")
+        raise ConfigError("gain_theta_1_s: only used with orientation = \"optimise\" or "
+                          "orientation_comparison = true (orientation = \"fixed\" holds "
+                          "theta)")
+    return None
 
 
 def _agents(value: Any, region: ConvexRegion, sweep: tuple[int, ...] | None) -> AgentsConfig:

@@ -1,8 +1,12 @@
-"""The paper's Figs. 6-11 from a :class:`~anicov.study.runner.StudyResult` (matplotlib, Agg).
+"""The paper's Figs. 6-11, and the orientation comparison's figures, from a
+:class:`~anicov.study.runner.StudyResult` (matplotlib, Agg).
 
 Compute functions (``*_view``, :func:`sweep_summary`) return plain data objects; the
 ``plot_*`` functions only draw them. Spatial plots have equal aspect; squares mark the
-initial positions and circles the final ones, as in the paper.
+initial positions and circles the final ones, as in the paper. Cells are exact polygons
+while every agent has the same sensor; otherwise (curved, maybe disconnected cells) a
+label image of the general partition at :data:`PLOT_PIXELS` pixels along Q's longer side,
+with its cell boundaries traced.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Ellipse, Patch, Polygon  # noqa: E402
+from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter  # noqa: E402
 
 from anicov.geometry import UniformDensity, grid_partition, partition  # noqa: E402
 
@@ -27,6 +32,8 @@ from .runner import StudyResult, StudyRun  # noqa: E402
 
 DPI = 180
 LENGTH = "length unit"
+#: Pixels along Q's longer side of the label image of curved cells.
+PLOT_PIXELS = 500
 #: Fejes Toth's constant: second moment of a regular hexagon of unit area, 5 / (18 sqrt 3).
 HEXAGON_MOMENT = 5.0 / (18.0 * math.sqrt(3.0))
 
@@ -68,6 +75,9 @@ class SpatialView:
         Squares at the first positions, circles at the last ones, or only one kind.
     density : DensityImage or None
         phi sampled on a grid, drawn as shading (non-uniform densities only).
+    sensor_axes : bool
+        Draw the level sets solid in the agents' colours with each sensor's ``a`` axis
+        (orientation figures), instead of the paper figures' dotted grey outlines.
     """
 
     region: np.ndarray
@@ -81,6 +91,7 @@ class SpatialView:
     ylabel: str
     markers: str = "both"
     density: DensityImage | None = None
+    sensor_axes: bool = False
 
 
 @dataclass(frozen=True)
@@ -96,22 +107,33 @@ class SweepSummary:
     title: str
 
 
-def _partition_at(record: StudyRun, positions: np.ndarray):
+def _initial_sensors(record: StudyRun) -> tuple:
+    return record.problem.initial_sensors(record.n)
+
+
+def _final_sensors(record: StudyRun) -> tuple:
+    return record.run.sensors or _initial_sensors(record)
+
+
+def _partition_at(record: StudyRun, positions: np.ndarray, sensors=None):
+    """(exact cell polygons, None) for equal sensors, else (None, label image)."""
     problem = record.problem
-    if problem.exact:
-        return partition(problem.sensor, problem.region, positions, problem.density).cells, None
-    grid = grid_partition(list(problem.sensors), problem.region, positions, problem.density,
-                          problem.resolution)
+    sensors = tuple(sensors if sensors is not None else _initial_sensors(record))
+    if all(s == sensors[0] for s in sensors):
+        return partition(sensors[0], problem.region, positions, problem.density).cells, None
+    xmin, ymin, xmax, ymax = problem.region.bounds
+    pixel = max(xmax - xmin, ymax - ymin) / PLOT_PIXELS
+    grid = grid_partition(list(sensors), problem.region, positions, problem.density, pixel)
     ny, nx = grid.labels.shape
     x0, y0 = grid.origin
     h = grid.resolution
     return None, GridImage(grid.labels, (x0, x0 + nx * h, y0, y0 + ny * h))
 
 
-def _level_sets(record: StudyRun, positions: np.ndarray, fill: float = 0.12):
+def _level_sets(record: StudyRun, positions: np.ndarray, sensors=None, fill: float = 0.12):
     """Sensor level-set ellipses sized to cover ``fill`` of an average cell."""
     problem = record.problem
-    sensors = [problem.sensor] * len(positions) if problem.exact else list(problem.sensors)
+    sensors = list(sensors if sensors is not None else _initial_sensors(record))
     cell_area = problem.region.area / len(positions)
     out = []
     for p, s in zip(positions, sensors, strict=True):
@@ -138,10 +160,12 @@ def _density_image(record: StudyRun, to_physical=None, samples: int = 160):
 
 def _sensor_text(record: StudyRun) -> str:
     problem = record.problem
+    turned = record.law.optimises
     if problem.exact:
         s = problem.sensor
-        return f"a={s.a:g}, b={s.b:g}, c={s.c:g}, θ={angle_text(s.theta)}"
-    return f"{len(problem.sensors)} sensors"
+        theta = f"θ₀={angle_text(s.theta)}, θ optimised" if turned else f"θ={angle_text(s.theta)}"
+        return f"a={s.a:g}, b={s.b:g}, c={s.c:g}, {theta}"
+    return f"{len(problem.sensors)} sensors" + (", θ optimised" if turned else "")
 
 
 def angle_text(theta: float) -> str:
@@ -159,19 +183,20 @@ def angle_text(theta: float) -> str:
 def physical_view(record: StudyRun, title: str | None = None) -> SpatialView:
     """Trajectories in Q with the partition at the final positions (Fig. 6b/6c)."""
     final = record.run.final_positions
-    cells, grid = _partition_at(record, final)
+    sensors = _final_sensors(record)
+    cells, grid = _partition_at(record, final, sensors)
     kind = "isotropic" if record.label == "isotropic" else "anisotropic"
     title = title or (f"Physical space: {kind} sensors ({_sensor_text(record)}), "
                       f"N = {record.n}\nfinal {kind} Voronoi partition")
     return SpatialView(record.problem.region.vertices, cells, grid, record.run.positions,
-                       _level_sets(record, final), None, title,
+                       _level_sets(record, final, sensors), None, title,
                        f"x [{LENGTH}]", f"y [{LENGTH}]", density=_density_image(record))
 
 
 def solution_view(record: StudyRun) -> SpatialView:
     """Trajectories of ``z = F p`` with the ordinary Voronoi partition of F Q (Fig. 6a)."""
     problem = record.problem
-    if not problem.exact:
+    if not (problem.exact and record.run.method == "exact"):
         raise ValueError("solution space exists only when all agents share one sensor")
     F = problem.sensor.F  # noqa: N806
     cells, _ = _partition_at(record, record.run.final_positions)
@@ -198,9 +223,10 @@ def initial_view(record: StudyRun, box: np.ndarray | None) -> SpatialView:
 def final_view(record: StudyRun) -> SpatialView:
     """Final positions and partition of a sweep run (Fig. 9, right)."""
     final = record.run.final_positions
-    cells, grid = _partition_at(record, final)
+    sensors = _final_sensors(record)
+    cells, grid = _partition_at(record, final, sensors)
     return SpatialView(record.problem.region.vertices, cells, grid, final[None],
-                       _level_sets(record, final), None,
+                       _level_sets(record, final, sensors), None,
                        f"After {record.run.steps} {record.law.kind} steps: N = {record.n}\n"
                        "final anisotropic partition", f"x [{LENGTH}]", f"y [{LENGTH}]",
                        markers="final", density=_density_image(record))
@@ -212,7 +238,8 @@ def sweep_summary(result: StudyResult) -> SweepSummary:
     n = np.array([r.n for r in runs])
     reference = None
     problem = runs[0].problem
-    if problem.exact and isinstance(problem.density, UniformDensity):
+    if (problem.exact and isinstance(problem.density, UniformDensity)
+            and all(r.run.method == "exact" for r in runs)):
         # Fejes Toth: in F Q (area |det F| A) N points have cost >= N G (area / N)^2; the
         # map back to Q divides by |det F|, and phi = value scales it.
         area = problem.region.area
@@ -245,10 +272,19 @@ def _draw_spatial(ax, view: SpatialView) -> list:
         shade.set_clip_path(outline)
         handles.append(Patch(facecolor="0.6", alpha=0.35, label="density φ (darker = higher)"))
     if view.grid is not None:
-        masked = np.ma.masked_less(view.grid.labels, 0)
+        labels = view.grid.labels
+        masked = np.ma.masked_less(labels, 0)
         ax.imshow(masked, origin="lower", extent=view.grid.extent, interpolation="nearest",
                   cmap=ListedColormap(colours), vmin=-0.5, vmax=n - 0.5, alpha=0.25)
-        handles.append(Patch(facecolor="0.85", edgecolor="none", label="cells (grid)"))
+        x0, x1, y0, y1 = view.grid.extent
+        ny, nx = labels.shape
+        xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
+        ys = y0 + (np.arange(ny) + 0.5) * (y1 - y0) / ny
+        for i in np.unique(labels[labels >= 0]):
+            ax.contour(xs, ys, (labels == i).astype(float), levels=[0.5], colors="0.35",
+                       linewidths=0.8)
+        handles.append(Patch(facecolor="0.9", edgecolor="0.35",
+                             label="Voronoi cells (curved: label image)"))
     if view.cells is not None:
         for i, cell in enumerate(view.cells):
             if len(cell):
@@ -264,10 +300,23 @@ def _draw_spatial(ax, view: SpatialView) -> list:
         (x0, y0), (x1, y1) = view.box
         ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], "--", color="0.3", linewidth=1)
         handles.append(Line2D([], [], color="0.3", linestyle="--", label="start box"))
-    for centre, width, height, angle in view.ellipses:
-        ax.add_patch(Ellipse(centre, width, height, angle=angle, fill=False,
-                             edgecolor="0.25", linestyle=":", linewidth=1.0))
-    if view.ellipses:
+    for i, (centre, width, height, angle) in enumerate(view.ellipses):
+        if view.sensor_axes:
+            ax.add_patch(Ellipse(centre, width, height, angle=angle, fill=False,
+                                 edgecolor=colours[i], linewidth=1.6, zorder=4))
+            along = 0.5 * max(width, height) * np.array([math.cos(math.radians(angle)),
+                                                        math.sin(math.radians(angle))])
+            if height > width:  # the long axis is b, across a
+                along = 0.5 * height * np.array([-along[1], along[0]]) / np.hypot(*along)
+            ax.plot(*np.transpose([centre - along, centre + along]), "-", color="black",
+                    linewidth=0.9, zorder=4)
+        else:
+            ax.add_patch(Ellipse(centre, width, height, angle=angle, fill=False,
+                                 edgecolor="0.25", linestyle=":", linewidth=1.0))
+    if view.ellipses and view.sensor_axes:
+        handles.append(Line2D([], [], color="0.25", linewidth=1.6,
+                              label="sensor level set ‖q − p‖_L = r, long axis"))
+    elif view.ellipses:
         handles.append(Line2D([], [], color="0.25", linestyle=":",
                               label="sensor level set ‖q − p‖_L = r"))
     traj = view.trajectories
@@ -437,11 +486,183 @@ def plot_final_cost(summary: SweepSummary, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _run_name(record: StudyRun) -> str:
+    """A run's name in the orientation figures."""
+    if record.label == "common":
+        return f"best common fixed θ = {angle_text(record.common_theta)}"
+    if record.label == "optimised":
+        return "orientations optimised"
+    thetas = record.run.initial_orientations
+    if np.all(thetas == thetas[0]):
+        return f"orientations fixed (θ = {angle_text(float(thetas[0]))})"
+    return "orientations fixed (as given)"
+
+
+def _comparison_runs(result: StudyResult) -> list[StudyRun]:
+    """fixed, best common (if any), optimised."""
+    runs = [result.labelled("fixed")[0]]
+    if result.best_common is not None:
+        runs.append(result.best_common)
+    runs.append(result.labelled("optimised")[0])
+    return runs
+
+
+def _bound_text(record: StudyRun) -> str:
+    bound = record.run.final_cost_bound
+    return f" ± {bound:.2g}" if bound > 0 else ""
+
+
+_RUN_STYLE = {"fixed": ("tab:blue", "-"), "common": ("tab:green", "--"),
+              "optimised": ("tab:red", "-")}
+
+
+def _pi_ticks(ax, values: np.ndarray) -> None:
+    """y ticks at multiples of pi/4 covering ``values``, labelled as fractions of pi."""
+    lo = math.floor(float(np.min(values)) / (math.pi / 4) - 0.1)
+    hi = math.ceil(float(np.max(values)) / (math.pi / 4) + 0.1)
+    ticks = np.arange(lo, hi + 1) * (math.pi / 4)
+    step = max(1, len(ticks) // 9)
+    ticks = ticks[::step]
+    ax.set_yticks(ticks)
+    ax.set_yticklabels([angle_text(float(t)) for t in ticks])
+    ax.set_ylim(ticks[0], ticks[-1])
+
+
+def plot_orientation_cost(result: StudyResult, path: Path) -> Path:
+    """H(k) with orientations fixed, at the best common orientation and optimised (top);
+    every agent's orientation along the optimised run (bottom)."""
+    runs = _comparison_runs(result)
+    optimised = runs[-1]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 7), sharex=True,
+                                      gridspec_kw={"height_ratios": [3, 2]})
+    for record in runs:
+        colour, style = _RUN_STYLE[record.label]
+        steps = np.arange(record.run.steps + 1)
+        top.plot(steps, record.run.costs, style, color=colour, linewidth=1.7,
+                 label=f"{_run_name(record)}: final H = {record.run.final_cost:.5g}"
+                 f"{_bound_text(record)}")
+    finals = np.array([r.run.final_cost for r in runs])
+    highest = max(float(np.max(r.run.costs)) for r in runs)
+    logarithmic = highest > 10 * float(finals.min())
+    if logarithmic:
+        top.set_yscale("log")
+        top.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        top.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+        top.yaxis.set_minor_formatter(NullFormatter())
+        top.set_ylabel("cost H [φ · length²] (log scale)")
+    else:
+        top.set_ylim(bottom=0)
+        top.set_ylabel("cost H [φ · length²]")
+    # Inset: the last three quarters of the runs, where the final costs part.
+    longest = max(r.run.steps for r in runs)
+    # Under the plateau (linear axis: at ~0.6 of the height) or above it (log axis).
+    inset = top.inset_axes((0.38, 0.22, 0.58, 0.4) if logarithmic else (0.38, 0.08, 0.58, 0.36))
+    for record in runs:
+        colour, style = _RUN_STYLE[record.label]
+        inset.plot(np.arange(record.run.steps + 1), record.run.costs, style, color=colour,
+                   linewidth=1.5)
+    spread = max(float(finals.max() - finals.min()), 1e-3 * float(finals.max()))
+    inset.set_ylim(finals.min() - 0.3 * spread, finals.max() + 0.5 * spread)
+    inset.set_xlim(longest // 4, longest)
+    inset.tick_params(labelsize=7)
+    inset.set_title("zoom on the final costs (linear)", fontsize=7)
+    inset.grid(True, linewidth=0.3, alpha=0.5)
+    top.set_title(f"Coverage cost, N = {optimised.n}, {optimised.law.kind} law: orientation "
+                  "fixed vs optimised\nfrom the same start", fontsize=10)
+    top.grid(True, which="both", linewidth=0.3, alpha=0.5)
+    top.legend(fontsize=8)
+    thetas = optimised.run.orientations
+    steps = np.arange(optimised.run.steps + 1)
+    colours = _colours(optimised.n)
+    for i in range(optimised.n):
+        bottom.plot(steps, thetas[:, i], color=colours[i], linewidth=1.4, label=f"agent {i + 1}")
+    _pi_ticks(bottom, thetas)
+    bottom.set_ylabel("θ_i [rad] (optimised run)")
+    bottom.grid(True, linewidth=0.3, alpha=0.5)
+    bottom.legend(fontsize=7, ncol=min(optimised.n, 6), loc="best")
+    _step_axis(bottom, optimised, time_axis=False)
+    if optimised.law.kind == "euler":
+        bottom.set_xlabel(bottom.get_xlabel() + f", k_θ = {optimised.law.gain_theta_1_s:g} "
+                          "rad/s per (cost/rad)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_common_orientations(result: StudyResult, path: Path) -> Path:
+    """Final H of every common fixed orientation, against the optimised run's."""
+    common = sorted(result.labelled("common"), key=lambda r: r.common_theta)
+    best = result.best_common
+    optimised = result.labelled("optimised")[0]
+    theta = np.array([r.common_theta for r in common])
+    cost = np.array([r.run.final_cost for r in common])
+    fig, ax = plt.subplots(figsize=(7, 4.3))
+    ax.plot(theta, cost, "o-", color="tab:green", label="all agents fixed at one common θ")
+    ax.plot([best.common_theta], [best.run.final_cost], "*", color="tab:green",
+            markersize=16, markeredgecolor="black",
+            label=f"best common θ = {angle_text(best.common_theta)}: H = "
+            f"{best.run.final_cost:.5g}")
+    ax.axhline(optimised.run.final_cost, color="tab:red", linewidth=1.4,
+               label=f"orientations optimised: H = {optimised.run.final_cost:.5g}"
+               f"{_bound_text(optimised)}")
+    ticks = np.arange(5) * (math.pi / 4)
+    ax.set_xticks(ticks)
+    ax.set_xticklabels([angle_text(float(t)) for t in ticks])
+    ax.set_xlim(-0.05, math.pi)
+    ax.set_xlabel("common orientation θ [rad] (an axis: θ and θ + π are the same sensor)")
+    ax.set_ylabel("final cost H [φ · length²]")
+    every = np.append(cost, optimised.run.final_cost)
+    spread = float(every.max() - every.min()) or 0.1 * float(every.max())
+    ax.set_ylim(every.min() - 0.15 * spread, every.max() + 0.35 * spread)
+    ax.set_title(f"Final cost vs common fixed orientation ({len(common)} values k π / "
+                 f"{len(common)}), N = {optimised.n}, {optimised.law.kind} law", fontsize=10)
+    ax.grid(True, linewidth=0.3, alpha=0.6)
+    ax.legend(fontsize=8, loc="upper right")
+    return _save(fig, path)
+
+
+def orientation_view(record: StudyRun) -> SpatialView:
+    """Final partition with every sensor's level set and long axis, and the trajectories."""
+    final = record.run.final_positions
+    sensors = _final_sensors(record)
+    cells, grid = _partition_at(record, final, sensors)
+    method = "exact cells" if cells is not None else "curved cells"
+    title = (f"{_run_name(record)}\nfinal H = {record.run.final_cost:.5g}"
+             f"{_bound_text(record)} ({method})")
+    return SpatialView(record.problem.region.vertices, cells, grid, record.run.positions,
+                       _level_sets(record, final, sensors), None, title,
+                       f"x [{LENGTH}]", f"y [{LENGTH}]", density=_density_image(record),
+                       sensor_axes=True)
+
+
+def plot_orientation_partitions(result: StudyResult, path: Path) -> Path:
+    """Final partitions side by side: fixed, best common (if any), optimised."""
+    views = [orientation_view(r) for r in _comparison_runs(result)]
+    lo, hi = views[0].region.min(axis=0), views[0].region.max(axis=0)
+    aspect = float((hi[1] - lo[1]) / (hi[0] - lo[0]))
+    width = 5.2
+    fig, axes = plt.subplots(1, len(views), figsize=(width * len(views),
+                                                     min(width * aspect, 7.5) + 1.6))
+    handles, labels = [], set()
+    for ax, view in zip(np.atleast_1d(axes), views, strict=True):
+        for h in _draw_spatial(ax, view):
+            if h.get_label() not in labels:
+                labels.add(h.get_label())
+                handles.append(h)
+    fig.suptitle(f"Final partitions from the same start, N = {views[0].trajectories.shape[1]}"
+                 f" ({result.config.law} law)", fontsize=11)
+    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8, frameon=False,
+               bbox_to_anchor=(0.5, -0.03))
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return _save(fig, path)
+
+
 def write_figures(result: StudyResult, out_dir: Path) -> list[Path]:
     """Every figure the study calls for, as PNGs in ``out_dir``; returns their paths.
 
-    A sweep gives Figs. 9-11; a single run gives Figs. 6a (shared sensor only), 6b,
-    6c (with ``isotropic_comparison``), 7 and 8.
+    A sweep gives Figs. 9-11; a single run gives Figs. 6a (shared sensor, exact
+    throughout), 6b, 6c (with ``isotropic_comparison``), 7 and 8. An orientation
+    comparison gives ``orientation_cost.png``, ``orientation_partitions.png``,
+    ``orientation_common.png`` (shared sensor) and Figs. 6b, 7 and 8 of the optimised run.
     """
     out_dir = Path(out_dir)
     written = []
@@ -456,8 +677,14 @@ def write_figures(result: StudyResult, out_dir: Path) -> list[Path]:
         written.append(plot_settling(summary, out_dir / "fig10_settling.png"))
         written.append(plot_final_cost(summary, out_dir / "fig11_final_cost.png"))
         return written
-    main = result.anisotropic[0]
-    if main.problem.exact:
+    if config.orientation_comparison:
+        written.append(plot_orientation_cost(result, out_dir / "orientation_cost.png"))
+        written.append(plot_orientation_partitions(result,
+                                                   out_dir / "orientation_partitions.png"))
+        if result.best_common is not None:
+            written.append(plot_common_orientations(result, out_dir / "orientation_common.png"))
+    main = result.main
+    if main.problem.exact and main.run.method == "exact":
         written.append(plot_spatial(solution_view(main), out_dir / "fig6a_solution_space.png"))
     written.append(plot_spatial(physical_view(main), out_dir / "fig6b_physical_space.png"))
     if result.isotropic:

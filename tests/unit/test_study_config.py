@@ -20,6 +20,14 @@ SINGLE = {
     "tolerance": 1e-6, "max_steps": 100,
     "agents": {"initial_positions": [[0.2, 0.2], [0.4, 0.3]]},
 }
+HETERO = {
+    "name": "tiny-hetero",
+    "region": [[0, 0], [2, 0], [2, 1], [0, 1]],
+    "density": {"kind": "uniform"},
+    "sensors": [{"a": 2, "b": 1}, {"a": 1, "b": 2, "theta": 0.5}],
+    "law": "lloyd", "tolerance": 1e-4, "max_steps": 50,
+    "agents": {"initial_positions": [[0.2, 0.2], [0.4, 0.3]]},
+}
 SWEEP = {
     "name": "tiny-sweep",
     "region": [[0, 0], [2, 0], [2, 2], [0, 2]],
@@ -46,7 +54,23 @@ def edit(base: dict, path: str, value=...) -> dict:
 
 
 def test_builtin_studies_listed():
-    assert {"paper-5.1", "paper-5.2"} <= set(builtin_studies())
+    assert {"paper-5.1", "paper-5.2", "remark-4", "remark-4-hetero"} <= set(builtin_studies())
+
+
+def test_remark_4_is_the_paper_51_set_up_from_theta_0():
+    paper, remark = load_study("paper-5.1"), load_study("remark-4")
+    s = remark.sensor
+    assert (s.a, s.b, s.c, s.theta) == (3.0, 1.0, 1.0, 0.0)
+    assert remark.region.bounds == paper.region.bounds
+    np.testing.assert_array_equal(remark.agents.initial_positions,
+                                  paper.agents.initial_positions)
+    assert (remark.law, remark.gain, remark.dt_s) == (paper.law, paper.gain, paper.dt_s)
+    assert (remark.tolerance, remark.max_steps) == (paper.tolerance, paper.max_steps)
+    assert remark.orientation_comparison and remark.common_orientations == 12
+    assert remark.gain_theta_1_s == 0.2
+    hetero = load_study("remark-4-hetero")
+    assert hetero.agents.n == 6 and len({(s.a, s.b, s.theta) for s in hetero.sensors}) == 6
+    assert hetero.law == "lloyd" and hetero.orientation_comparison
 
 
 def test_paper_51_matches_the_paper():
@@ -78,8 +102,14 @@ def test_paper_52_matches_the_paper():
     assert config.law == "lloyd" and config.gain is None
 
 
+TURNING = edit(edit(SINGLE, "orientation", "optimise"), "gain_theta_1_s", 0.2)
+COMPARISON = edit(edit(SINGLE, "orientation_comparison", True), "gain_theta_1_s", 0.2)
+
+
 def test_round_trip_through_to_dict():
-    for raw in (SINGLE, SWEEP):
+    for raw in (SINGLE, SWEEP, HETERO, TURNING, COMPARISON,
+                edit(HETERO, "orientation_comparison", True),
+                edit(edit(COMPARISON, "common_orientations", 4), "tolerance_theta_rad", 1e-3)):
         config = parse_study(raw)
         again = parse_study(config.to_dict())
         assert again.to_dict() == config.to_dict()
@@ -95,6 +125,30 @@ def test_defaults():
                                [{"a": 1, "b": 1}, {"a": 2, "b": 1, "theta": 0.5}]))
     assert general.sensor is None and len(general.sensors) == 2
     assert general.resolution == pytest.approx(2 / 250)
+
+
+def test_orientation_defaults():
+    fixed = parse_study(SINGLE)
+    assert fixed.orientation == "fixed" and not fixed.orientation_comparison
+    assert fixed.gain_theta_1_s is None and fixed.tolerance_theta_rad is None
+    assert fixed.common_orientations is None and fixed.resolution is None
+    assert not fixed.turning
+    turning = parse_study(TURNING)
+    assert turning.orientation == "optimise" and turning.turning
+    assert turning.gain_theta_1_s == 0.2
+    # a shared sensor whose orientations diverge needs the quadtree: default resolution
+    assert turning.resolution == pytest.approx(2 / 250)
+    assert turning.tolerance_theta_rad == pytest.approx(1e-6 / math.sqrt(5))
+    assert parse_study(edit(TURNING, "resolution", 0.05)).resolution == 0.05
+    comparison = parse_study(COMPARISON)
+    assert comparison.orientation_comparison and comparison.common_orientations == 12
+    assert parse_study(edit(COMPARISON, "common_orientations", 3)).common_orientations == 3
+    hetero = parse_study(edit(HETERO, "orientation_comparison", True))
+    assert hetero.common_orientations is None and hetero.gain_theta_1_s is None
+    lloyd = parse_study(edit(HETERO, "orientation", "optimise"))
+    assert lloyd.gain_theta_1_s is None and lloyd.turning
+    optimised_sweep = parse_study(edit(SWEEP, "orientation", "optimise"))
+    assert optimised_sweep.resolution == pytest.approx(2 / 250)
 
 
 BAD = [
@@ -147,6 +201,37 @@ BAD = [
     (edit(SWEEP, "sweep", []), "sweep: expected a list of at least 1"),
     (edit(edit(SWEEP, "sensor"), "sensors", [{"a": 1, "b": 1}] * 2),
      "sensors: one sensor per agent cannot go with 'sweep'"),
+    # orientation as a study variable
+    (edit(SINGLE, "orientation", "free"), "orientation: expected one of 'fixed', 'optimise'"),
+    (edit(SINGLE, "orientation", True), "orientation: expected a string"),
+    (edit(SINGLE, "orientation", "optimise"), "gain_theta_1_s: required field is missing "
+     "(law = \"euler\" with orientation = \"optimise\""),
+    (edit(SINGLE, "orientation_comparison", True), "gain_theta_1_s: required field is "
+     "missing (law = \"euler\" with orientation_comparison = true"),
+    (edit(SINGLE, "gain_theta_1_s", 0.2), "gain_theta_1_s: only used with orientation = "
+     "\"optimise\" or orientation_comparison = true"),
+    (edit(HETERO, "gain_theta_1_s", 0.2), "gain_theta_1_s: only used with law = \"euler\""),
+    (edit(edit(HETERO, "orientation", "optimise"), "gain_theta_1_s", 0.2),
+     "gain_theta_1_s: only used with law = \"euler\""),
+    (edit(TURNING, "gain_theta_1_s", 0), "gain_theta_1_s: expected a number > 0"),
+    (edit(TURNING, "gain_theta_1_s", "fast"), "gain_theta_1_s: expected a number"),
+    (edit(TURNING, "resolution", -1), "resolution: expected a number > 0"),
+    (edit(SINGLE, "tolerance_theta_rad", 1e-3), "tolerance_theta_rad: only used with "
+     "orientation = \"optimise\""),
+    (edit(TURNING, "tolerance_theta_rad", 0), "tolerance_theta_rad: expected a number > 0"),
+    (edit(SINGLE, "orientation_comparison", "yes"), "orientation_comparison: expected true or"),
+    (edit(COMPARISON, "orientation", "fixed"), "orientation: not used with "
+     "orientation_comparison = true"),
+    (edit(edit(SWEEP, "orientation_comparison", True), "agents.seed", 7),
+     "orientation_comparison: cannot go with 'sweep'"),
+    (edit(SINGLE, "common_orientations", 12), "common_orientations: only used with "
+     "orientation_comparison = true"),
+    (edit(edit(HETERO, "orientation_comparison", True), "common_orientations", 12),
+     "common_orientations: only used with a shared 'sensor'"),
+    (edit(COMPARISON, "common_orientations", 0), "common_orientations: expected an integer >= 1"),
+    (edit(COMPARISON, "common_orientations", 2.0), "common_orientations: expected an integer"),
+    (edit(COMPARISON, "common_orientations", 1000), "common_orientations: expected an integer "
+     "<= 360"),
 ]
 
 

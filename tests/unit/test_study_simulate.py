@@ -97,17 +97,20 @@ def test_seeded_runs_are_deterministic_and_seeds_depend_on_n():
     assert np.all((start >= 1.0) & (start <= 3.0))
 
 
-def test_general_sensors_use_the_grid_and_agree_with_exact():
-    # theta = 0 and pi: the same metric, unequal sensors -> the grid path.
+def test_general_sensors_use_the_quadtree_and_agree_with_exact():
+    # theta = 0 and pi: the same metric, unequal sensors -> the quadtree path, which is
+    # exact for equal metrics (straight bisectors), so it agrees to round-off.
     sensors = (Sensor(2.0, 1.0, 1.0, 0.0), Sensor(2.0, 1.0, 1.0, math.pi))
-    grid = Problem(STRIP, UniformDensity(), sensors=sensors, resolution=0.01)
+    general = Problem(STRIP, UniformDensity(), sensors=sensors, resolution=0.05)
     exact = Problem(STRIP, UniformDensity(), sensor=sensors[0])
-    assert not grid.exact and exact.exact
+    assert not general.exact and exact.exact
     start = [[0.5, 0.5], [1.0, 0.5]]
-    a = simulate(grid, start, Law("lloyd"), 1e-6, 300)
+    a = simulate(general, start, Law("lloyd"), 1e-6, 300)
     b = simulate(exact, start, Law("lloyd"), 1e-6, 300)
-    np.testing.assert_allclose(a.final_positions, b.final_positions, atol=0.02)
-    assert a.final_cost == pytest.approx(b.final_cost, rel=1e-2)
+    assert a.method == "quadtree" and b.method == "exact"
+    np.testing.assert_allclose(a.final_positions, b.final_positions, atol=1e-9)
+    assert a.final_cost == pytest.approx(b.final_cost, rel=1e-9)
+    assert a.final_cost_bound < 1e-12 and b.final_cost_bound == 0.0
 
 
 def test_equal_sensors_list_is_exact():
