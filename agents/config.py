@@ -83,10 +83,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from anicov.config_errors import ConfigError
+from anicov.fields import PROSE as check
+from anicov.fields import InputError
 from anicov.geometry import ConvexRegion, Sensor
 from anicov.geometry.density import Density
-from anicov.study import fields
 from anicov.wire import LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE, MAX_ROBOT_ID, MOUNTS, validate_swarm
 
 _REQUIRED = ("region", "density", "sensor", "law", "tile_size_m")
@@ -260,20 +260,20 @@ class AgentConfig:
 def load_agent_config(
     path: str | Path, robot: int | None = None, swarm: str | None = None
 ) -> AgentConfig:
-    """Read and validate an agent config file; :class:`ConfigError` names the bad field.
+    """Read and validate an agent config file; :class:`InputError` names the bad field.
 
     ``robot`` and ``swarm`` (from the command line) fill in or must agree with the file.
     """
     try:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(
+        raise InputError(
             f"agent-config: cannot read {str(path)!r}: {getattr(exc, 'strerror', None) or exc}"
         ) from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ConfigError(
+        raise InputError(
             f"agent-config: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})"
         ) from None
     return parse_agent_config(data, robot=robot, swarm=swarm)
@@ -293,26 +293,26 @@ def parse_agent_config(
     swarm : str, optional
         Swarm name from the command line; default ``"default"`` if neither gives one.
     """
-    source = fields.table(data, "")
-    fields.check_keys(source, "", required=_REQUIRED, optional=_OPTIONAL)
+    source = check.mapping(data, "")
+    check.keys(source, "", required=_REQUIRED, optional=_OPTIONAL)
     robot = _robot(source, robot)
     swarm = _swarm(source, swarm)
-    region = fields.region(source["region"], "region")
-    own = fields.sensor(source["sensor"], "sensor")
-    general = fields.string(source.get("cells", "exact"), "cells", choices=CELLS) == "general"
+    region = check.region(source["region"], "region")
+    own = check.sensor(source["sensor"], "sensor")
+    general = check.text(source.get("cells", "exact"), "cells", choices=CELLS) == "general"
     mount = _mount(source.get("mount", {}))
     orientation = _orientation(source, general, mount)
     xmin, ymin, xmax, ymax = region.bounds
     tile_size_m = _positive(source, "tile_size_m", None)
     control_rate_hz = _positive(source, "control_rate_hz", 20.0)
-    threshold_m = fields.number(
+    threshold_m = check.number(
         source.get("converge_threshold_m", 0.0), "converge_threshold_m", minimum=0.0
     )
     return AgentConfig(
         robot=robot,
         swarm=swarm,
         region=region,
-        density=fields.density(source["density"], "density"),
+        density=check.density(source["density"], "density"),
         sensor=own,
         general=general,
         metric_floor=_metric_floor(source, own),
@@ -327,30 +327,30 @@ def parse_agent_config(
         status_rate_hz=_positive(
             source, "status_rate_hz", min(DEFAULT_STATUS_RATE_HZ, control_rate_hz)
         ),
-        pose_queue_frames=fields.integer(
+        pose_queue_frames=check.integer(
             source.get("pose_queue_frames", 1), "pose_queue_frames", minimum=1, maximum=100_000
         ),
         time_scale=_positive(source, "time_scale", 1.0),
         pose_timeout_s=_positive(source, "pose_timeout_s", 0.5),
         converge_threshold_m=threshold_m,
-        converge_release_factor=fields.number(
+        converge_release_factor=check.number(
             source.get("converge_release_factor", 2.0), "converge_release_factor", minimum=1.0
         ),
         max_speed_m_s=_limit(source, "max_speed_m_s"),
         max_turn_rate_rad_s=_limit(source, "max_turn_rate_rad_s"),
         tile_size_m=tile_size_m,
         initial_radius_m=_positive(source, "initial_radius_m", tile_size_m),
-        radius_margin=fields.number(source.get("radius_margin", 0.1), "radius_margin", minimum=0.0),
-        radius_shrink_factor=fields.number(
+        radius_margin=check.number(source.get("radius_margin", 0.1), "radius_margin", minimum=0.0),
+        radius_shrink_factor=check.number(
             source.get("radius_shrink_factor", 2.0), "radius_shrink_factor", minimum=1.0
         ),
-        listen_all_tiles=fields.boolean(source.get("listen_all_tiles", False), "listen_all_tiles"),
-        region_tolerance_m=fields.number(
+        listen_all_tiles=check.boolean(source.get("listen_all_tiles", False), "listen_all_tiles"),
+        region_tolerance_m=check.number(
             source.get("region_tolerance_m", REGION_TOLERANCE_FRACTION * region.diameter),
             "region_tolerance_m",
             minimum=0.0,
         ),
-        max_frame_lag=fields.integer(
+        max_frame_lag=check.integer(
             source.get("max_frame_lag", 2), "max_frame_lag", minimum=0, maximum=1000
         ),
     )
@@ -359,14 +359,14 @@ def parse_agent_config(
 def _robot(source: Mapping, robot: int | None) -> int:
     in_file = source.get("robot")
     if in_file is not None:
-        in_file = fields.integer(in_file, "robot", minimum=0, maximum=MAX_ROBOT_ID)
+        in_file = check.integer(in_file, "robot", minimum=0, maximum=MAX_ROBOT_ID)
     if robot is not None:
-        robot = fields.integer(robot, "--id", minimum=0, maximum=MAX_ROBOT_ID)
+        robot = check.integer(robot, "--id", minimum=0, maximum=MAX_ROBOT_ID)
     if in_file is not None and robot is not None and in_file != robot:
-        raise ConfigError(f"robot: the file says {in_file} but --id says {robot}")
+        raise InputError(f"robot: the file says {in_file} but --id says {robot}")
     result = robot if robot is not None else in_file
     if result is None:
-        raise ConfigError("robot: required field is missing (give it in the file or with --id)")
+        raise InputError("robot: required field is missing (give it in the file or with --id)")
     return result
 
 
@@ -377,16 +377,16 @@ def _swarm(source: Mapping, swarm: str | None) -> str:
             try:
                 validate_swarm(value)
             except ValueError as exc:
-                raise ConfigError(f"{name}{str(exc).removeprefix('swarm')}") from None
+                raise InputError(f"{name}{str(exc).removeprefix('swarm')}") from None
     if in_file is not None and swarm is not None and in_file != swarm:
-        raise ConfigError(f"swarm: the file says {in_file!r} but --swarm says {swarm!r}")
+        raise InputError(f"swarm: the file says {in_file!r} but --swarm says {swarm!r}")
     return swarm or in_file or "default"
 
 
 def _metric_floor(source: Mapping, own: Sensor) -> float:
     floor = _positive(source, "metric_floor", own.min_stretch**2)
     if floor > own.min_stretch**2 * (1 + 1e-12):
-        raise ConfigError(
+        raise InputError(
             f"metric_floor: expected at most this robot's own smallest metric eigenvalue "
             f"{own.min_stretch**2!r} (a bound over every robot's), got {floor!r}"
         )
@@ -394,67 +394,68 @@ def _metric_floor(source: Mapping, own: Sensor) -> float:
 
 
 def _mount(value: Any) -> Mount:
-    source = fields.table(value, "mount")
-    fields.check_keys(source, "mount", optional=("kind", "offset_rad", "max_rate_rad_s"))
+    source = check.mapping(value, "mount")
+    check.keys(source, "mount", optional=("kind", "offset_rad", "max_rate_rad_s"))
     return Mount(
-        kind=fields.string(source.get("kind", "world"), "mount.kind", choices=MOUNTS),
-        offset_rad=fields.number(source.get("offset_rad", 0.0), "mount.offset_rad"),
-        max_rate_rad_s=fields.number(
+        kind=check.text(source.get("kind", "world"), "mount.kind", choices=MOUNTS),
+        offset_rad=check.number(source.get("offset_rad", 0.0), "mount.offset_rad"),
+        max_rate_rad_s=check.number(
             source.get("max_rate_rad_s", 1.0), "mount.max_rate_rad_s", positive=True
         ),
     )
 
 
 def _orientation(source: Mapping, general: bool, mount: Mount) -> OrientationControl:
-    mode = fields.string(source.get("orientation", "fixed"), "orientation", choices=ORIENTATIONS)
-    law = fields.string(
+    mode = check.text(source.get("orientation", "fixed"), "orientation", choices=ORIENTATIONS)
+    law = check.text(
         source.get("orientation_law", "discrete"), "orientation_law", choices=ORIENTATION_LAWS
     )
     if mode != "fixed" and not general:
-        raise ConfigError(f"orientation: {mode!r} needs cells = 'general' (the exact cells "
-                          "assume every sensor equal and fixed)")
+        raise InputError(f"orientation: {mode!r} needs cells = 'general' (the exact cells "
+                         "assume every sensor equal and fixed)")
     if mode != "fixed" and mount.kind != "turret":
-        raise ConfigError(
+        raise InputError(
             f"orientation: {mode!r} needs mount.kind = 'turret', got {mount.kind!r} (a "
             "world mount cannot turn; a body mount turns with the unicycle's steering)"
         )
     if mode != "optimise" and "orientation_law" in source:
-        raise ConfigError("orientation_law: only used with orientation = 'optimise'")
+        raise InputError("orientation_law: only used with orientation = 'optimise'")
     if not (mode == "optimise" and law == "gradient"):
         if "gain_theta_1_s" in source:
-            raise ConfigError("gain_theta_1_s: only used with orientation_law = 'gradient'")
+            raise InputError("gain_theta_1_s: only used with orientation_law = 'gradient'")
         return OrientationControl(mode, law)
     if "gain_theta_1_s" not in source:
-        raise ConfigError("gain_theta_1_s: required with orientation_law = 'gradient'")
-    gain = fields.number(source["gain_theta_1_s"], "gain_theta_1_s", positive=True)
+        raise InputError("gain_theta_1_s: required with orientation_law = 'gradient'")
+    gain = check.number(source["gain_theta_1_s"], "gain_theta_1_s", positive=True)
     return OrientationControl(mode, law, gain)
 
 
 def _law(value: Any) -> Law:
-    source = fields.table(value, "law")
+    source = check.mapping(value, "law")
     kinds = (LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE)
     if "kind" not in source:
-        raise ConfigError(
-            f"law.kind: required field is missing; expected one of {', '.join(map(repr, kinds))}"
+        raise InputError(
+            f"law.kind: required field is missing; expected {check.one_of(kinds)}",
+            kind="missing_field",
         )
-    kind = fields.string(source["kind"], "law.kind", choices=kinds)
+    kind = check.text(source["kind"], "law.kind", choices=kinds)
     if kind == LAW_SINGLE_INTEGRATOR:
-        fields.check_keys(source, "law", required=("kind", "k"))
-        return Law(kind, k=fields.number(source["k"], "law.k", positive=True))
-    fields.check_keys(source, "law", required=("kind", "k_v", "k_omega"))
+        check.keys(source, "law", required=("kind", "k"))
+        return Law(kind, k=check.number(source["k"], "law.k", positive=True))
+    check.keys(source, "law", required=("kind", "k_v", "k_omega"))
     return Law(
         kind,
-        k_v=fields.number(source["k_v"], "law.k_v", positive=True),
-        k_omega=fields.number(source["k_omega"], "law.k_omega", positive=True),
+        k_v=check.number(source["k_v"], "law.k_v", positive=True),
+        k_omega=check.number(source["k_omega"], "law.k_omega", positive=True),
     )
 
 
 def _positive(source: Mapping, name: str, default: float | None) -> float:
     if name not in source and default is not None:
         return float(default)
-    return fields.number(source.get(name), name, positive=True)
+    return check.number(source.get(name), name, positive=True)
 
 
 def _limit(source: Mapping, name: str) -> float:
     value = source.get(name)
-    return math.inf if value is None else fields.number(value, name, positive=True)
+    return math.inf if value is None else check.number(value, name, positive=True)

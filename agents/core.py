@@ -63,6 +63,8 @@ from anicov.wire import LAW_SINGLE_INTEGRATOR, TileGrid, tiles_within
 
 #: An orientation whose next turn is at most this has settled, radians.
 ORIENTATION_SETTLED_RAD = 1e-3
+_NO_ROBOTS = np.zeros(0, dtype=np.int64)
+_NO_ROBOTS.setflags(write=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,6 +93,9 @@ class CellEstimate:
         Euclidean radius within which every robot must be known.
     known_radius_m : float
         Radius around the agent fully covered by fresh tiles, metres.
+    missing_sensors : ndarray of int, shape (u,)
+        Known robots within the required radius whose sensor is unknown (general cells):
+        they void the certificate until their sensor arrives.
     """
 
     cell_m: np.ndarray
@@ -103,6 +108,7 @@ class CellEstimate:
     certified: bool
     required_radius_m: float
     known_radius_m: float
+    missing_sensors: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -339,6 +345,7 @@ class AgentCore:
             local.certified,
             local.required_radius_m,
             known_radius_m,
+            _NO_ROBOTS,
         )
 
     def _general_cell(self, view: PoseView, known_sensors: list[Sensor | None],
@@ -356,8 +363,7 @@ class AgentCore:
             config.cell_resolution_m, known_radius_m,
         )
         unknown = view.xy_m[~have]
-        blind = bool(len(unknown)) and bool(
-            np.min(np.hypot(*(unknown - own_xy).T)) <= cell.required_radius_m)
+        blind = view.ids[~have][np.hypot(*(unknown - own_xy).T) <= cell.required_radius_m]
         return CellEstimate(
             np.zeros((0, 2)),
             cell.centroid,
@@ -366,9 +372,10 @@ class AgentCore:
             cell.second,
             cell.cost_error,
             view.ids[have][cell.neighbours],
-            cell.certified and not blind,
+            cell.certified and not len(blind),
             cell.required_radius_m,
             known_radius_m,
+            blind,
         )
 
     def _adapt_radius(self, required_radius_m: float) -> None:

@@ -13,7 +13,11 @@ Inbound:
 - ``anicov/{swarm}/sensor/{tx}/{ty}/*`` (general cells only): the sensor states of the
   robots in the same tiles as the pose subscriptions (``sensor/*/*/*`` with the every-tile
   one), each a ring of :data:`SENSOR_RING_SAMPLES`, taken at the tick into the
-  :class:`~agents.sensors.SensorBook`.
+  :class:`~agents.sensors.SensorBook`. A robot the agent sees but whose sensor it lacks
+  (``CellEstimate.missing_sensors``: they void its certificate) is asked directly: a
+  query on ``anicov/{swarm}/sensor/*/*/{robot}``, answered by that robot's queryable
+  with its newest state, at most one pending per robot. So a sensor is known a tick or
+  two after its robot comes into view, whatever was lost while subscriptions changed.
 - ``anicov/{swarm}/alive/*``: liveliness with history (a callback: rare). A robot's pose
   counts only while its token is present; a vanished token drops it from the partition.
 
@@ -30,7 +34,8 @@ and on any tick where the neighbours, ``certified``, ``converged`` or ``stale`` 
 The liveliness token ``anicov/{swarm}/alive/{robot}`` is held for the agent's life.
 With general cells the agent also publishes its own sensor
 (``anicov/{swarm}/sensor/{tx}/{ty}/{robot}``, the tile it stands in) on every change and
-every ``sensor_period_s``; with a turret its command carries the mount's set point
+every ``sensor_period_s``, and answers queries on that key (a queryable that follows it
+from tile to tile); with a turret its command carries the mount's set point
 ``sensor_theta_rad``.
 """
 
@@ -45,7 +50,7 @@ from collections.abc import Callable
 
 import numpy as np
 import zenoh
-from zenoh.handlers import Callback, RingChannel
+from zenoh.handlers import Callback, FifoChannel, RingChannel
 
 from agents.config import AgentConfig, load_agent_config
 from agents.core import AgentCore, Decision
@@ -69,6 +74,7 @@ from anicov.wire import (
     robot_of_key,
     sensor_key,
     sensor_key_parts,
+    sensor_robot_wildcard,
     sensor_tile_wildcard,
     sensor_wildcard,
     status_key,
@@ -83,6 +89,8 @@ RATE_WINDOW_TICKS = 40
 SUMMARY_PERIOD_S = 10.0
 #: Sensor states kept per tile between two ticks (a few robots, a few changes each).
 SENSOR_RING_SAMPLES = 64
+#: How long a query for a robot's sensor state waits for its reply, seconds.
+SENSOR_QUERY_TIMEOUT_S = 1.0
 
 
 class InboundCounter:
@@ -149,6 +157,11 @@ class AgentNode:
         self._sensor_seq = 0
         # Sensor-state subscriptions by tile (None: every tile), general cells only.
         self._sensor_subs: dict[Tile | None, zenoh.Subscriber] = {}
+        # Pending queries for a robot's sensor: robot -> (replies, give up at), clock s.
+        self._sensor_queries: dict[int, tuple[zenoh.Handler, float]] = {}
+        # The newest own state (key, payload) and the queryable that serves it.
+        self._own_sensor: tuple[str, bytes] | None = None
+        self._sensor_queryable: zenoh.Queryable | None = None
         self._cmd = session.declare_publisher(cmd_key(config.swarm, config.robot))
         self._status = session.declare_publisher(status_key(config.swarm, config.robot))
         self._alive = session.liveliness().declare_subscriber(
@@ -227,11 +240,41 @@ class AgentNode:
         with self._lock:
             self._book.add(tile, frame, now_s)
 
-    def _take_sensors(self) -> None:
-        """Take every sensor state waiting in the rings into the sensor book."""
+    def _take_sensors(self, now_s: float) -> None:
+        """Take every sensor state waiting in the rings and query replies into the book."""
         for subscriber in self._sensor_subs.values():
             while (sample := subscriber.try_recv()) is not None:
                 self._take_sensor(sample)
+        self._sensor_queries = {
+            robot: (replies, until) for robot, (replies, until) in self._sensor_queries.items()
+            if self._take_replies(replies) and until > now_s
+        }
+
+    def _ask_sensors(self, robots: np.ndarray, now_s: float) -> None:
+        """Query the sensor state of each of ``robots`` not asked already."""
+        swarm = self._config.swarm
+        for robot in robots.tolist():
+            if robot not in self._sensor_queries:
+                # A FIFO: a ring channel drops its replies once the query completes.
+                replies = self._session.get(sensor_robot_wildcard(swarm, robot), FifoChannel(4),
+                                            timeout=SENSOR_QUERY_TIMEOUT_S)
+                self._sensor_queries[robot] = (replies, now_s + SENSOR_QUERY_TIMEOUT_S)
+
+    def _take_replies(self, replies: zenoh.Handler) -> bool:
+        """Take the replies waiting on a query's channel; whether more may come."""
+        try:
+            while (reply := replies.try_recv()) is not None:
+                if reply.ok is not None:
+                    self._take_sensor(reply.ok)
+        except zenoh.ZError:  # the query is complete: its channel is gone
+            return False
+        return True
+
+    def _answer_sensor_query(self, query: zenoh.Query) -> None:
+        """Reply with the newest own sensor state (Zenoh thread)."""
+        own = self._own_sensor
+        if own is not None:
+            query.reply(own[0], own[1])
 
     def _take_sensor_unguarded(self, sample: zenoh.Sample) -> None:
         payload = sample.payload.to_bytes()
@@ -269,7 +312,7 @@ class AgentNode:
     def tick(self, now_s: float) -> Decision:
         """Take the poses, decide, re-scope the subscriptions, publish command and status."""
         self._take_poses(now_s)
-        self._take_sensors()
+        self._take_sensors(now_s)
         with self._lock:
             view = self._book.view()
             decision = self._core.decide(view, now_s, self._sensors)
@@ -279,6 +322,7 @@ class AgentNode:
             self._publish(decision, now_s)
             if self._config.general:
                 self._publish_sensor(decision, now_s)
+                self._ask_sensors(decision.cell.missing_sensors, now_s)
         if now_s >= self._next_summary_s:
             self._next_summary_s = now_s + SUMMARY_PERIOD_S
             self._log_summary(decision)
@@ -320,8 +364,8 @@ class AgentNode:
             if self._config.general:
                 key = sensor_wildcard(swarm) if tile is None else sensor_tile_wildcard(
                     swarm, *tile)
-                self._sensor_subs[tile] = self._session.declare_subscriber(
-                    key, RingChannel(SENSOR_RING_SAMPLES * (1 if tile else self._all_tiles)))
+                ring = SENSOR_RING_SAMPLES * (1 if tile else self._all_tiles)
+                self._sensor_subs[tile] = self._session.declare_subscriber(key, RingChannel(ring))
         for tile in removed:
             self._pose_subs.pop(tile).undeclare()
             if tile in self._sensor_subs:
@@ -395,8 +439,15 @@ class AgentNode:
             mount=self._config.mount.kind,
             consensus=decision.consensus,
         )
-        self._session.put(sensor_key(self._config.swarm, *tile, self._config.robot),
-                          state.encode())
+        key = sensor_key(self._config.swarm, *tile, self._config.robot)
+        payload = state.encode()
+        if self._own_sensor is None or self._own_sensor[0] != key:
+            if self._sensor_queryable is not None:
+                self._sensor_queryable.undeclare()
+            self._sensor_queryable = self._session.declare_queryable(
+                key, Callback(self.drops.guarded(self._answer_sensor_query), indirect=False))
+        self._own_sensor = (key, payload)
+        self._session.put(key, payload)
         self._sensor_seq += 1
 
     def _put_command(
@@ -441,6 +492,8 @@ class AgentNode:
             subscriber.undeclare()
         self._pose_subs.clear()
         self._sensor_subs.clear()
+        if self._sensor_queryable is not None:
+            self._sensor_queryable.undeclare()
         self._cmd.undeclare()
         self._status.undeclare()
 

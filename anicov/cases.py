@@ -33,9 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from anicov.config_errors import ConfigError
+from anicov.fields import PROSE as check
+from anicov.fields import InputError
 from anicov.geometry import ConvexRegion, Sensor, grid_partition, partition
-from anicov.study import fields
 
 #: Default grid resolution for the general case: this fraction of Q's longest side.
 DEFAULT_RESOLUTION_FRACTION = 1e-3
@@ -77,31 +77,31 @@ class Case:
 
 
 def parse_case(data: Any) -> Case:
-    """Validate a decoded JSON object; :class:`ConfigError` names the first bad field."""
-    source = fields.table(data, "")
-    fields.check_keys(source, "", required=("region", "positions", "density"),
-                      optional=("sensor", "sensors", "resolution"))
-    region = fields.region(source["region"], "region")
-    positions = fields.agent_positions(source["positions"], "positions", region)
-    density = fields.density(source["density"], "density")
+    """Validate a decoded JSON object; :class:`InputError` names the first bad field."""
+    source = check.mapping(data, "")
+    check.keys(source, "", required=("region", "positions", "density"),
+               optional=("sensor", "sensors", "resolution"))
+    region = check.region(source["region"], "region")
+    positions = check.positions(source["positions"], "positions", region)
+    density = check.density(source["density"], "density")
     if ("sensor" in source) == ("sensors" in source):
-        raise ConfigError("sensor: expected exactly one of 'sensor' (shared by all agents) "
-                          "or 'sensors' (one per agent), got "
-                          + ("both" if "sensor" in source else "neither"))
+        raise InputError("sensor: expected exactly one of 'sensor' (shared by all agents) "
+                         "or 'sensors' (one per agent), got "
+                         + ("both" if "sensor" in source else "neither"))
     resolution = None
     if "sensor" in source:
-        sensors = (fields.sensor(source["sensor"], "sensor"),)
+        sensors = (check.sensor(source["sensor"], "sensor"),)
         if "resolution" in source:
-            raise ConfigError("resolution: only used with 'sensors' (the general, grid case); "
-                              "a shared 'sensor' is computed exactly")
+            raise InputError("resolution: only used with 'sensors' (the general, grid case); "
+                             "a shared 'sensor' is computed exactly")
     else:
-        raw = fields.sequence(source["sensors"], "sensors")
+        raw = check.sequence(source["sensors"], "sensors")
         if len(raw) != len(positions):
-            raise ConfigError(f"sensors: expected one per position ({len(positions)}), "
-                              f"got {len(raw)}")
-        sensors = tuple(fields.sensor(s, f"sensors[{i}]") for i, s in enumerate(raw))
+            raise InputError(f"sensors: expected one per position ({len(positions)}), "
+                             f"got {len(raw)}")
+        sensors = tuple(check.sensor(s, f"sensors[{i}]") for i, s in enumerate(raw))
         if "resolution" in source:
-            resolution = fields.number(source["resolution"], "resolution", positive=True)
+            resolution = check.number(source["resolution"], "resolution", positive=True)
     return Case(region, sensors, positions, density, resolution)
 
 
@@ -111,7 +111,7 @@ def compute(case: Case) -> dict:
         try:
             result = partition(case.sensors[0], case.region, case.positions, case.density)
         except ValueError as exc:  # geometry errors name the field already
-            raise ConfigError(str(exc)) from None
+            raise InputError(str(exc)) from None
         agents = [{"mass": float(result.mass[i]), "centroid": _point(result.centroids[i]),
                    "cost": float(result.cost[i]), "cell": result.cells[i].tolist()}
                   for i in range(len(case.positions))]
@@ -121,7 +121,7 @@ def compute(case: Case) -> dict:
     try:
         result = grid_partition(sensors, case.region, case.positions, case.density, resolution)
     except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+        raise InputError(str(exc)) from None
     agents = [{"mass": float(result.mass[i]), "centroid": _point(result.centroids[i]),
                "cost": float(result.cost[i]), "mass_error": _float(result.mass_error[i]),
                "centroid_error": _float(result.centroid_error[i]),
@@ -137,19 +137,19 @@ def cells_from_text(text: str) -> dict:
 
 
 def decode_json(text: str) -> Any:
-    """JSON text -> Python objects; duplicate keys and invalid JSON are :class:`ConfigError`."""
+    """JSON text -> Python objects; duplicate keys and invalid JSON are :class:`InputError`."""
     try:
         return json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
-        raise ConfigError(f"input: not valid JSON ({exc.msg} at line {exc.lineno}, "
-                          f"column {exc.colno})") from None
+        raise InputError(f"input: not valid JSON ({exc.msg} at line {exc.lineno}, "
+                         f"column {exc.colno})") from None
 
 
 def _unique_keys(pairs: list[tuple[str, Any]]) -> Mapping:
     out: dict[str, Any] = {}
     for key, value in pairs:
         if key in out:
-            raise ConfigError(f"{key}: the key appears twice in one object")
+            raise InputError(f"{key}: the key appears twice in one object")
         out[key] = value
     return out
 
@@ -187,7 +187,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         result = cells_from_text(text)
-    except ConfigError as exc:
+    except InputError as exc:
         print(f"anicov cells: {exc}", file=sys.stderr)
         return 2
     json.dump(result, sys.stdout, indent=args.indent, allow_nan=False)

@@ -1,18 +1,9 @@
-"""The one error type for bad user input (case files, study files).
+"""Transitional: the error type is :class:`anicov.fields.InputError`.
 
-Shared by ``anicov cells`` and ``anicov study`` so both report a bad field the same way:
-one line, ``<field path>: <what was expected, what was found>``, exit code 2.
+Only ``agents/node.py`` still imports ``ConfigError`` from here (it was outside the change
+that made :mod:`anicov.fields`); delete this module with that import.
 """
 
-from __future__ import annotations
+from anicov.fields import InputError as ConfigError
 
-
-class ConfigError(ValueError):
-    """A field of a user-supplied configuration is missing or invalid.
-
-    Parameters
-    ----------
-    message : str
-        ``"<field path>: <expected ...>"``, e.g.
-        ``"density.components[0].cov: expected a 2x2 list of numbers, got 3"``.
-    """
+__all__ = ["ConfigError"]

@@ -46,7 +46,8 @@ import os
 import sys
 from pathlib import Path
 
-from anicov.config_errors import ConfigError
+from anicov.fields import PROSE as check
+from anicov.fields import InputError
 from anicov.wire.keys import validate_swarm
 from deploy import process_configs, security
 from deploy.run_folder import agent_name
@@ -78,14 +79,14 @@ def swarm_name(scenario: Scenario) -> str:
 
     Raises
     ------
-    ConfigError
+    InputError
         If the name is not a valid swarm name (set ``swarm`` in the scenario).
     """
     swarm = scenario.swarm or scenario.name
     try:
         return validate_swarm(swarm)
     except ValueError as exc:
-        raise ConfigError(f"{exc}; set 'swarm' in the scenario") from None
+        raise InputError(f"{exc}; set 'swarm' in the scenario") from None
 
 
 def _service(command: list[str], depends_on: list[str], user: str | None,
@@ -174,8 +175,7 @@ def with_time_scale(scenario: Scenario, time_scale: float | None) -> Scenario:
     """``scenario`` with ``run.time_scale`` replaced (unchanged for None)."""
     if time_scale is None:
         return scenario
-    if not time_scale > 0:
-        raise ConfigError(f"--time-scale: expected a number > 0, got {time_scale!r}")
+    time_scale = check.number(time_scale, "--time-scale", positive=True)
     return dataclasses.replace(scenario,
                                run=dataclasses.replace(scenario.run, time_scale=time_scale))
 
@@ -281,7 +281,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         scenario = with_time_scale(load_scenario(args.scenario), args.time_scale)
         files = project_files(scenario, command, secure=not args.insecure)
-    except ConfigError as exc:
+    except InputError as exc:
         print(f"anicov compose: {exc}", file=sys.stderr)
         return 2
     write(files, args.out)

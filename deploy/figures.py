@@ -3,9 +3,18 @@
 - ``trajectories.png``: the robots' true paths over Q with the final anisotropic
   partition of the robots still in the swarm, as the paper's Figs. 6b and 15/16: squares
   at the start, circles at the end, ``+`` at the final centroids, ``x`` where a robot
-  failed and hollow diamonds where the others were at that moment.
+  failed and hollow diamonds where the others were at that moment. Each robot's sensor
+  is drawn as the ellipse ``||q - p||_L = s`` at its final pose with its final
+  orientation (solid) and at the start with its initial one (faint, dashed), one level
+  ``s`` for all robots (so bigger ellipses are weaker sensors: their cost grows slower),
+  chosen so that the largest ellipse spans about half a typical cell. Exact cells are
+  polygons; general cells (curved, possibly in pieces) are a label image: the grid
+  partition at :data:`PLOT_PIXELS_PER_SIDE` pixels across Q with the final orientations,
+  each robot's pixels in its colour, the boundaries in grey; the centroids are those of
+  the cells H was computed with.
 - ``cost.png``: ``H`` over simulated time (Fig. 8, here on a log axis so the tail
-  shows), events as vertical lines.
+  shows), with the stated error bound as a band for general cells, events as vertical
+  lines.
 - ``min_distance.png``: the smallest distance between two robots over time (Fig. 7),
   with the body contact distance ``2 r``.
 """
@@ -19,12 +28,18 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402 - after choosing the headless backend
 import numpy as np  # noqa: E402
-from matplotlib.patches import Polygon  # noqa: E402
+from matplotlib.colors import to_rgba  # noqa: E402
+from matplotlib.patches import Ellipse, Polygon  # noqa: E402
 
-from anicov.geometry import partition  # noqa: E402
+from anicov.geometry import Sensor, general_partition, grid_partition, partition  # noqa: E402
 
 DPI = 150
 MAX_LABELLED = 12  # robot ids at the start squares, for small swarms only
+PLOT_PIXELS_PER_SIDE = 400
+"""Pixels across Q's longest side of the general cells' label image."""
+CELL_ALPHA = 0.22
+ELLIPSE_SPAN = 0.6
+"""The largest sensor ellipse's major axis, as a fraction of sqrt(|Q| / n)."""
 ACTION_COLOURS = {"kill": "tab:red", "exit": "tab:red", "restart": "tab:green",
                   "respawn": "tab:green", "stop_tracker": "tab:orange",
                   "start_tracker": "tab:blue"}
@@ -35,42 +50,45 @@ def _colour(index: int):
 
 
 def trajectories(recording, run, summary: dict, path: Path) -> None:
-    """Paths, final partition, start/end markers; written to ``path``."""
+    """Paths, final partition, sensors, start/end markers; written to ``path``."""
     scenario, truth = recording.scenario, recording.truth
     last = run.frames - 1
     alive = run.alive[last]
-    fig, ax = plt.subplots(figsize=(6.4, 6.4 * _aspect(scenario.region)))
+    fig, ax = plt.subplots(figsize=(7.2, 7.2 * _aspect(scenario.region)))
     ax.add_patch(Polygon(scenario.region.vertices, closed=True, fill=False, lw=1.5,
-                         color="black"))
-    sensor = scenario.shared_sensor
-    cells = None
-    if sensor is not None and np.any(alive):
+                         color="black", zorder=4))
+    columns = np.flatnonzero(alive)
+    final_sensors = _sensors(scenario, truth.ids, run.sensor_theta_rad[last])
+    xy = truth.xy_m[last]
+    centroids = None
+    if len(columns):
         try:
-            cells = partition(sensor, scenario.region, truth.xy_m[last][alive],
-                              scenario.density)
+            centroids = _draw_cells(ax, scenario, run.method, run.resolution_m,
+                                    [final_sensors[c] for c in columns], xy[columns], columns)
         except ValueError as exc:  # e.g. bodies pressed onto one point: no partition
             ax.text(0.5, 0.01, f"no final partition: {exc}", transform=ax.transAxes,
                     ha="center", va="bottom", fontsize=8, color="tab:red")
-    if cells is not None:
-        columns = np.flatnonzero(alive)
-        for cell, column in zip(cells.cells, columns, strict=True):
-            ax.add_patch(Polygon(cell, closed=True, facecolor=_colour(column), alpha=0.12,
-                                 edgecolor="0.35", lw=0.8))
-        ax.plot(cells.centroids[:, 0], cells.centroids[:, 1], "k+", ms=11, mew=1.2,
-                zorder=5, label="final centroid")
+    if centroids is not None:
+        ax.plot(centroids[:, 0], centroids[:, 1], "k+", ms=13, mew=1.2, zorder=6,
+                label="final centroid")
+    level = _ellipse_level(scenario, max(1, len(columns)))
+    start_sensors = _sensors(scenario, truth.ids, run.sensor_theta_rad[0])
     for column, robot in enumerate(truth.ids):
-        xy = truth.xy_m[: run.frames, column]
+        path_xy = truth.xy_m[: run.frames, column]
         colour = _colour(column)
-        ax.plot(xy[:, 0], xy[:, 1], "-", color=colour, lw=1.2)
-        ax.plot(*xy[0], "s", color=colour, ms=7, mfc="white", mew=1.5)
+        _ellipse(ax, start_sensors[column], path_xy[0], level, colour, lw=0.9, ls="--",
+                 alpha=0.45)
+        ax.plot(path_xy[:, 0], path_xy[:, 1], "-", color=colour, lw=1.2, zorder=3)
+        ax.plot(*path_xy[0], "s", color=colour, ms=7, mfc="white", mew=1.5, zorder=5)
         if alive[column]:
-            ax.plot(*xy[-1], "o", color=colour, ms=7)
+            _ellipse(ax, final_sensors[column], path_xy[-1], level, colour, lw=1.8)
+            ax.plot(*path_xy[-1], "o", color=colour, ms=7, mec="white", mew=0.8, zorder=7)
         else:
             gone = int(np.argmin(run.alive[:, column]))
-            ax.plot(*xy[gone], "x", color=colour, ms=10, mew=2.5)
+            ax.plot(*path_xy[gone], "x", color=colour, ms=10, mew=2.5, zorder=7)
         if len(truth.ids) <= MAX_LABELLED:
-            ax.annotate(str(int(robot)), xy[0], textcoords="offset points", xytext=(5, -11),
-                        fontsize=8, color=colour)
+            ax.annotate(str(int(robot)), path_xy[0], textcoords="offset points",
+                        xytext=(5, -11), fontsize=8, color=colour)
     kills = [e for e in summary["events"] if e["action"] in ("kill", "exit")]
     for event in kills:
         at = min(int(np.searchsorted(truth.sim_s[: run.frames], event["t_s"])), last)
@@ -83,6 +101,9 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
     ax.plot([], [], "o", color="0.3", label="end")
     if not np.all(alive):
         ax.plot([], [], "x", color="0.3", mew=2.5, label="failed")
+    ax.plot([], [], "-", color="0.3", lw=1.8,
+            label=rf"sensor level set $\|q-p\|_L = {level:.2g}$")
+    ax.plot([], [], "--", color="0.3", lw=0.9, alpha=0.6, label="sensor at the start")
     xmin, ymin, xmax, ymax = scenario.region.bounds
     pad = 0.03 * max(xmax - xmin, ymax - ymin)
     ax.set_xlim(xmin - pad, xmax + pad)
@@ -91,12 +112,67 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     final = summary["final_cost"]
-    ax.set_title(f"{scenario.name}: trajectories and final partition"
-                 + ("" if final is None else f" (H = {final:.4g})"), fontsize=10)
-    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+    how = "exact cells" if run.method == "exact" else "general cells"
+    cost_text = "" if final is None else f", H = {final:.4g}"
+    if final is not None and summary.get("final_cost_error") is not None:
+        cost_text += f" ± {summary['final_cost_error']:.2g}"
+    ax.set_title(f"{scenario.name}: trajectories and final partition ({how}{cost_text})",
+                 fontsize=10)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, framealpha=0.9,
+              borderaxespad=0.0)
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
+    fig.savefig(path, dpi=DPI, bbox_inches="tight")  # the legend sits outside the axes
     plt.close(fig)
+
+
+def _sensors(scenario, ids, theta_rad) -> list[Sensor]:
+    """Each robot's sensor (``ids`` order) turned to ``theta_rad`` (n,)."""
+    return [Sensor(s.a, s.b, s.c, float(theta)) for s, theta in
+            zip((scenario.sensors[int(r)] for r in ids), theta_rad, strict=True)]
+
+
+def _draw_cells(ax, scenario, method: str, resolution_m, sensors, xy_m, columns):
+    """The final cells of the robots ``columns`` (polygons if exact, else a label image);
+    their centroids (k, 2), as computed for H."""
+    if method == "exact":
+        cells = partition(sensors[0], scenario.region, xy_m, scenario.density)
+        for cell, column in zip(cells.cells, columns, strict=True):
+            ax.add_patch(Polygon(cell, closed=True, facecolor=_colour(column),
+                                 alpha=CELL_ALPHA, edgecolor="0.35", lw=0.8, zorder=1))
+        return cells.centroids
+    xmin, ymin, xmax, ymax = scenario.region.bounds
+    grid = grid_partition(sensors, scenario.region, xy_m, scenario.density,
+                          max(xmax - xmin, ymax - ymin) / PLOT_PIXELS_PER_SIDE)
+    labels = grid.labels
+    palette = np.array([to_rgba(_colour(c), CELL_ALPHA) for c in columns] + [(0, 0, 0, 0)])
+    image = palette[np.where(labels >= 0, labels, len(columns))]
+    ny, nx = labels.shape
+    x0, y0 = grid.origin
+    h = grid.resolution
+    ax.imshow(image, origin="lower", interpolation="nearest", zorder=1,
+              extent=(x0, x0 + nx * h, y0, y0 + ny * h))
+    xs, ys = x0 + (np.arange(nx) + 0.5) * h, y0 + (np.arange(ny) + 0.5) * h
+    for k in range(len(columns)):  # each cell's outline, pieces included
+        if np.any(labels == k):
+            ax.contour(xs, ys, (labels == k).astype(float), levels=[0.5], colors="0.35",
+                       linewidths=0.8, zorder=2)
+    return general_partition(sensors, scenario.region, xy_m, scenario.density,
+                             resolution_m).centroids
+
+
+def _ellipse_level(scenario, n_alive: int) -> float:
+    """The level ``s`` of ``||q - p||_L = s`` drawn for every sensor: the largest ellipse's
+    major axis is :data:`ELLIPSE_SPAN` of ``sqrt(|Q| / n)``."""
+    widest = max(max(s.a, s.b) / s.c for s in scenario.sensors)
+    return ELLIPSE_SPAN * np.sqrt(scenario.region.area / n_alive) / (2 * widest)
+
+
+def _ellipse(ax, sensor: Sensor, centre, level: float, colour, **style) -> None:
+    """The level set ``||q - centre||_L = level``: semi-axes ``level a / c`` along the
+    sensor's orientation and ``level b / c`` across it."""
+    ax.add_patch(Ellipse(centre, 2 * level * sensor.a / sensor.c,
+                         2 * level * sensor.b / sensor.c, angle=np.degrees(sensor.theta),
+                         fill=False, edgecolor=colour, zorder=4, **style))
 
 
 def _aspect(region) -> float:
@@ -115,7 +191,15 @@ def cost(recording, run, summary: dict, path: Path) -> None:
     """``H`` over time with the events, the final value and the settling time."""
     sim_s = recording.truth.sim_s[run.cost_index]
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    ax.plot(sim_s, run.cost, "-", color="tab:blue", lw=1.5, label="H (true poses, exact cells)")
+    if run.method == "exact":
+        ax.plot(sim_s, run.cost, "-", color="tab:blue", lw=1.5,
+                label="H (true poses, exact cells)")
+    else:
+        ax.plot(sim_s, run.cost, "-", color="tab:blue", lw=1.5,
+                label=f"H (true poses and sensors, general cells at {run.resolution_m:.2g} m)")
+        ax.fill_between(sim_s, np.maximum(run.cost - run.cost_error, 1e-12 * run.cost),
+                        run.cost + run.cost_error, color="tab:blue", alpha=0.2, lw=0,
+                        label="stated error bound")
     if summary["final_cost"] is not None:
         ax.axhline(summary["final_cost"], color="0.4", ls=":", lw=1.0,
                    label=f"final H = {summary['final_cost']:.4g}")

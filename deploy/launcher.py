@@ -35,7 +35,8 @@ from pathlib import Path
 
 import zenoh
 
-from anicov.config_errors import ConfigError
+from anicov.fields import PROSE as check
+from anicov.fields import InputError
 from anicov.wire.runtime import LOG_FORMAT, add_logging_argument, stop_on_signals
 from anicov.wire.session import make_config
 from deploy import report, security
@@ -364,10 +365,7 @@ def _overridden(scenario: Scenario, args: argparse.Namespace) -> Scenario:
     for flag, field in (("time_scale", "time_scale"), ("max_time", "max_time_s")):
         value = getattr(args, flag)
         if value is not None:
-            if not value > 0:
-                raise ConfigError(f"--{flag.replace('_', '-')}: expected a number > 0, got "
-                                  f"{value!r}")
-            changes[field] = value
+            changes[field] = check.number(value, f"--{flag.replace('_', '-')}", positive=True)
     if not changes:
         return scenario
     return dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, **changes))
@@ -378,23 +376,23 @@ def _credentials(scenario: Scenario, swarm: str, folder: RunFolder,
     """A secured run's credentials: given (``--credentials``), or fresh in ``security/``."""
     if not scenario.security.enabled:
         if args.credentials is not None:
-            raise ConfigError("--credentials: the scenario has no [security] enabled = true")
+            raise InputError("--credentials: the scenario has no [security] enabled = true")
         return None
     if args.credentials is None:
         if args.connect:
-            raise ConfigError("--credentials: a secured scenario on an existing router needs "
-                              "the credentials that router was started with (python -m "
-                              "deploy.security --swarm NAME --robots N --out DIR, then anicov "
-                              "router --config DIR/router.json5)")
+            raise InputError("--credentials: a secured scenario on an existing router needs "
+                             "the credentials that router was started with (python -m "
+                             "deploy.security --swarm NAME --robots N --out DIR, then anicov "
+                             "router --config DIR/router.json5)")
         return security.generate(folder.root / "security", swarm, range(scenario.n))
     if scenario.swarm is None:
-        raise ConfigError("swarm: a secured scenario with --credentials needs the swarm name "
-                          "the credentials were written for")
+        raise InputError("swarm: a secured scenario with --credentials needs the swarm name "
+                         "the credentials were written for")
     users = ["launcher", "recorder", "world", "tracker", *map(agent_name, range(scenario.n))]
     try:
         return security.existing(args.credentials, users)
     except ValueError as exc:
-        raise ConfigError(f"--credentials: {exc}") from None
+        raise InputError(f"--credentials: {exc}") from None
 
 
 def _configure_logging(level: str, folder: RunFolder, progress: Progress, live: bool) -> None:
@@ -412,13 +410,13 @@ def run(args: argparse.Namespace) -> int:
     try:
         scenario = _overridden(load_scenario(args.scenario), args)
         folder = RunFolder(args.out or default_out(scenario.name))
-    except ConfigError as exc:
+    except InputError as exc:
         print(f"anicov run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     swarm = scenario.swarm or f"{scenario.name}-{os.getpid()}-{time.strftime('%H%M%S')}"
     try:
         credentials = _credentials(scenario, swarm, folder, args)
-    except ConfigError as exc:
+    except InputError as exc:
         print(f"anicov run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     folder.write_configs(scenario, swarm)

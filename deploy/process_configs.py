@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import math
 
+from anicov.fields import density_to_dict, sensor_to_dict
 from anicov.geometry import metric_floor
-from anicov.study.fields import density_to_dict, sensor_to_dict
 from deploy.scenario import Scenario
 
 

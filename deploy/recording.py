@@ -37,6 +37,11 @@ class Truth:
     xy_m : ndarray, shape (T, n, 2)
         Positions, metres.
     theta_rad : ndarray, shape (T, n)
+        Headings, radians.
+    sensor_theta_rad : ndarray, shape (T, n)
+        Each robot's actual sensor orientation, radians, from the frames' optional
+        ``sensor_theta_rad`` column; NaN where a frame did not carry it (a version-1
+        world, or a robot missing from the frame).
     """
 
     log_ns: np.ndarray
@@ -44,6 +49,7 @@ class Truth:
     ids: np.ndarray
     xy_m: np.ndarray
     theta_rad: np.ndarray
+    sensor_theta_rad: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,9 +204,12 @@ def _truth(frames: list[tuple[int, TruthFrame]]) -> Truth:
     column = {int(r): c for c, r in enumerate(ids)}
     xy = np.full((len(frames), len(ids), 2), np.nan)
     theta = np.full((len(frames), len(ids)), np.nan)
+    sensor = np.full((len(frames), len(ids)), np.nan)
     for row, (_, frame) in enumerate(frames):
         cols = [column[int(r)] for r in frame.ids]
         xy[row, cols] = frame.xy_m
         theta[row, cols] = frame.theta_rad
+        if frame.sensor_theta_rad is not None:
+            sensor[row, cols] = frame.sensor_theta_rad
     return Truth(np.array([t for t, _ in frames], dtype=np.int64),
-                 np.array([f.stamp_s for _, f in frames]), ids, xy, theta)
+                 np.array([f.stamp_s for _, f in frames]), ids, xy, theta, sensor)

@@ -5,9 +5,22 @@ All times are simulated seconds (the world's clock) except ``detection_s``, whic
 wall-clock seconds: it measures how fast the failure news travels (liveliness over Zenoh,
 then the survivors' next control tick), which does not scale with ``time_scale``.
 
-- The cost ``H`` is recomputed from the recorded ground truth with the exact partition
-  of the robots in the swarm at that instant (a killed robot leaves when its liveliness
-  token vanishes), not summed from the agents' own, possibly stale, terms.
+- The cost ``H`` is recomputed from the recorded ground truth (positions and each
+  robot's actual sensor orientation, the truth's ``sensor_theta_rad``; the scenario's
+  ``theta``, or heading plus offset for a body mount, where a frame lacks it) over the
+  robots in the swarm at that instant (a killed robot leaves when its liveliness token
+  vanishes), not summed from the agents' own, possibly stale, terms. ``cells_method``
+  says how: ``"exact"`` (the exact partition, :func:`~anicov.geometry.partition`) when
+  every sensor is the same and stays put, otherwise ``"quadtree"``: the general cells of
+  :func:`~anicov.geometry.general_partition` at the agents' own finest box side (their
+  ``cell_resolution_m``), the method the agents run onboard, with its rigorous error
+  bound ``final_cost_error`` (the sum of the cells' ``cost_error``; null when exact).
+  ``H`` is evaluated at most at :data:`MAX_COST_SAMPLES` evenly spaced frames (exact) or
+  :func:`quadtree_samples` (quadtree; then also at every frame between the last sample
+  above the settling band and the next, so the settling time is exact to a frame), plus
+  the frames around each event.
+- ``initial_orientations``, ``final_orientations``: ``{robot id: sensor orientation,
+  radians}`` at the first frame (every robot) and the last (robots alive), as used for H.
 - ``settling_time_s``: the first time from which ``H`` stays within 10 % of its final
   value (the paper's settling step, Sec. 5.2, in seconds).
 - ``events``: each scheduled action (and each process exit or respawn the launcher saw)
@@ -29,7 +42,15 @@ from pathlib import Path
 
 import numpy as np
 
-from anicov.geometry import grid_partition, pairwise_distances, partition
+from agents.config import CELL_RESOLUTION_FRACTION
+from anicov.geometry import (
+    GeneralPartition,
+    Partition,
+    Sensor,
+    general_partition,
+    pairwise_distances,
+    partition,
+)
 from deploy import figures
 from deploy.monitor import SwarmView
 from deploy.recording import Recording, read_recording
@@ -39,8 +60,15 @@ ACTIONS = ("kill", "restart", "stop_tracker", "start_tracker", "exit", "respawn"
 (``exit``: an agent the survivors must do without) or were respawned."""
 FAILURES = ("kill", "exit")
 SETTLING_BAND = 0.1
+EXACT, QUADTREE = "exact", "quadtree"
 MAX_COST_SAMPLES = 400
-GRID_PIXELS_PER_SIDE = 200
+"""Most evenly spaced frames at which H is computed with the exact partition."""
+QUADTREE_CELL_BUDGET = 1000
+"""General cells computed for the evenly spaced samples of H (about 5 ms each for six
+robots at the default resolution): :func:`quadtree_samples` frames."""
+QUADTREE_SAMPLES = (40, 150)
+"""Fewest and most evenly spaced frames at which H is computed with general cells."""
+ORIENTATION_TOL_RAD = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,6 +87,14 @@ class Series:
         ``H`` at those frames.
     min_distance_m : ndarray, shape (T,)
         Smallest distance between two robots in the swarm at each frame (inf if < 2).
+    method : str
+        ``"exact"`` or ``"quadtree"`` (:func:`cells_method`).
+    resolution_m : float or None
+        Finest quadtree box side, metres (None when exact).
+    cost_error : ndarray, shape (K,)
+        Stated bound on ``|H - cost|`` at those frames (zeros when exact).
+    sensor_theta_rad : ndarray, shape (T, n)
+        Each robot's sensor orientation used for ``H`` (:func:`sensor_orientations`).
     """
 
     frames: int
@@ -66,28 +102,96 @@ class Series:
     cost_index: np.ndarray
     cost: np.ndarray
     min_distance_m: np.ndarray
+    method: str
+    resolution_m: float | None
+    cost_error: np.ndarray
+    sensor_theta_rad: np.ndarray
 
 
-def coverage_cost(recording: Recording, xy_m: np.ndarray, alive: np.ndarray) -> float:
-    """Exact ``H`` of the robots ``alive`` (n,) at positions ``xy_m`` (n, 2).
+def sensor_orientations(recording: Recording) -> np.ndarray:
+    """Each robot's sensor orientation at each truth frame, radians, shape (T, n).
 
-    nan when it is undefined: nobody alive, or two robots on one point (bodies pressed
-    into the same corner of Q), which has no Voronoi partition.
+    The truth's ``sensor_theta_rad`` where a frame carries it; elsewhere what the mount
+    implies: heading plus ``offset_rad`` for a body mount, the scenario's ``theta``
+    otherwise.
     """
+    scenario, truth = recording.scenario, recording.truth
+    if scenario.mount.kind == "body":
+        fallback = truth.theta_rad + scenario.mount.offset_rad
+    else:
+        fallback = np.broadcast_to(
+            np.array([scenario.sensors[int(r)].theta for r in truth.ids]),
+            truth.sensor_theta_rad.shape)
+    return np.where(np.isnan(truth.sensor_theta_rad), fallback, truth.sensor_theta_rad)
+
+
+def cells_method(recording: Recording, theta_rad: np.ndarray | None = None) -> str:
+    """``"exact"`` if every robot has the scenario's one sensor and it never turned (the
+    orientations ``theta_rad`` (..., n), default :func:`sensor_orientations`, all equal its
+    ``theta`` modulo pi), else ``"quadtree"``."""
+    scenario = recording.scenario
+    if scenario.general_cells:
+        return QUADTREE
+    theta_rad = sensor_orientations(recording) if theta_rad is None else theta_rad
+    turn = np.mod(np.asarray(theta_rad) - scenario.shared_sensor.theta + np.pi / 2, np.pi)
+    return EXACT if np.all(np.abs(turn - np.pi / 2) <= ORIENTATION_TOL_RAD) else QUADTREE
+
+
+def cell_resolution_m(scenario) -> float:
+    """The agents' finest general-cell box side, metres (``[agent] cell_resolution_m``, or
+    the agents' default fraction of Q's longest bounding-box side)."""
+    if scenario.agent.cell_resolution_m is not None:
+        return float(scenario.agent.cell_resolution_m)
+    xmin, ymin, xmax, ymax = scenario.region.bounds
+    return CELL_RESOLUTION_FRACTION * max(xmax - xmin, ymax - ymin)
+
+
+def quadtree_samples(n_robots: int) -> int:
+    """Evenly spaced frames for H with general cells: :data:`QUADTREE_CELL_BUDGET` cells,
+    within :data:`QUADTREE_SAMPLES`."""
+    low, high = QUADTREE_SAMPLES
+    return int(np.clip(QUADTREE_CELL_BUDGET // max(1, n_robots), low, high))
+
+
+def actual_sensors(recording: Recording, alive: np.ndarray, theta_rad: np.ndarray) -> list[Sensor]:
+    """The sensors of the robots ``alive`` (n,): the scenario's ``a, b, c`` turned to the
+    orientations ``theta_rad`` (n,)."""
+    sensors = recording.scenario.sensors
+    return [Sensor(s.a, s.b, s.c, float(theta)) for s, theta in
+            ((sensors[int(r)], theta_rad[c]) for c, r in enumerate(recording.truth.ids)
+             if alive[c])]
+
+
+def frame_cells(recording: Recording, method: str, xy_m: np.ndarray, alive: np.ndarray,
+                theta_rad: np.ndarray) -> Partition | GeneralPartition | None:
+    """The partition of the robots ``alive`` (n,) at positions ``xy_m`` (n, 2) with sensor
+    orientations ``theta_rad`` (n,) by ``method``; None when it is undefined: nobody
+    alive, or two robots on one point (bodies pressed into the same corner of Q), which
+    has no Voronoi partition."""
     scenario = recording.scenario
     if not np.any(alive):
-        return float("nan")
-    sensor = scenario.shared_sensor
+        return None
     try:
-        if sensor is not None:
-            return partition(sensor, scenario.region, xy_m[alive],
-                                   scenario.density).total_cost
-        xmin, ymin, xmax, ymax = scenario.region.bounds
-        sensors = [scenario.sensors[int(r)] for r in recording.truth.ids[alive]]
-        return grid_partition(sensors, scenario.region, xy_m[alive], scenario.density,
-                              max(xmax - xmin, ymax - ymin) / GRID_PIXELS_PER_SIDE).total_cost
+        if method == EXACT:
+            return partition(scenario.shared_sensor, scenario.region, xy_m[alive],
+                             scenario.density)
+        return general_partition(actual_sensors(recording, alive, theta_rad), scenario.region,
+                                 xy_m[alive], scenario.density, cell_resolution_m(scenario))
     except ValueError:
-        return float("nan")
+        return None
+
+
+def coverage_cost(recording: Recording, xy_m: np.ndarray, alive: np.ndarray,
+                  theta_rad: np.ndarray | None = None) -> float:
+    """``H`` of the robots ``alive`` (n,) at positions ``xy_m`` (n, 2), sensor orientations
+    ``theta_rad`` (n,) (default: the scenario's), by :func:`cells_method`; nan when it is
+    undefined (:func:`frame_cells`)."""
+    if theta_rad is None:
+        theta_rad = np.array([recording.scenario.sensors[int(r)].theta
+                              for r in recording.truth.ids])
+    cells = frame_cells(recording, cells_method(recording, theta_rad), xy_m, alive,
+                        theta_rad)
+    return float("nan") if cells is None else cells.total_cost
 
 
 def end_ns(recording: Recording) -> int:
@@ -101,20 +205,48 @@ def series(recording: Recording) -> Series:
     truth = recording.truth
     frames = max(1, int(np.searchsorted(truth.log_ns, end_ns(recording), side="right")))
     alive = recording.alive_mask()[:frames]
-    step = max(1, frames // MAX_COST_SAMPLES)
+    theta = sensor_orientations(recording)[:frames]
+    method = cells_method(recording, theta)
+    samples = MAX_COST_SAMPLES if method == EXACT else quadtree_samples(len(truth.ids))
+    step = max(1, frames // samples)
     picks = set(range(0, frames, step)) | {frames - 1}
     for log_ns, event in recording.events:  # resolve the jumps at the events
         if event.name in ACTIONS:
             at = int(np.searchsorted(truth.log_ns[:frames], log_ns))
             picks |= {i for i in (at - 1, at, at + 1) if 0 <= i < frames}
-    index = np.array(sorted(picks))
-    cost = np.array([coverage_cost(recording, truth.xy_m[i], alive[i]) for i in index])
+    known: dict[int, tuple[float, float]] = {}
+    memo: dict[bytes, tuple[float, float]] = {}
+
+    def evaluate(i: int) -> None:
+        key = alive[i].tobytes() + truth.xy_m[i][alive[i]].tobytes() \
+            + theta[i][alive[i]].tobytes()
+        if key not in memo:  # a robot standing still is not recomputed
+            cells = frame_cells(recording, method, truth.xy_m[i], alive[i], theta[i])
+            memo[key] = (float("nan"), float("nan")) if cells is None else (
+                cells.total_cost,
+                float(np.sum(cells.cost_error)) if method == QUADTREE else 0.0)
+        known[i] = memo[key]
+
+    for i in sorted(picks):
+        evaluate(i)
+    if method == QUADTREE:  # every frame around the last time H left the settling band
+        index = np.array(sorted(known))
+        cost = np.array([known[i][0] for i in index])
+        above = np.flatnonzero(cost > (1 + SETTLING_BAND) * cost[-1])
+        if len(above) and above[-1] + 1 < len(index):
+            for i in range(index[above[-1]] + 1, index[above[-1] + 1]):
+                evaluate(i)
+    index = np.array(sorted(known))
+    cost = np.array([known[i][0] for i in index])
+    error = np.array([known[i][1] for i in index])
     min_distance = np.full(frames, np.inf)
     for i in range(frames):
         d = pairwise_distances(truth.xy_m[i][alive[i]])
         if len(d):
             min_distance[i] = d.min()
-    return Series(frames, alive, index, cost, min_distance)
+    return Series(frames, alive, index, cost, min_distance, method,
+                  cell_resolution_m(recording.scenario) if method == QUADTREE else None,
+                  error, theta)
 
 
 def settling_time_s(sim_s: np.ndarray, cost: np.ndarray, final: float) -> float:
@@ -199,8 +331,16 @@ def summarize(recording: Recording, run: Series) -> dict:
         "n_robots": int(len(truth.ids)),
         "final_time_s": float(truth.sim_s[last]),
         "final_cost": _number_or_none(final),
+        "cells_method": run.method,
+        "cell_resolution_m": run.resolution_m,
+        "final_cost_error": _number_or_none(float(run.cost_error[-1]))
+        if run.method == QUADTREE else None,
         "final_positions": {str(int(r)): truth.xy_m[last, c].tolist()
                             for c, r in enumerate(truth.ids) if final_alive[c]},
+        "initial_orientations": {str(int(r)): _number_or_none(float(run.sensor_theta_rad[0, c]))
+                                 for c, r in enumerate(truth.ids)},
+        "final_orientations": {str(int(r)): _number_or_none(float(run.sensor_theta_rad[last, c]))
+                               for c, r in enumerate(truth.ids) if final_alive[c]},
         "failed_robots": [int(r) for c, r in enumerate(truth.ids) if not final_alive[c]],
         "settling_time_s": _number_or_none(settling_time_s(cost_s, run.cost, final)),
         "min_distance_m": float(np.min(run.min_distance_m)),

@@ -6,7 +6,7 @@ import json
 import time
 from pathlib import Path
 
-from anicov.config_errors import ConfigError
+from anicov.fields import InputError
 from deploy import process_configs
 from deploy.scenario import Scenario
 
@@ -28,8 +28,8 @@ class RunFolder:
     def __init__(self, root: Path) -> None:
         self.root = root
         if self.mcap.exists():
-            raise ConfigError(f"--out: {str(root)!r} already holds a run (run.mcap); choose a "
-                              "new folder")
+            raise InputError(f"--out: {str(root)!r} already holds a run (run.mcap); choose a "
+                             "new folder")
         (root / "config").mkdir(parents=True, exist_ok=True)
         (root / "logs").mkdir(exist_ok=True)
 

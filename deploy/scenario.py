@@ -3,7 +3,7 @@
 A scenario declares the whole run: region, density, sensors, robots and their start,
 dynamics, the agents' law, the camera, the world, how long to run and what to break
 when. Every field is documented in README.md (*Scenario files*); a wrong or unknown field is a
-:class:`~anicov.config_errors.ConfigError` naming the field, the value and what was
+:class:`~anicov.fields.InputError` naming the field, the value and what was
 expected. Random starts take a seed, so a run is replayable from its scenario file.
 """
 
@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from agents.config import DEFAULT_STATUS_RATE_HZ
-from anicov.config_errors import ConfigError
+from anicov.fields import PROSE as check
+from anicov.fields import InputError
 from anicov.geometry import ConvexRegion, Sensor
 from anicov.geometry.density import Density
 from anicov.geometry.metrics import pairwise_distances
-from anicov.study import fields
 from anicov.wire import MOUNTS
 from anicov.wire.keys import validate_swarm
 from deploy.scenario_fields import REQUIRED, Table
@@ -257,8 +257,8 @@ def scenario_path(name_or_path: str | Path) -> Path:
     shipped = SCENARIO_DIR / f"{name_or_path}.toml"
     if shipped.is_file():
         return shipped
-    raise ConfigError(f"scenario: expected a file or one of {scenario_names()}, "
-                      f"got {str(name_or_path)!r}")
+    raise InputError(f"scenario: expected a file or one of {scenario_names()}, "
+                     f"got {str(name_or_path)!r}")
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -268,11 +268,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 
 
 def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
-    """Validate scenario TOML ``text``; ``ConfigError`` names the first bad field."""
+    """Validate scenario TOML ``text``; ``InputError`` names the first bad field."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"scenario: not valid TOML ({exc})") from None
+        raise InputError(f"scenario: not valid TOML ({exc})") from None
     top = Table(data, "")
     name = top.text("name", default_name)
     swarm = top.text("swarm", None)
@@ -280,10 +280,10 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
         try:
             validate_swarm(swarm)
         except ValueError as exc:
-            raise ConfigError(str(exc)) from None
+            raise InputError(str(exc)) from None
     description = top.text("description", "")
-    region = fields.region(top.raw("region"), "region")
-    density = fields.density(top.raw("density", {"kind": "uniform"}), "density")
+    region = check.region(top.raw("region"), "region")
+    density = check.density(top.raw("density", {"kind": "uniform"}), "density")
     dynamics = _dynamics(top.table("dynamics"))
     robots = _robots(top.table("robots", optional=False), region, dynamics.radius_m)
     sensors = _sensors(top, robots.n)
@@ -302,16 +302,16 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
 def _sensors(top: Table, n: int) -> tuple[Sensor, ...]:
     given = [key for key in ("sensor", "sensors", "random_sensors") if top.has(key)]
     if len(given) > 1:
-        raise ConfigError(f"{given[1]}: give sensor (shared), sensors (one per robot) or "
-                          f"random_sensors, not both {given[0]} and {given[1]}")
+        raise InputError(f"{given[1]}: give sensor (shared), sensors (one per robot) or "
+                         f"random_sensors, not both {given[0]} and {given[1]}")
     if top.has("sensors"):
         raw = top.raw("sensors")
         if not isinstance(raw, list) or len(raw) != n:
             raise top.error("sensors", f"a list of {n} sensor tables (one per robot)", raw)
-        return tuple(fields.sensor(item, f"sensors[{i}]") for i, item in enumerate(raw))
+        return tuple(check.sensor(item, f"sensors[{i}]") for i, item in enumerate(raw))
     if top.has("random_sensors"):
         return _random_sensors(top.table("random_sensors"), n)
-    return (fields.sensor(top.raw("sensor"), "sensor"),) * n
+    return (check.sensor(top.raw("sensor"), "sensor"),) * n
 
 
 def _random_sensors(table: Table, n: int) -> tuple[Sensor, ...]:
@@ -341,9 +341,9 @@ def _mount(table: Table, model: str) -> Mount:
     rate = table.number("max_sensor_rate_rad_s", 1.0, positive=True)
     offset = table.number("offset_rad", 0.0)
     if kind != "turret" and table.has("max_sensor_rate_rad_s"):
-        raise ConfigError(f"{table.name('max_sensor_rate_rad_s')}: only for kind 'turret'")
+        raise InputError(f"{table.name('max_sensor_rate_rad_s')}: only for kind 'turret'")
     if kind != "body" and table.has("offset_rad"):
-        raise ConfigError(f"{table.name('offset_rad')}: only for kind 'body'")
+        raise InputError(f"{table.name('offset_rad')}: only for kind 'body'")
     table.finish()
     return Mount(kind, rate, offset)
 
@@ -359,14 +359,14 @@ def _robots(table: Table, region: ConvexRegion, radius_m: float) -> Robots:
         poses = _random_poses(table, region, 2 * radius_m)
     for index, pose in enumerate(poses):
         if not region.contains(np.array(pose[:2])):
-            raise ConfigError(f"robots.poses[{index}]: {list(pose[:2])} is outside the region")
+            raise InputError(f"robots.poses[{index}]: {list(pose[:2])} is outside the region")
     robots = Robots(poses)
     gap = pairwise_distances(robots.xy_m)
     if len(gap) and gap.min() < 2 * radius_m:
         i, j = (int(k[np.argmin(gap)]) for k in np.triu_indices(robots.n, k=1))
-        raise ConfigError(f"robots.poses: robots {i} and {j} start {gap.min():.3g} m apart, "
-                          f"closer than two body radii (2 x dynamics.radius_m = "
-                          f"{2 * radius_m:g} m)")
+        raise InputError(f"robots.poses: robots {i} and {j} start {gap.min():.3g} m apart, "
+                         f"closer than two body radii (2 x dynamics.radius_m = "
+                         f"{2 * radius_m:g} m)")
     return robots
 
 
@@ -390,8 +390,8 @@ def _random_poses(table: Table, region: ConvexRegion,
             chosen.append(candidate)
             if len(chosen) == n:
                 return tuple((float(p[0]), float(p[1]), heading) for p in chosen)
-    raise ConfigError(f"robots.box_m: could not place {n} robots {separation} m apart inside "
-                      "the box and the region; enlarge the box or lower min_separation_m")
+    raise InputError(f"robots.box_m: could not place {n} robots {separation} m apart inside "
+                     "the box and the region; enlarge the box or lower min_separation_m")
 
 
 def _dynamics(table: Table) -> Dynamics:
@@ -399,7 +399,7 @@ def _dynamics(table: Table) -> Dynamics:
     speed = table.number("max_speed_m_s", None, positive=True)
     turn = table.number("max_turn_rate_rad_s", None, positive=True)
     if model == "single_integrator" and turn is not None:
-        raise ConfigError("dynamics.max_turn_rate_rad_s: only for model 'unicycle'")
+        raise InputError("dynamics.max_turn_rate_rad_s: only for model 'unicycle'")
     radius = table.number("radius_m", 0.05, positive=True)
     table.finish()
     return Dynamics(model, math.inf if speed is None else speed,
@@ -417,7 +417,7 @@ def _agent(table: Table, model: str, mount: Mount) -> AgentLaw:
             values[name] = table.number(name, positive=True)
         elif table.has(name):
             other = "unicycle" if law == "single_integrator" else "single_integrator"
-            raise ConfigError(f"{table.name(name)}: only for law {other!r}")
+            raise InputError(f"{table.name(name)}: only for law {other!r}")
     control_rate = table.number("control_rate_hz", 20.0, positive=True)
     status_rate = table.number("status_rate_hz", min(DEFAULT_STATUS_RATE_HZ, control_rate),
                                positive=True)
@@ -432,12 +432,12 @@ def _agent(table: Table, model: str, mount: Mount) -> AgentLaw:
                           "unicycle's steering input)", orientation)
     orientation_law = table.text("orientation_law", "discrete", choices=ORIENTATION_LAWS)
     if orientation != "optimise" and table.has("orientation_law"):
-        raise ConfigError(f"{table.name('orientation_law')}: only for orientation 'optimise'")
+        raise InputError(f"{table.name('orientation_law')}: only for orientation 'optimise'")
     gradient = orientation == "optimise" and orientation_law == "gradient"
     if gradient or table.has("gain_theta_1_s"):
         if not gradient:
-            raise ConfigError(f"{table.name('gain_theta_1_s')}: only for orientation_law "
-                              "'gradient'")
+            raise InputError(f"{table.name('gain_theta_1_s')}: only for orientation_law "
+                             "'gradient'")
         gain_theta = table.number("gain_theta_1_s", positive=True)
     else:
         gain_theta = None
@@ -498,8 +498,8 @@ def _security(table: Table) -> Security:
 def _event(table: Table, n: int) -> ScheduledEvent:
     action = table.text("action", choices=ACTIONS)
     if table.has("at_s") == table.has("at"):
-        raise ConfigError(f"{table.name('at_s')}: give exactly one of at_s (sim seconds) or "
-                          "at = \"converged\"")
+        raise InputError(f"{table.name('at_s')}: give exactly one of at_s (sim seconds) or "
+                         "at = \"converged\"")
     at_s = table.number("at_s", None, minimum=0.0)
     at_converged = table.text("at", None, choices=("converged",)) is not None
     robot: int | str | None = None
@@ -510,12 +510,12 @@ def _event(table: Table, n: int) -> ScheduledEvent:
         else:
             robot = table.integer("robot", minimum=0, maximum=n - 1)
     elif table.has("robot"):
-        raise ConfigError(f"{table.name('robot')}: not used by action {action!r}")
+        raise InputError(f"{table.name('robot')}: not used by action {action!r}")
     duration = None
     if action in ("kill", "stop_tracker"):
         duration = table.number("duration_s", None, positive=True)
     elif table.has("duration_s"):
-        raise ConfigError(f"{table.name('duration_s')}: only for 'kill' (restart after) and "
-                          "'stop_tracker' (start again after)")
+        raise InputError(f"{table.name('duration_s')}: only for 'kill' (restart after) and "
+                         "'stop_tracker' (start again after)")
     table.finish()
     return ScheduledEvent(action, at_s, at_converged, robot, duration)

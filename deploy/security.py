@@ -32,6 +32,9 @@ subscribe K        ``declare_subscriber`` on K             ``put`` on K
 token K            ``liveliness_token`` on K               -
 watch_tokens K     ``declare_liveliness_subscriber`` on K  ``liveliness_token`` on K
 query_tokens K     ``liveliness_query`` on K               ``liveliness_token`` on K
+queryable K for Q  ``declare_queryable`` on K,             ``query`` on Q
+                   ``reply`` on K
+query K            ``query`` on K                          ``reply`` on K
 =================  ======================================  ==============================
 
 The egress ``declare_subscriber`` of *publish* is not optional: a declared Zenoh publisher
@@ -40,6 +43,21 @@ filters the subscriber declarations it forwards with the rule key *including* th
 subscriber's own key expression (e.g. ``cmd/*``, ``anicov/{swarm}/**``), not the
 publisher's key; without it a publisher goes silent once its subscriber list is known.
 It reveals which key expressions are subscribed in the swarm, never any data.
+
+Queries (the agents' sensor states, ``sensor/{tx}/{ty}/{robot}``) are filtered the same
+way. The router checks a query against the querier's ingress ``query`` rules and the
+egress ``query`` rules of each queryable's user, both with the *query's* key expression
+(``sensor/3/1/*``, ``sensor/*/*/*``). So a queryable on the own key ``sensor/*/*/2``
+needs egress ``query`` on Q, the key expressions its queriers use (``sensor/*/*/*``):
+with Q = K it would be sent only the queries within its own keys (an exact-key one),
+never a tile's. A reply is checked against the replier's ingress ``reply`` rules and the
+querier's egress ``reply`` rules with the *reply's* key. The ingress ``reply`` on K is
+needed besides ``declare_queryable`` on K: a session that holds one allowed queryable is
+sent the queries on it, and hands each to every matching queryable of its own (a refused
+one included) and any of them may reply with any key the query matches; only the reply
+rule stops those replies for another robot's key. Egress ``declare_queryable`` is not
+needed: ``session.get`` and a declared querier both send their queries to the router
+whether or not they know of a queryable.
 """
 
 from __future__ import annotations
@@ -60,6 +78,7 @@ from anicov.wire.keys import (
     cmd_key,
     cmd_wildcard,
     event_key,
+    sensor_wildcard,
     status_key,
     truth_key,
     validate_swarm,
@@ -86,6 +105,11 @@ def swarm_wildcard(swarm: str) -> str:
     return f"{PREFIX}/{validate_swarm(swarm)}/**"
 
 
+def own_sensor_keys(swarm: str, robot: int) -> str:
+    """``anicov/{swarm}/sensor/*/*/{robot}``: agent ``robot``'s sensor state, in any tile."""
+    return f"{PREFIX}/{validate_swarm(swarm)}/sensor/*/*/{robot}"
+
+
 def pose_keys(swarm: str) -> str:
     """``anicov/{swarm}/poses/**``: every pose tile (and any wildcard over them)."""
     return f"{PREFIX}/{validate_swarm(swarm)}/poses/**"
@@ -104,6 +128,18 @@ class Grant:
     tokens: tuple[str, ...] = ()
     watch_tokens: tuple[str, ...] = ()
     query_tokens: tuple[str, ...] = ()
+    #: Keys it may declare queryables on and reply with (K of *queryable K for Q*).
+    queryable: tuple[str, ...] = ()
+    #: The queries its queryables receive (Q: the queriers' key expressions).
+    incoming_queries: tuple[str, ...] = ()
+    #: Keys it may query (and receive the replies of).
+    query: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if bool(self.queryable) != bool(self.incoming_queries):
+            raise ValueError("incoming_queries: expected key expressions exactly when "
+                             f"queryable is given, got queryable={self.queryable!r}, "
+                             f"incoming_queries={self.incoming_queries!r}")
 
     def entries(self, swarm: str) -> dict[tuple[str, str], tuple[str, ...]]:
         """``{(flow, message): key expressions}`` this grant allows, in a stable order."""
@@ -116,6 +152,11 @@ class Grant:
             (INGRESS, "declare_liveliness_subscriber", self.watch_tokens),
             (INGRESS, "liveliness_query", self.query_tokens),
             (EGRESS, "liveliness_token", (*self.watch_tokens, *self.query_tokens)),
+            (INGRESS, "declare_queryable", self.queryable),
+            (INGRESS, "reply", self.queryable),
+            (EGRESS, "query", self.incoming_queries),
+            (INGRESS, "query", self.query),
+            (EGRESS, "reply", self.query),
         ]
         entries: dict[tuple[str, str], tuple[str, ...]] = {}
         for flow, message, keys in wanted:
@@ -153,14 +194,19 @@ def grants(swarm: str, robots: Iterable[int]) -> dict[str, Grant]:
         LAUNCHER: Grant(publish=(event_key(swarm),), subscribe=(everything,),
                         watch_tokens=(alive_wildcard(swarm),)),
         RECORDER: Grant(subscribe=(everything,), watch_tokens=(alive_wildcard(swarm),)),
-    }
+    }  # the launcher's and the recorder's ``everything`` includes the agents' sensor states
+    sensors = sensor_wildcard(swarm)  # every tile's: what the agents subscribe and query
     for robot in _robot_ids(robots):
+        own_sensor = own_sensor_keys(swarm, robot)
         users[agent_user(robot)] = Grant(
-            publish=(cmd_key(swarm, robot), status_key(swarm, robot)),
-            subscribe=(pose_keys(swarm),),
+            publish=(cmd_key(swarm, robot), status_key(swarm, robot), own_sensor),
+            subscribe=(pose_keys(swarm), sensors),
             tokens=(alive_key(swarm, robot),),
             watch_tokens=(alive_wildcard(swarm),),
             query_tokens=(alive_key(swarm, robot),),  # the duplicate-id check at start-up
+            queryable=(own_sensor,),  # a newcomer to a tile asks for the sensors there
+            incoming_queries=(sensors,),
+            query=(sensors,),
         )
     return users
 

@@ -41,9 +41,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from anicov.fields import LITERAL as f
+from anicov.fields import InputError
 from anicov.geometry.region import ConvexRegion
 from anicov.wire import MAX_ROBOT_ID, MOUNT_BODY, MOUNT_TURRET, MOUNT_WORLD, MOUNTS
-from anicov.wire import fields as f
 from sim_world.dynamics import MODELS, Limits, SensorMounts, WorldState, wrap_angle
 
 _DEFAULTS = {
@@ -109,19 +110,16 @@ class WorldConfig:
 
 
 def world_config_from_dict(data: Any, name: str = "world-config") -> WorldConfig:
-    """Validate a parsed world config; raises :class:`~anicov.wire.fields.FieldError`."""
+    """Validate a parsed world config; raises :class:`~anicov.fields.InputError`."""
     data = f.mapping(data, name)
-    f.reject_unknown(data, (*_REQUIRED, *_DEFAULTS), name)
-    for key in _REQUIRED:
-        f.require(data, key, f"{name}.{key}")
+    f.keys(data, name, required=_REQUIRED, optional=_DEFAULTS)
     values = {key: data.get(key, default) for key, default in _DEFAULTS.items()}
     region = f.region(data["region"], f"{name}.region")
     model = f.text(data["model"], f"{name}.model", choices=MODELS)
     numbers = {key: f.number(values[key], f"{name}.{key}", positive=True) for key in values}
     if numbers["truth_rate_hz"] > numbers["physics_rate_hz"]:
-        raise f.FieldError(
-            "bad_value",
-            f"{name}.truth_rate_hz: must not exceed physics_rate_hz ({numbers['physics_rate_hz']})",
+        raise InputError(
+            f"{name}.truth_rate_hz: must not exceed physics_rate_hz ({numbers['physics_rate_hz']})"
         )
     initial, mounts = _robots(data["robots"], f"{name}.robots", region)
     return WorldConfig(
@@ -145,21 +143,19 @@ def world_config_from_dict(data: Any, name: str = "world-config") -> WorldConfig
 
 def _robots(value: Any, name: str, region: ConvexRegion) -> tuple[WorldState, SensorMounts]:
     if not isinstance(value, list) or not value:
-        raise f.FieldError("bad_type", f"{name}: expected a non-empty list of robots")
+        raise InputError(f"{name}: expected a non-empty list of robots", kind="bad_type")
     ids, xy, theta, kinds, offsets, sensors = [], [], [], [], [], []
     for index, robot in enumerate(value):
         where = f"{name}[{index}]"
         robot = f.mapping(robot, where)
-        f.reject_unknown(robot, _ROBOT_FIELDS, where)
-        robot_id = f.integer(
-            f.require(robot, "id", f"{where}.id"), f"{where}.id", maximum=MAX_ROBOT_ID
-        )
+        f.keys(robot, where, optional=_ROBOT_FIELDS)
+        robot_id = f.integer(f.require(robot, "id", where), f"{where}.id", maximum=MAX_ROBOT_ID)
         if robot_id in ids:
-            raise f.FieldError("bad_value", f"{where}.id: duplicate robot id {robot_id}")
-        x = f.number(f.require(robot, "x_m", f"{where}.x_m"), f"{where}.x_m")
-        y = f.number(f.require(robot, "y_m", f"{where}.y_m"), f"{where}.y_m")
+            raise InputError(f"{where}.id: duplicate robot id {robot_id}")
+        x = f.number(f.require(robot, "x_m", where), f"{where}.x_m")
+        y = f.number(f.require(robot, "y_m", where), f"{where}.y_m")
         if not region.contains([x, y]):
-            raise f.FieldError("bad_value", f"{where}: ({x}, {y}) lies outside the region")
+            raise InputError(f"{where}: ({x}, {y}) lies outside the region")
         heading = f.number(robot.get("theta_rad", 0.0), f"{where}.theta_rad")
         kind, offset, sensor = _mount(robot.get("mount", {}), f"{where}.mount", heading)
         ids.append(robot_id)
@@ -175,7 +171,7 @@ def _mount(value: Any, name: str, heading_rad: float) -> tuple[str, float, float
     """``(kind, offset_rad, sensor theta_rad at time 0)`` of a robot's ``"mount"`` map."""
     mount = f.mapping(value, name)
     kind = f.text(mount.get("kind", MOUNT_WORLD), f"{name}.kind", choices=MOUNTS)
-    f.reject_unknown(mount, _MOUNT_FIELDS[kind], f"{name} (kind {kind!r})")
+    f.keys(mount, f"{name} (kind {kind!r})", optional=_MOUNT_FIELDS[kind])
     if kind == MOUNT_BODY:
         offset = f.number(mount.get("offset_rad", 0.0), f"{name}.offset_rad")
         return kind, offset, heading_rad + offset

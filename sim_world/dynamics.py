@@ -29,7 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from anicov.wire import MOUNT_BODY, MOUNT_TURRET, MOUNT_WORLD, MOUNTS, fields
+from anicov.fields import LITERAL as fields
+from anicov.wire import MOUNT_BODY, MOUNT_TURRET, MOUNT_WORLD, MOUNTS
 
 SINGLE_INTEGRATOR = "single_integrator"
 UNICYCLE = "unicycle"
@@ -149,6 +150,8 @@ def _wrap(theta_rad: np.ndarray, half_period: float) -> np.ndarray:
     wrapping is exact where it has nothing to do)."""
     theta = np.asarray(theta_rad, dtype=float)
     wrapped = half_period - np.mod(half_period - theta, 2 * half_period)
+    # mod rounds to the full period for a tiny negative argument, which lands on -half.
+    wrapped = np.where(wrapped <= -half_period, wrapped + 2 * half_period, wrapped)
     return np.where((theta > -half_period) & (theta <= half_period), theta, wrapped)
 
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from anicov.wire import fields as f
+from anicov.fields import LITERAL as f
 
 PAPER_WIDTH_PX = 470
 PAPER_HEIGHT_PX = 570

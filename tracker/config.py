@@ -23,9 +23,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from anicov.fields import LITERAL as f
+from anicov.fields import InputError
 from anicov.geometry.region import ConvexRegion
 from anicov.wire import TileGrid
-from anicov.wire import fields as f
 from tracker.camera import Camera
 
 _CAMERA_FIELDS = (
@@ -62,19 +63,19 @@ class TrackerConfig:
 
 
 def tracker_config_from_dict(data: Any, name: str = "tracker-config") -> TrackerConfig:
-    """Validate a parsed tracker config; raises :class:`~anicov.wire.fields.FieldError`."""
+    """Validate a parsed tracker config; raises :class:`~anicov.fields.InputError`."""
     data = f.mapping(data, name)
-    f.reject_unknown(data, ("region", "tile_size_m", "seed", "camera"), name)
-    region = f.region(f.require(data, "region", f"{name}.region"), f"{name}.region")
+    f.keys(data, name, optional=("region", "tile_size_m", "seed", "camera"))
+    region = f.region(f.require(data, "region", name), f"{name}.region")
     tile_size_m = f.number(
-        f.require(data, "tile_size_m", f"{name}.tile_size_m"),
+        f.require(data, "tile_size_m", name),
         f"{name}.tile_size_m",
         positive=True,
     )
     try:
         grid = TileGrid.from_region(region, tile_size_m)
-    except f.FieldError as exc:
-        raise f.FieldError(exc.kind, f"{name}: {exc}") from None
+    except InputError as exc:
+        raise InputError(f"{name}: {exc}", kind=exc.kind) from None
     return TrackerConfig(
         region=region,
         grid=grid,
@@ -85,11 +86,11 @@ def tracker_config_from_dict(data: Any, name: str = "tracker-config") -> Tracker
 
 def _camera(value: Any, name: str, region: ConvexRegion) -> Camera:
     value = f.mapping(value, name)
-    f.reject_unknown(value, _CAMERA_FIELDS, name)
+    f.keys(value, name, optional=_CAMERA_FIELDS)
     try:
         return Camera.covering(region.bounds, **value)
-    except f.FieldError as exc:  # Camera names its fields "camera.<field>"
-        raise f.FieldError(exc.kind, f"{name.rsplit('.', 1)[0]}.{exc}") from None
+    except InputError as exc:  # Camera names its fields "camera.<field>"
+        raise InputError(f"{name.rsplit('.', 1)[0]}.{exc}", kind=exc.kind) from None
 
 
 def load_tracker_config(path: str | Path) -> TrackerConfig:

@@ -32,8 +32,9 @@ box's misassigned area ``a_b``; with ``U`` the union of those strips and
   centroid to a finest undecided box (:attr:`GeneralCell.centroid_error`);
 - cost:      ``|dH_i| <= delta max_U ||q - p_i||^2_{L_i}`` (:attr:`GeneralCell.cost_error`).
 
-It shrinks like ``h`` times the curvature of the conics (``h^2`` per box, ``1/h`` boxes);
-for equal metrics it is zero: the method is then exact.
+It shrinks like ``h^2`` times the curvature of the conics (``h^3`` per box, ``1/h``
+boxes); for equal metrics it is zero: the method is then exact. The measured error is
+typically 20 to 50 times smaller than the bound (``bench/bench_general.py``).
 
 Certificate. Let ``lambda`` bound from below the smallest eigenvalue of every agent's
 metric in the swarm (``metric_floor``; for a sensor ``(a, b, c)`` it is
@@ -58,12 +59,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from .density import Density, UniformDensity
-from .moments import PolygonSoup, edge_terms
+from .moments import PolygonSoup
 from .region import ConvexRegion
 from .sensor import Sensor
 
-#: Boxes per side of the coarsest level (the square around Q's bounding box).
+#: Boxes per side of the coarsest level (the square around Q's bounding box); the finest
+#: boxes have side ``side / (_COARSE_BOXES 2^levels)``.
 _COARSE_BOXES = 4
+#: Levels of the quadtree not evaluated: it starts from the level below them, every box
+#: against every constraint. A child decides whatever its parent decided (see
+#: :class:`_Quadtree`), so this changes only rounding, not the cell; it saves those levels'
+#: per-call overhead.
+_SKIPPED_LEVELS = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,8 +93,10 @@ class GeneralCell:
     mass_error, centroid_error, cost_error : float
         The rigorous bounds of the module docstring (centroid in metres).
     neighbours : ndarray of int, shape (r,)
-        Indices into ``known``, ascending, of the agents whose conic crosses the cell's
-        boundary in some finest box (the cell's neighbours, up to one box).
+        Indices into ``known``, ascending, of the agents whose tangent cut carries an edge
+        of the cell (two distinct vertices of a piece) in some finest box: the agents that
+        share a boundary with the cell, exactly so for equal metrics (the shared edges of
+        :func:`~anicov.geometry.local_cell`), up to one box otherwise.
     reach_m : float
         Largest distance from ``p_i`` to the cell (``r_i``), metres.
     required_radius_m : float
@@ -159,10 +168,12 @@ def general_cell(sensor: Sensor, region: ConvexRegion, own, known, known_sensors
                          f"along Q's side {side}, got {resolution_m!r}")
     levels = max(0, math.ceil(math.log2(side / (_COARSE_BOXES * resolution_m))))
     leaf_side = side / (_COARSE_BOXES * 2**levels)
-    steps = (np.arange(_COARSE_BOXES) + 0.5) * (side / _COARSE_BOXES)
-    gx, gy = np.meshgrid(xmin - own[0] + steps, ymin - own[1] + steps)
-    boxes = _Quadtree(constraints, np.column_stack([gx.ravel(), gy.ravel()]),
-                      side / (2 * _COARSE_BOXES), levels)
+    skipped = min(levels, _SKIPPED_LEVELS)
+    count = _COARSE_BOXES * 2**skipped
+    steps = (np.arange(count) + 0.5) * (side / count)
+    centres = np.column_stack([np.tile(xmin - own[0] + steps, count),
+                               np.repeat(ymin - own[1] + steps, count)])
+    boxes = _Quadtree(constraints, centres, side / (2 * count), levels - skipped)
     return _measure(sensor, own, density, floor, known_radius_m, constraints, boxes, leaf_side)
 
 
@@ -227,140 +238,187 @@ def general_partition(sensors, region: ConvexRegion, positions, density: Density
 
 @dataclass(frozen=True)
 class _Constraints:
-    """Quadratics ``x^T A x + b . x + e >= 0`` in ``x = q - p_i``, as flat columns (c,).
+    """Quadratics ``x^T A x + b . x + e >= 0`` in ``x = q - p_i``, one row each.
 
-    The first ``agents`` rows are the known agents, the rest Q's edges.
+    ``table`` (c, 7) holds ``A_xx, A_xy, A_yy, b_x, b_y, e`` and the curvature
+    ``|A_xx| + 2 |A_xy| + |A_yy|``, which bounds ``|d^T A d| / h^2`` on a box. The first
+    ``agents`` rows are the known agents, the rest Q's edges.
     """
 
-    a_xx: np.ndarray
-    a_xy: np.ndarray
-    a_yy: np.ndarray
-    b_x: np.ndarray
-    b_y: np.ndarray
-    e: np.ndarray
+    table: np.ndarray
     agents: int
-
-    @property
-    def curvature(self) -> np.ndarray:
-        """``|A_xx| + 2 |A_xy| + |A_yy|``: bounds ``|d^T A d| / h^2`` on a box, (c,)."""
-        return np.abs(self.a_xx) + 2 * np.abs(self.a_xy) + np.abs(self.a_yy)
-
-    def value_and_gradient(self, x: np.ndarray, y: np.ndarray, rows=slice(None)):
-        """``f`` and ``grad f`` at points ``(x, y)`` broadcast against ``rows``."""
-        a_xx, a_xy, a_yy = self.a_xx[rows], self.a_xy[rows], self.a_yy[rows]
-        b_x, b_y = self.b_x[rows], self.b_y[rows]
-        gx = 2 * (a_xx * x + a_xy * y) + b_x
-        gy = 2 * (a_xy * x + a_yy * y) + b_y
-        value = (a_xx * x + 2 * a_xy * y + b_x) * x + (a_yy * y + b_y) * y + self.e[rows]
-        return value, gx, gy
 
 
 def _constraints(sensor: Sensor, region: ConvexRegion, own: np.ndarray, known: np.ndarray,
                  known_sensors) -> _Constraints:
-    own_metric = sensor.L
-    metrics = (np.stack([s.L for s in known_sensors]) if len(known_sensors)
-               else np.zeros((0, 2, 2)))
-    w = known - own
-    a = metrics - own_metric
-    lw = np.einsum("nij,nj->ni", metrics, w)
-    e = np.einsum("ni,ni->n", w, lw)
+    agents = len(known)
+    table = np.zeros((agents + len(region.offsets), 7))
+    if agents:
+        metrics = np.concatenate([s.L for s in known_sensors]).reshape(agents, 4)
+        l_xx, l_xy, l_yx, l_yy = metrics.T
+        (o_xx, o_xy), (o_yx, o_yy) = sensor.L.tolist()
+        w_x, w_y = known[:, 0] - own[0], known[:, 1] - own[1]
+        lw_x, lw_y = l_xx * w_x + l_xy * w_y, l_yx * w_x + l_yy * w_y
+        mine = table[:agents]
+        mine[:, 0] = l_xx - o_xx
+        mine[:, 1] = 0.5 * ((l_xy - o_xy) + (l_yx - o_yx))
+        mine[:, 2] = l_yy - o_yy
+        mine[:, 3] = -2 * lw_x
+        mine[:, 4] = -2 * lw_y
+        mine[:, 5] = w_x * lw_x + w_y * lw_y
     # Q = {q : n . q <= d}  ->  (d - n . p_i) - n . x >= 0.
-    normals, offsets = region.normals, region.offsets - region.normals @ own
-    zeros = np.zeros(len(offsets))
-    return _Constraints(
-        a_xx=np.concatenate([a[:, 0, 0], zeros]),
-        a_xy=np.concatenate([0.5 * (a[:, 0, 1] + a[:, 1, 0]), zeros]),
-        a_yy=np.concatenate([a[:, 1, 1], zeros]),
-        b_x=np.concatenate([-2 * lw[:, 0], -normals[:, 0]]),
-        b_y=np.concatenate([-2 * lw[:, 1], -normals[:, 1]]),
-        e=np.concatenate([e, offsets]),
-        agents=len(known),
-    )
+    edges = table[agents:]
+    edges[:, 3:5] = -region.normals
+    edges[:, 5] = region.offsets - region.normals @ own
+    table[:, 6] = np.abs(table[:, 0]) + 2 * np.abs(table[:, 1]) + np.abs(table[:, 2])
+    return _Constraints(table, agents)
+
+
+#: Relative widening of a box's bound, so that a constraint whose zero set runs along a box's
+#: edge (two agents' bisector on a grid line) leaves both boxes beside it undecided and the
+#: cut finds its edge; a wider bound is still a bound, and a child's stays within its
+#: parent's.
+_TIE = 1e-9
+def _descendants(depth: int) -> np.ndarray:
+    """Centres of a box's 4^depth descendants ``depth`` levels down, row by row from the
+    lower left, in units of their half side: shape (4^depth, 2)."""
+    k = 2**depth
+    steps = 2.0 * np.arange(k) - (k - 1)
+    return np.column_stack([np.tile(steps, k), np.repeat(steps, k)])
+
+
+#: A box's descendants one and two levels down (see :class:`_Quadtree`).
+_CHILDREN = {depth: _descendants(depth) for depth in (1, 2)}
+#: Corners of the unit square, counter-clockwise from the lower left, and the next corner.
+_SQUARE = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+_NEXT = np.array([1, 2, 3, 0])
 
 
 class _Quadtree:
     """The classified boxes of one cell, coarse to fine.
 
+    A level is a list of (box, constraint) pairs. A box carries only the constraints its
+    parent left undecided: a child's bounds lie within its parent's (with
+    ``|g(c')|_1 <= |g(c)|_1 + h kappa`` at a child centre ``c'``,
+    ``f(c') - slack' >= f(c) - slack``, and the same above), so whatever the parent
+    decided the child decides alike. The work per level grows with the boxes along the
+    cell's boundary times their few undecided constraints, not with every known agent.
+
     Attributes
     ----------
-    kept_centres : list of ndarray (k, 2); kept_half : list of float
-        Boxes inside every constraint, one array per level, and their half sides.
+    kept_centres : ndarray, shape (k, 2); kept_half : ndarray, shape (k,)
+        Boxes inside every constraint and their half sides.
     leaf_centres : ndarray, shape (u, 2)
         Finest boxes left undecided; ``leaf_half`` is their half side.
-    leaf_rows : ndarray of int, shape (c,)
-        The constraints some finest box leaves undecided (indices into the constraints).
-    leaf_undecided : ndarray of bool, shape (u, c)
-        Which of them each finest box leaves undecided.
-    leaf_value, leaf_gx, leaf_gy : ndarray, shape (u, c)
-        Their ``f`` and ``grad f`` at the finest boxes' centres.
+    pair_box, pair_row : ndarray of int, shape (P,)
+        The (finest box, constraint) pairs left undecided, sorted by box, then by
+        constraint (at least one per finest box).
+    pair_value, pair_gx, pair_gy : ndarray, shape (P,)
+        Their ``f`` and ``grad f`` at the box's centre.
     """
 
     def __init__(self, constraints: _Constraints, centres: np.ndarray, half: float,
                  levels: int) -> None:
-        self.kept_centres: list[np.ndarray] = []
-        self.kept_half: list[float] = []
-        curvature = constraints.curvature
-        rows = np.arange(len(constraints.e))  # a child can only decide more than its parent
-        for level in range(levels + 1):
-            value, gx, gy = constraints.value_and_gradient(centres[:, :1], centres[:, 1:], rows)
-            slack = half * (np.abs(gx) + np.abs(gy)) + half * half * curvature[rows]
-            outside = np.any(value + slack < 0, axis=1)
-            undecided = (value - slack < 0) & (value + slack >= 0)
-            split = ~outside & np.any(undecided, axis=1)
-            inside = ~outside & ~split
-            if np.any(inside):
-                self.kept_centres.append(centres[inside])
-                self.kept_half.append(half)
-            live = np.any(undecided[split], axis=0)  # the columns some box leaves undecided
-            centres, rows, undecided = centres[split], rows[live], undecided[split][:, live]
-            value, gx, gy = value[split][:, live], gx[split][:, live], gy[split][:, live]
-            if level == levels or len(centres) == 0:
+        table = constraints.table
+        count = len(table)
+        kept_x, kept_y, kept_sizes = [], [], []
+        cx, cy = centres[:, 0].copy(), centres[:, 1].copy()
+        # The first level: every box against every constraint.
+        box = np.repeat(np.arange(len(cx)), count)
+        row = np.tile(np.arange(count), len(cx))
+        while True:
+            x, y = cx.take(box), cy.take(box)
+            a_xx, a_xy, a_yy, b_x, b_y, e, curvature = table.take(row, axis=0).T
+            u = a_xx * x + a_xy * y
+            v = a_xy * x + a_yy * y
+            gx, gy = 2 * u + b_x, 2 * v + b_y
+            value = (u + b_x) * x + (v + b_y) * y + e
+            wide = half * (1 + _TIE)
+            slack = wide * (np.abs(gx) + np.abs(gy)) + (half * wide) * curvature
+            undecided = value < slack
+            # Per box: 0 inside every constraint, 1 undecided, 2 outside one (f < 0 on it).
+            state = np.zeros(len(cx), dtype=np.int8)
+            state[box[undecided]] = 1
+            state[box[value < -slack]] = 2
+            split, inside = state == 1, state == 0
+            if inside.any():
+                kept_x.append(cx[inside])
+                kept_y.append(cy[inside])
+                kept_sizes.append((len(kept_x[-1]), half))
+            going = np.flatnonzero(undecided & split.take(box))  # none of them is out
+            box = (np.cumsum(split) - 1).take(box.take(going))
+            row = row.take(going)
+            cx, cy = cx[split], cy[split]
+            if levels == 0 or len(cx) == 0:
+                value, gx, gy = value.take(going), gx.take(going), gy.take(going)
                 break
-            half /= 2
-            offsets = np.array([[-half, -half], [half, -half], [-half, half], [half, half]])
-            centres = (centres[:, None, :] + offsets[None]).reshape(-1, 2)
-        self.leaf_centres, self.leaf_half, self.leaf_rows = centres, half, rows
-        self.leaf_undecided, self.leaf_value, self.leaf_gx, self.leaf_gy = (
-            undecided, value, gx, gy)
+            # Down two levels at once where the boxes carry about one constraint each (near
+            # the finest level): fewer, longer numpy calls; one where they carry many. The
+            # boxes of a skipped level are not classified, only their children, which
+            # decide whatever they would have: the cell is the same.
+            depth = 2 if levels >= 2 and len(row) <= 1.5 * len(cx) else 1
+            levels -= depth
+            offsets = _CHILDREN[depth]
+            half /= 2**depth
+            box = (len(offsets) * box[:, None] + np.arange(len(offsets))).ravel()
+            row = np.repeat(row, len(offsets))
+            cx = (cx[:, None] + half * offsets[:, 0]).ravel()
+            cy = (cy[:, None] + half * offsets[:, 1]).ravel()
+        self.kept_centres = (np.column_stack([np.concatenate(kept_x), np.concatenate(kept_y)])
+                             if kept_x else np.zeros((0, 2)))
+        self.kept_half = np.repeat([h for _, h in kept_sizes], [n for n, _ in kept_sizes])
+        order = np.argsort(box, kind="stable")  # a child's pairs keep its parent's order
+        self.leaf_centres, self.leaf_half = np.column_stack([cx, cy]), half
+        self.pair_box, self.pair_row = box.take(order), row.take(order)
+        self.pair_value, self.pair_gx, self.pair_gy = (value.take(order), gx.take(order),
+                                                       gy.take(order))
 
 
 def _measure(sensor: Sensor, own: np.ndarray, density: Density, floor: float,
              known_radius_m: float, constraints: _Constraints, tree: _Quadtree,
              leaf_side: float) -> GeneralCell:
     half = tree.leaf_half
-    pieces, counts = _cut_leaves(tree, half)
-    # Misassigned area of each finest box: strips of the quadratic constraints it cuts.
-    curvature = constraints.curvature[tree.leaf_rows]
-    gradient = np.hypot(tree.leaf_gx, tree.leaf_gy)
+    leaves = tree.leaf_centres
+    cut = _cut_leaves(tree)
+    # Misassigned area of each finest box: strips of the quadratic constraints it cuts
+    # (none for a straight one; the whole box where a curved one has no gradient).
+    gx, gy = tree.pair_gx, tree.pair_gy
+    curvature = constraints.table[:, 6].take(tree.pair_row)
     full = 4 * half * half
     with np.errstate(divide="ignore", invalid="ignore"):
-        strip = np.where(tree.leaf_undecided & (curvature > 0),
-                         4 * math.sqrt(2) * half**3 * curvature / gradient, 0.0)
-    misassigned = np.minimum(np.nan_to_num(strip, nan=full, posinf=full).sum(axis=1), full)
+        strip = (4 * math.sqrt(2) * half**3) * curvature / np.sqrt(gx * gx + gy * gy)
+    strip[curvature == 0] = 0.0
+    misassigned = np.minimum(np.bincount(tree.pair_box, strip, minlength=len(leaves)), full)
 
-    mass, first, second = _moments(density, tree, pieces, counts, own)
-    corners = np.concatenate([_corners(c, h) for c, h in zip(
-        [*tree.kept_centres, tree.leaf_centres], [*tree.kept_half, half], strict=True)])
+    mass, first, second = _moments(density, tree, cut, own)
     metric = sensor.L
-    # rho = max over the cell of |x| + sqrt(x^T L x / lambda): convex in x, so a box's
-    # largest value is at a corner.
-    reach_m = float(np.sqrt(np.max(np.einsum("ni,ni->n", corners, corners), initial=0.0)))
+    # r_i and rho_i = max over the cell of |x| + sqrt(x^T L x / lambda), both convex in x:
+    # their largest values over the kept and finest undecided boxes are at corners of
+    # the latter. (A kept box has every f > 0 on it, an outside box some f < 0, so no
+    # kept box touches an outside one or Q's edge: the union's boundary, and the corners
+    # of its convex hull, are finest undecided boxes'. Without any, the cell is empty.)
+    boxes, halves = leaves, np.full(len(leaves), half)
+    if len(leaves) == 0:  # (never, but for rounding)
+        boxes, halves = tree.kept_centres, tree.kept_half
+    far_x, far_y = np.abs(boxes[:, 0]) + halves, np.abs(boxes[:, 1]) + halves
+    reach_m = math.sqrt(float(np.max(far_x * far_x + far_y * far_y, initial=0.0)))
+    corners = (boxes[:, None, :] + halves[:, None, None] * _SQUARE).reshape(-1, 2)
+    x, y = corners[:, 0], corners[:, 1]
     required_radius_m = float(np.max(
-        np.sqrt(np.einsum("ni,ni->n", corners, corners))
-        + np.sqrt(_metric_sq(corners, metric) / floor), initial=0.0))
+        np.sqrt(x * x + y * y) + np.sqrt(_metric_sq(corners, metric) / floor), initial=0.0))
 
     delta = density.max_value * float(misassigned.sum())
     offset = first / mass if mass > 0 else np.full(2, np.nan)
     centroid_error = cost_error = 0.0
     if delta > 0:
-        uncertain = _corners(tree.leaf_centres[misassigned > 0], half)
-        gap = float(np.max(np.hypot(*(uncertain - offset).T)))
+        uncertain = _corners(leaves[misassigned > 0], half)
+        dx, dy = uncertain[:, 0] - offset[0], uncertain[:, 1] - offset[1]
+        gap = math.sqrt(float(np.max(dx * dx + dy * dy)))
         centroid_error = delta * gap / (mass - delta) if mass > delta else math.inf
         cost_error = delta * float(np.max(_metric_sq(uncertain, metric)))
-    agents = tree.leaf_rows < constraints.agents
-    crossing = np.any(tree.leaf_undecided[counts > 0], axis=0)
+    neighbours = tree.pair_row[cut.bounding & (tree.pair_row < constraints.agents)]
     return GeneralCell(
-        pieces=_soup(tree, pieces, counts, own),
+        pieces=_soup(tree, cut, own),
         mass=mass,
         centroid=own + offset,
         second=second,
@@ -368,7 +426,7 @@ def _measure(sensor: Sensor, own: np.ndarray, density: Density, floor: float,
         mass_error=delta,
         centroid_error=centroid_error,
         cost_error=cost_error,
-        neighbours=np.sort(tree.leaf_rows[agents & crossing]).astype(np.intp),
+        neighbours=np.unique(neighbours).astype(np.intp),
         reach_m=reach_m,
         required_radius_m=required_radius_m,
         certified=bool(known_radius_m >= required_radius_m),
@@ -378,136 +436,267 @@ def _measure(sensor: Sensor, own: np.ndarray, density: Density, floor: float,
 
 def _metric_sq(points: np.ndarray, metric: np.ndarray) -> np.ndarray:
     """``x^T L x`` for points (k, 2): shape (k,)."""
-    return np.einsum("ni,ij,nj->n", points, metric, points)
-
-
-def _square_vertices(centres: np.ndarray, half: float) -> np.ndarray:
-    """Counter-clockwise squares around ``centres`` (k, 2): shape (k, 4, 2)."""
-    offsets = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
-    return centres[:, None, :] + offsets[None]
+    (l_xx, l_xy), (l_yx, l_yy) = metric.tolist()
+    x, y = points[:, 0], points[:, 1]
+    return (l_xx * x + (l_xy + l_yx) * y) * x + l_yy * y * y
 
 
 def _corners(centres: np.ndarray, half: float) -> np.ndarray:
-    """The four corners of each square, shape (4 k, 2)."""
-    return _square_vertices(centres, half).reshape(-1, 2)
+    """The four corners of each square (counter-clockwise), shape (4 k, 2)."""
+    return (centres[:, None, :] + half * _SQUARE).reshape(-1, 2)
 
 
-def _cut_leaves(tree: _Quadtree, half: float) -> tuple[np.ndarray, np.ndarray]:
+@dataclass(frozen=True)
+class _Pieces:
+    """The finest undecided boxes after their tangent cuts, relative to ``p_i``.
+
+    Attributes
+    ----------
+    vertices : ndarray, shape (V, 2)
+        The non-empty pieces' vertices, counter-clockwise, one piece after another.
+    sizes : ndarray of int, shape (n,)
+        Their vertex counts (each >= 3).
+    green : ndarray, shape (6,)
+        Unit-density mass, first and second moments (xx, xy, yy) of all of them.
+    bounding : ndarray of bool, shape (P,)
+        For each of the tree's (box, constraint) pairs: whether the constraint's cut line
+        carries an edge of the box's piece.
+    """
+
+    vertices: np.ndarray
+    sizes: np.ndarray
+    green: np.ndarray
+    bounding: np.ndarray
+
+
+def _cut_leaves(tree: _Quadtree) -> _Pieces:
     """Each finest undecided box cut by the tangent half-planes of its undecided constraints.
 
-    Returns padded polygons (u, K, 2) whose padding repeats the first vertex (so the
-    padding adds zero-length edges), and their vertex counts (u,), 0 where the cut leaves
-    nothing.
+    A tangent ``f(c) + g . d`` ranges over ``f(c) -+ h (|g_x| + |g_y|)`` on the box: one
+    that stays positive cuts nothing (the box is undecided only through its curvature
+    term) and one that stays negative cuts everything, so only the rest are applied. Each
+    box is cut by its first such constraint in closed form (a square and one line); the
+    few with more (near the cell's corners) are then cut by the others in rounds.
+
+    A polygon is kept in slots (u, W) with a mask of the slots that hold a vertex; a cut
+    doubles the slots (every edge emits its start, if kept, then its crossing, if any).
     """
-    centres = tree.leaf_centres
-    undecided = tree.leaf_undecided
-    count = len(centres)
-    rounds = int(undecided.sum(axis=1).max(initial=0))
-    polygons = _square_vertices(centres, half) - centres[:, None, :]  # about each centre
-    sizes = np.full(count, 4, dtype=np.intp)
+    centres, half = tree.leaf_centres, tree.leaf_half
+    box, value, gx, gy = tree.pair_box, tree.pair_value, tree.pair_gx, tree.pair_gy
+    bounding = np.zeros(len(box), dtype=bool)
+    reach = (half * (1 + _TIE)) * (np.abs(gx) + np.abs(gy))
+    emptied = np.zeros(len(centres), dtype=bool)
+    emptied[box[value < -reach]] = True
+    active = np.flatnonzero((value <= reach) & ~emptied.take(box))  # still sorted by box
+    cut = np.zeros(len(centres), dtype=bool)
+    cut[box.take(active)] = True
+    whole = centres[~(cut | emptied)]
+    # Boxes the tangents leave whole: squares, as the kept ones.
+    area, n = 4 * half * half, len(whole)
+    x, y = whole[:, 0], whole[:, 1]
+    green = area * np.array([n, x.sum(), y.sum(), x @ x + n * half * half / 3, x @ y,
+                             y @ y + n * half * half / 3])
+    vertices = [_corners(whole, half)]
+    sizes = [np.full(n, 4, dtype=np.intp)]
+    count = len(centres) - n - int(np.count_nonzero(emptied))
     if count == 0:
-        return np.zeros((0, 4, 2)), sizes
-    # The j-th undecided constraint of every box, j = 0 .. rounds - 1 (a no-op if none).
-    order = np.argsort(~undecided, axis=1, kind="stable")[:, :rounds]
-    has = np.take_along_axis(undecided, order, axis=1)
-    value = np.take_along_axis(tree.leaf_value, order, axis=1)
-    gx = np.take_along_axis(tree.leaf_gx, order, axis=1)
-    gy = np.take_along_axis(tree.leaf_gy, order, axis=1)
-    polygons = _widened(polygons, 4 + rounds)
-    for j in range(rounds):
-        # Half-plane value + gx dx + gy dy >= 0, only on the boxes with a j-th constraint.
-        rows = np.flatnonzero(has[:, j])
-        width = 4 + j
-        clipped, sizes[rows] = _clip(polygons[rows, :width], sizes[rows], value[rows, j],
-                                     gx[rows, j], gy[rows, j])
-        polygons[rows, : width + 1] = clipped
-        polygons[rows, width + 1 :] = clipped[:, :1]
-    return polygons + centres[:, None, :], sizes
+        return _Pieces(vertices[0], sizes[0], green, bounding)
+    centres = centres[cut]
+    box = (np.cumsum(cut) - 1).take(box.take(active))  # index among the cut boxes
+    value, gx, gy = value.take(active), gx.take(active), gy.take(active)
+    first = np.empty(len(box), dtype=bool)  # each box's first cut
+    first[0] = True
+    np.not_equal(box[1:], box[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    multi = np.zeros(count, dtype=bool)
+    multi[box[~first]] = True
 
-
-def _widened(polygons: np.ndarray, width: int) -> np.ndarray:
-    """Padded polygons (u, K, 2) padded further to ``width`` vertices (a new array)."""
-    extra = np.repeat(polygons[:, :1], width - polygons.shape[1], axis=1)
-    return np.concatenate([polygons, extra], axis=1)
-
-
-def _clip(polygons: np.ndarray, sizes: np.ndarray, value: np.ndarray, gx: np.ndarray,
-          gy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Convex polygons (u, K, 2), padded with their first vertex, cut by one half-plane each.
-
-    Keeps ``value + gx x + gy y >= 0``; returns (u, K + 1, 2) polygons, padded the same
-    way, and their vertex counts (0 when nothing is left).
-    """
-    u, k, _ = polygons.shape
-    start = polygons
-    end = np.roll(polygons, -1, axis=1)  # the padding makes the last real edge close it
-    s0 = value[:, None] + gx[:, None] * start[..., 0] + gy[:, None] * start[..., 1]
-    s1 = value[:, None] + gx[:, None] * end[..., 0] + gy[:, None] * end[..., 1]
-    real = np.arange(k)[None, :] < sizes[:, None]
-    keep_start = real & (s0 >= 0)
-    crosses = real & ((s0 >= 0) != (s1 >= 0))
+    # Round 0 in closed form: each edge k of the square emits its start corner (if kept)
+    # and then its crossing with the line (if any), slots 2k and 2k + 1.
+    corner_x, corner_y = half * _SQUARE[:, 0], half * _SQUARE[:, 1]
+    v, lx, ly = value.take(starts), gx.take(starts), gy.take(starts)
+    s = v[:, None] + lx[:, None] * corner_x + ly[:, None] * corner_y  # (u, 4)
+    kept = s >= 0
+    after = s.take(_NEXT, axis=1)
+    crosses = kept != (after >= 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(crosses, s0 / (s0 - s1), 0.0)
-    cut = start + t[..., None] * (end - start)
-    # Each edge emits its start (if kept) and then its crossing point (if any), in order.
-    points = np.stack([start, cut], axis=2).reshape(u, 2 * k, 2)
-    emitted = np.stack([keep_start, crosses], axis=2).reshape(u, 2 * k)
+        t = np.where(crosses, s / (s - after), 0.0)
+    px = np.empty((count, 8))
+    py = np.empty((count, 8))
+    emitted = np.empty((count, 8), dtype=bool)
+    px[:, 0::2], px[:, 1::2] = corner_x, corner_x + t * (corner_x[_NEXT] - corner_x)
+    py[:, 0::2], py[:, 1::2] = corner_y, corner_y + t * (corner_y[_NEXT] - corner_y)
+    emitted[:, 0::2], emitted[:, 1::2] = kept, crosses
+    # A lone cut bounds its piece along a segment where its line crosses the box's
+    # interior, or runs along one of its edges.
+    ax, ay = np.abs(lx), np.abs(ly)
+    bounding[active.take(starts)] = ~multi & (
+        (np.abs(v) < (half * (1 - _TIE)) * (ax + ay)) | (np.minimum(ax, ay) <= _TIE * (ax + ay)))
+
+    rows = np.flatnonzero(multi)
+    if len(rows):
+        px, py, emitted = _cut_again(px, py, emitted, rows, box, first, value, gx, gy, half,
+                                     active, bounding)
+    emitted &= (emitted.sum(axis=1) >= 3)[:, None]  # fewer than 3 points: nothing left
+    px += centres[:, :1]
+    py += centres[:, 1:]
+    green += _green(px, py, emitted)
+    vertices.append(np.stack([px, py], axis=-1)[emitted])
+    sizes.append(emitted.sum(axis=1))
+    sizes = np.concatenate(sizes)
+    return _Pieces(np.concatenate(vertices), sizes[sizes > 0], green, bounding)
+
+
+def _cut_again(px, py, emitted, rows, box, first, value, gx, gy, half, active, bounding):
+    """The boxes ``rows`` with more than one cut: the rest of their cuts, round by round
+    (a box without a j-th cut gets the line ``1 >= 0``, which keeps everything), and which
+    of their constraints bound their final pieces (two distinct vertices on the line).
+    Returns the slots of every box, as wide as the widest; fills ``bounding`` in place."""
+    rank = np.arange(len(box)) - np.maximum.accumulate(np.where(first, np.arange(len(box)), 0))
+    where = np.full(len(px), -1)
+    where[rows] = np.arange(len(rows))
+    mx, my, me = px.take(rows, axis=0), py.take(rows, axis=0), emitted.take(rows, axis=0)
+    rounds = int(rank.max())
+    for j in range(1, rounds + 1):
+        picked = np.flatnonzero(rank == j)
+        at = where.take(box.take(picked))
+        line = np.zeros((3, len(rows)))
+        line[0] = 1.0
+        line[0, at], line[1, at], line[2, at] = (value.take(picked), gx.take(picked),
+                                                 gy.take(picked))
+        mx, my, me = _cut_slots(mx, my, me, *line)
+        if j < rounds:
+            mx, my, me = _compacted(mx, my, me)
+    me &= (me.sum(axis=1) >= 3)[:, None]
+    picked = np.flatnonzero(where.take(box) >= 0)
+    at = where.take(box.take(picked))
+    fx, fy, fe = mx.take(at, axis=0), my.take(at, axis=0), me.take(at, axis=0)
+    lv, lx, ly = (value.take(picked)[:, None], gx.take(picked)[:, None],
+                  gy.take(picked)[:, None])
+    reach = half * (np.abs(lx) + np.abs(ly))
+    on_line = fe & (np.abs(lv + lx * fx + ly * fy) <= _TIE * (np.abs(lv) + reach))
+    along = lx * fy - ly * fx
+    span = (np.max(np.where(on_line, along, -np.inf), axis=1)
+            - np.min(np.where(on_line, along, np.inf), axis=1))
+    bounding[active.take(picked)] = span > _TIE * reach[:, 0]
+    width = max(mx.shape[1], 8)
+    slots = np.zeros((len(px), width)), np.zeros((len(px), width)), np.zeros((len(px), width),
+                                                                           dtype=bool)
+    for out, single, again in zip(slots, (px, py, emitted), (mx, my, me), strict=True):
+        out[:, :8] = single
+        out[rows, : again.shape[1]] = again
+        out[rows, again.shape[1]:] = 0
+    return slots
+
+
+def _cut_slots(x: np.ndarray, y: np.ndarray, emitted: np.ndarray, value: np.ndarray,
+               gx: np.ndarray, gy: np.ndarray):
+    """Polygons in slots (u, W) cut by the half-planes ``value + gx x + gy y >= 0`` (u,):
+    the new slots (u, 2 W), x, y and mask. A polygon of fewer than 3 vertices is nothing."""
+    emitted = emitted & (emitted.sum(axis=1) >= 3)[:, None]
+    last = _last_slots(emitted)
+    x, y = x.ravel().take(last), y.ravel().take(last)
+    ring = _NEXT_OF[x.shape[1]]
+    s = value[:, None] + gx[:, None] * x + gy[:, None] * y
+    inside = s >= 0
+    after = s.take(ring, axis=1)
+    # Never along a zero-length edge (s is the same at both ends), nor in an empty row.
+    crosses = (inside != (after >= 0)) & emitted.any(axis=1)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(crosses, s / (s - after), 0.0)
+    u, w = x.shape
+    out_x, out_y = np.empty((u, 2 * w)), np.empty((u, 2 * w))
+    out = np.empty((u, 2 * w), dtype=bool)
+    out_x[:, 0::2], out_x[:, 1::2] = x, x + t * (x.take(ring, axis=1) - x)
+    out_y[:, 0::2], out_y[:, 1::2] = y, y + t * (y.take(ring, axis=1) - y)
+    out[:, 0::2], out[:, 1::2] = emitted & inside, crosses
+    return out_x, out_y, out
+
+
+def _compacted(x: np.ndarray, y: np.ndarray, emitted: np.ndarray):
+    """The same polygons in as few slots as they need: their vertices first, in order."""
+    u, w = emitted.shape
     slot = np.cumsum(emitted, axis=1) - 1
-    new_sizes = slot[:, -1] + 1
-    out = np.empty((u, k + 1, 2))
-    rows, cols = np.nonzero(emitted)
-    out[rows, slot[rows, cols]] = points[rows, cols]
-    new_sizes = np.where(new_sizes >= 3, new_sizes, 0)
-    first = np.where(new_sizes[:, None] > 0, out[:, 0], 0.0)
-    pad = np.arange(k + 1)[None, :] >= new_sizes[:, None]
-    out[pad] = np.repeat(first, k + 1 - new_sizes, axis=0)
-    return out, new_sizes
+    width = max(1, int(slot[:, -1].max()) + 1)
+    index = np.flatnonzero(emitted)
+    target = (index // w) * width + slot.ravel().take(index)
+    out_x, out_y = np.zeros(u * width), np.zeros(u * width)
+    out = np.zeros(u * width, dtype=bool)
+    out_x[target], out_y[target], out[target] = x.ravel().take(index), y.ravel().take(index), True
+    return out_x.reshape(u, width), out_y.reshape(u, width), out.reshape(u, width)
 
 
-def _flatten(polygons: np.ndarray, sizes: np.ndarray) -> np.ndarray:
-    """The real vertices of padded polygons (u, K, 2) as one (V, 2) array."""
-    if polygons.size == 0:
-        return np.zeros((0, 2))
-    real = np.arange(polygons.shape[1])[None, :] < sizes[:, None]
-    return polygons[real]
+def _last_slots(emitted: np.ndarray) -> np.ndarray:
+    """For each slot (u, W), the flat index of the last slot at or before it (cyclically)
+    that holds a vertex; a row with none is its first slot repeated (one point: no edge)."""
+    u, w = emitted.shape
+    slots = np.where(emitted, np.arange(w), -1)
+    np.maximum.accumulate(slots, axis=1, out=slots)
+    slots = np.where(slots < 0, slots[:, -1:], slots)
+    return np.maximum(slots, 0) + (np.arange(u) * w)[:, None]
 
 
-def _soup(tree: _Quadtree, pieces: np.ndarray, counts: np.ndarray,
-          offset: np.ndarray) -> PolygonSoup:
+class _NextIndex(dict):
+    """``_NEXT_OF[k]``: the index of each slot's successor in a ring of k slots."""
+
+    def __missing__(self, k: int) -> np.ndarray:
+        self[k] = np.roll(np.arange(k), -1)
+        return self[k]
+
+
+_NEXT_OF = _NextIndex()
+
+
+def _green(x: np.ndarray, y: np.ndarray, emitted: np.ndarray) -> np.ndarray:
+    """Unit-density moments (6,) of the polygons in slots ``x, y, emitted`` (u, W): mass,
+    first (x, y) and second (xx, xy, yy) moments, by Green's theorem over their edges (the
+    terms of :func:`~anicov.geometry.moments.edge_terms`, summed)."""
+    last = _last_slots(emitted)
+    x0, y0 = x.ravel().take(last), y.ravel().take(last)
+    ring = _NEXT_OF[x.shape[1]]
+    x1, y1 = x0.take(ring, axis=1), y0.take(ring, axis=1)
+    cross = x0 * y1 - x1 * y0
+    sx, sy = x0 + x1, y0 + y1
+    # x0^2 + x0 x1 + x1^2 = (x0 + x1)^2 - x0 x1 (both >= (x0^2 + x1^2) / 2: no cancellation)
+    # and x0 y1 + 2 x0 y0 + 2 x1 y1 + x1 y0 = (x0 + x1)(y0 + y1) + x0 y0 + x1 y1.
+    return np.array([
+        float(cross.sum()) / 2,
+        float(np.vdot(sx, cross)) / 6,
+        float(np.vdot(sy, cross)) / 6,
+        float(np.vdot(sx * sx - x0 * x1, cross)) / 12,
+        float(np.vdot(sx * sy + x0 * y0 + x1 * y1, cross)) / 24,
+        float(np.vdot(sy * sy - y0 * y1, cross)) / 12,
+    ])
+
+
+def _soup(tree: _Quadtree, cut: _Pieces, offset: np.ndarray) -> PolygonSoup:
     """The kept squares and the non-empty cut boxes as one soup, shifted by ``offset``."""
-    squares = [_square_vertices(c, h).reshape(-1, 2)
-               for c, h in zip(tree.kept_centres, tree.kept_half, strict=True)]
-    vertices = np.concatenate([*squares, _flatten(pieces, counts)]) + offset
-    kept = sum(len(c) for c in tree.kept_centres)
-    sizes = np.concatenate([np.full(kept, 4, dtype=np.intp), counts[counts > 0]])
-    return PolygonSoup(vertices, sizes)
+    squares = (tree.kept_centres[:, None, :]
+               + tree.kept_half[:, None, None] * _SQUARE).reshape(-1, 2)
+    sizes = np.concatenate([np.full(len(tree.kept_centres), 4, dtype=np.intp), cut.sizes])
+    return PolygonSoup(np.concatenate([squares, cut.vertices]) + offset, sizes)
 
 
-def _moments(density: Density, tree: _Quadtree, pieces: np.ndarray, counts: np.ndarray,
+def _moments(density: Density, tree: _Quadtree, cut: _Pieces,
              own: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """Mass, first moment (2,) and second moment (2, 2) about ``own`` of the cell.
 
-    The kept squares and the padded cut boxes (u, K, 2) are relative to ``own``.
+    The kept squares and the pieces are relative to ``own``.
     """
     if not isinstance(density, UniformDensity):
-        soup = _soup(tree, pieces, counts, own)
+        soup = _soup(tree, cut, own)
         if soup.count == 0:
             return 0.0, np.zeros(2), np.zeros((2, 2))
         moments = density.moments(soup, origins=np.broadcast_to(own, (soup.count, 2)))
         return (float(moments.mass.sum()), moments.first.sum(axis=0),
                 moments.second.sum(axis=0))
-    mass, first, second = 0.0, np.zeros(2), np.zeros((2, 2))
-    for centres, half in zip(tree.kept_centres, tree.kept_half, strict=True):
-        area = 4 * half * half
-        mass += area * len(centres)
-        first += area * centres.sum(axis=0)
-        second += area * (centres.T @ centres + len(centres) * half * half / 3 * np.eye(2))
-    if len(pieces):
-        x0, y0 = pieces[..., 0], pieces[..., 1]
-        x1, y1 = np.roll(x0, -1, axis=1), np.roll(y0, -1, axis=1)
-        m, fx, fy, sxx, sxy, syy = (float(np.sum(t)) for t in edge_terms(x0, y0, x1, y1))
-        mass += m
-        first += (fx, fy)
-        second += ((sxx, sxy), (sxy, syy))
+    centres, half = tree.kept_centres, tree.kept_half
+    area = 4 * half * half
+    weighted = centres * area[:, None]
+    mass, (fx, fy), (sxx, sxy, syy) = cut.green[0], cut.green[1:3], cut.green[3:]
+    mass += float(area.sum())
+    first = np.array([fx, fy]) + weighted.sum(axis=0)
+    spread = float(np.sum(area * half * half)) / 3
+    second = weighted.T @ centres + spread * np.eye(2) + np.array([[sxx, sxy], [sxy, syy]])
     value = density.value
     return value * mass, value * first, value * second

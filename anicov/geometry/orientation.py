@@ -40,6 +40,8 @@ import numpy as np
 
 from .sensor import Sensor
 
+_CANCELLED = 1e-12  # a consensus state this short has no direction (see consensus_orientation)
+
 
 def metric_derivative(sensor: Sensor) -> np.ndarray:
     """``dL/dtheta`` at the sensor's orientation, shape (2, 2), 1/(m^2 rad)."""
@@ -81,11 +83,19 @@ def optimal_orientation(sensor: Sensor, second: np.ndarray) -> float:
 
 def axis_difference(target_rad: float, current_rad: float) -> float:
     """``target - current`` wrapped into ``[-pi/2, pi/2)``: the shortest turn between axes."""
-    return (target_rad - current_rad + math.pi / 2) % math.pi - math.pi / 2
+    turn = (target_rad - current_rad + math.pi / 2) % math.pi - math.pi / 2
+    # ``x % pi`` of a tiny negative x rounds to pi itself (``-1e-17 % pi == pi``): that is
+    # the turn -pi/2, not +pi/2.
+    return turn - math.pi if turn >= math.pi / 2 else turn
 
 
 def turn_toward(current_rad: float, target_rad: float, max_step_rad: float) -> float:
-    """One rate-limited step from ``current`` toward the axis ``target``, radians."""
+    """One rate-limited step from ``current`` toward the axis ``target``, radians.
+
+    ``max_step_rad`` >= 0 is the largest turn allowed.
+    """
+    if not max_step_rad >= 0:
+        raise ValueError(f"max_step_rad: expected a number >= 0, got {max_step_rad!r}")
     step = axis_difference(target_rad, current_rad)
     return current_rad + min(max(step, -max_step_rad), max_step_rad)
 
@@ -103,8 +113,12 @@ def consensus_update(own: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
 
 
 def consensus_orientation(state: np.ndarray, fallback_rad: float) -> float:
-    """The orientation a consensus state points at, radians (``fallback`` if it is 0)."""
+    """The orientation a consensus state points at, radians (``fallback`` if it is 0).
+
+    A state is a mean of unit vectors, so one of norm below ``1e-12`` is 0 but for
+    rounding (two perpendicular axes give ``(0, 6e-17)``): it points nowhere.
+    """
     x, y = np.asarray(state, dtype=float).tolist()
-    if x == 0 and y == 0:
+    if math.hypot(x, y) <= _CANCELLED:
         return fallback_rad
     return 0.5 * math.atan2(y, x)

@@ -12,7 +12,7 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-from anicov.config_errors import ConfigError
+from anicov.fields import InputError
 
 from .config import builtin_studies, load_study
 
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``anicov study``."""
     try:
         config = load_study(args.study)
-    except ConfigError as exc:
+    except InputError as exc:
         print(f"anicov study: {exc}", file=sys.stderr)
         return 2
     from .runner import results_document, run_study

@@ -20,10 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from anicov.config_errors import ConfigError
+from anicov.fields import PROSE as check
+from anicov.fields import InputError, density_to_dict, sensor_to_dict
 from anicov.geometry import ConvexRegion, Sensor
-
-from . import fields
 
 LAWS = ("lloyd", "euler")
 ORIENTATIONS = ("fixed", "optimise")
@@ -155,11 +154,11 @@ class StudyConfig:
         out: dict[str, Any] = {"name": self.name, "description": self.description,
                                "region": ([list(v) for v in self.region_vertices]
                                           or self.region.to_list()),
-                               "density": fields.density_to_dict(self.density)}
+                               "density": density_to_dict(self.density)}
         if self.sensor is not None:
-            out["sensor"] = fields.sensor_to_dict(self.sensor)
+            out["sensor"] = sensor_to_dict(self.sensor)
         else:
-            out["sensors"] = [fields.sensor_to_dict(s) for s in self.sensors]
+            out["sensors"] = [sensor_to_dict(s) for s in self.sensors]
         if self.resolution is not None:
             out["resolution"] = self.resolution
         out["agents"] = agents
@@ -204,120 +203,120 @@ def read_study_text(source: str | Path) -> tuple[str, str]:
         try:
             return path.read_text(encoding="utf-8"), str(path)
         except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"study: cannot read {source!r}: "
-                              f"{getattr(exc, 'strerror', None) or exc}") from None
+            raise InputError(f"study: cannot read {source!r}: "
+                             f"{getattr(exc, 'strerror', None) or exc}") from None
     names = builtin_studies()
     if source not in names:
-        raise ConfigError(f"study: expected a built-in study ({', '.join(names)}) or a .toml "
-                          f"file, got {source!r}")
+        raise InputError(f"study: expected a built-in study ({', '.join(names)}) or a .toml "
+                         f"file, got {source!r}")
     text = resources.files("anicov").joinpath("studies", f"{source}.toml").read_text("utf-8")
     return text, source
 
 
 def parse_study_text(text: str, label: str = "study") -> StudyConfig:
-    """Parse TOML text and validate it (:class:`ConfigError` on the first bad field)."""
+    """Parse TOML text and validate it (:class:`InputError` on the first bad field)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{label}: not valid TOML ({exc})") from None
+        raise InputError(f"{label}: not valid TOML ({exc})") from None
     return parse_study(data)
 
 
 def parse_study(data: Mapping) -> StudyConfig:
     """Validate a decoded study table."""
-    source = fields.table(data, "")
-    fields.check_keys(source, "", required=("name", "region", "density", "agents", "law",
-                                            "tolerance", "max_steps"),
-                      optional=tuple(k for k in TOP_LEVEL_KEYS))
-    name = fields.string(source["name"], "name")
+    source = check.mapping(data, "")
+    check.keys(source, "", required=("name", "region", "density", "agents", "law",
+                                     "tolerance", "max_steps"),
+               optional=tuple(k for k in TOP_LEVEL_KEYS))
+    name = check.text(source["name"], "name")
     if not NAME_PATTERN.match(name):
-        raise ConfigError(f"name: expected letters, digits, '.', '_' or '-' (it names the "
-                          f"output folder), got {name!r}")
-    description = fields.string(source.get("description", ""), "description")
-    region = fields.region(source["region"], "region")
-    region_vertices = fields.points(source["region"], "region")
-    density = fields.density(source["density"], "density")
+        raise InputError(f"name: expected letters, digits, '.', '_' or '-' (it names the "
+                         f"output folder), got {name!r}")
+    description = check.text(source.get("description", ""), "description")
+    region = check.region(source["region"], "region")
+    region_vertices = check.points(source["region"], "region")
+    density = check.density(source["density"], "density")
 
     sweep = None
     if "sweep" in source:
-        raw = fields.sequence(source["sweep"], "sweep", min_length=1)
-        sweep = tuple(fields.integer(v, f"sweep[{i}]", minimum=1) for i, v in enumerate(raw))
+        raw = check.sequence(source["sweep"], "sweep", min_length=1)
+        sweep = tuple(check.integer(v, f"sweep[{i}]", minimum=1) for i, v in enumerate(raw))
         if len(set(sweep)) != len(sweep):
-            raise ConfigError(f"sweep: expected distinct numbers of agents, got {list(sweep)}")
+            raise InputError(f"sweep: expected distinct numbers of agents, got {list(sweep)}")
 
     agents = _agents(source["agents"], region, sweep)
 
     if ("sensor" in source) == ("sensors" in source):
-        raise ConfigError("sensor: expected exactly one of 'sensor' (shared by all agents) "
-                          "or 'sensors' (one per agent), got "
-                          + ("both" if "sensor" in source else "neither"))
+        raise InputError("sensor: expected exactly one of 'sensor' (shared by all agents) "
+                         "or 'sensors' (one per agent), got "
+                         + ("both" if "sensor" in source else "neither"))
     orientation, comparison = _orientation(source, sweep)
     turning = orientation == "optimise" or comparison
     sensor, sensors, resolution = None, None, None
     if "sensor" in source:
-        sensor = fields.sensor(source["sensor"], "sensor")
+        sensor = check.sensor(source["sensor"], "sensor")
         if "resolution" in source and not turning:
-            raise ConfigError("resolution: only used with 'sensors' (the general case) or "
-                              "orientation = \"optimise\"; a shared 'sensor' with fixed "
-                              "orientations is computed exactly")
+            raise InputError("resolution: only used with 'sensors' (the general case) or "
+                             "orientation = \"optimise\"; a shared 'sensor' with fixed "
+                             "orientations is computed exactly")
     else:
         if sweep is not None:
-            raise ConfigError("sensors: one sensor per agent cannot go with 'sweep' (N "
-                              "varies); use a shared 'sensor'")
-        raw = fields.sequence(source["sensors"], "sensors", min_length=1)
+            raise InputError("sensors: one sensor per agent cannot go with 'sweep' (N "
+                             "varies); use a shared 'sensor'")
+        raw = check.sequence(source["sensors"], "sensors", min_length=1)
         if len(raw) != agents.n:
-            raise ConfigError(f"sensors: expected one per agent ({agents.n}), got {len(raw)}")
-        sensors = tuple(fields.sensor(s, f"sensors[{i}]") for i, s in enumerate(raw))
+            raise InputError(f"sensors: expected one per agent ({agents.n}), got {len(raw)}")
+        sensors = tuple(check.sensor(s, f"sensors[{i}]") for i, s in enumerate(raw))
     if sensors is not None or turning:
         if "resolution" in source:
-            resolution = fields.number(source["resolution"], "resolution", positive=True)
+            resolution = check.number(source["resolution"], "resolution", positive=True)
         else:
             xmin, ymin, xmax, ymax = region.bounds
             resolution = DEFAULT_RESOLUTION_FRACTION * max(xmax - xmin, ymax - ymin)
 
-    law = fields.string(source["law"], "law", choices=LAWS)
+    law = check.text(source["law"], "law", choices=LAWS)
     gain = dt_s = None
     if law == "euler":
         for key in ("gain", "dt_s"):
             if key not in source:
-                raise ConfigError(f"{key}: required field is missing (law = \"euler\")")
-        gain = fields.number(source["gain"], "gain", positive=True)
-        dt_s = fields.number(source["dt_s"], "dt_s", positive=True)
+                raise InputError(f"{key}: required field is missing (law = \"euler\")")
+        gain = check.number(source["gain"], "gain", positive=True)
+        dt_s = check.number(source["dt_s"], "dt_s", positive=True)
         if gain * dt_s > 1:
-            raise ConfigError(f"dt_s: expected gain * dt_s <= 1 (an Euler step must not "
-                              f"overshoot the centroid), got {gain} * {dt_s} = {gain * dt_s}")
+            raise InputError(f"dt_s: expected gain * dt_s <= 1 (an Euler step must not "
+                             f"overshoot the centroid), got {gain} * {dt_s} = {gain * dt_s}")
     else:
         for key in ("gain", "dt_s"):
             if key in source:
-                raise ConfigError(f"{key}: only used with law = \"euler\" (law = \"lloyd\" "
-                                  "jumps to the centroid)")
+                raise InputError(f"{key}: only used with law = \"euler\" (law = \"lloyd\" "
+                                 "jumps to the centroid)")
     gain_theta = _gain_theta(source, law, orientation, comparison)
-    tolerance = fields.number(source["tolerance"], "tolerance", positive=True)
-    max_steps = fields.integer(source["max_steps"], "max_steps", minimum=1)
+    tolerance = check.number(source["tolerance"], "tolerance", positive=True)
+    max_steps = check.integer(source["max_steps"], "max_steps", minimum=1)
     tolerance_theta = None
     if "tolerance_theta_rad" in source:
         if not turning:
-            raise ConfigError("tolerance_theta_rad: only used with orientation = \"optimise\" "
-                              "or orientation_comparison = true (fixed orientations do not "
-                              "turn)")
-        tolerance_theta = fields.number(source["tolerance_theta_rad"], "tolerance_theta_rad",
-                                        positive=True)
+            raise InputError("tolerance_theta_rad: only used with orientation = \"optimise\" "
+                             "or orientation_comparison = true (fixed orientations do not "
+                             "turn)")
+        tolerance_theta = check.number(source["tolerance_theta_rad"], "tolerance_theta_rad",
+                                       positive=True)
     elif turning:
         tolerance_theta = tolerance / region.diameter
     common = None
     if "common_orientations" in source:
         if not comparison:
-            raise ConfigError("common_orientations: only used with orientation_comparison = "
-                              "true")
+            raise InputError("common_orientations: only used with orientation_comparison = "
+                             "true")
         if sensor is None:
-            raise ConfigError("common_orientations: only used with a shared 'sensor' (every "
-                              "agent turned to one common orientation), not with 'sensors'")
-        common = fields.integer(source["common_orientations"], "common_orientations",
-                                minimum=1, maximum=360)
+            raise InputError("common_orientations: only used with a shared 'sensor' (every "
+                             "agent turned to one common orientation), not with 'sensors'")
+        common = check.integer(source["common_orientations"], "common_orientations",
+                               minimum=1, maximum=360)
     elif comparison and sensor is not None:
         common = DEFAULT_COMMON_ORIENTATIONS
-    isotropic = fields.boolean(source.get("isotropic_comparison", False),
-                               "isotropic_comparison")
+    isotropic = check.boolean(source.get("isotropic_comparison", False),
+                              "isotropic_comparison")
     return StudyConfig(name, description, region, density, sensor, sensors, resolution,
                        agents, sweep, law, gain, dt_s, tolerance, max_steps, isotropic,
                        tuple(map(tuple, region_vertices.tolist())), orientation, gain_theta,
@@ -326,16 +325,16 @@ def parse_study(data: Mapping) -> StudyConfig:
 
 def _orientation(source: Mapping, sweep: tuple[int, ...] | None) -> tuple[str, bool]:
     """(``orientation``, ``orientation_comparison``) of a study table."""
-    comparison = fields.boolean(source.get("orientation_comparison", False),
-                                "orientation_comparison")
+    comparison = check.boolean(source.get("orientation_comparison", False),
+                               "orientation_comparison")
     if comparison and sweep is not None:
-        raise ConfigError("orientation_comparison: cannot go with 'sweep' (N varies); compare "
-                          "one set of starts at a time")
+        raise InputError("orientation_comparison: cannot go with 'sweep' (N varies); compare "
+                         "one set of starts at a time")
     if "orientation" in source and comparison:
-        raise ConfigError("orientation: not used with orientation_comparison = true (it runs "
-                          "both 'fixed' and 'optimise'); remove one")
-    orientation = fields.string(source.get("orientation", "fixed"), "orientation",
-                                choices=ORIENTATIONS)
+        raise InputError("orientation: not used with orientation_comparison = true (it runs "
+                         "both 'fixed' and 'optimise'); remove one")
+    orientation = check.text(source.get("orientation", "fixed"), "orientation",
+                             choices=ORIENTATIONS)
     return orientation, comparison
 
 
@@ -346,64 +345,64 @@ def _gain_theta(source: Mapping, law: str, orientation: str, comparison: bool) -
         if "gain_theta_1_s" not in source:
             why = ("orientation_comparison = true" if comparison
                    else "orientation = \"optimise\"")
-            raise ConfigError(f"gain_theta_1_s: required field is missing (law = \"euler\" "
-                              f"with {why}: k_theta of theta_dot = -k_theta dH/dtheta, "
-                              "rad/s per (cost/rad))")
-        return fields.number(source["gain_theta_1_s"], "gain_theta_1_s", positive=True)
+            raise InputError(f"gain_theta_1_s: required field is missing (law = \"euler\" "
+                             f"with {why}: k_theta of theta_dot = -k_theta dH/dtheta, "
+                             "rad/s per (cost/rad))")
+        return check.number(source["gain_theta_1_s"], "gain_theta_1_s", positive=True)
     if "gain_theta_1_s" in source:
         if law != "euler":
-            raise ConfigError("gain_theta_1_s: only used with law = \"euler\" (law = "
-                              "\"lloyd\" turns each sensor straight to its cell's best "
-                              "orientation)")
-        raise ConfigError("gain_theta_1_s: only used with orientation = \"optimise\" or "
-                          "orientation_comparison = true (orientation = \"fixed\" holds "
-                          "theta)")
+            raise InputError("gain_theta_1_s: only used with law = \"euler\" (law = "
+                             "\"lloyd\" turns each sensor straight to its cell's best "
+                             "orientation)")
+        raise InputError("gain_theta_1_s: only used with orientation = \"optimise\" or "
+                         "orientation_comparison = true (orientation = \"fixed\" holds "
+                         "theta)")
     return None
 
 
 def _agents(value: Any, region: ConvexRegion, sweep: tuple[int, ...] | None) -> AgentsConfig:
-    source = fields.table(value, "agents")
-    fields.check_keys(source, "agents",
-                      optional=("n", "seed", "start_box", "initial_positions"))
+    source = check.mapping(value, "agents")
+    check.keys(source, "agents",
+               optional=("n", "seed", "start_box", "initial_positions"))
     has_box, has_list = "start_box" in source, "initial_positions" in source
     if has_box == has_list:
-        raise ConfigError("agents.start_box: expected exactly one of 'start_box' (random "
-                          "starts) or 'initial_positions', got "
-                          + ("both" if has_box else "neither"))
+        raise InputError("agents.start_box: expected exactly one of 'start_box' (random "
+                         "starts) or 'initial_positions', got "
+                         + ("both" if has_box else "neither"))
     n = None
     if "n" in source:
-        n = fields.integer(source["n"], "agents.n", minimum=1)
+        n = check.integer(source["n"], "agents.n", minimum=1)
         if sweep is not None:
-            raise ConfigError("agents.n: not used with 'sweep' (the sweep gives N); remove one")
+            raise InputError("agents.n: not used with 'sweep' (the sweep gives N); remove one")
     if has_list:
         if sweep is not None:
-            raise ConfigError("agents.initial_positions: cannot go with 'sweep' (N varies); "
-                              "use 'start_box'")
+            raise InputError("agents.initial_positions: cannot go with 'sweep' (N varies); "
+                             "use 'start_box'")
         if "seed" in source:
-            raise ConfigError("agents.seed: only used with 'start_box' (random starts)")
-        positions = fields.agent_positions(source["initial_positions"],
-                                           "agents.initial_positions", region)
+            raise InputError("agents.seed: only used with 'start_box' (random starts)")
+        positions = check.positions(source["initial_positions"],
+                                    "agents.initial_positions", region)
         if n is not None and n != len(positions):
-            raise ConfigError(f"agents.n: expected {len(positions)} (the number of "
-                              f"initial_positions), got {n}")
+            raise InputError(f"agents.n: expected {len(positions)} (the number of "
+                             f"initial_positions), got {n}")
         positions.setflags(write=False)
         return AgentsConfig(len(positions), None, None, positions)
     if "seed" not in source:
-        raise ConfigError("agents.seed: required field is missing (random starts need a seed)")
-    seed = fields.integer(source["seed"], "agents.seed", minimum=0, maximum=2**63 - 1)
+        raise InputError("agents.seed: required field is missing (random starts need a seed)")
+    seed = check.integer(source["seed"], "agents.seed", minimum=0, maximum=2**63 - 1)
     if n is None and sweep is None:
-        raise ConfigError("agents.n: required field is missing (or give 'sweep')")
-    box = fields.points(source["start_box"], "agents.start_box", min_length=2)
+        raise InputError("agents.n: required field is missing (or give 'sweep')")
+    box = check.points(source["start_box"], "agents.start_box", min_length=2)
     if len(box) != 2:
-        raise ConfigError(f"agents.start_box: expected [[xmin, ymin], [xmax, ymax]], got "
-                          f"{len(box)} points")
+        raise InputError(f"agents.start_box: expected [[xmin, ymin], [xmax, ymax]], got "
+                         f"{len(box)} points")
     if not np.all(box[0] < box[1]):
-        raise ConfigError(f"agents.start_box: expected xmin < xmax and ymin < ymax, got "
-                          f"{box.tolist()}")
+        raise InputError(f"agents.start_box: expected xmin < xmax and ymin < ymax, got "
+                         f"{box.tolist()}")
     corners = np.array([[box[0, 0], box[0, 1]], [box[1, 0], box[0, 1]],
                         [box[1, 0], box[1, 1]], [box[0, 0], box[1, 1]]])
     if not np.all(region.contains(corners, tol=0.0)):
-        raise ConfigError(f"agents.start_box: expected a box inside the region, got "
-                          f"{box.tolist()}")
+        raise InputError(f"agents.start_box: expected a box inside the region, got "
+                         f"{box.tolist()}")
     box.setflags(write=False)
     return AgentsConfig(n, seed, box, None)

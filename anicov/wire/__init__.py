@@ -42,9 +42,13 @@ tile of its current position (its own pose as the tracker reports it, on the sam
 and at least every ``sensor_period_s`` (the agent's setting, default 0.5 s), so a
 subscriber that joins a tile (:func:`sensor_tile_wildcard`) learns the sensors there
 within that period. A robot that moves to another tile publishes on that tile's key from
-then on; a reader keeps the newest state per robot (not per key), and forgets a robot
-whose liveliness token is gone or that it has not heard from for longer than its own
-staleness limit. :func:`sensor_wildcard` subscribes to every tile (recorder, view).
+then on; a reader keeps the newest state per robot (not per key, by ``stamp_s`` then
+``seq``), and forgets a robot whose liveliness token is gone. :func:`sensor_wildcard`
+subscribes to every tile (recorder, view).
+Every agent also serves its newest state to queries on its current key (a queryable), so
+an agent that sees a robot whose sensor it lacks asks for it on
+:func:`sensor_robot_wildcard` (``anicov/{swarm}/sensor/*/*/{robot}``) instead of waiting
+for the next periodic publication.
 
 ``alive/{robot}`` is a Zenoh liveliness token (``session.liveliness().declare_token``);
 a lost agent shows as a ``SampleKind.DELETE`` sample on a liveliness subscriber.
@@ -114,7 +118,6 @@ multicast scouting disabled (explicit endpoints only).
 """
 
 from anicov.wire.drops import DropCounter
-from anicov.wire.fields import FieldError
 from anicov.wire.keys import (
     alive_key,
     alive_wildcard,
@@ -126,6 +129,7 @@ from anicov.wire.keys import (
     robot_of_key,
     sensor_key,
     sensor_key_parts,
+    sensor_robot_wildcard,
     sensor_tile_wildcard,
     sensor_wildcard,
     status_key,
@@ -174,7 +178,6 @@ __all__ = [
     "Command",
     "DropCounter",
     "Event",
-    "FieldError",
     "PoseFrame",
     "SensorState",
     "Status",
@@ -194,6 +197,7 @@ __all__ = [
     "sensor_key",
     "sensor_key_parts",
     "sensor_tile_wildcard",
+    "sensor_robot_wildcard",
     "sensor_wildcard",
     "status_key",
     "status_wildcard",

@@ -68,6 +68,11 @@ def sensor_tile_wildcard(swarm: str, tx: int, ty: int) -> str:
     )
 
 
+def sensor_robot_wildcard(swarm: str, robot: int) -> str:
+    """``anicov/{swarm}/sensor/*/*/{robot}``: robot ``robot``'s sensor state, in any tile."""
+    return _key(swarm, "sensor", "*", "*", _index(robot, "robot", MAX_ROBOT_ID))
+
+
 def sensor_wildcard(swarm: str) -> str:
     """``anicov/{swarm}/sensor/*/*/*``: the sensor states of every robot in every tile."""
     return _key(swarm, "sensor", "*", "*", "*")
@@ -116,13 +121,13 @@ def world_status_key(swarm: str) -> str:
 def _chunks(key: str, swarm: str, channel: str, count: int) -> list[str]:
     parts = str(key).split("/")
     if len(parts) != 3 + count or parts[:3] != [PREFIX, swarm, channel]:
-        raise WireError("bad_key", f"key {key!r}: expected {PREFIX}/{swarm}/{channel}/...")
+        raise WireError(f"key {key!r}: expected {PREFIX}/{swarm}/{channel}/...", kind="bad_key")
     return parts[3:]
 
 
 def _parse_index(chunk: str, key: str, maximum: int) -> int:
     if not chunk.isdigit() or not chunk.isascii() or int(chunk) > maximum:
-        raise WireError("bad_key", f"key {key!r}: {chunk!r} is not an index in [0, {maximum}]")
+        raise WireError(f"key {key!r}: {chunk!r} is not an index in [0, {maximum}]", kind="bad_key")
     return int(chunk)
 
 

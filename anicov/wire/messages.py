@@ -1,7 +1,7 @@
 """The messages of the wire contract and their msgpack codec (schemas: see :mod:`anicov.wire`).
 
 Every message is a frozen dataclass whose fields are its wire fields. Construction
-validates and normalises the fields (raising :class:`~anicov.wire.fields.FieldError`, a
+validates and normalises the fields (raising :class:`~anicov.fields.InputError`, a
 ``ValueError``); ``msg.encode()`` gives the msgpack bytes and ``Type.decode(data)`` parses
 them back, raising only :class:`WireError`.
 """
@@ -14,9 +14,9 @@ from typing import Any, ClassVar, NamedTuple, Self
 import msgpack
 import numpy as np
 
+from anicov.fields import LITERAL as f
+from anicov.fields import InputError, frozen_array
 from anicov.geometry.sensor import Sensor
-from anicov.wire import fields as f
-from anicov.wire.fields import FieldError
 
 WIRE_VERSION = 2
 MAX_PAYLOAD_BYTES = 1 << 20
@@ -33,7 +33,7 @@ MOUNT_BODY = "body"
 MOUNTS = (MOUNT_WORLD, MOUNT_TURRET, MOUNT_BODY)
 
 
-class WireError(FieldError):
+class WireError(InputError):
     """A payload that is not a valid message of the expected type.
 
     ``kind`` is one of ``"not_msgpack"``, ``"too_large"``, ``"version"``, ``"wrong_kind"``,
@@ -66,7 +66,9 @@ class _Message:
                 body[name] = value
         data = msgpack.packb(body, use_bin_type=True, default=_array_to_wire)
         if len(data) > MAX_PAYLOAD_BYTES:
-            raise WireError("too_large", f"{self.KIND}: {len(data)} bytes > {MAX_PAYLOAD_BYTES}")
+            raise WireError(
+                f"{self.KIND}: {len(data)} bytes > {MAX_PAYLOAD_BYTES}", kind="too_large"
+            )
         return data
 
     @classmethod
@@ -77,21 +79,25 @@ class _Message:
 
 def _open(data: Any, expected_kind: str | None) -> dict:
     if not isinstance(data, (bytes, bytearray, memoryview)):  # a tuple is faster than a union
-        raise WireError("bad_type", f"payload: expected bytes, got {type(data).__name__}")
+        raise WireError(f"payload: expected bytes, got {type(data).__name__}", kind="bad_type")
     if len(data) > MAX_PAYLOAD_BYTES:
-        raise WireError("too_large", f"payload: {len(data)} bytes > {MAX_PAYLOAD_BYTES}")
+        raise WireError(f"payload: {len(data)} bytes > {MAX_PAYLOAD_BYTES}", kind="too_large")
     try:
         body = msgpack.unpackb(data, raw=False, strict_map_key=True)
     except Exception as exc:  # msgpack raises many types for corrupt input
-        raise WireError("not_msgpack", f"payload: not msgpack ({type(exc).__name__})") from None
+        raise WireError(
+            f"payload: not msgpack ({type(exc).__name__})", kind="not_msgpack"
+        ) from None
     if not isinstance(body, dict):
-        raise WireError("bad_type", f"payload: expected a msgpack map, got {type(body).__name__}")
+        raise WireError(
+            f"payload: expected a msgpack map, got {type(body).__name__}", kind="bad_type"
+        )
     version = body.get("v")
     if isinstance(version, bool) or version != WIRE_VERSION:
-        raise WireError("version", f"v: expected wire version {WIRE_VERSION}, got {version!r}")
+        raise WireError(f"v: expected wire version {WIRE_VERSION}, got {version!r}", kind="version")
     kind = body.get("kind")
     if expected_kind is not None and kind != expected_kind:
-        raise WireError("wrong_kind", f"kind: expected {expected_kind!r}, got {kind!r}")
+        raise WireError(f"kind: expected {expected_kind!r}, got {kind!r}", kind="wrong_kind")
     return body
 
 
@@ -120,12 +126,12 @@ def _from_body(cls: type, body: dict) -> Any:
     try:
         for name in required:
             if name not in body:  # (checked first: the qualified name is only for the error)
-                f.require(body, name, f"{cls.KIND}.{name}")
+                f.require(body, name, cls.KIND)
         return cls(**{name: body[name] for name in fields if name in body})
     except WireError:
         raise
-    except FieldError as exc:
-        raise WireError(exc.kind, str(exc)) from None
+    except InputError as exc:
+        raise WireError(str(exc), kind=exc.kind) from None
 
 
 def decode_message(data: bytes | bytearray | memoryview) -> _Message:
@@ -134,7 +140,7 @@ def decode_message(data: bytes | bytearray | memoryview) -> _Message:
     kind = body.get("kind")
     if not isinstance(kind, str) or kind not in MESSAGE_TYPES:
         raise WireError(
-            "wrong_kind", f"kind: expected one of {sorted(MESSAGE_TYPES)}, got {kind!r}"
+            f"kind: expected one of {sorted(MESSAGE_TYPES)}, got {kind!r}", kind="wrong_kind"
         )
     return _from_body(MESSAGE_TYPES[kind], body)
 
@@ -160,7 +166,7 @@ def _poses(message: Any, optional: tuple[str, ...] = ()) -> None:
     ids = f.int_list(message.ids, f"{kind}.ids", maximum=MAX_ROBOT_ID)
     n = len(ids)
     if len(set(ids)) != n:
-        raise FieldError("bad_value", f"{kind}.ids: robot ids must be unique")
+        raise InputError(f"{kind}.ids: robot ids must be unique", kind="bad_value")
     x_m, y_m, theta_rad = (
         f.float_list(getattr(message, name), f"{kind}.{name}", length=n) for name in _POSE_FLOATS
     )
@@ -168,8 +174,8 @@ def _poses(message: Any, optional: tuple[str, ...] = ()) -> None:
     present = [name for name in optional if getattr(message, name) is not None]
     for name in present:
         floats += f.float_list(getattr(message, name), f"{kind}.{name}", length=n)
-    columns = f.frozen_array(floats, np.float64)
-    _set(message, "ids", f.frozen_array(ids, np.int64))
+    columns = frozen_array(floats, np.float64)
+    _set(message, "ids", frozen_array(ids, np.int64))
     _set(message, "x_m", columns[:n])
     _set(message, "y_m", columns[n : 2 * n])
     _set(message, "theta_rad", columns[2 * n : 3 * n])
@@ -325,11 +331,11 @@ class Command(_Message):
         for name in used:
             value = getattr(self, name)
             if value is None:
-                raise FieldError("missing_field", f"cmd.{name}: required by law {self.law!r}")
+                raise InputError(f"cmd.{name}: required by law {self.law!r}", kind="missing_field")
             _set(self, name, f.number(value, f"cmd.{name}"))
         for name in unused:
             if getattr(self, name) is not None:
-                raise FieldError("bad_value", f"cmd.{name}: not allowed with law {self.law!r}")
+                raise InputError(f"cmd.{name}: not allowed with law {self.law!r}", kind="bad_value")
         if self.sensor_theta_rad is not None:
             _set(self, "sensor_theta_rad", f.number(self.sensor_theta_rad, "cmd.sensor_theta_rad"))
 
@@ -500,7 +506,7 @@ class Event(_Message):
         _set(self, "stamp_s", f.number(self.stamp_s, "event.stamp_s"))
         _set(self, "name", f.text(self.name, "event.name", max_length=64))
         if not self.name:
-            raise FieldError("bad_value", "event.name: must not be empty")
+            raise InputError("event.name: must not be empty", kind="bad_value")
         if self.robot is not None:
             _set(self, "robot", _robot(self.robot, "event.robot"))
         _set(self, "detail", f.text(self.detail, "event.detail", max_length=65536))

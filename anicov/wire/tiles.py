@@ -14,7 +14,8 @@ from numbers import Real
 
 import numpy as np
 
-from anicov.wire import fields as f
+from anicov.fields import LITERAL as f
+from anicov.fields import InputError
 
 MAX_TILES = 4096
 
@@ -48,9 +49,8 @@ class TileGrid:
                 self, name, f.integer(getattr(self, name), f"tiles.{name}", minimum=1)
             )
         if self.nx * self.ny > MAX_TILES:
-            raise f.FieldError(
-                "bad_value",
-                f"tiles: {self.nx} x {self.ny} tiles exceed {MAX_TILES}; use a larger tile_size_m",
+            raise InputError(
+                f"tiles: {self.nx} x {self.ny} tiles exceed {MAX_TILES}; use a larger tile_size_m"
             )
 
     @classmethod

@@ -27,6 +27,7 @@ import zenoh
 
 from anicov.wire import (
     Command,
+    SensorState,
     Status,
     TruthFrame,
     WorldStatus,
@@ -38,6 +39,9 @@ from anicov.wire import (
     event_key,
     pose_key,
     pose_wildcard,
+    sensor_key,
+    sensor_tile_wildcard,
+    sensor_wildcard,
     status_key,
     status_wildcard,
     truth_key,
@@ -54,6 +58,7 @@ ROBOTS = (2, 3)
 STARTUP_S = 30.0  # interpreter start and imports on a loaded two-core machine
 DELIVERY_S = 10.0
 REFUSED_CONNECT_TIMEOUT_MS = 1000  # a refused client retries until this timeout
+QUERY_TIMEOUT_S = 2.0  # a query ends earlier, once every queryable it reached has answered
 ROUTER_ATTEMPTS = 3
 
 
@@ -157,6 +162,27 @@ def delivered(box: Inbox, key: str, payload: bytes | None = None) -> bool:
 def keep_sending(send: Callable[[], None], arrived: Callable[[], bool], what: str) -> None:
     """Call ``send`` until ``arrived`` (a lost first message must not fail the test)."""
     wait_for(lambda: (send(), arrived())[1], DELIVERY_S, what, interval_s=0.05)
+
+
+def ask(session: zenoh.Session, selector: str) -> list[tuple[str, bytes]]:
+    """``(key, payload)`` of every reply to one query (no consolidation: each one counts)."""
+    replies = session.get(selector, timeout=QUERY_TIMEOUT_S,
+                          consolidation=zenoh.ConsolidationMode.NONE)
+    return [(str(r.ok.key_expr), r.ok.payload.to_bytes()) for r in replies if r.ok is not None]
+
+
+def sensor_state(robot: int, seq: int = 0) -> bytes:
+    """An encoded :class:`SensorState` of ``robot``."""
+    return SensorState(robot=robot, seq=seq, stamp_s=0.0, a=2.0, b=1.0, c=1.0,
+                       theta_rad=0.0, mount="world").encode()
+
+
+def answer_with(*replies: tuple[str, bytes]) -> Callable[[zenoh.Query], None]:
+    """A queryable callback sending ``replies`` ``(key, payload)`` in order."""
+    def answer(query: zenoh.Query) -> None:
+        for key, payload in replies:
+            query.reply(key, payload)
+    return answer
 
 
 # -- authentication ------------------------------------------------------------------------
@@ -277,6 +303,110 @@ def test_agent_2_reads_poses_but_not_truth_or_commands(net):
     # the session hands the poses it may receive to every matching subscriber of its own,
     # the denied ``anicov/{swarm}/**`` one included; nothing else reaches it
     assert keys(swarm_spy) <= {pose_key(swarm, 1, 0)}
+
+
+# -- sensor states (general cells) ---------------------------------------------------------
+
+
+def test_agent_2s_sensor_state_reaches_agent_3_the_launcher_and_the_recorder(net):
+    swarm = net.swarm
+    own = sensor_key(swarm, 1, 1, 2)
+    boxes = {"agent-3": subscribe(net.open_as("agent-3"), sensor_tile_wildcard(swarm, 1, 1)),
+             "agent-3 every tile": subscribe(net.open_as("agent-3"), sensor_wildcard(swarm)),
+             "launcher": subscribe(net.open_as("launcher"), swarm_wildcard(swarm)),
+             "recorder": subscribe(net.open_as("recorder"), swarm_wildcard(swarm))}
+    agent_2 = net.open_as("agent-2")
+    state = sensor_state(2)
+    for who, box in boxes.items():
+        keep_sending(lambda: agent_2.put(own, state), lambda b=box: delivered(b, own, state),
+                     f"agent 2's sensor state at {who}")
+    states = [SensorState.decode(p) for k, p in boxes["agent-3"].snapshot()]
+    assert {k for k, _ in boxes["agent-3"].snapshot()} == {own}
+    assert {s.robot for s in states} == {2}
+
+
+def test_agent_2_cannot_put_agent_3s_sensor_state(net):
+    swarm = net.swarm
+    everything = subscribe(net.open_as("recorder"), swarm_wildcard(swarm))
+    sensors = subscribe(net.open_as("agent-3"), sensor_wildcard(swarm))
+    agent_2 = net.open_as("agent-2")
+    forged = [sensor_key(swarm, 1, 1, 3), sensor_key(swarm, 0, 0, 3), sensor_key(swarm, 1, 1, 0)]
+    own = sensor_key(swarm, 1, 1, 2)
+
+    def send() -> None:
+        for key in forged:  # before the legit one, on the same session (module docstring)
+            agent_2.put(key, sensor_state(2))
+        agent_2.put(own, sensor_state(2))
+
+    keep_sending(send, lambda: delivered(everything, own) and delivered(sensors, own),
+                 "agent 2's own sensor state")
+    assert keys(everything) == keys(sensors) == {own}
+
+
+def test_a_query_on_a_tile_gets_agent_2s_own_state(net):
+    swarm = net.swarm
+    own, state = sensor_key(swarm, 1, 1, 2), sensor_state(2, seq=7)
+    agent_2 = net.open_as("agent-2")
+    agent_2.declare_queryable(own, answer_with((own, state)))
+    agent_3 = net.open_as("agent-3")
+    for selector in (sensor_tile_wildcard(swarm, 1, 1), sensor_wildcard(swarm), own):
+        # the queryable is known to the router a moment after its declaration
+        replies = wait_for(lambda s=selector: ask(agent_3, s), DELIVERY_S,
+                           f"agent 2's reply to a query on {selector}")
+        assert replies == [(own, state)]
+        assert SensorState.decode(replies[0][1]).robot == 2
+    assert ask(agent_3, sensor_tile_wildcard(swarm, 0, 1)) == []  # another tile: nobody there
+
+
+def test_agent_2_cannot_answer_for_agent_3s_sensor_key(net):
+    """A queryable on agent 3's key is refused, and so is a reply with agent 3's key.
+
+    The forger's queryable replies with agent 2's own key too, which agent 2 may reply
+    with: had the router accepted the declaration, that reply would arrive.
+    """
+    swarm = net.swarm
+    theirs, own, tile = (sensor_key(swarm, 1, 1, 3), sensor_key(swarm, 1, 1, 2),
+                         sensor_tile_wildcard(swarm, 1, 1))
+    agent_3 = net.open_as("agent-3")
+    sensors = subscribe(agent_3, tile)
+    forger = net.open_as("agent-2")
+    forger.declare_queryable(theirs, answer_with((theirs, b"forged"), (own, b"forged")))
+    forger.declare_queryable(tile, answer_with((theirs, b"forged"), (own, b"forged")))
+    # the router handled both declarations before this later put of the same session
+    keep_sending(lambda: forger.put(own, b"marker"), lambda: delivered(sensors, own, b"marker"),
+                 "the forger's put after its declarations")
+    agent_2 = net.open_as("agent-2")  # its own queryable, replying for agent 3 first
+    state = sensor_state(2)
+    agent_2.declare_queryable(own, answer_with((theirs, b"forged"), (own, state)))
+    replies = []
+    wait_for(lambda: replies.extend(ask(agent_3, tile)) or (own, state) in replies,
+             DELIVERY_S, "agent 2's own reply")
+    assert set(replies) == {(own, state)}
+
+
+def test_a_rogue_without_credentials_neither_answers_nor_learns_sensor_states(net):
+    swarm = net.swarm
+    own, theirs, tile = (sensor_key(swarm, 1, 1, 2), sensor_key(swarm, 1, 1, 3),
+                         sensor_tile_wildcard(swarm, 1, 1))
+    agent_2, agent_3 = net.open_as("agent-2"), net.open_as("agent-3")
+    state = sensor_state(2)
+    agent_2.declare_queryable(own, answer_with((own, state)))
+    sensors = subscribe(agent_3, sensor_wildcard(swarm))
+    rogue = net.open(net.config(mode="peer"))  # a peer session opens even when refused
+    rogue.declare_queryable(theirs, answer_with((theirs, b"rogue")))
+    seen_by_rogue = subscribe(rogue, sensor_wildcard(swarm))
+
+    def send() -> None:
+        rogue.put(theirs, b"rogue")
+        agent_2.put(own, state)
+
+    keep_sending(send, lambda: delivered(sensors, own, state), "agent 2's sensor state")
+    assert keys(sensors) == {own}
+    assert wait_for(lambda: ask(agent_3, tile), DELIVERY_S, "agent 2's reply") == [(own, state)]
+    # the rogue hears and is answered only by itself (a session serves itself locally)
+    assert {payload for _, payload in seen_by_rogue.snapshot()} <= {b"rogue"}
+    assert {payload for _, payload in ask(rogue, tile)} <= {b"rogue"}
+    assert not rogue.info.routers_zid() and not rogue.info.peers_zid()
 
 
 # -- every role can do its job -------------------------------------------------------------

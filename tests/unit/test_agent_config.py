@@ -8,7 +8,7 @@ import math
 import pytest
 
 from agents.config import load_agent_config, parse_agent_config
-from anicov.config_errors import ConfigError
+from anicov.fields import InputError
 from anicov.geometry import GaussianMixture, Sensor
 
 BASE = {
@@ -153,29 +153,29 @@ def test_general_cells_and_orientation_control():
     ],
 )
 def test_errors_name_the_field(changes, field):
-    with pytest.raises(ConfigError, match="^" + field.replace("[", r"\[").replace("(", r"\(")):
+    with pytest.raises(InputError, match="^" + field.replace("[", r"\[").replace("(", r"\(")):
         parse(**changes)
 
 
 def test_robot_and_swarm_from_either_side():
-    with pytest.raises(ConfigError, match="^robot: required field is missing"):
+    with pytest.raises(InputError, match="^robot: required field is missing"):
         parse(cli_robot=None)
     assert parse_agent_config(dict(BASE, robot=4)).robot == 4
     assert parse(cli_swarm="s1").swarm == "s1"
     assert parse_agent_config(dict(BASE, swarm="s2"), robot=0).swarm == "s2"
-    with pytest.raises(ConfigError, match="^swarm: the file says 's2' but --swarm says 's1'"):
+    with pytest.raises(InputError, match="^swarm: the file says 's2' but --swarm says 's1'"):
         parse_agent_config(dict(BASE, swarm="s2"), robot=0, swarm="s1")
-    with pytest.raises(ConfigError, match="^--id: expected an integer >= 0"):
+    with pytest.raises(InputError, match="^--id: expected an integer >= 0"):
         parse(cli_robot=-1)
 
 
 def test_unreadable_and_invalid_files(tmp_path):
-    with pytest.raises(ConfigError, match="^agent-config: cannot read"):
+    with pytest.raises(InputError, match="^agent-config: cannot read"):
         load_agent_config(tmp_path / "missing.json", robot=0)
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
-    with pytest.raises(ConfigError, match="^agent-config: not valid JSON"):
+    with pytest.raises(InputError, match="^agent-config: not valid JSON"):
         load_agent_config(bad, robot=0)
     bad.write_text("[1, 2]")
-    with pytest.raises(ConfigError, match="expected a table/object"):
+    with pytest.raises(InputError, match="expected a table/object"):
         load_agent_config(bad, robot=0)

@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from anicov.wire import FieldError, TileGrid, TruthFrame
+from anicov.fields import InputError
+from anicov.wire import TileGrid, TruthFrame
 from tracker.camera import Camera, observe
 from tracker.config import load_tracker_config, tracker_config_from_dict
 from tracker.frames import FrameMaker
@@ -77,11 +78,11 @@ def test_missed_detections_follow_their_probability():
 
 
 def test_camera_parameters_are_validated():
-    with pytest.raises(FieldError, match="camera.miss_probability"):
+    with pytest.raises(InputError, match="camera.miss_probability"):
         Camera.covering(BOUNDS, miss_probability=1.5)
-    with pytest.raises(FieldError, match="camera.latency_s"):
+    with pytest.raises(InputError, match="camera.latency_s"):
         Camera.covering(BOUNDS, latency_s=-0.1)
-    with pytest.raises(FieldError, match="camera.frame_rate_hz"):
+    with pytest.raises(InputError, match="camera.frame_rate_hz"):
         Camera.covering(BOUNDS, frame_rate_hz=0)
 
 
@@ -207,5 +208,5 @@ def test_tracker_config_file(tmp_path):
     ],
 )
 def test_tracker_config_errors_name_the_field(change, field):
-    with pytest.raises(FieldError, match=field):
+    with pytest.raises(InputError, match=field):
         tracker_config_from_dict({**GOOD, **change})

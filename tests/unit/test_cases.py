@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from anicov.cases import cells_from_text, compute, decode_json, parse_case
-from anicov.config_errors import ConfigError
+from anicov.fields import InputError
 
 # 4 x 2 rectangle, two agents on the midline. With a = 2, b = 1, theta = 0 the solution
 # space is z = (x / 2, y); the bisector of z = (0.5, 1) and (1.5, 1) is x = 2, so each
@@ -144,18 +144,18 @@ BAD_CASES = [
 @pytest.mark.parametrize(("data", "message"), BAD_CASES,
                          ids=[m.split(":")[0] + f"-{i}" for i, (_, m) in enumerate(BAD_CASES)])
 def test_bad_input_names_the_field(data, message):
-    with pytest.raises(ConfigError) as info:
+    with pytest.raises(InputError) as info:
         compute(parse_case(data))
     assert str(info.value).startswith(message), str(info.value)
     assert "\n" not in str(info.value)
 
 
 def test_not_json_and_duplicate_keys():
-    with pytest.raises(ConfigError, match=r"^input: not valid JSON \(.*line 1, column"):
+    with pytest.raises(InputError, match=r"^input: not valid JSON \(.*line 1, column"):
         decode_json('{"region": ')
-    with pytest.raises(ConfigError, match="^region: the key appears twice"):
+    with pytest.raises(InputError, match="^region: the key appears twice"):
         decode_json('{"region": 1, "region": 2}')
-    with pytest.raises(ConfigError, match="^positions: expected a list"):
+    with pytest.raises(InputError, match="^positions: expected a list"):
         cells_from_text(json.dumps(case(positions={"x": 1})))
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from anicov.config_errors import ConfigError
+from anicov.fields import InputError
 from deploy import compose, process_configs
 from deploy.cli import main as cli
 from deploy.scenario import load_scenario
@@ -90,7 +90,7 @@ def test_cli_writes_the_folder_with_a_time_scale(tmp_path, capsys):
 
 def test_a_name_that_is_no_swarm_name_is_refused():
     bad = dataclasses.replace(load_scenario("paper-5.1"), name="has space", swarm=None)
-    with pytest.raises(ConfigError, match="set 'swarm' in the scenario"):
+    with pytest.raises(InputError, match="set 'swarm' in the scenario"):
         compose.swarm_name(bad)
 
 

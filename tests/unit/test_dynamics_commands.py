@@ -5,7 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from anicov.wire import Command, FieldError
+from anicov.fields import InputError
+from anicov.wire import Command
 from sim_world.commands import CommandTable
 from sim_world.config import load_world_config, world_config_from_dict
 
@@ -109,19 +110,19 @@ def test_world_config_defaults_and_derived_values(tmp_path):
     ],
 )
 def test_world_config_errors_name_the_field(change, field):
-    with pytest.raises(FieldError, match=field.replace("[", r"\[").replace("]", r"\]")):
+    with pytest.raises(InputError, match=field.replace("[", r"\[").replace("]", r"\]")):
         world_config_from_dict({**GOOD, **change})
 
 
 def test_world_config_file_errors(tmp_path):
-    with pytest.raises(FieldError, match="cannot read"):
+    with pytest.raises(InputError, match="cannot read"):
         load_world_config(tmp_path / "missing.json")
     (tmp_path / "bad.json").write_text("{nope")
-    with pytest.raises(FieldError, match="not valid JSON"):
+    with pytest.raises(InputError, match="not valid JSON"):
         load_world_config(tmp_path / "bad.json")
     missing = dict(GOOD)
     del missing["model"]
-    with pytest.raises(FieldError, match="world-config.model: required"):
+    with pytest.raises(InputError, match="world-config.model: required"):
         world_config_from_dict(missing)
 
 
@@ -199,6 +200,6 @@ def test_world_config_mounts():
 )
 def test_world_config_mount_errors_name_the_field(mount, field):
     robots = [{"id": 1, "x_m": 1, "y_m": 1, "mount": mount}]
-    with pytest.raises(FieldError) as info:
+    with pytest.raises(InputError) as info:
         world_config_from_dict({**GOOD, "robots": robots})
     assert field in str(info.value)

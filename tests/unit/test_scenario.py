@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from agents.config import parse_agent_config
-from anicov.config_errors import ConfigError
+from anicov.fields import InputError
 from deploy import process_configs
 from deploy.scenario import load_scenario, parse_scenario, scenario_names, scenario_path
 from sim_world.config import world_config_from_dict
@@ -103,7 +103,7 @@ def test_random_starts_are_seeded_separated_and_inside_the_box():
     ("region = [[0, 0], [1, 0], [1, 1]\n", "not valid TOML"),
 ])
 def test_a_bad_field_is_an_error_that_names_it(text, message):
-    with pytest.raises(ConfigError) as error:
+    with pytest.raises(InputError) as error:
         parse_scenario(text)
     assert message.lower() in str(error.value).lower()
 
@@ -113,12 +113,12 @@ def test_per_robot_sensors_need_one_per_robot():
                            "sensors = [{ a = 2.0, b = 1.0 }, { a = 2.0, b = 1.0, theta = 1.0 }]")
     scenario = parse_scenario(text)
     assert scenario.shared_sensor is None and scenario.sensors[1].theta == 1.0
-    with pytest.raises(ConfigError, match="sensors: expected a list of 2 sensor tables"):
+    with pytest.raises(InputError, match="sensors: expected a list of 2 sensor tables"):
         parse_scenario(text.replace(", { a = 2.0, b = 1.0, theta = 1.0 }", ""))
 
 
 def test_an_unknown_scenario_name_lists_the_shipped_ones():
-    with pytest.raises(ConfigError, match="paper-5.1"):
+    with pytest.raises(InputError, match="paper-5.1"):
         scenario_path("no-such-scenario")
 
 

@@ -70,6 +70,12 @@ def test_one_user_per_process():
     ("agent-2", "poses/0/0", False),
     ("agent-2", "truth", False),
     ("agent-2", "event", False),
+    ("agent-2", "sensor/1/1/2", True),
+    ("agent-2", "sensor/0/4/2", True),
+    ("agent-2", "sensor/1/1/3", False),
+    ("agent-2", "sensor/1/1/*", False),
+    ("world", "sensor/1/1/2", False),
+    ("tracker", "sensor/1/1/2", False),
     ("launcher", "event", True),
     ("launcher", "cmd/2", False),
     ("recorder", "event", False),
@@ -88,6 +94,11 @@ def test_who_may_publish_what(acl, user, suffix, expected):
     ("agent-2", "truth", False),
     ("agent-2", "cmd/*", False),
     ("agent-2", "**", False),
+    ("agent-2", "sensor/1/1/*", True),
+    ("agent-2", "sensor/*/*/*", True),
+    ("agent-2", "sensor/**", False),
+    ("world", "sensor/*/*/*", False),
+    ("tracker", "sensor/*/*/*", False),
     ("launcher", "**", True),
     ("recorder", "status/*", True),
 ])
@@ -98,8 +109,66 @@ def test_who_may_subscribe_to_what(acl, user, key_expr, expected):
 
 def test_a_subscription_receives_the_samples_it_covers(acl):
     assert allowed(acl, "agent-2", "egress", "put", key("poses/1/2"))
+    assert allowed(acl, "agent-2", "egress", "put", key("sensor/1/1/3"))
     assert not allowed(acl, "agent-2", "egress", "put", key("truth"))
     assert allowed(acl, "recorder", "egress", "put", key("cmd/3"))
+    for user in ("launcher", "recorder"):  # their everything covers the sensor states
+        assert allowed(acl, user, "ingress", "declare_subscriber", key("sensor/*/*/*"))
+        assert allowed(acl, user, "egress", "put", key("sensor/1/1/3"))
+
+
+@pytest.mark.parametrize("suffix, expected", [
+    ("sensor/1/1/2", True),
+    ("sensor/0/4/2", True),
+    ("sensor/1/1/3", False),
+    ("sensor/1/1/*", False),
+    ("sensor/*/*/*", False),
+    ("status/2", False),
+    ("alive/2", False),
+])
+def test_agents_answer_queries_for_their_own_sensor_keys_only(acl, suffix, expected):
+    assert allowed(acl, "agent-2", "ingress", "declare_queryable", key(suffix)) is expected
+    assert allowed(acl, "agent-2", "ingress", "reply", key(suffix)) is expected
+
+
+def test_agents_query_the_sensor_keys_and_are_asked_the_same(acl):
+    for selector in ("sensor/1/1/*", "sensor/*/*/*", "sensor/1/1/3"):
+        assert allowed(acl, "agent-2", "ingress", "query", key(selector))
+        # the router checks the queryable's egress with the query's key expression
+        assert allowed(acl, "agent-2", "egress", "query", key(selector))
+    assert allowed(acl, "agent-2", "egress", "reply", key("sensor/1/1/3"))
+    for selector in ("**", "sensor/**", "poses/*/*", "status/3", "alive/3"):
+        assert not allowed(acl, "agent-2", "ingress", "query", key(selector))
+        assert not allowed(acl, "agent-2", "egress", "query", key(selector))
+    assert not allowed(acl, "agent-2", "egress", "reply", key("status/3"))
+
+
+def test_only_agents_query_or_answer(acl):
+    for user in ("world", "tracker", "launcher", "recorder"):
+        for flow in ("ingress", "egress"):
+            for message in ("query", "reply", "declare_queryable"):
+                assert not allowed(acl, user, flow, message, key("sensor/1/1/2"))
+
+
+def test_agent_2s_sensor_rules():
+    entries = grants(SWARM, ROBOTS)["agent-2"].entries(SWARM)
+    own, every = key("sensor/*/*/2"), key("sensor/*/*/*")
+    assert own in entries[("ingress", "put")]
+    assert every in entries[("ingress", "declare_subscriber")]
+    assert every in entries[("egress", "put")]
+    assert entries[("ingress", "declare_queryable")] == (own,)
+    assert entries[("ingress", "reply")] == (own,)
+    assert entries[("egress", "query")] == (every,)
+    assert entries[("ingress", "query")] == (every,)
+    assert entries[("egress", "reply")] == (every,)
+    assert ("egress", "declare_queryable") not in entries  # not needed (module docstring)
+
+
+def test_a_queryable_grant_names_the_queries_it_receives():
+    with pytest.raises(ValueError, match="incoming_queries"):
+        Grant(queryable=(key("sensor/*/*/2"),))
+    with pytest.raises(ValueError, match="incoming_queries"):
+        Grant(incoming_queries=(key("sensor/*/*/*"),))
 
 
 def test_publishers_see_every_subscription_of_the_swarm_and_only_them(acl):
@@ -122,13 +191,15 @@ def test_liveliness_only_for_ones_own_id(acl):
         assert not allowed(acl, user, "ingress", "liveliness_token", key("alive/2"))
 
 
-def test_nothing_outside_the_swarm_and_no_queries(acl):
+def test_nothing_outside_the_swarm_no_deletes_and_queries_on_sensors_only(acl):
     assert acl["enabled"] is True and acl["default_permission"] == "deny"
-    unused = {"delete", "query", "reply", "declare_queryable"}
+    queries = {"query", "reply", "declare_queryable"}
     for rule in acl["rules"]:
         assert rule["permission"] == "allow"
         assert all(k.startswith(f"anicov/{SWARM}/") for k in rule["key_exprs"]), rule
-        assert set(rule["messages"]) <= ALL_MESSAGES - unused, rule
+        assert set(rule["messages"]) <= ALL_MESSAGES - {"delete"}, rule
+        if set(rule["messages"]) & queries:
+            assert all(k.startswith(f"anicov/{SWARM}/sensor/") for k in rule["key_exprs"]), rule
 
 
 def test_every_policy_names_existing_rules_and_one_subject(acl):

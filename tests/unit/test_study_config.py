@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from anicov.config_errors import ConfigError
+from anicov.fields import InputError
 from anicov.study.config import builtin_studies, load_study, parse_study, parse_study_text
 
 SINGLE = {
@@ -238,17 +238,17 @@ BAD = [
 @pytest.mark.parametrize(("data", "message"), BAD,
                          ids=[f"{i}-{m.split(':')[0]}" for i, (_, m) in enumerate(BAD)])
 def test_bad_field_is_named(data, message):
-    with pytest.raises(ConfigError) as info:
+    with pytest.raises(InputError) as info:
         parse_study(data)
     assert str(info.value).startswith(message), str(info.value)
 
 
 def test_bad_toml_and_unknown_study(tmp_path):
-    with pytest.raises(ConfigError, match=r"^broken\.toml: not valid TOML"):
+    with pytest.raises(InputError, match=r"^broken\.toml: not valid TOML"):
         parse_study_text("name = ", "broken.toml")
-    with pytest.raises(ConfigError, match="^study: expected a built-in study"):
+    with pytest.raises(InputError, match="^study: expected a built-in study"):
         load_study("paper-9.9")
-    with pytest.raises(ConfigError, match="^study: cannot read"):
+    with pytest.raises(InputError, match="^study: cannot read"):
         load_study(tmp_path / "missing.toml")
 
 

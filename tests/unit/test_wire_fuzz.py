@@ -8,11 +8,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from anicov.fields import LITERAL as fields
+from anicov.fields import InputError
 from anicov.wire import (
     MESSAGE_TYPES,
     WIRE_VERSION,
     Command,
-    FieldError,
     PoseFrame,
     SensorState,
     Status,
@@ -20,7 +21,6 @@ from anicov.wire import (
     WireError,
     WorldStatus,
     decode_message,
-    fields,
 )
 
 DECODERS = [decode_message, *(cls.decode for cls in MESSAGE_TYPES.values())]
@@ -163,7 +163,7 @@ def test_float_columns_hold_what_numpy_would(values, container):
     floats = fields.float_list(container(values), "x")
     assert floats == expected.tolist() and all(type(v) is float for v in floats)
     for bad in (math.nan, math.inf, -math.inf):
-        with pytest.raises(FieldError) as info:
+        with pytest.raises(InputError) as info:
             fields.float_array(container([*values, bad]), "x")
         assert info.value.kind == "not_finite"
 
@@ -178,7 +178,7 @@ def test_int_columns_are_bounded_like_numpy_would(values, minimum, maximum):
     within = all(minimum <= v <= maximum for v in values)
     try:
         array = fields.int_array(values, "ids", minimum=minimum, maximum=maximum)
-    except FieldError as exc:
+    except InputError as exc:
         assert not within and exc.kind == "bad_value"
     else:
         assert within and array.dtype == np.int64 and not array.flags.writeable

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from anicov.fields import InputError
 from anicov.wire import (
-    FieldError,
     TileGrid,
     WireError,
     alive_key,
@@ -94,11 +94,11 @@ def test_tile_of_is_relative_to_lower_left_and_clamped():
 
 
 def test_grid_refuses_bad_parameters():
-    with pytest.raises(FieldError, match="tile_size_m"):
+    with pytest.raises(InputError, match="tile_size_m"):
         TileGrid.from_bounds((0, 0, 1, 1), 0.0)
-    with pytest.raises(FieldError, match="4096"):
+    with pytest.raises(InputError, match="4096"):
         TileGrid.from_bounds((0, 0, 100, 100), 1.0)
-    with pytest.raises(FieldError, match="nx"):
+    with pytest.raises(InputError, match="nx"):
         TileGrid((0.0, 0.0), 1.0, 0, 1)
 
 

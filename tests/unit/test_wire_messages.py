@@ -7,6 +7,7 @@ import msgpack
 import numpy as np
 import pytest
 
+from anicov.fields import InputError
 from anicov.geometry import Sensor
 from anicov.wire import (
     MAX_PAYLOAD_BYTES,
@@ -14,7 +15,6 @@ from anicov.wire import (
     WIRE_VERSION,
     Command,
     Event,
-    FieldError,
     PoseFrame,
     SensorState,
     Status,
@@ -261,11 +261,11 @@ def test_decode_refuses_non_msgpack_oversized_and_non_maps():
 
 def test_command_requires_exactly_the_pair_of_its_law():
     base = {"robot": 1, "seq": 0, "stamp_s": 0.0, "pose_stamp_s": 0.0}
-    with pytest.raises(FieldError, match="cmd.vy_m_s"):
+    with pytest.raises(InputError, match="cmd.vy_m_s"):
         Command(**base, law="single_integrator", vx_m_s=1.0)
-    with pytest.raises(FieldError, match="cmd.v_m_s"):
+    with pytest.raises(InputError, match="cmd.v_m_s"):
         Command(**base, law="single_integrator", vx_m_s=1.0, vy_m_s=0.0, v_m_s=1.0)
-    with pytest.raises(FieldError, match="cmd.law"):
+    with pytest.raises(InputError, match="cmd.law"):
         Command(**base, law="car", vx_m_s=1.0, vy_m_s=0.0)
     data = _body(_examples()[4], vx_m_s=math.nan)
     with pytest.raises(WireError) as info:
@@ -465,13 +465,13 @@ def test_sensor_fields_are_checked(message, changes, kind, field):
 
 def test_sensor_state_constructor_refuses_bad_values():
     base = dict(robot=1, seq=0, stamp_s=0.0, a=1.0, b=0.5, c=1.0, theta_rad=0.0, mount="body")
-    with pytest.raises(FieldError, match="sensor.a"):
+    with pytest.raises(InputError, match="sensor.a"):
         SensorState(**{**base, "a": -1.0})
-    with pytest.raises(FieldError, match="sensor.mount"):
+    with pytest.raises(InputError, match="sensor.mount"):
         SensorState(**{**base, "mount": "gimbal"})
-    with pytest.raises(FieldError, match="sensor.consensus"):
+    with pytest.raises(InputError, match="sensor.consensus"):
         SensorState(**base, consensus=np.zeros(3))
-    with pytest.raises(FieldError, match="truth.sensor_theta_rad"):
+    with pytest.raises(InputError, match="truth.sensor_theta_rad"):
         TruthFrame(
             stamp_s=0,
             seq=0,

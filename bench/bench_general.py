@@ -1,0 +1,432 @@
+"""Benchmark of one agent's general-case cell per tick: the certified quadtree vs a raster.
+
+What a robot of a heterogeneous swarm computes every control tick: its own cell for
+unequal metrics (:func:`anicov.geometry.general_cell`) from the agents within its
+certificate radius, as the runtime will (``known`` = the agents within the cell's
+``required_radius_m``, so the cell is certified: the same as from everyone). Per scenario
+(N agents in a square, seeded uniform positions, sensors ``a ~ U[1, 3]``,
+``b ~ U[0.5, 1.5]``, ``c = 1``, ``theta ~ U[-pi, pi)``, uniform density) and per
+resolution, every agent's cell is timed (``time.perf_counter``, round-robin over the
+agents, many repeats, garbage collection off) and checked:
+
+- **measured mass error** ``|m - m_ref| / m_ref`` against a reference: the same agent's
+  cell at a much finer resolution (``--reference-resolution``), whose own rigorous bound
+  (``mass_error``, stated beside) is far below the errors measured; the method itself is
+  checked against an independent raster in ``tests/unit/test_general_cell.py``;
+- **stated bound** ``mass_error / m``, the rigorous one of the cell.
+
+Resolutions are absolute (``--resolutions``, metres) and relative to each cell's own size
+(``--fractions``: ``resolution_m = f * reach_m`` of the reference cell, which a robot would
+take from its previous tick). The finest boxes are ``side / (4 2^k)``, the largest such
+side that is at most the resolution asked for; the tables give it.
+
+**Raster alternative**, side by side in the same run: :func:`anicov.geometry.grid_partition`
+of the agent's neighbourhood only (the square of half side ``reach_m`` of the reference cell
+around it, within Q, and the same known agents), at the pixel sizes ``--grid-resolutions``;
+its mass error is measured against the same reference.
+
+``--before REV`` also times :func:`general_cell` as it is in git revision ``REV`` (e.g.
+``HEAD``) in the same run, round-robin with the current one, on the same cells.
+
+Run from the repository root::
+
+    .venv/bin/python bench/bench_general.py
+
+It prints the machine and the tables, and writes ``bench/results/general.json`` and
+``bench/results/general.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import gc
+import importlib.util
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from anicov.geometry import (
+    ConvexRegion,
+    Sensor,
+    UniformDensity,
+    general_cell,
+    grid_partition,
+    metric_floor,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS_DIR = Path(__file__).resolve().parent / "results"
+DENSITY = UniformDensity(1.0)
+TARGET_MS = 2.0
+TARGET_ERROR = 1e-3
+
+
+def make_swarm(n: int, side_m: float, seed: int):
+    """Seeded positions (n, 2) in the ``side_m`` square and heterogeneous sensors."""
+    rng = np.random.default_rng(seed)
+    positions = rng.uniform(0.0, side_m, (n, 2))
+    sensors = [Sensor(float(rng.uniform(1.0, 3.0)), float(rng.uniform(0.5, 1.5)), 1.0,
+                      float(rng.uniform(-math.pi, math.pi))) for _ in range(n)]
+    return positions, sensors
+
+
+def known_set(positions: np.ndarray, i: int, radius_m: float) -> np.ndarray:
+    """Indices of the other agents within ``radius_m`` of agent i."""
+    distance = np.linalg.norm(positions - positions[i], axis=1)
+    return np.flatnonzero((distance <= radius_m) & (np.arange(len(positions)) != i))
+
+
+class Scenario:
+    """One swarm, its certified neighbourhoods and reference cells."""
+
+    def __init__(self, n: int, side_m: float, seed: int, reference_m: float) -> None:
+        self.n, self.side_m = n, side_m
+        self.region = ConvexRegion.rectangle(side_m, side_m)
+        self.positions, self.sensors = make_swarm(n, side_m, seed)
+        self.floor = metric_floor(self.sensors)
+        certified = [self.certified(i, reference_m) for i in range(n)]
+        self.reference = [cell for _, cell, _ in certified]
+        self.reference_known = [known for known, _, _ in certified]
+
+    def cell(self, i: int, known: np.ndarray, resolution_m: float,
+             radius_m: float = math.inf, function=general_cell):
+        return function(self.sensors[i], self.region, self.positions[i],
+                        self.positions[known], [self.sensors[j] for j in known], DENSITY,
+                        self.floor, resolution_m, known_radius_m=radius_m)
+
+    def certified(self, i: int, resolution_m: float):
+        """The known set the runtime would settle on at this resolution and the cell from
+        it, certified: the smallest radius R (from the cell from everyone up) whose agents
+        give a cell that requires at most R. (Fewer agents can give a larger cell, with
+        far pieces no known agent contests, that requires more.)"""
+        everyone = np.delete(np.arange(self.n), i)
+        radius = self.cell(i, everyone, resolution_m).required_radius_m
+        while True:
+            known = known_set(self.positions, i, radius)
+            cell = self.cell(i, known, resolution_m, radius)
+            if cell.certified:
+                return known, cell, radius
+            radius = cell.required_radius_m
+
+
+def time_calls(calls: dict[str, list], repeats: int) -> dict[str, list[float]]:
+    """Milliseconds of every call of each list, round-robin over names and cells."""
+    samples = {name: [] for name in calls}
+    for fns in calls.values():  # warm-up
+        for fn in fns:
+            fn()
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(repeats):
+            for k in range(max(len(v) for v in calls.values())):
+                for name, fns in calls.items():
+                    if k < len(fns):
+                        start = time.perf_counter()
+                        fns[k]()
+                        samples[name].append(1e3 * (time.perf_counter() - start))
+    finally:
+        if enabled:
+            gc.enable()
+    return samples
+
+
+def summary(ms: list[float]) -> dict:
+    return {"median_ms": float(np.median(ms)), "p90_ms": float(np.percentile(ms, 90)),
+            "min_ms": float(np.min(ms))}
+
+
+def relative(values: list[float]) -> dict:
+    values = np.asarray(values)
+    return {"max": float(values.max()), "median": float(np.median(values))}
+
+
+def neighbourhood(scenario: Scenario, i: int, reach_m: float, pixel_m: float):
+    """Q within the square of half side ``reach_m`` (plus a pixel) around agent i."""
+    xmin, ymin, xmax, ymax = scenario.region.bounds
+    p = scenario.positions[i]
+    lo = np.maximum([xmin, ymin], p - reach_m - pixel_m)
+    hi = np.minimum([xmax, ymax], p + reach_m + pixel_m)
+    return ConvexRegion.rectangle(hi[0] - lo[0], hi[1] - lo[1], origin=lo)
+
+
+def grid_cell(scenario: Scenario, i: int, known: np.ndarray, reach_m: float, pixel_m: float):
+    """Agent i's mass from a raster of its neighbourhood (it and its known agents)."""
+    agents = np.concatenate([[i], known])
+    grid = grid_partition([scenario.sensors[j] for j in agents],
+                          neighbourhood(scenario, i, reach_m, pixel_m),
+                          scenario.positions[agents], DENSITY, resolution=pixel_m)
+    return float(grid.mass[0]), float(grid.mass_error[0])
+
+
+def load_before(rev: str):
+    """:mod:`anicov.geometry.general` as it is in git revision ``rev``, as a module."""
+    source = subprocess.run(["git", "show", f"{rev}:anicov/geometry/general.py"], cwd=ROOT,
+                            capture_output=True, text=True, check=True).stdout
+    path = Path(tempfile.mkdtemp()) / "general_before.py"
+    path.write_text(source)
+    name = "anicov.geometry._general_before"  # relative imports resolve in the package
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def run_scenario(n: int, side_m: float, *, seed: int, resolutions: list[float],
+                 fractions: list[float], grid_resolutions: list[float], repeats: int,
+                 reference_m: float, before) -> dict:
+    scenario = Scenario(n, side_m, seed, reference_m)
+    reference = scenario.reference
+    rows = []
+    settings = [("absolute", r) for r in resolutions] + [("fraction", f) for f in fractions]
+    for kind, value in settings:
+        per_cell = [value if kind == "absolute" else value * reference[i].reach_m
+                    for i in range(n)]
+        cells = [scenario.certified(i, per_cell[i]) for i in range(n)]
+        calls = {"general": [
+            (lambda i=i, known=known, res=res, radius=radius: scenario.cell(
+                i, known, res, radius))
+            for i, ((known, _, radius), res) in enumerate(zip(cells, per_cell, strict=True))]}
+        if before is not None:
+            calls["before"] = [
+                (lambda i=i, known=known, res=res, radius=radius: scenario.cell(
+                    i, known, res, radius, before.general_cell))
+                for i, ((known, _, radius), res) in enumerate(zip(cells, per_cell,
+                                                                  strict=True))]
+        samples = time_calls(calls, repeats)
+        errors = [abs(cell.mass - reference[i].mass) / reference[i].mass
+                  for i, (_, cell, _) in enumerate(cells)]
+        bounds = [cell.mass_error / cell.mass for _, cell, _ in cells]
+        row = {
+            "method": "general", "kind": kind, "value": value,
+            "resolution_m": relative([cell.resolution_m for _, cell, _ in cells]),
+            "timing": summary(samples["general"]),
+            "mass_error": relative(errors), "stated_bound": relative(bounds),
+            "known_agents": relative([len(known) for known, _, _ in cells]),
+            "required_radius_m": relative([cell.required_radius_m for _, cell, _ in cells]),
+            "samples_ms": samples["general"],
+        }
+        if before is not None:
+            old = [scenario.cell(i, known, per_cell[i], radius, before.general_cell)
+                   for i, (known, _, radius) in enumerate(cells)]
+            row["before"] = summary(samples["before"])
+            row["before_same_mass"] = float(max(abs(o.mass - c.mass) / c.mass
+                                                for o, (_, c, _) in zip(old, cells,
+                                                                        strict=True)))
+            row["before_samples_ms"] = samples["before"]
+        rows.append(row)
+    known_ref = scenario.reference_known
+    for pixel_m in grid_resolutions:
+        calls = {"grid": [(lambda i=i, pixel_m=pixel_m: grid_cell(
+            scenario, i, known_ref[i], reference[i].reach_m, pixel_m)) for i in range(n)]}
+        samples = time_calls(calls, max(1, repeats // 3))
+        results = [grid_cell(scenario, i, known_ref[i], reference[i].reach_m, pixel_m)
+                   for i in range(n)]
+        rows.append({
+            "method": "grid", "kind": "absolute", "value": pixel_m,
+            "resolution_m": {"max": pixel_m, "median": pixel_m},
+            "timing": summary(samples["grid"]),
+            "mass_error": relative([abs(m - reference[i].mass) / reference[i].mass
+                                    for i, (m, _) in enumerate(results)]),
+            "stated_bound": relative([b / m for m, b in results]),
+            "samples_ms": samples["grid"],
+        })
+    # How far the certificate reaches beyond the agents that actually cut the cell.
+    farthest = []
+    for i, cell in enumerate(reference):
+        known = known_ref[i]
+        if len(cell.neighbours):
+            gaps = np.linalg.norm(scenario.positions[known[cell.neighbours]]
+                                  - scenario.positions[i], axis=1)
+            farthest.append(float(gaps.max()))
+    certificate = {
+        "required_radius_m": relative([c.required_radius_m for c in reference]),
+        "farthest_neighbour_m": relative(farthest),
+        "ratio": relative([c.required_radius_m / f for c, f in zip(
+            [c for c in reference if len(c.neighbours)], farthest, strict=True)]),
+        "known_agents": relative([len(k) for k in known_ref]),
+        "reference_bound": relative([c.mass_error / c.mass for c in reference]),
+        "reference_resolution_m": reference[0].resolution_m,
+    }
+    return {"n": n, "side_m": side_m, "floor": scenario.floor, "rows": rows,
+            "certificate": certificate, "target": check_target(rows)}
+
+
+def check_target(rows: list[dict]) -> dict:
+    """The fastest general setting with measured max mass error <= 1e-3, against 2 ms."""
+    good = [r for r in rows if r["method"] == "general"
+            and r["mass_error"]["max"] <= TARGET_ERROR]
+    if not good:
+        return {"met": False, "detail": "no resolution reached the error target"}
+    best = min(good, key=lambda r: r["timing"]["median_ms"])
+    t = best["timing"]
+    return {"met": t["median_ms"] <= TARGET_MS, "setting": f"{best['kind']} {best['value']:g}",
+            "median_ms": t["median_ms"], "p90_ms": t["p90_ms"],
+            "p90_met": t["p90_ms"] <= TARGET_MS, "mass_error_max": best["mass_error"]["max"]}
+
+
+def machine_info() -> dict:
+    cpu = "unknown"
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            cpu = line.split(":", 1)[1].strip()
+            break
+    import scipy
+    return {"cpu": cpu, "logical_cpus": os.cpu_count(), "platform": platform.platform(),
+            "python": platform.python_version(), "numpy": np.__version__,
+            "scipy": scipy.__version__}
+
+
+def git_state() -> dict:
+    def git(*args: str) -> str:
+        try:
+            return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
+                                  check=True).stdout
+        except (OSError, subprocess.CalledProcessError):
+            return ""
+
+    status = git("status", "--porcelain", "--", ":/anicov/geometry")
+    return {"commit": git("rev-parse", "--short", "HEAD").strip() or None,
+            "geometry_uncommitted": [line[3:] for line in status.splitlines()]}
+
+
+def load_average() -> list[float]:
+    return [float(x) for x in Path("/proc/loadavg").read_text().split()[:3]]
+
+
+def format_report(report: dict) -> str:
+    m = report["machine"]
+    dirty = ", ".join(report["git"]["geometry_uncommitted"]) or "none"
+    s = report["settings"]
+    lines = [
+        "# General cell benchmark: one agent's certified cell per tick", "",
+        f"Command: `{report['command']}`  ",
+        f"Date (UTC): {report['date_utc']}; commit {report['git']['commit']}; uncommitted "
+        f"changes in anicov/geometry: {dirty}  ",
+        f"Machine: {m['cpu']}, {m['logical_cpus']} logical CPUs, {m['platform']}, Python "
+        f"{m['python']}, numpy {m['numpy']}; load average (1, 5, 15 min) at start "
+        f"{' / '.join(f'{x:.2f}' for x in m['load_start'])}, at end "
+        f"{' / '.join(f'{x:.2f}' for x in m['load_end'])}  ",
+        f"Sensors a ~ U[1, 3], b ~ U[0.5, 1.5], c = 1, theta ~ U[-pi, pi); uniform density; "
+        f"seed {s['seed']}; {s['repeats']} timed repetitions of every cell (grid: "
+        f"{max(1, s['repeats'] // 3)}), round-robin; reference resolution "
+        f"{s['reference_resolution_m']:g} m.", "",
+    ]
+    for case in report["scenarios"]:
+        c = case["certificate"]
+        lines += [
+            f"## N = {case['n']} in {case['side_m']:g} x {case['side_m']:g} m "
+            f"(metric floor {case['floor']:.3f} / m^2)", "",
+            "Every agent's cell, from the agents within its required radius (certified). "
+            "Times per cell over all agents and repetitions; errors over the agents "
+            "(measured: against the reference; bound: the cell's stated mass_error).", "",
+            "| method | resolution asked | finest box, m | median ms | p90 ms "
+            "| measured mass error max / median | stated bound max / median |"
+            + (" before: median / p90 ms |" if any("before" in r for r in case["rows"])
+               else ""),
+            "|---|---|---:|---:|---:|---|---|" + ("---:|" if any(
+                "before" in r for r in case["rows"]) else ""),
+        ]
+        for r in case["rows"]:
+            asked = (f"{r['value']:g} m" if r["kind"] == "absolute"
+                     else f"{r['value']:g} x reach")
+            res = r["resolution_m"]
+            box = (f"{res['median']:.4f}" if r["kind"] == "absolute" or r["method"] == "grid"
+                   else f"{res['median']:.4f} (median)")
+            before = ""
+            if "before" in r:
+                before = (f" {r['before']['median_ms']:.2f} / {r['before']['p90_ms']:.2f} |")
+            elif any("before" in x for x in case["rows"]):
+                before = " - |"
+            lines.append(
+                f"| {r['method']} | {asked} | {box} | {r['timing']['median_ms']:.2f} "
+                f"| {r['timing']['p90_ms']:.2f} | {r['mass_error']['max']:.1e} / "
+                f"{r['mass_error']['median']:.1e} | {r['stated_bound']['max']:.1e} / "
+                f"{r['stated_bound']['median']:.1e} |{before}")
+        t = case["target"]
+        lines += [
+            "", f"Certificate: required radius {c['required_radius_m']['median']:.2f} m "
+            f"median ({c['required_radius_m']['max']:.2f} max); the farthest agent that "
+            f"actually cuts the cell {c['farthest_neighbour_m']['median']:.2f} m median "
+            f"({c['farthest_neighbour_m']['max']:.2f} max); ratio "
+            f"{c['ratio']['median']:.1f} median ({c['ratio']['max']:.1f} max); known agents "
+            f"{c['known_agents']['median']:.0f} median ({c['known_agents']['max']:.0f} max) "
+            f"of {case['n'] - 1}. Reference: finest box {c['reference_resolution_m']:.4f} m, "
+            f"stated bound {c['reference_bound']['max']:.1e} max.", "",
+        ]
+        if "setting" in t:
+            lines.append(
+                f"Target (<= {TARGET_MS:g} ms per cell with measured mass error <= "
+                f"{TARGET_ERROR:g}): {'MET' if t['met'] else 'MISSED'} at {t['setting']}: "
+                f"median {t['median_ms']:.2f} ms, p90 {t['p90_ms']:.2f} ms "
+                f"({'within' if t['p90_met'] else 'above'} the target), max error "
+                f"{t['mass_error_max']:.1e}.")
+        else:
+            lines.append(f"Target: MISSED: {t['detail']}.")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenarios", nargs="+", default=["30:7", "60:10"],
+                        help="N:side_m pairs (default: 30:7 60:10)")
+    parser.add_argument("--resolutions", type=float, nargs="+", default=[0.1, 0.05, 0.025],
+                        help="absolute resolutions, metres (default: 0.1 0.05 0.025)")
+    parser.add_argument("--fractions", type=float, nargs="*", default=[0.125, 0.0625],
+                        help="resolutions as fractions of each cell's reach_m "
+                             "(default: 0.125 0.0625)")
+    parser.add_argument("--grid-resolutions", type=float, nargs="*",
+                        default=[0.02, 0.01, 0.005],
+                        help="raster pixel sides, metres (default: 0.02 0.01 0.005)")
+    parser.add_argument("--reference-resolution", type=float, default=0.002,
+                        help="resolution of the reference cells, metres (default: 0.002)")
+    parser.add_argument("--repeats", type=int, default=15,
+                        help="timed repetitions of every cell (default: 15)")
+    parser.add_argument("--before", default=None, metavar="REV",
+                        help="also time general_cell of this git revision (e.g. HEAD)")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--out-dir", type=Path, default=RESULTS_DIR)
+    args = parser.parse_args(argv)
+    command = " ".join([".venv/bin/python", "bench/bench_general.py",
+                        *(sys.argv[1:] if argv is None else argv)])
+    before = load_before(args.before) if args.before else None
+    load_start = load_average()
+    print(f"machine: {machine_info()['cpu']}, load average {load_start}", flush=True)
+    scenarios = []
+    for spec in args.scenarios:
+        n, side = spec.split(":")
+        scenarios.append(run_scenario(
+            int(n), float(side), seed=args.seed, resolutions=args.resolutions,
+            fractions=args.fractions, grid_resolutions=args.grid_resolutions,
+            repeats=args.repeats, reference_m=args.reference_resolution, before=before))
+    report = {
+        "command": command,
+        "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "git": git_state(),
+        "machine": {**machine_info(), "load_start": load_start, "load_end": load_average()},
+        "settings": {"seed": args.seed, "repeats": args.repeats, "before": args.before,
+                     "reference_resolution_m": args.reference_resolution,
+                     "target_ms": TARGET_MS, "target_error": TARGET_ERROR},
+        "scenarios": scenarios,
+    }
+    text = format_report(report)
+    print(text)
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    (args.out_dir / "general.json").write_text(json.dumps(report, indent=1) + "\n")
+    (args.out_dir / "general.md").write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
