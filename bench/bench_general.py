@@ -183,8 +183,8 @@ def load_before(rev: str):
 
 
 def run_scenario(n: int, side_m: float, *, seed: int, resolutions: list[float],
-                 fractions: list[float], grid_resolutions: list[float], repeats: int,
-                 reference_m: float, before) -> dict:
+                 fractions: list[float], grid_resolutions: list[float], grid_agents: int,
+                 repeats: int, reference_m: float, before) -> dict:
     scenario = Scenario(n, side_m, seed, reference_m)
     reference = scenario.reference
     rows = []
@@ -226,20 +226,23 @@ def run_scenario(n: int, side_m: float, *, seed: int, resolutions: list[float],
             row["before_samples_ms"] = samples["before"]
         rows.append(row)
     known_ref = scenario.reference_known
+    sample = np.sort(np.random.default_rng(seed).choice(n, min(grid_agents, n),
+                                                        replace=False)).tolist()
     for pixel_m in grid_resolutions:
-        calls = {"grid": [(lambda i=i, pixel_m=pixel_m: grid_cell(
-            scenario, i, known_ref[i], reference[i].reach_m, pixel_m)) for i in range(n)]}
-        samples = time_calls(calls, max(1, repeats // 3))
-        results = [grid_cell(scenario, i, known_ref[i], reference[i].reach_m, pixel_m)
-                   for i in range(n)]
+        samples, results = [], []
+        for i in sample:  # one call each: a raster this fine takes long
+            start = time.perf_counter()
+            results.append(grid_cell(scenario, i, known_ref[i], reference[i].reach_m,
+                                     pixel_m))
+            samples.append(1e3 * (time.perf_counter() - start))
         rows.append({
-            "method": "grid", "kind": "absolute", "value": pixel_m,
+            "method": "grid", "kind": "absolute", "value": pixel_m, "agents": sample,
             "resolution_m": {"max": pixel_m, "median": pixel_m},
-            "timing": summary(samples["grid"]),
+            "timing": summary(samples),
             "mass_error": relative([abs(m - reference[i].mass) / reference[i].mass
-                                    for i, (m, _) in enumerate(results)]),
+                                    for i, (m, _) in zip(sample, results, strict=True)]),
             "stated_bound": relative([b / m for m, b in results]),
-            "samples_ms": samples["grid"],
+            "samples_ms": samples,
         })
     # How far the certificate reaches beyond the agents that actually cut the cell.
     farthest = []
@@ -318,9 +321,9 @@ def format_report(report: dict) -> str:
         f"{' / '.join(f'{x:.2f}' for x in m['load_start'])}, at end "
         f"{' / '.join(f'{x:.2f}' for x in m['load_end'])}  ",
         f"Sensors a ~ U[1, 3], b ~ U[0.5, 1.5], c = 1, theta ~ U[-pi, pi); uniform density; "
-        f"seed {s['seed']}; {s['repeats']} timed repetitions of every cell (grid: "
-        f"{max(1, s['repeats'] // 3)}), round-robin; reference resolution "
-        f"{s['reference_resolution_m']:g} m.", "",
+        f"seed {s['seed']}; {s['repeats']} timed repetitions of every cell, round-robin "
+        f"(grid: one call for each of {s['grid_agents']} sampled agents); reference "
+        f"resolution {s['reference_resolution_m']:g} m.", "",
     ]
     for case in report["scenarios"]:
         c = case["certificate"]
@@ -387,8 +390,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="resolutions as fractions of each cell's reach_m "
                              "(default: 0.125 0.0625)")
     parser.add_argument("--grid-resolutions", type=float, nargs="*",
-                        default=[0.02, 0.01, 0.005],
-                        help="raster pixel sides, metres (default: 0.02 0.01 0.005)")
+                        default=[0.02, 0.01, 0.005, 0.0025],
+                        help="raster pixel sides, metres (default: 0.02 0.01 0.005 0.0025)")
+    parser.add_argument("--grid-agents", type=int, default=8,
+                        help="agents (seeded sample) rastered, one call each (default: 8)")
     parser.add_argument("--reference-resolution", type=float, default=0.002,
                         help="resolution of the reference cells, metres (default: 0.002)")
     parser.add_argument("--repeats", type=int, default=15,
@@ -409,13 +414,15 @@ def main(argv: list[str] | None = None) -> int:
         scenarios.append(run_scenario(
             int(n), float(side), seed=args.seed, resolutions=args.resolutions,
             fractions=args.fractions, grid_resolutions=args.grid_resolutions,
-            repeats=args.repeats, reference_m=args.reference_resolution, before=before))
+            grid_agents=args.grid_agents, repeats=args.repeats,
+            reference_m=args.reference_resolution, before=before))
     report = {
         "command": command,
         "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "git": git_state(),
         "machine": {**machine_info(), "load_start": load_start, "load_end": load_average()},
         "settings": {"seed": args.seed, "repeats": args.repeats, "before": args.before,
+                     "grid_agents": args.grid_agents,
                      "reference_resolution_m": args.reference_resolution,
                      "target_ms": TARGET_MS, "target_error": TARGET_ERROR},
         "scenarios": scenarios,

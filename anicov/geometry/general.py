@@ -34,7 +34,7 @@ box's misassigned area ``a_b``; with ``U`` the union of those strips and
 
 It shrinks like ``h^2`` times the curvature of the conics (``h^3`` per box, ``1/h``
 boxes); for equal metrics it is zero: the method is then exact. The measured error is
-typically 20 to 50 times smaller than the bound (``bench/bench_general.py``).
+typically 15 to 50 times smaller than the bound (``bench/bench_general.py``).
 
 Certificate. Let ``lambda`` bound from below the smallest eigenvalue of every agent's
 metric in the swarm (``metric_floor``; for a sensor ``(a, b, c)`` it is
@@ -45,10 +45,21 @@ Then an agent j with ``|p_j - p_i| > rho_i = r_i + sqrt(D_i / lambda)`` cannot c
 for every q of the computed cell,
 ``||q - p_j||^2_{L_j} >= lambda |q - p_j|^2 >= lambda (|p_j - p_i| - |q - p_i|)^2 >
 lambda (rho_i - r_i)^2 = D_i >= ||q - p_i||^2_{L_i}``. So once every agent within
-``rho_i`` (:attr:`GeneralCell.required_radius_m`) is known, the cell is the true one.
+``rho_i`` (:attr:`GeneralCell.required_radius_m`) is known, the cell is the true one. The
+radius to know is one at which the cell from the agents within it requires no more: fewer
+agents give a larger cell (with far pieces no known agent contests, for a weak metric),
+which can require more than the true cell does.
 For equal metrics ``rho_i`` is at most the ``2 R_i / min_stretch`` of
-:mod:`~anicov.geometry.local`. ``r_i`` and ``D_i`` are taken over the corners of every
-kept and undecided box, so they bound the computed cell from outside.
+:mod:`~anicov.geometry.local`. ``r_i`` and ``rho_i`` are the largest values of ``|x|`` and
+``|x| + sqrt(x^T L_i x / lambda)`` (tighter than ``r_i + sqrt(D_i / lambda)``) over every
+kept and undecided box, so they bound the computed cell from outside; both are convex, so
+the largest is at a corner of a finest undecided box (a kept box never borders the
+outside).
+
+Implementation. Each level is a flat list of (box, constraint) pairs; a box carries only
+the constraints its parent left undecided, and the tree goes down two levels per step, so
+a cell costs a few dozen numpy calls per step on arrays as long as the cell's boundary
+(``bench/bench_general.py`` has the figures).
 """
 
 from __future__ import annotations
@@ -66,11 +77,9 @@ from .sensor import Sensor
 #: Boxes per side of the coarsest level (the square around Q's bounding box); the finest
 #: boxes have side ``side / (_COARSE_BOXES 2^levels)``.
 _COARSE_BOXES = 4
-#: Levels of the quadtree not evaluated: it starts from the level below them, every box
-#: against every constraint. A child decides whatever its parent decided (see
-#: :class:`_Quadtree`), so this changes only rounding, not the cell; it saves those levels'
-#: per-call overhead.
-_SKIPPED_LEVELS = 0
+#: Their centres, row by row from the lower left, in units of their side.
+_COARSE_GRID = np.column_stack([np.tile(np.arange(_COARSE_BOXES) + 0.5, _COARSE_BOXES),
+                                np.repeat(np.arange(_COARSE_BOXES) + 0.5, _COARSE_BOXES)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,12 +177,8 @@ def general_cell(sensor: Sensor, region: ConvexRegion, own, known, known_sensors
                          f"along Q's side {side}, got {resolution_m!r}")
     levels = max(0, math.ceil(math.log2(side / (_COARSE_BOXES * resolution_m))))
     leaf_side = side / (_COARSE_BOXES * 2**levels)
-    skipped = min(levels, _SKIPPED_LEVELS)
-    count = _COARSE_BOXES * 2**skipped
-    steps = (np.arange(count) + 0.5) * (side / count)
-    centres = np.column_stack([np.tile(xmin - own[0] + steps, count),
-                               np.repeat(ymin - own[1] + steps, count)])
-    boxes = _Quadtree(constraints, centres, side / (2 * count), levels - skipped)
+    centres = _COARSE_GRID * (side / _COARSE_BOXES) + (xmin - own[0], ymin - own[1])
+    boxes = _Quadtree(constraints, centres, side / (2 * _COARSE_BOXES), levels)
     return _measure(sensor, own, density, floor, known_radius_m, constraints, boxes, leaf_side)
 
 
@@ -238,11 +243,11 @@ def general_partition(sensors, region: ConvexRegion, positions, density: Density
 
 @dataclass(frozen=True)
 class _Constraints:
-    """Quadratics ``x^T A x + b . x + e >= 0`` in ``x = q - p_i``, one row each.
+    """Quadratics ``x^T A x + b . x + e >= 0`` in ``x = q - p_i``, one column each.
 
-    ``table`` (c, 7) holds ``A_xx, A_xy, A_yy, b_x, b_y, e`` and the curvature
+    ``table`` (7, c) holds the rows ``A_xx, A_xy, A_yy, b_x, b_y, e`` and the curvature
     ``|A_xx| + 2 |A_xy| + |A_yy|``, which bounds ``|d^T A d| / h^2`` on a box. The first
-    ``agents`` rows are the known agents, the rest Q's edges.
+    ``agents`` columns are the known agents, the rest Q's edges.
     """
 
     table: np.ndarray
@@ -271,14 +276,16 @@ def _constraints(sensor: Sensor, region: ConvexRegion, own: np.ndarray, known: n
     edges[:, 3:5] = -region.normals
     edges[:, 5] = region.offsets - region.normals @ own
     table[:, 6] = np.abs(table[:, 0]) + 2 * np.abs(table[:, 1]) + np.abs(table[:, 2])
-    return _Constraints(table, agents)
+    return _Constraints(np.ascontiguousarray(table.T), agents)
 
 
-#: Relative widening of a box's bound, so that a constraint whose zero set runs along a box's
-#: edge (two agents' bisector on a grid line) leaves both boxes beside it undecided and the
-#: cut finds its edge; a wider bound is still a bound, and a child's stays within its
-#: parent's.
+#: Relative widening of a box's bound, so that a constraint whose zero set runs along a
+#: box's edge (two agents' bisector on a grid line) leaves the boxes beside it undecided and
+#: the cut finds its edge; a wider bound is still a bound, and a child's stays within its
+#: parent's. Also the tolerance, relative to the box, of "on the cut line".
 _TIE = 1e-9
+
+
 def _descendants(depth: int) -> np.ndarray:
     """Centres of a box's 4^depth descendants ``depth`` levels down, row by row from the
     lower left, in units of their half side: shape (4^depth, 2)."""
@@ -320,7 +327,7 @@ class _Quadtree:
     def __init__(self, constraints: _Constraints, centres: np.ndarray, half: float,
                  levels: int) -> None:
         table = constraints.table
-        count = len(table)
+        count = table.shape[1]
         kept_x, kept_y, kept_sizes = [], [], []
         cx, cy = centres[:, 0].copy(), centres[:, 1].copy()
         # The first level: every box against every constraint.
@@ -328,7 +335,7 @@ class _Quadtree:
         row = np.tile(np.arange(count), len(cx))
         while True:
             x, y = cx.take(box), cy.take(box)
-            a_xx, a_xy, a_yy, b_x, b_y, e, curvature = table.take(row, axis=0).T
+            a_xx, a_xy, a_yy, b_x, b_y, e, curvature = (column.take(row) for column in table)
             u = a_xx * x + a_xy * y
             v = a_xy * x + a_yy * y
             gx, gy = 2 * u + b_x, 2 * v + b_y
@@ -346,22 +353,24 @@ class _Quadtree:
                 kept_y.append(cy[inside])
                 kept_sizes.append((len(kept_x[-1]), half))
             going = np.flatnonzero(undecided & split.take(box))  # none of them is out
-            box = (np.cumsum(split) - 1).take(box.take(going))
+            index = np.zeros(len(cx), dtype=np.intp)
+            index[split] = np.arange(np.count_nonzero(split))
             row = row.take(going)
             cx, cy = cx[split], cy[split]
             if levels == 0 or len(cx) == 0:
+                box = index.take(box.take(going))
                 value, gx, gy = value.take(going), gx.take(going), gy.take(going)
                 break
-            # Down two levels at once where the boxes carry about one constraint each (near
-            # the finest level): fewer, longer numpy calls; one where they carry many. The
-            # boxes of a skipped level are not classified, only their children, which
-            # decide whatever they would have: the cell is the same.
-            depth = 2 if levels >= 2 and len(row) <= 1.5 * len(cx) else 1
+            # Down two levels at once (one first if their number is odd): fewer, longer
+            # numpy calls. The boxes of a skipped level are not classified, only their
+            # children, which decide whatever they would have: the cell is the same.
+            depth = 2 - levels % 2
             levels -= depth
             offsets = _CHILDREN[depth]
             half /= 2**depth
-            box = (len(offsets) * box[:, None] + np.arange(len(offsets))).ravel()
-            row = np.repeat(row, len(offsets))
+            k = len(offsets)
+            box = ((k * index).take(box.take(going))[:, None] + np.arange(k)).ravel()
+            row = np.repeat(row, k)
             cx = (cx[:, None] + half * offsets[:, 0]).ravel()
             cy = (cy[:, None] + half * offsets[:, 1]).ravel()
         self.kept_centres = (np.column_stack([np.concatenate(kept_x), np.concatenate(kept_y)])
@@ -383,7 +392,7 @@ def _measure(sensor: Sensor, own: np.ndarray, density: Density, floor: float,
     # Misassigned area of each finest box: strips of the quadratic constraints it cuts
     # (none for a straight one; the whole box where a curved one has no gradient).
     gx, gy = tree.pair_gx, tree.pair_gy
-    curvature = constraints.table[:, 6].take(tree.pair_row)
+    curvature = constraints.table[6].take(tree.pair_row)
     full = 4 * half * half
     with np.errstate(divide="ignore", invalid="ignore"):
         strip = (4 * math.sqrt(2) * half**3) * curvature / np.sqrt(gx * gx + gy * gy)
@@ -475,46 +484,37 @@ def _cut_leaves(tree: _Quadtree) -> _Pieces:
     A tangent ``f(c) + g . d`` ranges over ``f(c) -+ h (|g_x| + |g_y|)`` on the box: one
     that stays positive cuts nothing (the box is undecided only through its curvature
     term) and one that stays negative cuts everything, so only the rest are applied. Each
-    box is cut by its first such constraint in closed form (a square and one line); the
-    few with more (near the cell's corners) are then cut by the others in rounds.
+    box is cut by its first such constraint in closed form (a square and one line; a box
+    with none gets ``1 >= 0``, which keeps it whole); the few with more (near the cell's
+    corners) are then cut by the others in rounds.
 
     A polygon is kept in slots (u, W) with a mask of the slots that hold a vertex; a cut
     doubles the slots (every edge emits its start, if kept, then its crossing, if any).
     """
     centres, half = tree.leaf_centres, tree.leaf_half
     box, value, gx, gy = tree.pair_box, tree.pair_value, tree.pair_gx, tree.pair_gy
+    count = len(centres)
     bounding = np.zeros(len(box), dtype=bool)
-    reach = (half * (1 + _TIE)) * (np.abs(gx) + np.abs(gy))
-    emptied = np.zeros(len(centres), dtype=bool)
-    emptied[box[value < -reach]] = True
-    active = np.flatnonzero((value <= reach) & ~emptied.take(box))  # still sorted by box
-    cut = np.zeros(len(centres), dtype=bool)
-    cut[box.take(active)] = True
-    whole = centres[~(cut | emptied)]
-    # Boxes the tangents leave whole: squares, as the kept ones.
-    area, n = 4 * half * half, len(whole)
-    x, y = whole[:, 0], whole[:, 1]
-    green = area * np.array([n, x.sum(), y.sum(), x @ x + n * half * half / 3, x @ y,
-                             y @ y + n * half * half / 3])
-    vertices = [_corners(whole, half)]
-    sizes = [np.full(n, 4, dtype=np.intp)]
-    count = len(centres) - n - int(np.count_nonzero(emptied))
     if count == 0:
-        return _Pieces(vertices[0], sizes[0], green, bounding)
-    centres = centres[cut]
-    box = (np.cumsum(cut) - 1).take(box.take(active))  # index among the cut boxes
-    value, gx, gy = value.take(active), gx.take(active), gy.take(active)
-    first = np.empty(len(box), dtype=bool)  # each box's first cut
-    first[0] = True
+        return _Pieces(np.zeros((0, 2)), np.zeros(0, dtype=np.intp), np.zeros(6), bounding)
+    reach = (half * (1 + _TIE)) * (np.abs(gx) + np.abs(gy))
+    emptied = np.zeros(count, dtype=bool)
+    emptied[box[value < -reach]] = True
+    active = np.flatnonzero(np.abs(value) <= reach)  # the others cut nothing or everything
+    box, value, gx, gy = box.take(active), value.take(active), gx.take(active), gy.take(active)
+    first = np.ones(len(box), dtype=bool)  # each box's first cut
     np.not_equal(box[1:], box[:-1], out=first[1:])
     starts = np.flatnonzero(first)
     multi = np.zeros(count, dtype=bool)
     multi[box[~first]] = True
+    # A box without a cut (its tangents all keep it) gets the line 1 >= 0.
+    at = box.take(starts)
+    v, lx, ly = np.ones(count), np.zeros(count), np.zeros(count)
+    v[at], lx[at], ly[at] = value.take(starts), gx.take(starts), gy.take(starts)
 
     # Round 0 in closed form: each edge k of the square emits its start corner (if kept)
     # and then its crossing with the line (if any), slots 2k and 2k + 1.
     corner_x, corner_y = half * _SQUARE[:, 0], half * _SQUARE[:, 1]
-    v, lx, ly = value.take(starts), gx.take(starts), gy.take(starts)
     s = v[:, None] + lx[:, None] * corner_x + ly[:, None] * corner_y  # (u, 4)
     kept = s >= 0
     after = s.take(_NEXT, axis=1)
@@ -529,45 +529,43 @@ def _cut_leaves(tree: _Quadtree) -> _Pieces:
     emitted[:, 0::2], emitted[:, 1::2] = kept, crosses
     # A lone cut bounds its piece along a segment where its line crosses the box's
     # interior, or runs along one of its edges.
-    ax, ay = np.abs(lx), np.abs(ly)
-    bounding[active.take(starts)] = ~multi & (
-        (np.abs(v) < (half * (1 - _TIE)) * (ax + ay)) | (np.minimum(ax, ay) <= _TIE * (ax + ay)))
+    ax, ay = np.abs(lx.take(at)), np.abs(ly.take(at))
+    bounding[active.take(starts)] = ~multi.take(at) & (
+        (np.abs(v.take(at)) < (half * (1 - _TIE)) * (ax + ay))
+        | (np.minimum(ax, ay) <= _TIE * (ax + ay)))
 
     rows = np.flatnonzero(multi)
     if len(rows):
         px, py, emitted = _cut_again(px, py, emitted, rows, box, first, value, gx, gy, half,
                                      active, bounding)
-    emitted &= (emitted.sum(axis=1) >= 3)[:, None]  # fewer than 3 points: nothing left
+    emitted &= ~emptied[:, None] & (_counts(emitted) >= 3)[:, None]  # (< 3: nothing)
+    bounding[active] &= ~emptied.take(box)
     px += centres[:, :1]
     py += centres[:, 1:]
-    green += _green(px, py, emitted)
-    vertices.append(np.stack([px, py], axis=-1)[emitted])
-    sizes.append(emitted.sum(axis=1))
-    sizes = np.concatenate(sizes)
-    return _Pieces(np.concatenate(vertices), sizes[sizes > 0], green, bounding)
+    counts = _counts(emitted).astype(np.intp)
+    vertices = np.empty((int(counts.sum()), 2))
+    vertices[:, 0], vertices[:, 1] = px[emitted], py[emitted]
+    return _Pieces(vertices, counts[counts > 0], _green(px, py, emitted), bounding)
 
 
 def _cut_again(px, py, emitted, rows, box, first, value, gx, gy, half, active, bounding):
     """The boxes ``rows`` with more than one cut: the rest of their cuts, round by round
     (a box without a j-th cut gets the line ``1 >= 0``, which keeps everything), and which
     of their constraints bound their final pieces (two distinct vertices on the line).
-    Returns the slots of every box, as wide as the widest; fills ``bounding`` in place."""
+    Returns the slots of every box; fills ``bounding`` in place."""
     rank = np.arange(len(box)) - np.maximum.accumulate(np.where(first, np.arange(len(box)), 0))
     where = np.full(len(px), -1)
     where[rows] = np.arange(len(rows))
     mx, my, me = px.take(rows, axis=0), py.take(rows, axis=0), emitted.take(rows, axis=0)
-    rounds = int(rank.max())
-    for j in range(1, rounds + 1):
+    for j in range(1, int(rank.max()) + 1):
         picked = np.flatnonzero(rank == j)
         at = where.take(box.take(picked))
         line = np.zeros((3, len(rows)))
         line[0] = 1.0
         line[0, at], line[1, at], line[2, at] = (value.take(picked), gx.take(picked),
                                                  gy.take(picked))
-        mx, my, me = _cut_slots(mx, my, me, *line)
-        if j < rounds:
-            mx, my, me = _compacted(mx, my, me)
-    me &= (me.sum(axis=1) >= 3)[:, None]
+        mx, my, me = _compacted(*_cut_slots(mx, my, me, *line))
+    me &= (_counts(me) >= 3)[:, None]
     picked = np.flatnonzero(where.take(box) >= 0)
     at = where.take(box.take(picked))
     fx, fy, fe = mx.take(at, axis=0), my.take(at, axis=0), me.take(at, axis=0)
@@ -579,32 +577,34 @@ def _cut_again(px, py, emitted, rows, box, first, value, gx, gy, half, active, b
     span = (np.max(np.where(on_line, along, -np.inf), axis=1)
             - np.min(np.where(on_line, along, np.inf), axis=1))
     bounding[active.take(picked)] = span > _TIE * reach[:, 0]
-    width = max(mx.shape[1], 8)
-    slots = np.zeros((len(px), width)), np.zeros((len(px), width)), np.zeros((len(px), width),
-                                                                           dtype=bool)
-    for out, single, again in zip(slots, (px, py, emitted), (mx, my, me), strict=True):
-        out[:, :8] = single
-        out[rows, : again.shape[1]] = again
-        out[rows, again.shape[1]:] = 0
-    return slots
+    width = mx.shape[1]
+    if width > 8:  # (more than four cuts of one box)
+        pad = ((0, 0), (0, width - 8))
+        px, py, emitted = np.pad(px, pad), np.pad(py, pad), np.pad(emitted, pad)
+    for out, again in zip((px, py, emitted), (mx, my, me), strict=True):
+        out[rows, :width] = again
+        out[rows, width:] = 0
+    return px, py, emitted
 
 
 def _cut_slots(x: np.ndarray, y: np.ndarray, emitted: np.ndarray, value: np.ndarray,
                gx: np.ndarray, gy: np.ndarray):
     """Polygons in slots (u, W) cut by the half-planes ``value + gx x + gy y >= 0`` (u,):
     the new slots (u, 2 W), x, y and mask. A polygon of fewer than 3 vertices is nothing."""
-    emitted = emitted & (emitted.sum(axis=1) >= 3)[:, None]
+    count = _counts(emitted)
+    emitted = emitted & (count >= 3)[:, None]
+    u, w = x.shape
+    # Each slot without a vertex repeats the last one before it: zero-length edges.
     last = _last_slots(emitted)
     x, y = x.ravel().take(last), y.ravel().take(last)
-    ring = _NEXT_OF[x.shape[1]]
+    ring = _NEXT_OF[w]
     s = value[:, None] + gx[:, None] * x + gy[:, None] * y
     inside = s >= 0
     after = s.take(ring, axis=1)
     # Never along a zero-length edge (s is the same at both ends), nor in an empty row.
-    crosses = (inside != (after >= 0)) & emitted.any(axis=1)[:, None]
+    crosses = (inside != (after >= 0)) & (count >= 3)[:, None]
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(crosses, s / (s - after), 0.0)
-    u, w = x.shape
     out_x, out_y = np.empty((u, 2 * w)), np.empty((u, 2 * w))
     out = np.empty((u, 2 * w), dtype=bool)
     out_x[:, 0::2], out_x[:, 1::2] = x, x + t * (x.take(ring, axis=1) - x)
@@ -624,6 +624,12 @@ def _compacted(x: np.ndarray, y: np.ndarray, emitted: np.ndarray):
     out = np.zeros(u * width, dtype=bool)
     out_x[target], out_y[target], out[target] = x.ravel().take(index), y.ravel().take(index), True
     return out_x.reshape(u, width), out_y.reshape(u, width), out.reshape(u, width)
+
+
+def _counts(emitted: np.ndarray) -> np.ndarray:
+    """Vertices per row of slots (u, W), as int8 (W < 128): a product with ones, which is
+    several times faster than a boolean sum along the short axis."""
+    return emitted.view(np.int8) @ np.ones(emitted.shape[1], dtype=np.int8)
 
 
 def _last_slots(emitted: np.ndarray) -> np.ndarray:
@@ -690,13 +696,13 @@ def _moments(density: Density, tree: _Quadtree, cut: _Pieces,
         moments = density.moments(soup, origins=np.broadcast_to(own, (soup.count, 2)))
         return (float(moments.mass.sum()), moments.first.sum(axis=0),
                 moments.second.sum(axis=0))
-    centres, half = tree.kept_centres, tree.kept_half
+    x, y, half = tree.kept_centres[:, 0], tree.kept_centres[:, 1], tree.kept_half
     area = 4 * half * half
-    weighted = centres * area[:, None]
-    mass, (fx, fy), (sxx, sxy, syy) = cut.green[0], cut.green[1:3], cut.green[3:]
-    mass += float(area.sum())
-    first = np.array([fx, fy]) + weighted.sum(axis=0)
-    spread = float(np.sum(area * half * half)) / 3
-    second = weighted.T @ centres + spread * np.eye(2) + np.array([[sxx, sxy], [sxy, syy]])
+    ax, ay = area * x, area * y
+    spread = float(area @ (half * half)) / 3  # int d d^T over a square: h^2 / 3 of its area
+    m, fx, fy, sxx, sxy, syy = (cut.green + [float(area.sum()), float(ax.sum()), float(ay.sum()),
+                                             float(ax @ x) + spread, float(ax @ y),
+                                             float(ay @ y) + spread]).tolist()
     value = density.value
-    return value * mass, value * first, value * second
+    return (value * m, np.array([value * fx, value * fy]),
+            np.array([[value * sxx, value * sxy], [value * sxy, value * syy]]))

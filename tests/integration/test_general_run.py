@@ -6,7 +6,8 @@
   the cells' stated cost bound.
 - remark-4 (the Sec. 5.1 set-up on turrets from theta = 0): the agents turn their own
   sensors, and the swarm ends below the cost of the best common fixed orientation of
-  that set-up (the paper's theta = -pi/2, see ``anicov study remark-4``).
+  that set-up (the paper's theta = -pi/2, see ``anicov study remark-4``), with
+  orientations no common one reaches.
 """
 
 from __future__ import annotations
@@ -73,5 +74,8 @@ def test_remark_4_turrets_end_below_the_best_common_fixed_orientation(tmp_path):
                      CENTRAL_TOLERANCE_M, 100_000)
     assert summary["final_cost"] + summary["final_cost_error"] < fixed.final_cost, (
         summary, fixed.final_cost)
+    # the optimum mixes orientations (the study's: three strips along x, one across), which
+    # no common orientation reaches
     turned = np.array(list(summary["final_orientations"].values()))
-    assert np.all(np.abs(turned) > 0.1), summary["final_orientations"]
+    axes = (turned + np.pi / 2) % np.pi - np.pi / 2
+    assert np.ptp(np.abs(axes)) > 1.0, summary["final_orientations"]

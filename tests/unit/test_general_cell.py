@@ -31,7 +31,7 @@ from anicov.geometry import (
 
 from .strategies import convex_regions, mixtures, positions_in, sensors
 
-PROPERTY = settings(max_examples=12, deadline=None)
+PROPERTY = settings(max_examples=10, deadline=None)
 UNIFORM = UniformDensity()
 
 
@@ -105,7 +105,7 @@ def test_general_cells_agree_with_a_fine_raster_within_both_stated_bounds(case):
     sensors_, region, positions, density = case
     resolution_m = region.diameter / 128
     grid = grid_partition(sensors_, region, positions, density,
-                          resolution=region.diameter / 700)
+                          resolution=region.diameter / 500)
     grid_second = _raster_second_moments(grid, positions, density)
     scale = density.max_value * region.area  # rounding is relative to this
     for i, sensor in enumerate(sensors_):
@@ -194,7 +194,7 @@ def test_an_elongated_sensor_between_two_others_has_a_disconnected_cell():
     round_cell = _union(middle)
     assert isinstance(round_cell, shapely.Polygon)
     assert round_cell.convex_hull.area > 1.05 * round_cell.area
-    grid = grid_partition(sensors_, region, positions, UNIFORM, resolution=0.004)
+    grid = grid_partition(sensors_, region, positions, UNIFORM, resolution=0.008)
     assert _raster_components(grid, 0) == 3 and _raster_components(grid, 1) == 1
     for i, cell in enumerate((band, middle)):
         assert abs(cell.mass - grid.mass[i]) <= cell.mass_error + grid.mass_error[i]

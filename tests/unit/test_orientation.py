@@ -74,7 +74,11 @@ def test_optimal_orientation_minimises_the_cell_cost_over_a_dense_sweep(sensor, 
     best = optimal_orientation(sensor, second)
     assert abs(best - sensor.theta) <= math.pi / 2 + 1e-12  # the nearest representative
     sweep = np.linspace(-math.pi / 2, math.pi / 2, 3601)
-    costs = [_cost(sensor, theta, second) for theta in sweep]
+    # trace(L(theta) M) = d_a e_a^T M e_a + d_b e_b^T M e_b, e_a = (cos, sin), e_b = (-sin, cos).
+    d_a, d_b = (sensor.c / sensor.a) ** 2, (sensor.c / sensor.b) ** 2
+    cos, sin = np.cos(sweep), np.sin(sweep)
+    along = cos * cos * second[0, 0] + 2 * cos * sin * second[0, 1] + sin * sin * second[1, 1]
+    costs = d_a * along + d_b * (np.trace(second) - along)
     at_best = _cost(sensor, best, second)
     scale = np.abs(sensor.L).max() * np.abs(second).max()
     assert at_best <= min(costs) + 1e-12 * scale
@@ -153,12 +157,14 @@ def test_orientation_consensus_agrees_on_a_connected_graph(graph, data):
     thetas = [data.draw(st.floats(-np.pi, np.pi)) for _ in graph]
     states = [consensus_state(t) for t in thetas]
     np.testing.assert_allclose(consensus_state(thetas[0] + math.pi), states[0], atol=1e-12)
-    for _ in range(800):
+    for _ in range(400):
         states = [consensus_update(states[i], np.array([states[j] for j in graph[i]]))
                   for i in range(len(graph))]
     states = np.array(states)
+    # Each step shrinks the disagreement by the second eigenvalue of the averaging matrix,
+    # at most ~0.95 on these graphs (a path of 8): 0.95^400 ~ 1e-9 of the start's.
     np.testing.assert_allclose(states, np.broadcast_to(states.mean(axis=0), states.shape),
-                               atol=1e-8)
+                               atol=1e-7)
     assume(np.linalg.norm(states[0]) > 1e-3)  # opposite axes can cancel: no common axis
     headings = [consensus_orientation(s, 0.0) for s in states]
     assert all(abs(axis_difference(h, headings[0])) <= 1e-6 for h in headings)
