@@ -303,7 +303,11 @@ class Checks:
                 if isinstance(item, list | tuple | np.ndarray):
                     raise InputError(f"{name}: expected a flat list, got {self.found(item)}",
                                      kind="bad_shape")
-            items = [self._scalar(item, name, integral) for item in items]
+            # (A loop, not a comprehension: its closure would cost every call cells.)
+            converted = []
+            for item in items:
+                converted.append(self._scalar(item, name, integral))
+            items = converted
         if length is not None and count != length:
             raise InputError(f"{name}: expected {length} entries, got {count}",
                              kind="bad_shape")

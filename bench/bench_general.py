@@ -16,9 +16,9 @@ agents, many repeats, garbage collection off) and checked:
 - **stated bound** ``mass_error / m``, the rigorous one of the cell.
 
 Resolutions are absolute (``--resolutions``, metres) and relative to each cell's own size
-(``--fractions``: ``resolution_m = f * reach_m`` of the reference cell, which a robot would
-take from its previous tick). The finest boxes are ``side / (4 2^k)``, the largest such
-side that is at most the resolution asked for; the tables give it.
+(``--fractions``: ``resolution_m = f * sqrt(area)`` of the reference cell, which a robot
+would take from its previous tick). The finest boxes are ``side / (4 2^k)``, the largest
+such side that is at most the resolution asked for; the tables give it.
 
 **Raster alternative**, side by side in the same run: :func:`anicov.geometry.grid_partition`
 of the agent's neighbourhood only (the square of half side ``reach_m`` of the reference cell
@@ -26,7 +26,8 @@ around it, within Q, and the same known agents), at the pixel sizes ``--grid-res
 its mass error is measured against the same reference.
 
 ``--before REV`` also times :func:`general_cell` as it is in git revision ``REV`` (e.g.
-``HEAD``) in the same run, round-robin with the current one, on the same cells.
+``1e2438f``, where it was added) in the same run, round-robin with the current one, on the
+same cells, and checks that both give the same mass.
 
 Run from the repository root::
 
@@ -118,9 +119,11 @@ class Scenario:
             radius = cell.required_radius_m
 
 
-def time_calls(calls: dict[str, list], repeats: int) -> dict[str, list[float]]:
-    """Milliseconds of every call of each list, round-robin over names and cells."""
-    samples = {name: [] for name in calls}
+def time_calls(calls: dict[str, list], repeats: int):
+    """Wall (``time.perf_counter``) and CPU (``time.thread_time``) milliseconds of every
+    call of each list, round-robin over names and cells: two dicts of lists."""
+    wall = {name: [] for name in calls}
+    cpu = {name: [] for name in calls}
     for fns in calls.values():  # warm-up
         for fn in fns:
             fn()
@@ -131,18 +134,27 @@ def time_calls(calls: dict[str, list], repeats: int) -> dict[str, list[float]]:
             for k in range(max(len(v) for v in calls.values())):
                 for name, fns in calls.items():
                     if k < len(fns):
-                        start = time.perf_counter()
+                        start, start_cpu = time.perf_counter(), time.thread_time()
                         fns[k]()
-                        samples[name].append(1e3 * (time.perf_counter() - start))
+                        cpu[name].append(1e3 * (time.thread_time() - start_cpu))
+                        wall[name].append(1e3 * (time.perf_counter() - start))
     finally:
         if enabled:
             gc.enable()
-    return samples
+    return wall, cpu
 
 
-def summary(ms: list[float]) -> dict:
-    return {"median_ms": float(np.median(ms)), "p90_ms": float(np.percentile(ms, 90)),
-            "min_ms": float(np.min(ms))}
+def summary(ms: list[float], cpu_ms: list[float] | None = None, cells: int = 1) -> dict:
+    """Median, p90 and min of the samples; with ``cells`` (the samples run repetition by
+    repetition over that many cells) also the median over cells of each cell's fastest
+    repetition (``best_median_ms``): what a cell costs when nothing else runs."""
+    out = {"median_ms": float(np.median(ms)), "p90_ms": float(np.percentile(ms, 90)),
+           "min_ms": float(np.min(ms))}
+    if cpu_ms is not None:
+        out["cpu_median_ms"] = float(np.median(cpu_ms))
+    if cells > 1:
+        out["best_median_ms"] = float(np.median(np.reshape(ms, (-1, cells)).min(axis=0)))
+    return out
 
 
 def relative(values: list[float]) -> dict:
@@ -190,7 +202,8 @@ def run_scenario(n: int, side_m: float, *, seed: int, resolutions: list[float],
     rows = []
     settings = [("absolute", r) for r in resolutions] + [("fraction", f) for f in fractions]
     for kind, value in settings:
-        per_cell = [value if kind == "absolute" else value * reference[i].reach_m
+        per_cell = [value if kind == "absolute"
+                    else value * math.sqrt(reference[i].mass / DENSITY.value)
                     for i in range(n)]
         cells = [scenario.certified(i, per_cell[i]) for i in range(n)]
         calls = {"general": [
@@ -203,14 +216,14 @@ def run_scenario(n: int, side_m: float, *, seed: int, resolutions: list[float],
                     i, known, res, radius, before.general_cell))
                 for i, ((known, _, radius), res) in enumerate(zip(cells, per_cell,
                                                                   strict=True))]
-        samples = time_calls(calls, repeats)
+        samples, cpu = time_calls(calls, repeats)
         errors = [abs(cell.mass - reference[i].mass) / reference[i].mass
                   for i, (_, cell, _) in enumerate(cells)]
         bounds = [cell.mass_error / cell.mass for _, cell, _ in cells]
         row = {
             "method": "general", "kind": kind, "value": value,
             "resolution_m": relative([cell.resolution_m for _, cell, _ in cells]),
-            "timing": summary(samples["general"]),
+            "timing": summary(samples["general"], cpu["general"], n),
             "mass_error": relative(errors), "stated_bound": relative(bounds),
             "known_agents": relative([len(known) for known, _, _ in cells]),
             "required_radius_m": relative([cell.required_radius_m for _, cell, _ in cells]),
@@ -219,7 +232,7 @@ def run_scenario(n: int, side_m: float, *, seed: int, resolutions: list[float],
         if before is not None:
             old = [scenario.cell(i, known, per_cell[i], radius, before.general_cell)
                    for i, (known, _, radius) in enumerate(cells)]
-            row["before"] = summary(samples["before"])
+            row["before"] = summary(samples["before"], cpu["before"], n)
             row["before_same_mass"] = float(max(abs(o.mass - c.mass) / c.mass
                                                 for o, (_, c, _) in zip(old, cells,
                                                                         strict=True)))
@@ -275,6 +288,8 @@ def check_target(rows: list[dict]) -> dict:
     t = best["timing"]
     return {"met": t["median_ms"] <= TARGET_MS, "setting": f"{best['kind']} {best['value']:g}",
             "median_ms": t["median_ms"], "p90_ms": t["p90_ms"],
+            "cpu_median_ms": t["cpu_median_ms"], "best_median_ms": t["best_median_ms"],
+            "best_met": t["best_median_ms"] <= TARGET_MS,
             "p90_met": t["p90_ms"] <= TARGET_MS, "mass_error_max": best["mass_error"]["max"]}
 
 
@@ -333,29 +348,33 @@ def format_report(report: dict) -> str:
             "Every agent's cell, from the agents within its required radius (certified). "
             "Times per cell over all agents and repetitions; errors over the agents "
             "(measured: against the reference; bound: the cell's stated mass_error).", "",
-            "| method | resolution asked | finest box, m | median ms | p90 ms "
-            "| measured mass error max / median | stated bound max / median |"
-            + (" before: median / p90 ms |" if any("before" in r for r in case["rows"])
-               else ""),
-            "|---|---|---:|---:|---:|---|---|" + ("---:|" if any(
-                "before" in r for r in case["rows"]) else ""),
+            "| method | resolution asked | finest box, m | wall median ms | wall p90 ms "
+            "| CPU median ms | best-of-repeats median ms "
+            "| measured mass error max / median | stated bound max / median "
+            "| before: wall median / p90 / best ms | speed-up (wall median / best) |",
+            "|---|---|---:|---:|---:|---:|---:|---|---|---|---:|",
         ]
         for r in case["rows"]:
             asked = (f"{r['value']:g} m" if r["kind"] == "absolute"
-                     else f"{r['value']:g} x reach")
+                     else f"{r['value']:g} x sqrt(area)")
             res = r["resolution_m"]
             box = (f"{res['median']:.4f}" if r["kind"] == "absolute" or r["method"] == "grid"
                    else f"{res['median']:.4f} (median)")
-            before = ""
+            t = r["timing"]
+            cpu = f"{t['cpu_median_ms']:.2f}" if "cpu_median_ms" in t else "-"
+            best = f"{t['best_median_ms']:.2f}" if "best_median_ms" in t else "-"
+            before, speedup = "-", "-"
             if "before" in r:
-                before = (f" {r['before']['median_ms']:.2f} / {r['before']['p90_ms']:.2f} |")
-            elif any("before" in x for x in case["rows"]):
-                before = " - |"
+                b = r["before"]
+                before = f"{b['median_ms']:.2f} / {b['p90_ms']:.2f} / {b['best_median_ms']:.2f}"
+                speedup = (f"x{b['median_ms'] / t['median_ms']:.2f} / "
+                           f"x{b['best_median_ms'] / t['best_median_ms']:.2f}")
             lines.append(
-                f"| {r['method']} | {asked} | {box} | {r['timing']['median_ms']:.2f} "
-                f"| {r['timing']['p90_ms']:.2f} | {r['mass_error']['max']:.1e} / "
-                f"{r['mass_error']['median']:.1e} | {r['stated_bound']['max']:.1e} / "
-                f"{r['stated_bound']['median']:.1e} |{before}")
+                f"| {r['method']} | {asked} | {box} | {t['median_ms']:.2f} | {t['p90_ms']:.2f} "
+                f"| {cpu} | {best} "
+                f"| {r['mass_error']['max']:.1e} / {r['mass_error']['median']:.1e} "
+                f"| {r['stated_bound']['max']:.1e} / {r['stated_bound']['median']:.1e} "
+                f"| {before} | {speedup} |")
         t = case["target"]
         lines += [
             "", f"Certificate: required radius {c['required_radius_m']['median']:.2f} m "
@@ -371,9 +390,11 @@ def format_report(report: dict) -> str:
             lines.append(
                 f"Target (<= {TARGET_MS:g} ms per cell with measured mass error <= "
                 f"{TARGET_ERROR:g}): {'MET' if t['met'] else 'MISSED'} at {t['setting']}: "
-                f"median {t['median_ms']:.2f} ms, p90 {t['p90_ms']:.2f} ms "
-                f"({'within' if t['p90_met'] else 'above'} the target), max error "
-                f"{t['mass_error_max']:.1e}.")
+                f"wall median {t['median_ms']:.2f} ms, p90 {t['p90_ms']:.2f} ms "
+                f"({'within' if t['p90_met'] else 'above'} the target), CPU median "
+                f"{t['cpu_median_ms']:.2f} ms, best-of-repeats median "
+                f"{t['best_median_ms']:.2f} ms ({'within' if t['best_met'] else 'above'}), "
+                f"max error {t['mass_error_max']:.1e}.")
         else:
             lines.append(f"Target: MISSED: {t['detail']}.")
         lines.append("")
@@ -386,9 +407,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="N:side_m pairs (default: 30:7 60:10)")
     parser.add_argument("--resolutions", type=float, nargs="+", default=[0.1, 0.05, 0.025],
                         help="absolute resolutions, metres (default: 0.1 0.05 0.025)")
-    parser.add_argument("--fractions", type=float, nargs="*", default=[0.125, 0.0625],
-                        help="resolutions as fractions of each cell's reach_m "
-                             "(default: 0.125 0.0625)")
+    parser.add_argument("--fractions", type=float, nargs="*", default=[0.04, 0.02],
+                        help="resolutions as fractions of each cell's sqrt(area) "
+                             "(default: 0.04 0.02)")
     parser.add_argument("--grid-resolutions", type=float, nargs="*",
                         default=[0.02, 0.01, 0.005, 0.0025],
                         help="raster pixel sides, metres (default: 0.02 0.01 0.005 0.0025)")
@@ -399,7 +420,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=15,
                         help="timed repetitions of every cell (default: 15)")
     parser.add_argument("--before", default=None, metavar="REV",
-                        help="also time general_cell of this git revision (e.g. HEAD)")
+                        help="also time general_cell of this git revision (e.g. 1e2438f, "
+                             "where it was added)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out-dir", type=Path, default=RESULTS_DIR)
     args = parser.parse_args(argv)

@@ -411,20 +411,22 @@ def _measure(sensor: Sensor, own: np.ndarray, density: Density, floor: float,
         boxes, halves = tree.kept_centres, tree.kept_half
     far_x, far_y = np.abs(boxes[:, 0]) + halves, np.abs(boxes[:, 1]) + halves
     reach_m = math.sqrt(float(np.max(far_x * far_x + far_y * far_y, initial=0.0)))
-    corners = (boxes[:, None, :] + halves[:, None, None] * _SQUARE).reshape(-1, 2)
-    x, y = corners[:, 0], corners[:, 1]
-    required_radius_m = float(np.max(
-        np.sqrt(x * x + y * y) + np.sqrt(_metric_sq(corners, metric) / floor), initial=0.0))
+    x = (boxes[:, :1] + halves[:, None] * _SQUARE[:, 0]).ravel()  # the corners, (4 u,)
+    y = (boxes[:, 1:] + halves[:, None] * _SQUARE[:, 1]).ravel()
+    (l_xx, l_xy), (l_yx, l_yy) = metric.tolist()
+    cost = (l_xx * x + (l_xy + l_yx) * y) * x + l_yy * y * y  # x^T L x
+    required_radius_m = float(np.max(np.sqrt(x * x + y * y) + np.sqrt(cost / floor),
+                                     initial=0.0))
 
     delta = density.max_value * float(misassigned.sum())
     offset = first / mass if mass > 0 else np.full(2, np.nan)
     centroid_error = cost_error = 0.0
-    if delta > 0:
-        uncertain = _corners(leaves[misassigned > 0], half)
-        dx, dy = uncertain[:, 0] - offset[0], uncertain[:, 1] - offset[1]
+    if delta > 0:  # then there are finest boxes, and the corners are theirs
+        uncertain = np.repeat(misassigned > 0, 4)
+        dx, dy = x[uncertain] - offset[0], y[uncertain] - offset[1]
         gap = math.sqrt(float(np.max(dx * dx + dy * dy)))
         centroid_error = delta * gap / (mass - delta) if mass > delta else math.inf
-        cost_error = delta * float(np.max(_metric_sq(uncertain, metric)))
+        cost_error = delta * float(np.max(cost[uncertain]))
     neighbours = tree.pair_row[cut.bounding & (tree.pair_row < constraints.agents)]
     return GeneralCell(
         pieces=_soup(tree, cut, own),
@@ -441,18 +443,6 @@ def _measure(sensor: Sensor, own: np.ndarray, density: Density, floor: float,
         certified=bool(known_radius_m >= required_radius_m),
         resolution_m=leaf_side,
     )
-
-
-def _metric_sq(points: np.ndarray, metric: np.ndarray) -> np.ndarray:
-    """``x^T L x`` for points (k, 2): shape (k,)."""
-    (l_xx, l_xy), (l_yx, l_yy) = metric.tolist()
-    x, y = points[:, 0], points[:, 1]
-    return (l_xx * x + (l_xy + l_yx) * y) * x + l_yy * y * y
-
-
-def _corners(centres: np.ndarray, half: float) -> np.ndarray:
-    """The four corners of each square (counter-clockwise), shape (4 k, 2)."""
-    return (centres[:, None, :] + half * _SQUARE).reshape(-1, 2)
 
 
 @dataclass(frozen=True)

@@ -299,3 +299,28 @@ def test_general_cell_refuses_bad_input_naming_the_field():
         general_cell(*args, 0.1, 0.0)
     with pytest.raises(ValueError, match="sensors"):
         general_partition(sensors_[:2], region, positions, UNIFORM, 0.01)
+
+
+# -- the benchmark keeps working ------------------------------------------------------------
+
+def test_bench_general_writes_a_complete_report(tmp_path):
+    """Smoke test of bench/bench_general.py on a tiny case: structure, never speed."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "bench" / "bench_general.py"
+    spec = importlib.util.spec_from_file_location("bench_general", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    assert bench.main(["--scenarios", "6:3", "--resolutions", "0.2", "--fractions", "0.1",
+                       "--grid-resolutions", "0.05", "--grid-agents", "2", "--repeats", "1",
+                       "--reference-resolution", "0.05", "--out-dir", str(tmp_path)]) == 0
+    report = json.loads((tmp_path / "general.json").read_text())
+    assert "| method |" in (tmp_path / "general.md").read_text()
+    (case,) = report["scenarios"]
+    assert [r["method"] for r in case["rows"]] == ["general", "general", "grid"]
+    for row in case["rows"]:
+        assert row["timing"]["median_ms"] > 0 and row["mass_error"]["max"] >= 0
+    assert case["certificate"]["known_agents"]["max"] <= 5
+    assert {"cpu", "load_start", "load_end"} <= set(report["machine"])
