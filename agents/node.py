@@ -56,7 +56,7 @@ from agents.config import AgentConfig, load_agent_config
 from agents.core import AgentCore, Decision
 from agents.poses import PoseBook, Tile
 from agents.sensors import SensorBook, SensorSchedule
-from anicov.config_errors import ConfigError
+from anicov.fields import InputError
 from anicov.wire import (
     LAW_SINGLE_INTEGRATOR,
     Command,
@@ -586,7 +586,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         config = load_agent_config(args.agent_config, robot=args.id, swarm=args.swarm)
         zenoh_config = config_from_args(args)
-    except (ConfigError, ValueError) as exc:
+    except (InputError, ValueError) as exc:
         logging.getLogger("agent").error("%s", exc)
         return EXIT_BAD_INPUT
     try:
