@@ -167,13 +167,16 @@ def _poses(message: Any, optional: tuple[str, ...] = ()) -> None:
     n = len(ids)
     if len(set(ids)) != n:
         raise InputError(f"{kind}.ids: robot ids must be unique", kind="bad_value")
-    x_m, y_m, theta_rad = (
-        f.float_list(getattr(message, name), f"{kind}.{name}", length=n) for name in _POSE_FLOATS
-    )
-    floats = x_m + y_m + theta_rad
-    present = [name for name in optional if getattr(message, name) is not None]
-    for name in present:
+    # Loops, not comprehensions: on the hot path of every frame their closures would cost.
+    floats: list[float] = []
+    for name in _POSE_FLOATS:
         floats += f.float_list(getattr(message, name), f"{kind}.{name}", length=n)
+    present = []
+    for name in optional:
+        column = getattr(message, name)
+        if column is not None:
+            present.append(name)
+            floats += f.float_list(column, f"{kind}.{name}", length=n)
     columns = frozen_array(floats, np.float64)
     _set(message, "ids", frozen_array(ids, np.int64))
     _set(message, "x_m", columns[:n])
