@@ -322,6 +322,20 @@ def load_average() -> list[float]:
     return [float(x) for x in Path("/proc/loadavg").read_text().split()[:3]]
 
 
+def calibration_us(calls: int = 20000) -> float:
+    """The fastest of ``calls`` numpy additions of two 2-element arrays, microseconds: the
+    per-call overhead that dominates a cell's time. On a shared host it moves with what
+    the other guests do (0.6 to 1.0 us seen on the machine of the recorded figures), even
+    at a load average near 0, so it is recorded beside every run."""
+    a = np.ones(2)
+    best = math.inf
+    for _ in range(calls):
+        start = time.perf_counter()
+        np.add(a, a)
+        best = min(best, time.perf_counter() - start)
+    return 1e6 * best
+
+
 def format_report(report: dict) -> str:
     m = report["machine"]
     dirty = ", ".join(report["git"]["geometry_uncommitted"]) or "none"
@@ -334,7 +348,9 @@ def format_report(report: dict) -> str:
         f"Machine: {m['cpu']}, {m['logical_cpus']} logical CPUs, {m['platform']}, Python "
         f"{m['python']}, numpy {m['numpy']}; load average (1, 5, 15 min) at start "
         f"{' / '.join(f'{x:.2f}' for x in m['load_start'])}, at end "
-        f"{' / '.join(f'{x:.2f}' for x in m['load_end'])}  ",
+        f"{' / '.join(f'{x:.2f}' for x in m['load_end'])}; fastest numpy call (2-element "
+        f"add) {m['numpy_call_us_start']:.2f} us at start, {m['numpy_call_us_end']:.2f} us "
+        f"at end  ",
         f"Sensors a ~ U[1, 3], b ~ U[0.5, 1.5], c = 1, theta ~ U[-pi, pi); uniform density; "
         f"seed {s['seed']}; {s['repeats']} timed repetitions of every cell, round-robin "
         f"(grid: one call for each of {s['grid_agents']} sampled agents); reference "
@@ -428,8 +444,9 @@ def main(argv: list[str] | None = None) -> int:
     command = " ".join([".venv/bin/python", "bench/bench_general.py",
                         *(sys.argv[1:] if argv is None else argv)])
     before = load_before(args.before) if args.before else None
-    load_start = load_average()
-    print(f"machine: {machine_info()['cpu']}, load average {load_start}", flush=True)
+    load_start, calibration_start = load_average(), calibration_us()
+    print(f"machine: {machine_info()['cpu']}, load average {load_start}, fastest numpy call "
+          f"{calibration_start:.2f} us", flush=True)
     scenarios = []
     for spec in args.scenarios:
         n, side = spec.split(":")
@@ -442,7 +459,9 @@ def main(argv: list[str] | None = None) -> int:
         "command": command,
         "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "git": git_state(),
-        "machine": {**machine_info(), "load_start": load_start, "load_end": load_average()},
+        "machine": {**machine_info(), "load_start": load_start, "load_end": load_average(),
+                    "numpy_call_us_start": calibration_start,
+                    "numpy_call_us_end": calibration_us()},
         "settings": {"seed": args.seed, "repeats": args.repeats, "before": args.before,
                      "grid_agents": args.grid_agents,
                      "reference_resolution_m": args.reference_resolution,

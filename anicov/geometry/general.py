@@ -53,8 +53,7 @@ For equal metrics ``rho_i`` is at most the ``2 R_i / min_stretch`` of
 :mod:`~anicov.geometry.local`. ``r_i`` and ``rho_i`` are the largest values of ``|x|`` and
 ``|x| + sqrt(x^T L_i x / lambda)`` (tighter than ``r_i + sqrt(D_i / lambda)``) over every
 kept and undecided box, so they bound the computed cell from outside; both are convex, so
-the largest is at a corner of a finest undecided box (a kept box never borders the
-outside).
+the largest is at a box corner.
 
 Implementation. Each level is a flat list of (box, constraint) pairs; a box carries only
 the constraints its parent left undecided, and the tree goes down two levels per step, so
@@ -245,8 +244,9 @@ def general_partition(sensors, region: ConvexRegion, positions, density: Density
 class _Constraints:
     """Quadratics ``x^T A x + b . x + e >= 0`` in ``x = q - p_i``, one column each.
 
-    ``table`` (7, c) holds the rows ``A_xx, A_xy, A_yy, b_x, b_y, e`` and the curvature
-    ``|A_xx| + 2 |A_xy| + |A_yy|``, which bounds ``|d^T A d| / h^2`` on a box. The first
+    ``table`` (8, c) holds the rows ``A_xx, A_xy, A_yy, b_x, b_y, e``, the curvature
+    ``|A_xx| + 2 |A_xy| + |A_yy|``, which bounds ``|d^T A d| / h^2`` on a box, and the factor
+    widening the bound on a box (``1 + _TIE`` for an agent, 1 for an edge). The first
     ``agents`` columns are the known agents, the rest Q's edges.
     """
 
@@ -257,7 +257,7 @@ class _Constraints:
 def _constraints(sensor: Sensor, region: ConvexRegion, own: np.ndarray, known: np.ndarray,
                  known_sensors) -> _Constraints:
     agents = len(known)
-    table = np.zeros((agents + len(region.offsets), 7))
+    table = np.zeros((agents + len(region.offsets), 8))
     if agents:
         metrics = np.concatenate([s.L for s in known_sensors]).reshape(agents, 4)
         l_xx, l_xy, l_yx, l_yy = metrics.T
@@ -271,18 +271,22 @@ def _constraints(sensor: Sensor, region: ConvexRegion, own: np.ndarray, known: n
         mine[:, 3] = -2 * lw_x
         mine[:, 4] = -2 * lw_y
         mine[:, 5] = w_x * lw_x + w_y * lw_y
+        mine[:, 7] = 1 + _TIE
     # Q = {q : n . q <= d}  ->  (d - n . p_i) - n . x >= 0.
     edges = table[agents:]
     edges[:, 3:5] = -region.normals
     edges[:, 5] = region.offsets - region.normals @ own
+    edges[:, 7] = 1.0
     table[:, 6] = np.abs(table[:, 0]) + 2 * np.abs(table[:, 1]) + np.abs(table[:, 2])
     return _Constraints(np.ascontiguousarray(table.T), agents)
 
 
-#: Relative widening of a box's bound, so that a constraint whose zero set runs along a
-#: box's edge (two agents' bisector on a grid line) leaves the boxes beside it undecided and
-#: the cut finds its edge; a wider bound is still a bound, and a child's stays within its
-#: parent's. Also the tolerance, relative to the box, of "on the cut line".
+#: Relative widening of an agent's bound on a box, so that a bisector along a box's edge
+#: (two agents on either side of a grid line) leaves the boxes beside it undecided and the
+#: cut finds the shared edge; a wider bound is still a bound, and a child's stays within
+#: its parent's. (Q's edges, on the grid lines of the root square, need no neighbour and
+#: are not widened: the boxes along them stay whole.) Also the tolerance, relative to the
+#: box, of "on the cut line".
 _TIE = 1e-9
 
 
@@ -335,13 +339,13 @@ class _Quadtree:
         row = np.tile(np.arange(count), len(cx))
         while True:
             x, y = cx.take(box), cy.take(box)
-            a_xx, a_xy, a_yy, b_x, b_y, e, curvature = (column.take(row) for column in table)
+            a_xx, a_xy, a_yy, b_x, b_y, e, curvature, tie = (column.take(row)
+                                                             for column in table)
             u = a_xx * x + a_xy * y
             v = a_xy * x + a_yy * y
             gx, gy = 2 * u + b_x, 2 * v + b_y
             value = (u + b_x) * x + (v + b_y) * y + e
-            wide = half * (1 + _TIE)
-            slack = wide * (np.abs(gx) + np.abs(gy)) + (half * wide) * curvature
+            slack = (half * (np.abs(gx) + np.abs(gy)) + (half * half) * curvature) * tie
             undecided = value < slack
             # Per box: 0 inside every constraint, 1 undecided, 2 outside one (f < 0 on it).
             state = np.zeros(len(cx), dtype=np.int8)
@@ -402,13 +406,9 @@ def _measure(sensor: Sensor, own: np.ndarray, density: Density, floor: float,
     mass, first, second = _moments(density, tree, cut, own)
     metric = sensor.L
     # r_i and rho_i = max over the cell of |x| + sqrt(x^T L x / lambda), both convex in x:
-    # their largest values over the kept and finest undecided boxes are at corners of
-    # the latter. (A kept box has every f > 0 on it, an outside box some f < 0, so no
-    # kept box touches an outside one or Q's edge: the union's boundary, and the corners
-    # of its convex hull, are finest undecided boxes'. Without any, the cell is empty.)
-    boxes, halves = leaves, np.full(len(leaves), half)
-    if len(leaves) == 0:  # (never, but for rounding)
-        boxes, halves = tree.kept_centres, tree.kept_half
+    # their largest values over the kept and finest undecided boxes are at box corners.
+    boxes = np.concatenate([leaves, tree.kept_centres])
+    halves = np.concatenate([np.full(len(leaves), half), tree.kept_half])
     far_x, far_y = np.abs(boxes[:, 0]) + halves, np.abs(boxes[:, 1]) + halves
     reach_m = math.sqrt(float(np.max(far_x * far_x + far_y * far_y, initial=0.0)))
     x = (boxes[:, :1] + halves[:, None] * _SQUARE[:, 0]).ravel()  # the corners, (4 u,)
@@ -421,8 +421,9 @@ def _measure(sensor: Sensor, own: np.ndarray, density: Density, floor: float,
     delta = density.max_value * float(misassigned.sum())
     offset = first / mass if mass > 0 else np.full(2, np.nan)
     centroid_error = cost_error = 0.0
-    if delta > 0:  # then there are finest boxes, and the corners are theirs
+    if delta > 0:  # the finest boxes' corners come first
         uncertain = np.repeat(misassigned > 0, 4)
+        x, y, cost = x[:len(uncertain)], y[:len(uncertain)], cost[:len(uncertain)]
         dx, dy = x[uncertain] - offset[0], y[uncertain] - offset[1]
         gap = math.sqrt(float(np.max(dx * dx + dy * dy)))
         centroid_error = delta * gap / (mass - delta) if mass > delta else math.inf
@@ -526,7 +527,7 @@ def _cut_leaves(tree: _Quadtree) -> _Pieces:
 
     rows = np.flatnonzero(multi)
     if len(rows):
-        px, py, emitted = _cut_again(px, py, emitted, rows, box, first, value, gx, gy, half,
+        px, py, emitted = _cut_again(px, py, emitted, rows, box, value, gx, gy, half,
                                      active, bounding)
     emitted &= ~emptied[:, None] & (_counts(emitted) >= 3)[:, None]  # (< 3: nothing)
     bounding[active] &= ~emptied.take(box)
@@ -538,26 +539,26 @@ def _cut_leaves(tree: _Quadtree) -> _Pieces:
     return _Pieces(vertices, counts[counts > 0], _green(px, py, emitted), bounding)
 
 
-def _cut_again(px, py, emitted, rows, box, first, value, gx, gy, half, active, bounding):
+def _cut_again(px, py, emitted, rows, box, value, gx, gy, half, active, bounding):
     """The boxes ``rows`` with more than one cut: the rest of their cuts, round by round
     (a box without a j-th cut gets the line ``1 >= 0``, which keeps everything), and which
     of their constraints bound their final pieces (two distinct vertices on the line).
     Returns the slots of every box; fills ``bounding`` in place."""
-    rank = np.arange(len(box)) - np.maximum.accumulate(np.where(first, np.arange(len(box)), 0))
-    where = np.full(len(px), -1)
-    where[rows] = np.arange(len(rows))
+    first = np.searchsorted(box, rows)  # the pairs are sorted by box
+    cuts = np.searchsorted(box, rows, side="right") - first  # (>= 2)
     mx, my, me = px.take(rows, axis=0), py.take(rows, axis=0), emitted.take(rows, axis=0)
-    for j in range(1, int(rank.max()) + 1):
-        picked = np.flatnonzero(rank == j)
-        at = where.take(box.take(picked))
+    for j in range(1, int(cuts.max())):
+        more = np.flatnonzero(cuts > j)
         line = np.zeros((3, len(rows)))
         line[0] = 1.0
-        line[0, at], line[1, at], line[2, at] = (value.take(picked), gx.take(picked),
-                                                 gy.take(picked))
+        pick = first.take(more) + j
+        line[0, more], line[1, more], line[2, more] = (value.take(pick), gx.take(pick),
+                                                       gy.take(pick))
         mx, my, me = _compacted(*_cut_slots(mx, my, me, *line))
     me &= (_counts(me) >= 3)[:, None]
-    picked = np.flatnonzero(where.take(box) >= 0)
-    at = where.take(box.take(picked))
+    # Their pairs, box by box (pairs are sorted by box), and the row of each.
+    picked = np.repeat(first - np.cumsum(np.append(0, cuts[:-1])), cuts) + np.arange(cuts.sum())
+    at = np.repeat(np.arange(len(rows)), cuts)
     fx, fy, fe = mx.take(at, axis=0), my.take(at, axis=0), me.take(at, axis=0)
     lv, lx, ly = (value.take(picked)[:, None], gx.take(picked)[:, None],
                   gy.take(picked)[:, None])

@@ -203,6 +203,7 @@ def test_an_elongated_sensor_between_two_others_has_a_disconnected_cell():
 
 
 # -- equal metrics: the exact case ----------------------------------------------------------
+# (mass, centroid, M_i and cost as local_cell's to rounding; neighbours identical)
 
 @PROPERTY
 @given(st.data())
@@ -222,6 +223,8 @@ def test_equal_metrics_give_the_exact_local_cell(data):
         assert cell.mass == pytest.approx(exact.mass, rel=1e-12, abs=1e-13 * scale)
         assert cell.cost == pytest.approx(exact.cost, rel=1e-12,
                                           abs=1e-13 * scale * region.diameter**2)
+        np.testing.assert_allclose(cell.second, exact.second, rtol=1e-11,
+                                   atol=1e-13 * scale * region.diameter**2)
         if exact.mass > 1e-9 * scale:
             np.testing.assert_allclose(cell.centroid, exact.centroid, rtol=0,
                                        atol=1e-12 * region.diameter * scale / exact.mass)
@@ -323,4 +326,4 @@ def test_bench_general_writes_a_complete_report(tmp_path):
     for row in case["rows"]:
         assert row["timing"]["median_ms"] > 0 and row["mass_error"]["max"] >= 0
     assert case["certificate"]["known_agents"]["max"] <= 5
-    assert {"cpu", "load_start", "load_end"} <= set(report["machine"])
+    assert {"cpu", "load_start", "load_end", "numpy_call_us_start"} <= set(report["machine"])
