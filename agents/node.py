@@ -315,7 +315,9 @@ class AgentNode:
         self._take_sensors(now_s)
         with self._lock:
             view = self._book.view()
-            decision = self._core.decide(view, now_s, self._sensors)
+        # Outside the lock, so a liveliness callback never waits for a cell: the sensor
+        # book is read here by single lookups, which a concurrent forget() cannot tear.
+        decision = self._core.decide(view, now_s, self._sensors)
         self._tick_times_s.append(now_s)
         self._scope(decision.tiles)
         if decision.position_m is not None:
