@@ -24,8 +24,15 @@ status reports and the tiles the agent must listen to next.
   toward ``theta*`` (discrete law), down ``dH/dtheta`` (gradient law) or toward the
   doubled-angle consensus of its neighbours, at most ``max_rate_rad_s`` times the time
   since the last tick (capped at one and a half control periods). On a body mount it is
-  the heading plus the offset. ``converged`` also needs the orientation to have settled
-  (its next turn below :data:`ORIENTATION_SETTLED_RAD`).
+  the heading plus the offset. ``converged`` also needs the orientation to have settled:
+  within :data:`ORIENTATION_SETTLED_RAD` of ``theta*`` when optimising (either law), of
+  the consensus orientation otherwise. When optimising, a settled orientation is held:
+  no turn is made. Otherwise every turn changes the
+  neighbours' cells, hence their optimal orientations, and the swarm keeps publishing
+  ever smaller turns (each a sensor state to every neighbour and a new cell for each of
+  them) long after H has stopped changing; the optimum is flat there (a residual of
+  1e-3 rad changes H by a second-order amount). Consensus makes no such stop: the
+  orientations must agree exactly for the equal-orientation cells to apply.
 - The cell is recomputed only when its inputs change in value: the own position and
   sensor, the ids, positions and sensors of the known robots and the fresh tiles (which
   fix the known radius).
@@ -261,23 +268,24 @@ class AgentCore:
         dt_s = min(elapsed_s, 1.5 * self._config.time_scale * self._control_period_s())
         sensor = self._sensor
         max_step = mount.max_rate_rad_s * dt_s
-        if control.mode == "optimise" and control.law == "gradient":
+        if control.mode == "consensus":
+            self._consensus = consensus_update(self._consensus, np.array(
+                [state.consensus for robot in cell.neighbours.tolist()
+                 if sensors is not None and (state := sensors.state(robot)) is not None
+                 and state.consensus is not None]))
+            target = consensus_orientation(self._consensus, sensor.theta)
+            self._sensor = _turned(sensor, turn_toward(sensor.theta, target, max_step))
+            return abs(axis_difference(target, sensor.theta)) <= ORIENTATION_SETTLED_RAD
+        target = optimal_orientation(sensor, cell.second)
+        if abs(axis_difference(target, sensor.theta)) <= ORIENTATION_SETTLED_RAD:
+            return True  # held: a dead band (see the module docstring)
+        if control.law == "gradient":
             turn = -dt_s * control.gain_theta_1_s * orientation_gradient(sensor, cell.second)
             theta = sensor.theta + min(max(turn, -max_step), max_step)
         else:
-            if control.mode == "consensus":
-                self._consensus = consensus_update(self._consensus, np.array(
-                    [state.consensus for robot in cell.neighbours.tolist()
-                     if sensors is not None and (state := sensors.state(robot)) is not None
-                     and state.consensus is not None]))
-                target = consensus_orientation(self._consensus, sensor.theta)
-            else:
-                target = optimal_orientation(sensor, cell.second)
-            turn = axis_difference(target, sensor.theta)
             theta = turn_toward(sensor.theta, target, max_step)
-        settled = abs(turn) <= ORIENTATION_SETTLED_RAD
         self._sensor = _turned(sensor, theta)
-        return settled
+        return False
 
     def _control_period_s(self) -> float:
         """Control period on the agent's clock, seconds."""

@@ -124,8 +124,7 @@ def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
             config["orientation_law"] = agent.orientation_law
         if agent.gain_theta_1_s is not None:
             config["gain_theta_1_s"] = agent.gain_theta_1_s * scenario.run.time_scale
-        if agent.cell_resolution_m is not None:
-            config["cell_resolution_m"] = agent.cell_resolution_m
+        config["cell_resolution_m"] = scenario.cell_resolution_m
     return config
 
 

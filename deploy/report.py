@@ -42,7 +42,6 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.config import CELL_RESOLUTION_FRACTION
 from anicov.geometry import (
     GeneralPartition,
     Partition,
@@ -137,15 +136,6 @@ def cells_method(recording: Recording, theta_rad: np.ndarray | None = None) -> s
     return EXACT if np.all(np.abs(turn - np.pi / 2) <= ORIENTATION_TOL_RAD) else QUADTREE
 
 
-def cell_resolution_m(scenario) -> float:
-    """The agents' finest general-cell box side, metres (``[agent] cell_resolution_m``, or
-    the agents' default fraction of Q's longest bounding-box side)."""
-    if scenario.agent.cell_resolution_m is not None:
-        return float(scenario.agent.cell_resolution_m)
-    xmin, ymin, xmax, ymax = scenario.region.bounds
-    return CELL_RESOLUTION_FRACTION * max(xmax - xmin, ymax - ymin)
-
-
 def quadtree_samples(n_robots: int) -> int:
     """Evenly spaced frames for H with general cells: :data:`QUADTREE_CELL_BUDGET` cells,
     within :data:`QUADTREE_SAMPLES`."""
@@ -176,7 +166,7 @@ def frame_cells(recording: Recording, method: str, xy_m: np.ndarray, alive: np.n
             return partition(scenario.shared_sensor, scenario.region, xy_m[alive],
                              scenario.density)
         return general_partition(actual_sensors(recording, alive, theta_rad), scenario.region,
-                                 xy_m[alive], scenario.density, cell_resolution_m(scenario))
+                                 xy_m[alive], scenario.density, scenario.cell_resolution_m)
     except ValueError:
         return None
 
@@ -245,7 +235,7 @@ def series(recording: Recording) -> Series:
         if len(d):
             min_distance[i] = d.min()
     return Series(frames, alive, index, cost, min_distance, method,
-                  cell_resolution_m(recording.scenario) if method == QUADTREE else None,
+                  recording.scenario.cell_resolution_m if method == QUADTREE else None,
                   error, theta)
 
 

@@ -32,6 +32,8 @@ ACTIONS = ("kill", "restart", "stop_tracker", "start_tracker")
 SELECTORS = ("bottom", "top", "left", "right")
 ORIENTATIONS = ("fixed", "optimise", "consensus")
 ORIENTATION_LAWS = ("discrete", "gradient")
+#: Default general-cell resolution: this fraction of a typical cell's side.
+CELL_SIDE_FRACTION = 1 / 40
 """Symbolic robots for ``kill``: the alive robot with the lowest / highest y / x."""
 
 
@@ -236,6 +238,21 @@ class Scenario:
         """The one sensor every robot has, or ``None`` if they differ (unequal orientations)."""
         first = self.sensors[0]
         return first if all(s == first for s in self.sensors) else None
+
+    @property
+    def cell_resolution_m(self) -> float:
+        """The agents' finest general-cell box side, metres: ``[agent] cell_resolution_m``,
+        or :data:`CELL_SIDE_FRACTION` of a typical cell's side ``sqrt(area(Q) / n)``.
+
+        Relative to the cells, not to Q, so that the cells' relative error stays put as
+        the swarm grows. (The quadtree rounds it down to Q's side over a power of two: in
+        the regions of ``bench/results/general.md`` that is a 2.7 cm box at N = 30 and a
+        2.0 cm one at N = 60, measured there to give mass errors of at most 5.8e-4 and
+        7.0e-4, under the 1e-3 aimed at, in about 1.4 and 1.7 ms a cell.)
+        """
+        if self.agent.cell_resolution_m is not None:
+            return self.agent.cell_resolution_m
+        return CELL_SIDE_FRACTION * math.sqrt(self.region.area / self.n)
 
     @property
     def general_cells(self) -> bool:

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from agents.config import parse_agent_config
-from agents.core import AgentCore
+from agents.core import ORIENTATION_SETTLED_RAD, AgentCore
 from agents.poses import PoseBook
 from agents.sensors import SensorBook
 from anicov.geometry import Sensor, general_partition, metric_floor, partition
@@ -439,9 +439,9 @@ def sensor_book(robot, sensors=HETERO, robots=None, consensus=None):
 
 def general_agent(robot, **overrides):
     s = HETERO[robot]
-    settings = {**GENERAL, "initial_radius_m": 100.0, **overrides}
-    return swarm_agent(robot, sensor={"a": s.a, "b": s.b, "c": s.c, "theta": s.theta},
-                       **settings)
+    settings = {**GENERAL, "initial_radius_m": 100.0,
+                "sensor": {"a": s.a, "b": s.b, "c": s.c, "theta": s.theta}, **overrides}
+    return swarm_agent(robot, **settings)
 
 
 def test_general_cells_equal_the_centralized_general_partition():
@@ -487,6 +487,35 @@ def test_discrete_orientation_law_turns_toward_theta_star_at_the_rate_limit():
         target, first.sensor.theta))))
     assert np.sign(step) == np.sign(axis_difference(target, first.sensor.theta))
     assert not second.converged  # still turning
+
+
+def test_an_optimising_agent_holds_an_orientation_within_the_settled_band():
+    book = sensor_book(0)
+
+    def start(theta):
+        """An agent pointed at ``theta`` after its first tick, and its gap to theta*."""
+        sensor = HETERO[0]
+        agent = general_agent(0, **TURRET, orientation="optimise", sensor={
+            "a": sensor.a, "b": sensor.b, "c": sensor.c, "theta": theta})
+        agent.frame(POSITIONS)
+        first = agent.core.decide(agent.book.view(), 0.0, book)
+        target = optimal_orientation(first.sensor, first.cell.second)
+        return agent, first, axis_difference(target, first.sensor.theta)
+
+    theta = HETERO[0].theta
+    for _ in range(50):  # theta* depends on theta through the cell: its fixed point
+        _, _, gap = start(theta)
+        theta += gap
+    assert abs(gap) < 1e-6
+    held = set()
+    for offset in (0.2 * ORIENTATION_SETTLED_RAD, 5 * ORIENTATION_SETTLED_RAD):
+        agent, first, gap = start(theta + offset)
+        decision = agent.core.decide(agent.book.view(), 0.05, book)
+        settled = abs(gap) <= ORIENTATION_SETTLED_RAD
+        assert (decision.sensor.theta == first.sensor.theta) is settled
+        assert decision.sensor.theta == pytest.approx(first.sensor.theta + (0 if settled else gap))
+        held.add(settled)
+    assert held == {True, False}
 
 
 def test_gradient_orientation_law_steps_down_dh_dtheta():
