@@ -11,7 +11,8 @@
   that starts with the same head (map header, ``"v"``, ``"kind"``; see :meth:`McapLog.kind`)
   is filed under that kind without being unpacked, so one broken past its head is filed
   there too (the report's decoders refuse it). Liveliness changes are recorded on their
-  token's key as the msgpack map ``{"v": 1, "kind": "liveliness", "alive": true | false}``.
+  token's key as the msgpack map ``{"v": 2, "kind": "liveliness", "alive": true | false}``
+  (``v`` is :data:`~anicov.wire.WIRE_VERSION`).
 - No Python runs on Zenoh's threads: Zenoh queues the samples in ring channels (data
   :data:`DATA_RING`, tokens :data:`TOKEN_RING` samples), and the main loop takes them in
   batches, every :data:`POLL_S` when idle. Every message is recorded, in arrival order

@@ -2,7 +2,8 @@
 
 A scenario declares the whole run: region, density, sensors, robots and their start,
 dynamics, the agents' law, the camera, the world, how long to run and what to break
-when. Every field is documented in README.md (*Scenario files*); a wrong or unknown field is a
+when. Every field is documented in docs/scenarios.md (*Scenario files*;
+tests/unit/test_docs.py checks the two agree); a wrong or unknown field is a
 :class:`~anicov.fields.InputError` naming the field, the value and what was
 expected. Random starts take a seed, so a run is replayable from its scenario file.
 """

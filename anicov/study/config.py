@@ -5,7 +5,8 @@ with isotropic sensors from the same start (``isotropic_comparison``) or with th
 orientations held and optimised from the same start (``orientation_comparison``), or a
 sweep over the number of agents (``sweep``) with seeded random starts. Every field is checked and
 an unknown key is an error, so a typo never silently falls back to a default. The field
-reference is in README.md (*Partitions and numerical studies*).
+reference is in docs/studies.md (*Study files*), checked against this module by
+tests/unit/test_docs.py.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Key expressions of the wire contract (the list is in :mod:`anicov.wire`).
+"""Key expressions of the wire contract (the list is in ``docs/wire.md``).
 
 Every key starts with ``anicov/{swarm}/``; the swarm (run) name is one key chunk of
 letters, digits, ``_``, ``-`` and ``.`` (so never ``*``, ``$``, ``/``, ``?``, ``#`` or empty).

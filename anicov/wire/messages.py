@@ -1,6 +1,8 @@
-"""The messages of the wire contract and their msgpack codec (schemas: see :mod:`anicov.wire`).
+"""The messages of the wire contract and their msgpack codec (the contract: ``docs/wire.md``).
 
-Every message is a frozen dataclass whose fields are its wire fields. Construction
+Every message is a frozen dataclass whose fields are its wire fields, each documented in
+its class's ``Parameters``: the field tables of ``docs/wire.md`` are generated from them
+(``python -m anicov.docs``), so document a new field there. Construction
 validates and normalises the fields (raising :class:`~anicov.fields.InputError`, a
 ``ValueError``); ``msg.encode()`` gives the msgpack bytes and ``Type.decode(data)`` parses
 them back, raising only :class:`WireError`.
@@ -302,14 +304,18 @@ class Command(_Message):
     law : str
         ``"single_integrator"`` or ``"unicycle"``.
     vx_m_s, vy_m_s : float or None
-        World-frame velocity, metres per second (single integrator).
+        World-frame velocity, metres per second: required with law
+        ``"single_integrator"``, absent with ``"unicycle"``.
     v_m_s : float or None
-        Forward speed, metres per second (unicycle).
+        Forward speed, metres per second: required with law ``"unicycle"``, absent with
+        ``"single_integrator"``.
     omega_rad_s : float or None
-        Turn rate, radians per second, counter-clockwise (unicycle).
+        Turn rate, radians per second, counter-clockwise: required with law
+        ``"unicycle"``, absent with ``"single_integrator"``.
     sensor_theta_rad : float or None
         Set point of the robot's sensor mount (a turret), radians, counter-clockwise from
-        the world x axis; ``None``: no mount command.
+        the world x axis; ``None``: no mount command. The world counts one for a robot
+        without a turret as dropped (``no_turret``) and still applies the velocity.
     """
 
     KIND: ClassVar[str] = "cmd"
@@ -375,7 +381,8 @@ class SensorState(_Message):
     c : float
         Scale of the sensing performance on a level set, dimensionless, > 0.
     theta_rad : float
-        Orientation of the sensor, radians, counter-clockwise from the world x axis.
+        Orientation of the sensor, radians, counter-clockwise from the world x axis. An
+        orientation is an axis: ``theta_rad`` and ``theta_rad + pi`` are the same sensor.
     mount : str
         ``"world"`` (fixed in the world frame), ``"turret"`` (actuated) or ``"body"``
         (turns with the robot).
