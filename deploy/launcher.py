@@ -136,7 +136,8 @@ class Launcher:
             robot = int(name.removeprefix("agent-"))
             argv = [python, "-m", "agents", "--id", str(robot),
                     "--agent-config", str(folder.config(name))]
-            ready = None
+            return ProcessSpec(name, (*argv, *self._zenoh_flags(name)), folder.log(name),
+                               nice=self.scenario.run.agent_nice)
         return ProcessSpec(name, (*argv, *self._zenoh_flags(name)), folder.log(name), ready)
 
     def _wait(self, what: str, predicate, names: list[str], interrupt) -> None:

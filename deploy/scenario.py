@@ -171,6 +171,12 @@ class RunControl:
     startup_timeout_s, stop_timeout_s : float
         Wall seconds allowed for the processes to come up, and per stage of the graceful
         stop (SIGINT, then SIGTERM, then SIGKILL).
+    agent_nice : int
+        How much lower the agents' CPU priority is than the world's, the tracker's, the
+        recorder's and the router's (0 to 19, Linux nice values). On one machine the
+        agents stand in for the robots' own computers: when they want more CPU than
+        there is, they must slow down themselves, not the world, the camera and the
+        network they are measured against.
     """
 
     time_scale: float
@@ -179,6 +185,7 @@ class RunControl:
     converged_for_s: float
     startup_timeout_s: float
     stop_timeout_s: float
+    agent_nice: int = 19
 
 
 @dataclass(frozen=True)
@@ -502,6 +509,7 @@ def _run(table: Table) -> RunControl:
         converged_for_s=table.number("converged_for_s", 1.0, minimum=0.0),
         startup_timeout_s=table.number("startup_timeout_s", 60.0, positive=True),
         stop_timeout_s=table.number("stop_timeout_s", 5.0, positive=True),
+        agent_nice=table.integer("agent_nice", 19, minimum=0, maximum=19),
     )
     table.finish()
     return run

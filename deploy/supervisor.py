@@ -12,6 +12,12 @@ No orphans, by two mechanisms:
   holds Zenoh threads and would risk a deadlock. The death signal fires when the
   *thread* that spawned the child ends, so spawn from the main thread only.
 
+A child may start at a lower CPU priority (:attr:`ProcessSpec.nice`). The stub sets both
+the process's nice value and that of its session's *autogroup*: with Linux's autogroup
+scheduling (``/proc/sys/kernel/sched_autogroup_enabled``) every session competes with
+the others as one, whatever its threads' nice values, so 60 agent sessions would get
+60 shares of the CPU to one for the process hosting the router.
+
 Graceful stop is the ros2-launch sequence: SIGINT, then SIGTERM after a timeout, then
 SIGKILL, each sent to the child's process group.
 """
@@ -31,8 +37,8 @@ from pathlib import Path
 
 log = logging.getLogger("anicov.supervisor")
 
-# Runs as ``python -I -S -c STUB PARENT_PID ARGV...`` in the child: die with the parent,
-# then become the real command.
+# Runs as ``python -I -S -c STUB PARENT_PID NICE ARGV...`` in the child: die with the
+# parent, lower its priority by NICE, then become the real command.
 _EXEC_STUB = (
     "import ctypes, os, signal, sys\n"
     "try:\n"
@@ -41,7 +47,15 @@ _EXEC_STUB = (
     "    pass  # not Linux: process groups still let the launcher clean up\n"
     "if os.getppid() != int(sys.argv[1]):\n"
     "    sys.exit(70)  # the launcher died before the death signal was armed\n"
-    "os.execvp(sys.argv[2], sys.argv[2:])\n"
+    "nice = int(sys.argv[2])\n"
+    "if nice:\n"
+    "    os.nice(nice)\n"
+    "    try:\n"
+    "        with open('/proc/self/autogroup', 'w') as group:\n"
+    "            group.write(str(nice))\n"
+    "    except OSError:\n"
+    "        pass  # no autogroups: the process's nice value is all there is\n"
+    "os.execvp(sys.argv[3], sys.argv[3:])\n"
 )
 POLL_PERIOD_S = 0.02
 
@@ -60,12 +74,15 @@ class ProcessSpec:
         File that receives the child's stdout and stderr (appended on restart).
     ready : str or None
         Regular expression that the child prints to its log once it is ready, if any.
+    nice : int
+        How much lower its CPU priority is than the launcher's, 0 to 19.
     """
 
     name: str
     argv: tuple[str, ...]
     log_path: Path
     ready: str | None = None
+    nice: int = 0
 
 
 class Child:
@@ -80,7 +97,8 @@ class Child:
                       f"{' '.join(spec.argv)}\n".encode())
             out.flush()
             self.popen = subprocess.Popen(
-                [sys.executable, "-I", "-S", "-c", _EXEC_STUB, str(os.getpid()), *spec.argv],
+                [sys.executable, "-I", "-S", "-c", _EXEC_STUB, str(os.getpid()), str(spec.nice),
+                 *spec.argv],
                 stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
                 start_new_session=True,
             )

@@ -1,0 +1,48 @@
+"""The supervisor's children: priority (nice and autogroup) set before the real command runs."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from deploy.supervisor import Child, ProcessSpec
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+
+
+def exec_done(pid: int, timeout_s: float = 10.0) -> bool:
+    """Whether the child became the real command (the stub, which names ``prctl``, is gone)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if "prctl" not in Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace"):
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def nice_of(pid: int) -> int:
+    """Field 19 of ``/proc/PID/stat``, counted after the parenthesised command name."""
+    text = Path(f"/proc/{pid}/stat").read_text()
+    return int(text[text.rindex(")") + 2:].split()[16])
+
+
+@pytest.mark.parametrize("nice", [0, 7])
+def test_a_child_runs_at_its_nice_value_and_so_does_its_autogroup(tmp_path, nice):
+    spec = ProcessSpec("sleeper", (sys.executable, "-c", "import time; time.sleep(60)"),
+                       tmp_path / "sleeper.log", nice=nice)
+    child = Child(spec)
+    try:
+        assert exec_done(child.pid)
+        assert nice_of(child.pid) == os.nice(0) + nice
+        autogroup = Path(f"/proc/{child.pid}/autogroup")
+        if autogroup.exists():  # e.g. "/autogroup-57 nice 7"
+            assert autogroup.read_text().split()[-1] == str(nice)
+            assert os.getsid(child.pid) == child.pid  # a session, hence an autogroup, of its own
+    finally:
+        child.signal_group(signal.SIGKILL)
+        child.wait(10.0)
