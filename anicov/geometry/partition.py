@@ -2,17 +2,15 @@
 
 With one shared sensor ``F``, the anisotropic cells are ``F^-1`` of the ordinary Voronoi
 cells of ``z_i = F p_i`` clipped to ``F Q`` (Proposition 1). Cells are convex polygons,
-computed here exactly up to floating point: all of them at once with Qhull (generators
-mirrored across every edge of ``F Q``, which makes the clipped cells exact for a convex
-region), or one of them from a subset of agents by half-plane clipping, the way a robot
-computes its own cell onboard.
+computed here exactly up to floating point: all of them at once from one Delaunay
+triangulation (Qhull), clipped to ``F Q``, or one of them from a subset of agents by
+half-plane clipping, the way a robot computes its own cell onboard.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from itertools import chain
 
 import numpy as np
 
@@ -21,8 +19,6 @@ from .moments import Moments, PolygonSoup, Vertices, cell_centroids
 from .region import ConvexRegion
 from .sensor import Sensor
 
-_MIRROR_ALL_BELOW = 160  # sites x edges under which mirroring everything beats two passes
-_ON_BOUNDARY = 1e-9  # a site this close (relative to Q's diameter) to an edge line is on it
 _NEAR_PARALLEL = 1e-2  # sine of the angle under which two edge lines are almost parallel
 
 
@@ -90,47 +86,69 @@ def measure(sensor: Sensor, positions: np.ndarray, cells: PolygonSoup,
 def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
     """Euclidean Voronoi cells of ``sites`` (n, 2) clipped to the convex ``region``.
 
-    Each site is mirrored across the region's edge lines its cell crosses: the bisector
-    of a site and its mirror is the edge line itself, and a mirror is never closer than
-    its original to a point of the region, so the cells of the augmented Qhull diagram
-    are exactly the clipped cells. With few sites, every site is mirrored across every
-    edge in one pass; otherwise a first pass, with four far guard sites bounding every
-    cell, finds which edges each cell crosses. Only a site's own mirrors bound its cell.
-
-    Two cases are ill-conditioned for Qhull, and those cells are clipped directly
-    (:func:`clip_cell`, exact in the site's frame) instead, their sites mirrored nowhere:
-    a site on an edge line (it would coincide with its mirror), and a cell that crosses
-    two almost parallel edge lines (less than ~1e-2 rad apart, as at a vertex that barely
-    turns). Its two mirrors then almost coincide, and the cell's corner where the lines
-    meet is their intersection at that small angle, found by Qhull only to
-    ``~eps |z| / angle``; Qhull may even merge the two mirrors and lose one line. Such
-    regions take the two-pass route, to know which cells cross which edges.
+    One Delaunay triangulation of the sites and four far guard sites, which bound every
+    cell without touching the region (a guard is farther from any point of it than any
+    site), gives every cell (:func:`_cells_of`). A cell with a vertex beyond an edge line
+    of the region is then clipped to that edge's half-plane (Sutherland-Hodgman, in the
+    site's frame): the result is ``V_i ∩ Q`` exactly, both being convex. Fewer than three
+    sites, collinear ones (which Qhull cannot triangulate) and any site Qhull leaves out
+    are clipped from the region by the bisectors instead (:func:`clip_cell`), and so is a
+    cell that crosses two almost parallel edge lines (less than ~1e-2 rad apart, as at a
+    vertex that barely turns): clipped by one line and then the other, its corner where
+    they meet would be found only to ``~eps |z| / angle``, while clipping the region
+    keeps that vertex as it is.
     """
     n = len(sites)
     if n <= 2 or _collinear(sites):
         return PolygonSoup.from_polygons([_clipped(region, sites, i) for i in range(n)])
-    signed = sites @ region.normals.T - region.offsets  # (n, k), <= 0 inside
-    exact = np.any(signed > -_ON_BOUNDARY * region.diameter, axis=1)  # on an edge line
-    parallel = _near_parallel_edges(region)
     far = 10.0 * (region.diameter + float(np.max(np.abs(region.vertices))))
     guards = np.array([[-far, -far], [far, -far], [far, far], [-far, far]])
-    if n * len(region.offsets) <= _MIRROR_ALL_BELOW and not len(parallel):
-        crosses = np.ones_like(signed, dtype=bool)
-    else:
-        guarded = PolygonSoup(*_cells_of(np.concatenate([sites, guards]), n))
-        outside = (guarded.vertices @ region.normals.T - region.offsets) > 0  # (V, k)
-        crosses = guarded.sum_by_polygon(outside) > 0  # (n, k)
-        # Two almost coincident mirrors (see above): clip that cell instead.
-        exact |= np.any(crosses[:, parallel[:, 0]] & crosses[:, parallel[:, 1]], axis=1)
-    site_idx, edge_idx = np.nonzero(crosses & ~exact[:, None])
-    mirrors = sites[site_idx] - 2 * signed[site_idx, edge_idx, None] * region.normals[edge_idx]
-    cells = PolygonSoup.from_flat(*_cells_of(np.concatenate([sites, guards, mirrors]), n))
-    if not np.any(exact):
+    cells = PolygonSoup(*_cells_of(np.concatenate([sites, guards]), n))
+    outside = (cells.vertices @ region.normals.T - region.offsets) > 0  # (V, k)
+    crosses = cells.sum_by_polygon(outside) > 0  # (n, k)
+    parallel = _near_parallel_edges(region)
+    whole = (cells.sizes == 0) | np.any(crosses[:, parallel[:, 0]] & crosses[:, parallel[:, 1]],
+                                        axis=1)
+    which = np.flatnonzero(np.any(crosses, axis=1) | whole)
+    if not len(which):
         return cells
-    polygons = cells.polygons()
-    for i in np.flatnonzero(exact):
-        polygons[i] = _clipped(region, sites, i)
-    return PolygonSoup.from_polygons(polygons)
+    # Plain floats from here: a few vertices per cell, where numpy's per-call cost dominates.
+    owner = cells.owner
+    mine = np.isin(owner, which)
+    relative = (cells.vertices[mine] - sites.take(owner[mine], axis=0)).tolist()
+    sizes = cells.sizes.take(which).tolist()
+    edges = [np.flatnonzero(row).tolist() for row in crosses.take(which, axis=0)]
+    own_offsets = (region.offsets - sites.take(which, axis=0) @ region.normals.T).tolist()
+    normals = region.normals.tolist()
+    flat, counts, start = [], [], 0  # the new cells' vertices, relative to their sites
+    for i, size, cut, offsets in zip(which.tolist(), sizes, edges, own_offsets, strict=True):
+        polygon, start = relative[start:start + size], start + size
+        if whole[i]:
+            polygon = (_clipped(region, sites, i) - sites[i]).tolist()
+        else:
+            for e in cut:
+                polygon = _clip_halfplane(polygon, *normals[e], offsets[e])
+        flat.extend(polygon)
+        counts.append(len(polygon))
+    counts = np.array(counts, dtype=np.intp)
+    redone = np.array(flat, dtype=float).reshape(-1, 2) + np.repeat(sites.take(which, axis=0),
+                                                                      counts, axis=0)
+    return _replaced(cells, which, redone, counts)
+
+
+def _replaced(soup: PolygonSoup, which: np.ndarray, vertices: np.ndarray,
+              sizes: np.ndarray) -> PolygonSoup:
+    """``soup`` with its polygons ``which`` (ascending indices) replaced by the polygons of
+    ``vertices`` (V, 2) with ``sizes``, one after another in that order."""
+    all_sizes = soup.sizes.copy()
+    all_sizes[which] = sizes
+    kept = np.ones(soup.count, dtype=bool)
+    kept[which] = False
+    keep = kept[soup.owner]
+    owners = np.concatenate([soup.owner[keep], np.repeat(which, sizes)])
+    order = np.argsort(owners, kind="stable")  # each polygon's vertices stay in order
+    return PolygonSoup(np.concatenate([soup.vertices[keep], vertices]).take(order, axis=0),
+                       all_sizes)
 
 
 def _near_parallel_edges(region: ConvexRegion) -> np.ndarray:
@@ -150,15 +168,38 @@ def _clipped(region: ConvexRegion, sites: np.ndarray, i: int) -> np.ndarray:
 
 
 def _cells_of(points: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Voronoi cells of the first ``n`` points, as flat vertices and sizes (any orientation)."""
-    # Imported here: a robot process only clips its own cell and is spared scipy.spatial.
-    from scipy.spatial import Voronoi
+    """Voronoi cells of the first ``n`` points: flat vertices, counter-clockwise, and sizes.
 
-    diagram = Voronoi(points)
-    regions = [diagram.regions[r] for r in diagram.point_region[:n]]
-    sizes = np.fromiter(map(len, regions), dtype=np.intp, count=n)
-    index = np.fromiter(chain.from_iterable(regions), dtype=np.intp, count=int(sizes.sum()))
-    return diagram.vertices[index], sizes
+    From one Delaunay triangulation (Qhull): a cell's vertices are the circumcentres of
+    the triangles around its point, in the order of their angle about it (a point lies
+    inside its own cell, so that order is the polygon's). Every cell of the first ``n``
+    must be bounded, which the caller's guard sites ensure. Cocircular points give a
+    repeated vertex, a zero-length edge that no moment sees. A point Qhull leaves out
+    of the triangulation (closer to another than its precision) gets size 0.
+
+    Building the cells here, vectorised, rather than by ``scipy.spatial.Voronoi`` (the
+    same Qhull, then a Python list per region) takes a third of the time at n = 1000
+    (``bench/bench_partition.py``).
+    """
+    # Imported here: a robot process only clips its own cell and is spared scipy.spatial.
+    from scipy.spatial import Delaunay
+
+    simplices = Delaunay(points).simplices  # (T, 3)
+    corner = points.take(simplices[:, 0], axis=0)
+    bx, by = (points.take(simplices[:, 1], axis=0) - corner).T
+    cx, cy = (points.take(simplices[:, 2], axis=0) - corner).T
+    # Circumcentre relative to the first corner (no cancellation with |points| large).
+    twice_area = 2.0 * (bx * cy - by * cx)
+    b_sq, c_sq = bx * bx + by * by, cx * cx + cy * cy
+    centres = corner + np.column_stack([(cy * b_sq - by * c_sq) / twice_area,
+                                        (bx * c_sq - cx * b_sq) / twice_area])
+    site = simplices.ravel()
+    triangle = np.repeat(np.arange(len(simplices)), 3)
+    ours = site < n
+    site, triangle = site[ours], triangle[ours]
+    offset = centres.take(triangle, axis=0) - points.take(site, axis=0)
+    order = np.lexsort((np.arctan2(offset[:, 1], offset[:, 0]), site))
+    return centres.take(triangle.take(order), axis=0), np.bincount(site, minlength=n)
 
 
 def clip_cell(polygon: Vertices, others: np.ndarray) -> Vertices:

@@ -189,12 +189,12 @@ def test_collinear_agents_get_exact_strips():
     np.testing.assert_allclose(cells.mass, [1, 1, 1], rtol=1e-14)
 
 
-@pytest.mark.parametrize("count", [3, 12, 60])  # one Qhull pass, and two (n x edges > 160)
+@pytest.mark.parametrize("count", [3, 12, 60])
 @pytest.mark.parametrize("drop", [5e-8, 1e-7, 1e-6])
 def test_cells_are_exact_at_a_vertex_that_barely_turns(count, drop):
     # The bottom edge bends by ~4 drop / 10 rad at (5, -drop), just above the 1e-8 rad under
-    # which a vertex is dropped as collinear. Mirrored across both almost parallel halves,
-    # a site got two almost coincident mirrors, and Qhull's corner at the bend was ~5e-9 off.
+    # which a vertex is dropped as collinear. A cell clipped by one almost parallel half and
+    # then the other got its corner at the bend ~2e-8 off; such cells clip the region.
     region = ConvexRegion([[0, 0], [5, -drop], [10, 0], [10, 6], [0, 6]])
     rng = np.random.default_rng(7)
     near = [5, 0] + rng.uniform([-2, 1e-3], [2, 0.5], (count // 2, 2))  # cells at the bend
