@@ -24,14 +24,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+from matplotlib.colors import to_rgba
+from matplotlib.figure import Figure
+from matplotlib.patches import Ellipse, Polygon
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402 - after choosing the headless backend
-import numpy as np  # noqa: E402
-from matplotlib.colors import to_rgba  # noqa: E402
-from matplotlib.patches import Ellipse, Polygon  # noqa: E402
-
-from anicov.geometry import Sensor, general_partition, grid_partition, partition  # noqa: E402
+from anicov.geometry import Sensor, general_partition, grid_partition, partition
 
 DPI = 150
 MAX_LABELLED = 12  # robot ids at the start squares, for small swarms only
@@ -46,7 +44,7 @@ ACTION_COLOURS = {"kill": "tab:red", "exit": "tab:red", "restart": "tab:green",
 
 
 def _colour(index: int):
-    return plt.get_cmap("tab10" if index < 10 else "tab20")(index % 20)
+    return matplotlib.colormaps.get_cmap("tab10" if index < 10 else "tab20")(index % 20)
 
 
 def trajectories(recording, run, summary: dict, path: Path) -> None:
@@ -54,7 +52,8 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
     scenario, truth = recording.scenario, recording.truth
     last = run.frames - 1
     alive = run.alive[last]
-    fig, ax = plt.subplots(figsize=(7.2, 7.2 * _aspect(scenario.region)))
+    fig = Figure(figsize=(7.2, 7.2 * _aspect(scenario.region)))
+    ax = fig.subplots()
     ax.add_patch(Polygon(scenario.region.vertices, closed=True, fill=False, lw=1.5,
                          color="black", zorder=4))
     columns = np.flatnonzero(alive)
@@ -122,7 +121,6 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
               borderaxespad=0.0)
     fig.tight_layout()
     fig.savefig(path, dpi=DPI, bbox_inches="tight")  # the legend sits outside the axes
-    plt.close(fig)
 
 
 def _sensors(scenario, ids, theta_rad) -> list[Sensor]:
@@ -190,7 +188,8 @@ def _mark_events(ax, summary: dict) -> None:
 def cost(recording, run, summary: dict, path: Path) -> None:
     """``H`` over time with the events, the final value and the settling time."""
     sim_s = recording.truth.sim_s[run.cost_index]
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    fig = Figure(figsize=(6.4, 4.0))
+    ax = fig.subplots()
     if run.method == "exact":
         ax.plot(sim_s, run.cost, "-", color="tab:blue", lw=1.5,
                 label="H (true poses, exact cells)")
@@ -215,7 +214,6 @@ def cost(recording, run, summary: dict, path: Path) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
-    plt.close(fig)
 
 
 def min_distance(recording, run, summary: dict, path: Path) -> None:
@@ -223,7 +221,8 @@ def min_distance(recording, run, summary: dict, path: Path) -> None:
     sim_s = recording.truth.sim_s[: run.frames]
     distance = np.where(np.isfinite(run.min_distance_m), run.min_distance_m, np.nan)
     contact = 2 * recording.scenario.dynamics.radius_m
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    fig = Figure(figsize=(6.4, 4.0))
+    ax = fig.subplots()
     ax.plot(sim_s, distance, "-", color="tab:blue", lw=1.5, label="min distance")
     ax.axhline(contact, color="tab:red", ls="--", lw=1.0,
                label=f"bodies touch (2r = {contact:g} m)")
@@ -236,4 +235,3 @@ def min_distance(recording, run, summary: dict, path: Path) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
-    plt.close(fig)

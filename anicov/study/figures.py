@@ -1,5 +1,8 @@
 """The paper's Figs. 6-11, and the orientation comparison's figures, from a
-:class:`~anicov.study.runner.StudyResult` (matplotlib, Agg).
+:class:`~anicov.study.runner.StudyResult`.
+
+Figures are :class:`matplotlib.figure.Figure` objects saved to PNG, never pyplot's: no
+backend to choose at import, no global state, nothing to close.
 
 Compute functions (``*_view``, :func:`sweep_summary`) return plain data objects; the
 ``plot_*`` functions only draw them. Spatial plots have equal aspect; squares mark the
@@ -16,19 +19,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Ellipse, Patch, Polygon
+from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
 
-matplotlib.use("Agg")
+from anicov.geometry import UniformDensity, grid_partition, partition
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.colors import ListedColormap  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Ellipse, Patch, Polygon  # noqa: E402
-from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter  # noqa: E402
-
-from anicov.geometry import UniformDensity, grid_partition, partition  # noqa: E402
-
-from .runner import StudyResult, StudyRun  # noqa: E402
+from .runner import StudyResult, StudyRun
 
 DPI = 180
 LENGTH = "length unit"
@@ -256,7 +256,7 @@ def sweep_summary(result: StudyResult) -> SweepSummary:
 
 
 def _colours(n: int) -> list:
-    cmap = plt.get_cmap("tab10" if n <= 10 else "tab20")
+    cmap = matplotlib.colormaps.get_cmap("tab10" if n <= 10 else "tab20")
     return [cmap(i % cmap.N) for i in range(n)]
 
 
@@ -351,7 +351,6 @@ def _draw_spatial(ax, view: SpatialView) -> list:
 
 def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=DPI, bbox_inches="tight")
-    plt.close(fig)
     return path
 
 
@@ -360,7 +359,8 @@ def plot_spatial(view: SpatialView, path: Path) -> Path:
     lo, hi = view.region.min(axis=0), view.region.max(axis=0)
     aspect = float((hi[1] - lo[1]) / (hi[0] - lo[0]))
     width = 6.4 if aspect <= 1.3 else 4.8
-    fig, ax = plt.subplots(figsize=(width, min(width * aspect, 7.5) + 1.2))
+    fig = Figure(figsize=(width, min(width * aspect, 7.5) + 1.2))
+    ax = fig.subplots()
     handles = _draw_spatial(ax, view)
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2,
               fontsize=8, frameon=False)
@@ -369,7 +369,8 @@ def plot_spatial(view: SpatialView, path: Path) -> Path:
 
 def plot_initial_and_final(initial: SpatialView, final: SpatialView, path: Path) -> Path:
     """Fig. 9: an example start (left) and where it ends (right)."""
-    fig, axes = plt.subplots(1, 2, figsize=(11, 6))
+    fig = Figure(figsize=(11, 6))
+    axes = fig.subplots(1, 2)
     handles = _draw_spatial(axes[0], initial)
     extra = _draw_spatial(axes[1], final)
     labels = {h.get_label() for h in handles}
@@ -398,7 +399,8 @@ def plot_distances(record: StudyRun, path: Path) -> Path:
     run = record.run
     steps = np.arange(run.steps + 1)
     d = run.distances
-    fig, ax = plt.subplots(figsize=(7, 4.3))
+    fig = Figure(figsize=(7, 4.3))
+    ax = fig.subplots()
     i, j = np.triu_indices(run.n, k=1)
     if d.shape[1] <= 15:
         for k in range(d.shape[1]):
@@ -422,8 +424,8 @@ def plot_cost(record: StudyRun, path: Path) -> Path:
     """Fig. 8: H vs step, and H - H_final on a log scale."""
     run = record.run
     steps = np.arange(run.steps + 1)
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
-                                      gridspec_kw={"height_ratios": [3, 2]})
+    fig = Figure(figsize=(7, 6))
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2]})
     top.plot(steps, run.costs, color="tab:blue", linewidth=1.6, label="H(p(k))")
     top.axhline(run.final_cost, color="0.4", linestyle="--", linewidth=0.9,
                 label=f"final H = {run.final_cost:.5g}")
@@ -451,7 +453,8 @@ def plot_cost(record: StudyRun, path: Path) -> Path:
 
 def plot_settling(summary: SweepSummary, path: Path) -> Path:
     """Fig. 10: N vs settling step."""
-    fig, ax = plt.subplots(figsize=(6.4, 4.3))
+    fig = Figure(figsize=(6.4, 4.3))
+    ax = fig.subplots()
     ax.plot(summary.n, summary.settling_step, "o-", color="tab:blue", label="settling step")
     missed = ~summary.converged
     if np.any(missed):
@@ -469,7 +472,8 @@ def plot_settling(summary: SweepSummary, path: Path) -> Path:
 
 def plot_final_cost(summary: SweepSummary, path: Path) -> Path:
     """Fig. 11: N vs final cost, with the hexagonal lower bound when phi is uniform."""
-    fig, ax = plt.subplots(figsize=(6.4, 4.3))
+    fig = Figure(figsize=(6.4, 4.3))
+    ax = fig.subplots()
     ax.plot(summary.n, summary.final_cost, "o-", color="tab:blue", label="final cost H")
     if summary.reference_cost is not None:
         dense = np.linspace(summary.n.min(), summary.n.max(), 200)
@@ -533,8 +537,8 @@ def plot_orientation_cost(result: StudyResult, path: Path) -> Path:
     every agent's orientation along the optimised run (bottom)."""
     runs = _comparison_runs(result)
     optimised = runs[-1]
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 7), sharex=True,
-                                      gridspec_kw={"height_ratios": [3, 2]})
+    fig = Figure(figsize=(7.5, 7))
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2]})
     for record in runs:
         colour, style = _RUN_STYLE[record.label]
         steps = np.arange(record.run.steps + 1)
@@ -595,7 +599,8 @@ def plot_common_orientations(result: StudyResult, path: Path) -> Path:
     optimised = result.labelled("optimised")[0]
     theta = np.array([r.common_theta for r in common])
     cost = np.array([r.run.final_cost for r in common])
-    fig, ax = plt.subplots(figsize=(7, 4.3))
+    fig = Figure(figsize=(7, 4.3))
+    ax = fig.subplots()
     ax.plot(theta, cost, "o-", color="tab:green", label="all agents fixed at one common θ")
     ax.plot([best.common_theta], [best.run.final_cost], "*", color="tab:green",
             markersize=16, markeredgecolor="black",
@@ -640,8 +645,8 @@ def plot_orientation_partitions(result: StudyResult, path: Path) -> Path:
     lo, hi = views[0].region.min(axis=0), views[0].region.max(axis=0)
     aspect = float((hi[1] - lo[1]) / (hi[0] - lo[0]))
     width = 5.2
-    fig, axes = plt.subplots(1, len(views), figsize=(width * len(views),
-                                                     min(width * aspect, 7.5) + 1.6))
+    fig = Figure(figsize=(width * len(views), min(width * aspect, 7.5) + 1.6))
+    axes = fig.subplots(1, len(views))
     handles, labels = [], set()
     for ax, view in zip(np.atleast_1d(axes), views, strict=True):
         for h in _draw_spatial(ax, view):
