@@ -3,13 +3,22 @@
 from __future__ import annotations
 
 import logging
+import math
 import threading
+import time
 from collections.abc import Callable
 from typing import Any, TypeVar
 
 from anicov.wire.messages import WireError
 
 _M = TypeVar("_M")
+
+#: The drop kind of an exception from our own per-sample code (a bug, not bad input).
+HANDLER_ERROR = "handler_error"
+#: How its log line starts; the tests fail on any such line (``tests/conftest.py``).
+HANDLER_ERROR_LOG = "handler error"
+#: At most one traceback per this many seconds; the others are counted into the next one.
+HANDLER_ERROR_LOG_PERIOD_S = 1.0
 
 
 class DropCounter:
@@ -21,12 +30,18 @@ class DropCounter:
     ----------
     logger : logging.Logger
         Where the first drop of each kind is reported.
+    clock : callable
+        Monotonic clock, seconds (rate-limits the tracebacks of :meth:`guarded`).
     """
 
-    def __init__(self, logger: logging.Logger) -> None:
+    def __init__(self, logger: logging.Logger, clock: Callable[[], float] = time.monotonic
+                 ) -> None:
         self._logger = logger
+        self._clock = clock
         self._lock = threading.Lock()
         self._counts: dict[str, int] = {}
+        self._next_traceback_s = -math.inf
+        self._untold = 0  # handler errors since the last traceback, not logged
 
     def _count(self, kind: str) -> int:
         with self._lock:
@@ -42,16 +57,31 @@ class DropCounter:
             )
 
     def guarded(self, handler: Callable[..., object]) -> Callable[..., None]:
-        """``handler`` made safe as a Zenoh callback or per-sample step: an unexpected
-        exception is counted as ``"handler_error"`` (the first one logged with its
-        traceback) instead of escaping. The arguments are passed through."""
+        """``handler`` made safe as a Zenoh callback or per-sample step.
+
+        Bad input is the handler's to count (:meth:`drop`, :meth:`decode`). An exception
+        that escapes it is a bug in our own code: it is counted as
+        :data:`HANDLER_ERROR` and logged at ERROR with its traceback, every time but at
+        most once per :data:`HANDLER_ERROR_LOG_PERIOD_S` (the next line says how many
+        were not shown), instead of killing the Zenoh thread. The arguments are passed
+        through.
+        """
 
         def safe(*args: Any) -> None:
             try:
                 handler(*args)
             except Exception:
-                if self._count("handler_error") == 1:
-                    self._logger.exception("handler error (further ones are only counted)")
+                self._count(HANDLER_ERROR)
+                now_s = self._clock()
+                with self._lock:
+                    if now_s < self._next_traceback_s:
+                        self._untold += 1
+                        return
+                    self._next_traceback_s = now_s + HANDLER_ERROR_LOG_PERIOD_S
+                    untold, self._untold = self._untold, 0
+                self._logger.exception(
+                    "%s in %s%s", HANDLER_ERROR_LOG, getattr(handler, "__qualname__", handler),
+                    f" ({untold} more since the last traceback)" if untold else "")
 
         return safe
 

@@ -10,6 +10,7 @@ import threading
 import pytest
 
 from anicov.wire import Command, DropCounter, Event
+from anicov.wire.drops import HANDLER_ERROR, HANDLER_ERROR_LOG
 from anicov.wire.runtime import Ticker, stop_on_signals
 from anicov.wire.session import add_zenoh_arguments, config_from_args, make_config, router_config
 
@@ -41,6 +42,28 @@ def test_drop_counter_passes_good_messages_and_is_thread_safe():
     for thread in threads:
         thread.join()
     assert drops.snapshot() == {"x": 4000}
+
+
+@pytest.mark.handler_errors_expected
+def test_a_bug_in_a_guarded_handler_is_logged_with_its_traceback_rate_limited(caplog):
+    now = [0.0]
+    drops = DropCounter(logging.getLogger("test.drops"), clock=lambda: now[0])
+
+    def buggy(sample):
+        raise KeyError(sample)
+
+    safe = drops.guarded(buggy)
+    with caplog.at_level(logging.ERROR, logger="test.drops"):
+        for t in (0.0, 0.3, 0.6, 1.0, 1.2, 2.5):
+            now[0] = t
+            safe(t)  # never raises
+    assert drops.snapshot() == {HANDLER_ERROR: 6}
+    logged = [r for r in caplog.records if r.getMessage().startswith(HANDLER_ERROR_LOG)]
+    # At 0.0, then 1.0 (two untold since), then 2.5 (one untold: 1.2).
+    assert [r.getMessage().endswith(tail) for r, tail in zip(logged, (
+        "buggy", "(2 more since the last traceback)", "(1 more since the last traceback)"),
+        strict=True)] == [True, True, True]
+    assert all(r.exc_info and r.exc_info[0] is KeyError for r in logged)
 
 
 def _parse(*argv):
