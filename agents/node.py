@@ -54,8 +54,9 @@ from zenoh.handlers import Callback, FifoChannel, RingChannel
 
 from agents.config import AgentConfig, load_agent_config
 from agents.core import AgentCore, Decision
+from agents.policy import FrameGaps, SensorSchedule, StatusSchedule
 from agents.poses import PoseBook, Tile
-from agents.sensors import SensorBook, SensorSchedule
+from agents.sensors import SensorBook
 from anicov.fields import InputError
 from anicov.wire import (
     LAW_SINGLE_INTEGRATOR,
@@ -172,18 +173,16 @@ class AgentNode:
         # Key: a tile, or None for the every-tile subscription; at most one kind at a time.
         self._pose_subs: dict[Tile | None, zenoh.Subscriber] = {}
         self._tile_keys = {tile: pose_key(config.swarm, *tile) for tile in grid.all_tiles()}
-        # Newest frame number taken per tile since its subscription was declared.
-        self._taken_seq: dict[Tile, int] = {}
+        self._gaps = FrameGaps()  # per tile, since its subscription was declared
         self._scope(None)
         self._take_pose = self.drops.guarded(self._take_pose_unguarded)
         self._take_sensor = self.drops.guarded(self._take_sensor_unguarded)
         self._control_period_s = 1.0 / (config.control_rate_hz * config.time_scale)
-        self._status_period_s = 1.0 / (config.status_rate_hz * config.time_scale)
-        self._next_status_s = clock()
+        self._status_schedule = StatusSchedule(
+            1.0 / (config.status_rate_hz * config.time_scale), self._control_period_s, clock())
         self._cmd_seq = 0
         self._status_seq = 0
         self._last: Decision | None = None
-        self._last_flags: tuple | None = None
         self._tick_times_s: deque[float] = deque(maxlen=RATE_WINDOW_TICKS)
         self._next_summary_s = clock() + SUMMARY_PERIOD_S
 
@@ -231,12 +230,9 @@ class AgentNode:
         frame = self.drops.decode(PoseFrame, payload, key)
         if frame is None:
             return
-        last_seq = self._taken_seq.get(tile)
-        if last_seq is not None and frame.seq > last_seq + 1:
-            # Frames the one-slot ring overwrote unseen (every tile gets every frame).
-            superseded = frame.seq - last_seq - 1
+        superseded = self._gaps.taken(tile, frame.seq)  # frames the ring overwrote unseen
+        if superseded:
             self.inbound.count("poses_superseded", superseded * len(payload), superseded)
-        self._taken_seq[tile] = frame.seq if last_seq is None else max(frame.seq, last_seq)
         with self._lock:
             self._book.add(tile, frame, now_s)
 
@@ -358,10 +354,10 @@ class AgentNode:
         for tile in added:
             if tile is None:
                 key, ring = pose_wildcard(swarm), RingChannel(depth * self._all_tiles)
-                self._taken_seq.clear()
+                self._gaps.forget()
             else:
                 key, ring = self._tile_keys[tile], RingChannel(depth)
-                self._taken_seq.pop(tile, None)
+                self._gaps.forget(tile)
             self._pose_subs[tile] = self._session.declare_subscriber(key, ring)
             if self._config.general:
                 key = sensor_wildcard(swarm) if tile is None else sensor_tile_wildcard(
@@ -392,15 +388,8 @@ class AgentNode:
             decision.converged,
             decision.stale,
         )
-        changed, self._last_flags = flags != self._last_flags, flags
-        # Half a control period of slack, so equal rates publish on every tick.
-        due = now_s >= self._next_status_s - 0.5 * self._control_period_s
-        if not (due or changed):
+        if not self._status_schedule.due(flags, now_s):
             return
-        if due:
-            self._next_status_s += self._status_period_s
-            if self._next_status_s < now_s:  # after a stall: restart the schedule from now
-                self._next_status_s = now_s + self._status_period_s
         centroid = cell.centroid_m if np.all(np.isfinite(cell.centroid_m)) else decision.position_m
         rx_messages, rx_bytes = self.inbound.snapshot()
         status = Status(

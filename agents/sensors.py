@@ -1,14 +1,12 @@
-"""What the agent knows of its neighbours' sensors, and when it publishes its own.
+"""What the agent knows of its neighbours' sensors.
 
 Pure bookkeeping, no Zenoh and no clock (times are arguments). The camera cannot see
 where a sensor points, so in the general mode every agent publishes its own
-:class:`~anicov.wire.SensorState` on the tile it stands in, and reads those of the
-tiles it listens to.
+:class:`~anicov.wire.SensorState` on the tile it stands in (when:
+:class:`~agents.policy.SensorSchedule`), and reads those of the tiles it listens to.
 """
 
 from __future__ import annotations
-
-import math
 
 from anicov.geometry import Sensor
 from anicov.wire import SensorState
@@ -54,34 +52,3 @@ class SensorBook:
     def state(self, robot: int) -> SensorState | None:
         """The newest state of ``robot``, or None."""
         return self._states.get(robot)
-
-
-class SensorSchedule:
-    """When to publish the own sensor state: on every change and every ``period_s``.
-
-    Parameters
-    ----------
-    period_s : float
-        Longest time between two publications, on the caller's clock, seconds (> 0).
-    tolerance_rad : float
-        An orientation change up to this is no change (numerical noise), radians.
-    """
-
-    def __init__(self, period_s: float, tolerance_rad: float = 1e-9) -> None:
-        self._period_s = period_s
-        self._tolerance_rad = tolerance_rad
-        self._last: tuple[Sensor, tuple] | None = None
-        self._next_s = -math.inf
-
-    def due(self, sensor: Sensor, tile: tuple[int, int], now_s: float) -> bool:
-        """Whether to publish ``sensor``, seen from ``tile``, at ``now_s``; if so the
-        schedule counts it as published."""
-        last = self._last
-        changed = last is None or last[1] != tile or any(
-            getattr(sensor, name) != getattr(last[0], name) for name in ("a", "b", "c")
-        ) or abs(sensor.theta - last[0].theta) > self._tolerance_rad
-        if not (changed or now_s >= self._next_s):
-            return False
-        self._last = (sensor, tile)
-        self._next_s = now_s + self._period_s
-        return True
