@@ -1,5 +1,8 @@
 """The world simulator process: integrates the robots from their commands, publishes truth.
 
+The Zenoh shell of :class:`sim_world.world.World` (the physics, the truth and status
+schedules and the contacts, pure and unit-tested).
+
 Subscribes ``anicov/{swarm}/cmd/*`` (:class:`~anicov.wire.Command`), integrates the
 dynamics at the fixed physics rate on a drift-free monotonic schedule (wall period
 ``dt_s / time_scale``; simulation time is exactly ``steps * dt_s`` from 0), publishes a
@@ -33,11 +36,11 @@ import numpy as np
 import zenoh
 
 from anicov import wire
-from anicov.wire import Command, DropCounter, TruthFrame, WireError, WorldStatus
+from anicov.wire import Command, DropCounter, WireError
 from anicov.wire.runtime import Ticker, add_node_arguments, run_node
 from sim_world.commands import CommandTable
 from sim_world.config import WorldConfig, load_world_config
-from sim_world.dynamics import WorldState, collisions, step, step_mounts
+from sim_world.world import World
 
 log = logging.getLogger("sim_world")
 COMMAND_RING = 1 << 14  # commands; about 3.4 s of 60 robots at 80 Hz (20 Hz at time scale 4)
@@ -135,21 +138,6 @@ class _Inbox:
         return self._table.set_points()
 
 
-def _truth(
-    state: WorldState, sensor_rad: np.ndarray, stamp_s: float, seq: int, radius_m: float
-) -> TruthFrame:
-    return TruthFrame(
-        stamp_s=stamp_s,
-        seq=seq,
-        radius_m=radius_m,
-        ids=state.ids,
-        x_m=state.xy_m[:, 0],
-        y_m=state.xy_m[:, 1],
-        theta_rad=state.theta_rad,
-        sensor_theta_rad=sensor_rad,
-    )
-
-
 def main(
     config: WorldConfig,
     zenoh_config: zenoh.Config,
@@ -171,12 +159,7 @@ def main(
     """
     drops = DropCounter(log)
     inbox = _Inbox(config, swarm, drops)
-    state, steps, status_seq = config.initial, 0, 0
-    mounts = config.mounts
-    sensor_rad = mounts.theta_rad
-    every = config.truth_every_steps
-    contacts: set[tuple[int, int]] = set()
-    next_status_s = config.status_period_s
+    world = World(config)
     with zenoh.open(zenoh_config) as session:
         truth_pub = session.declare_publisher(wire.truth_key(swarm))
         status_pub = session.declare_publisher(wire.world_status_key(swarm))
@@ -186,56 +169,32 @@ def main(
         log.info(
             "world %r: %d robots, %s, %.0f Hz physics, time scale %g",
             swarm,
-            len(state.ids),
+            len(world.state.ids),
             config.model,
             config.physics_rate_hz,
             config.time_scale,
         )
-        truth_pub.put(_truth(state, sensor_rad, 0.0, 0, config.radius_m).encode())
+        truth_pub.put(world.truth().encode())
         ticker = Ticker(config.dt_s / config.time_scale)
         while ticker.wait(stop):
-            controls, halted = inbox.controls(commands, steps * config.dt_s)
-            state = step(state, controls, config.dt_s, config.model, config.limits, config.region)
-            sensor_rad = step_mounts(
-                mounts.kinds,
-                sensor_rad,
-                inbox.set_points(),
-                state.theta_rad,
-                mounts.offset_rad,
-                config.limits.max_sensor_rate_rad_s,
-                config.dt_s,
-            )
-            steps += 1
-            now_s = steps * config.dt_s
-            contacts.update(map(tuple, collisions(state, config.radius_m).tolist()))
-            if steps % every == 0:
-                truth = _truth(state, sensor_rad, now_s, steps // every, config.radius_m)
+            controls, halted = inbox.controls(commands, world.now_s)
+            world.advance(controls, inbox.set_points())
+            truth = world.truth()
+            if truth is not None:
                 truth_pub.put(truth.encode())
-            if now_s >= next_status_s - 1e-9:
-                status = WorldStatus(
-                    stamp_s=now_s,
-                    seq=status_seq,
-                    halted=state.ids[halted],
-                    collisions=sorted(contacts),
-                    drops=drops.snapshot(),
-                    counters={
-                        "steps": steps,
-                        "commands": inbox.accepted,
-                        "commands_lost": inbox.lost,
-                        "command_ring_full": inbox.ring_full,
-                        "truth_frames": steps // every + 1,
-                        "late_ticks": ticker.late_ticks,
-                    },
-                )
+            status = world.status(halted, drops.snapshot(), {
+                "commands": inbox.accepted,
+                "commands_lost": inbox.lost,
+                "command_ring_full": inbox.ring_full,
+                "late_ticks": ticker.late_ticks,
+            })
+            if status is not None:
                 status_pub.put(status.encode())
-                status_seq += 1
-                contacts.clear()
-                next_status_s += config.status_period_s
         commands.undeclare()
     log.info(
         "world stopped at t = %.3f s after %d steps; drops %s",
-        steps * config.dt_s,
-        steps,
+        world.now_s,
+        world.steps,
         drops.snapshot(),
     )
     return 0
