@@ -57,7 +57,6 @@ from agents.core import AgentCore, Decision
 from agents.policy import FrameGaps, SensorSchedule, StatusSchedule
 from agents.poses import PoseBook, Tile
 from agents.sensors import SensorBook
-from anicov.fields import InputError
 from anicov.wire import (
     LAW_SINGLE_INTEGRATOR,
     Command,
@@ -81,10 +80,11 @@ from anicov.wire import (
     status_key,
     tile_of_key,
 )
-from anicov.wire.runtime import Ticker, add_logging_argument, configure_logging, stop_on_signals
-from anicov.wire.session import add_zenoh_arguments, config_from_args
+from anicov.wire.runtime import Ticker, add_logging_argument, run_node
+from anicov.wire.session import add_zenoh_arguments
 
-EXIT_OK, EXIT_ERROR, EXIT_BAD_INPUT = 0, 1, 2
+log = logging.getLogger("agent")
+EXIT_OK, EXIT_BAD_INPUT = 0, 2
 LIVELINESS_QUERY_TIMEOUT_S = 2.0
 RATE_WINDOW_TICKS = 40
 SUMMARY_PERIOD_S = 10.0
@@ -572,17 +572,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Entry point of ``anicov agent``; exit code 0, 1 (runtime error) or 2 (bad input)."""
-    configure_logging(args.log_level)
-    try:
-        config = load_agent_config(args.agent_config, robot=args.id, swarm=args.swarm)
-        zenoh_config = config_from_args(args)
-    except (InputError, ValueError) as exc:
-        logging.getLogger("agent").error("%s", exc)
-        return EXIT_BAD_INPUT
-    try:
-        with stop_on_signals() as stop:
-            return main(config, zenoh_config, stop)
-    except zenoh.ZError as exc:
-        logging.getLogger(f"agent[{config.robot}]").error("zenoh: %s", exc)
-        return EXIT_ERROR
+    """Entry point of ``anicov agent``: runs until SIGINT/SIGTERM (:func:`run_node`); exit
+    code 0, 1 (a Zenoh failure) or 2 (bad input, or the robot id is taken)."""
+    return run_node(args, lambda: load_agent_config(args.agent_config, robot=args.id,
+                                                    swarm=args.swarm), main, log)

@@ -211,5 +211,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Entry point of ``anicov world``: runs until SIGINT/SIGTERM; 0, or 2 on bad input."""
-    return run_node(args, lambda: load_world_config(args.world_config), main, log)
+    """Entry point of ``anicov world``: runs until SIGINT/SIGTERM (:func:`run_node`)."""
+    return run_node(args, lambda: load_world_config(args.world_config),
+                    lambda config, zenoh_config, stop: main(config, zenoh_config, args.swarm, stop),
+                    log)

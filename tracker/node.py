@@ -134,4 +134,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``anicov tracker``: runs until SIGINT/SIGTERM; 0, or 2 on bad input."""
-    return run_node(args, lambda: load_tracker_config(args.tracker_config), main, log)
+    return run_node(args, lambda: load_tracker_config(args.tracker_config),
+                    lambda config, zenoh_config, stop: main(config, zenoh_config, args.swarm, stop),
+                    log)

@@ -108,12 +108,14 @@ def run_node(
     node_main: Callable[..., int],
     log: logging.Logger,
 ) -> int:
-    """Shared entry point of a node process (``anicov world``, ``anicov tracker``).
+    """The one entry point of every process (``anicov agent``, ``world``, ``tracker``).
 
-    Configures logging from ``args.log_level``, loads the node's config with
-    ``load_config()`` and the Zenoh config from ``args``; a bad config is logged and
-    gives exit code 2. Otherwise runs ``node_main(config, zenoh_config, args.swarm, stop)``
-    until SIGINT/SIGTERM sets ``stop``, and returns its exit code.
+    Configures logging from ``args.log_level``, loads the process's config with
+    ``load_config()`` and the Zenoh config from ``args``: a bad one (a missing file, a
+    field that fails validation) is one logged line and exit code 2. Then runs
+    ``node_main(config, zenoh_config, stop)`` until SIGINT/SIGTERM sets ``stop``, and
+    returns its exit code; a Zenoh failure on the way (no router to connect to, say) is
+    one logged line and exit code 1.
     """
     import zenoh  # here, so that the clock and signal helpers above import no Zenoh
 
@@ -126,5 +128,9 @@ def run_node(
     except (OSError, ValueError, zenoh.ZError) as exc:
         log.error("%s", exc)
         return 2
-    with stop_on_signals() as stop:
-        return node_main(config, zenoh_config, args.swarm, stop)
+    try:
+        with stop_on_signals() as stop:
+            return node_main(config, zenoh_config, stop)
+    except zenoh.ZError as exc:
+        log.error("zenoh: %s", exc)
+        return 1
