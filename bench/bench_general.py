@@ -42,18 +42,17 @@ from __future__ import annotations
 import argparse
 import datetime
 import gc
-import importlib.util
 import json
 import math
 import os
 import platform
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from common import module_at
 
 from anicov.geometry import (
     ConvexRegion,
@@ -178,20 +177,6 @@ def grid_cell(scenario: Scenario, i: int, known: np.ndarray, reach_m: float, pix
                           neighbourhood(scenario, i, reach_m, pixel_m),
                           scenario.positions[agents], DENSITY, resolution=pixel_m)
     return float(grid.mass[0]), float(grid.mass_error[0])
-
-
-def load_before(rev: str):
-    """:mod:`anicov.geometry.general` as it is in git revision ``rev``, as a module."""
-    source = subprocess.run(["git", "show", f"{rev}:anicov/geometry/general.py"], cwd=ROOT,
-                            capture_output=True, text=True, check=True).stdout
-    path = Path(tempfile.mkdtemp()) / "general_before.py"
-    path.write_text(source)
-    name = "anicov.geometry._general_before"  # relative imports resolve in the package
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def run_scenario(n: int, side_m: float, *, seed: int, resolutions: list[float],
@@ -443,7 +428,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     command = " ".join([".venv/bin/python", "bench/bench_general.py",
                         *(sys.argv[1:] if argv is None else argv)])
-    before = load_before(args.before) if args.before else None
+    before = module_at(args.before, "anicov/geometry/general.py") if args.before else None
     load_start, calibration_start = load_average(), calibration_us()
     print(f"machine: {machine_info()['cpu']}, load average {load_start}, fastest numpy call "
           f"{calibration_start:.2f} us", flush=True)

@@ -58,6 +58,7 @@ from pathlib import Path
 import numpy as np
 import scipy
 import shapely
+from common import module_at
 from scipy.integrate import cubature
 from scipy.spatial import cKDTree
 
@@ -85,6 +86,8 @@ DENSITIES = {
     )),
 }
 REFERENCE_RTOL = 1e-12
+#: One exact Lloyd step at N = 1000, uniform density, milliseconds (issue 11).
+STEP_TARGET_MS = 10.0
 ASSIGNMENTS = ("kdtree", "dense")
 # Dense assignment works on blocks of this many (pixel, agent) distances: 1 MiB, which
 # stays in cache; much larger temporaries were 2-4 x slower on the benchmark machine.
@@ -121,7 +124,7 @@ def exact_step(sensor: Sensor, region: ConvexRegion, positions: np.ndarray,
 
 
 def exact_cells(sensor: Sensor, region: ConvexRegion, positions: np.ndarray) -> PolygonSoup:
-    """The cells alone, as :func:`anicov.geometry.partition` builds them (Qhull, twice)."""
+    """The cells alone, as :func:`anicov.geometry.partition` builds them."""
     solution_cells = voronoi_cells(region.transformed(sensor.F), sensor.to_solution(positions))
     return solution_cells.transformed(sensor.F_inv)
 
@@ -321,8 +324,11 @@ def time_steps(steps: dict[str, Callable[[], object]], repeats: int,
 
 
 def run_case(n: int, density_name: str, *, pixels: int, repeats: int, warmup: int,
-             n_check: int, seed: int) -> dict:
-    """Time and check one (N, density) case; returns a JSON-ready dict."""
+             n_check: int, seed: int, before=None) -> dict:
+    """Time and check one (N, density) case; returns a JSON-ready dict.
+
+    ``before``: :mod:`anicov.geometry.partition` of an earlier revision, whose partition
+    is timed beside the current one (``partition`` and ``partition_before``)."""
     region = ConvexRegion.rectangle(SIDE_M, SIDE_M)
     density = DENSITIES[density_name]
     positions = make_positions(n, seed)
@@ -332,6 +338,9 @@ def run_case(n: int, density_name: str, *, pixels: int, repeats: int, warmup: in
     steps = {"exact": lambda: exact_step(SENSOR, region, positions, density),
              "exact_cells": lambda: exact_cells(SENSOR, region, positions),
              "exact_moments": lambda: density.moments(soup)}
+    if before is not None:
+        steps["partition"] = lambda: partition(SENSOR, region, positions, density)
+        steps["partition_before"] = lambda: before.partition(SENSOR, region, positions, density)
     steps.update({f"grid_{m}": (lambda m=m: grid.step(positions, m)) for m in ASSIGNMENTS})
     timing = time_steps(steps, repeats, warmup)
     faster = min(ASSIGNMENTS, key=lambda m: timing[f"grid_{m}"]["median_ms"])
@@ -385,8 +394,9 @@ def check_targets(cases: list[dict]) -> list[dict]:
     targets = []
     if (1000, "uniform") in by_key:
         median = by_key[1000, "uniform"]["timing"]["exact"]["median_ms"]
-        targets.append({"target": "N = 1000 uniform, exact step <= 50 ms (median)",
-                        "met": median <= 50.0, "detail": f"{median:.1f} ms"})
+        targets.append({"target": f"N = 1000 uniform, exact step <= {STEP_TARGET_MS:g} ms "
+                                  "(median)",
+                        "met": median <= STEP_TARGET_MS, "detail": f"{median:.1f} ms"})
     small = [c for c in cases if c["n"] <= 100]
     if small:
         speedups = [best_grid_ms(c) / c["timing"]["exact"]["median_ms"] for c in small]
@@ -487,6 +497,15 @@ def format_report(report: dict) -> str:
                      f"| {cell['exact_moments']} | {cell['grid_kdtree']} "
                      f"| {cell['grid_dense']} | {c['grid_faster']} | "
                      f"x{best_grid_ms(c) / t['exact']['median_ms']:.2f} |")
+    if s.get("before"):
+        lines += ["", f"## The partition against revision {s['before']} (ms, median / min, "
+                  "the same repetitions)", "", "| N | density | now | before | speed-up |",
+                  "|---:|---|---:|---:|---:|"]
+        for c in report["cases"]:
+            now, then = c["timing"]["partition"], c["timing"]["partition_before"]
+            lines.append(f"| {c['n']} | {c['density']} | {now['median_ms']:.2f} / "
+                         f"{now['min_ms']:.2f} | {then['median_ms']:.2f} / {then['min_ms']:.2f} "
+                         f"| x{then['median_ms'] / now['median_ms']:.2f} |")
     agree = min(c["grid_assignments_agree"] for c in report["cases"])
     lines += [
         "", "Speed-up = baseline (faster grid) median / exact median; > 1 means exact is "
@@ -529,11 +548,13 @@ def format_report(report: dict) -> str:
 
 
 def run(sizes: tuple[int, ...], *, pixels: int, repeats: int, warmup: int, n_check: int,
-        seed: int, command: str) -> dict:
+        seed: int, command: str, before: str | None = None) -> dict:
     """Every (N, density) case, the targets, the machine: the full JSON-ready report."""
     load_at_start = list(os.getloadavg())
+    module = module_at(before, "anicov/geometry/partition.py") if before else None
     cases = [run_case(n, name, pixels=pixels, repeats=repeats, warmup=warmup,
-                      n_check=n_check, seed=seed) for n in sizes for name in DENSITIES]
+                      n_check=n_check, seed=seed, before=module)
+             for n in sizes for name in DENSITIES]
     return {
         "command": command,
         "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -546,7 +567,7 @@ def run(sizes: tuple[int, ...], *, pixels: int, repeats: int, warmup: int, n_che
                      "sensor": {"a": SENSOR.a, "b": SENSOR.b, "c": SENSOR.c,
                                 "theta": SENSOR.theta},
                      "densities": {k: repr(v) for k, v in DENSITIES.items()},
-                     "reference_rtol": REFERENCE_RTOL},
+                     "reference_rtol": REFERENCE_RTOL, "before": before},
         "cases": cases,
         "targets": check_targets(cases),
     }
@@ -565,6 +586,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check-cells", type=int, default=6,
                         help="cells per case checked against the reference (default: 6)")
     parser.add_argument("--seed", type=int, default=1, help="positions seed (default: 1)")
+    parser.add_argument("--before", metavar="REV",
+                        help="also time anicov.geometry.partition of this git revision, side "
+                             "by side")
     parser.add_argument("--out-dir", type=Path, default=RESULTS_DIR,
                         help="where partition.json and partition.md go (default: bench/results)")
     args = parser.parse_args(argv)
@@ -572,7 +596,7 @@ def main(argv: list[str] | None = None) -> int:
                         *(sys.argv[1:] if argv is None else argv)])
     report = run(tuple(args.sizes), pixels=args.pixels, repeats=args.repeats,
                  warmup=args.warmup, n_check=args.check_cells, seed=args.seed,
-                 command=command)
+                 command=command, before=args.before)
     text = format_report(report)
     print(text)
     args.out_dir.mkdir(parents=True, exist_ok=True)
