@@ -168,8 +168,11 @@ def test_anisotropic_equals_isotropic_in_solution_space_mapped_back(case):
                     sensor.to_solution(positions), solution_density)
     np.testing.assert_allclose(cells.mass * sensor.det_F, iso.mass, rtol=1e-9,
                                atol=1e-12 * iso.mass.sum())
-    np.testing.assert_allclose(sensor.to_solution(cells.centroids), iso.centroids, rtol=1e-8,
-                               atol=1e-8)
+    # First moments, not centroids: a cell far in a Gaussian's tail (mass ~1e-12) has a
+    # centroid that rounding in its edge terms moves by ~1e-4, whatever the method.
+    np.testing.assert_allclose(
+        iso.mass[:, None] * sensor.to_solution(cells.centroids), iso.mass[:, None] * iso.centroids,
+        rtol=1e-8, atol=1e-8 * iso.mass.sum())
     np.testing.assert_allclose(cells.total_cost * sensor.det_F, iso.total_cost, rtol=1e-9)
 
 
