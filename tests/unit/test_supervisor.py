@@ -15,11 +15,13 @@ from deploy.supervisor import Child, ProcessSpec
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 
 
-def exec_done(pid: int, timeout_s: float = 10.0) -> bool:
-    """Whether the child became the real command (the stub, which names ``prctl``, is gone)."""
+def exec_done(pid: int, command: str, timeout_s: float = 10.0) -> bool:
+    """Whether the child became the real ``command``: its command line holds it, and not
+    the stub's (which names ``prctl``; before the first exec it is still the parent's)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        if "prctl" not in Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace"):
+        line = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
+        if command in line and "prctl" not in line:
             return True
         time.sleep(0.01)
     return False
@@ -33,11 +35,12 @@ def nice_of(pid: int) -> int:
 
 @pytest.mark.parametrize("nice", [0, 7])
 def test_a_child_runs_at_its_nice_value_and_so_does_its_autogroup(tmp_path, nice):
-    spec = ProcessSpec("sleeper", (sys.executable, "-c", "import time; time.sleep(60)"),
+    command = "import time; time.sleep(60)"
+    spec = ProcessSpec("sleeper", (sys.executable, "-c", command),
                        tmp_path / "sleeper.log", nice=nice)
     child = Child(spec)
     try:
-        assert exec_done(child.pid)
+        assert exec_done(child.pid, command)
         assert nice_of(child.pid) == os.nice(0) + nice
         autogroup = Path(f"/proc/{child.pid}/autogroup")
         if autogroup.exists():  # e.g. "/autogroup-57 nice 7"
