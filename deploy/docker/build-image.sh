@@ -56,6 +56,8 @@ if [[ -z "$PY" ]]; then
     if [[ -x "$REPO/.venv/bin/python" ]]; then PY="$REPO/.venv/bin/python"; else PY=python3; fi
 fi
 CACHE_DIR="${ANICOV_CACHE_DIR:-${XDG_CACHE_HOME:-$HOME/.cache}/anicov}"
+# The image gets the versions CI tested (constraints.txt), whichever pip call resolves them.
+export PIP_CONSTRAINT="$REPO/constraints.txt"
 WHEEL_CACHE="$CACHE_DIR/wheels"
 WHEELHOUSE="$HERE/wheelhouse"
 mkdir -p "$WHEEL_CACHE" "$WHEELHOUSE"
