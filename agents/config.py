@@ -29,6 +29,10 @@ agent's monotonic clock) converts them to the agent's clock. Format (units in th
      "converge_threshold_m": 0.02,                # 0 disables the converged stop
      "converge_release_factor": 2.0,              # restart beyond factor * threshold
      "max_speed_m_s": 0.5, "max_turn_rate_rad_s": 3.0,
+     "radius_m": 0.05,                            # body radius; default 0 (a point)
+     "buffered": true,                            # keep out of the others' bodies
+     "buffer_margin_m": 0.0,                      # clearance added to radius_m
+     "buffer_horizon_s": 0.5,                     # a command stays safe this long, sim s
      "tile_size_m": 1.0,                          # must equal the tracker's
      "initial_radius_m": 1.0,                     # default: tile_size_m
      "radius_margin": 0.1,                        # widen to required * (1 + margin)
@@ -67,6 +71,21 @@ turn is limited to ``mount.max_rate_rad_s`` (simulated time) and sent to the wor
 the command's ``sensor_theta_rad``. A body mount cannot optimise: on a unicycle the
 heading is the steering input of eqs. 24-25, so the sensor would turn with every
 manoeuvre and no law keeps H from rising.
+
+Bodies. With ``buffered`` (the default) and ``radius_m + buffer_margin_m = r > 0`` the
+agent keeps its robot out of the other robots' bodies by design: it drives toward its
+centroid pulled into its *buffered cell* (:mod:`anicov.geometry.buffered`): its cell
+(exact cells; a square around it for general cells) cut to Q shrunk by ``r`` and to the
+half-planes ``r`` on its side of the Euclidean bisector with every alive robot it knows,
+and kept ``2 r`` from every robot it sees whose liveliness token is absent (a dead
+robot's body stays where the camera sees it: an obstacle, with no cell). The target is
+``g = p + (Pi(p + s (C - p)) - p) / s``, ``Pi`` the projection onto the buffered cell
+in the own sensor's metric, ``s = min(1, k buffer_horizon_s)`` (``k_v`` for the
+unicycle): the command keeps the robot in its buffered cell for ``buffer_horizon_s``
+of simulated time, and is the paper's wherever that stays clear of the buffer. An empty
+buffered cell holds the robot (zero, not converged). The guarantee, for the single
+integrator: docs/scenarios.md (*Finite-size robots*). ``buffered = false`` or ``r = 0``
+is the paper's unbuffered law.
 
 ``listen_all_tiles`` keeps the agent subscribed to every pose tile (``poses/*/*``) even
 though its cell needs only the tiles near it: the unscoped baseline that
@@ -116,6 +135,10 @@ _OPTIONAL = (
     "listen_all_tiles",
     "region_tolerance_m",
     "max_frame_lag",
+    "radius_m",
+    "buffered",
+    "buffer_margin_m",
+    "buffer_horizon_s",
 )
 #: Default general-cell finest box side: this fraction of Q's longest bounding-box side.
 CELL_RESOLUTION_FRACTION = 1 / 128
@@ -225,6 +248,14 @@ class AgentConfig:
         Whether to listen to every pose tile instead of those near the agent.
     region_tolerance_m : float
     max_frame_lag : int
+    radius_m : float
+        The robot's body radius, metres (0: a point).
+    buffered : bool
+        Whether to drive within the buffered cell (see the module docstring).
+    buffer_margin_m : float
+        Clearance added to ``radius_m`` for the buffer, metres.
+    buffer_horizon_s : float
+        Simulated seconds a command keeps the robot in its buffered cell.
     """
 
     robot: int
@@ -255,6 +286,15 @@ class AgentConfig:
     radius_shrink_factor: float = 2.0
     listen_all_tiles: bool = False
     max_frame_lag: int = 2
+    radius_m: float = 0.0
+    buffered: bool = True
+    buffer_margin_m: float = 0.0
+    buffer_horizon_s: float = 0.5
+
+    @property
+    def buffer_m(self) -> float:
+        """The buffer radius ``r`` of the buffered cells, metres (0: the unbuffered law)."""
+        return self.radius_m + self.buffer_margin_m if self.buffered else 0.0
 
 
 def load_agent_config(
@@ -353,6 +393,12 @@ def parse_agent_config(
         max_frame_lag=check.integer(
             source.get("max_frame_lag", 2), "max_frame_lag", minimum=0, maximum=1000
         ),
+        radius_m=check.number(source.get("radius_m", 0.0), "radius_m", minimum=0.0),
+        buffered=check.boolean(source.get("buffered", True), "buffered"),
+        buffer_margin_m=check.number(
+            source.get("buffer_margin_m", 0.0), "buffer_margin_m", minimum=0.0
+        ),
+        buffer_horizon_s=_positive(source, "buffer_horizon_s", 0.5),
     )
 
 

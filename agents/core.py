@@ -39,9 +39,18 @@ status reports and the tiles the agent must listen to next.
   A view that differs only in frame numbers (a converged swarm under a noise-free
   tracker) reuses the last cell, and the listening tiles are reused while the position
   and the radius stay put.
-- Converged (Sec. 6.2): within ``converge_threshold_m`` of the centroid the agent commands
-  zero; it restarts once the centroid is more than ``converge_release_factor`` times the
-  threshold away.
+- Bodies (``AgentConfig.buffer_m`` > 0, the default for a robot with a radius): the
+  agent drives toward its centroid pulled into its buffered cell
+  (:mod:`anicov.geometry.buffered`; :func:`~anicov.geometry.buffered.buffered_target`
+  with ``s = min(1, k buffer_horizon_s)``), cut from its exact cell (a square of the
+  general cell's reach around it for general cells) by Q shrunk by the buffer, the
+  buffered bisectors with the alive robots it knows and the dead robots' bodies
+  (``PoseView.obstacles_xy_m``). The cell is certified only if the known radius also
+  covers the buffered cell's required radius. An empty buffered cell holds the robot
+  (zero command, not converged).
+- Converged (Sec. 6.2): within ``converge_threshold_m`` of the target (the centroid, or
+  the buffered target) the agent commands zero; it restarts once the target is more than
+  ``converge_release_factor`` times the threshold away.
 - The law (eq. 20 or eqs. 24-25) is clipped to the speed and turn-rate limits.
 """
 
@@ -49,7 +58,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -57,6 +66,7 @@ from agents.config import AgentConfig
 from agents.poses import PoseView, Tile
 from agents.sensors import SensorBook
 from anicov.geometry import Sensor, general_cell, local_cell, single_integrator, unicycle
+from anicov.geometry.buffered import buffered_cell, buffered_target
 from anicov.geometry.orientation import (
     axis_difference,
     consensus_orientation,
@@ -72,6 +82,8 @@ from anicov.wire import LAW_SINGLE_INTEGRATOR, TileGrid, tiles_within
 ORIENTATION_SETTLED_RAD = 1e-3
 _NO_ROBOTS = np.zeros(0, dtype=np.int64)
 _NO_ROBOTS.setflags(write=False)
+#: The square of half side 1 around the origin, counter-clockwise (general cells' bound).
+_SQUARE = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,6 +115,11 @@ class CellEstimate:
     missing_sensors : ndarray of int, shape (u,)
         Known robots within the required radius whose sensor is unknown (general cells):
         they void the certificate until their sensor arrives.
+    buffered_m : ndarray, shape (k, 2), or None
+        The buffered cell, metres (k = 0 when empty); None for the unbuffered law.
+    target_m : ndarray, shape (2,), or None
+        Where the agent drives: the buffered target (NaN when the buffered cell is
+        empty); None for the unbuffered law (the centroid).
     """
 
     cell_m: np.ndarray
@@ -116,6 +133,13 @@ class CellEstimate:
     required_radius_m: float
     known_radius_m: float
     missing_sensors: np.ndarray
+    buffered_m: np.ndarray | None = None
+    target_m: np.ndarray | None = None
+
+    @property
+    def goal_m(self) -> np.ndarray:
+        """The point the agent drives to, metres: the target, else the centroid."""
+        return self.centroid_m if self.target_m is None else self.target_m
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,7 +150,8 @@ class Decision:
     ----------
     controls : tuple of float
         ``(vx_m_s, vy_m_s)`` for the single integrator, ``(v_m_s, omega_rad_s)`` for the
-        unicycle; ``(0, 0)`` when stale, uncertified or converged.
+        unicycle; ``(0, 0)`` when stale, uncertified, converged or without room (an
+        empty buffered cell).
     stale, certified, converged : bool
     position_m : ndarray, shape (2,), or None
         The own position used, metres (None before the agent has seen itself).
@@ -195,6 +220,10 @@ class AgentCore:
         self._tile_bounds = np.array([grid.tile_bounds(*tile) for tile in tiles]).T
         # A listening radius this large covers every tile from anywhere in the grid.
         self._reach_all_m = grid.tile_size_m * math.hypot(grid.nx, grid.ny)
+        law = config.law
+        gain = law.k if law.kind == LAW_SINGLE_INTEGRATOR else law.k_v
+        # s of buffered_target: the command keeps the robot in its buffered cell this long.
+        self._step_fraction = min(1.0, gain * config.buffer_horizon_s)
 
     @property
     def sensor(self) -> Sensor:
@@ -228,10 +257,12 @@ class AgentCore:
         age_s = (now_s - own.received_s) * self._config.time_scale
         stale = age_s > self._config.pose_timeout_s
         x_m, y_m = own.xy_m.tolist()
-        cx_m, cy_m = cell.centroid_m.tolist()
+        cx_m, cy_m = cell.goal_m.tolist()
         trusted = cell.certified and math.isfinite(cx_m) and math.isfinite(cy_m)
         controls = (0.0, 0.0)
         settled = True
+        if cell.buffered_m is not None and not len(cell.buffered_m):
+            self._converged = False  # blocked: no room to move to
         if trusted and not stale:
             self._update_converged(math.hypot(cx_m - x_m, cy_m - y_m))
             if not self._converged:
@@ -318,8 +349,12 @@ class AgentCore:
         known_radius_m = self._known_radius(view)
         if known_sensors is None:
             cell = self._local_cell(view, known_radius_m)
+            bound = cell.cell_m
         else:
-            cell = self._general_cell(view, known_sensors, known_radius_m)
+            cell, reach_m = self._general_cell(view, known_sensors, known_radius_m)
+            bound = view.own.xy_m + reach_m * _SQUARE
+        if self._config.buffer_m > 0:
+            cell = self._buffered(cell, bound, view, known_radius_m)
         self._adapt_radius(cell.required_radius_m)
         self._cache = (inputs, cell)
         return cell
@@ -356,9 +391,33 @@ class AgentCore:
             _NO_ROBOTS,
         )
 
+    def _buffered(self, cell: CellEstimate, bound: np.ndarray, view: PoseView,
+                  known_radius_m: float) -> CellEstimate:
+        """``cell`` with its buffered cell (inside ``bound``, (k, 2)) and target; certified
+        only if ``known_radius_m`` also covers the buffered cell's required radius."""
+        own = view.own.xy_m
+        if len(bound) == 0 or not np.all(np.isfinite(cell.centroid_m)):
+            return cell  # no cell, no centroid: the agent holds as without a body
+        config = self._config
+        buffered = buffered_cell(config.region, own, view.xy_m, config.buffer_m,
+                                 view.obstacles_xy_m, bound)
+        if buffered.empty:
+            target = np.full(2, np.nan)
+        else:
+            target = buffered_target(buffered.polygon, own, cell.centroid_m, self._sensor,
+                                     self._step_fraction)
+        return replace(
+            cell,
+            certified=cell.certified and known_radius_m >= buffered.required_radius_m,
+            required_radius_m=max(cell.required_radius_m, buffered.required_radius_m),
+            buffered_m=buffered.polygon,
+            target_m=target,
+        )
+
     def _general_cell(self, view: PoseView, known_sensors: list[Sensor | None],
-                      known_radius_m: float) -> CellEstimate:
-        """The general cell from the known robots whose sensor is known.
+                      known_radius_m: float) -> tuple[CellEstimate, float]:
+        """The general cell from the known robots whose sensor is known, and its reach
+        (metres).
 
         A robot without a known sensor within the required radius voids the certificate.
         """
@@ -384,7 +443,7 @@ class AgentCore:
             cell.required_radius_m,
             known_radius_m,
             blind,
-        )
+        ), cell.reach_m
 
     def _adapt_radius(self, required_radius_m: float) -> None:
         config = self._config
@@ -431,13 +490,14 @@ def _limited(value: float, limit: float) -> float:
 
 def _cell_inputs(view: PoseView, sensor: Sensor, known_sensors: list | None) -> tuple:
     """What the cell depends on, by value: own position and sensor, known robots and their
-    sensors, fresh tiles.
+    sensors, fresh tiles, obstacles.
 
     The fresh tiles and the own position fix the known radius; the mode is fixed by the
     config. Exact bytes compare equal floats as equal (a -0.0 would only cost a recompute).
     """
     return (view.own.xy_m.tobytes(), view.ids.tobytes(), view.xy_m.tobytes(), view.fresh_tiles,
-            sensor, None if known_sensors is None else tuple(known_sensors))
+            sensor, None if known_sensors is None else tuple(known_sensors),
+            view.obstacles_xy_m.tobytes())
 
 
 def _turned(sensor: Sensor, theta_rad: float) -> Sensor:

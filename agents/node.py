@@ -19,7 +19,8 @@ Inbound:
   with its newest state, at most one pending per robot. So a sensor is known a tick or
   two after its robot comes into view, whatever was lost while subscriptions changed.
 - ``anicov/{swarm}/alive/*``: liveliness with history (a callback: rare). A robot's pose
-  counts only while its token is present; a vanished token drops it from the partition.
+  counts only while its token is present; a vanished token drops it from the partition
+  (its body stays an obstacle of the buffered cells, :mod:`agents.poses`).
 
 Every pose sample taken and every liveliness sample is counted, with its payload bytes,
 by channel (``poses``, ``alive``); so are the frames a ring overwrote before the tick
@@ -31,7 +32,9 @@ Outbound, every control tick on a drift-free schedule (main thread), from the fi
 pose on: ``anicov/{swarm}/cmd/{robot}`` (:class:`~anicov.wire.Command`); and
 ``anicov/{swarm}/status/{robot}`` (:class:`~anicov.wire.Status`) at ``status_rate_hz``
 and on any tick where the neighbours, ``certified``, ``converged`` or ``stale`` changed.
-The liveliness token ``anicov/{swarm}/alive/{robot}`` is held for the agent's life.
+The liveliness token ``anicov/{swarm}/alive/{robot}`` is held for the agent's life, and
+so is the claim token ``anicov/{swarm}/claim/{robot}/{session}`` declared before it
+(:func:`claim_robot`: two agents started at once with one id, exactly one runs).
 With general cells the agent also publishes its own sensor
 (``anicov/{swarm}/sensor/{tx}/{ty}/{robot}``, the tile it stands in) on every change and
 every ``sensor_period_s``, and answers queries on that key (a queryable that follows it
@@ -57,6 +60,7 @@ from agents.core import AgentCore, Decision
 from agents.policy import FrameGaps, SensorSchedule, StatusSchedule
 from agents.poses import PoseBook, Tile
 from agents.sensors import SensorBook
+from anicov.runtime import Ticker, add_logging_argument, run_node
 from anicov.wire import (
     LAW_SINGLE_INTEGRATOR,
     Command,
@@ -68,6 +72,8 @@ from anicov.wire import (
     WireError,
     alive_key,
     alive_wildcard,
+    claim_key,
+    claim_wildcard,
     cmd_key,
     pose_key,
     pose_wildcard,
@@ -77,15 +83,18 @@ from anicov.wire import (
     sensor_robot_wildcard,
     sensor_tile_wildcard,
     sensor_wildcard,
+    session_of_claim,
     status_key,
     tile_of_key,
 )
-from anicov.wire.runtime import Ticker, add_logging_argument, run_node
+from anicov.wire.qos import QOS
 from anicov.wire.session import add_zenoh_arguments
 
 log = logging.getLogger("agent")
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 LIVELINESS_QUERY_TIMEOUT_S = 2.0
+#: Longest wait for the other claims seen at start-up to back off or start, seconds.
+CLAIM_TIMEOUT_S = 30.0
 RATE_WINDOW_TICKS = 40
 SUMMARY_PERIOD_S = 10.0
 #: Sensor states kept per tile between two ticks (a few robots, a few changes each).
@@ -163,8 +172,12 @@ class AgentNode:
         # The newest own state (key, payload) and the queryable that serves it.
         self._own_sensor: tuple[str, bytes] | None = None
         self._sensor_queryable: zenoh.Queryable | None = None
-        self._cmd = session.declare_publisher(cmd_key(config.swarm, config.robot))
-        self._status = session.declare_publisher(status_key(config.swarm, config.robot))
+        # Wire QoS (anicov.wire.qos): a command is superseded at the next tick, so DROP,
+        # express, above the status; a status is monitoring only, DROP, lowest priority.
+        self._cmd = session.declare_publisher(cmd_key(config.swarm, config.robot),
+                                              **QOS["cmd"].publisher())
+        self._status = session.declare_publisher(status_key(config.swarm, config.robot),
+                                                 **QOS["status"].publisher())
         self._alive = session.liveliness().declare_subscriber(
             alive_wildcard(config.swarm), self._counted_callback("alive", self._on_alive),
             history=True,
@@ -438,7 +451,7 @@ class AgentNode:
             self._sensor_queryable = self._session.declare_queryable(
                 key, Callback(self.drops.guarded(self._answer_sensor_query), indirect=False))
         self._own_sensor = (key, payload)
-        self._session.put(key, payload)
+        self._session.put(key, payload, **QOS["sensor"].put())  # DROP: re-sent, and queried
         self._sensor_seq += 1
 
     def _put_command(
@@ -489,10 +502,113 @@ class AgentNode:
         self._status.undeclare()
 
 
-def robot_already_alive(session: zenoh.Session, key: str) -> bool:
-    """Whether a liveliness token ``key`` is held by someone on the network."""
-    replies = session.liveliness().get(key, timeout=LIVELINESS_QUERY_TIMEOUT_S)
-    return any(reply.ok is not None for reply in replies)
+class _Claims:
+    """What a starting agent sees of the claims on its robot id and of its ``alive`` token.
+
+    Fed by liveliness subscribers (Zenoh threads) and query replies (the caller's);
+    :meth:`verdict` waits on it. A session whose claim was seen to vanish never counts
+    again (session ids are not reused), so a late query reply cannot bring it back.
+    """
+
+    def __init__(self, swarm: str, robot: int, own: str) -> None:
+        self._swarm, self._robot, self._own = swarm, robot, own
+        self._changed = threading.Condition()
+        self._claims: set[str] = set()
+        self._gone: set[str] = set()
+        self._alive = False
+
+    def on_claim(self, sample: zenoh.Sample) -> None:
+        try:
+            session = session_of_claim(str(sample.key_expr), self._swarm, self._robot)
+        except WireError:
+            return
+        with self._changed:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self._gone.add(session)
+                self._claims.discard(session)
+            elif session not in self._gone:
+                self._claims.add(session)
+            self._changed.notify_all()
+
+    def on_alive(self, sample: zenoh.Sample) -> None:
+        with self._changed:
+            self._alive = sample.kind == zenoh.SampleKind.PUT
+            self._changed.notify_all()
+
+    def verdict(self, timeout_s: float) -> str | None:
+        """None once this session may start; otherwise why it must not.
+
+        Refuses if ``alive/{robot}`` is held, or a claim with a smaller session id is
+        seen; starts once no other claim is left; refuses after ``timeout_s`` seconds.
+        """
+        own = int(self._own, 16)
+        deadline = time.monotonic() + timeout_s
+        with self._changed:
+            while True:
+                if self._alive:
+                    return "its liveliness token exists"
+                others = self._claims - {self._own}
+                smaller = sorted(s for s in others if int(s, 16) < own)
+                if smaller:
+                    return (f"agent session {smaller[0]} claims it too, with a smaller "
+                            "session id")
+                if not others:
+                    return None
+                left_s = deadline - time.monotonic()
+                if left_s <= 0:
+                    return f"agent sessions {sorted(others)} claim it too and did not back off"
+                self._changed.wait(left_s)
+
+
+def claim_robot(session: zenoh.Session, swarm: str, robot: int,
+                timeout_s: float = CLAIM_TIMEOUT_S) -> tuple[zenoh.LivelinessToken | None, str]:
+    """Claim robot id ``robot`` for this session: ``(claim token, "")``, or ``(None, why
+    not)`` if another agent runs it or wins the claim.
+
+    A liveliness reply carries neither the holder's session id nor a count (a session's
+    own token answers its own query, the router answers once per key), so two agents
+    started in the same instant would both find ``alive/{robot}`` free. So each first
+    declares ``claim/{robot}/{session}`` (its Zenoh session id), then subscribes to
+    ``claim/{robot}/*`` and ``alive/{robot}`` and queries both:
+
+    - ``alive/{robot}`` is held: an agent runs already; refuse.
+    - A claim with a smaller session id: refuse (and drop the own claim).
+    - Otherwise wait until every other claim is gone (refuse if ``alive/{robot}``
+      appears meanwhile, or a smaller claim, or after ``timeout_s``), then start.
+
+    Declaring before reading makes it sound through one router: of two concurrent
+    starters, at least one sees the other's claim (the later query comes after the
+    earlier declaration). If both see each other the larger backs off and the smaller
+    then starts; if only the larger sees the smaller, it backs off; if only the smaller
+    sees the larger, the larger starts (it saw nothing) and its ``alive`` token makes
+    the smaller back off. So exactly one of any number of starters runs, and one that
+    comes later finds ``alive/{robot}`` held. The caller declares ``alive/{robot}`` on
+    success and keeps the claim token for the agent's life.
+    """
+    own = str(session.zid())
+    liveliness = session.liveliness()
+    token = liveliness.declare_token(claim_key(swarm, robot, own))
+    claims = _Claims(swarm, robot, own)
+    subscribers = [
+        liveliness.declare_subscriber(claim_wildcard(swarm, robot),
+                                      Callback(claims.on_claim, indirect=False)),
+        liveliness.declare_subscriber(alive_key(swarm, robot),
+                                      Callback(claims.on_alive, indirect=False)),
+    ]
+    try:
+        for key, take in ((claim_wildcard(swarm, robot), claims.on_claim),
+                          (alive_key(swarm, robot), claims.on_alive)):
+            for reply in liveliness.get(key, timeout=LIVELINESS_QUERY_TIMEOUT_S):
+                if reply.ok is not None:
+                    take(reply.ok)
+        refused = claims.verdict(timeout_s)
+    finally:
+        for subscriber in subscribers:
+            subscriber.undeclare()
+    if refused is not None:
+        token.undeclare()
+        return None, refused
+    return token, ""
 
 
 def main(
@@ -520,12 +636,13 @@ def main(
     logger = logging.getLogger(f"agent[{config.robot}]")
     token_key = alive_key(config.swarm, config.robot)
     with zenoh.open(zenoh_config) as session:
-        if robot_already_alive(session, token_key):
+        claim, refused = claim_robot(session, config.swarm, config.robot)
+        if claim is None:
             logger.error(
-                "robot %d is already run by a live agent (liveliness token %s "
-                "exists); refusing to start",
+                "robot %d is already run by a live agent (%s: %s); refusing to start",
                 config.robot,
                 token_key,
+                refused,
             )
             return EXIT_BAD_INPUT
         token = session.liveliness().declare_token(token_key)
@@ -543,6 +660,7 @@ def main(
         finally:
             node.close()
             token.undeclare()
+            claim.undeclare()
         logger.info("stopped")
     return EXIT_OK
 

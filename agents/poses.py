@@ -12,13 +12,20 @@ tiles count towards the known radius. A neighbour is an alive robot whose latest
 detection (in any tile) is at most ``max_frame_lag`` frames older than the current frame:
 a robot the camera missed for a frame or two keeps its last position instead of
 vanishing from the partition.
+
+Obstacles. A robot the book has seen (in any tile, at any frame) whose liveliness token
+is absent has no cell, but its body is still there: a dead robot's controller is gone,
+the world halts it and the camera keeps filming it, so its latest detection is where
+it stands (the last one the agent got, if the camera lost it or its tile is no longer
+listened to). The view lists those positions as obstacles for the buffered cells
+(:mod:`anicov.geometry.buffered`).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -70,6 +77,9 @@ class PoseView:
         the current frame.
     xy_m : ndarray, shape (m, 2)
         Their positions, metres.
+    obstacles_xy_m : ndarray, shape (s, 2)
+        Latest detections of the robots seen whose liveliness token is absent (dead, or
+        not started yet), metres, in id order.
     """
 
     version: int
@@ -77,6 +87,7 @@ class PoseView:
     fresh_tiles: frozenset[Tile]
     ids: np.ndarray
     xy_m: np.ndarray
+    obstacles_xy_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
 
 class _PlainRegion:
@@ -264,4 +275,9 @@ class PoseBook:
             if seq >= oldest and robot != self._robot and robot in self._alive
         )
         xy = np.array([self._seen[robot][1] for robot in others]).reshape(-1, 2)
-        return PoseView(self._version, own, fresh, np.array(others, dtype=np.int64), xy)
+        obstacles = np.array([
+            xy for robot, (_, xy) in sorted(self._seen.items())
+            if robot != self._robot and robot not in self._alive
+        ]).reshape(-1, 2)
+        return PoseView(self._version, own, fresh, np.array(others, dtype=np.int64), xy,
+                        obstacles)

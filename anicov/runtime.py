@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import os
 import signal
 import threading
 import time
@@ -35,14 +36,37 @@ def stop_on_signals(
     """An event set by SIGINT or SIGTERM, so a main loop can stop as an ordinary event.
 
     The previous handlers are restored on exit. Must be entered from the main thread.
+
+    The handler only writes a byte to a pipe; a relay thread reads it and sets the event.
+    A Python signal handler runs in the main thread between two bytecodes, possibly while
+    that thread holds the event's own lock (inside ``stop.wait``, between two ticks):
+    calling ``stop.set()`` there would wait for that lock forever, and the process would
+    ignore every further SIGINT and SIGTERM (seen with 55 agents stopped at once).
     """
     stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in signals}
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+
+    def relay() -> None:
+        while os.read(read_fd, 64):  # b"" once the write end is closed
+            stop.set()
+
+    def on_signal(*_) -> None:
+        with contextlib.suppress(OSError):  # a full pipe already holds a wake-up
+            os.write(write_fd, b"\0")
+
+    relay_thread = threading.Thread(target=relay, name="signal-relay", daemon=True)
+    relay_thread.start()
+    previous = {sig: signal.signal(sig, on_signal) for sig in signals}
     try:
         yield stop
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        os.close(write_fd)
+        relay_thread.join(timeout=5.0)
+        if not relay_thread.is_alive():
+            os.close(read_fd)
 
 
 class Ticker:

@@ -269,7 +269,7 @@ def classify(argv: list[str], folder: str) -> str | None:
     if "--child-run" in argv:
         return "launcher"
     for module, name in (("sim_world", "world"), ("tracker", "tracker"),
-                         ("deploy.recorder", "recorder")):
+                         ("deploy.recorder", "recorder"), ("viewer", "view")):
         if "-m" in argv and module in argv:
             return name
     if "agents" in argv and "--id" in argv:
@@ -737,7 +737,8 @@ def cpu_percent(before: dict, after: dict) -> dict[str, dict]:
 # -- one run -------------------------------------------------------------------------------
 
 
-def launch_child(folder: Path, endpoint: str, listen_all: list[int], with_report: bool) -> int:
+def launch_child(folder: Path, endpoint: str, listen_all: list[int], with_report: bool,
+                 view_port: int | None = None) -> int:
     """The launcher half (runs in the child process): configs, then ``Launcher.execute``.
 
     Exactly ``anicov run SCENARIO --out FOLDER --connect ENDPOINT --no-progress``, except
@@ -745,10 +746,11 @@ def launch_child(folder: Path, endpoint: str, listen_all: list[int], with_report
     ``with_report``, the report is not built at the end: its figures are not needed here,
     and building them from the recording takes up to a minute of CPU that the next run
     would compete with (``anicov report FOLDER`` builds them later from ``run.mcap``).
+    ``view_port``: also the live view, as ``anicov run --view --view-port PORT``.
     """
     import logging
 
-    from anicov.wire.runtime import LOG_FORMAT
+    from anicov.runtime import LOG_FORMAT
     from deploy import launcher as launcher_module
     from deploy.launcher import Launcher
     from deploy.progress import Progress
@@ -775,7 +777,7 @@ def launch_child(folder: Path, endpoint: str, listen_all: list[int], with_report
             build=lambda root: {"final_cost": math.nan, "converged": None})
     with run.log("progress").open("w", encoding="utf-8") as stream:
         return Launcher(scenario, run, scenario.swarm, [endpoint],
-                        Progress(stream, False)).execute()
+                        Progress(stream, False), view_port=view_port).execute()
 
 
 @dataclass
@@ -798,6 +800,7 @@ class RunSettings:
     router: str = "embedded"
     sensors: str = "shared"
     orientation: str = "fixed"
+    view: bool = False
 
 
 def wait_for_quiet(max_busy_pct: float, timeout_s: float, sample_s: float = 3.0) -> float:
@@ -910,13 +913,19 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
     with contextlib.ExitStack() as stack:
         stack.callback(router.close if router is not None else session.close)
         subscriptions = capture.subscribe(session, swarm)
+        view_flags = []
+        if settings.view:  # the live view, watched by a Foxglove client of every channel
+            from bench_view import ViewClient, free_port
+            view_port = free_port()
+            view_flags = ["--child-view-port", str(view_port)]
+            stack.callback(ViewClient(f"ws://127.0.0.1:{view_port}").stop)
         launched_s = time.monotonic()
         with (folder / "child.log").open("wb") as child_log:
             child = subprocess.Popen(
                 [sys.executable, str(Path(__file__).resolve()), "--child-run", str(folder),
                  "--child-connect", endpoints[0],
                  "--child-listen-all", ",".join(map(str, listen_all)),
-                 *(["--child-report"] if settings.report else [])],
+                 *(["--child-report"] if settings.report else []), *view_flags],
                 stdin=subprocess.DEVNULL, stdout=child_log, stderr=subprocess.STDOUT,
                 cwd=ROOT)
         try:
@@ -1016,7 +1025,7 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> dict:
         } if members else {"agents": 0}
     others = {name: {"cpu_pct": cpu.get(name, {}).get("cpu_pct", math.nan),
                      "rss_mb": memory.get(name, {}).get("rss_mb", math.nan)}
-              for name in ("world", "tracker", "recorder", "launcher", "bench", "router")}
+              for name in ("world", "tracker", "recorder", "launcher", "bench", "router", "view")}
     stream = tracker_figures(capture, start_s, end_s)
     side = region_side_m(n, settings.density_per_m2)
     tiles_per_side = max(1, math.ceil(side / settings.tile_size_m - 1e-9))
@@ -1415,17 +1424,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--child-run", type=Path, help=argparse.SUPPRESS)
     parser.add_argument("--child-connect", help=argparse.SUPPRESS)
     parser.add_argument("--child-listen-all", default="", help=argparse.SUPPRESS)
+    parser.add_argument("--view", action="store_true",
+                        help="also run the live view (anicov run --view) with a Foxglove client "
+                             "subscribed to every channel (bench/bench_view.py)")
     parser.add_argument("--child-report", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--child-view-port", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child_run is not None:
         listen_all = [int(x) for x in args.child_listen_all.split(",") if x]
-        return launch_child(args.child_run, args.child_connect, listen_all, args.child_report)
+        return launch_child(args.child_run, args.child_connect, listen_all, args.child_report,
+                            args.child_view_port)
 
     settings = RunSettings(args.density, args.tile_size, args.control_rate, args.frame_rate,
                            args.warmup, args.window, args.listen_all, args.seed,
                            args.startup_timeout, args.report, tuple(args.profile_sizes),
                            *args.quiet, args.agent_nice, args.router_drop_wait_us,
-                           args.router, args.sensors, args.orientation)
+                           args.router, args.sensors, args.orientation, args.view)
     command = " ".join([".venv/bin/python", "bench/bench_swarm.py", *(argv or sys.argv[1:])])
     machine = machine_info()
     v = machine["versions"]

@@ -21,6 +21,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "world": ("sim_world.node", "run the world simulator (the robots' dynamics)"),
     "tracker": ("tracker.node", "run the camera tracker (poses from the world's truth)"),
     "recorder": ("deploy.recorder", "record every message of a run to an MCAP file"),
+    "view": ("viewer.node", "serve a running swarm live to Foxglove (WebSocket)"),
     "compose": ("deploy.compose", "write a scenario's docker-compose folder"),
 }
 

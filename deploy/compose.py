@@ -19,11 +19,25 @@ a clean stop and every process exits 0):
   name (``docker-compose kill agent-2`` fails robot 2);
 - ``tracker`` and ``world``;
 - ``report`` (profile ``report``, no network): ``anicov report /results``, run after
-  the swarm is stopped with ``docker-compose run --rm report``.
+  the swarm is stopped with ``docker-compose run --rm report``;
+- ``view`` (profile ``view``): the live view, ``anicov view``, a read-only client serving
+  Foxglove's WebSocket on port 8765, published on the host's loopback only
+  (``127.0.0.1:8765``): ``docker-compose --profile view up -d``.
 
 ``depends_on`` chains the start order of ``anicov run`` (router, recorder, agents,
 tracker, world), and compose stops in the reverse order: the world first, so the
 recording ends with every robot still in the swarm, and the recorder last but one.
+
+Several routers (``--routers K``, :mod:`deploy.topology`, docs/routers.md): one router
+per simulated host, ``router-0`` .. ``router-{K-1}``, each on its own network ``host-<k>``
+and on the shared network ``backbone``, over which router ``k`` dials every router before
+it (a mesh). The world, the tracker, the recorder and the view are on ``host-0``, the
+agents split evenly (agent ``i`` of ``n`` on ``host-<i*K//n>``); every client sits on its
+host's network only and connects to ``tcp/router-<k>:7447``. Each router gets its own
+credentials (``security/router-<k>.json5``, ``users-<k>.txt``, mounted at the same
+``/security/`` paths), and its Zenoh log level from ``ANICOV_ROUTER_LOG`` (as
+``RUST_LOG``; default ``error``), which :mod:`deploy.traffic` uses to count the messages
+on each link.
 
 Secured by default (``--insecure`` opts out): the router requires a user and password
 and applies the access control of :mod:`deploy.security`. The credentials are never part
@@ -34,7 +48,7 @@ them out of git). The router mounts ``router.json5`` and ``users.txt`` read-only
 only its own ``<user>.json5``, read-only, as ``/run/anicov/<user>.json5`` and gets it as
 ``--config``. The files stay 0600 in a 0700 folder and, when ``anicov compose`` runs as
 root, are owned by the containers' uid 10001 (:data:`CONTAINER_UID`); otherwise it says
-how to hand them over (README.md, *The swarm on docker-compose*).
+how to hand them over (docs/compose.md, *Secured by default*).
 """
 
 from __future__ import annotations
@@ -52,6 +66,7 @@ from anicov.wire.keys import validate_swarm
 from deploy import process_configs, security
 from deploy.run_folder import agent_name
 from deploy.scenario import Scenario, load_scenario
+from deploy.topology import Topology, mesh, router_name
 
 COMPOSE_FILE = "compose.yaml"
 CONFIG_DIR = "config"
@@ -64,6 +79,11 @@ RESULTS_VOLUME = "results"
 RESULTS_DIR = "/results"
 MOUNTED_CONFIG_DIR = "/config"
 REPORT_PROFILE = "report"
+VIEW_PROFILE = "view"
+VIEW_PORT = 8765
+VIEW_PUBLISHED = f"127.0.0.1:{VIEW_PORT}:{VIEW_PORT}"
+"""The view's port on the host: loopback only (it shows the whole swarm to whoever
+connects; publish it wider, e.g. ``8765:8765``, only on a trusted network)."""
 SECURITY_DIR = "security"
 ROUTER_SECURITY_DIR = "/security"
 CLIENT_CONFIG_DIR = "/run/anicov"
@@ -72,6 +92,18 @@ GITIGNORE = ".gitignore"
 SHIPPED = ("paper-5.1", "experiment-6.2", "experiment-6.3")
 """Scenarios whose folders are committed as ``deploy/compose/<name>/`` (regenerate with
 ``anicov compose NAME --out deploy/compose/NAME``)."""
+SHIPPED_ROUTERS = {"multi-router": ("paper-5.1", 3)}
+"""Committed folders on several routers: folder -> (scenario, routers) (regenerate with
+``anicov compose paper-5.1 --routers 3 --out deploy/compose/multi-router``)."""
+BACKBONE = "backbone"
+ROUTER_LOG = "${ANICOV_ROUTER_LOG:-error}"
+"""The routers' ``RUST_LOG`` with several routers: ``ANICOV_ROUTER_LOG`` from the
+environment of ``docker-compose``, e.g. :data:`deploy.traffic.TRACE_ENV`'s filter."""
+
+
+def host_network(router: int) -> str:
+    """The network of host ``router`` (its router and its clients): ``host-<k>``."""
+    return f"host-{router}"
 
 
 def swarm_name(scenario: Scenario) -> str:
@@ -90,7 +122,7 @@ def swarm_name(scenario: Scenario) -> str:
 
 
 def _service(command: list[str], depends_on: list[str], user: str | None,
-             *mounts: str) -> dict:
+             *mounts: str, networks: tuple[str, ...] = (NETWORK,)) -> dict:
     """A client service; with ``user``, its own credentials mounted and given as --config."""
     if user is not None:
         client = f"{CLIENT_CONFIG_DIR}/{user}.json5"
@@ -101,49 +133,109 @@ def _service(command: list[str], depends_on: list[str], user: str | None,
         "init": True,
         "command": command,
         "volumes": [f"./{CONFIG_DIR}:{MOUNTED_CONFIG_DIR}:ro", *mounts],
-        "networks": [NETWORK],
+        "networks": list(networks),
         **({"depends_on": depends_on} if depends_on else {}),
     }
 
 
-def compose_document(scenario: Scenario, secure: bool = True) -> dict:
-    """The compose file of ``scenario`` as plain data (see the module docstring)."""
+def _router_service(secure: bool, config: str, dictionary: str, *, connect: list[str] = (),
+                    networks: tuple[str, ...] = (NETWORK,), depends_on: list[str] = (),
+                    environment: dict | None = None) -> dict:
+    """A router service listening on :data:`ROUTER_PORT`, dialling ``connect``; secured, it
+    mounts ``security/<config>`` and ``security/<dictionary>`` at the paths of
+    :data:`ROUTER_SECURITY_DIR` that its config names."""
+    command = ["router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}"]
+    for endpoint in connect:
+        command += ["--connect", endpoint]
+    router = {"image": IMAGE, "init": True, "command": command, "networks": list(networks)}
+    if environment:
+        router["environment"] = environment
+    if depends_on:
+        router["depends_on"] = list(depends_on)
+    if secure:
+        router["command"] += ["--config", f"{ROUTER_SECURITY_DIR}/{security.ROUTER_FILE}"]
+        router["volumes"] = [
+            f"./{SECURITY_DIR}/{name}:{ROUTER_SECURITY_DIR}/{mounted}:ro"
+            for name, mounted in ((config, security.ROUTER_FILE),
+                                  (dictionary, security.DICTIONARY_FILE))]
+    return router
+
+
+def topology_of(scenario: Scenario, routers: int | None) -> Topology | None:
+    """The mesh of ``routers`` routers for ``scenario``; None for one router (or None).
+
+    Raises
+    ------
+    InputError
+        If ``routers`` is not between 1 and the number of robots.
+    """
+    if routers is None:
+        return None
+    topology = mesh(routers, scenario.n)
+    return topology if routers > 1 else None
+
+
+def compose_document(scenario: Scenario, secure: bool = True,
+                     routers: int | None = None) -> dict:
+    """The compose file of ``scenario`` as plain data (see the module docstring).
+
+    ``routers``: several routers, one per host (``None`` or 1: one router, ``router``).
+    """
     swarm = swarm_name(scenario)
+    topology = topology_of(scenario, routers)
 
     def user(name: str) -> str | None:
         return name if secure else None
 
-    router = {
-        "image": IMAGE,
-        "init": True,
-        "command": ["router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}"],
-        "networks": [NETWORK],
-    }
-    if secure:
-        router["command"] += ["--config", f"{ROUTER_SECURITY_DIR}/{security.ROUTER_FILE}"]
-        router["volumes"] = [
-            f"./{SECURITY_DIR}/{name}:{ROUTER_SECURITY_DIR}/{name}:ro"
-            for name in (security.ROUTER_FILE, security.DICTIONARY_FILE)]
-    flags = ["--mode", "client", "--connect", ROUTER_ENDPOINT, "--swarm", swarm]
+    def router_of(name: str) -> int:
+        return 0 if topology is None else topology.router_of(name)
+
+    def networks(name: str) -> tuple[str, ...]:
+        return (NETWORK,) if topology is None else (host_network(router_of(name)),)
+
+    def flags(name: str) -> list[str]:
+        endpoint = ROUTER_ENDPOINT if topology is None else \
+            f"tcp/{router_name(router_of(name))}:{ROUTER_PORT}"
+        return ["--mode", "client", "--connect", endpoint, "--swarm", swarm]
+
+    if topology is None:
+        network_services = {"router": _router_service(secure, security.ROUTER_FILE,
+                                                      security.DICTIONARY_FILE)}
+    else:
+        network_services = {name: _router_service(
+            secure, security.router_file(k), security.dictionary_file(k),
+            connect=[f"tcp/{router_name(j)}:{ROUTER_PORT}" for j in topology.dials(k)],
+            networks=(host_network(k), BACKBONE),
+            depends_on=[router_name(j) for j in topology.dials(k)],
+            environment={"RUST_LOG": ROUTER_LOG}) for k, name in enumerate(topology.names)}
     results = f"{RESULTS_VOLUME}:{RESULTS_DIR}"
     agents = [agent_name(robot) for robot in range(scenario.n)]
     services = {
-        "router": router,
+        **network_services,
         "recorder": _service(
             ["recorder", "--out", f"{RESULTS_DIR}/run.mcap",
-             "--scenario", f"{MOUNTED_CONFIG_DIR}/{SCENARIO_FILE}", *flags],
-            ["router"], user(security.RECORDER), results),
+             "--scenario", f"{MOUNTED_CONFIG_DIR}/{SCENARIO_FILE}", *flags("recorder")],
+            list(network_services), user(security.RECORDER), results,
+            networks=networks("recorder")),
     }
     for robot, name in enumerate(agents):
         services[name] = _service(
             ["agent", "--id", str(robot), "--agent-config",
-             f"{MOUNTED_CONFIG_DIR}/{name}.json", *flags], ["recorder"], user(name))
+             f"{MOUNTED_CONFIG_DIR}/{name}.json", *flags(name)], ["recorder"], user(name),
+            networks=networks(name))
     services["tracker"] = _service(
-        ["tracker", "--tracker-config", f"{MOUNTED_CONFIG_DIR}/tracker.json", *flags], agents,
-        user(security.TRACKER))
+        ["tracker", "--tracker-config", f"{MOUNTED_CONFIG_DIR}/tracker.json",
+         *flags("tracker")], agents, user(security.TRACKER), networks=networks("tracker"))
     services["world"] = _service(
-        ["world", "--world-config", f"{MOUNTED_CONFIG_DIR}/world.json", *flags], ["tracker"],
-        user(security.WORLD))
+        ["world", "--world-config", f"{MOUNTED_CONFIG_DIR}/world.json", *flags("world")],
+        ["tracker"], user(security.WORLD), networks=networks("world"))
+    services["view"] = {
+        **_service(["view", "--host", "0.0.0.0", "--port", str(VIEW_PORT), "--view-config",
+                    f"{MOUNTED_CONFIG_DIR}/view.json", "--join-timeout", "0", *flags("view")],
+                   list(network_services)[:1], user(security.VIEW), networks=networks("view")),
+        "profiles": [VIEW_PROFILE],
+        "ports": [VIEW_PUBLISHED],
+    }
     services["report"] = {
         "image": IMAGE,
         "init": True,
@@ -152,7 +244,10 @@ def compose_document(scenario: Scenario, secure: bool = True) -> dict:
         "volumes": [results],
         "network_mode": "none",
     }
-    return {"services": services, "networks": {NETWORK: {}}, "volumes": {RESULTS_VOLUME: {}}}
+    names = [NETWORK] if topology is None else \
+        [*map(host_network, range(topology.routers)), BACKBONE]
+    return {"services": services, "networks": {name: {} for name in names},
+            "volumes": {RESULTS_VOLUME: {}}}
 
 
 def to_yaml(value: object, indent: int = 0) -> str:
@@ -180,7 +275,8 @@ def with_time_scale(scenario: Scenario, time_scale: float | None) -> Scenario:
                                run=dataclasses.replace(scenario.run, time_scale=time_scale))
 
 
-def project_files(scenario: Scenario, command: str, secure: bool = True) -> dict[str, str]:
+def project_files(scenario: Scenario, command: str, secure: bool = True,
+                  routers: int | None = None) -> dict[str, str]:
     """Every file of the compose folder but the credentials: relative path -> text.
 
     Parameters
@@ -191,10 +287,14 @@ def project_files(scenario: Scenario, command: str, secure: bool = True) -> dict
     secure : bool
         Services authenticate with the credentials :func:`write_credentials` makes in
         ``security/`` (listed in the folder's ``.gitignore``).
+    routers : int, optional
+        Several routers, one per host (module docstring).
     """
     swarm = swarm_name(scenario)
+    topology = topology_of(scenario, routers)
     configs = {"world": process_configs.world_config(scenario),
-               "tracker": process_configs.tracker_config(scenario)}
+               "tracker": process_configs.tracker_config(scenario),
+               "view": process_configs.view_config(scenario)}
     for robot in range(scenario.n):
         configs[agent_name(robot)] = process_configs.agent_config(scenario, robot, swarm)
     header = (
@@ -202,6 +302,7 @@ def project_files(scenario: Scenario, command: str, secure: bool = True) -> dict
         "regenerate.\n"
         f"# {scenario.description or scenario.name}: {scenario.n} robots, swarm {swarm!r}, "
         f"time scale {scenario.run.time_scale:g}.\n"
+        + ("" if topology is None else _topology_comment(topology))
         + (f"#   anicov compose {command} --out DIR   # fresh credentials in DIR/"
            f"{SECURITY_DIR}/ (never committed)\n" if secure else
            "#   insecure: the router admits anyone who reaches it\n") +
@@ -209,16 +310,32 @@ def project_files(scenario: Scenario, command: str, secure: bool = True) -> dict
         "#   docker-compose stop             # world first, recorder closes run.mcap\n"
         f"#   docker-compose run --rm {REPORT_PROFILE}   # summary.json + figures in the "
         f"'{RESULTS_VOLUME}' volume\n"
+        f"#   docker-compose --profile {VIEW_PROFILE} up -d view   # live view: Foxglove on "
+        f"ws://127.0.0.1:{VIEW_PORT}\n"
         "#   docker-compose down -v          # containers, network and volume\n"
     )
     files = {COMPOSE_FILE: header + to_yaml(
-        compose_document(scenario, secure)) + "\n",
+        compose_document(scenario, secure, routers)) + "\n",
              f"{CONFIG_DIR}/{SCENARIO_FILE}": scenario.source}
     if secure:
         files[GITIGNORE] = f"{SECURITY_DIR}/\n"
     for name, config in configs.items():
         files[f"{CONFIG_DIR}/{name}.json"] = json.dumps(config, indent=1) + "\n"
     return files
+
+
+def _topology_comment(topology: Topology) -> str:
+    """Header lines of a project on several routers: who is on which host."""
+    lines = [f"# {topology.routers} routers, one per host network, linked over "
+             f"'{BACKBONE}' (router k dials every router before it):\n"]
+    for k in range(topology.routers):
+        robots = topology.robots_of(k)
+        others = "world, tracker, recorder, view, " if k == 0 else ""
+        lines.append(f"#   {host_network(k)}: {router_name(k)}, {others}"
+                     f"agent{'s' if len(robots) > 1 else ''} "
+                     f"{', '.join(map(str, robots))}\n")
+    lines.append("#   ANICOV_ROUTER_LOG=... sets the routers' RUST_LOG (default error)\n")
+    return "".join(lines)
 
 
 def write(files: dict[str, str], out: Path) -> None:
@@ -232,25 +349,35 @@ def write(files: dict[str, str], out: Path) -> None:
     out.chmod(0o755)
 
 
-def write_credentials(scenario: Scenario, out: Path) -> security.SecurityFiles:
+def write_credentials(scenario: Scenario, out: Path,
+                      routers: int | None = None) -> security.SecurityFiles:
     """Fresh credentials of the compose run in ``out/security/`` (0700 folder, 0600 files).
 
-    The router's ``dictionary_file`` is where its service mounts ``users.txt``. As root,
+    The router's ``dictionary_file`` is where its service mounts ``users.txt``; with
+    several routers (``routers``), each router's own (:func:`security.generate_routers`). As
+    root,
     the folder and files are handed to the containers' uid :data:`CONTAINER_UID` (nobody
     else on the host but root can read them); otherwise they stay the caller's, which the
     containers can read only if the caller is uid 10001 (a warning says what to do).
     """
-    files = security.generate(out / SECURITY_DIR, swarm_name(scenario), range(scenario.n),
-                              dictionary_path=f"{ROUTER_SECURITY_DIR}/"
-                                              f"{security.DICTIONARY_FILE}")
-    paths = [files.folder, files.router, files.dictionary, *files.clients.values()]
+    dictionary = f"{ROUTER_SECURITY_DIR}/{security.DICTIONARY_FILE}"
+    topology = topology_of(scenario, routers)
+    if topology is None:
+        files = security.generate(out / SECURITY_DIR, swarm_name(scenario), range(scenario.n),
+                                  dictionary_path=dictionary)
+    else:
+        files = security.generate_routers(out / SECURITY_DIR, swarm_name(scenario),
+                                          range(scenario.n), topology,
+                                          dictionary_path=dictionary)
+    paths = [files.folder, *dict.fromkeys([files.router, *files.routers]),
+             *dict.fromkeys([files.dictionary, *files.dictionaries]), *files.clients.values()]
     if os.geteuid() == 0:
         for path in paths:
             os.chown(path, CONTAINER_UID, CONTAINER_UID)
     elif os.geteuid() != CONTAINER_UID:
         print(f"anicov compose: {files.folder} is yours with mode 0600, unreadable by the "
               f"containers (uid {CONTAINER_UID}): run `sudo chown -R "
-              f"{CONTAINER_UID}:{CONTAINER_UID} {files.folder}` (README: docker-compose)",
+              f"{CONTAINER_UID}:{CONTAINER_UID} {files.folder}` (docs/compose.md)",
               file=sys.stderr)
     return files
 
@@ -265,6 +392,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="output folder, e.g. deploy/compose/paper-5.1")
     parser.add_argument("--time-scale", type=float, metavar="X",
                         help="override run.time_scale (simulated seconds per wall second)")
+    parser.add_argument("--routers", type=int, metavar="K",
+                        help="one router per host on K hosts, each with its own network, linked "
+                             "over a 'backbone' network; world, tracker and recorder on host 0, "
+                             "the agents split evenly (docs/routers.md)")
     parser.add_argument("--insecure", action="store_true",
                         help="no credentials and no access control: the router admits anyone "
                              "who reaches it (default: secured, fresh credentials in "
@@ -276,17 +407,20 @@ def run(args: argparse.Namespace) -> int:
     command = args.scenario
     if args.time_scale is not None:
         command += f" --time-scale {args.time_scale:g}"
+    if args.routers is not None:
+        command += f" --routers {args.routers}"
     if args.insecure:
         command += " --insecure"
     try:
         scenario = with_time_scale(load_scenario(args.scenario), args.time_scale)
-        files = project_files(scenario, command, secure=not args.insecure)
+        files = project_files(scenario, command, secure=not args.insecure,
+                              routers=args.routers)
     except InputError as exc:
         print(f"anicov compose: {exc}", file=sys.stderr)
         return 2
     write(files, args.out)
     print(f"wrote {args.out / COMPOSE_FILE} and {len(files) - 1} more files")
     if not args.insecure:
-        credentials = write_credentials(scenario, args.out)
+        credentials = write_credentials(scenario, args.out, args.routers)
         print(f"wrote fresh credentials in {credentials.folder} (never commit them)")
     return 0

@@ -34,6 +34,7 @@ from anicov.wire import (
     status_wildcard,
     world_status_key,
 )
+from anicov.wire.qos import QOS
 from deploy.monitor import SimClock, SwarmView
 
 log = logging.getLogger("anicov.run")
@@ -62,7 +63,9 @@ class LiveFeed:
         self._swarm = swarm
         self._tokens: queue.SimpleQueue[tuple[int, bool]] = queue.SimpleQueue()
         self._drops = DropCounter(log)
-        self._events = session.declare_publisher(event_key(swarm))
+        # Wire QoS (anicov.wire.qos): an event is never superseded and run_end stops the
+        # recorder, so BLOCK, express.
+        self._events = session.declare_publisher(event_key(swarm), **QOS["event"].publisher())
         # only the newest world status and pose frame matter: rings of one
         self._statuses, self._world, self._pose = (
             session.declare_subscriber(key, zenoh.handlers.RingChannel(capacity))

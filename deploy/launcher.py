@@ -5,20 +5,26 @@
 2. The Zenoh network: by default a router-mode session inside this process, listening on
    a free ``tcp/127.0.0.1`` port; every child connects to it as a client with that
    explicit endpoint (no multicast). ``--connect ENDPOINT`` uses an existing router.
+   ``--routers K`` starts K router processes instead (``router-0`` ..., on free loopback
+   ports in a chain, :mod:`deploy.topology`), first of all; each child is a client of its
+   own host's router, the launcher of router 0; a router that exits is restarted on its
+   port (its clients rejoin), and the routers are stopped last.
    With ``[security] enabled = true`` the router admits only the run's processes: each
    gets its own user and password (``--config security/<name>.json5``) and the router
    applies the access control of :mod:`deploy.security` (fresh credentials in the run
    folder's ``security/``, or ``--credentials DIR`` for an existing router).
 3. Start order, each step waited for with a deadline: the recorder (its ready line),
-   the agents (every liveliness token), the tracker (its ready line), the world (its
-   first status). Starting the world last is the start gate: simulated time 0 is when
-   every agent is already listening, so no robot gets a head start.
+   with ``--view`` the live view (``anicov view``, its ready line: then the launcher
+   prints where to connect), the agents (every liveliness token), the tracker (its ready
+   line), the world (its first status). Starting the world last is the start gate:
+   simulated time 0 is when every agent is already listening, so no robot gets a head
+   start.
 4. Watch: live progress, the scheduled events (:mod:`deploy.schedule`), each announced
    on ``anicov/{swarm}/event`` so it is recorded; a process that exits by itself is
    respawned if its table says ``respawn = true`` (the ros2-launch habit, at most
    :data:`MAX_RESPAWNS` times); stop at ``run.max_time_s``, at convergence
    (``run.stop_when_converged``), on Ctrl-C, or when the world, tracker or recorder dies.
-5. Stop (:mod:`deploy.supervisor`): agents, then tracker and world, each SIGINT ->
+5. Stop (:mod:`deploy.supervisor`): agents, then tracker, world and view, each SIGINT ->
    SIGTERM -> SIGKILL; the ``run_end`` event carries the exit codes and tells the
    recorder to close ``run.mcap``; then the report is built from it (:mod:`deploy.report`).
 """
@@ -29,6 +35,7 @@ import argparse
 import dataclasses
 import logging
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -37,24 +44,33 @@ import zenoh
 
 from anicov.fields import PROSE as check
 from anicov.fields import InputError
-from anicov.wire.runtime import LOG_FORMAT, add_logging_argument, stop_on_signals
+from anicov.runtime import LOG_FORMAT, add_logging_argument, stop_on_signals
 from anicov.wire.session import make_config
 from deploy import report, security
 from deploy.feed import LiveFeed
 from deploy.monitor import ConvergedHold, SimClock, SwarmView
 from deploy.progress import AnnounceHandler, Progress, Snapshot
 from deploy.recorder import RUN_END_EVENT
-from deploy.router import open_router
+from deploy.router import OPEN_ATTEMPTS, free_loopback_endpoint, open_router
 from deploy.run_folder import RunFolder, agent_name, default_out
 from deploy.scenario import Scenario, load_scenario
 from deploy.schedule import Action, Schedule
 from deploy.supervisor import ProcessSpec, Supervisor, wait_until
+from deploy.topology import Topology, chain, is_router
 
 log = logging.getLogger("anicov.run")
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_KILLED = 3  # ended normally, but agents were killed from outside (see outcome)
+OUTSIDE_SIGNALS = (signal.SIGHUP, signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
+"""Signals an agent that dies of them was killed with (``kill``, the OOM killer, a
+terminal); any other signal (SIGSEGV, SIGABRT...) is a crash."""
 WATCH_PERIOD_S = 0.05
 MAX_RESPAWNS = 3  # per process, so a crash loop ends
 ESSENTIAL = ("recorder", "tracker", "world")
+VIEW = "view"  # not essential: a live view that dies is announced, the run goes on
+VIEW_NICE = 19  # an observer: the lowest CPU priority, so it never slows the swarm
+DEFAULT_VIEW_PORT = 8765
+LAYOUT = Path(__file__).resolve().parent / "foxglove" / "anicov-layout.json"
 
 
 class StartupError(RuntimeError):
@@ -75,16 +91,24 @@ class Launcher:
     progress : Progress
     credentials : SecurityFiles, optional
         A secured run's router config and per-process client configs.
+    view_port : int, optional
+        Serve the live view (``anicov view``) on this loopback port.
+    allow_kills : bool
+        Agents killed from outside by a signal do not fail the run (:func:`outcome`).
     """
 
     def __init__(self, scenario: Scenario, folder: RunFolder, swarm: str, connect: list[str],
-                 progress: Progress, credentials: security.SecurityFiles | None = None) -> None:
+                 progress: Progress, credentials: security.SecurityFiles | None = None,
+                 view_port: int | None = None, allow_kills: bool = False,
+                 routers: int | None = None) -> None:
         self.scenario = scenario
         self.folder = folder
         self.swarm = swarm
         self.connect = connect
         self.progress = progress
         self.credentials = credentials
+        self.view_port = view_port
+        self.allow_kills = allow_kills
         self.supervisor = Supervisor(scenario.run.stop_timeout_s)
         self.view = SwarmView()
         self.clock = SimClock(scenario.run.time_scale)
@@ -93,13 +117,61 @@ class Launcher:
         self._killed: set[str] = set()
         self._stopped: set[str] = set()
         self._reported: set[str] = set()
+        self._lost: set[str] = set()  # gone before the stop, not by the launcher
         self._endpoints: list[str] = []
         self.feed: LiveFeed | None = None
+        # --routers K: K router processes on loopback in a chain, each process a client of
+        # its own host's (deploy.topology); else None (one router, hosted or --connect)
+        self.topology: Topology | None = None if routers is None else chain(routers,
+                                                                            scenario.n)
+        self._router_endpoints: list[str] = []
 
     # -- zenoh ---------------------------------------------------------------------------
 
+    def _start_routers(self) -> None:
+        """Start the topology's routers in order, each waited for (:class:`StartupError`).
+
+        Router ``k`` listens on a free loopback port and dials the routers before it in
+        the chain. A router that exits while starting (its port was taken meanwhile) is
+        tried again on another port.
+        """
+        timeout_s = self.scenario.run.startup_timeout_s
+        for name in self.topology.names:
+            for attempt in range(1, OPEN_ATTEMPTS + 1):
+                self._router_endpoints.append(free_loopback_endpoint())
+                child = self.supervisor.start(self.spec(name))
+
+                def gone(child=child, name=name) -> str | None:
+                    return None if child.exit_code is None else \
+                        f"{name} exited with code {child.exit_code} while starting (see " \
+                        f"{self.folder.log(name)})"
+
+                try:
+                    ready = wait_until(child.is_ready, timeout_s, gone)
+                except RuntimeError as exc:  # e.g. its port was taken meanwhile
+                    self._router_endpoints.pop()
+                    if attempt == OPEN_ATTEMPTS:
+                        raise StartupError(str(exc)) from None
+                    continue
+                if not ready:
+                    raise StartupError(f"{name} not ready within {timeout_s:g} s (see "
+                                       f"{self.folder.log(name)})")
+                break
+        self._endpoints = list(self._router_endpoints)
+
+    def _stop_routers(self) -> dict[str, int]:
+        """Stop the routers (last of all: the recorder needs them until it is done)."""
+        names = [n for n in self.topology.names if n in self.supervisor.children] \
+            if self.topology else []
+        return self.supervisor.stop(names) if names else {}
+
     def _open_network(self) -> zenoh.Session:
         secured = self.credentials
+        if self.topology is not None:  # the launcher is a client of router 0, on host 0
+            self._start_routers()
+            return zenoh.open(make_config(
+                "client", connect=self._router_endpoints[:1],
+                config_file=secured.client("launcher") if secured else None))
         if self.connect:
             self._endpoints = list(self.connect)
             return zenoh.open(make_config("client", connect=self.connect,
@@ -113,15 +185,26 @@ class Launcher:
 
     def _zenoh_flags(self, name: str) -> list[str]:
         flags = ["--mode", "client", "--swarm", self.swarm]
-        for endpoint in self._endpoints:
+        endpoints = [self._router_endpoints[self.topology.router_of(name)]] \
+            if self.topology is not None else self._endpoints
+        for endpoint in endpoints:
             flags += ["--connect", endpoint]
         if self.credentials:
             flags += ["--config", str(self.credentials.client(name))]
         return flags
 
     def spec(self, name: str) -> ProcessSpec:
-        """How to start process ``name`` (``recorder``, ``world``, ``tracker``, ``agent-I``)."""
+        """How to start process ``name`` (``recorder``, ``view``, ``world``, ``tracker``,
+        ``agent-I``)."""
         python, folder = sys.executable, self.folder
+        if is_router(name):  # the same port on a respawn, so its clients find it again
+            k = self.topology.router_of(name)
+            argv = [python, "-m", "deploy.router", "--listen", self._router_endpoints[k]]
+            for j in self.topology.dials(k):
+                argv += ["--connect", self._router_endpoints[j]]
+            if self.credentials:
+                argv += ["--config", str(self.credentials.routers[k])]
+            return ProcessSpec(name, tuple(argv), folder.log(name), r"router listening on ")
         if name == "recorder":
             argv = [python, "-m", "deploy.recorder", "--out", str(folder.mcap),
                     "--scenario", str(folder.scenario)]
@@ -129,6 +212,11 @@ class Launcher:
         elif name == "world":
             argv = [python, "-m", "sim_world", "--world-config", str(folder.config(name))]
             ready = None
+        elif name == VIEW:  # joins before the agents, so it sees the run from its start
+            argv = [python, "-m", "viewer", "--view-config", str(folder.config(name)),
+                    "--port", str(self.view_port), "--join-timeout", "0"]
+            return ProcessSpec(name, (*argv, *self._zenoh_flags(name)), folder.log(name),
+                               r"anicov view: serving ", nice=VIEW_NICE)
         elif name == "tracker":
             argv = [python, "-m", "tracker", "--tracker-config", str(folder.config(name))]
             ready = r"tracker '[^']+': "
@@ -161,9 +249,15 @@ class Launcher:
                                f" s (see the logs in {self.folder.root / 'logs'})")
 
     def start_all(self, interrupt) -> None:
-        """Recorder, agents, tracker, world, each waited for (raises :class:`StartupError`)."""
+        """Recorder, view, agents, tracker, world, each waited for (raises
+        :class:`StartupError`)."""
         recorder = self.supervisor.start(self.spec("recorder"))
         self._wait("the recorder", recorder.is_ready, ["recorder"], interrupt)
+        if self.view_port is not None:
+            view = self.supervisor.start(self.spec(VIEW))
+            self._wait("the live view", view.is_ready, [VIEW], interrupt)
+            self.progress.announce(f"live view: ws://127.0.0.1:{self.view_port} (Foxglove: Open "
+                                   f"connection > Foxglove WebSocket; layout {LAYOUT})")
         agents = [agent_name(r) for r in range(self.scenario.n)]
         for name in agents:
             self.supervisor.start(self.spec(name))
@@ -225,7 +319,10 @@ class Launcher:
         self.progress.announce(f"t {sim_s:7.2f} s: {action.action}{who} ({action.trigger})")
 
     def _respawns(self, name: str) -> bool:
-        """Whether ``name`` is declared ``respawn`` and has respawns left."""
+        """Whether ``name`` is declared ``respawn`` (a router always is) and has respawns
+        left."""
+        if is_router(name):  # the network: restarted on its port, its clients rejoin
+            return self.supervisor.starts[name] <= MAX_RESPAWNS
         declared = self.scenario.camera.respawn if name == "tracker" \
             else name.startswith("agent-") and self.scenario.agent.respawn
         return declared and self.supervisor.starts[name] <= MAX_RESPAWNS
@@ -234,6 +331,11 @@ class Launcher:
         """Respawn or report what exited by itself; a stop reason if it was essential."""
         for name, code in self.supervisor.exited().items():
             if name in self._killed or name in self._stopped or name in self._reported:
+                continue
+            if name == VIEW:
+                self._reported.add(name)
+                self.progress.announce(f"the live view exited with code {code} (see "
+                                       f"{self.folder.log(name)}); the run goes on")
                 continue
             robot = int(name.removeprefix("agent-")) if name.startswith("agent-") else None
             if self._respawns(name):
@@ -245,7 +347,8 @@ class Launcher:
                 return f"{name} exited with code {code} (see {self.folder.log(name)})"
             self._reported.add(name)  # once; the survivors carry on
             self.feed.publish("exit", robot, exit_code=code)
-            self.progress.announce(f"{name} exited by itself with code {code}")
+            self.progress.announce(f"{name} died of {_signal_name(code)}" if code < 0
+                                   else f"{name} exited by itself with code {code}")
         return None
 
     def watch(self, interrupt) -> str:
@@ -284,25 +387,29 @@ class Launcher:
             log.warning("the recorder did not confirm run_stop; the report may see the "
                         "shutdown as failures")
         names = self.supervisor.running()
+        self._lost = {n for n in self.supervisor.exited()
+                      if n not in self._killed and n not in self._stopped}
         agents = [n for n in names if n.startswith("agent-")]
-        for group in (agents, [n for n in ("tracker", "world") if n in names]):
+        for group in (agents, [n for n in ("tracker", "world", VIEW) if n in names]):
             self.supervisor.stop(group)
         codes = {name: child.exit_code for name, child in self.supervisor.children.items()
-                 if name != "recorder"}
+                 if name != "recorder" and not is_router(name)}
         self.feed.publish(RUN_END_EVENT, reason=reason, exit_codes=codes)
         if recorder is not None:
             if recorder.wait(self.scenario.run.stop_timeout_s) is None:
                 log.warning("the recorder did not finish after run_end; stopping it")
             codes["recorder"] = self.supervisor.stop(["recorder"])["recorder"]
+        codes.update(self._stop_routers())  # --routers: the network goes last
         return codes
 
     def execute(self) -> int:
         """The whole run; returns the exit code of ``anicov run``."""
         try:
             session = self._open_network()
-        except zenoh.ZError as exc:
-            where = " ".join(self.connect) or "a free loopback port"
+        except (zenoh.ZError, StartupError) as exc:
+            where = " ".join(self.connect or self._router_endpoints) or "a free loopback port"
             log.error("cannot open the Zenoh network on %s: %s", where, exc)
+            self._stop_routers()
             return EXIT_FAILED
         with stop_on_signals() as interrupt, session:
             self.feed = LiveFeed(session, self.swarm, self.view, self.clock)
@@ -323,18 +430,98 @@ class Launcher:
             codes = self.shutdown(reason)
             self.feed.close()
         wall_s = time.monotonic() - started
-        failed = {n: c for n, c in codes.items() if c != 0 and n not in self._killed}
         log.info("all processes stopped after %.1f s wall; exit codes %s", wall_s, codes)
         if self.folder.mcap.exists():
             summary = report.build(self.folder.root)
             log.info("report: final cost %s, converged %s, in %s", summary["final_cost"],
                      summary["converged"], self.folder.root)
-        if reason == "interrupted":
-            return EXIT_INTERRUPTED
-        if failed or reason not in ("converged", "max_time"):
-            log.error("run failed: %s%s", reason, f"; exit codes {failed}" if failed else "")
-            return EXIT_FAILED
-        return EXIT_OK
+        code, level, line = outcome(reason, codes, self._killed, self._lost, self.allow_kills)
+        log.log(level, "%s", line)
+        return code
+
+
+def _signal_name(code: int) -> str:
+    try:
+        return signal.Signals(-code).name
+    except ValueError:
+        return f"signal {-code}"
+
+
+def outcome(reason: str, codes: dict[str, int], scheduled: set[str], lost: set[str],
+            allow_kills: bool = False) -> tuple[int, int, str]:
+    """The exit code of ``anicov run``, and the level and text of its last line.
+
+    Parameters
+    ----------
+    reason : str
+        Why the run stopped (``converged``, ``max_time``, ``interrupted``, or what failed).
+    codes : dict of str to int
+        Last exit code of every process (negative: died of that signal).
+    scheduled : set of str
+        Processes a scheduled ``kill`` took down (their -9 is intended).
+    lost : set of str
+        Processes that were gone before the stop, neither killed by the schedule nor
+        stopped by the launcher.
+    allow_kills : bool
+        Whether agents killed from outside count as intended.
+
+    Returns
+    -------
+    (int, int, str)
+        130 if interrupted; 1 if the run stopped for another reason than ``converged`` or
+        ``max_time``, or a process failed (exited by itself with a non-zero code, died of
+        a crash signal, or did not stop cleanly); else 3 if agents were killed from
+        outside by a signal (:data:`OUTSIDE_SIGNALS`: the swarm went on without them),
+        0 with ``allow_kills``; else 0. Only agents count as killed from outside: the
+        run cannot go on without the others. The line says which processes did what.
+    """
+    lost = set(lost) - set(scheduled)
+    killed = sorted((n for n in lost if n.startswith("agent-") and codes.get(n, 0) < 0
+                     and -codes[n] in OUTSIDE_SIGNALS), key=_process_order)
+    left = sorted((n for n in lost if n.startswith("agent-") and codes.get(n) == 0),
+                  key=_process_order)
+    failed = {n: c for n, c in sorted(codes.items(), key=lambda item: _process_order(item[0]))
+              if c != 0 and n not in scheduled and n not in killed}
+    ended = reason in ("converged", "max_time")
+    what = []
+    if failed:
+        what.append(", ".join(
+            f"{n} exited by itself with code {c}" if c > 0 and n in lost
+            else f"{n} died of {_signal_name(c)}" if n in lost
+            else f"{n} exited with code {c} at the stop" if c > 0
+            else f"{n} had to be SIGKILLed at the stop" if -c == signal.SIGKILL
+            else f"{n} died of {_signal_name(c)} at the stop"
+            for n, c in failed.items()))
+    if killed:
+        what.append(f"{_count(killed, 'agent')} killed from outside by a signal, not by the "
+                    f"schedule ({', '.join(f'{n} {_signal_name(codes[n])}' for n in killed)})"
+                    + ("; the survivors went on without them" if ended else ""))
+    if left:
+        what.append(f"{_count(left, 'agent')} exited by itself with code 0 ({', '.join(left)})")
+    if reason == "interrupted":
+        return EXIT_INTERRUPTED, logging.WARNING, "; ".join(["run interrupted", *what])
+    if failed or not ended:
+        sep = ", but " if ended else "; "
+        return EXIT_FAILED, logging.ERROR, f"run failed: {reason}" + (
+            sep + "; ".join(what) if what else "")
+    line = "; ".join([f"run ended: {reason}", *what])
+    if killed and not allow_kills:
+        return EXIT_KILLED, logging.WARNING, (f"{line}; exit code {EXIT_KILLED} (with "
+                                              "--allow-kills such kills count as intended)")
+    if killed:
+        return EXIT_OK, logging.INFO, f"{line}; allowed by --allow-kills"
+    return EXIT_OK, logging.INFO, line if what else f"{line}; every process stopped cleanly"
+
+
+def _process_order(name: str) -> tuple[int, str]:
+    """Agents by id, then the other processes by name."""
+    if name.startswith("agent-") and name.removeprefix("agent-").isdigit():
+        return int(name.removeprefix("agent-")), ""
+    return 1 << 30, name
+
+
+def _count(names: list[str], noun: str) -> str:
+    return f"{len(names)} {noun}{'s' if len(names) != 1 else ''}"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -348,10 +535,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                         help="use the router at ENDPOINT (e.g. tcp/127.0.0.1:7447) instead of "
                              "hosting one on a free loopback port (repeatable)")
+    parser.add_argument("--routers", type=int, metavar="K",
+                        help="start K router processes on loopback in a chain, one per "
+                             "simulated host: world, tracker, recorder on the first, the agents "
+                             "split evenly, each process a client of its own host's router "
+                             "(docs/routers.md)")
     parser.add_argument("--credentials", type=Path, metavar="DIR",
                         help="for a scenario with [security] enabled: the credentials written "
                              "by python -m deploy.security that the router (--connect) was "
                              "started with (default: fresh ones in the run folder)")
+    parser.add_argument("--view", action="store_true",
+                        help="serve the live view for Foxglove beside the swarm (anicov view; "
+                             "prints where to connect)")
+    parser.add_argument("--view-port", type=int, default=DEFAULT_VIEW_PORT, metavar="PORT",
+                        help=f"the live view's WebSocket port on 127.0.0.1 (default "
+                             f"{DEFAULT_VIEW_PORT})")
+    parser.add_argument("--allow-kills", action="store_true",
+                        help="agents killed from outside by a signal (e.g. kill -9 by hand, to "
+                             "test failures) do not fail the run: exit code 0 instead of 3")
     parser.add_argument("--no-progress", action="store_true",
                         help="plain progress lines instead of a live terminal line")
     parser.add_argument("--time-scale", type=float, metavar="X",
@@ -379,6 +580,12 @@ def _credentials(scenario: Scenario, swarm: str, folder: RunFolder,
         if args.credentials is not None:
             raise InputError("--credentials: the scenario has no [security] enabled = true")
         return None
+    if args.routers is not None:
+        if args.credentials is not None:
+            raise InputError("--credentials: --routers starts its own routers, with fresh "
+                             "credentials in the run folder")
+        return security.generate_routers(folder.root / "security", swarm, range(scenario.n),
+                                         chain(args.routers, scenario.n))
     if args.credentials is None:
         if args.connect:
             raise InputError("--credentials: a secured scenario on an existing router needs "
@@ -389,7 +596,8 @@ def _credentials(scenario: Scenario, swarm: str, folder: RunFolder,
     if scenario.swarm is None:
         raise InputError("swarm: a secured scenario with --credentials needs the swarm name "
                          "the credentials were written for")
-    users = ["launcher", "recorder", "world", "tracker", *map(agent_name, range(scenario.n))]
+    users = ["launcher", "recorder", "world", "tracker", *map(agent_name, range(scenario.n)),
+             *([VIEW] if args.view else [])]
     try:
         return security.existing(args.credentials, users)
     except ValueError as exc:
@@ -410,6 +618,14 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``anicov run``: 0 done, 1 failed, 2 bad input, 130 interrupted."""
     try:
         scenario = _overridden(load_scenario(args.scenario), args)
+        if args.view and not 1 <= args.view_port <= 65535:
+            raise InputError(f"--view-port: expected an integer in [1, 65535], got "
+                             f"{args.view_port}")
+        if args.routers is not None:
+            if args.connect:
+                raise InputError("--routers: starts its own routers; it cannot be combined "
+                                 "with --connect")
+            chain(args.routers, scenario.n)  # checks K against the robots
         folder = RunFolder(args.out or default_out(scenario.name))
     except InputError as exc:
         print(f"anicov run: {exc}", file=sys.stderr)
@@ -424,5 +640,6 @@ def run(args: argparse.Namespace) -> int:
     live = sys.stderr.isatty() and not args.no_progress
     progress = Progress(sys.stderr, live)
     _configure_logging(args.log_level, folder, progress, live)
-    return Launcher(scenario, folder, swarm, list(args.connect), progress,
-                    credentials).execute()
+    return Launcher(scenario, folder, swarm, list(args.connect), progress, credentials,
+                    args.view_port if args.view else None,
+                    allow_kills=args.allow_kills, routers=args.routers).execute()

@@ -8,7 +8,8 @@ clock, so their control rate is multiplied and their pose timeout divided by
 second, and a pose goes stale after ``pose_timeout_s`` of simulated time. Likewise its
 turret rate and orientation gain are multiplied and its sensor period divided.
 
-Formats: :mod:`sim_world.config`, :mod:`tracker.config`, :mod:`agents.config`.
+Formats: :mod:`sim_world.config`, :mod:`tracker.config`, :mod:`agents.config`,
+:mod:`viewer.config`.
 """
 
 from __future__ import annotations
@@ -110,6 +111,10 @@ def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
         "max_speed_m_s": _finite_or_none(dynamics.max_speed_m_s),
         "max_turn_rate_rad_s": _finite_or_none(dynamics.max_turn_rate_rad_s),
         "tile_size_m": tile_size_m(scenario),
+        "radius_m": dynamics.radius_m,
+        "buffered": agent.buffered,
+        "buffer_margin_m": agent.buffer_margin_m,
+        "buffer_horizon_s": scenario.buffer_horizon_s,
     }
     if scenario.general_cells:
         config.update(
@@ -126,6 +131,16 @@ def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
             config["gain_theta_1_s"] = agent.gain_theta_1_s * scenario.run.time_scale
         config["cell_resolution_m"] = scenario.cell_resolution_m
     return config
+
+
+def view_config(scenario: Scenario) -> dict:
+    """The viewer's config (:mod:`viewer.config`): what the wire does not carry."""
+    return {
+        "region": scenario.region.to_list(),
+        "density": density_to_dict(scenario.density),
+        "sensors": [sensor_to_dict(sensor) for sensor in scenario.sensors],
+        "cells": "general" if scenario.general_cells else "exact",
+    }
 
 
 def _finite_or_none(value: float) -> float | None:

@@ -54,8 +54,8 @@ import msgpack
 import zenoh
 from mcap.writer import CompressionType, Writer
 
+from anicov.runtime import add_logging_argument, configure_logging, stop_on_signals
 from anicov.wire import WIRE_VERSION, alive_wildcard
-from anicov.wire.runtime import add_logging_argument, configure_logging, stop_on_signals
 from anicov.wire.session import add_zenoh_arguments, config_from_args
 
 log = logging.getLogger("anicov.recorder")

@@ -1,6 +1,7 @@
 """``anicov report RUN_DIR``: the report of a run, rebuilt from ``run.mcap`` alone.
 
-Writes into the run folder ``summary.json`` and the figures of :mod:`deploy.figures`.
+Writes into the run folder ``summary.json``, the figures of :mod:`deploy.figures` and
+``foxglove.mcap``, the run in Foxglove's schemas (:mod:`viewer.replay`).
 All times are simulated seconds (the world's clock) except ``detection_s``, which is
 wall-clock seconds: it measures how fast the failure news travels (liveliness over Zenoh,
 then the survivors' next control tick), which does not scale with ``time_scale``.
@@ -25,9 +26,10 @@ then the survivors' next control tick), which does not scale with ``time_scale``
   value (the paper's settling step, Sec. 5.2, in seconds).
 - ``events``: each scheduled action (and each process exit or respawn the launcher saw)
   with its time and ``settling_s``, the time from the event until ``H`` stays within
-  10 % of the final value; for a kill (or an agent's own exit), ``detection_s`` is the
-  time from the event until every survivor's status had dropped the robot from its
-  neighbours for good (``null`` if one never did).
+  10 % of the final value; for a kill (or an agent's exit), ``detection_s`` is the
+  time from the failure until every survivor that had the robot as a neighbour had
+  dropped it for good (``null`` if one never did), each failure on its own window
+  (:func:`detection_s`), so robots killed together get one figure each.
 - ``converged``: the swarm was converged (:class:`deploy.monitor.SwarmView`) when the
   launcher stopped the run.
 """
@@ -50,14 +52,18 @@ from anicov.geometry import (
     pairwise_distances,
     partition,
 )
-from deploy import figures
+from anicov.wire import Status
+from deploy import figures, process_configs
 from deploy.monitor import SwarmView
 from deploy.recording import Recording, read_recording
+from viewer import replay
 
 ACTIONS = ("kill", "restart", "stop_tracker", "start_tracker", "exit", "respawn")
 """Events of the summary: the scheduled actions, and processes that exited by themselves
 (``exit``: an agent the survivors must do without) or were respawned."""
 FAILURES = ("kill", "exit")
+RECOVERIES = ("restart", "respawn")
+"""Events that bring a robot back: the end of its failure's window."""
 SETTLING_BAND = 0.1
 EXACT, QUADTREE = "exact", "quadtree"
 MAX_COST_SAMPLES = 400
@@ -249,18 +255,101 @@ def settling_time_s(sim_s: np.ndarray, cost: np.ndarray, final: float) -> float:
     return float(sim_s[min(above[-1] + 1, len(sim_s) - 1)])
 
 
-def detection_s(recording: Recording, kill_ns: int, robot: int, until_ns: int) -> float | None:
-    """Wall seconds from a kill until every survivor's status dropped ``robot`` for good."""
-    survivors: dict[int, int | None] = {}
+def failure_window(recording: Recording, event_ns: int, robot: int,
+                   stop_ns: int) -> tuple[int, int]:
+    """The receive-time window ``(start_ns, end_ns]`` of a failure of ``robot`` announced
+    at ``event_ns``.
+
+    It starts at the failure: the event, or the robot's liveliness token vanishing if the
+    recorder saw that first (a process killed from outside is announced only once the
+    launcher notices its exit). It ends when the robot is back (a ``restart`` or
+    ``respawn`` event for it, or its token again) or at ``stop_ns``; not at the next
+    event, which may be another robot's failure a few milliseconds later.
+    """
+    vanished = None
+    for log_ns, who, alive in recording.liveliness:
+        if log_ns > event_ns:
+            break
+        if who == robot:
+            vanished = None if alive else log_ns
+    start_ns = event_ns if vanished is None else min(event_ns, vanished)
+    back = [t for t, e in recording.events if e.name in RECOVERIES and e.robot == robot
+            and t > event_ns]
+    back += [t for t, who, alive in recording.liveliness if who == robot and alive
+             and t > event_ns]
+    return start_ns, min([stop_ns, *back])
+
+
+def _downs(recording: Recording) -> dict[int, list[tuple[int, bool]]]:
+    """Each robot's known changes, in receive order: ``(log_ns, alive)`` from its
+    liveliness token and its failure events (``alive`` False)."""
+    changes: dict[int, list[tuple[int, bool]]] = {}
+    for log_ns, robot, alive in recording.liveliness:
+        changes.setdefault(robot, []).append((log_ns, alive))
+    for log_ns, event in recording.events:
+        if event.name in FAILURES and event.robot is not None:
+            changes.setdefault(event.robot, []).append((log_ns, False))
+    return {robot: sorted(items) for robot, items in changes.items()}
+
+
+def detection_s(recording: Recording, event_ns: int, robot: int,
+                stop_ns: int) -> float | None:
+    """Wall seconds from a failure of ``robot`` (announced at ``event_ns``) until every
+    survivor that had it as a neighbour had dropped it for good; None if one never did
+    (or none had it).
+
+    The window is :func:`failure_window`. A survivor is a robot alive at the failure; one
+    that fails itself before dropping ``robot`` is no survivor (several robots killed at
+    once do not wait for each other), one that dropped it and failed later still counts.
+    A survivor had ``robot`` as a neighbour if its last status before the failure, or one
+    in the window, lists it; it dropped it with its first status after the last one that
+    lists it.
+    """
+    start_ns, end_ns = failure_window(recording, event_ns, robot, stop_ns)
+    changes = _downs(recording)
+    before: dict[int, Status] = {}
+    during: dict[int, list[tuple[int, Status]]] = {}
     for log_ns, status in recording.statuses:
-        if kill_ns < log_ns <= until_ns and status.robot != robot:
-            if robot in status.neighbours.tolist():
-                survivors[status.robot] = None
-            elif survivors.get(status.robot) is None:
-                survivors[status.robot] = log_ns
-    if not survivors or any(t is None for t in survivors.values()):
+        if log_ns > end_ns:
+            break
+        if status.robot == robot:
+            continue
+        if log_ns <= start_ns:
+            before[status.robot] = status
+        else:
+            during.setdefault(status.robot, []).append((log_ns, status))
+    drops: list[int | None] = []
+    for other in sorted(set(before) | set(during)):
+        history = changes.get(other, [])
+        if not _alive_at(history, start_ns):
+            continue  # down at the failure: not a survivor
+        death = next((t for t, alive in history if t > start_ns and not alive), None)
+        until = end_ns if death is None else min(death, end_ns)
+        seen = [(t, s) for t, s in during.get(other, []) if t <= until]
+        listed = [k for k, (_, s) in enumerate(seen) if robot in s.neighbours.tolist()]
+        if listed:
+            drop = seen[listed[-1] + 1][0] if listed[-1] + 1 < len(seen) else None
+        elif other in before and robot in before[other].neighbours.tolist():
+            drop = seen[0][0] if seen else None
+        else:
+            continue  # never had it as a neighbour
+        if drop is None and death is not None and death <= end_ns:
+            continue  # failed itself before it dropped the robot
+        drops.append(drop)
+    if not drops or None in drops:
         return None
-    return (max(survivors.values()) - kill_ns) * 1e-9
+    return (max(drops) - start_ns) * 1e-9
+
+
+def _alive_at(history: list[tuple[int, bool]], log_ns: int) -> bool:
+    """Whether the last change at or before ``log_ns`` left the robot alive (True if none:
+    every robot counts from the start)."""
+    state = True
+    for t, alive in history:
+        if t > log_ns:
+            break
+        state = alive
+    return state
 
 
 def event_entries(recording: Recording, costs_s: np.ndarray, cost: np.ndarray,
@@ -269,7 +358,7 @@ def event_entries(recording: Recording, costs_s: np.ndarray, cost: np.ndarray,
     actions = [(t, e) for t, e in recording.events if e.name in ACTIONS]
     stop_ns = end_ns(recording)
     entries = []
-    for k, (log_ns, event) in enumerate(actions):
+    for log_ns, event in actions:
         at_s = float(recording.to_sim_s(log_ns))
         detail = recording.detail(event)
         entry = {"action": event.name, "robot": event.robot, "t_s": at_s,
@@ -277,9 +366,9 @@ def event_entries(recording: Recording, costs_s: np.ndarray, cost: np.ndarray,
         later = costs_s >= at_s
         entry["settling_s"] = _number_or_none(
             settling_time_s(costs_s[later], cost[later], final) - at_s) if np.any(later) else None
-        if event.name in FAILURES:
-            next_ns = actions[k + 1][0] if k + 1 < len(actions) else stop_ns
-            entry["detection_s"] = detection_s(recording, log_ns, event.robot, next_ns)
+        if event.name in FAILURES:  # each failure on its own window (failure_window)
+            entry["detection_s"] = None if event.robot is None else detection_s(
+                recording, log_ns, event.robot, stop_ns)
         entries.append(entry)
     return entries
 
@@ -360,12 +449,15 @@ def build(run_dir: Path) -> dict:
     figures.trajectories(recording, run, summary, run_dir / "trajectories.png")
     figures.cost(recording, run, summary, run_dir / "cost.png")
     figures.min_distance(recording, run, summary, run_dir / "min_distance.png")
+    replay.write(run_dir / "run.mcap", run_dir / replay.FOXGLOVE_MCAP,
+                 process_configs.view_config(recording.scenario))
     return summary
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``anicov report``."""
-    parser.description = "Rebuild a run's summary.json and figures from its run.mcap."
+    parser.description = ("Rebuild a run's summary.json and figures, and its foxglove.mcap, "
+                          "from its run.mcap.")
     parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
                         help="run folder holding run.mcap")
 

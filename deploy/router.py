@@ -4,7 +4,13 @@ The hub of a run: every anicov process connects to it as a client (``--mode clie
 --connect tcp/HOST:PORT``), with multicast scouting off. ``anicov run`` opens the same
 kind of session inside the launcher on a free loopback port (:func:`open_router`), so a
 run needs no server installed; this command is for runs spread over several launchers
-or machines (``anicov run --connect ...``).
+or machines (``anicov run --connect ...``), and for a swarm on several routers, one per
+host (``--connect`` to the other routers: ``anicov run --routers K``, ``anicov compose
+--routers K``, docs/routers.md).
+
+Zenoh's own log goes to stderr at level ``error``, or as the environment variable
+``RUST_LOG`` says (e.g. ``RUST_LOG=zenoh::net::routing::interceptor::access_control=trace``
+logs every message the access control passes, which :mod:`deploy.traffic` counts).
 """
 
 from __future__ import annotations
@@ -12,12 +18,13 @@ from __future__ import annotations
 import argparse
 import logging
 import socket
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import zenoh
 
-from anicov.wire.runtime import add_logging_argument, configure_logging, stop_on_signals
+from anicov.runtime import add_logging_argument, configure_logging, stop_on_signals
 from anicov.wire.session import make_config
 
 log = logging.getLogger("anicov.router")
@@ -32,12 +39,14 @@ def free_loopback_endpoint() -> str:
         return f"tcp/{LOOPBACK}:{probe.getsockname()[1]}"
 
 
-def open_router(listen: Sequence[str] = (),
-                config_file: str | Path | None = None) -> tuple[zenoh.Session, list[str]]:
+def open_router(listen: Sequence[str] = (), config_file: str | Path | None = None,
+                connect: Sequence[str] = ()) -> tuple[zenoh.Session, list[str]]:
     """A router-mode session listening on ``listen``, or on a free loopback port.
 
     ``config_file`` is a json5 Zenoh config loaded first (e.g. the authentication and
     access control of :mod:`deploy.security`); the endpoints still come from ``listen``.
+    ``connect`` are other routers to link to; the session opens whether or not they are
+    up yet, and Zenoh keeps dialling them (and dials again after a link is lost).
 
     The free port is probed, then bound by Zenoh; should another process take it in
     between, a new port is tried (up to :data:`OPEN_ATTEMPTS` times).
@@ -50,7 +59,8 @@ def open_router(listen: Sequence[str] = (),
         The endpoints it listens on, for the clients' ``--connect``.
     """
     def config(endpoints: list[str]) -> zenoh.Config:
-        return make_config("router", listen=endpoints, config_file=config_file)
+        return make_config("router", connect=connect, listen=endpoints,
+                           config_file=config_file)
 
     if listen:
         return zenoh.open(config(list(listen))), list(listen)
@@ -70,6 +80,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                         help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable; "
                              "default: a free port on 127.0.0.1)")
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                        help="another router to link to, e.g. tcp/router-0:7447 (repeatable; "
+                             "dialled until it answers, and again after a lost link)")
     parser.add_argument("--config", metavar="FILE",
                         help="json5 Zenoh config loaded first, e.g. router.json5 of "
                              "python -m deploy.security (authentication and access control)")
@@ -79,8 +92,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT/SIGTERM; exit code 0, or 1 if the endpoints cannot be bound."""
     configure_logging(args.log_level)
+    zenoh.init_log_from_env_or("error")
     try:
-        session, endpoints = open_router(args.listen, args.config)
+        session, endpoints = open_router(args.listen, args.config, args.connect)
     except (zenoh.ZError, ValueError) as exc:
         log.error("cannot open the router on %s: %s", args.listen or "loopback", exc)
         return 1
@@ -90,3 +104,9 @@ def run(args: argparse.Namespace) -> int:
         stop.wait()
     log.info("router stopped")
     return 0
+
+
+if __name__ == "__main__":
+    _parser = argparse.ArgumentParser(prog="python -m deploy.router")
+    add_arguments(_parser)
+    sys.exit(run(_parser.parse_args()))

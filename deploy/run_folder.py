@@ -55,7 +55,8 @@ class RunFolder:
         """The scenario copy and every process's JSON config."""
         self.scenario.write_text(scenario.source, encoding="utf-8")
         configs = {"world": process_configs.world_config(scenario),
-                   "tracker": process_configs.tracker_config(scenario)}
+                   "tracker": process_configs.tracker_config(scenario),
+                   "view": process_configs.view_config(scenario)}
         for robot in range(scenario.n):
             configs[agent_name(robot)] = process_configs.agent_config(scenario, robot, swarm)
         for name, config in configs.items():

@@ -86,6 +86,9 @@ class AgentLaw:
     or ``"gradient"`` with ``gain_theta_1_s``) or ``"consensus"``; ``cell_resolution_m``:
     the finest box side of general cells (None: the agent's default);
     ``sensor_period_s``: the longest gap between two sensor-state publications (sim s).
+    ``buffered``: keep out of the other robots' bodies (buffered cells of radius
+    ``dynamics.radius_m + buffer_margin_m``); ``buffer_horizon_s``: how long (sim s) a
+    command keeps its robot in its buffered cell (None: ``world.command_timeout_s``).
     """
 
     law: str
@@ -103,6 +106,9 @@ class AgentLaw:
     gain_theta_1_s: float | None = None
     cell_resolution_m: float | None = None
     sensor_period_s: float = 0.5
+    buffered: bool = True
+    buffer_margin_m: float = 0.0
+    buffer_horizon_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -261,6 +267,13 @@ class Scenario:
         if self.agent.cell_resolution_m is not None:
             return self.agent.cell_resolution_m
         return CELL_SIDE_FRACTION * math.sqrt(self.region.area / self.n)
+
+    @property
+    def buffer_horizon_s(self) -> float:
+        """``[agent] buffer_horizon_s``, or the world's command timeout: the longest time
+        the world applies one command, sim seconds."""
+        horizon = self.agent.buffer_horizon_s
+        return self.world.command_timeout_s if horizon is None else horizon
 
     @property
     def general_cells(self) -> bool:
@@ -468,10 +481,14 @@ def _agent(table: Table, model: str, mount: Mount) -> AgentLaw:
         gain_theta = None
     resolution = table.number("cell_resolution_m", None, positive=True)
     sensor_period = table.number("sensor_period_s", 0.5, positive=True)
+    buffered = table.boolean("buffered", True)
+    margin = table.number("buffer_margin_m", 0.0, minimum=0.0)
+    horizon = table.number("buffer_horizon_s", None, positive=True)
     table.finish()
     return AgentLaw(law, values["gain_1_s"], values["gain_v_1_s"], values["gain_omega_1_s"],
                     control_rate, status_rate, queue, pose_timeout, threshold, respawn,
-                    orientation, orientation_law, gain_theta, resolution, sensor_period)
+                    orientation, orientation_law, gain_theta, resolution, sensor_period,
+                    buffered, margin, horizon)
 
 
 def _camera(table: Table) -> Camera:

@@ -12,8 +12,9 @@
   given as ``--config`` (it is merged into the session config, the flags still decide the
   mode and endpoints).
 
-Users (one per process instance): ``world``, ``tracker``, ``launcher``, ``recorder`` and
-``agent-<i>`` for each robot id. Passwords are 32 random URL-safe characters from
+Users (one per process instance): ``world``, ``tracker``, ``launcher``, ``recorder``,
+``view`` (the live view, ``anicov view``: read-only, like the recorder) and ``agent-<i>``
+for each robot id. Passwords are 32 random URL-safe characters from
 :mod:`secrets`, new on every call.
 
 The ACL is enforced by the router per connection (per authenticated user), on what it
@@ -21,7 +22,7 @@ receives from that client (ingress) and what it sends to it (egress); a message 
 two clients passes the sender's ingress rules and the receiver's egress rules. Each role
 is granted capabilities (:class:`Grant`) and each capability becomes these
 (message, flow) entries, found necessary by ablation against zenoh 1.10
-(README.md, *Security*; ``tests/integration/test_access_control.py``):
+(docs/security.md; ``tests/integration/test_access_control.py``):
 
 =================  ======================================  ==============================
 capability         ingress (from this user)                egress (to this user)
@@ -58,6 +59,31 @@ one included) and any of them may reply with any key the query matches; only the
 rule stops those replies for another robot's key. Egress ``declare_queryable`` is not
 needed: ``session.get`` and a declared querier both send their queries to the router
 whether or not they know of a queryable.
+
+Several routers (:func:`generate_routers`, one router per host, :mod:`deploy.topology`):
+each router ``router-<k>`` gets its own user and password, a fixed random Zenoh id and
+its own files ``router-<k>.json5`` and ``users-<k>.txt``. Its dictionary holds only the
+users of its own host's processes and of the routers that dial it, so an agent's
+credentials open no session on another host's router. Zenoh's user/password exchange
+authenticates the *dialling* side only, so the two ends of a router link see each other
+differently, and both ACLs need a subject for the peer router (found by testing zenoh
+1.10: without one, default deny drops everything on the link):
+
+- the dialled router sees the dialler's user: subject ``usernames [router-k]`` *and*
+  ``zids [<k's id>]`` (both must match);
+- the dialler sees no user on the link it opened, only the peer's Zenoh id: subject
+  ``zids [<j's id>]``. The ids are random, written only into the routers' own configs
+  (0600) and never shown to clients, which in any case hold no credentials for another
+  host's router.
+
+A peer router may do, both flows, on the swarm's keys (:data:`ROUTER_PEER_MESSAGES`):
+``put``, ``declare_subscriber``, ``liveliness_token``, ``declare_queryable``, ``query`` and
+``reply``; each was shown necessary by removing it alone (``put`` or
+``declare_subscriber``: no sample crosses; ``liveliness_token``: no token; any of the
+other three: no query is answered). ``declare_liveliness_subscriber`` and
+``liveliness_query`` never cross a router link (routers propagate every token to each
+other and answer liveliness from their own tables), ``delete`` is used by nobody. Each
+router applies its own clients' rules, so a peer is trusted with what it relays.
 """
 
 from __future__ import annotations
@@ -75,6 +101,7 @@ from anicov.wire.keys import (
     PREFIX,
     alive_key,
     alive_wildcard,
+    claim_wildcard,
     cmd_key,
     cmd_wildcard,
     event_key,
@@ -85,14 +112,18 @@ from anicov.wire.keys import (
     world_status_key,
 )
 from anicov.wire.messages import MAX_ROBOT_ID
+from deploy.topology import Topology, router_name
 
-WORLD, TRACKER, LAUNCHER, RECORDER = "world", "tracker", "launcher", "recorder"
+WORLD, TRACKER, LAUNCHER, RECORDER, VIEW = "world", "tracker", "launcher", "recorder", "view"
 DICTIONARY_FILE = "users.txt"
 ROUTER_FILE = "router.json5"
 PASSWORD_BYTES = 24  # 32 URL-safe characters, never ':' (the dictionary's separator)
 FILE_MODE = 0o600
 FOLDER_MODE = 0o700
 INGRESS, EGRESS = "ingress", "egress"
+ROUTER_PEER_MESSAGES = ("put", "declare_subscriber", "liveliness_token", "declare_queryable",
+                        "query", "reply")
+"""What a router lets a peer router do, both flows, on the swarm's keys (module docstring)."""
 
 
 def agent_user(robot: int) -> str:
@@ -194,16 +225,18 @@ def grants(swarm: str, robots: Iterable[int]) -> dict[str, Grant]:
         LAUNCHER: Grant(publish=(event_key(swarm),), subscribe=(everything,),
                         watch_tokens=(alive_wildcard(swarm),)),
         RECORDER: Grant(subscribe=(everything,), watch_tokens=(alive_wildcard(swarm),)),
-    }  # the launcher's and the recorder's ``everything`` includes the agents' sensor states
+        VIEW: Grant(subscribe=(everything,), watch_tokens=(alive_wildcard(swarm),)),
+    }  # the launcher's, recorder's and view's ``everything`` includes the sensor states
     sensors = sensor_wildcard(swarm)  # every tile's: what the agents subscribe and query
     for robot in _robot_ids(robots):
         own_sensor = own_sensor_keys(swarm, robot)
         users[agent_user(robot)] = Grant(
             publish=(cmd_key(swarm, robot), status_key(swarm, robot), own_sensor),
             subscribe=(pose_keys(swarm), sensors),
-            tokens=(alive_key(swarm, robot),),
-            watch_tokens=(alive_wildcard(swarm),),
-            query_tokens=(alive_key(swarm, robot),),  # the duplicate-id check at start-up
+            tokens=(alive_key(swarm, robot), claim_wildcard(swarm, robot)),
+            # The duplicate-id check at start-up: the claims on its id, and its token.
+            watch_tokens=(alive_wildcard(swarm), claim_wildcard(swarm, robot)),
+            query_tokens=(alive_key(swarm, robot), claim_wildcard(swarm, robot)),
             queryable=(own_sensor,),  # a newcomer to a tile asks for the sensors there
             incoming_queries=(sensors,),
             query=(sensors,),
@@ -211,24 +244,48 @@ def grants(swarm: str, robots: Iterable[int]) -> dict[str, Grant]:
     return users
 
 
-def access_control(swarm: str, users: Mapping[str, Grant]) -> dict:
+def access_control(swarm: str, users: Mapping[str, Grant],
+                   peers: Mapping[str, dict] | None = None) -> dict:
     """The router's ``access_control`` block: default deny, one subject and policy per user.
 
     Each user gets one rule per (flow, message) it needs, with id
     ``"<user> <flow> <message>"``, so a denial in the router's log names who and what.
+    ``peers`` maps each peer router's name to its subject (``usernames`` and/or ``zids``,
+    :func:`peer_subject`); each gets :data:`ROUTER_PEER_MESSAGES` in both flows on
+    ``anicov/{swarm}/**``, as rules ``"<router> <flow> <message>"``.
     """
     rules, subjects, policies = [], [], []
-    for user, grant in users.items():
+    entries = {user: grant.entries(swarm) for user, grant in users.items()}
+    for router in peers or {}:
+        entries[router] = {(flow, message): (swarm_wildcard(swarm),)
+                           for flow in (INGRESS, EGRESS) for message in ROUTER_PEER_MESSAGES}
+    for user, allowed in entries.items():
         rule_ids = []
-        for (flow, message), keys in grant.entries(swarm).items():
+        for (flow, message), keys in allowed.items():
             rule_id = f"{user} {flow} {message}"
             rules.append({"id": rule_id, "permission": "allow", "flows": [flow],
                           "messages": [message], "key_exprs": list(keys)})
             rule_ids.append(rule_id)
-        subjects.append({"id": user, "usernames": [user]})
+        subject = (peers or {}).get(user, {"usernames": [user]})
+        subjects.append({"id": user, **subject})
         policies.append({"id": user, "rules": rule_ids, "subjects": [user]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,
             "subjects": subjects, "policies": policies}
+
+
+def peer_subject(router: str, zid: str, dials_us: bool) -> dict:
+    """The ACL subject of peer router ``router`` (Zenoh id ``zid``) on one end of a link.
+
+    The dialled end knows the dialler's user: ``usernames`` and ``zids`` must both match.
+    The dialler sees no user on the link it opened (Zenoh authenticates the dialling side
+    only), so there the subject is the peer's Zenoh id alone.
+    """
+    return {"usernames": [router], "zids": [zid]} if dials_us else {"zids": [zid]}
+
+
+def new_zid() -> str:
+    """A random Zenoh id: 32 hex digits, the first not 0 (Zenoh refuses leading zeros)."""
+    return f"{secrets.randbelow(15) + 1:x}{secrets.token_hex(16)[1:]}"
 
 
 @dataclass(frozen=True)
@@ -287,6 +344,12 @@ class SecurityFiles:
     router: Path
     dictionary: Path
     clients: dict[str, Path]
+    #: With several routers (:func:`generate_routers`): each router's config and dictionary,
+    #: by router index (``router`` and ``dictionary`` are router 0's).
+    routers: tuple[Path, ...] = ()
+    dictionaries: tuple[Path, ...] = ()
+    #: Each router's Zenoh id, by router index.
+    zids: tuple[str, ...] = ()
 
     def client(self, user: str) -> Path:
         """The client config of ``user`` (``KeyError`` naming the known users otherwise)."""
@@ -344,6 +407,70 @@ def generate(out: str | Path, swarm: str, robots: Iterable[int],
         clients[user] = folder / f"{user}.json5"
         _write_private(clients[user], _json5(client_credentials_config(creds)))
     return SecurityFiles(folder, router, dictionary, clients)
+
+
+def router_file(router: int) -> str:
+    """File name of router ``router``'s config with several routers: ``router-<k>.json5``."""
+    return f"{router_name(router)}.json5"
+
+
+def dictionary_file(router: int) -> str:
+    """File name of router ``router``'s dictionary with several routers: ``users-<k>.txt``."""
+    return f"users-{router}.txt"
+
+
+def generate_routers(out: str | Path, swarm: str, robots: Iterable[int], topology: Topology,
+                     dictionary_path: str | None = None) -> SecurityFiles:
+    """Fresh credentials for a swarm on several routers (module docstring, *Several routers*).
+
+    Writes the client configs ``<user>.json5`` of every process (as :func:`generate`), and
+    per router ``k``: ``router-<k>.json5`` (its Zenoh id, its own user and password for the
+    routers it dials, its dictionary, and an ACL with its own host's users and its peer
+    routers) and ``users-<k>.txt`` (its host's users and the routers that dial it).
+
+    Parameters
+    ----------
+    out : path
+        Folder to write into (mode 0700; every file 0600).
+    swarm : str
+    robots : iterable of int
+        Robot ids; the agents are placed on hosts by ``topology``.
+    topology : Topology
+    dictionary_path : str, optional
+        Where every router will open its dictionary (e.g. the mount point in its
+        container); default: the absolute path of its ``users-<k>.txt`` here.
+    """
+    users = grants(swarm, robots)
+    folder = Path(out).resolve()
+    folder.mkdir(mode=FOLDER_MODE, parents=True, exist_ok=True)
+    folder.chmod(FOLDER_MODE)
+    credentials = new_credentials([*users, *topology.names])
+    zids = tuple(new_zid() for _ in range(topology.routers))
+    routers, dictionaries = [], []
+    for k, name in enumerate(topology.names):
+        local = topology.processes(k, list(users))
+        dictionary = folder / dictionary_file(k)
+        _write_private(dictionary, dictionary_text(
+            [credentials[u] for u in local] + [credentials[router_name(j)]
+                                               for j in topology.dialled_by(k)]))
+        peers = {router_name(j): peer_subject(router_name(j), zids[j], dials_us=True)
+                 for j in topology.dialled_by(k)}
+        peers.update({router_name(j): peer_subject(router_name(j), zids[j], dials_us=False)
+                      for j in topology.dials(k)})
+        config = secured_router_config(dictionary_path or dictionary, access_control(
+            swarm, {u: users[u] for u in local}, peers))
+        config["id"] = zids[k]
+        config["transport"]["auth"]["usrpwd"].update(
+            user=name, password=credentials[name].password)
+        routers.append(folder / router_file(k))
+        _write_private(routers[-1], _json5(config))
+        dictionaries.append(dictionary)
+    clients = {}
+    for user in users:
+        clients[user] = folder / f"{user}.json5"
+        _write_private(clients[user], _json5(client_credentials_config(credentials[user])))
+    return SecurityFiles(folder, routers[0], dictionaries[0], clients, tuple(routers),
+                         tuple(dictionaries), zids)
 
 
 def existing(folder: str | Path, users: Iterable[str] = ()) -> SecurityFiles:

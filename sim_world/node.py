@@ -36,8 +36,9 @@ import numpy as np
 import zenoh
 
 from anicov import wire
+from anicov.runtime import Ticker, add_node_arguments, run_node
 from anicov.wire import Command, DropCounter, WireError
-from anicov.wire.runtime import Ticker, add_node_arguments, run_node
+from anicov.wire.qos import QOS
 from sim_world.commands import CommandTable
 from sim_world.config import WorldConfig, load_world_config
 from sim_world.world import World
@@ -161,8 +162,11 @@ def main(
     inbox = _Inbox(config, swarm, drops)
     world = World(config)
     with zenoh.open(zenoh_config) as session:
-        truth_pub = session.declare_publisher(wire.truth_key(swarm))
-        status_pub = session.declare_publisher(wire.world_status_key(swarm))
+        # Wire QoS (anicov.wire.qos): truth is superseded every frame (DROP); a world
+        # status carries the collisions since the last one, so it must arrive (BLOCK).
+        truth_pub = session.declare_publisher(wire.truth_key(swarm), **QOS["truth"].publisher())
+        status_pub = session.declare_publisher(wire.world_status_key(swarm),
+                                               **QOS["world_status"].publisher())
         commands = session.declare_subscriber(
             wire.cmd_wildcard(swarm), zenoh.handlers.RingChannel(COMMAND_RING)
         )

@@ -17,8 +17,9 @@ import numpy as np
 import zenoh
 
 from anicov import wire
+from anicov.runtime import add_node_arguments, run_node
 from anicov.wire import DropCounter, TruthFrame
-from anicov.wire.runtime import add_node_arguments, run_node
+from anicov.wire.qos import QOS
 from tracker.config import TrackerConfig, load_tracker_config
 from tracker.frames import FrameMaker
 
@@ -88,7 +89,9 @@ def main(
     frames = 0
     with zenoh.open(zenoh_config) as session:
         publishers = {
-            tile: session.declare_publisher(wire.pose_key(swarm, *tile))
+            # Wire QoS (anicov.wire.qos): a stale pose is worth nothing, so DROP, express
+            # (never batched) and best effort: a slow robot loses frames, not freshness.
+            tile: session.declare_publisher(wire.pose_key(swarm, *tile), **QOS["poses"].publisher())
             for tile in config.grid.all_tiles()
         }
         subscriber = session.declare_subscriber(truth_key, drops.guarded(on_truth))

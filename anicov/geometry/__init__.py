@@ -10,6 +10,8 @@
 - :func:`grid_partition`: the general partition on a pixel grid (label images).
 - :mod:`orientation <anicov.geometry.orientation>`: dH/dtheta, the best orientation,
   rate-limited turns and orientation consensus (Remark 4).
+- :mod:`buffered <anicov.geometry.buffered>`: buffered cells and targets, which keep
+  robots of radius ``r`` at least ``2 r`` apart (finite-size robots).
 - :mod:`control <anicov.geometry.control>`: eqs. 20, 24-25, Lloyd and Euler steps.
 - :mod:`metrics <anicov.geometry.metrics>`: settling step, pairwise distances.
 """

@@ -108,6 +108,32 @@ def alive_wildcard(swarm: str) -> str:
     return _key(swarm, "alive", "*")
 
 
+_SESSION = re.compile(r"[0-9a-f]{1,32}")
+
+
+def claim_key(swarm: str, robot: int, session: str) -> str:
+    """``anicov/{swarm}/claim/{robot}/{session}``: liveliness token of a process that
+    starts as agent ``robot``, ``session`` its Zenoh session id (lowercase hex): the
+    duplicate-id check (``agents.node.claim_robot``)."""
+    if not isinstance(session, str) or not _SESSION.fullmatch(session):
+        raise ValueError(f"session: expected 1-32 lowercase hex digits, got {session!r}")
+    return _key(swarm, "claim", _index(robot, "robot", MAX_ROBOT_ID), session)
+
+
+def claim_wildcard(swarm: str, robot: int) -> str:
+    """``anicov/{swarm}/claim/{robot}/*``: the claims of every process starting as ``robot``."""
+    return _key(swarm, "claim", _index(robot, "robot", MAX_ROBOT_ID), "*")
+
+
+def session_of_claim(key: str, swarm: str, robot: int) -> str:
+    """The session id in a ``claim_key(swarm, robot, session)`` key; :class:`WireError`
+    of kind ``"bad_key"`` for any other key."""
+    robot_chunk, session = _chunks(key, swarm, "claim", 2)
+    if robot_chunk != str(robot) or not _SESSION.fullmatch(session):
+        raise WireError(f"key {key!r}: not a claim of robot {robot}", kind="bad_key")
+    return session
+
+
 def event_key(swarm: str) -> str:
     """``anicov/{swarm}/event``: :class:`Event` from the launcher (faults, lifecycle)."""
     return _key(swarm, "event")

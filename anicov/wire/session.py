@@ -20,7 +20,21 @@ from anicov.wire.keys import validate_swarm
 MODES = ("peer", "client", "router")
 DEFAULT_SWARM = "default"
 CLIENT_CONNECT_TIMEOUT_S = 10.0
-LEASE_S = 2.0  # Zenoh's default is 10 s: a hung (SIGSTOPped) agent went unnoticed that long
+#: Link lease, seconds. Zenoh's default is 10 s: a hung (SIGSTOPped) agent went unnoticed
+#: that long. 2 s was too short for a lossy radio: with 10 % loss and 200 ms of round trip
+#: a TCP retransmission backs off past 2 s now and then, and healthy robots lost their
+#: liveliness over and over (bench/faults.md, "Lossy and slow links").
+LEASE_S = 4.0
+#: Largest Zenoh batch, bytes (Zenoh's default 65535; the smaller of the two ends' is used).
+#: A receiver's lease restarts only when a whole batch has arrived, and a 64 KiB batch
+#: takes 4 s over a 128 kbit/s radio: longer than the lease, so healthy robots lost their
+#: liveliness (bench/faults.md, "Lossy and slow links").
+BATCH_SIZE_BYTES = 4096
+#: Kernel send buffer of every TCP link, bytes, unless the config file sets one (Linux
+#: doubles it; its own default grows to megabytes; None: the kernel's). Under a bandwidth
+#: cap the backlog waits here, where Zenoh cannot drop it: with the default, poses were
+#: seconds old.
+TCP_SNDBUF_BYTES: int | None = 4096
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
@@ -68,7 +82,10 @@ def make_config(
         for one to accept (retrying every 0.1 to 1 s) instead of failing at once.
         Every session uses a link lease of :data:`LEASE_S` (keep-alives every quarter of
         it), so a peer that stops answering (a SIGSTOPped agent) loses its session, and
-        with it its liveliness token, within about ``LEASE_S``.
+        with it its liveliness token, within about ``LEASE_S``; batches of at most
+        :data:`BATCH_SIZE_BYTES` and, unless the file sets ``transport/link/tcp/so_sndbuf``,
+        TCP send buffers of :data:`TCP_SNDBUF_BYTES`, so a slow link neither starves the
+        lease nor hoards stale samples (``docs/wire.md#session``).
     config_file : path, optional
         A json5 Zenoh config loaded first.
 
@@ -93,6 +110,9 @@ def make_config(
         config.insert_json5("listen/endpoints", json.dumps(list(listen)))
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("transport/link/tx/lease", str(int(LEASE_S * 1000)))
+    config.insert_json5("transport/link/tx/batch_size", str(BATCH_SIZE_BYTES))
+    if TCP_SNDBUF_BYTES and json.loads(config.get_json("transport/link/tcp/so_sndbuf")) is None:
+        config.insert_json5("transport/link/tcp/so_sndbuf", str(TCP_SNDBUF_BYTES))
     if mode == "client" and not connect and not config_file:
         raise ValueError("connect: a client needs at least one --connect endpoint")
     return config

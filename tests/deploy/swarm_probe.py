@@ -10,7 +10,8 @@ subscribe to everything and publish nothing, is enough) that prints, every
   none counting a dead robot as a neighbour), the one ``anicov run`` stops on;
 - ``neighbours``: each alive agent's neighbours in its newest status;
 - ``halted``: robots the world halts (no fresh command), from its newest status;
-- ``positions``: ground-truth positions (metres) of every robot, from the newest truth.
+- ``positions``: ground-truth positions (metres) of every robot, from the newest truth;
+- ``t_s``: when the line was printed (Unix seconds), to time what it shows.
 
 It stops (exit 0) on SIGTERM. It is a test tool, so it lives here and not in the image.
 """
@@ -79,6 +80,7 @@ def main(endpoint: str, swarm: str, config_file: str | None = None) -> int:
         while not stop.wait(PERIOD_S):
             with lock:
                 line = {
+                    "t_s": time.time(),  # the host's clock (containers share its kernel)
                     "alive": sorted(view.alive),
                     "converged": view.converged,
                     "neighbours": {r: view.statuses[r].neighbours.tolist()

@@ -128,25 +128,38 @@ class ComposeProject:
 class Probe:
     """``swarm_probe.py`` running in a container on the project's network."""
 
-    def __init__(self, scope: DockerScope, project: ComposeProject) -> None:
+    def __init__(self, scope: DockerScope, project: ComposeProject,
+                 endpoint: str = compose.ROUTER_ENDPOINT) -> None:
         # the recorder's credentials: subscribe to everything, publish nothing
         recorder = project.folder / compose.SECURITY_DIR / "recorder.json5"
         self.container = scope.start(
             project.image, "probe", "-c", PROBE.read_text(encoding="utf-8"),
-            compose.ROUTER_ENDPOINT, project.swarm, PROBE_CREDENTIALS,
+            endpoint, project.swarm, PROBE_CREDENTIALS,
             network=project.network, volumes=[f"{recorder}:{PROBE_CREDENTIALS}:ro"],
             entrypoint="python")
         self._scope = scope
 
-    def state(self) -> dict | None:
-        """The newest ``probe`` line, parsed (robot keys as ints), or None."""
-        out = docker("logs", "--tail", "1", self.container, check=False).stdout.strip()
-        if not out.startswith("probe "):
+    @staticmethod
+    def _parse(line: str) -> dict | None:
+        if not line.startswith("probe "):
             return None
-        state = json.loads(out.removeprefix("probe "))
+        state = json.loads(line.removeprefix("probe "))
         for key in ("neighbours", "positions"):
             state[key] = {int(r): v for r, v in state[key].items()}
         return state
+
+    def state(self) -> dict | None:
+        """The newest ``probe`` line, parsed (robot keys as ints), or None."""
+        return self._parse(docker("logs", "--tail", "1", self.container,
+                                  check=False).stdout.strip())
+
+    def first(self, predicate: Callable[[dict], bool]) -> dict:
+        """The earliest ``probe`` line so far for which ``predicate`` holds (fails if none)."""
+        for line in docker("logs", self.container, check=False).stdout.splitlines():
+            state = self._parse(line.strip())
+            if state is not None and predicate(state):
+                return state
+        pytest.fail("no probe line matches")
 
     def wait(self, what: str, predicate: Callable[[dict], bool],
              timeout_s: float = CONVERGE_TIMEOUT_S) -> dict:

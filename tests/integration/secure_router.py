@@ -17,7 +17,7 @@ import sys
 
 import zenoh
 
-from anicov.wire.runtime import stop_on_signals
+from anicov.runtime import stop_on_signals
 from anicov.wire.session import make_config
 
 

@@ -8,6 +8,7 @@ watches the agents' commands and status. Waits are conditions with deadlines.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
 import threading
@@ -346,3 +347,83 @@ def test_a_second_agent_with_the_same_id_refuses_to_start(rig):
     assert twin.wait(timeout_s=STARTUP_S) == 2, twin.tail()
     assert "refusing to start" in twin.stderr()
     assert first.alive
+
+
+# -- one agent per robot id, however they are started ----------------------------------------
+
+CLAIM_ROUNDS = 20
+PROCESS_ROUNDS = 3
+
+
+def _token_held(session: zenoh.Session, key: str) -> bool:
+    return any(reply.ok is not None for reply in session.liveliness().get(key, timeout=2.0))
+
+
+def _race(endpoint: str, swarm: str, robot: int) -> dict[int, int]:
+    """Start two agents with id ``robot`` in the same instant (two Zenoh sessions in
+    threads of this process, released by a barrier); once one has given up and the
+    other holds ``alive/{robot}``, stop it. The exit code of each."""
+    from agents.config import parse_agent_config
+    from agents.node import main
+    from anicov.wire.session import make_config
+
+    config = parse_agent_config(
+        {"swarm": swarm, "region": REGION, "density": {"kind": "uniform"}, "sensor": SENSOR,
+         "law": {"kind": "single_integrator", "k": GAIN_1_S}, "tile_size_m": TILE_M},
+        robot=robot)
+    barrier = threading.Barrier(2)
+    stop = threading.Event()
+    codes: dict[int, int] = {}
+
+    def start(index: int) -> None:
+        zenoh_config = make_config("client", [endpoint])
+        barrier.wait(timeout=10)
+        codes[index] = main(config, zenoh_config, stop)
+
+    threads = [threading.Thread(target=start, args=(i,), daemon=True) for i in (0, 1)]
+    for thread in threads:
+        thread.start()
+    observer = zenoh.open(make_config("client", [endpoint]))
+    try:
+        wait_for(lambda: codes, STARTUP_S, f"robot {robot}: one agent to give up")
+        wait_for(lambda: _token_held(observer, alive_key(swarm, robot)), 10.0,
+                 f"robot {robot}: the other's alive token")
+        running = [thread.is_alive() for thread in threads]
+        assert running.count(True) == 1 and len(codes) == 1, (running, codes)
+    finally:
+        stop.set()
+        for thread in threads:
+            thread.join(timeout=10)
+        observer.close()
+    return codes
+
+
+def test_agents_started_in_the_same_instant_with_one_id_leave_exactly_one(
+        zenoh_router, swarm, caplog):
+    """The duplicate-id race, round after round: exactly one of two agents started in
+    the same instant with one id runs (and holds ``alive/{robot}``); the other exits
+    with 2 and logs why. (Checking ``alive/{robot}`` before declaring it let both run.)"""
+    caplog.set_level(logging.ERROR)
+    for robot in range(CLAIM_ROUNDS):  # a fresh id each round: no token of the last one
+        codes = _race(zenoh_router.endpoint, swarm, robot)
+        assert sorted(codes.values()) == [0, 2], (robot, codes)
+    refusals = [r.getMessage() for r in caplog.records if "refusing to start" in r.getMessage()]
+    assert len(refusals) == CLAIM_ROUNDS, refusals
+
+
+def _first_to_exit(children):
+    return next((child for child in children if not child.alive), None)
+
+
+def test_two_agent_processes_started_at_once_with_one_id_leave_one(rig):
+    for robot in range(PROCESS_ROUNDS):
+        twins = [rig.start(robot), rig.start(robot)]
+        loser = wait_for(lambda twins=twins: _first_to_exit(twins), STARTUP_S,
+                         f"robot {robot}: one process to give up")
+        assert loser.wait(timeout_s=1) == 2, loser.tail()
+        assert "refusing to start" in loser.stderr()
+        winner = twins[1 - twins.index(loser)]
+        wait_for(lambda robot=robot: rig.seen.last_status(robot) is not None, STARTUP_S,
+                 f"robot {robot}: the other one running", abort=rig.spawn.died)
+        assert winner.alive, winner.tail()
+        assert winner.stop() == 0, winner.tail()

@@ -8,6 +8,9 @@
 - The router SIGKILLed and restarted on the same port during ``anicov run --connect``:
   every client (launcher, recorder, world, tracker, agents) reconnects by itself and the
   run finishes converged; the recording holds truth from before and after the outage.
+- Five agents of a 60-robot run SIGKILLed at once from outside the launcher (as a user
+  does by hand): the report gives each its own detection figure, within the lease, and
+  the run ends with exit code 3 and a last line that says so (``--allow-kills``: 0).
 
 Already covered elsewhere (not repeated): an agent killed and restarted with the same id,
 and a stopped and restarted tracker (``test_run_lifecycle``), a silent tracker and a
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import time
 
@@ -34,7 +38,7 @@ from deploy.run_folder import RunFolder
 from deploy.scenario import load_scenario, scenario_path
 
 from .conftest import free_port, wait_for
-from .launch import assert_no_orphans, launch
+from .launch import assert_no_orphans, launch, processes_mentioning
 from .test_run import CENTRAL_DT_S, centralized_final_cost
 
 pytestmark = pytest.mark.integration
@@ -257,3 +261,61 @@ def test_router_killed_and_restarted_the_run_reconnects_and_finishes(tmp_path, s
     wall_ns = recording.truth.log_ns
     down_ns = time.time_ns() - int((time.monotonic() - down_s) * 1e9)
     assert np.count_nonzero(wall_ns < down_ns) > 10 and np.count_nonzero(wall_ns > down_ns) > 10
+
+
+HAND_KILLED = (3, 17, 29, 41, 58)
+
+
+def longest_status_gap_s(mcap) -> float:
+    """Longest wall time between two statuses of one survivor, seconds."""
+    times: dict[int, list[int]] = {}
+    for log_ns, status in read_recording(mcap).statuses:
+        if status.robot not in HAND_KILLED:
+            times.setdefault(status.robot, []).append(log_ns)
+    return max(np.diff(t).max(initial=0) for t in times.values()) * 1e-9
+PROGRESS = re.compile(r"t +([0-9.]+) s \| H ([0-9.]+) \| alive 60/60 ")
+
+
+def test_five_agents_sigkilled_at_once_each_get_a_detection_figure(tmp_path):
+    """paper-5.2 (60 robots) for 4 simulated seconds at time scale 0.5, which 60 agents keep
+    up with on 2 cores; the kills come once every agent has published its cell."""
+    scenario = tmp_path / "hand-kills.toml"
+    scenario.write_text(scenario_path("paper-5.2").read_text().replace(
+        'name = "paper-5.2"', 'name = "hand-kills"')  # 55 agents stop at once, on 2 shared
+        + "stop_timeout_s = 20.0\n")  # cores: room before SIGTERM (which would fail the run)
+    out = tmp_path / "run"
+    started = time.monotonic()
+    run = launch(scenario, out, "--time-scale", "0.5", "--max-time", "4")
+
+    def going() -> bool:  # every agent alive, with a cost term, 1 s into the run
+        found = PROGRESS.findall(run.output())
+        return bool(found) and float(found[-1][0]) >= 1.0
+
+    wait_for(going, 180, "60 agents publishing their cells",
+             abort=lambda: None if run.popen.poll() is None else run.output()[-3000:])
+    pids = {robot: processes_mentioning(str(out / "config" / f"agent-{robot}.json"))
+            for robot in HAND_KILLED}
+    assert all(len(p) == 1 for p in pids.values()), pids
+    for (pid,) in pids.values():  # as fast as a shell's kill -9 PID PID ...
+        os.kill(pid, signal.SIGKILL)
+    code = run.wait()
+    wall_s = time.monotonic() - started
+    output = run.output()
+    assert code == 3, output[-4000:]
+    assert_no_orphans(out)
+    last = output.strip().splitlines()[-1]
+    assert "run ended: max_time; 5 agents killed from outside by a signal, not by the " \
+           "schedule (" + ", ".join(f"agent-{r} SIGKILL" for r in HAND_KILLED) + \
+           "); the survivors went on without them; exit code 3" in last, last
+    summary = json.loads((out / "summary.json").read_text())
+    exits = {e["robot"]: e["detection_s"] for e in summary["events"] if e["action"] == "exit"}
+    print(f"\nfive agents SIGKILLed at once: detection_s {exits} (lease {LEASE_S:g} s); "
+          f"{wall_s:.0f} s wall")
+    assert sorted(exits) == sorted(HAND_KILLED), summary["events"]
+    assert all(d is not None and 0 < d <= LEASE_S for d in exits.values()), \
+        f"{exits}; longest gap between two statuses of a survivor: " \
+        f"{longest_status_gap_s(out / 'run.mcap'):.2f} s (status period 0.4 s; more: the " \
+        "agents, at nice 19, did not get the CPU to keep up)"
+    assert summary["failed_robots"] == sorted(HAND_KILLED)
+    assert {summary["exit_codes"][f"agent-{r}"] for r in HAND_KILLED} == {-9}
+    assert summary["recording_complete"]

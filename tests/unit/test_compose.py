@@ -44,7 +44,8 @@ def test_every_service_runs_under_init_on_explicit_endpoints(name):
     scenario = load_scenario(name)
     services = compose.compose_document(scenario)["services"]
     agents = [f"agent-{r}" for r in range(scenario.n)]
-    assert list(services) == ["router", "recorder", *agents, "tracker", "world", "report"]
+    assert list(services) == ["router", "recorder", *agents, "tracker", "world", "view",
+                              "report"]
     for service, spec in services.items():
         assert spec["init"] is True, service
         assert spec["image"] == "${ANICOV_IMAGE:-anicov:latest}", service
@@ -64,6 +65,20 @@ def test_every_service_runs_under_init_on_explicit_endpoints(name):
     # start order of `anicov run`; compose stops in reverse, the world first
     assert services["world"]["depends_on"] == ["tracker"]
     assert services["tracker"]["depends_on"] == agents
+
+
+@pytest.mark.parametrize("name", compose.SHIPPED)
+def test_the_view_is_a_profile_serving_foxglove_on_the_hosts_loopback(name):
+    scenario = load_scenario(name)
+    view = compose.compose_document(scenario)["services"]["view"]
+    assert view["profiles"] == ["view"]
+    assert view["ports"] == ["127.0.0.1:8765:8765"]
+    command = view["command"]
+    assert command[:5] == ["view", "--host", "0.0.0.0", "--port", "8765"]
+    assert command[command.index("--view-config") + 1] == "/config/view.json"
+    assert command[command.index("--join-timeout") + 1] == "0"  # the swarm may start later
+    files = compose.project_files(scenario, name)
+    assert json.loads(files["config/view.json"]) == process_configs.view_config(scenario)
 
 
 def test_agent_configs_are_the_launchers():
@@ -145,7 +160,8 @@ def test_cli_writes_fresh_private_credentials_for_the_containers(tmp_path):
     router = json.loads((folder / "router.json5").read_text())
     assert router["transport"]["auth"]["usrpwd"]["dictionary_file"] == "/security/users.txt"
     users = [line.partition(":")[0] for line in (folder / "users.txt").read_text().splitlines()]
-    assert users == ["world", "tracker", "launcher", "recorder", *(f"agent-{r}" for r in range(4))]
+    assert users == ["world", "tracker", "launcher", "recorder", "view",
+                     *(f"agent-{r}" for r in range(4))]
     owner = compose.CONTAINER_UID if os.geteuid() == 0 else os.geteuid()
     assert folder.stat().st_mode & 0o777 == 0o700 and folder.stat().st_uid == owner
     for path in folder.iterdir():
@@ -153,3 +169,82 @@ def test_cli_writes_fresh_private_credentials_for_the_containers(tmp_path):
         assert path.stat().st_uid == owner, path
     assert cli(["compose", "paper-5.1", "--out", str(out)]) == 0
     assert (folder / "agent-0.json5").read_text() != first  # new every time
+
+
+# -- several routers (anicov compose --routers K) --------------------------------------------
+
+
+@pytest.mark.parametrize("folder", compose.SHIPPED_ROUTERS)
+def test_committed_multi_router_folder_is_what_the_generator_makes(folder):
+    name, routers = compose.SHIPPED_ROUTERS[folder]
+    generated = compose.project_files(load_scenario(name), f"{name} --routers {routers}",
+                                      routers=routers)
+    assert committed_files(folder) == generated, (
+        f"deploy/compose/{folder} is out of date: run `anicov compose {name} --routers "
+        f"{routers} --out deploy/compose/{folder}`")
+
+
+def test_each_host_has_its_router_and_network_and_the_routers_meet_on_the_backbone():
+    document = compose.compose_document(load_scenario("paper-5.1"), routers=3)
+    services = document["services"]
+    assert list(document["networks"]) == ["host-0", "host-1", "host-2", "backbone"]
+    assert list(services)[:3] == ["router-0", "router-1", "router-2"]
+    assert "router" not in services
+    for k in range(3):
+        router = services[f"router-{k}"]
+        assert router["networks"] == [f"host-{k}", "backbone"]
+        command = router["command"]
+        assert command[:3] == ["router", "--listen", "tcp/0.0.0.0:7447"]
+        dialled = [command[i + 1] for i, flag in enumerate(command) if flag == "--connect"]
+        assert dialled == [f"tcp/router-{j}:7447" for j in range(k)]  # a mesh
+        assert router["volumes"] == [
+            f"./security/router-{k}.json5:/security/router.json5:ro",
+            f"./security/users-{k}.txt:/security/users.txt:ro"]
+        assert router["environment"] == {"RUST_LOG": "${ANICOV_ROUTER_LOG:-error}"}
+    hosts = {"recorder": 0, "tracker": 0, "world": 0, "view": 0,
+             "agent-0": 0, "agent-1": 0, "agent-2": 1, "agent-3": 2}
+    for service, host in hosts.items():
+        spec = services[service]
+        assert spec["networks"] == [f"host-{host}"], service  # its own host's only
+        command = spec["command"]
+        assert command[command.index("--connect") + 1] == f"tcp/router-{host}:7447", service
+        assert command.count("--connect") == 1
+    # every router is up before the recorder, so it stops after it
+    assert services["recorder"]["depends_on"] == ["router-0", "router-1", "router-2"]
+    assert services["report"]["network_mode"] == "none"
+
+
+def test_the_multi_router_header_says_who_is_where():
+    files = compose.project_files(load_scenario("paper-5.1"), "paper-5.1 --routers 3",
+                                  routers=3)
+    header = files["compose.yaml"].split("services:")[0]
+    assert "#   host-0: router-0, world, tracker, recorder, view, agents 0, 1\n" in header
+    assert "#   host-2: router-2, agent 3\n" in header
+    assert files[".gitignore"] == "security/\n"
+    one = compose.project_files(load_scenario("paper-5.1"), "paper-5.1")
+    assert compose.project_files(load_scenario("paper-5.1"), "paper-5.1", routers=1) == one
+
+
+def test_cli_writes_each_routers_credentials(tmp_path, capsys):
+    out = tmp_path / "p"
+    assert cli(["compose", "paper-5.1", "--out", str(out), "--routers", "3"]) == 0
+    folder = out / "security"
+    for k in range(3):
+        router = json.loads((folder / f"router-{k}.json5").read_text())
+        assert router["transport"]["auth"]["usrpwd"]["dictionary_file"] == "/security/users.txt"
+        assert router["transport"]["auth"]["usrpwd"]["user"] == f"router-{k}"
+        assert (folder / f"users-{k}.txt").stat().st_mode & 0o777 == 0o600
+    assert not (folder / "router.json5").exists()
+    assert "--routers 3" in (out / "compose.yaml").read_text()
+    assert cli(["compose", "paper-5.1", "--out", str(tmp_path / "q"), "--routers", "5"]) == 2
+    assert "--routers: expected an integer from 1 to the number of robots (4)" in \
+        capsys.readouterr().err
+
+
+@pytest.mark.skipif(shutil.which("docker-compose") is None, reason="docker-compose missing")
+def test_docker_compose_accepts_the_multi_router_file():
+    done = subprocess.run(["docker-compose", "-f", str(COMMITTED / "multi-router" /
+                                                       "compose.yaml"), "config", "--services"],
+                          capture_output=True, text=True, timeout=60, check=False)
+    assert done.returncode == 0, done.stderr
+    assert {"router-0", "router-1", "router-2", "world"} <= set(done.stdout.split())

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-OURS = ("anicov", "agents", "tracker", "sim_world", "deploy")
+OURS = ("anicov", "agents", "tracker", "sim_world", "deploy", "viewer")
 
 
 def imports(package: str) -> dict[str, set[str]]:
@@ -35,9 +35,9 @@ def test_geometry_imports_nothing_of_ours():
             for n in sorted(names) if not n.startswith("anicov.geometry")] == []
 
 
-@pytest.mark.parametrize("package", ["agents", "tracker", "sim_world"])
+@pytest.mark.parametrize("package", ["agents", "tracker", "sim_world", "viewer"])
 def test_processes_import_neither_each_other_nor_the_study_nor_deploy(package):
-    others = tuple(p for p in ("agents", "tracker", "sim_world") if p != package)
+    others = tuple(p for p in ("agents", "tracker", "sim_world", "viewer") if p != package)
     assert offending(package, (*others, "anicov.study", "deploy")) == []
 
 
@@ -51,5 +51,5 @@ def test_the_wire_imports_no_study_and_no_process():
 
 
 def test_nothing_imports_deploy_but_deploy():
-    for package in ("anicov", "agents", "tracker", "sim_world"):
+    for package in ("anicov", "agents", "tracker", "sim_world", "viewer"):
         assert offending(package, ("deploy",)) == []

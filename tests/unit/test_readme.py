@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
 MAX_README_LINES = 200
 # Links to pages another change is writing now; drop an entry once its page exists.
-PENDING = {ROOT / "docs" / "viewer.md"}
+PENDING: set[Path] = set()
 
 
 def _readme_commands() -> list[str]:

@@ -197,3 +197,133 @@ def test_the_report_survives_robots_pressed_onto_one_point(tmp_path, monkeypatch
     summary = report.build(tmp_path)
     assert (tmp_path / "trajectories.png").stat().st_size > 0
     assert summary["final_positions"]
+
+
+# -- overlapping failures -----------------------------------------------------------------
+# Six robots. Robots 3, 4, 5 are killed by hand together at t = 2 s: their tokens vanish
+# 10 ms apart and the launcher announces each exit 50 ms later, in one loop pass (events
+# 0.1 ms apart). Robot 5 sends one more status, still listing everyone, between the first
+# and its own death. Survivors drop the dead at their own ticks (DROPS, frame numbers).
+# Robot 2 drops them last and is then killed on schedule at t = 4 s; robots 0, 1 drop it.
+
+SIX = """
+name = "overlapping"
+region = [[0, 0], [2, 0], [2, 2], [0, 2]]
+sensor = { a = 2.0, b = 1.0, theta = 0.3 }
+[robots]
+poses = [[0.3, 0.3], [1.0, 0.3], [1.7, 0.3], [0.3, 1.7], [1.0, 1.7], [1.7, 1.7]]
+[agent]
+gain_1_s = 1.0
+"""
+SIX_XY = np.array([[0.3, 0.3], [1.0, 0.3], [1.7, 0.3], [0.3, 1.7], [1.0, 1.7], [1.7, 1.7]])
+VANISH_S = {3: 2.001, 4: 2.011, 5: 2.021}
+EXIT_S = 2.07
+STATUS_LAG_S = 0.002  # a status of frame t is received at t + 2 ms
+DROPS = {0: {3: 21, 4: 21, 5: 21, 2: 42}, 1: {3: 21, 4: 22, 5: 22, 2: 42},
+         2: {3: 23, 4: 23, 5: 23}}
+LATER_KILL_S = 4.0
+RESTART_S = 4.5
+
+
+def write_overlapping(path, drops=DROPS, restart: bool = False) -> None:
+    """The run above; with ``restart`` robot 2 is restarted at 4.5 s and listed again."""
+    log = McapLog(path, {"swarm": SWARM}, SIX)
+
+    def put(key, message, at_s):
+        log.write(Received(f"anicov/{SWARM}/{key}", message.encode(), ns(at_s)))
+
+    def token(robot, alive, at_s):
+        log.write(Received(f"anicov/{SWARM}/alive/{robot}", liveliness_payload(alive),
+                           ns(at_s)))
+
+    def event(name, at_s, robot=None, **detail):
+        put("event", Event(stamp_s=at_s, name=name, robot=robot, detail=json.dumps(detail)),
+            at_s)
+
+    def status(robot, k, at_s, neighbours):
+        put(f"status/{robot}", Status(
+            robot=robot, seq=k, stamp_s=k * FRAME_S, position=SIX_XY[robot],
+            centroid=SIX_XY[robot], mass=1.0, cost=0.1, cell=np.zeros((0, 2)),
+            neighbours=neighbours, certified=True, converged=False, stale=False, drops={},
+            rate_hz=10.0), at_s)
+
+    def alive(robot, k):
+        if robot in VANISH_S:
+            return k * FRAME_S < 2.0
+        if robot == 2:
+            return k * FRAME_S < LATER_KILL_S or (restart and k * FRAME_S > RESTART_S + 0.1)
+        return True
+
+    def listed(robot, k):
+        known = [r for r in range(6) if r != robot and k < drops.get(robot, {}).get(r, 10**9)]
+        if restart and k * FRAME_S > RESTART_S + 0.2:  # robot 2 is back
+            known = sorted({*known, 2} - {robot})
+        return known
+
+    for robot in range(6):
+        token(robot, True, -1.0)
+    event("run_start", 0.0)
+    for k in range(FRAMES):
+        t = round(k * FRAME_S, 9)
+        put("truth", TruthFrame(stamp_s=t, seq=k, radius_m=0.05, ids=list(range(6)),
+                                x_m=SIX_XY[:, 0], y_m=SIX_XY[:, 1], theta_rad=[0] * 6),
+            t + 0.001)
+        for robot in range(6):
+            if alive(robot, k):
+                status(robot, k, t + STATUS_LAG_S, listed(robot, k))
+        if k == 20:
+            status(5, k, 2.015, [0, 1, 2, 3, 4])  # 5 had not noticed 3 before it died too
+            for robot, at_s in VANISH_S.items():
+                token(robot, False, at_s)
+            for i, robot in enumerate(VANISH_S):
+                event("exit", EXIT_S + 1e-4 * i, robot=robot, exit_code=-9)
+        if t == LATER_KILL_S:
+            event("kill", t + 0.003, robot=2, trigger="at_s=4")
+            token(2, False, t + 0.01)
+        if restart and t == RESTART_S:
+            event("restart", t + 0.003, robot=2, trigger="at_s=4.5")
+            token(2, True, t + 0.1)
+    event("run_stop", 5.0, reason="max_time")
+    event("run_end", 5.1, exit_codes={})
+    log.close()
+
+
+def detections(path) -> dict[int, float | None]:
+    recording = read_recording(path)
+    run = report.series(recording)
+    entries = report.summarize(recording, run)["events"]
+    return {e["robot"]: e["detection_s"] for e in entries if "detection_s" in e}
+
+
+def test_robots_killed_together_get_one_detection_figure_each(tmp_path):
+    write_overlapping(tmp_path / "run.mcap")
+    found = detections(tmp_path / "run.mcap")
+    last_drop_s = 2.3 + STATUS_LAG_S  # robot 2, the slowest survivor, which failed later
+    # measured from each token's vanishing (the launcher noticed the exits 50 ms later);
+    # robots 4 and 5 died before dropping 3 and are no survivors of it
+    assert found[3] == pytest.approx(last_drop_s - VANISH_S[3], abs=1e-6)
+    assert found[4] == pytest.approx(last_drop_s - VANISH_S[4], abs=1e-6)
+    assert found[5] == pytest.approx(last_drop_s - VANISH_S[5], abs=1e-6)
+    # a scheduled kill is announced before its token vanishes: measured from the event
+    assert found[2] == pytest.approx(4.2 + STATUS_LAG_S - (LATER_KILL_S + 0.003), abs=1e-6)
+
+
+def test_the_failure_window_starts_at_the_failure_and_ends_when_the_robot_is_back(tmp_path):
+    write_overlapping(tmp_path / "run.mcap", restart=True)
+    recording = read_recording(tmp_path / "run.mcap")
+    stop_ns = report.end_ns(recording)
+    assert report.failure_window(recording, ns(EXIT_S), 3, stop_ns) == (ns(VANISH_S[3]),
+                                                                        stop_ns)
+    kill_ns = ns(LATER_KILL_S + 0.003)
+    assert report.failure_window(recording, kill_ns, 2, stop_ns) == (kill_ns,
+                                                                     ns(RESTART_S + 0.003))
+    # listed again after its restart: still detected, on the window before it
+    assert detections(tmp_path / "run.mcap")[2] == pytest.approx(0.199, abs=1e-6)
+
+
+def test_a_survivor_that_never_drops_a_robot_leaves_only_that_figure_undefined(tmp_path):
+    drops = {**DROPS, 1: {3: 21, 5: 22, 2: 42}}  # robot 1 keeps listing robot 4
+    write_overlapping(tmp_path / "run.mcap", drops=drops)
+    found = detections(tmp_path / "run.mcap")
+    assert found[4] is None
+    assert all(found[r] is not None for r in (2, 3, 5)), found

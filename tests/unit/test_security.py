@@ -19,6 +19,7 @@ from deploy.security import (
     grants,
     secured_router_config,
 )
+from deploy.topology import chain, mesh
 
 SWARM = "s1"
 ROBOTS = (0, 2, 3)
@@ -53,8 +54,22 @@ def key(suffix: str) -> str:
 
 
 def test_one_user_per_process():
-    assert list(grants(SWARM, ROBOTS)) == ["world", "tracker", "launcher", "recorder",
+    assert list(grants(SWARM, ROBOTS)) == ["world", "tracker", "launcher", "recorder", "view",
                                            "agent-0", "agent-2", "agent-3"]
+
+
+def test_the_view_reads_everything_and_may_publish_or_ask_nothing(acl):
+    for key_expr in ("**", "truth", "poses/*/*", "status/*", "sensor/*/*/*", "event"):
+        assert allowed(acl, "view", "ingress", "declare_subscriber", key(key_expr))
+    for suffix in ("truth", "poses/0/0", "status/2", "sensor/1/1/2", "event"):
+        assert allowed(acl, "view", "egress", "put", key(suffix))
+    assert allowed(acl, "view", "ingress", "declare_liveliness_subscriber", key("alive/*"))
+    assert allowed(acl, "view", "egress", "liveliness_token", key("alive/2"))
+    for suffix in ("cmd/2", "event", "truth", "poses/0/0", "status/2", "sensor/1/1/2"):
+        assert not allowed(acl, "view", "ingress", "put", key(suffix))
+    for message in ("query", "declare_queryable", "liveliness_token", "liveliness_query"):
+        assert not allowed(acl, "view", "ingress", message, key("sensor/1/1/2"))
+        assert not allowed(acl, "view", "ingress", message, key("alive/2"))
 
 
 @pytest.mark.parametrize("user, suffix, expected", [
@@ -79,6 +94,8 @@ def test_one_user_per_process():
     ("launcher", "event", True),
     ("launcher", "cmd/2", False),
     ("recorder", "event", False),
+    ("view", "event", False),
+    ("view", "cmd/2", False),
 ])
 def test_who_may_publish_what(acl, user, suffix, expected):
     assert allowed(acl, user, "ingress", "put", key(suffix)) is expected
@@ -144,7 +161,7 @@ def test_agents_query_the_sensor_keys_and_are_asked_the_same(acl):
 
 
 def test_only_agents_query_or_answer(acl):
-    for user in ("world", "tracker", "launcher", "recorder"):
+    for user in ("world", "tracker", "launcher", "recorder", "view"):
         for flow in ("ingress", "egress"):
             for message in ("query", "reply", "declare_queryable"):
                 assert not allowed(acl, user, flow, message, key("sensor/1/1/2"))
@@ -309,3 +326,75 @@ def test_the_router_may_see_the_dictionary_elsewhere(tmp_path):
     usrpwd = json.loads(files.router.read_text())["transport"]["auth"]["usrpwd"]
     assert usrpwd == {"dictionary_file": "/secrets/users.txt"}
     assert files.dictionary == tmp_path.resolve() / "users.txt"
+
+
+# -- several routers -------------------------------------------------------------------------
+
+
+def test_each_router_admits_only_its_own_hosts_users_and_the_routers_that_dial_it(tmp_path):
+    topology = mesh(3, 4)  # agents 0, 1 on router 0, agent 2 on 1, agent 3 on 2
+    files = security.generate_routers(tmp_path, SWARM, range(4), topology)
+    assert _mode(files.folder) == 0o700
+    assert all(_mode(p) == 0o600 for p in files.folder.iterdir())
+    assert [p.name for p in files.routers] == ["router-0.json5", "router-1.json5",
+                                               "router-2.json5"]
+    assert (files.router, files.dictionary) == (files.routers[0], files.dictionaries[0])
+    users = [[line.partition(":")[0] for line in path.read_text().splitlines()]
+             for path in files.dictionaries]
+    assert users == [["world", "tracker", "launcher", "recorder", "view", "agent-0", "agent-1",
+                      "router-1", "router-2"],
+                     ["agent-2", "router-2"],
+                     ["agent-3"]]
+    passwords = {}
+    for path in files.dictionaries:
+        for line in path.read_text().splitlines():
+            user, _, password = line.partition(":")
+            assert passwords.setdefault(user, password) == password  # one password per user
+    for k, path in enumerate(files.routers):
+        config = json.loads(path.read_text())
+        assert config["id"] == files.zids[k]
+        usrpwd = config["transport"]["auth"]["usrpwd"]
+        assert usrpwd["user"] == f"router-{k}"
+        assert usrpwd["dictionary_file"] == str(files.dictionaries[k])
+        if k:  # router k presents its own password to the routers it dials
+            assert usrpwd["password"] == passwords[f"router-{k}"]
+        zenoh.Config.from_file(path)
+    for user, path in files.clients.items():
+        usrpwd = json.loads(path.read_text())["transport"]["auth"]["usrpwd"]
+        assert usrpwd == {"user": user, "password": passwords[user]}
+
+
+def test_a_peer_router_is_known_by_user_and_id_where_it_dials_and_by_id_where_it_is_dialled(
+        tmp_path):
+    files = security.generate_routers(tmp_path, SWARM, range(4), mesh(3, 4))
+    acls = [json.loads(path.read_text())["access_control"] for path in files.routers]
+    subjects = [{s["id"]: {k: v for k, v in s.items() if k != "id"} for s in acl["subjects"]}
+                for acl in acls]
+    zid = files.zids
+    assert subjects[0]["router-1"] == {"usernames": ["router-1"], "zids": [zid[1]]}
+    assert subjects[0]["router-2"] == {"usernames": ["router-2"], "zids": [zid[2]]}
+    assert subjects[1]["router-0"] == {"zids": [zid[0]]}  # router 1 dials router 0
+    assert subjects[1]["router-2"] == {"usernames": ["router-2"], "zids": [zid[2]]}
+    assert subjects[2]["router-0"] == {"zids": [zid[0]]}
+    assert subjects[2]["router-1"] == {"zids": [zid[1]]}
+    assert set(subjects[2]) == {"router-0", "router-1", "agent-3"}
+
+
+@pytest.mark.parametrize("message", sorted(security.ROUTER_PEER_MESSAGES))
+def test_a_peer_router_relays_the_swarm_both_ways(tmp_path, message):
+    files = security.generate_routers(tmp_path, SWARM, range(4), chain(2, 4))
+    acl = json.loads(files.routers[0].read_text())["access_control"]
+    for flow in ("ingress", "egress"):
+        assert allowed(acl, "router-1", flow, message, key("cmd/3"))
+        assert not allowed(acl, "router-1", flow, message, "anicov/other/cmd/3")
+    for never in ("delete", "declare_liveliness_subscriber", "liveliness_query"):
+        assert not allowed(acl, "router-1", "ingress", never, key("alive/3"))
+
+
+def test_router_ids_are_random_and_valid_for_zenoh():
+    zids = {security.new_zid() for _ in range(200)}
+    assert len(zids) == 200
+    for zid in zids:
+        assert len(zid) == 32 and zid[0] != "0" and int(zid, 16)
+    config = zenoh.Config()
+    config.insert_json5("id", json.dumps(next(iter(zids))))

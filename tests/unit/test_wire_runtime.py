@@ -5,13 +5,15 @@ import json
 import logging
 import os
 import signal
+import subprocess
+import sys
 import threading
 
 import pytest
 
+from anicov.runtime import Ticker, stop_on_signals
 from anicov.wire import Command, DropCounter, Event
 from anicov.wire.drops import HANDLER_ERROR, HANDLER_ERROR_LOG
-from anicov.wire.runtime import Ticker, stop_on_signals
 from anicov.wire.session import add_zenoh_arguments, config_from_args, make_config, router_config
 
 
@@ -181,3 +183,23 @@ def test_stop_on_signals_sets_the_event_and_restores_handlers():
         os.kill(os.getpid(), signal.SIGTERM)
         assert stop.wait(5.0)
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+STOP_WHILE_WAITING = """
+import os, signal
+from anicov.runtime import stop_on_signals
+with stop_on_signals() as stop:
+    with stop._cond:  # the event's lock, as Event.wait holds it around its wait
+        os.kill(os.getpid(), signal.SIGINT)  # the handler runs here, between two bytecodes
+        for _ in range(10000):
+            pass
+    print("stopped" if stop.wait(5.0) else "not set")
+"""
+
+
+def test_a_signal_while_the_main_thread_holds_the_events_lock_still_stops():
+    """A handler calling ``stop.set()`` itself deadlocked here: agents that ignored SIGINT
+    and SIGTERM at the end of a run and had to be SIGKILLed."""
+    result = subprocess.run([sys.executable, "-c", STOP_WHILE_WAITING], capture_output=True,
+                            text=True, timeout=60)
+    assert (result.returncode, result.stdout.strip()) == (0, "stopped"), result.stderr

@@ -4,6 +4,7 @@
 #   docker-compose up -d            # the swarm runs until stopped
 #   docker-compose stop             # world first, recorder closes run.mcap
 #   docker-compose run --rm report   # summary.json + figures in the 'results' volume
+#   docker-compose --profile view up -d view   # live view: Foxglove on ws://127.0.0.1:8765
 #   docker-compose down -v          # containers, network and volume
 services:
   router:
@@ -54,6 +55,15 @@ services:
     volumes: ["./config:/config:ro", "./security/world.json5:/run/anicov/world.json5:ro"]
     networks: ["swarm"]
     depends_on: ["tracker"]
+  view:
+    image: "${ANICOV_IMAGE:-anicov:latest}"
+    init: true
+    command: ["view", "--host", "0.0.0.0", "--port", "8765", "--view-config", "/config/view.json", "--join-timeout", "0", "--mode", "client", "--connect", "tcp/router:7447", "--swarm", "experiment-6.2", "--config", "/run/anicov/view.json5"]
+    volumes: ["./config:/config:ro", "./security/view.json5:/run/anicov/view.json5:ro"]
+    networks: ["swarm"]
+    depends_on: ["router"]
+    profiles: ["view"]
+    ports: ["127.0.0.1:8765:8765"]
   report:
     image: "${ANICOV_IMAGE:-anicov:latest}"
     init: true

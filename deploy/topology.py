@@ -1,0 +1,129 @@
+"""Several routers: one per host, which process joins which, and which router dials which.
+
+A swarm spread over ``K`` hosts has one Zenoh router per host, ``router-0`` ..
+``router-{K-1}``, and every process is a client of its own host's router only:
+
+- host 0 holds the world, the tracker, the recorder, the launcher and the live view
+  (:data:`HOST_0`): the simulator and the camera stand where the arena is;
+- the agents are split into ``K`` contiguous blocks, agent ``i`` of ``n`` on host
+  ``i * K // n`` (4 robots on 3 hosts: 0, 0, 1, 2), so every host has at least one robot
+  (``K <= n``).
+
+The routers connect to each other (``connect/endpoints``); a *link* ``(k, j)`` means
+router ``k`` dials router ``j``. Zenoh's routers then route between them (link state),
+and forward a message over a link only if a subscriber beyond it declared interest in
+its key (docs/routers.md). Two shapes:
+
+- :func:`chain`: router ``k`` dials ``k - 1`` (``anicov run --routers K`` on loopback; the
+  routers of the ends can fail without cutting the others apart);
+- :func:`mesh`: router ``k`` dials every ``j < k`` (``anicov compose --routers K``: any one
+  router can fail and the others still reach each other).
+
+The direction matters for authentication: Zenoh's user/password check authenticates the
+dialling side only (:mod:`deploy.security`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from anicov.fields import InputError
+
+ROUTER_PREFIX = "router-"
+HOST_0 = ("world", "tracker", "recorder", "launcher", "view")
+"""Processes on host 0, beside the first block of agents."""
+AGENT_PREFIX = "agent-"
+
+
+def router_name(router: int) -> str:
+    """Process, service and user name of router ``router``: ``router-<k>``."""
+    return f"{ROUTER_PREFIX}{router}"
+
+
+def is_router(name: str) -> bool:
+    """Whether process ``name`` is one of a topology's routers."""
+    return name.startswith(ROUTER_PREFIX) and name.removeprefix(ROUTER_PREFIX).isdigit()
+
+
+@dataclass(frozen=True)
+class Topology:
+    """``routers`` routers, ``robots`` agents split over them, and the router links.
+
+    Attributes
+    ----------
+    routers : int
+        Number of routers (hosts), 1 to ``robots``.
+    robots : int
+        Number of agents (robot ids ``0 .. robots - 1``).
+    links : tuple of (int, int)
+        ``(k, j)``: router ``k`` dials router ``j``; each pair at most once.
+    """
+
+    routers: int
+    robots: int
+    links: tuple[tuple[int, int], ...]
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.routers <= max(1, self.robots):
+            raise InputError(f"--routers: expected an integer from 1 to the number of robots "
+                             f"({self.robots}), got {self.routers}")
+        pairs = [frozenset(link) for link in self.links]
+        for k, j in self.links:
+            if not (0 <= k < self.routers and 0 <= j < self.routers) or k == j:
+                raise ValueError(f"links: expected pairs of distinct routers below "
+                                 f"{self.routers}, got {(k, j)}")
+        if len(set(pairs)) != len(pairs):
+            raise ValueError(f"links: expected each pair of routers at most once, got "
+                             f"{self.links}")
+
+    @property
+    def names(self) -> list[str]:
+        """``router-0`` .. ``router-{K-1}``."""
+        return [router_name(k) for k in range(self.routers)]
+
+    def host_of_robot(self, robot: int) -> int:
+        """The host (router index) of agent ``robot``: ``robot * K // n``."""
+        if not 0 <= robot < self.robots:
+            raise ValueError(f"robot: expected an id in [0, {self.robots}), got {robot}")
+        return robot * self.routers // self.robots
+
+    def router_of(self, process: str) -> int:
+        """The router that process ``process`` (``world``, ``agent-3``, ...) is a client of.
+
+        A router is its own host's.
+        """
+        if is_router(process):
+            return int(process.removeprefix(ROUTER_PREFIX))
+        if process in HOST_0:
+            return 0
+        if process.startswith(AGENT_PREFIX) and process.removeprefix(AGENT_PREFIX).isdigit():
+            return self.host_of_robot(int(process.removeprefix(AGENT_PREFIX)))
+        raise ValueError(f"process: expected one of {list(HOST_0)} or agent-<id>, got "
+                         f"{process!r}")
+
+    def processes(self, router: int, names: list[str]) -> list[str]:
+        """Those of ``names`` that are clients of ``router``, in their order."""
+        return [name for name in names if self.router_of(name) == router]
+
+    def robots_of(self, router: int) -> list[int]:
+        """Robot ids whose agents are clients of ``router``."""
+        return [r for r in range(self.robots) if self.host_of_robot(r) == router]
+
+    def dials(self, router: int) -> list[int]:
+        """Routers that ``router`` connects to."""
+        return [j for k, j in self.links if k == router]
+
+    def dialled_by(self, router: int) -> list[int]:
+        """Routers that connect to ``router``."""
+        return [k for k, j in self.links if j == router]
+
+
+def chain(routers: int, robots: int) -> Topology:
+    """Router ``k`` dials router ``k - 1``: ``0 <- 1 <- 2 ...``."""
+    return Topology(routers, robots, tuple((k, k - 1) for k in range(1, routers)))
+
+
+def mesh(routers: int, robots: int) -> Topology:
+    """Router ``k`` dials every router ``j < k``: each pair linked once."""
+    return Topology(routers, robots,
+                    tuple((k, j) for k in range(1, routers) for j in range(k)))

@@ -1,0 +1,142 @@
+"""viewer.replay: a recorded run.mcap (made here with the recorder's writer) becomes a
+foxglove.mcap that mcap-protobuf-support reads back, with Foxglove's schema names."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import msgpack
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+from anicov.wire import Event, PoseFrame, Status, TruthFrame
+from deploy import process_configs
+from deploy.recorder import McapLog, Received, liveliness_payload
+from deploy.scenario import load_scenario, scenario_path
+from viewer import replay
+
+SWARM = "replay-test"
+T0_NS = 1_700_000_000 * 1_000_000_000
+TRUTH_PERIOD_NS = 10_000_000  # the world at 100 Hz
+STEPS = 300  # 3 s
+KILL_STEP = 200
+
+
+def xy_at(step: int) -> np.ndarray:
+    """Positions of the 4 robots at truth frame ``step`` (a slow drift), metres, (4, 2)."""
+    base = np.array([[0.6, 2.0], [1.9, 2.0], [3.1, 2.0], [4.4, 2.0]])
+    return base + 0.001 * step * np.array([[1.0, 0.5]])
+
+
+@pytest.fixture(scope="module")
+def run_mcap(tmp_path_factory):
+    """A run.mcap of paper-5.1 over 3 s: truth, camera, statuses, a kill of robot 3."""
+    path = tmp_path_factory.mktemp("replay") / "run.mcap"
+    recording = McapLog(path, {"swarm": SWARM, "wire_version": "2"},
+                        scenario_path("paper-5.1").read_text())
+
+    def put(key: str, payload: bytes, step: int, offset_ns: int = 0) -> None:
+        recording.write(Received(f"anicov/{SWARM}/{key}", payload,
+                                 T0_NS + step * TRUTH_PERIOD_NS + offset_ns))
+
+    for robot in range(4):
+        put(f"alive/{robot}", liveliness_payload(True), 0)
+    for step in range(STEPS):
+        xy = xy_at(step)
+        ids = list(range(4))  # the world keeps a killed robot's body (halted)
+        put("truth", TruthFrame(stamp_s=step / 100, seq=step, radius_m=0.05, ids=ids,
+                                x_m=xy[:, 0], y_m=xy[:, 1], theta_rad=[0.0] * 4).encode(), step)
+        if step % 3 == 0:
+            put("poses/0/0", PoseFrame(stamp_s=step / 100, seq=step // 3, tile=(0, 0),
+                                       ids=ids, x_m=xy[:, 0], y_m=xy[:, 1],
+                                       theta_rad=[0.0] * 4).encode(), step, 1000)
+        if step % 20 == 0:
+            for robot in range(4 if step < KILL_STEP else 3):
+                put(f"status/{robot}", Status(
+                    robot=robot, seq=step, stamp_s=step / 100, position=xy[robot],
+                    centroid=xy[robot] + 0.01, mass=5.0, cost=1.4, cell=[[0, 0], [1, 0], [1, 4]],
+                    neighbours=[], certified=True, converged=False, stale=False, drops={},
+                    rate_hz=20.0).encode(), step, 2000)
+        if step == KILL_STEP:
+            put("event", Event(stamp_s=2.0, name="kill", robot=3,
+                               detail=json.dumps({"trigger": "at_s=2"})).encode(), step, 3000)
+            put("alive/3", liveliness_payload(False), step, 4000)
+        if step == 50:  # recorded as they came
+            put("status/0", b"\xc1 not msgpack", step, 5000)
+            put("status/1", msgpack.packb({"v": 2, "kind": "status", "robot": 1}), step, 6000)
+        if step == STEPS // 2:
+            recording.flush()  # a chunk on file, as the recorder writes every 2 s
+    recording.close()
+    return path
+
+
+def converted(run_mcap, tmp_path):
+    out = tmp_path / replay.FOXGLOVE_MCAP
+    result = replay.write(run_mcap, out, process_configs.view_config(load_scenario("paper-5.1")))
+    return out, result
+
+
+def read_back(path) -> tuple[dict, dict]:
+    """Channel schema names by topic, and the decoded messages by topic."""
+    messages: dict[str, list] = {}
+    with path.open("rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        schemas = {c.topic: (summary.schemas[c.schema_id].name, c.message_encoding)
+                   for c in summary.channels.values()}
+        protobuf = [t for t, (_, encoding) in schemas.items() if encoding == "protobuf"]
+        for _, channel, message, decoded in reader.iter_decoded_messages(topics=protobuf):
+            messages.setdefault(channel.topic, []).append((message.log_time, decoded))
+    return schemas, messages
+
+
+def test_the_replay_has_the_live_topics_with_foxgloves_schema_names(run_mcap, tmp_path):
+    out, result = converted(run_mcap, tmp_path)
+    assert result["drops"] == {"not_a_wire_message": 1, "missing_field": 1}
+    schemas, messages = read_back(out)
+    assert schemas == {
+        "/scene": ("foxglove.SceneUpdate", "protobuf"),
+        "/tf": ("foxglove.FrameTransforms", "protobuf"),
+        "/detections": ("foxglove.PosesInFrame", "protobuf"),
+        "/events": ("foxglove.Log", "protobuf"),
+        "/swarm": ("anicov.SwarmMetrics", "json"),
+        **{f"/robot/{r}": ("anicov.RobotMetrics", "json") for r in range(4)},
+    }
+    scenes = messages["/scene"]
+    # a frame every 100 ms of receive time from the first truth frame, and one at the end
+    assert len(scenes) == result["frames"] == STEPS // 10 + 1
+    assert all(b - a == 100_000_000 for (a, _), (b, _) in zip(scenes[:-2], scenes[1:-1],
+                                                                    strict=True))
+
+
+def test_the_replayed_scene_is_the_recorded_truth_and_the_kill_is_logged(run_mcap, tmp_path):
+    out, _ = converted(run_mcap, tmp_path)
+    _, messages = read_back(out)
+    log_ns, last = messages["/scene"][-1]
+    robots = {e.id: e for e in last.entities}
+    final = xy_at(STEPS - 1)
+    for robot in range(4):
+        body = robots[f"robot/{robot}"].cylinders[0].pose.position
+        assert (body.x, body.y) == pytest.approx(tuple(final[robot]), abs=1e-12)
+    alive = {e.id: {p.key: p.value for p in e.metadata}["alive"]
+             for e in last.entities if e.id.startswith("robot/")}
+    assert alive == {"robot/0": "true", "robot/1": "true", "robot/2": "true",
+                     "robot/3": "false"}
+    kill = [(t, m) for t, m in messages["/events"] if m.message.startswith("kill robot 3")]
+    assert len(kill) == 1
+    assert kill[0][0] == T0_NS + KILL_STEP * TRUTH_PERIOD_NS + 3000
+    assert math.isclose(log_ns, T0_NS + (STEPS - 1) * TRUTH_PERIOD_NS + 2000, abs_tol=5000)
+    detections = messages["/detections"][-1][1]
+    assert len(detections.poses) == 4
+
+
+def test_a_recording_cut_short_converts_up_to_its_last_chunk(run_mcap, tmp_path):
+    cut = tmp_path / "cut.mcap"
+    data = run_mcap.read_bytes()
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    out, result = converted(cut, tmp_path)
+    assert result["frames"] > 0
+    assert read_back(out)[1]["/scene"]

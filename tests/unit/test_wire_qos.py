@@ -1,0 +1,104 @@
+"""The quality of service of the wire keys: one table in code, the same table in the docs,
+and every publisher of the process packages declared with it.
+
+- ``docs/wire.md`` "Quality of service" lists exactly the kinds of
+  :data:`anicov.wire.qos.QOS` with their congestion control, priority, express and
+  reliability;
+- every ``declare_publisher`` and every ``session.put(key, payload)`` of ``agents``,
+  ``tracker``, ``sim_world`` and ``deploy`` passes ``**QOS[kind].publisher()`` (or
+  ``.put()``), so no publisher falls back to Zenoh's defaults unnoticed;
+- the session config carries the batch size, socket buffer and lease of
+  :mod:`anicov.wire.session`, and a config file's own socket buffer wins.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import re
+from pathlib import Path
+
+import zenoh
+
+from anicov.wire.messages import MESSAGE_TYPES
+from anicov.wire.qos import QOS
+from anicov.wire.session import BATCH_SIZE_BYTES, LEASE_S, TCP_SNDBUF_BYTES, make_config
+
+ROOT = Path(__file__).resolve().parents[2]
+ROW = re.compile(r"^\| `(?P<kind>[a-z_]+)` \| (?P<cc>[A-Z]+) \| (?P<prio>[A-Z_]+) \| "
+                 r"(?P<express>yes|no) \| (?P<rel>reliable|best effort) \|")
+
+
+def documented() -> dict[str, tuple[str, str, bool, str]]:
+    text = (ROOT / "docs" / "wire.md").read_text(encoding="utf-8")
+    section = text.split("## Quality of service", 1)[1].split("\n## ", 1)[0]
+    return {m["kind"]: (m["cc"], m["prio"], m["express"] == "yes", m["rel"])
+            for line in section.splitlines() if (m := ROW.match(line))}
+
+
+def test_every_message_kind_has_its_qos():
+    assert set(QOS) == set(MESSAGE_TYPES), sorted(set(QOS) ^ set(MESSAGE_TYPES))
+
+
+def _name(value, enum, names: tuple[str, ...]) -> str:
+    """The name of a Zenoh enum member (they are not hashable)."""
+    return next(name for name in names if getattr(enum, name) == value)
+
+
+def test_the_docs_table_is_the_code_table():
+    priorities = ("REAL_TIME", "INTERACTIVE_HIGH", "INTERACTIVE_LOW", "DATA_HIGH", "DATA",
+                  "DATA_LOW", "BACKGROUND")
+    expected = {
+        kind: (_name(q.congestion_control, zenoh.CongestionControl, ("DROP", "BLOCK")),
+               _name(q.priority, zenoh.Priority, priorities), q.express,
+               _name(q.reliability, zenoh.Reliability, ("RELIABLE", "BEST_EFFORT"))
+               .lower().replace("_", " "))
+        for kind, q in QOS.items()}
+    assert documented() == expected
+
+
+def _publishing_calls(path: Path) -> list[tuple[int, ast.Call]]:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    calls = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+            name = node.func.attr
+            if name == "declare_publisher" or (name == "put" and len(node.args) == 2):
+                calls.append((node.lineno, node))
+    return calls
+
+
+def _uses_qos(call: ast.Call) -> bool:
+    for keyword in call.keywords:
+        value = keyword.value
+        if keyword.arg is None and isinstance(value, ast.Call) \
+                and isinstance(value.func, ast.Attribute) \
+                and isinstance(value.func.value, ast.Subscript) \
+                and isinstance(value.func.value.value, ast.Name) \
+                and value.func.value.value.id == "QOS":
+            return True
+    return False
+
+
+def test_every_publisher_of_the_processes_is_declared_with_its_qos():
+    files = [p for package in ("agents", "tracker", "sim_world", "deploy", "viewer")
+             for p in sorted((ROOT / package).rglob("*.py"))]
+    found, missing = 0, []
+    for path in files:
+        for lineno, call in _publishing_calls(path):
+            found += 1
+            if not _uses_qos(call):
+                missing.append(f"{path.relative_to(ROOT)}:{lineno}")
+    assert found >= 6  # tracker poses, world truth and status, agent cmd, status, sensor
+    assert not missing, f"publishers without **QOS[...]: {missing}"
+
+
+def test_the_session_config_carries_batch_size_socket_buffer_and_lease(tmp_path):
+    config = make_config("client", connect=["tcp/127.0.0.1:7447"])
+    assert json.loads(config.get_json("transport/link/tx/batch_size")) == BATCH_SIZE_BYTES
+    assert json.loads(config.get_json("transport/link/tcp/so_sndbuf")) == TCP_SNDBUF_BYTES
+    assert json.loads(config.get_json("transport/link/tx/lease")) == int(LEASE_S * 1000)
+    own = tmp_path / "own.json5"
+    own.write_text('{transport: {link: {tcp: {so_sndbuf: 262144}}}}')
+    config = make_config("client", connect=["tcp/127.0.0.1:7447"], config_file=own)
+    assert json.loads(config.get_json("transport/link/tcp/so_sndbuf")) == 262144

@@ -1,0 +1,720 @@
+"""Wire messages in, Foxglove messages out: the pure core of the live view and the replay.
+
+:class:`SwarmScene` is fed the decoded wire messages of one swarm (truth, camera poses,
+statuses, sensor states, liveliness, launcher events), each with the time it arrived
+(``time_ns``, Unix nanoseconds: the receive time live, the recorded log time in a
+replay), and builds, on request, the Foxglove messages of :mod:`viewer.outlet`'s topics.
+It opens no socket and reads no clock: time is an argument.
+
+The scene (``foxglove.SceneUpdate``), all in the ``world`` frame (x, y in metres, z up):
+
+- entity ``robot/<id>`` per robot: its body (a cylinder of the truth's radius) and
+  heading (an arrow), its sensor ellipse (the level set ``||q - p||_L = s`` whose area is
+  the cell's, ``s = c sqrt(|V| / (pi a b))``, so a robot at its optimum sits in a cell
+  shaped like its ellipse; the region's share ``|Q| / n`` while the cell is unknown), its
+  cell (the polygon of its status, outline and translucent fill; in the general case the
+  viewer's own grid partition: label-image fill and staircase outline), its centroid (a
+  sphere, joined to the robot by a line), its trail and its id. A robot whose liveliness
+  token is gone is drawn grey with a red cross where it stopped, and keeps its trail;
+- entity ``region``: Q's outline (the view config's, else the hull of the cells).
+
+Robot poses come from the world's truth while it is heard (within :data:`TRUTH_HOLD_NS`),
+else from the camera (hardware without a simulator). Each robot entity's metadata holds
+``robot``, ``stamp_s`` (the simulated time of the pose drawn), ``source`` and ``alive``.
+
+Also: ``foxglove.FrameTransforms`` from ``world`` to ``robot/<id>`` (heading as yaw),
+``foxglove.PosesInFrame`` of the newest camera frame, JSON metrics of the swarm per frame
+and of a robot per status (:data:`SWARM_SCHEMA`, :data:`ROBOT_SCHEMA`), and
+``foxglove.Log`` for launcher events, lost robots, failure detection by the survivors and
+convergence.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import functools
+import json
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+import shapely
+from foxglove.messages import (
+    ArrowPrimitive,
+    Color,
+    CylinderPrimitive,
+    FrameTransform,
+    FrameTransforms,
+    KeyValuePair,
+    LinePrimitive,
+    LinePrimitiveLineType,
+    Log,
+    LogLevel,
+    Point3,
+    Pose,
+    PosesInFrame,
+    Quaternion,
+    SceneEntity,
+    SceneUpdate,
+    SpherePrimitive,
+    TextPrimitive,
+    Timestamp,
+    TriangleListPrimitive,
+    Vector3,
+)
+
+from anicov.geometry import ConvexRegion, Sensor, grid_partition
+from anicov.wire import Event, PoseFrame, SensorState, Status, TruthFrame
+from viewer.config import ViewConfig
+
+WORLD_FRAME = "world"
+REGION_ENTITY = "region"
+TRUTH_HOLD_NS = 1_000_000_000
+"""Robot poses come from the camera once the truth has been silent this long (ns)."""
+TRAIL_POINTS = 100
+"""Most points of a robot's trail (the newest are kept)."""
+TRAIL_SPACING = 1 / 150
+"""A trail point is added once the robot moved this fraction of Q's diameter (or of 1 m
+without a region) from the last one."""
+ELLIPSE_POINTS = 40
+ELLIPSE_BINS = 50
+"""Ellipse levels are rounded to ``exp(k / ELLIPSE_BINS)`` (2 % steps), so an ellipse is
+recomputed only when its cell changed by more than that."""
+GENERAL_CELLS_PERIOD_NS = 1_000_000_000
+"""General cells are recomputed at most this often (ns): a grid partition of the swarm."""
+GRID_PIXELS = 160
+"""Pixels across Q's longest side of the general cells' grid."""
+HULL_PERIOD_NS = 1_000_000_000
+"""Without a configured region, its outline (the hull of the cells) is redone this often."""
+CELL_ALPHA = 0.25
+STOP_EVENT = "run_stop"
+LEVELS = {"kill": LogLevel.Warning, "exit": LogLevel.Warning}
+"""Log level of launcher events by name (others: Info)."""
+
+_IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+_GREY = Color(r=0.55, g=0.55, b=0.55, a=1.0)
+_RED = Color(r=0.9, g=0.1, b=0.1, a=1.0)
+_BLACK = Color(r=0.1, g=0.1, b=0.1, a=1.0)
+_WHITE = Color(r=1.0, g=1.0, b=1.0, a=1.0)
+
+SWARM_SCHEMA = {
+    "title": "anicov.SwarmMetrics",
+    "type": "object",
+    "description": "The swarm at one scene frame (times simulated seconds, lengths metres)",
+    "properties": {
+        "t_s": {"type": "number", "description": "simulated time of the poses drawn, s"},
+        "cost": {"type": "number",
+                 "description": "H: sum of the alive agents' latest reported cost terms"},
+        "alive": {"type": "integer", "description": "robots whose liveliness token is up"},
+        "robots": {"type": "integer", "description": "robots seen"},
+        "max_offset_m": {"type": "number", "description": "largest |p - C| of the alive, m"},
+        "min_rate_hz": {"type": "number", "description": "smallest control rate, Hz"},
+        "drops": {"type": "integer", "description": "inputs dropped, summed over agents"},
+        "mean_neighbours": {"type": "number", "description": "mean Voronoi neighbours"},
+        "converged": {"type": "boolean",
+                      "description": "every alive agent converged, no dead neighbour"},
+    },
+}
+ROBOT_SCHEMA = {
+    "title": "anicov.RobotMetrics",
+    "type": "object",
+    "description": "One agent's status (times simulated seconds, lengths metres)",
+    "properties": {
+        "robot": {"type": "integer"},
+        "t_s": {"type": "number", "description": "simulated time of the status, s"},
+        "offset_m": {"type": "number", "description": "|p - C|, m"},
+        "rate_hz": {"type": "number", "description": "achieved control rate, Hz"},
+        "drops": {"type": "integer", "description": "inputs the agent dropped so far"},
+        "neighbours": {"type": "integer", "description": "Voronoi neighbours"},
+        "cost": {"type": "number", "description": "the agent's term of H"},
+        "mass": {"type": "number", "description": "integral of phi over the cell"},
+        "certified": {"type": "boolean"},
+        "converged": {"type": "boolean"},
+        "stale": {"type": "boolean"},
+    },
+}
+
+
+class Frame(NamedTuple):
+    """The messages of one scene frame.
+
+    Attributes
+    ----------
+    scene : SceneUpdate
+    transforms : FrameTransforms
+    detections : PosesInFrame or None
+        The newest camera frame, if one arrived since the last frame.
+    swarm : dict
+        :data:`SWARM_SCHEMA` metrics.
+    """
+
+    scene: SceneUpdate
+    transforms: FrameTransforms
+    detections: PosesInFrame | None
+    swarm: dict
+
+
+def timestamp(time_ns: int) -> Timestamp:
+    """A Foxglove timestamp of Unix nanoseconds."""
+    return Timestamp(time_ns // 1_000_000_000, time_ns % 1_000_000_000)
+
+
+def yaw(theta_rad: float) -> Quaternion:
+    """The rotation by ``theta_rad`` about z, as a quaternion."""
+    return Quaternion(x=0.0, y=0.0, z=math.sin(theta_rad / 2), w=math.cos(theta_rad / 2))
+
+
+def robot_colour(robot: int, alpha: float = 1.0) -> Color:
+    """A distinct colour per robot id (hues a golden angle apart)."""
+    r, g, b = colorsys.hsv_to_rgb((0.13 + 0.618034 * robot) % 1.0, 0.7, 0.9)
+    return Color(r=r, g=g, b=b, a=alpha)
+
+
+def ellipse_outline(sensor: Sensor, level: float) -> np.ndarray:
+    """Points of ``||q||_L = level`` around the origin, shape (:data:`ELLIPSE_POINTS`, 2),
+    metres: ``F^-1 (level cos t, level sin t)``."""
+    t = np.linspace(0.0, 2 * np.pi, ELLIPSE_POINTS, endpoint=False)
+    return sensor.to_physical(level * np.column_stack([np.cos(t), np.sin(t)]))
+
+
+def ellipse_level(sensor: Sensor, area_m2: float) -> float:
+    """The level ``s`` whose ellipse ``||q - p||_L = s`` has area ``area_m2`` (> 0):
+    ``pi s^2 a b / c^2 = area``, rounded to :data:`ELLIPSE_BINS` steps per e-fold."""
+    level = sensor.c * math.sqrt(area_m2 / (math.pi * sensor.a * sensor.b))
+    return math.exp(round(math.log(level) * ELLIPSE_BINS) / ELLIPSE_BINS)
+
+
+def polygon_area(vertices: np.ndarray) -> float:
+    """Area of a simple polygon (k, 2), m^2 (shoelace; 0 for fewer than 3 vertices)."""
+    if len(vertices) < 3:
+        return 0.0
+    x, y = vertices[:, 0], vertices[:, 1]
+    twice = np.dot(x[:-1], y[1:]) - np.dot(y[:-1], x[1:]) + x[-1] * y[0] - y[-1] * x[0]
+    return 0.5 * abs(float(twice))
+
+
+@functools.lru_cache(maxsize=4096)
+def _pair(key: str, value: str) -> KeyValuePair:
+    """A metadata entry (the SDK's messages are immutable: made once per value)."""
+    return KeyValuePair(key=key, value=value)
+
+
+@functools.lru_cache(maxsize=16)
+def _body_size(radius_m: float) -> Vector3:
+    """A robot body's cylinder: diameter ``2 r``, height ``r``."""
+    return Vector3(x=2 * radius_m, y=2 * radius_m, z=radius_m)
+
+
+def _points(xy: np.ndarray, z: float) -> list[Point3]:
+    return [Point3(x=x, y=y, z=z) for x, y in xy.tolist()]
+
+
+def _line(points: list[Point3], colour: Color, thickness: float,
+          kind: LinePrimitiveLineType = LinePrimitiveLineType.LineStrip,
+          pose: Pose | None = None) -> LinePrimitive:
+    return LinePrimitive(type=kind, points=points, color=colour, thickness=thickness,
+                         scale_invariant=True, pose=pose)
+
+
+def fan_triangles(vertices: np.ndarray, z: float, colour: Color) -> TriangleListPrimitive:
+    """A convex polygon (k, 2) as a triangle fan from its first vertex."""
+    k = len(vertices)
+    index = np.array([[0, i, i + 1] for i in range(1, k - 1)], dtype=np.intp).ravel()
+    return TriangleListPrimitive(points=_points(vertices[index], z), color=colour)
+
+
+def _runs(edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Runs of True along each row of ``edges`` (r, m): (row, first, one past last)."""
+    padded = np.zeros((edges.shape[0], edges.shape[1] + 2), dtype=np.int8)
+    padded[:, 1:-1] = edges
+    step = np.diff(padded, axis=1)
+    rows, starts = np.nonzero(step == 1)
+    _, ends = np.nonzero(step == -1)
+    return rows, starts, ends
+
+
+def label_image(mask: np.ndarray, origin: np.ndarray, pixel_m: float, z: float,
+                colour: Color, outline: Color) -> tuple[TriangleListPrimitive, LinePrimitive]:
+    """One cell of a label image as primitives: the pixels of ``mask`` (ny, nx; row 0 at
+    the bottom, pixel (0, 0) with its lower-left corner at ``origin``, side ``pixel_m``
+    metres) filled as one rectangle per row run, and its boundary as merged pixel edges."""
+    x0, y0 = float(origin[0]), float(origin[1])
+    rows, starts, ends = _runs(mask)
+    left, right = x0 + starts * pixel_m, x0 + ends * pixel_m
+    bottom = y0 + rows * pixel_m
+    top = bottom + pixel_m
+    corners = np.stack([left, bottom, right, bottom, right, top,
+                        left, bottom, right, top, left, top], axis=1).reshape(-1, 2)
+    fill = TriangleListPrimitive(points=_points(corners, z), color=colour)
+    padded = np.pad(mask, 1)
+    vertical = padded[1:-1, 1:] != padded[1:-1, :-1]  # (ny, nx + 1): edges at x = x0 + j h
+    horizontal = padded[1:, 1:-1] != padded[:-1, 1:-1]  # (ny + 1, nx): edges at y = y0 + i h
+    cols, lo, hi = _runs(vertical.T)
+    segments = [np.stack([x0 + cols * pixel_m, y0 + lo * pixel_m,
+                          x0 + cols * pixel_m, y0 + hi * pixel_m], axis=1)]
+    rows, lo, hi = _runs(horizontal)
+    segments.append(np.stack([x0 + lo * pixel_m, y0 + rows * pixel_m,
+                              x0 + hi * pixel_m, y0 + rows * pixel_m], axis=1))
+    ends_xy = np.concatenate(segments).reshape(-1, 2)
+    return fill, _line(_points(ends_xy, z + 0.001), outline, 1.5,
+                       LinePrimitiveLineType.LineList)
+
+
+@dataclass
+class _Robot:
+    """What the scene knows of one robot (mutable; times in ns, poses metres/radians)."""
+
+    robot: int
+    truth: tuple[float, float, float, float] | None = None  # x, y, heading, stamp_s
+    truth_ns: int = -1
+    sensor_theta_rad: float | None = None
+    camera: tuple[float, float, float, float] | None = None
+    status: Status | None = None
+    status_ns: int = -1
+    offset_m: float = 0.0  # |p - C| of the latest status
+    sensor_state: SensorState | None = None
+    alive: bool = True
+    trail: deque = field(default_factory=lambda: deque(maxlen=TRAIL_POINTS))
+    trail_xy: tuple[float, float] | None = None
+    colours: tuple = ()  # body, cell fill, trail, lost trail
+    status_cache: tuple = ()  # (status, outline, fill, area_m2, centroid sphere)
+    trail_cache: tuple = ()  # (points, newest point, line)
+    ellipse_cache: tuple = ()
+    general: tuple | None = None  # (fill, outline, area_m2) of the viewer's grid partition
+
+
+class SwarmScene:
+    """The view of one swarm, fed wire messages, giving Foxglove messages (pure).
+
+    Parameters
+    ----------
+    config : ViewConfig
+        Region, density and sensors when known (:mod:`viewer.config`).
+    """
+
+    def __init__(self, config: ViewConfig) -> None:
+        self.config = config
+        self._robots: dict[int, _Robot] = {}
+        self._radius_m = 0.05
+        self._truth_ns = -1
+        self._poses: dict[tuple[int, int], PoseFrame] = {}
+        self._camera_seq = -1
+        self._sent_camera_seq = -1
+        self._logs: list[tuple[int, Log]] = []
+        self._converged = False
+        self._changed_ns: int | None = None  # latest status or token not yet judged
+        self._stopping = False  # the launcher announced run_stop: tokens now go in order
+        self._pending: dict[int, int] = {}  # lost robot -> time_ns its token went
+        self._general_ns = -GENERAL_CELLS_PERIOD_NS
+        self._hull_ns = -HULL_PERIOD_NS
+        self._region_entity: SceneEntity | None = None
+        if config.region is not None:
+            self._set_region(config.region.vertices)
+        diameter = config.region.diameter if config.region is not None else 1.0
+        self._trail_step_m = TRAIL_SPACING * diameter
+
+    # -- input ---------------------------------------------------------------------------
+
+    def _robot(self, robot: int) -> _Robot:
+        state = self._robots.get(robot)
+        if state is None:
+            state = self._robots[robot] = _Robot(robot)
+            state.colours = (robot_colour(robot), robot_colour(robot, CELL_ALPHA),
+                             robot_colour(robot, 0.8), robot_colour(robot, 0.4))
+        return state
+
+    def _moved(self, state: _Robot, x: float, y: float) -> None:
+        last = state.trail_xy
+        if last is None or math.hypot(x - last[0], y - last[1]) >= self._trail_step_m:
+            state.trail.append(Point3(x=x, y=y, z=0.003))
+            state.trail_xy = (x, y)
+
+    def on_truth(self, truth: TruthFrame, time_ns: int) -> None:
+        """The world's ground truth of every robot (the newest frame is enough)."""
+        self._truth_ns = time_ns
+        self._radius_m = truth.radius_m
+        sensor = truth.sensor_theta_rad
+        for column, (robot, x, y, theta) in enumerate(zip(
+                truth.ids.tolist(), truth.x_m.tolist(), truth.y_m.tolist(),
+                truth.theta_rad.tolist(), strict=True)):
+            state = self._robot(robot)
+            state.truth = (x, y, theta, truth.stamp_s)
+            state.truth_ns = time_ns
+            state.sensor_theta_rad = None if sensor is None else float(sensor[column])
+            self._moved(state, x, y)
+
+    def on_poses(self, frame: PoseFrame, time_ns: int) -> None:
+        """One tile of a camera frame (the newest of each tile is enough)."""
+        previous = self._poses.get(frame.tile)
+        if previous is not None and previous.seq > frame.seq:
+            return
+        self._poses[frame.tile] = frame
+        self._camera_seq = max(self._camera_seq, frame.seq)
+        camera_only = self.camera_needed(time_ns)
+        for robot, x, y, theta in zip(frame.ids.tolist(), frame.x_m.tolist(),
+                                      frame.y_m.tolist(), frame.theta_rad.tolist(),
+                                      strict=True):
+            state = self._robot(robot)
+            state.camera = (x, y, theta, frame.stamp_s)
+            if camera_only:
+                self._moved(state, x, y)
+
+    def camera_needed(self, time_ns: int) -> bool:
+        """Whether the camera places the robots at ``time_ns`` (no truth heard within
+        :data:`TRUTH_HOLD_NS`)."""
+        return time_ns - self._truth_ns > TRUTH_HOLD_NS
+
+    def on_sensor(self, state: SensorState) -> None:
+        """An agent's own sensor state (general cells); the newest by stamp is kept."""
+        robot = self._robot(state.robot)
+        old = robot.sensor_state
+        if old is None or (state.stamp_s, state.seq) >= (old.stamp_s, old.seq):
+            robot.sensor_state = state
+
+    def on_status(self, status: Status, time_ns: int) -> dict:
+        """An agent's status; returns its :data:`ROBOT_SCHEMA` metrics."""
+        state = self._robot(status.robot)
+        state.status, state.status_ns = status, time_ns
+        state.offset_m = _offset_m(status)
+        self._changed_ns = time_ns
+        return robot_metrics(status, state.offset_m)
+
+    def on_liveliness(self, robot: int, alive: bool, time_ns: int) -> None:
+        """Robot ``robot``'s liveliness token appeared (True) or vanished (False)."""
+        state = self._robot(robot)
+        if state.alive == alive:
+            return
+        if self._stopping and not alive:  # the orderly end of a run, not a failure
+            self._log(time_ns, LogLevel.Info, f"robot {robot} stopped{self._at(state)}")
+            return
+        state.alive = alive
+        if alive:
+            self._pending.pop(robot, None)
+            self._log(time_ns, LogLevel.Info, f"robot {robot} joined (liveliness token up)")
+        else:
+            self._pending[robot] = time_ns
+            self._log(time_ns, LogLevel.Warning,
+                      f"robot {robot} lost: liveliness token gone{self._at(state)}")
+        self._changed_ns = time_ns
+
+    def on_event(self, event: Event, time_ns: int) -> None:
+        """A launcher event (kill, restart, run_start, ...), logged as it is. After
+        ``run_stop`` the agents leave in order: their tokens no longer count as losses."""
+        self._stopping |= event.name == STOP_EVENT
+        who = "" if event.robot is None else f" robot {event.robot}"
+        detail = _detail(event.detail)
+        self._log(time_ns, LEVELS.get(event.name, LogLevel.Info),
+                  f"{event.name}{who} at t = {event.stamp_s:.2f} s{detail}", name="launcher")
+
+    def take_logs(self) -> list[tuple[int, Log]]:
+        """The logs made since the last call, with their times (ns), in order.
+
+        Failure detection and convergence are judged here, once for every status and
+        token that arrived since the last call, at the time of the latest of them.
+        """
+        if self._changed_ns is not None:
+            self._check_detection(self._changed_ns)
+            self._check_convergence(self._changed_ns)
+            self._changed_ns = None
+        logs, self._logs = self._logs, []
+        return logs
+
+    # -- derived events ------------------------------------------------------------------
+
+    def _log(self, time_ns: int, level: LogLevel, message: str, name: str = "view") -> None:
+        self._logs.append((time_ns, Log(timestamp=timestamp(time_ns), level=level,
+                                        message=message, name=name)))
+
+    @staticmethod
+    def _at(state: _Robot) -> str:
+        pose = state.truth or state.camera
+        return "" if pose is None else f" at ({pose[0]:.3f}, {pose[1]:.3f}) m, t = {pose[3]:.2f} s"
+
+    def _alive(self) -> list[_Robot]:
+        return [s for s in self._robots.values() if s.alive and s.status is not None]
+
+    def _check_detection(self, time_ns: int) -> None:
+        """Log each lost robot once every survivor's status after the loss has dropped it."""
+        for lost, since_ns in list(self._pending.items()):
+            survivors = [s for s in self._alive() if s.robot != lost]
+            if survivors and all(s.status_ns > since_ns
+                                 and lost not in s.status.neighbours.tolist()
+                                 for s in survivors):
+                del self._pending[lost]
+                self._log(time_ns, LogLevel.Info,
+                          f"robot {lost}'s failure detected: every survivor "
+                          f"({len(survivors)}) dropped it within "
+                          f"{(time_ns - since_ns) * 1e-9:.3f} s (wall)")
+
+    def _check_convergence(self, time_ns: int) -> None:
+        converged = self.converged
+        if converged and not self._converged:
+            alive = self._alive()
+            cost = sum(s.status.cost for s in alive)
+            self._log(time_ns, LogLevel.Info,
+                      f"swarm converged: {len(alive)} robots at their centroids, "
+                      f"H = {cost:.6g} (t = {max(s.status.stamp_s for s in alive):.2f} s)")
+        self._converged = converged
+
+    @property
+    def converged(self) -> bool:
+        """Every alive agent's latest status says converged and lists no dead robot."""
+        alive = self._alive()
+        dead = {s.robot for s in self._robots.values() if not s.alive}
+        return bool(alive) and all(s.status.converged and not dead.intersection(
+            s.status.neighbours.tolist()) for s in alive)
+
+    # -- output --------------------------------------------------------------------------
+
+    def _pose(self, state: _Robot, time_ns: int) -> tuple[tuple, str] | None:
+        if state.truth is not None and time_ns - state.truth_ns <= TRUTH_HOLD_NS:
+            return state.truth, "truth"
+        if state.camera is not None:
+            return state.camera, "camera"
+        return (state.truth, "truth") if state.truth is not None else None
+
+    def _sensor(self, state: _Robot) -> Sensor | None:
+        """The robot's sensor: its own sensor state, else the config's; turned to the
+        truth's orientation when it carries one."""
+        own = state.sensor_state
+        if own is not None:
+            sensor = own.to_sensor()
+        elif state.robot < len(self.config.sensors):
+            sensor = self.config.sensors[state.robot]
+        else:
+            return None
+        if state.sensor_theta_rad is not None and math.isfinite(state.sensor_theta_rad):
+            sensor = Sensor(sensor.a, sensor.b, sensor.c, state.sensor_theta_rad)
+        return sensor
+
+    def frame(self, time_ns: int) -> Frame:
+        """The scene, transforms, detections and swarm metrics at ``time_ns``."""
+        if self.config.general and time_ns - self._general_ns >= GENERAL_CELLS_PERIOD_NS:
+            self._general_cells()
+            self._general_ns = time_ns
+        if self.config.region is None and time_ns - self._hull_ns >= HULL_PERIOD_NS:
+            self._hull()
+            self._hull_ns = time_ns
+        stamp = timestamp(time_ns)
+        entities, transforms = [], []
+        share_m2 = self._share_m2()
+        t_s = -math.inf
+        for robot in sorted(self._robots):
+            state = self._robots[robot]
+            posed = self._pose(state, time_ns)
+            if posed is None:
+                continue
+            (x, y, theta, stamp_s), source = posed
+            t_s = max(t_s, stamp_s)
+            heading = yaw(theta)
+            transforms.append(FrameTransform(
+                timestamp=stamp, parent_frame_id=WORLD_FRAME, child_frame_id=f"robot/{robot}",
+                translation=Vector3(x=x, y=y, z=0.0), rotation=heading))
+            entities.append(self._entity(state, x, y, heading, stamp_s, source, stamp, share_m2))
+        if self._region_entity is not None:
+            entities.append(self._region_entity)
+        return Frame(SceneUpdate(entities=entities), FrameTransforms(transforms=transforms),
+                     self._detections(stamp), self._swarm(t_s))
+
+    def _share_m2(self) -> float | None:
+        """``|Q| / n`` over the alive robots (the ellipse area while a cell is unknown)."""
+        region = self.config.region
+        alive = sum(s.alive for s in self._robots.values())
+        return region.area / alive if region is not None and alive else None
+
+    def _entity(self, state: _Robot, x: float, y: float, heading: Quaternion, stamp_s: float,
+                source: str, stamp: Timestamp, share_m2: float | None) -> SceneEntity:
+        r = self._radius_m
+        robot = state.robot
+        colour, _, trail_colour, lost_colour = state.colours
+        metadata = [_pair("robot", str(robot)), KeyValuePair(key="stamp_s", value=repr(stamp_s)),
+                    _pair("source", source), _pair("alive", "true" if state.alive else "false")]
+        trail = self._trail(state, trail_colour if state.alive else lost_colour)
+        pose = Pose(position=Vector3(x=x, y=y, z=r / 2), orientation=heading)  # body, arrow
+        body = CylinderPrimitive(pose=pose, size=_body_size(r),
+                                 color=colour if state.alive else _GREY)
+        label = TextPrimitive(pose=Pose(position=Vector3(x=x, y=y + 1.8 * r, z=r),
+                                        orientation=_IDENTITY), billboard=True, font_size=14,
+                              scale_invariant=True, color=_WHITE if state.alive else _GREY,
+                              text=str(robot) if state.alive else f"{robot} (lost)")
+        if not state.alive:
+            cross = np.array([[x - r, y - r], [x + r, y + r], [x - r, y + r], [x + r, y - r]])
+            return SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id=f"robot/{robot}",
+                               metadata=metadata, cylinders=[body], texts=[label],
+                               lines=[*trail, _line(_points(cross, 2 * r), _RED, 4,
+                                                    LinePrimitiveLineType.LineList)])
+        lines, triangles, spheres = list(trail), [], []
+        area_m2 = self._cell(state, lines, triangles)
+        sensor = self._sensor(state)
+        if sensor is not None and (area_m2 or share_m2):
+            lines.append(self._ellipse(state, sensor, area_m2 or share_m2, x, y))
+        if state.status is not None:
+            _, _, _, _, sphere, centre = self._status_primitives(state)
+            spheres.append(sphere)
+            lines.append(_line([Point3(x=x, y=y, z=0.005), centre], _BLACK, 1.0))
+        arrow = ArrowPrimitive(pose=pose, shaft_length=1.4 * r, shaft_diameter=0.3 * r,
+                               head_length=0.8 * r, head_diameter=0.7 * r, color=_BLACK)
+        return SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id=f"robot/{robot}",
+                           metadata=metadata, cylinders=[body], arrows=[arrow], texts=[label],
+                           spheres=spheres, lines=lines, triangles=triangles)
+
+    def _trail(self, state: _Robot, colour: Color) -> list[LinePrimitive]:
+        """The robot's trail as a line (remade only when it grew)."""
+        if len(state.trail) < 2:
+            return []
+        key = (state.trail[-1], colour)
+        if not state.trail_cache or state.trail_cache[0] != key:
+            state.trail_cache = (key, _line(list(state.trail), colour, 1.5))
+        return [state.trail_cache[1]]
+
+    def _status_primitives(self, state: _Robot) -> tuple:
+        """(status, cell outline or None, cell fill or None, cell area m^2 or None, centroid
+        sphere, centroid point) of the robot's latest status, made once per status."""
+        status = state.status
+        if not state.status_cache or state.status_cache[0] is not status:
+            colour, fill_colour, _, _ = state.colours
+            cell = status.cell
+            r = self._radius_m
+            cx, cy = status.centroid.tolist()
+            sphere = SpherePrimitive(
+                pose=Pose(position=Vector3(x=cx, y=cy, z=0.005), orientation=_IDENTITY),
+                size=Vector3(x=r, y=r, z=r), color=colour)
+            polygon = len(cell) >= 3 and not self.config.general
+            state.status_cache = (
+                status,
+                _line(_points(cell, 0.002), colour, 2.0, LinePrimitiveLineType.LineLoop)
+                if polygon else None,
+                fan_triangles(cell, 0.001, fill_colour) if polygon else None,
+                polygon_area(cell) if polygon else None,
+                sphere, Point3(x=cx, y=cy, z=0.005))
+        return state.status_cache
+
+    def _cell(self, state: _Robot, lines: list, triangles: list) -> float | None:
+        """Append the robot's cell primitives; its area (m^2), or None when unknown."""
+        if self.config.general:
+            if state.general is None:
+                return None
+            fill, outline, area_m2 = state.general
+            triangles.append(fill)
+            lines.append(outline)
+            return area_m2
+        if state.status is None:
+            return None
+        _, outline, fill, area_m2, _, _ = self._status_primitives(state)
+        if outline is None:
+            return None
+        lines.append(outline)
+        triangles.append(fill)
+        return area_m2
+
+    def _ellipse(self, state: _Robot, sensor: Sensor, area_m2: float, x: float,
+                 y: float) -> LinePrimitive:
+        level = ellipse_level(sensor, area_m2)
+        key = (sensor, level)
+        if not state.ellipse_cache or state.ellipse_cache[0] != key:
+            state.ellipse_cache = (key, _points(ellipse_outline(sensor, level), 0.0))
+        pose = Pose(position=Vector3(x=x, y=y, z=0.004), orientation=_IDENTITY)
+        return _line(state.ellipse_cache[1], state.colours[0], 2.0,
+                     LinePrimitiveLineType.LineLoop, pose)
+
+    def _general_cells(self) -> None:
+        """Every alive robot's curved cell from a grid partition (truth poses, sensors)."""
+        config = self.config
+        alive = [s for s in self._robots.values() if s.alive and (s.truth or s.camera)]
+        sensors = [self._sensor(s) for s in alive]
+        for state in self._robots.values():
+            state.general = None
+        if config.region is None or config.density is None or not alive \
+                or any(s is None for s in sensors):
+            return
+        xy = np.array([(s.truth or s.camera)[:2] for s in alive])
+        xmin, ymin, xmax, ymax = config.region.bounds
+        try:
+            grid = grid_partition(sensors, config.region, xy, config.density,
+                                  max(xmax - xmin, ymax - ymin) / GRID_PIXELS)
+        except ValueError:  # e.g. two robots on one point: no partition
+            return
+        h = grid.resolution
+        for k, state in enumerate(alive):
+            mask = grid.labels == k
+            if mask.any():
+                fill, outline = label_image(mask, grid.origin, h, 0.001,
+                                            robot_colour(state.robot, CELL_ALPHA),
+                                            robot_colour(state.robot))
+                state.general = (fill, outline, float(np.count_nonzero(mask)) * h * h)
+
+    def _hull(self) -> None:
+        """The region's outline as the convex hull of every reported cell (Q is convex,
+        so once every cell is known this is Q itself)."""
+        cells = [s.status.cell for s in self._robots.values()
+                 if s.status is not None and len(s.status.cell)]
+        if cells:
+            hull = shapely.MultiPoint(np.concatenate(cells)).convex_hull
+            if isinstance(hull, shapely.Polygon):
+                self._set_region(np.array(hull.exterior.coords)[:-1])
+
+    def _set_region(self, vertices: np.ndarray) -> None:
+        width = 0.004 * ConvexRegion(vertices).diameter if len(vertices) >= 3 else 0.01
+        self._region_entity = SceneEntity(
+            frame_id=WORLD_FRAME, id=REGION_ENTITY,
+            metadata=[KeyValuePair(key="kind", value="region")],
+            lines=[LinePrimitive(type=LinePrimitiveLineType.LineLoop,
+                                 points=_points(np.asarray(vertices, dtype=float), 0.0),
+                                 color=_WHITE, thickness=width)])
+
+    def _detections(self, stamp: Timestamp) -> PosesInFrame | None:
+        """The robots of the newest camera frame, if it is new."""
+        if self._camera_seq == self._sent_camera_seq:
+            return None
+        self._sent_camera_seq = self._camera_seq
+        poses = [Pose(position=Vector3(x=x, y=y, z=0.0), orientation=yaw(theta))
+                 for frame in self._poses.values() if frame.seq == self._camera_seq
+                 for x, y, theta in zip(frame.x_m.tolist(), frame.y_m.tolist(),
+                                        frame.theta_rad.tolist(), strict=True)]
+        return PosesInFrame(timestamp=stamp, frame_id=WORLD_FRAME, poses=poses)
+
+    def _swarm(self, t_s: float) -> dict:
+        alive = self._alive()
+        statuses = [s.status for s in alive]
+        return {
+            "t_s": t_s if math.isfinite(t_s) else 0.0,
+            "cost": float(sum(s.cost for s in statuses)),
+            "alive": sum(s.alive for s in self._robots.values()),
+            "robots": len(self._robots),
+            "max_offset_m": max((s.offset_m for s in alive), default=0.0),
+            "min_rate_hz": min((s.rate_hz for s in statuses), default=0.0),
+            "drops": sum(sum(s.drops.values()) for s in statuses),
+            "mean_neighbours": float(np.mean([len(s.neighbours) for s in statuses]))
+            if statuses else 0.0,
+            "converged": self.converged,
+        }
+
+
+def _offset_m(status: Status) -> float:
+    (px, py), (cx, cy) = status.position.tolist(), status.centroid.tolist()
+    return math.hypot(px - cx, py - cy)
+
+
+def robot_metrics(status: Status, offset_m: float) -> dict:
+    """An agent's status, with its ``|p - C|`` ``offset_m``, as :data:`ROBOT_SCHEMA`
+    metrics."""
+    return {"robot": status.robot, "t_s": status.stamp_s, "offset_m": offset_m,
+            "rate_hz": status.rate_hz, "drops": sum(status.drops.values()),
+            "neighbours": len(status.neighbours), "cost": status.cost, "mass": status.mass,
+            "certified": status.certified, "converged": status.converged,
+            "stale": status.stale}
+
+
+def _detail(text: str) -> str:
+    """An event's JSON detail as ``": key value, ..."`` (free text as it is; "" if none)."""
+    if not text:
+        return ""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        return f": {text}"
+    if isinstance(value, dict):
+        return ": " + ", ".join(f"{k} {v}" for k, v in value.items()) if value else ""
+    return f": {value}"
