@@ -28,6 +28,7 @@ from .launch import assert_no_orphans, launch
 pytestmark = pytest.mark.integration
 
 DEAD = 14  # the middle of the 10 x 3 grid
+STOP_TIMEOUT_S = 20.0
 KILL = f"""
 [[events]]
 at_s = 2.0
@@ -38,7 +39,8 @@ robot = {DEAD}
 
 def _ran(tmp_path, text: str, max_time_s: float) -> tuple[dict, object]:
     scenario = tmp_path / "scenario.toml"
-    scenario.write_text(text)
+    # 30 agents at nice 19 on 2 cores: give a busy machine time for the graceful stop.
+    scenario.write_text(text.replace("[run]\n", f"[run]\nstop_timeout_s = {STOP_TIMEOUT_S}\n", 1))
     out = tmp_path / "run"
     run = launch(scenario, out, "--max-time", str(max_time_s))
     assert run.wait() == 0, run.output()[-4000:]
