@@ -18,7 +18,8 @@ a 2 s lease), ``after`` the current code, the others one choice each undone.
         [--variants before after] [--reps 1]
 
 It prints the machine and a table, and writes ``bench/results/faults-links.{json,md}``
-(the runs are appended to the json, so several invocations build one table).
+(``--results NAME``: ``NAME.{json,md}``; the runs are appended to the json, so several
+invocations build one table).
 """
 
 from __future__ import annotations
@@ -91,6 +92,8 @@ if _override:
 def one_run(profile: str, variant: str, work: Path, site: Path, seed: int) -> dict:
     """One run; its outcome and link figures, with the load and wall time around it."""
     out = work / f"{profile}-{variant}-{seed}"
+    while out.exists():  # an earlier invocation kept it
+        out = out.with_name(out.name + "+")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(ROOT)]),
            "ANICOV_BENCH_OVERRIDE": json.dumps(VARIANTS[variant])}
     load_before = os.getloadavg()[0]
@@ -174,23 +177,31 @@ def main() -> int:
     parser.add_argument("--variants", nargs="+", default=["before", "after"],
                         choices=list(VARIANTS))
     parser.add_argument("--reps", type=int, default=1)
+    parser.add_argument("--first-seed", type=int, default=0,
+                        help="emulator seed of the first repetition (then +1 each)")
     parser.add_argument("--fresh", action="store_true",
                         help="start a new results file instead of appending")
+    parser.add_argument("--results", default="faults-links",
+                        help="results file name in bench/results/ (default faults-links)")
+    parser.add_argument("--keep", type=Path, metavar="DIR",
+                        help="keep the run folders in DIR (default: a temporary directory)")
     args = parser.parse_args()
     machine = machine_info()
     print(json.dumps(machine), flush=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    store = RESULTS / "faults-links.json"
+    store = RESULTS / f"{args.results}.json"
     previous = [] if args.fresh or not store.exists() else json.loads(store.read_text())["runs"]
     runs = list(previous)
     with tempfile.TemporaryDirectory(prefix="bench-faults-") as tmp:
         site = Path(tmp) / "site"
         site.mkdir()
+        work = args.keep or Path(tmp)
+        work.mkdir(parents=True, exist_ok=True)
         (site / "sitecustomize.py").write_text(SITECUSTOMIZE)
-        for rep in range(args.reps):
+        for rep in range(args.first_seed, args.first_seed + args.reps):
             for profile in args.profiles:
                 for variant in args.variants:
-                    run = one_run(profile, variant, Path(tmp), site, rep)
+                    run = one_run(profile, variant, work, site, rep)
                     run["date"] = datetime.datetime.now().isoformat(timespec="seconds")
                     runs.append(run)
                     o = run.get("outcome") or {}
@@ -204,7 +215,7 @@ def main() -> int:
                     store.write_text(json.dumps({"machine": machine, "git": git_state(),
                                                  "runs": runs}, indent=1) + "\n")
     text = table(runs)
-    (RESULTS / "faults-links.md").write_text(
+    (RESULTS / f"{args.results}.md").write_text(
         f"# Lossy and slow links\n\n`.venv/bin/python bench/bench_faults.py` "
         f"({len(runs)} runs; medians per row; the last two columns list each run)\n\n"
         f"Machine: {machine['cpu']}, {machine['usable_cpus']} usable cores, "

@@ -32,8 +32,9 @@ LEASE_S = 4.0
 BATCH_SIZE_BYTES = 4096
 #: Kernel send buffer of every TCP link, bytes, unless the config file sets one (Linux
 #: doubles it; its own default grows to megabytes; None: the kernel's). Under a bandwidth
-#: cap the backlog waits here, where Zenoh cannot drop it: with the default, poses were
-#: seconds old.
+#: cap the backlog waited in this buffer, in arrival order, where Zenoh can neither drop
+#: it nor put a command before a status: the router's poses toward a robot arrived seconds
+#: old, and a robot whose uplink was saturated lost its liveliness (bench/faults.md).
 TCP_SNDBUF_BYTES: int | None = 4096
 
 

@@ -23,9 +23,13 @@ rate profiles (default 64 kbit/s), to explore.
   loop latency (camera exposure to the command's arrival), status latency, lost
   commands, spurious liveliness losses.
 
-``python -m tests.integration.netns SCENARIO --profile NAME --out DIR`` does one run and
-prints its figures (``bench/bench_faults.py`` runs it per profile). Needs root, ``ip``
-(iproute2) and ``/dev/net/tun``: :func:`unavailable` says what is missing.
+- :func:`outcome`: a run of :data:`SCENARIO` against the centralized math.
+
+``python -m tests.integration.netns [SCENARIO] [--kill] --profile NAME --out DIR`` does one
+run (default: :data:`SCENARIO`, with ``--kill`` its robot 5 SIGKILLed at convergence),
+writes ``DIR/netns-result.json`` and prints its figures (the tests and
+``bench/bench_faults.py`` run it). Needs root, ``ip`` (iproute2) and ``/dev/net/tun``:
+:func:`unavailable` says what is missing.
 """
 
 from __future__ import annotations
@@ -54,7 +58,6 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 NETNS_PREFIX = "acv-"
 ROUTER_READY = "router listening on"
 READY_TIMEOUT_S = 30.0
-log = logging.getLogger("anicov.netns")
 
 
 @dataclass(frozen=True)
@@ -423,7 +426,8 @@ def link_figures(run_dir: Path) -> dict:
 
     - ``loop_latency_s``: p50/p99 of (receive time of a command at the recorder, next to
       the world) - (exposure time of the camera frame it was computed from): camera,
-      downlink, the wait for the agent's tick, its work and the uplink, in one figure.
+      downlink, the wait for the agent's tick, its work and the uplink, in one figure;
+      ``loop_latency_by_robot_s`` the same per robot.
     - ``status_latency_s``: the same for statuses (their ``stamp_s`` is the pose's).
     - ``commands_lost``: fraction of command sequence numbers that never arrived.
     - ``stale_fraction``: fraction of statuses that say ``stale``.
@@ -440,7 +444,7 @@ def link_figures(run_dir: Path) -> dict:
     stop_ns = next((t for t, e in recording.events if e.name == "run_stop"),
                    int(recording.truth.log_ns[-1]))
     swarm = recording.metadata["swarm"]
-    cmd_ns, cmd_pose_s, seqs = [], [], {}
+    cmd_ns, cmd_pose_s, cmd_robot, seqs = [], [], [], {}
     with (run_dir / "run.mcap").open("rb") as stream:
         for _, channel, message in make_reader(stream).iter_messages():
             if not channel.topic.startswith(f"anicov/{swarm}/cmd/") or message.log_time > stop_ns:
@@ -448,6 +452,7 @@ def link_figures(run_dir: Path) -> dict:
             command = msgpack.unpackb(message.data)
             cmd_ns.append(message.log_time)
             cmd_pose_s.append(command["pose_stamp_s"])
+            cmd_robot.append(command["robot"])
             seqs.setdefault(command["robot"], []).append(command["seq"])
     loop_s = recording.to_sim_s(np.array(cmd_ns, dtype=np.int64)) - np.array(cmd_pose_s)
     statuses = [(t, s) for t, s in recording.statuses if t <= stop_ns]
@@ -458,8 +463,11 @@ def link_figures(run_dir: Path) -> dict:
     killed = {e.robot for _, e in recording.events if e.name in ("kill", "exit")}
     spurious = [robot for t, robot, alive in recording.liveliness
                 if not alive and t < stop_ns and robot not in killed]
+    robots = np.array(cmd_robot)
     return {
         "loop_latency_s": _percentiles(loop_s),
+        "loop_latency_by_robot_s": {str(r): _percentiles(loop_s[robots == r])
+                                    for r in sorted(set(cmd_robot))},
         "status_latency_s": _percentiles(status_s),
         "commands_lost": (1.0 - arrived / sent) if sent else None,
         "stale_fraction": (sum(s.stale for _, s in statuses) / len(statuses)

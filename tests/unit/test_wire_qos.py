@@ -94,11 +94,13 @@ def test_every_publisher_of_the_processes_is_declared_with_its_qos():
 
 
 def test_the_session_config_carries_batch_size_socket_buffer_and_lease(tmp_path):
-    config = make_config("client", connect=["tcp/127.0.0.1:7447"])
-    assert json.loads(config.get_json("transport/link/tx/batch_size")) == BATCH_SIZE_BYTES
-    assert json.loads(config.get_json("transport/link/tcp/so_sndbuf")) == TCP_SNDBUF_BYTES
-    assert json.loads(config.get_json("transport/link/tx/lease")) == int(LEASE_S * 1000)
+    router = make_config("router", listen=["tcp/127.0.0.1:7447"])
+    client = make_config("client", connect=["tcp/127.0.0.1:7447"])
+    for config in (router, client):
+        assert json.loads(config.get_json("transport/link/tx/batch_size")) == BATCH_SIZE_BYTES
+        assert json.loads(config.get_json("transport/link/tx/lease")) == int(LEASE_S * 1000)
+        assert json.loads(config.get_json("transport/link/tcp/so_sndbuf")) == TCP_SNDBUF_BYTES
     own = tmp_path / "own.json5"
     own.write_text('{transport: {link: {tcp: {so_sndbuf: 262144}}}}')
-    config = make_config("client", connect=["tcp/127.0.0.1:7447"], config_file=own)
+    config = make_config("router", listen=["tcp/127.0.0.1:7447"], config_file=own)
     assert json.loads(config.get_json("transport/link/tcp/so_sndbuf")) == 262144
