@@ -18,7 +18,7 @@ from mcap.exceptions import McapError
 from mcap.records import Attachment, Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from anicov.wire import Event, Status, TruthFrame, WireError, WorldStatus
+from anicov.wire import Command, Event, PoseFrame, Status, TruthFrame, WireError, WorldStatus
 from deploy.recorder import LIVELINESS_KIND, RUN_METADATA, SCENARIO_ATTACHMENT
 from deploy.scenario import Scenario, parse_scenario
 
@@ -75,6 +75,13 @@ class Recording:
         Messages per kind.
     complete : bool
         Whether the file ends with its footer (the recorder closed it properly).
+    frame_to_command_ns : ndarray of int64, shape (K,)
+        For each recorded command whose frame was recorded: its receive time minus the
+        receive time of the first pose tile of the camera frame it was computed from (the
+        frame whose ``stamp_s`` is the command's ``pose_stamp_s``), nanoseconds, in
+        receive order. Both times are the recorder's, so this is the camera-to-command
+        loop as the recorder sees it: tracker publish, router, the wait for the agent's
+        tick, its work and publish, router again.
     """
 
     scenario: Scenario
@@ -86,6 +93,7 @@ class Recording:
     collisions: set[tuple[int, int]]
     counts: dict[str, int]
     complete: bool
+    frame_to_command_ns: np.ndarray
 
     def to_sim_s(self, log_ns) -> np.ndarray:
         """Receive times (ns) to simulated seconds, interpolated along the truth frames."""
@@ -127,11 +135,14 @@ class _Collector:
     events: list[tuple[int, Event]] = field(default_factory=list)
     collisions: set[tuple[int, int]] = field(default_factory=set)
     counts: dict[str, int] = field(default_factory=dict)
+    #: receive time (ns) of the first pose tile of each camera frame, by its ``stamp_s``
+    first_tile_ns: dict[float, int] = field(default_factory=dict)
+    frame_to_command_ns: list[int] = field(default_factory=list)
 
     def add(self, kind: str, topic: str, message: Message) -> None:
         self.counts[kind] = self.counts.get(kind, 0) + 1
         decoder = {"truth": TruthFrame, "status": Status, "event": Event,
-                   "world_status": WorldStatus}.get(kind)
+                   "world_status": WorldStatus, "poses": PoseFrame, "cmd": Command}.get(kind)
         try:
             if decoder is not None:
                 value = decoder.decode(message.data)
@@ -143,7 +154,15 @@ class _Collector:
             self.counts["undecodable"] = self.counts.get("undecodable", 0) + 1
             return
         item = (message.log_time, value)
-        if kind == "truth":
+        if kind == "poses":
+            first = self.first_tile_ns.get(value.stamp_s)
+            if first is None or message.log_time < first:
+                self.first_tile_ns[value.stamp_s] = message.log_time
+        elif kind == "cmd":
+            first = self.first_tile_ns.get(value.pose_stamp_s)
+            if first is not None:
+                self.frame_to_command_ns.append(message.log_time - first)
+        elif kind == "truth":
             self.truth.append(item)
         elif kind == "status":
             self.statuses.append(item)
@@ -195,6 +214,7 @@ def read_recording(path: Path) -> Recording:
         collisions=collected.collisions,
         counts=collected.counts,
         complete=complete,
+        frame_to_command_ns=np.array(collected.frame_to_command_ns, dtype=np.int64),
     )
 
 

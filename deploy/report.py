@@ -32,6 +32,11 @@ then the survivors' next control tick), which does not scale with ``time_scale``
   (:func:`detection_s`), so robots killed together get one figure each.
 - ``converged``: the swarm was converged (:class:`deploy.monitor.SwarmView`) when the
   launcher stopped the run.
+- ``frame_to_command_s``: wall-clock seconds from a camera frame to each command computed
+  from it, as the recorder received both (a command's receive time minus that of its
+  frame's first pose tile; :attr:`deploy.recording.Recording.frame_to_command_ns`):
+  ``p50``, ``p99`` and ``max`` over the commands of the run, and how many (``commands``);
+  null figures when no command's frame was recorded.
 """
 
 from __future__ import annotations
@@ -430,7 +435,17 @@ def summarize(recording: Recording, run: Series) -> dict:
         "collisions": sorted([list(pair) for pair in recording.collisions]),
         "recording_complete": recording.complete,
         "messages": dict(sorted(recording.counts.items())),
+        "frame_to_command_s": frame_to_command_s(recording.frame_to_command_ns),
     }
+
+
+def frame_to_command_s(latency_ns: np.ndarray) -> dict:
+    """``p50``, ``p99``, ``max`` (s) and ``commands`` of frame-to-command latencies (ns)."""
+    if not len(latency_ns):
+        return {"p50": None, "p99": None, "max": None, "commands": 0}
+    p50, p99 = np.percentile(latency_ns, [50, 99]) / 1e9
+    return {"p50": float(p50), "p99": float(p99), "max": float(latency_ns.max()) / 1e9,
+            "commands": int(len(latency_ns))}
 
 
 def _number_or_none(value: float) -> float | None:

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from anicov.geometry import grid_partition, partition
-from anicov.wire import Event, Status, TruthFrame, WorldStatus
+from anicov.wire import Command, Event, PoseFrame, Status, TruthFrame, WorldStatus
 from deploy import report
 from deploy.recorder import McapLog, Received, liveliness_payload
 from deploy.recording import read_recording
@@ -327,3 +327,38 @@ def test_a_survivor_that_never_drops_a_robot_leaves_only_that_figure_undefined(t
     found = detections(tmp_path / "run.mcap")
     assert found[4] is None
     assert all(found[r] is not None for r in (2, 3, 5)), found
+
+
+def test_frame_to_command_latency_runs_from_the_first_tile_of_the_frame_to_the_command(
+        tmp_path):
+    log = McapLog(tmp_path / "run.mcap", {"swarm": SWARM}, SCENARIO)
+    truth = TruthFrame(stamp_s=0.0, seq=0, radius_m=0.05, ids=[0, 1, 2], x_m=[0.2, 0.4, 0.3],
+                       y_m=[0.2, 0.3, 0.6], theta_rad=[0, 0, 0])
+    log.write(Received(f"anicov/{SWARM}/truth", truth.encode(), ns(0.0)))
+    expected_s = []
+    for k in range(20):
+        stamp_s, published_s = k / 30, 0.01 + k / 30
+        for tile, delay_s in (((1, 0), 0.002), ((0, 0), 0.0)):  # written out of order
+            frame = PoseFrame(stamp_s=stamp_s, seq=k, tile=tile, ids=[0], x_m=[0.2], y_m=[0.2],
+                              theta_rad=[0.0])
+            log.write(Received(f"anicov/{SWARM}/poses/{tile[0]}/{tile[1]}", frame.encode(),
+                               ns(published_s + delay_s)))
+        latency_s = 0.005 + 0.004 * k
+        command = Command(robot=0, seq=k, stamp_s=stamp_s, pose_stamp_s=stamp_s,
+                          law="single_integrator", vx_m_s=0.0, vy_m_s=0.0)
+        log.write(Received(f"anicov/{SWARM}/cmd/0", command.encode(),
+                           ns(published_s + latency_s)))
+        expected_s.append(latency_s)
+    stray = Command(robot=0, seq=99, stamp_s=9.0, pose_stamp_s=9.0, law="single_integrator",
+                    vx_m_s=0.0, vy_m_s=0.0)  # its frame was never recorded: not counted
+    log.write(Received(f"anicov/{SWARM}/cmd/0", stray.encode(), ns(9.5)))
+    log.close()
+    recording = read_recording(tmp_path / "run.mcap")
+    np.testing.assert_allclose(recording.frame_to_command_ns / 1e9, expected_s, atol=2e-9)
+    figures = report.frame_to_command_s(recording.frame_to_command_ns)
+    assert figures["commands"] == 20
+    assert figures["p50"] == pytest.approx(np.percentile(expected_s, 50), abs=2e-9)
+    assert figures["p99"] == pytest.approx(np.percentile(expected_s, 99), abs=2e-9)
+    assert figures["max"] == pytest.approx(max(expected_s), abs=2e-9)
+    assert report.frame_to_command_s(np.zeros(0, dtype=np.int64)) == {
+        "p50": None, "p99": None, "max": None, "commands": 0}
