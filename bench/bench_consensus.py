@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from bench_swarm import git_state, machine_info
+from common import git_state, machine_info
 
 ROOT = Path(__file__).resolve().parent.parent
 DENSITY_PER_M2 = 0.6

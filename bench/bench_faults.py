@@ -35,7 +35,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench_swarm import git_state, machine_info
+from common import git_state, machine_info
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "bench" / "results"

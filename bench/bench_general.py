@@ -44,15 +44,13 @@ import datetime
 import gc
 import json
 import math
-import os
-import platform
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from common import module_at
+from common import machine_info, module_at
 
 from anicov.geometry import (
     ConvexRegion,
@@ -278,18 +276,6 @@ def check_target(rows: list[dict]) -> dict:
             "p90_met": t["p90_ms"] <= TARGET_MS, "mass_error_max": best["mass_error"]["max"]}
 
 
-def machine_info() -> dict:
-    cpu = "unknown"
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            cpu = line.split(":", 1)[1].strip()
-            break
-    import scipy
-    return {"cpu": cpu, "logical_cpus": os.cpu_count(), "platform": platform.platform(),
-            "python": platform.python_version(), "numpy": np.__version__,
-            "scipy": scipy.__version__}
-
-
 def git_state() -> dict:
     def git(*args: str) -> str:
         try:
@@ -331,7 +317,7 @@ def format_report(report: dict) -> str:
         f"Date (UTC): {report['date_utc']}; commit {report['git']['commit']}; uncommitted "
         f"changes in anicov/geometry: {dirty}  ",
         f"Machine: {m['cpu']}, {m['logical_cpus']} logical CPUs, {m['platform']}, Python "
-        f"{m['python']}, numpy {m['numpy']}; load average (1, 5, 15 min) at start "
+        f"{m['python']}, numpy {m['versions']['numpy']}; load average (1, 5, 15 min) at start "
         f"{' / '.join(f'{x:.2f}' for x in m['load_start'])}, at end "
         f"{' / '.join(f'{x:.2f}' for x in m['load_end'])}; fastest numpy call (2-element "
         f"add) {m['numpy_call_us_start']:.2f} us at start, {m['numpy_call_us_end']:.2f} us "
@@ -430,7 +416,8 @@ def main(argv: list[str] | None = None) -> int:
                         *(sys.argv[1:] if argv is None else argv)])
     before = module_at(args.before, "anicov/geometry/general.py") if args.before else None
     load_start, calibration_start = load_average(), calibration_us()
-    print(f"machine: {machine_info()['cpu']}, load average {load_start}, fastest numpy call "
+    machine = machine_info(("numpy", "scipy"))
+    print(f"machine: {machine['cpu']}, load average {load_start}, fastest numpy call "
           f"{calibration_start:.2f} us", flush=True)
     scenarios = []
     for spec in args.scenarios:
@@ -444,7 +431,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": command,
         "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "git": git_state(),
-        "machine": {**machine_info(), "load_start": load_start, "load_end": load_average(),
+        "machine": {**machine, "load_start": load_start, "load_end": load_average(),
                     "numpy_call_us_start": calibration_start,
                     "numpy_call_us_end": calibration_us()},
         "settings": {"seed": args.seed, "repeats": args.repeats, "before": args.before,

@@ -47,7 +47,6 @@ import gc
 import json
 import math
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -56,9 +55,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy
 import shapely
-from common import module_at
+from common import machine_info, module_at
 from scipy.integrate import cubature
 from scipy.spatial import cKDTree
 
@@ -420,22 +418,13 @@ def best_grid_ms(case: dict) -> float:
     return case["timing"][f"grid_{case['grid_faster']}"]["median_ms"]
 
 
-def machine_info() -> dict:
-    """Platform, CPU, library versions, BLAS and the threading/BLAS environment variables."""
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+def numerics_info() -> dict:
+    """The machine (:func:`common.machine_info` with numpy, scipy and shapely), its BLAS
+    and the threading/BLAS environment variables."""
     blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
     env_words = ("BLAS", "OMP_", "MKL", "CORETYPE", "NUM_THREADS")
     return {
-        "platform": platform.platform(), "python": platform.python_version(),
-        "cpu": cpu, "logical_cpus": os.cpu_count(),
-        "numpy": np.__version__, "scipy": scipy.__version__, "shapely": shapely.__version__,
+        **machine_info(("numpy", "scipy", "shapely")),
         "blas": {k: blas.get(k) for k in ("name", "version", "openblas configuration")},
         "environment": {k: v for k, v in sorted(os.environ.items())
                         if any(w in k for w in env_words)},
@@ -475,8 +464,8 @@ def format_report(report: dict) -> str:
         f"Date (UTC): {report['date_utc']}; commit {report['git']['commit']}; uncommitted "
         f"changes in anicov/geometry: {dirty}  ",
         f"Machine: {m['cpu']}, {m['logical_cpus']} logical CPUs, {m['platform']}, "
-        f"Python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, "
-        f"shapely {m['shapely']}  ",
+        f"Python {m['python']}, numpy {m['versions']['numpy']}, scipy "
+        f"{m['versions']['scipy']}, shapely {m['versions']['shapely']}  ",
         f"BLAS: {m['blas']['name']} {m['blas']['version']} "
         f"({m['blas']['openblas configuration']}); environment: {m['environment'] or '{}'}; "
         f"load average (1, 5, 15 min) at start {fmt_load(m['load_average_start'])}, "
@@ -559,7 +548,7 @@ def run(sizes: tuple[int, ...], *, pixels: int, repeats: int, warmup: int, n_che
         "command": command,
         "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "git": git_state(),
-        "machine": {**machine_info(), "load_average_start": load_at_start,
+        "machine": {**numerics_info(), "load_average_start": load_at_start,
                     "load_average_end": list(os.getloadavg())},
         "settings": {"sizes": list(sizes), "grid_pixels": pixels, "repeats": repeats,
                      "warmup": warmup, "n_check": n_check, "seed": seed,

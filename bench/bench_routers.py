@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import re
 import signal
 import subprocess
@@ -45,6 +44,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from common import machine_info, wait_for  # noqa: E402
 
 from anicov.study.simulate import Law, Problem, simulate  # noqa: E402
 from deploy import report, traffic  # noqa: E402
@@ -55,17 +55,6 @@ from deploy.topology import chain  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 RUN_TIMEOUT_S = 600.0
 KINDS = ("truth", "poses", "cmd", "status", "world_status", "event", "sensor")
-
-
-def machine_info() -> dict:
-    """CPU model, logical CPUs, OS, Python, load average."""
-    cpu = "unknown"
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            cpu = line.split(":", 1)[1].strip()
-            break
-    return {"cpu": cpu, "logical_cpus": os.cpu_count(), "platform": platform.platform(),
-            "python": platform.python_version(), "load_average": os.getloadavg()}
 
 
 def secured(name: str, folder: Path) -> Path:
@@ -277,14 +266,15 @@ def main(argv: list[str] | None = None) -> int:
     out_kill = work / "kill"
     popen = launch(path, out_kill, args.routers, args.time_scale)
     log = out_kill.parent / f"{out_kill.name}.txt"
-    deadline = time.monotonic() + RUN_TIMEOUT_S
-    while True:
+    def reached() -> bool:
         times = re.findall(r"\bt\s+([0-9.]+) s \|", log.read_text(errors="replace"))
-        if times and float(times[-1]) >= args.kill_at_s:
-            break
-        if popen.poll() is not None or time.monotonic() > deadline:
-            raise SystemExit(f"the kill run ended before {args.kill_at_s} s; see {log}")
-        time.sleep(0.05)  # ok: poll interval inside a deadline loop
+        return bool(times) and float(times[-1]) >= args.kill_at_s
+
+    try:
+        wait_for(reached, RUN_TIMEOUT_S, f"simulated {args.kill_at_s} s",
+                 abort=lambda: popen.poll() is not None and "the run ended")
+    except RuntimeError:
+        raise SystemExit(f"the kill run ended before {args.kill_at_s} s; see {log}") from None
     pid = int(re.search(rf"started router-{killed} \(pid (\d+)\)",
                         (out_kill / "logs" / "launcher.log").read_text())[1])
     kill_ns = time.time_ns()

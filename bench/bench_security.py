@@ -24,8 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -35,6 +33,7 @@ import time
 from pathlib import Path
 
 import zenoh
+from common import machine_info, wait_for
 
 from anicov.wire.session import make_config
 from deploy.router import free_loopback_endpoint
@@ -44,17 +43,6 @@ ROOT = Path(__file__).resolve().parents[1]
 READY_TIMEOUT_S = 60.0
 DELIVERY_TIMEOUT_S = 1.0
 PAYLOAD = b"x" * 100
-
-
-def machine_info() -> dict:
-    """CPU model, logical CPUs, OS, Python, load average."""
-    cpu = "unknown"
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            cpu = line.split(":", 1)[1].strip()
-            break
-    return {"cpu": cpu, "logical_cpus": os.cpu_count(), "platform": platform.platform(),
-            "python": platform.python_version(), "load_average": os.getloadavg()}
 
 
 def quantiles_ms(samples_s: list[float]) -> dict:
@@ -86,12 +74,12 @@ def start_router(config_file: Path | None, log: Path) -> tuple[subprocess.Popen,
         argv += ["--config", str(config_file)]
     with log.open("wb") as out:
         router = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT)
-    deadline = time.monotonic() + READY_TIMEOUT_S
-    while "router listening" not in log.read_text():
-        if router.poll() is not None or time.monotonic() > deadline:
-            router.kill()
-            raise RuntimeError(f"the router did not start:\n{log.read_text()}")
-        time.sleep(0.05)  # ok: polling a child's output within a deadline
+    try:
+        wait_for(lambda: "router listening" in log.read_text(), READY_TIMEOUT_S,
+                 "the router to listen", abort=lambda: router.poll() is not None and "it exited")
+    except RuntimeError as exc:
+        router.kill()
+        raise RuntimeError(f"the router did not start ({exc}):\n{log.read_text()}") from None
     return router, endpoint
 
 
@@ -112,11 +100,8 @@ def measure(endpoint: str, client_files: dict[str, Path] | None, opens: int,
     with zenoh.open(config("world")) as world, zenoh.open(config("agent-7")) as agent:
         world.declare_subscriber("anicov/bench/cmd/*", lambda _: arrived.set())
         publisher = agent.declare_publisher("anicov/bench/cmd/7")
-        deadline = time.monotonic() + READY_TIMEOUT_S
-        while not publisher.matching_status.matching:
-            if time.monotonic() > deadline:
-                raise RuntimeError("the publisher never saw its subscriber")
-            time.sleep(0.01)  # ok: polling a condition within a deadline
+        wait_for(lambda: publisher.matching_status.matching, READY_TIMEOUT_S,
+                 "the publisher to see its subscriber", interval_s=0.01)
         latency_s, lost = [], 0
         for _ in range(messages):
             arrived.clear()

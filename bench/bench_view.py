@@ -43,7 +43,6 @@ import json
 import logging
 import math
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -56,6 +55,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
+
+from bench.common import free_port, machine_info, wait_for  # noqa: E402
 
 SWARM = "bench-view"
 DENSITY_PER_M2 = 0.6  # bench_swarm's
@@ -316,21 +317,6 @@ def window(pids: dict[str, int], seconds: float) -> dict:
             "load_average": list(os.getloadavg()), "seconds": t1 - t0}
 
 
-def free_port() -> int:
-    import socket
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-def wait_for(predicate, timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise RuntimeError(f"timed out waiting for {what}")
-        time.sleep(0.1)
-
-
 def viewer_alone(n: int, rate_hz: float, warmup_s: float, window_s: float, log) -> dict:
     """Part 1: the viewer on N robots' synthetic traffic; its CPU with and without a client."""
     from deploy.router import open_router
@@ -401,16 +387,6 @@ def swarm_pair(n: int, log) -> dict:
             "foreign_cpu_pct": run["foreign_cpu_pct"],
             "load_average": run["load_average_window_end"]}
     return figures
-
-
-def machine() -> dict:
-    cpu = next((line.split(":", 1)[1].strip() for line in
-                Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("model name")),
-               platform.processor())
-    import importlib.metadata as meta
-    return {"cpu": cpu, "logical_cpus": os.cpu_count(), "platform": platform.platform(),
-            "python": platform.python_version(),
-            "versions": {p: meta.version(p) for p in ("foxglove-sdk", "eclipse-zenoh")}}
 
 
 def format_report(report: dict) -> str:
@@ -492,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
         return publish(args.child_publish, args.n, args.duration)
 
     command = " ".join([".venv/bin/python", "bench/bench_view.py", *(argv or sys.argv[1:])])
-    info = machine()
+    info = machine_info(("foxglove-sdk", "eclipse-zenoh"))
     print(f"machine: {info['cpu']}, {info['logical_cpus']} CPUs; load "
           f"{os.getloadavg()[0]:.2f}", flush=True)
     report = {"benchmark": "view", "command": command,

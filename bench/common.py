@@ -1,14 +1,113 @@
-"""What the benchmarks share: a module as it was at an earlier git revision."""
+"""What the benchmarks share.
+
+- :func:`machine_info`: the machine a benchmark ran on (CPU, cores, memory, platform,
+  Python, load, library versions), in every report;
+- :func:`git_state`: HEAD and the uncommitted changes of the measured code;
+- :func:`wait_for`: poll a condition until a deadline (never a fixed sleep);
+- :func:`free_port`: a loopback TCP port free right now;
+- :func:`module_at`: a module as it was at an earlier git revision.
+
+The benchmarks run as scripts from ``bench/`` (``from common import ...``); the
+``bench.swarm`` package imports this module as ``bench.common``.
+"""
 
 from __future__ import annotations
 
+import importlib.metadata
 import importlib.util
+import os
+import platform
+import re
 import subprocess
 import sys
 import tempfile
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # the benchmarks run as scripts from anywhere
+    sys.path.insert(0, str(ROOT))
+#: The libraries on the hot path whose versions a report names by default.
+VERSIONED = ("eclipse-zenoh", "numpy", "scipy", "shapely", "msgpack")
+#: What the system benchmarks measure: the code whose uncommitted changes they list.
+MEASURED = (":/agents", ":/anicov", ":/tracker", ":/sim_world", ":/deploy")
+
+
+def machine_info(packages: Sequence[str] = VERSIONED) -> dict:
+    """The machine: ``cpu`` (model name), ``logical_cpus``, ``usable_cpus`` (this
+    process's affinity), ``memory_gb``, ``platform``, ``python``, ``load_average`` (1, 5
+    and 15 min, now) and ``versions``: each of ``packages`` -> its installed version (None
+    if absent)."""
+    cpu = "unknown"
+    memory_gb = float("nan")
+    try:
+        cpu = next((line.split(":", 1)[1].strip() for line in
+                    Path("/proc/cpuinfo").read_text().splitlines()
+                    if line.startswith("model name")), platform.processor() or cpu)
+        memory_kb = re.search(r"MemTotal:\s+(\d+)", Path("/proc/meminfo").read_text())
+        memory_gb = int(memory_kb[1]) * 1024 / 1e9 if memory_kb else memory_gb
+    except OSError:
+        pass
+    versions = {}
+    for package in packages:
+        try:
+            versions[package] = importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            versions[package] = None
+    return {"cpu": cpu, "logical_cpus": os.cpu_count(),
+            "usable_cpus": len(os.sched_getaffinity(0)), "memory_gb": memory_gb,
+            "platform": platform.platform(), "python": platform.python_version(),
+            "load_average": list(os.getloadavg()), "versions": versions}
+
+
+def git_state(paths: Sequence[str] = MEASURED) -> dict:
+    """``commit`` (HEAD, short; None outside git) and ``uncommitted``: the changed files
+    under ``paths`` (git pathspecs, ``:/`` from the repository root)."""
+    def git(*args: str) -> str | None:
+        try:
+            return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
+                                  check=True).stdout
+        except (OSError, subprocess.CalledProcessError):
+            return None
+
+    commit = git("rev-parse", "--short", "HEAD")
+    status = git("status", "--porcelain", "--", *paths) or ""
+    return {"commit": commit.strip() if commit else None,
+            "uncommitted": [line[3:] for line in status.splitlines()]}
+
+
+class WaitTimeout(RuntimeError):
+    """:func:`wait_for` gave up: the deadline passed, or its ``abort`` said why."""
+
+
+def wait_for(predicate: Callable[[], Any], timeout_s: float, what: str = "a condition",
+             interval_s: float = 0.05, abort: Callable[[], Any] | None = None) -> Any:
+    """Poll ``predicate`` until it returns a truthy value (returned) or ``timeout_s`` passes.
+
+    ``abort`` (checked after each miss) returns a reason to give up early, e.g. that a
+    child exited, or a falsy value. Raises :class:`WaitTimeout` naming ``what``.
+    """
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = predicate()
+        if value:
+            return value
+        reason = abort() if abort is not None else None
+        if reason:
+            raise WaitTimeout(f"gave up waiting for {what}: {reason}")
+        if time.monotonic() >= deadline:
+            raise WaitTimeout(f"timed out after {timeout_s:g} s waiting for {what}")
+        time.sleep(interval_s)  # ok: poll interval inside a deadline loop
+
+
+def free_port() -> int:
+    """A TCP port on the loopback interface that the kernel just reported free (the
+    launcher's own probe, :func:`deploy.router.free_loopback_endpoint`)."""
+    from deploy.router import free_loopback_endpoint
+
+    return int(free_loopback_endpoint().rsplit(":", 1)[1])
 
 
 def module_at(rev: str, path: str):

@@ -8,7 +8,10 @@ a ring/FIFO channel, liveliness subscribers, queryables and ``get``) and nothing
 - :attr:`FakeSession.puts` records every ``(key, payload)`` the node put, in order;
 - :meth:`FakeSession.set_alive` makes a liveliness token appear or vanish;
 - a ``get`` collects the replies of the queryables declared on this session (its own),
-  and of :meth:`FakeSession.answer`; its channel is complete once taken empty.
+  and of :meth:`FakeSession.answer`; its channel is complete once taken empty;
+- a ring channel keeps everything delivered until it is taken, unless the session was
+  given ``ring_capacity`` (Zenoh's rings do not tell their capacity): then the ring of a
+  subscriber on key ``k`` keeps the newest ``ring_capacity(k)`` samples, as Zenoh's would.
 
 Key expressions match with Zenoh's own :meth:`zenoh.KeyExpr.intersects`.
 """
@@ -16,6 +19,7 @@ Key expressions match with Zenoh's own :meth:`zenoh.KeyExpr.intersects`.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import zenoh
@@ -69,10 +73,12 @@ class FakeSubscriber(_Declared):
     """A subscriber: a callback (called at delivery) or a channel (``try_recv``).
 
     Zenoh's ring and FIFO channels do not tell their capacity, so a fake channel keeps
-    everything delivered until it is taken.
+    everything delivered until it is taken; a ring given a ``capacity`` keeps the newest
+    ``capacity`` samples (a delivery to a full ring drops its oldest).
     """
 
-    def __init__(self, session: FakeSession, key: str, handler) -> None:
+    def __init__(self, session: FakeSession, key: str, handler,
+                 capacity: int | None = None) -> None:
         super().__init__(session, key)
         if isinstance(handler, Callback):
             self._callback = handler.callback
@@ -80,7 +86,8 @@ class FakeSubscriber(_Declared):
             self._callback = None
         else:
             self._callback = handler  # a plain function
-        self._queue: deque[FakeSample] = deque()
+        ring = isinstance(handler, RingChannel)
+        self._queue: deque[FakeSample] = deque(maxlen=capacity if ring else None)
 
     def offer(self, item: FakeSample) -> None:
         if self._callback is not None:
@@ -165,6 +172,8 @@ class FakeSession:
 
     puts: list[tuple[str, bytes]] = field(default_factory=list)
     queries: list[str] = field(default_factory=list)
+    #: Key -> the capacity of a ring channel declared on it (None: keep everything).
+    ring_capacity: Callable[[str], int | None] | None = None
     tokens: set[str] = field(default_factory=set)
     _declared: list = field(default_factory=list)
     _answers: dict[str, list[FakeReply]] = field(default_factory=dict)
@@ -177,7 +186,8 @@ class FakeSession:
         return publisher
 
     def declare_subscriber(self, key: str, handler, **_options) -> FakeSubscriber:
-        subscriber = FakeSubscriber(self, str(key), handler)
+        capacity = None if self.ring_capacity is None else self.ring_capacity(str(key))
+        subscriber = FakeSubscriber(self, str(key), handler, capacity)
         self._declared.append(subscriber)
         return subscriber
 

@@ -52,7 +52,8 @@ def test_main_writes_a_complete_report(bench, tmp_path, capsys):
     assert "Targets" in capsys.readouterr().out
 
     assert report["command"].startswith(".venv/bin/python bench/bench_partition.py")
-    assert {"cpu", "numpy", "scipy", "blas", "environment"} <= set(report["machine"])
+    assert {"cpu", "versions", "blas", "environment"} <= set(report["machine"])
+    assert {"numpy", "scipy", "shapely"} <= set(report["machine"]["versions"])
     assert [(c["n"], c["density"]) for c in report["cases"]] == [(5, "uniform"),
                                                                   (5, "gaussian")]
     for case in report["cases"]:

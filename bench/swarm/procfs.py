@@ -1,0 +1,217 @@
+"""What ``/proc`` tells of a run's processes: CPU per process and per thread, memory.
+
+Every reader takes the ``/proc`` folder as ``proc`` (a fixture tree in the tests). CPU is
+utime + stime, seconds (``/proc/PID/stat``, and ``/proc/PID/task/TID/stat`` per thread);
+memory is ``VmRSS`` / ``VmHWM`` / ``RssAnon`` of ``/proc/PID/status`` and the PSS of
+``/proc/PID/smaps_rollup`` (which shares the library pages among the processes that map
+them), MB of 1e6 bytes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+CLOCK_TICKS_PER_S = os.sysconf("SC_CLK_TCK")
+PROC = Path("/proc")
+
+
+@dataclass(frozen=True)
+class ProcStat:
+    """Of ``/proc/PID/stat``: CPU seconds so far and the thread count."""
+
+    cpu_s: float
+    threads: int
+
+
+@dataclass(frozen=True)
+class CpuSample:
+    """A process's CPU seconds so far (all threads, and by thread group) at ``t``
+    (``time.monotonic()``)."""
+
+    cpu_s: float
+    threads: dict[str, float]
+    t: float
+
+
+@dataclass(frozen=True)
+class CpuUse:
+    """CPU % of one core between two samples: the process's and by thread group."""
+
+    cpu_pct: float
+    threads_pct: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Memory:
+    """RSS, peak RSS, anonymous RSS and PSS, MB (NaN where ``/proc`` did not say)."""
+
+    rss_mb: float = math.nan
+    peak_rss_mb: float = math.nan
+    anon_mb: float = math.nan
+    pss_mb: float = math.nan
+
+
+def parse_proc_stat(text: str) -> ProcStat:
+    """``/proc/PID/stat`` (or ``.../task/TID/stat``).
+
+    The command name (field 2) is in parentheses and may hold spaces or parentheses, so
+    the fields are counted from the last ``)``.
+    """
+    rest = text[text.rindex(")") + 2:].split()
+    # rest[0] is field 3 (state): utime is field 14, stime 15, num_threads 20.
+    return ProcStat((int(rest[11]) + int(rest[12])) / CLOCK_TICKS_PER_S, int(rest[17]))
+
+
+def parse_proc_status(text: str) -> dict[str, float]:
+    """The ``Vm*`` / ``Rss*`` lines of ``/proc/PID/status``, in MB (1e6 bytes)."""
+    values = {}
+    for line in text.splitlines():
+        match = re.match(r"(Vm\w+|Rss\w+):\s+(\d+) kB", line)
+        if match:
+            values[match[1]] = int(match[2]) * 1024 / 1e6
+    return values
+
+
+def parse_smaps_rollup(text: str) -> float:
+    """PSS of ``/proc/PID/smaps_rollup``, MB (1e6 bytes); NaN if absent."""
+    match = re.search(r"^Pss:\s+(\d+) kB", text, re.MULTILINE)
+    return int(match[1]) * 1024 / 1e6 if match else math.nan
+
+
+def parse_cpu_line(text: str) -> tuple[float, float]:
+    """``(busy, total)`` CPU seconds of all CPUs from ``/proc/stat`` (busy = not idle/iowait)."""
+    for line in text.splitlines():
+        if line.startswith("cpu "):
+            ticks = [int(x) for x in line.split()[1:]]
+            total = sum(ticks[:8])  # guest times are already in user / nice
+            return (total - ticks[3] - ticks[4]) / CLOCK_TICKS_PER_S, total / CLOCK_TICKS_PER_S
+    raise ValueError("no 'cpu' line in /proc/stat")
+
+
+def classify(argv: list[str], folder: str) -> str | None:
+    """Process name of a run (``agent-3``, ``world``, ...) from its command line, or None.
+
+    Only processes whose command line names ``folder`` (the run folder) count.
+    """
+    if not any(folder in arg for arg in argv):
+        return None
+    if "--child-run" in argv:
+        return "launcher"
+    for module, name in (("sim_world", "world"), ("tracker", "tracker"),
+                         ("deploy.recorder", "recorder"), ("viewer", "view")):
+        if "-m" in argv and module in argv:
+            return name
+    if "agents" in argv and "--id" in argv:
+        return f"agent-{int(argv[argv.index('--id') + 1])}"
+    return None
+
+
+def thread_group(comm: str, pid_comm: str) -> str:
+    """Coarse thread class of an agent: ``main`` (control ticks: taking and decoding the
+    poses, deciding, publishing) or the Zenoh pool name (transport, filling the rings).
+
+    Zenoh names its runtime threads ``app-0``, ``rx-1``, ``net-0``... (digits stripped).
+    """
+    if comm == pid_comm:
+        return "main"
+    return re.sub(r"[-_]?\d+$", "", comm) or comm
+
+
+def find_processes(folder: Path, proc: Path = PROC) -> dict[str, int]:
+    """Name -> pid of the processes of the run in ``folder`` (by their command lines)."""
+    found = {}
+    for entry in proc.iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = (entry / "cmdline").read_bytes().decode(errors="replace").split("\0")
+        except OSError:
+            continue
+        name = classify([a for a in argv if a], str(folder))
+        if name is not None:
+            found[name] = int(entry.name)
+    return found
+
+
+def cpu_snapshot(pids: dict[str, int], proc: Path = PROC) -> dict[str, CpuSample]:
+    """Per process: CPU seconds so far, and per thread group of its threads."""
+    snap = {}
+    for name, pid in pids.items():
+        here = proc / str(pid)
+        try:
+            total = parse_proc_stat((here / "stat").read_text()).cpu_s
+            pid_comm = (here / "comm").read_text().strip()
+            groups: dict[str, float] = defaultdict(float)
+            for task in (here / "task").iterdir():
+                try:
+                    comm = (task / "comm").read_text().strip()
+                    cpu = parse_proc_stat((task / "stat").read_text()).cpu_s
+                except OSError:
+                    continue
+                groups[thread_group(comm, pid_comm) if task.name != str(pid) else "main"] += cpu
+        except OSError:
+            continue
+        snap[name] = CpuSample(total, dict(groups), time.monotonic())
+    return snap
+
+
+def memory_snapshot(pids: dict[str, int], proc: Path = PROC) -> dict[str, Memory]:
+    """Per process: RSS, peak RSS, anonymous RSS and PSS, MB."""
+    snap = {}
+    for name, pid in pids.items():
+        here = proc / str(pid)
+        try:
+            status = parse_proc_status((here / "status").read_text())
+        except OSError:
+            continue
+        try:
+            pss = parse_smaps_rollup((here / "smaps_rollup").read_text())
+        except OSError:
+            pss = math.nan
+        snap[name] = Memory(status.get("VmRSS", math.nan), status.get("VmHWM", math.nan),
+                            status.get("RssAnon", math.nan), pss)
+    return snap
+
+
+def cpu_percent(before: dict[str, CpuSample], after: dict[str, CpuSample]
+                ) -> dict[str, CpuUse]:
+    """CPU % of one core per process, and per thread group, between two snapshots."""
+    out = {}
+    for name, first in before.items():
+        last = after.get(name)
+        if last is None:
+            continue
+        dt = last.t - first.t
+        out[name] = CpuUse(100 * (last.cpu_s - first.cpu_s) / dt,
+                           {g: 100 * (last.threads.get(g, 0.0) - c) / dt
+                            for g, c in first.threads.items()})
+    return out
+
+
+def machine_cpu(proc: Path = PROC) -> tuple[float, float, float]:
+    """``(t, busy, total)``: now (``time.monotonic()``) and the CPU seconds of all CPUs."""
+    return (time.monotonic(), *parse_cpu_line((proc / "stat").read_text()))
+
+
+def busy_pct(before: tuple[float, float, float], after: tuple[float, float, float]) -> float:
+    """The machine's CPU use between two :func:`machine_cpu` readings, % of one core."""
+    return 100 * (after[1] - before[1]) / (after[0] - before[0])
+
+
+def wait_for_quiet(max_busy_pct: float, timeout_s: float, sample_s: float = 3.0,
+                   proc: Path = PROC) -> float:
+    """Wait until the machine's CPU use (all processes) over ``sample_s`` is below
+    ``max_busy_pct`` (% of one core), at most ``timeout_s``; returns the last sample."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        first = machine_cpu(proc)
+        time.sleep(sample_s)  # the sample itself
+        busy = busy_pct(first, machine_cpu(proc))
+        if busy < max_busy_pct or time.monotonic() >= deadline:
+            return busy
