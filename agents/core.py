@@ -323,12 +323,12 @@ class AgentCore:
         return 1.0 / self._config.control_rate_hz
 
     def _scope(self, x_m: float, y_m: float) -> frozenset[Tile]:
-        """Tiles within the listening radius of ``(x_m, y_m)``, keeping those still within
-        half a tile more.
+        """Tiles within the listening radius of ``(x_m, y_m)``, with a half-tile hold band.
 
-        The band keeps a subscription from flapping while a noisy position or radius
-        wobbles across a tile's edge. Scoping twice for the same position and radius
-        gives the same tiles, so that case returns the last ones.
+        Tiles already scoped are kept while still within half a tile more. The band keeps a
+        subscription from flapping while a noisy position or radius wobbles across a tile's
+        edge. Scoping twice for the same position and radius gives the same tiles, so that
+        case returns the last ones.
         """
         scoped_for = (x_m, y_m, self._radius_m)
         if scoped_for == self._scoped_for:
@@ -393,8 +393,10 @@ class AgentCore:
 
     def _buffered(self, cell: CellEstimate, bound: np.ndarray, view: PoseView,
                   known_radius_m: float) -> CellEstimate:
-        """``cell`` with its buffered cell (inside ``bound``, (k, 2)) and target; certified
-        only if ``known_radius_m`` also covers the buffered cell's required radius."""
+        """``cell`` with its buffered cell (inside ``bound``, (k, 2)) and target.
+
+        Certified only if ``known_radius_m`` also covers the buffered cell's required radius.
+        """
         own = view.own.xy_m
         if len(bound) == 0 or not np.all(np.isfinite(cell.centroid_m)):
             return cell  # no cell, no centroid: the agent holds as without a body
@@ -416,8 +418,7 @@ class AgentCore:
 
     def _general_cell(self, view: PoseView, known_sensors: list[Sensor | None],
                       known_radius_m: float) -> tuple[CellEstimate, float]:
-        """The general cell from the known robots whose sensor is known, and its reach
-        (metres).
+        """The general cell from the known robots whose sensor is known, and its reach (m).
 
         A robot without a known sensor within the required radius voids the certificate.
         """
@@ -489,8 +490,9 @@ def _limited(value: float, limit: float) -> float:
 
 
 def _cell_inputs(view: PoseView, sensor: Sensor, known_sensors: list | None) -> tuple:
-    """What the cell depends on, by value: own position and sensor, known robots and their
-    sensors, fresh tiles, obstacles.
+    """What the cell depends on, by value, as a tuple to compare.
+
+    That is: own position and sensor, known robots and their sensors, fresh tiles, obstacles.
 
     The fresh tiles and the own position fix the known radius; the mode is fixed by the
     config. Exact bytes compare equal floats as equal (a -0.0 would only cost a recompute).

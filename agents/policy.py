@@ -42,9 +42,11 @@ class StatusSchedule:
         self._last_flags: tuple | None = None
 
     def due(self, flags: tuple, now_s: float) -> bool:
-        """Whether to publish at ``now_s``, given the tick's ``flags`` (any comparable
-        tuple: neighbours, certified, converged, stale); if due by time, the schedule moves
-        on."""
+        """Whether to publish at ``now_s``, given the tick's ``flags``.
+
+        ``flags`` is any comparable tuple (neighbours, certified, converged, stale); a change
+        makes it due. If due by time, the schedule moves on.
+        """
         changed, self._last_flags = flags != self._last_flags, flags
         on_time = now_s >= self._next_s - self._slack_s
         if on_time:
@@ -72,8 +74,10 @@ class SensorSchedule:
         self._next_s = -math.inf
 
     def due(self, sensor: Sensor, tile: tuple[int, int], now_s: float) -> bool:
-        """Whether to publish ``sensor``, seen from ``tile``, at ``now_s``; if so the
-        schedule counts it as published."""
+        """Whether to publish ``sensor``, seen from ``tile``, at ``now_s``.
+
+        If so the schedule counts it as published.
+        """
         last = self._last
         changed = last is None or last[1] != tile or any(
             getattr(sensor, name) != getattr(last[0], name) for name in ("a", "b", "c")
@@ -96,8 +100,11 @@ class FrameGaps:
         self._newest: dict[object, int] = {}
 
     def taken(self, tile, seq: int) -> int:
-        """Record that frame ``seq`` of ``tile`` was taken; how many frames between it and
-        the newest taken before were skipped (0 for the first one, or an older frame)."""
+        """Record that frame ``seq`` of ``tile`` was taken; the number of frames skipped.
+
+        That is how many frames between it and the newest taken before were skipped (0 for
+        the first one, or an older frame).
+        """
         newest = self._newest.get(tile)
         if newest is None or seq > newest:
             self._newest[tile] = seq

@@ -121,8 +121,10 @@ class _PlainRegion:
         )
 
     def admit(self, x_m: float, y_m: float) -> tuple[float, float] | None:
-        """``(x_m, y_m)`` if it lies in Q, its projection into Q if it lies at most the
-        tolerance outside, else None (metres)."""
+        """``(x_m, y_m)`` if in Q, its projection into Q if just outside, else None (metres).
+
+        "Just outside" is at most the tolerance outside Q.
+        """
         inside = True
         for nx, ny, offset, limit in self._halfplanes:
             distance = nx * x_m + ny * y_m

@@ -34,7 +34,7 @@ _ENTRY = re.compile(r"^(\S[^:]*?) : (.+)$")
 
 
 def _markdown(text: str) -> str:
-    """reST inline markup as Markdown: ``x`` -> `x`, :class:`~a.b.C` -> `C`."""
+    """Markdown for reST inline markup in ``text``: ``x`` -> `x`, :class:`~a.b.C` -> `C`."""
     text = _ROLE.sub(lambda m: f"`{m.group(2).rsplit('.', 1)[-1] if m.group(1) else m.group(2)}`",
                      text)
     return text.replace("``", "`")
@@ -117,6 +117,11 @@ def updated(text: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Rewrite the generated part of docs/wire.md from ``argv``'s flags; the exit code.
+
+    With ``--check``, writes nothing and returns 1 if the file is out of date (0 if not);
+    otherwise writes the file if it changed and returns 0.
+    """
     parser = argparse.ArgumentParser(prog="python -m anicov.docs", description=__doc__.split(
         "\n", 1)[0])
     parser.add_argument("--check", action="store_true",

@@ -27,6 +27,11 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` (default: ``sys.argv[1:]``) and run the chosen subcommand; the exit code.
+
+    Only the chosen subcommand's module (:data:`SUBCOMMANDS`) is imported, for its flags
+    and its ``run(args)``; a ``run`` returning None counts as exit code 0.
+    """
     parser = argparse.ArgumentParser(
         prog="anicov",
         description="Voronoi coverage control with anisotropic sensors, as processes over Zenoh.")

@@ -130,8 +130,10 @@ def _sensors(scenario, ids, theta_rad) -> list[Sensor]:
 
 
 def _draw_cells(ax, scenario, method: str, resolution_m, sensors, xy_m, columns):
-    """The final cells of the robots ``columns`` (polygons if exact, else a label image);
-    their centroids (k, 2), as computed for H."""
+    """Draw the final cells of the robots ``columns``; their centroids (k, 2).
+
+    The cells are polygons if exact, else a label image; the centroids are as computed for H.
+    """
     if method == "exact":
         cells = partition(sensors[0], scenario.region, xy_m, scenario.density)
         for cell, column in zip(cells.cells, columns, strict=True):
@@ -159,15 +161,20 @@ def _draw_cells(ax, scenario, method: str, resolution_m, sensors, xy_m, columns)
 
 
 def _ellipse_level(scenario, n_alive: int) -> float:
-    """The level ``s`` of ``||q - p||_L = s`` drawn for every sensor: the largest ellipse's
-    major axis is :data:`ELLIPSE_SPAN` of ``sqrt(|Q| / n)``."""
+    """The level ``s`` of ``||q - p||_L = s`` drawn for every sensor.
+
+    The largest ellipse's major axis is :data:`ELLIPSE_SPAN` of ``sqrt(|Q| / n)``.
+    """
     widest = max(max(s.a, s.b) / s.c for s in scenario.sensors)
     return ELLIPSE_SPAN * np.sqrt(scenario.region.area / n_alive) / (2 * widest)
 
 
 def _ellipse(ax, sensor: Sensor, centre, level: float, colour, **style) -> None:
-    """The level set ``||q - centre||_L = level``: semi-axes ``level a / c`` along the
-    sensor's orientation and ``level b / c`` across it."""
+    """Draw the level set ``||q - centre||_L = level`` of ``sensor``, an ellipse.
+
+    Its semi-axes are ``level a / c`` along the sensor's orientation and ``level b / c``
+    across it.
+    """
     ax.add_patch(Ellipse(centre, 2 * level * sensor.a / sensor.c,
                          2 * level * sensor.b / sensor.c, angle=np.degrees(sensor.theta),
                          fill=False, edgecolor=colour, zorder=4, **style))

@@ -1,6 +1,6 @@
-"""The live progress line of ``anicov run``.
+r"""The live progress line of ``anicov run``.
 
-On a terminal it is one line redrawn in place (``\\r`` and erase-to-end-of-line) a few
+On a terminal it is one line redrawn in place (``\r`` and erase-to-end-of-line) a few
 times a second; otherwise, or with ``--no-progress``, it is a plain line every few wall
 seconds, fit for a log file or CI. Announcements (events, and log records through
 :class:`AnnounceHandler`) are printed on a line of their own without breaking the live
@@ -115,7 +115,8 @@ class AnnounceHandler(logging.Handler):
         self._progress = progress
 
     def emit(self, record: logging.LogRecord) -> None:
+        """Announce the formatted ``record`` on its own line; failures go to :meth:`handleError`."""
         try:
             self._progress.announce(self.format(record))
-        except Exception:  # noqa: BLE001 - logging must never raise
+        except Exception:  # logging must never raise
             self.handleError(record)

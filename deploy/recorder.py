@@ -84,7 +84,7 @@ def message_kind(payload: bytes) -> str:
     """The ``kind`` field of a msgpack wire message, or ``"invalid"``."""
     try:
         body = msgpack.unpackb(payload, raw=False)
-    except Exception:  # noqa: BLE001 - any corrupt payload is just "invalid"
+    except Exception:  # any corrupt payload is just "invalid"
         return INVALID_KIND
     kind = body.get("kind") if isinstance(body, dict) else None
     return kind if isinstance(kind, str) and kind else INVALID_KIND

@@ -136,9 +136,11 @@ def sensor_orientations(recording: Recording) -> np.ndarray:
 
 
 def cells_method(recording: Recording, theta_rad: np.ndarray | None = None) -> str:
-    """``"exact"`` if every robot has the scenario's one sensor and it never turned (the
-    orientations ``theta_rad`` (..., n), default :func:`sensor_orientations`, all equal its
-    ``theta`` modulo pi), else ``"quadtree"``."""
+    """``"exact"`` if every robot has the scenario's one sensor, never turned; else ``"quadtree"``.
+
+    "Never turned": the orientations ``theta_rad`` (..., n), default
+    :func:`sensor_orientations`, all equal its ``theta`` modulo pi.
+    """
     scenario = recording.scenario
     if scenario.general_cells:
         return QUADTREE
@@ -148,15 +150,19 @@ def cells_method(recording: Recording, theta_rad: np.ndarray | None = None) -> s
 
 
 def quadtree_samples(n_robots: int) -> int:
-    """Evenly spaced frames for H with general cells: :data:`QUADTREE_CELL_BUDGET` cells,
-    within :data:`QUADTREE_SAMPLES`."""
+    """How many evenly spaced frames to compute H at with general cells.
+
+    As many as make :data:`QUADTREE_CELL_BUDGET` cells, within :data:`QUADTREE_SAMPLES`.
+    """
     low, high = QUADTREE_SAMPLES
     return int(np.clip(QUADTREE_CELL_BUDGET // max(1, n_robots), low, high))
 
 
 def actual_sensors(recording: Recording, alive: np.ndarray, theta_rad: np.ndarray) -> list[Sensor]:
-    """The sensors of the robots ``alive`` (n,): the scenario's ``a, b, c`` turned to the
-    orientations ``theta_rad`` (n,)."""
+    """The sensors of the robots ``alive`` (n,), turned to the orientations ``theta_rad`` (n,).
+
+    Each is the scenario's ``a, b, c`` for that robot, at its orientation.
+    """
     sensors = recording.scenario.sensors
     return [Sensor(s.a, s.b, s.c, float(theta)) for s, theta in
             ((sensors[int(r)], theta_rad[c]) for c, r in enumerate(recording.truth.ids)
@@ -165,10 +171,12 @@ def actual_sensors(recording: Recording, alive: np.ndarray, theta_rad: np.ndarra
 
 def frame_cells(recording: Recording, method: str, xy_m: np.ndarray, alive: np.ndarray,
                 theta_rad: np.ndarray) -> Partition | GeneralPartition | None:
-    """The partition of the robots ``alive`` (n,) at positions ``xy_m`` (n, 2) with sensor
-    orientations ``theta_rad`` (n,) by ``method``; None when it is undefined: nobody
-    alive, or two robots on one point (bodies pressed into the same corner of Q), which
-    has no Voronoi partition."""
+    """The partition of the robots ``alive`` (n,) by ``method``; None when it is undefined.
+
+    The robots are at positions ``xy_m`` (n, 2) with sensor orientations ``theta_rad`` (n,).
+    It is undefined with nobody alive, or two robots on one point (bodies pressed into the
+    same corner of Q), which has no Voronoi partition.
+    """
     scenario = recording.scenario
     if not np.any(alive):
         return None
@@ -184,9 +192,11 @@ def frame_cells(recording: Recording, method: str, xy_m: np.ndarray, alive: np.n
 
 def coverage_cost(recording: Recording, xy_m: np.ndarray, alive: np.ndarray,
                   theta_rad: np.ndarray | None = None) -> float:
-    """``H`` of the robots ``alive`` (n,) at positions ``xy_m`` (n, 2), sensor orientations
-    ``theta_rad`` (n,) (default: the scenario's), by :func:`cells_method`; nan when it is
-    undefined (:func:`frame_cells`)."""
+    """``H`` of the robots ``alive`` (n,) at positions ``xy_m`` (n, 2); nan when undefined.
+
+    With sensor orientations ``theta_rad`` (n,) (default: the scenario's), by
+    :func:`cells_method`; undefined as in :func:`frame_cells`.
+    """
     if theta_rad is None:
         theta_rad = np.array([recording.scenario.sensors[int(r)].theta
                               for r in recording.truth.ids])
@@ -262,14 +272,14 @@ def settling_time_s(sim_s: np.ndarray, cost: np.ndarray, final: float) -> float:
 
 def failure_window(recording: Recording, event_ns: int, robot: int,
                    stop_ns: int) -> tuple[int, int]:
-    """The receive-time window ``(start_ns, end_ns]`` of a failure of ``robot`` announced
-    at ``event_ns``.
+    """The receive-time window ``(start_ns, end_ns]`` of a failure of ``robot``.
 
-    It starts at the failure: the event, or the robot's liveliness token vanishing if the
-    recorder saw that first (a process killed from outside is announced only once the
-    launcher notices its exit). It ends when the robot is back (a ``restart`` or
-    ``respawn`` event for it, or its token again) or at ``stop_ns``; not at the next
-    event, which may be another robot's failure a few milliseconds later.
+    The failure is the one announced at ``event_ns``. The window starts at the failure: the
+    event, or the robot's liveliness token vanishing if the recorder saw that first (a
+    process killed from outside is announced only once the launcher notices its exit). It
+    ends when the robot is back (a ``restart`` or ``respawn`` event for it, or its token
+    again) or at ``stop_ns``; not at the next event, which may be another robot's failure
+    a few milliseconds later.
     """
     vanished = None
     for log_ns, who, alive in recording.liveliness:
@@ -286,8 +296,10 @@ def failure_window(recording: Recording, event_ns: int, robot: int,
 
 
 def _downs(recording: Recording) -> dict[int, list[tuple[int, bool]]]:
-    """Each robot's known changes, in receive order: ``(log_ns, alive)`` from its
-    liveliness token and its failure events (``alive`` False)."""
+    """Each robot's known changes, in receive order: ``(log_ns, alive)``.
+
+    They come from its liveliness token and its failure events (``alive`` False).
+    """
     changes: dict[int, list[tuple[int, bool]]] = {}
     for log_ns, robot, alive in recording.liveliness:
         changes.setdefault(robot, []).append((log_ns, alive))
@@ -299,9 +311,10 @@ def _downs(recording: Recording) -> dict[int, list[tuple[int, bool]]]:
 
 def detection_s(recording: Recording, event_ns: int, robot: int,
                 stop_ns: int) -> float | None:
-    """Wall seconds from a failure of ``robot`` (announced at ``event_ns``) until every
-    survivor that had it as a neighbour had dropped it for good; None if one never did
-    (or none had it).
+    """Wall seconds from a failure of ``robot`` until every survivor had dropped it for good.
+
+    The failure is the one announced at ``event_ns``; only the survivors that had it as a
+    neighbour count. None if one never did (or none had it).
 
     The window is :func:`failure_window`. A survivor is a robot alive at the failure; one
     that fails itself before dropping ``robot`` is no survivor (several robots killed at
@@ -347,8 +360,10 @@ def detection_s(recording: Recording, event_ns: int, robot: int,
 
 
 def _alive_at(history: list[tuple[int, bool]], log_ns: int) -> bool:
-    """Whether the last change at or before ``log_ns`` left the robot alive (True if none:
-    every robot counts from the start)."""
+    """Whether the last change at or before ``log_ns`` left the robot alive.
+
+    True if there is none: every robot counts from the start.
+    """
     state = True
     for t, alive in history:
         if t > log_ns:

@@ -95,8 +95,11 @@ def parse_log(text: str) -> Iterator[Put]:
 
 
 def kind_of(key: str, swarm: str) -> str:
-    """The message kind of a key of ``swarm``: ``truth``, ``poses``, ``cmd``, ``status``,
-    ``sensor``, ``event``, ``world_status``, ...; ``other`` outside the swarm."""
+    """The message kind of a key of ``swarm``; ``other`` outside the swarm.
+
+    A kind is ``truth``, ``poses``, ``cmd``, ``status``, ``sensor``, ``event``,
+    ``world_status``, ...
+    """
     prefix = f"anicov/{swarm}/"
     if not key.startswith(prefix):
         return "other"

@@ -87,6 +87,7 @@ class BufferedCell:
 
     @property
     def empty(self) -> bool:
+        """Whether ``K_i`` is empty (:attr:`polygon` has no vertex)."""
         return len(self.polygon) == 0
 
 
@@ -149,8 +150,11 @@ def buffered_cell(region: ConvexRegion, own, others, radius_m: float, obstacles=
 
 
 def contains(polygon: Vertices, point, tol: float = 0.0) -> bool:
-    """Whether ``point`` lies in the counter-clockwise convex ``polygon`` (list of (x, y)),
-    allowing ``tol`` (length) outside each edge."""
+    """Whether ``point`` lies in the counter-clockwise convex ``polygon``, within ``tol``.
+
+    ``polygon`` is a list of (x, y); ``tol`` (a length) is allowed outside each edge. Fewer
+    than 3 vertices contain nothing.
+    """
     px, py = float(point[0]), float(point[1])
     count = len(polygon)
     if count < 3:
@@ -167,8 +171,10 @@ def contains(polygon: Vertices, point, tol: float = 0.0) -> bool:
 
 
 def project_in_metric(polygon, point, sensor: Sensor | None = None) -> np.ndarray:
-    """The point of the convex ``polygon`` (k, 2) nearest to ``point`` (2,) in the metric
-    ``||.||_L`` of ``sensor`` (Euclidean if None); ``point`` itself if it lies inside.
+    """The point of the convex ``polygon`` (k, 2) nearest to ``point`` (2,) in ``||.||_L``.
+
+    The metric ``||.||_L`` is that of ``sensor`` (Euclidean if None); the result is
+    ``point`` itself if it lies inside.
 
     In solution space ``z = F q`` the metric is Euclidean and the polygon stays convex, so
     the projection is the Euclidean one there, mapped back. ``ValueError`` for an empty

@@ -39,7 +39,7 @@ class UniformDensity:
             raise ValueError(f"density.value: expected a finite number > 0, got {self.value!r}")
 
     def __call__(self, points) -> np.ndarray:
-        """phi at points (..., 2) -> (...)."""
+        """The density phi at ``points`` (..., 2), shape (...)."""
         return np.full(np.shape(points)[:-1], float(self.value))
 
     def moments(self, soup: PolygonSoup, origins: np.ndarray | None = None) -> Moments:
@@ -48,6 +48,7 @@ class UniformDensity:
 
     @property
     def max_value(self) -> float:
+        """The largest value of phi: its value everywhere."""
         return float(self.value)
 
     @property
@@ -114,7 +115,7 @@ class GaussianMixture:
             raise ValueError("density: base and every weight are 0, so phi is 0 everywhere")
 
     def __call__(self, points) -> np.ndarray:
-        """phi at points (..., 2) -> (...)."""
+        """The density phi at ``points`` (..., 2), shape (...)."""
         points = np.asarray(points, dtype=float)
         value = np.full(points.shape[:-1], self.base)
         for bump in self.bumps:
@@ -133,6 +134,7 @@ class GaussianMixture:
 
     @property
     def max_value(self) -> float:
+        """An upper bound on phi: ``base + sum_k w_k`` (the maximum, with at most one bump)."""
         return self.base + sum(b.weight for b in self.bumps)
 
     @property

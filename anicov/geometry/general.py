@@ -291,8 +291,10 @@ _TIE = 1e-9
 
 
 def _descendants(depth: int) -> np.ndarray:
-    """Centres of a box's 4^depth descendants ``depth`` levels down, row by row from the
-    lower left, in units of their half side: shape (4^depth, 2)."""
+    """Centres of a box's 4^depth descendants ``depth`` levels down: shape (4^depth, 2).
+
+    Row by row from the lower left, in units of their half side.
+    """
     k = 2**depth
     steps = 2.0 * np.arange(k) - (k - 1)
     return np.column_stack([np.tile(steps, k), np.repeat(steps, k)])
@@ -540,10 +542,13 @@ def _cut_leaves(tree: _Quadtree) -> _Pieces:
 
 
 def _cut_again(px, py, emitted, rows, box, value, gx, gy, half, active, bounding):
-    """The boxes ``rows`` with more than one cut: the rest of their cuts, round by round
-    (a box without a j-th cut gets the line ``1 >= 0``, which keeps everything), and which
-    of their constraints bound their final pieces (two distinct vertices on the line).
-    Returns the slots of every box; fills ``bounding`` in place."""
+    """The rest of the cuts of the boxes ``rows``, which have more than one cut.
+
+    Cuts them round by round (a box without a j-th cut gets the line ``1 >= 0``, which
+    keeps everything), and finds which of their constraints bound their final pieces (two
+    distinct vertices on the line). Returns the slots of every box; fills ``bounding`` in
+    place.
+    """
     first = np.searchsorted(box, rows)  # the pairs are sorted by box
     cuts = np.searchsorted(box, rows, side="right") - first  # (>= 2)
     mx, my, me = px.take(rows, axis=0), py.take(rows, axis=0), emitted.take(rows, axis=0)
@@ -580,8 +585,11 @@ def _cut_again(px, py, emitted, rows, box, value, gx, gy, half, active, bounding
 
 def _cut_slots(x: np.ndarray, y: np.ndarray, emitted: np.ndarray, value: np.ndarray,
                gx: np.ndarray, gy: np.ndarray):
-    """Polygons in slots (u, W) cut by the half-planes ``value + gx x + gy y >= 0`` (u,):
-    the new slots (u, 2 W), x, y and mask. A polygon of fewer than 3 vertices is nothing."""
+    """Polygons in slots (u, W) cut by the half-planes ``value + gx x + gy y >= 0`` (u,).
+
+    Returns the new slots (u, 2 W): x, y and mask. A polygon of fewer than 3 vertices is
+    nothing.
+    """
     count = _counts(emitted)
     emitted = emitted & (count >= 3)[:, None]
     u, w = x.shape
@@ -618,14 +626,20 @@ def _compacted(x: np.ndarray, y: np.ndarray, emitted: np.ndarray):
 
 
 def _counts(emitted: np.ndarray) -> np.ndarray:
-    """Vertices per row of slots (u, W), as int8 (W < 128): a product with ones, which is
-    several times faster than a boolean sum along the short axis."""
+    """Vertices per row of slots (u, W), as int8 (W < 128).
+
+    A product with ones, which is several times faster than a boolean sum along the short
+    axis.
+    """
     return emitted.view(np.int8) @ np.ones(emitted.shape[1], dtype=np.int8)
 
 
 def _last_slots(emitted: np.ndarray) -> np.ndarray:
-    """For each slot (u, W), the flat index of the last slot at or before it (cyclically)
-    that holds a vertex; a row with none is its first slot repeated (one point: no edge)."""
+    """For each slot (u, W), the flat index of the last slot at or before it that holds a vertex.
+
+    Cyclically: the slots before a row's first vertex get its last one. A row with none is
+    its first slot repeated (one point: no edge).
+    """
     u, w = emitted.shape
     slots = np.where(emitted, np.arange(w), -1)
     np.maximum.accumulate(slots, axis=1, out=slots)
@@ -645,9 +659,11 @@ _NEXT_OF = _NextIndex()
 
 
 def _green(x: np.ndarray, y: np.ndarray, emitted: np.ndarray) -> np.ndarray:
-    """Unit-density moments (6,) of the polygons in slots ``x, y, emitted`` (u, W): mass,
-    first (x, y) and second (xx, xy, yy) moments, by Green's theorem over their edges (the
-    terms of :func:`~anicov.geometry.moments.edge_terms`, summed)."""
+    """Unit-density moments (6,) of the polygons in slots ``x, y, emitted`` (u, W).
+
+    Mass, first (x, y) and second (xx, xy, yy) moments, by Green's theorem over their edges
+    (the terms of :func:`~anicov.geometry.moments.edge_terms`, summed).
+    """
     last = _last_slots(emitted)
     x0, y0 = x.ravel().take(last), y.ravel().take(last)
     ring = _NEXT_OF[x.shape[1]]

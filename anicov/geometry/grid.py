@@ -66,6 +66,7 @@ class GridPartition:
 
     @property
     def total_cost(self) -> float:
+        """The coverage cost summed over the agents: ``sum(cost)``."""
         return float(np.sum(self.cost))
 
 

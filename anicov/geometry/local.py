@@ -141,8 +141,9 @@ def _moments_about_own(density: Density, own: np.ndarray, cell: np.ndarray,
 
 def _bisector_neighbours(cell_z: Vertices, reach_sq: float,
                          known_z: np.ndarray) -> np.ndarray:
-    """Indices of the rows of ``known_z`` (m, 2) with two vertices of ``cell_z`` on their
-    bisector; solution space relative to ``z_i``, ``reach_sq = R_i^2``.
+    """Indices of the rows of ``known_z`` (m, 2) with two vertices of ``cell_z`` on their bisector.
+
+    In solution space relative to ``z_i``; ``reach_sq = R_i^2``.
 
     For a vertex u and ``n = z_j - z_i``, ``|u - n|^2 - |u|^2 = |n|^2 - 2 u . n`` must be
     within the tolerance of 0. That is at least ``|n| (|n| - 2 R_i)``, above the

@@ -54,6 +54,7 @@ class PolygonSoup:
 
     @property
     def count(self) -> int:
+        """The number of polygons, n."""
         return len(self.sizes)
 
     @cached_property
@@ -142,6 +143,7 @@ class Moments:
                        self.second + other.second)
 
     def scaled(self, factor: float) -> Moments:
+        """The moments of ``factor`` times the density: every moment times ``factor``."""
         return Moments(factor * self.mass, factor * self.first, factor * self.second)
 
     def centroids(self) -> np.ndarray:

@@ -63,9 +63,10 @@ def orientation_gradient(sensor: Sensor, second: np.ndarray) -> float:
 
 
 def optimal_orientation(sensor: Sensor, second: np.ndarray) -> float:
-    """``theta*`` minimising ``trace(L(theta) M)``, radians, the representative modulo pi
-    nearest the sensor's own orientation (the sensor keeps it if ``a == b`` or M is
-    isotropic).
+    """``theta*`` minimising ``trace(L(theta) M)``, radians.
+
+    The representative modulo pi nearest the sensor's own orientation (the sensor keeps it
+    if ``a == b`` or M is isotropic).
 
     Parameters
     ----------

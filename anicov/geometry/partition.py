@@ -138,8 +138,11 @@ def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
 
 def _replaced(soup: PolygonSoup, which: np.ndarray, vertices: np.ndarray,
               sizes: np.ndarray) -> PolygonSoup:
-    """``soup`` with its polygons ``which`` (ascending indices) replaced by the polygons of
-    ``vertices`` (V, 2) with ``sizes``, one after another in that order."""
+    """``soup`` with its polygons ``which`` (ascending indices) replaced by new polygons.
+
+    The new polygons are those of ``vertices`` (V, 2) with ``sizes``, one after another in
+    the order of ``which``.
+    """
     all_sizes = soup.sizes.copy()
     all_sizes[which] = sizes
     kept = np.ones(soup.count, dtype=bool)

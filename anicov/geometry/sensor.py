@@ -46,26 +46,26 @@ class Sensor:
                 )
 
     @cached_property
-    def F(self) -> np.ndarray:  # noqa: N802 - the paper's name
+    def F(self) -> np.ndarray:  # the paper's name
         """Transformation to solution space, shape (2, 2): ``z = F p``."""
         cos, sin = math.cos(self.theta), math.sin(self.theta)
         rotation = np.array([[cos, sin], [-sin, cos]])
         return np.diag([self.c / self.a, self.c / self.b]) @ rotation
 
     @cached_property
-    def F_inv(self) -> np.ndarray:  # noqa: N802
+    def F_inv(self) -> np.ndarray:
         """Inverse of :attr:`F`, shape (2, 2), computed in closed form."""
         cos, sin = math.cos(self.theta), math.sin(self.theta)
         rotation_t = np.array([[cos, -sin], [sin, cos]])
         return rotation_t @ np.diag([self.a / self.c, self.b / self.c])
 
     @cached_property
-    def L(self) -> np.ndarray:  # noqa: N802
+    def L(self) -> np.ndarray:
         """The metric ``L = F^T F``, shape (2, 2), symmetric positive definite."""
         return self.F.T @ self.F
 
     @property
-    def det_F(self) -> float:  # noqa: N802
+    def det_F(self) -> float:
         """``|det F| = c^2 / (a b)``: solution-space area per physical area."""
         return self.c * self.c / (self.a * self.b)
 

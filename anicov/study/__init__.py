@@ -1,5 +1,6 @@
-"""Centralized numerical studies of the paper's Section 5, and beyond it orientation as a
-control variable (Remark 4) with heterogeneous sensors (``anicov study``).
+"""Centralized numerical studies (``anicov study``): the paper's Section 5, and beyond it.
+
+Beyond Section 5: orientation as a control variable (Remark 4) with heterogeneous sensors.
 
 - :mod:`~anicov.study.config`: study TOML files, loaded and validated.
 - :mod:`~anicov.study.simulate`: the pure simulation (positions and orientations in,

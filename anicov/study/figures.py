@@ -1,5 +1,6 @@
-"""The paper's Figs. 6-11, and the orientation comparison's figures, from a
-:class:`~anicov.study.runner.StudyResult`.
+"""The paper's Figs. 6-11, and the orientation comparison's figures, from a study's result.
+
+The result is a :class:`~anicov.study.runner.StudyResult`.
 
 Figures are :class:`matplotlib.figure.Figure` objects saved to PNG, never pyplot's: no
 backend to choose at import, no global state, nothing to close.
@@ -143,7 +144,7 @@ def _level_sets(record: StudyRun, positions: np.ndarray, sensors=None, fill: flo
 
 
 def _density_image(record: StudyRun, to_physical=None, samples: int = 160):
-    """phi over the view's bounding box (None for a uniform density)."""
+    """The density phi over the view's bounding box (None for a uniform density)."""
     problem = record.problem
     if isinstance(problem.density, UniformDensity):
         return None
@@ -198,7 +199,7 @@ def solution_view(record: StudyRun) -> SpatialView:
     problem = record.problem
     if not (problem.exact and record.run.method == "exact"):
         raise ValueError("solution space exists only when all agents share one sensor")
-    F = problem.sensor.F  # noqa: N806
+    F = problem.sensor.F
     cells, _ = _partition_at(record, record.run.final_positions)
     z = record.run.positions @ F.T
     return SpatialView(problem.region.vertices @ F.T, [c @ F.T for c in cells], None, z, [],
@@ -521,7 +522,7 @@ _RUN_STYLE = {"fixed": ("tab:blue", "-"), "common": ("tab:green", "--"),
 
 
 def _pi_ticks(ax, values: np.ndarray) -> None:
-    """y ticks at multiples of pi/4 covering ``values``, labelled as fractions of pi."""
+    """Set y ticks at multiples of pi/4 covering ``values``, labelled as fractions of pi."""
     lo = math.floor(float(np.min(values)) / (math.pi / 4) - 0.1)
     hi = math.ceil(float(np.max(values)) / (math.pi / 4) + 0.1)
     ticks = np.arange(lo, hi + 1) * (math.pi / 4)
@@ -533,8 +534,10 @@ def _pi_ticks(ax, values: np.ndarray) -> None:
 
 
 def plot_orientation_cost(result: StudyResult, path: Path) -> Path:
-    """H(k) with orientations fixed, at the best common orientation and optimised (top);
-    every agent's orientation along the optimised run (bottom)."""
+    """H(k) with orientations fixed, at the best common orientation and optimised, to a PNG.
+
+    H(k) is on top; every agent's orientation along the optimised run is at the bottom.
+    """
     runs = _comparison_runs(result)
     optimised = runs[-1]
     fig = Figure(figsize=(7.5, 7))

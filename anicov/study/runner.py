@@ -67,6 +67,7 @@ class StudyRun:
 
     @property
     def n(self) -> int:
+        """The number of agents of the run."""
         return self.run.n
 
 
@@ -80,13 +81,16 @@ class StudyResult:
 
     @property
     def anisotropic(self) -> list[StudyRun]:
+        """The ``anisotropic`` runs, in sweep order."""
         return [r for r in self.runs if r.label == "anisotropic"]
 
     @property
     def isotropic(self) -> list[StudyRun]:
+        """The ``isotropic`` comparison runs, in sweep order."""
         return [r for r in self.runs if r.label == "isotropic"]
 
     def labelled(self, label: str) -> list[StudyRun]:
+        """The runs labelled ``label`` (see :class:`StudyRun`), in their order."""
         return [r for r in self.runs if r.label == label]
 
     @property
@@ -216,8 +220,9 @@ def run_document(record: StudyRun) -> dict:
 
 
 def comparison_document(result: StudyResult) -> dict | None:
-    """The orientation comparison's verdict: every final H, the best common orientation
-    and the best run (None without a comparison).
+    """The orientation comparison's verdict (None without a comparison).
+
+    The verdict gives every final H, the best common orientation and the best run.
 
     ``best_is_certain`` says whether the best run's final H plus its stated bound is below
     every other run's final H minus its own bound.

@@ -72,6 +72,7 @@ class Snapshot:
 
     @property
     def total_cost(self) -> float:
+        """The coverage cost H: the agents' costs summed."""
         return float(np.sum(self.cost))
 
     @property
@@ -244,6 +245,7 @@ class Law:
 
     @property
     def optimises(self) -> bool:
+        """Whether the law turns the sensors (orientation ``optimise``)."""
         return self.orientation == "optimise"
 
     @property
@@ -310,10 +312,12 @@ class Run:
 
     @property
     def steps(self) -> int:
+        """The number of steps the run took (one fewer than the configurations)."""
         return len(self.costs) - 1
 
     @property
     def n(self) -> int:
+        """The number of agents."""
         return self.positions.shape[1]
 
     @property
@@ -323,26 +327,31 @@ class Run:
 
     @property
     def initial_positions(self) -> np.ndarray:
+        """The start's positions, shape (n, 2)."""
         return self.positions[0]
 
     @property
     def final_positions(self) -> np.ndarray:
+        """The positions after the last step, shape (n, 2)."""
         return self.positions[-1]
 
     @property
     def initial_orientations(self) -> np.ndarray:
+        """The start's orientations, shape (n,), radians (the sensors' if none recorded)."""
         if self.orientations is not None:
             return self.orientations[0]
         return np.array([s.theta for s in self.sensors])
 
     @property
     def final_orientations(self) -> np.ndarray:
+        """The final orientations, shape (n,), radians (the sensors' if none recorded)."""
         if self.orientations is not None:
             return self.orientations[-1]
         return np.array([s.theta for s in self.sensors])
 
     @property
     def final_cost(self) -> float:
+        """H at the final configuration: the last of :attr:`costs`."""
         return float(self.costs[-1])
 
     @property

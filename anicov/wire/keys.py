@@ -50,8 +50,10 @@ def pose_wildcard(swarm: str) -> str:
 
 
 def sensor_key(swarm: str, tx: int, ty: int, robot: int) -> str:
-    """``anicov/{swarm}/sensor/{tx}/{ty}/{robot}``: :class:`SensorState` of agent ``robot``,
-    published on the tile ``(tx, ty)`` of the robot's current position."""
+    """``anicov/{swarm}/sensor/{tx}/{ty}/{robot}``: :class:`SensorState` of agent ``robot``.
+
+    Published on the tile ``(tx, ty)`` of the robot's current position.
+    """
     return _key(
         swarm,
         "sensor",
@@ -112,9 +114,11 @@ _SESSION = re.compile(r"[0-9a-f]{1,32}")
 
 
 def claim_key(swarm: str, robot: int, session: str) -> str:
-    """``anicov/{swarm}/claim/{robot}/{session}``: liveliness token of a process that
-    starts as agent ``robot``, ``session`` its Zenoh session id (lowercase hex): the
-    duplicate-id check (``agents.node.claim_robot``)."""
+    """``anicov/{swarm}/claim/{robot}/{session}``: a claim token for robot id ``robot``.
+
+    The liveliness token of a process that starts as agent ``robot``, ``session`` its Zenoh
+    session id (lowercase hex): the duplicate-id check (``agents.node.claim_robot``).
+    """
     if not isinstance(session, str) or not _SESSION.fullmatch(session):
         raise ValueError(f"session: expected 1-32 lowercase hex digits, got {session!r}")
     return _key(swarm, "claim", _index(robot, "robot", MAX_ROBOT_ID), session)
@@ -126,8 +130,10 @@ def claim_wildcard(swarm: str, robot: int) -> str:
 
 
 def session_of_claim(key: str, swarm: str, robot: int) -> str:
-    """The session id in a ``claim_key(swarm, robot, session)`` key; :class:`WireError`
-    of kind ``"bad_key"`` for any other key."""
+    """The session id in a ``claim_key(swarm, robot, session)`` key.
+
+    :class:`WireError` of kind ``"bad_key"`` for any other key.
+    """
     robot_chunk, session = _chunks(key, swarm, "claim", 2)
     if robot_chunk != str(robot) or not _SESSION.fullmatch(session):
         raise WireError(f"key {key!r}: not a claim of robot {robot}", kind="bad_key")

@@ -48,7 +48,7 @@ _set = object.__setattr__  # (message, name, value): store a validated field of 
 
 
 def _array_to_wire(value: Any) -> list:
-    """msgpack's hook for the values it cannot write itself: the numpy array fields."""
+    """The msgpack hook for the values it cannot write itself: the numpy array fields."""
     if isinstance(value, np.ndarray):
         return value.tolist()
     raise TypeError(f"cannot encode {type(value).__name__}")
@@ -159,8 +159,9 @@ _POSE_FLOATS = ("x_m", "y_m", "theta_rad")
 
 
 def _poses(message: Any, optional: tuple[str, ...] = ()) -> None:
-    """Validate the ``ids, x_m, y_m, theta_rad`` columns shared by truth and pose frames,
-    and the ``optional`` float columns of the message that are not ``None``.
+    """Validate the ``ids, x_m, y_m, theta_rad`` columns shared by truth and pose frames.
+
+    Also the ``optional`` float columns of the message that are not ``None``.
 
     The float columns are views of one read-only array (one allocation for all of them).
     """

@@ -1,5 +1,6 @@
-"""How each message of the wire contract travels: congestion control, priority, express,
-reliability (the table and the measurements behind it: ``docs/wire.md#quality-of-service``).
+"""How each wire message travels: congestion control, priority, express, reliability.
+
+The table and the measurements behind it: ``docs/wire.md#quality-of-service``.
 
 Every publisher of a wire key is declared with the options of its kind here
 (``session.declare_publisher(key, **QOS["poses"].publisher())``; ``session.put(key,

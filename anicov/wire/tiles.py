@@ -122,8 +122,11 @@ def tiles_within(center_xy, radius_m: float, grid: TileGrid) -> list[tuple[int, 
 
 
 def _gaps(c: float, radius: float, origin: float, size: float, n: int) -> list[tuple[int, float]]:
-    """Along one axis: ``(index, distance from c to the tile's extent)`` for the tiles the
-    interval ``[c - radius, c + radius]`` reaches, edge tiles extended outwards."""
+    """Along one axis: ``(index, distance from c to the tile's extent)`` for the tiles reached.
+
+    The tiles are those the interval ``[c - radius, c + radius]`` reaches, edge tiles
+    extended outwards.
+    """
     lo = min(max(math.floor((c - radius - origin) / size), 0), n - 1)
     hi = min(max(math.floor((c + radius - origin) / size), 0), n - 1)
     result = []
