@@ -457,8 +457,10 @@ def _orientation(source: Mapping, general: bool, mount: Mount) -> OrientationCon
         source.get("orientation_law", "discrete"), "orientation_law", choices=ORIENTATION_LAWS
     )
     if mode != "fixed" and not general:
-        raise InputError(f"orientation: {mode!r} needs cells = 'general' (the exact cells "
-                         "assume every sensor equal and fixed)")
+        raise InputError(
+            f"orientation: {mode!r} needs cells = 'general' (the exact cells "
+            "assume every sensor equal and fixed)"
+        )
     if mode != "fixed" and mount.kind != "turret":
         raise InputError(
             f"orientation: {mode!r} needs mount.kind = 'turret', got {mount.kind!r} (a "

@@ -206,8 +206,9 @@ class AgentCore:
         self._radius_m = config.initial_radius_m
         self._converged = False
         self._sensor = config.sensor
-        self._consensus = (consensus_state(config.sensor.theta)
-                           if config.orientation.mode == "consensus" else None)
+        self._consensus = (
+            consensus_state(config.sensor.theta) if config.orientation.mode == "consensus" else None
+        )
         self._last_tick_s: float | None = None
         # The last cell and the inputs it came from (see _cell_inputs).
         self._cache: tuple[tuple, CellEstimate] | None = None
@@ -230,8 +231,7 @@ class AgentCore:
         """The own sensor as last decided."""
         return self._sensor
 
-    def decide(self, view: PoseView, now_s: float, sensors: SensorBook | None = None
-               ) -> Decision:
+    def decide(self, view: PoseView, now_s: float, sensors: SensorBook | None = None) -> Decision:
         """The command, status and listening tiles for ``view`` at ``now_s``.
 
         Parameters
@@ -248,8 +248,19 @@ class AgentCore:
         self._last_tick_s = now_s
         if own is None:
             return Decision(
-                (0.0, 0.0), True, False, False, None, 0.0, 0.0, math.inf, None, None,
-                self._radius_m, self._sensor, self._consensus,
+                (0.0, 0.0),
+                True,
+                False,
+                False,
+                None,
+                0.0,
+                0.0,
+                math.inf,
+                None,
+                None,
+                self._radius_m,
+                self._sensor,
+                self._consensus,
             )
         if self._config.mount.kind == "body":
             self._sensor = _turned(self._sensor, own.theta_rad + self._config.mount.offset_rad)
@@ -287,8 +298,9 @@ class AgentCore:
             self._consensus,
         )
 
-    def _steer(self, cell: CellEstimate, view: PoseView, sensors: SensorBook | None,
-               elapsed_s: float) -> bool:
+    def _steer(
+        self, cell: CellEstimate, view: PoseView, sensors: SensorBook | None, elapsed_s: float
+    ) -> bool:
         """Turn the own sensor by this tick's law; whether its orientation has settled.
 
         ``elapsed_s``: simulated time since the last tick.
@@ -300,10 +312,18 @@ class AgentCore:
         sensor = self._sensor
         max_step = mount.max_rate_rad_s * dt_s
         if control.mode == "consensus":
-            self._consensus = consensus_update(self._consensus, np.array(
-                [state.consensus for robot in cell.neighbours.tolist()
-                 if sensors is not None and (state := sensors.state(robot)) is not None
-                 and state.consensus is not None]))
+            self._consensus = consensus_update(
+                self._consensus,
+                np.array(
+                    [
+                        state.consensus
+                        for robot in cell.neighbours.tolist()
+                        if sensors is not None
+                        and (state := sensors.state(robot)) is not None
+                        and state.consensus is not None
+                    ]
+                ),
+            )
             target = consensus_orientation(self._consensus, sensor.theta)
             self._sensor = _turned(sensor, turn_toward(sensor.theta, target, max_step))
             return abs(axis_difference(target, sensor.theta)) <= ORIENTATION_SETTLED_RAD
@@ -341,8 +361,9 @@ class AgentCore:
         return self._tiles
 
     def _cell(self, view: PoseView, sensors: SensorBook) -> CellEstimate:
-        known_sensors = ([sensors.sensor(robot) for robot in view.ids.tolist()]
-                         if self._config.general else None)
+        known_sensors = (
+            [sensors.sensor(robot) for robot in view.ids.tolist()] if self._config.general else None
+        )
         inputs = _cell_inputs(view, self._sensor, known_sensors)
         if self._cache is not None and self._cache[0] == inputs:
             return self._cache[1]  # the radius already adapted to this very cell
@@ -391,8 +412,9 @@ class AgentCore:
             _NO_ROBOTS,
         )
 
-    def _buffered(self, cell: CellEstimate, bound: np.ndarray, view: PoseView,
-                  known_radius_m: float) -> CellEstimate:
+    def _buffered(
+        self, cell: CellEstimate, bound: np.ndarray, view: PoseView, known_radius_m: float
+    ) -> CellEstimate:
         """``cell`` with its buffered cell (inside ``bound``, (k, 2)) and target.
 
         Certified only if ``known_radius_m`` also covers the buffered cell's required radius.
@@ -401,13 +423,15 @@ class AgentCore:
         if len(bound) == 0 or not np.all(np.isfinite(cell.centroid_m)):
             return cell  # no cell, no centroid: the agent holds as without a body
         config = self._config
-        buffered = buffered_cell(config.region, own, view.xy_m, config.buffer_m,
-                                 view.obstacles_xy_m, bound)
+        buffered = buffered_cell(
+            config.region, own, view.xy_m, config.buffer_m, view.obstacles_xy_m, bound
+        )
         if buffered.empty:
             target = np.full(2, np.nan)
         else:
-            target = buffered_target(buffered.polygon, own, cell.centroid_m, self._sensor,
-                                     self._step_fraction)
+            target = buffered_target(
+                buffered.polygon, own, cell.centroid_m, self._sensor, self._step_fraction
+            )
         return replace(
             cell,
             certified=cell.certified and known_radius_m >= buffered.required_radius_m,
@@ -416,8 +440,9 @@ class AgentCore:
             target_m=target,
         )
 
-    def _general_cell(self, view: PoseView, known_sensors: list[Sensor | None],
-                      known_radius_m: float) -> tuple[CellEstimate, float]:
+    def _general_cell(
+        self, view: PoseView, known_sensors: list[Sensor | None], known_radius_m: float
+    ) -> tuple[CellEstimate, float]:
         """The general cell from the known robots whose sensor is known, and its reach (m).
 
         A robot without a known sensor within the required radius voids the certificate.
@@ -426,9 +451,15 @@ class AgentCore:
         have = np.array([s is not None for s in known_sensors], dtype=bool)
         own_xy = view.own.xy_m
         cell = general_cell(
-            self._sensor, config.region, own_xy, view.xy_m[have],
-            [s for s in known_sensors if s is not None], config.density, config.metric_floor,
-            config.cell_resolution_m, known_radius_m,
+            self._sensor,
+            config.region,
+            own_xy,
+            view.xy_m[have],
+            [s for s in known_sensors if s is not None],
+            config.density,
+            config.metric_floor,
+            config.cell_resolution_m,
+            known_radius_m,
         )
         unknown = view.xy_m[~have]
         blind = view.ids[~have][np.hypot(*(unknown - own_xy).T) <= cell.required_radius_m]
@@ -475,8 +506,11 @@ class AgentCore:
                 vx, vy = vx * scale, vy * scale
             return vx, vy
         v, omega = unicycle(
-            np.array([[x_m, y_m]]), np.array([heading_rad]), np.array([[cx_m, cy_m]]),
-            law.k_v, law.k_omega,
+            np.array([[x_m, y_m]]),
+            np.array([heading_rad]),
+            np.array([[cx_m, cy_m]]),
+            law.k_v,
+            law.k_omega,
         )
         return (
             _limited(float(v[0]), config.max_speed_m_s),
@@ -497,9 +531,15 @@ def _cell_inputs(view: PoseView, sensor: Sensor, known_sensors: list | None) -> 
     The fresh tiles and the own position fix the known radius; the mode is fixed by the
     config. Exact bytes compare equal floats as equal (a -0.0 would only cost a recompute).
     """
-    return (view.own.xy_m.tobytes(), view.ids.tobytes(), view.xy_m.tobytes(), view.fresh_tiles,
-            sensor, None if known_sensors is None else tuple(known_sensors),
-            view.obstacles_xy_m.tobytes())
+    return (
+        view.own.xy_m.tobytes(),
+        view.ids.tobytes(),
+        view.xy_m.tobytes(),
+        view.fresh_tiles,
+        sensor,
+        None if known_sensors is None else tuple(known_sensors),
+        view.obstacles_xy_m.tobytes(),
+    )
 
 
 def _turned(sensor: Sensor, theta_rad: float) -> Sensor:

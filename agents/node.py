@@ -174,12 +174,15 @@ class AgentNode:
         self._sensor_queryable: zenoh.Queryable | None = None
         # Wire QoS (anicov.wire.qos): a command is superseded at the next tick, so DROP,
         # express, above the status; a status is monitoring only, DROP, lowest priority.
-        self._cmd = session.declare_publisher(cmd_key(config.swarm, config.robot),
-                                              **QOS["cmd"].publisher())
-        self._status = session.declare_publisher(status_key(config.swarm, config.robot),
-                                                 **QOS["status"].publisher())
+        self._cmd = session.declare_publisher(
+            cmd_key(config.swarm, config.robot), **QOS["cmd"].publisher()
+        )
+        self._status = session.declare_publisher(
+            status_key(config.swarm, config.robot), **QOS["status"].publisher()
+        )
         self._alive = session.liveliness().declare_subscriber(
-            alive_wildcard(config.swarm), self._counted_callback("alive", self._on_alive),
+            alive_wildcard(config.swarm),
+            self._counted_callback("alive", self._on_alive),
             history=True,
         )
         self._all_tiles = len(grid.all_tiles())
@@ -192,7 +195,8 @@ class AgentNode:
         self._take_sensor = self.drops.guarded(self._take_sensor_unguarded)
         self._control_period_s = 1.0 / (config.control_rate_hz * config.time_scale)
         self._status_schedule = StatusSchedule(
-            1.0 / (config.status_rate_hz * config.time_scale), self._control_period_s, clock())
+            1.0 / (config.status_rate_hz * config.time_scale), self._control_period_s, clock()
+        )
         self._cmd_seq = 0
         self._status_seq = 0
         self._last: Decision | None = None
@@ -201,11 +205,11 @@ class AgentNode:
 
     # -- inbound ----------------------------------------------------------------------
 
-    def _counted_callback(
-        self, channel: str, handler: Callable[[zenoh.Sample], None]
-    ) -> Callback:
-        """``handler(sample)`` run on the Zenoh thread that received the sample, never
-        raising, after counting the sample on ``channel``.
+    def _counted_callback(self, channel: str, handler: Callable[[zenoh.Sample], None]) -> Callback:
+        """A Zenoh callback counting each sample on ``channel``, then running ``handler``.
+
+        ``handler(sample)`` runs on the Zenoh thread that received the sample, never raising,
+        after the sample is counted on ``channel``.
 
         Not ``indirect`` (a Python thread of its own per subscriber): not needed for the
         rare liveliness samples.
@@ -255,7 +259,8 @@ class AgentNode:
             while (sample := subscriber.try_recv()) is not None:
                 self._take_sensor(sample)
         self._sensor_queries = {
-            robot: (replies, until) for robot, (replies, until) in self._sensor_queries.items()
+            robot: (replies, until)
+            for robot, (replies, until) in self._sensor_queries.items()
             if self._take_replies(replies) and until > now_s
         }
 
@@ -265,8 +270,11 @@ class AgentNode:
         for robot in robots.tolist():
             if robot not in self._sensor_queries:
                 # A FIFO: a ring channel drops its replies once the query completes.
-                replies = self._session.get(sensor_robot_wildcard(swarm, robot), FifoChannel(4),
-                                            timeout=SENSOR_QUERY_TIMEOUT_S)
+                replies = self._session.get(
+                    sensor_robot_wildcard(swarm, robot),
+                    FifoChannel(4),
+                    timeout=SENSOR_QUERY_TIMEOUT_S,
+                )
                 self._sensor_queries[robot] = (replies, now_s + SENSOR_QUERY_TIMEOUT_S)
 
     def _take_replies(self, replies: zenoh.Handler) -> bool:
@@ -373,8 +381,7 @@ class AgentNode:
                 self._gaps.forget(tile)
             self._pose_subs[tile] = self._session.declare_subscriber(key, ring)
             if self._config.general:
-                key = sensor_wildcard(swarm) if tile is None else sensor_tile_wildcard(
-                    swarm, *tile)
+                key = sensor_wildcard(swarm) if tile is None else sensor_tile_wildcard(swarm, *tile)
                 ring = SENSOR_RING_SAMPLES * (1 if tile else self._all_tiles)
                 self._sensor_subs[tile] = self._session.declare_subscriber(key, RingChannel(ring))
         for tile in removed:
@@ -449,7 +456,8 @@ class AgentNode:
             if self._sensor_queryable is not None:
                 self._sensor_queryable.undeclare()
             self._sensor_queryable = self._session.declare_queryable(
-                key, Callback(self.drops.guarded(self._answer_sensor_query), indirect=False))
+                key, Callback(self.drops.guarded(self._answer_sensor_query), indirect=False)
+            )
         self._own_sensor = (key, payload)
         self._session.put(key, payload, **QOS["sensor"].put())  # DROP: re-sent, and queried
         self._sensor_seq += 1
@@ -486,6 +494,11 @@ class AgentNode:
             decision.stale,
             self.drops.snapshot(),
         )
+
+    @property
+    def published(self) -> dict[str, int]:
+        """Messages this node has published so far, by kind (each kind's next ``seq``)."""
+        return {"cmd": self._cmd_seq, "status": self._status_seq, "sensor": self._sensor_seq}
 
     def close(self) -> None:
         """Publish a last zero command and undeclare everything this node declared."""
@@ -550,8 +563,7 @@ class _Claims:
                 others = self._claims - {self._own}
                 smaller = sorted(s for s in others if int(s, 16) < own)
                 if smaller:
-                    return (f"agent session {smaller[0]} claims it too, with a smaller "
-                            "session id")
+                    return f"agent session {smaller[0]} claims it too, with a smaller session id"
                 if not others:
                     return None
                 left_s = deadline - time.monotonic()
@@ -560,10 +572,12 @@ class _Claims:
                 self._changed.wait(left_s)
 
 
-def claim_robot(session: zenoh.Session, swarm: str, robot: int,
-                timeout_s: float = CLAIM_TIMEOUT_S) -> tuple[zenoh.LivelinessToken | None, str]:
-    """Claim robot id ``robot`` for this session: ``(claim token, "")``, or ``(None, why
-    not)`` if another agent runs it or wins the claim.
+def claim_robot(
+    session: zenoh.Session, swarm: str, robot: int, timeout_s: float = CLAIM_TIMEOUT_S
+) -> tuple[zenoh.LivelinessToken | None, str]:
+    """Claim robot id ``robot`` for this session: ``(claim token, "")`` or ``(None, why not)``.
+
+    The claim fails if another agent runs the robot or wins the claim.
 
     A liveliness reply carries neither the holder's session id nor a count (a session's
     own token answers its own query, the router answers once per key), so two agents
@@ -590,14 +604,18 @@ def claim_robot(session: zenoh.Session, swarm: str, robot: int,
     token = liveliness.declare_token(claim_key(swarm, robot, own))
     claims = _Claims(swarm, robot, own)
     subscribers = [
-        liveliness.declare_subscriber(claim_wildcard(swarm, robot),
-                                      Callback(claims.on_claim, indirect=False)),
-        liveliness.declare_subscriber(alive_key(swarm, robot),
-                                      Callback(claims.on_alive, indirect=False)),
+        liveliness.declare_subscriber(
+            claim_wildcard(swarm, robot), Callback(claims.on_claim, indirect=False)
+        ),
+        liveliness.declare_subscriber(
+            alive_key(swarm, robot), Callback(claims.on_alive, indirect=False)
+        ),
     ]
     try:
-        for key, take in ((claim_wildcard(swarm, robot), claims.on_claim),
-                          (alive_key(swarm, robot), claims.on_alive)):
+        for key, take in (
+            (claim_wildcard(swarm, robot), claims.on_claim),
+            (alive_key(swarm, robot), claims.on_alive),
+        ):
             for reply in liveliness.get(key, timeout=LIVELINESS_QUERY_TIMEOUT_S):
                 if reply.ok is not None:
                     take(reply.ok)
@@ -661,7 +679,7 @@ def main(
             node.close()
             token.undeclare()
             claim.undeclare()
-        logger.info("stopped")
+        logger.info("stopped; published %s", node.published)
     return EXIT_OK
 
 
@@ -690,7 +708,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Entry point of ``anicov agent``: runs until SIGINT/SIGTERM (:func:`run_node`); exit
-    code 0, 1 (a Zenoh failure) or 2 (bad input, or the robot id is taken)."""
-    return run_node(args, lambda: load_agent_config(args.agent_config, robot=args.id,
-                                                    swarm=args.swarm), main, log)
+    """Entry point of ``anicov agent``: runs until SIGINT/SIGTERM (:func:`run_node`).
+
+    Exit code 0, 1 (a Zenoh failure) or 2 (bad input, or the robot id is taken).
+    """
+    return run_node(
+        args,
+        lambda: load_agent_config(args.agent_config, robot=args.id, swarm=args.swarm),
+        main,
+        log,
+    )

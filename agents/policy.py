@@ -79,9 +79,12 @@ class SensorSchedule:
         If so the schedule counts it as published.
         """
         last = self._last
-        changed = last is None or last[1] != tile or any(
-            getattr(sensor, name) != getattr(last[0], name) for name in ("a", "b", "c")
-        ) or abs(sensor.theta - last[0].theta) > self._tolerance_rad
+        changed = (
+            last is None
+            or last[1] != tile
+            or any(getattr(sensor, name) != getattr(last[0], name) for name in ("a", "b", "c"))
+            or abs(sensor.theta - last[0].theta) > self._tolerance_rad
+        )
         if not (changed or now_s >= self._next_s):
             return False
         self._last = (sensor, tile)

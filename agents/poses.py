@@ -277,9 +277,11 @@ class PoseBook:
             if seq >= oldest and robot != self._robot and robot in self._alive
         )
         xy = np.array([self._seen[robot][1] for robot in others]).reshape(-1, 2)
-        obstacles = np.array([
-            xy for robot, (_, xy) in sorted(self._seen.items())
-            if robot != self._robot and robot not in self._alive
-        ]).reshape(-1, 2)
-        return PoseView(self._version, own, fresh, np.array(others, dtype=np.int64), xy,
-                        obstacles)
+        obstacles = np.array(
+            [
+                xy
+                for robot, (_, xy) in sorted(self._seen.items())
+                if robot != self._robot and robot not in self._alive
+            ]
+        ).reshape(-1, 2)
+        return PoseView(self._version, own, fresh, np.array(others, dtype=np.int64), xy, obstacles)

@@ -79,26 +79,34 @@ class Case:
 def parse_case(data: Any) -> Case:
     """Validate a decoded JSON object; :class:`InputError` names the first bad field."""
     source = check.mapping(data, "")
-    check.keys(source, "", required=("region", "positions", "density"),
-               optional=("sensor", "sensors", "resolution"))
+    check.keys(
+        source,
+        "",
+        required=("region", "positions", "density"),
+        optional=("sensor", "sensors", "resolution"),
+    )
     region = check.region(source["region"], "region")
     positions = check.positions(source["positions"], "positions", region)
     density = check.density(source["density"], "density")
     if ("sensor" in source) == ("sensors" in source):
-        raise InputError("sensor: expected exactly one of 'sensor' (shared by all agents) "
-                         "or 'sensors' (one per agent), got "
-                         + ("both" if "sensor" in source else "neither"))
+        raise InputError(
+            "sensor: expected exactly one of 'sensor' (shared by all agents) "
+            "or 'sensors' (one per agent), got " + ("both" if "sensor" in source else "neither")
+        )
     resolution = None
     if "sensor" in source:
         sensors = (check.sensor(source["sensor"], "sensor"),)
         if "resolution" in source:
-            raise InputError("resolution: only used with 'sensors' (the general, grid case); "
-                             "a shared 'sensor' is computed exactly")
+            raise InputError(
+                "resolution: only used with 'sensors' (the general, grid case); "
+                "a shared 'sensor' is computed exactly"
+            )
     else:
         raw = check.sequence(source["sensors"], "sensors")
         if len(raw) != len(positions):
-            raise InputError(f"sensors: expected one per position ({len(positions)}), "
-                             f"got {len(raw)}")
+            raise InputError(
+                f"sensors: expected one per position ({len(positions)}), got {len(raw)}"
+            )
         sensors = tuple(check.sensor(s, f"sensors[{i}]") for i, s in enumerate(raw))
         if "resolution" in source:
             resolution = check.number(source["resolution"], "resolution", positive=True)
@@ -112,9 +120,15 @@ def compute(case: Case) -> dict:
             result = partition(case.sensors[0], case.region, case.positions, case.density)
         except ValueError as exc:  # geometry errors name the field already
             raise InputError(str(exc)) from None
-        agents = [{"mass": float(result.mass[i]), "centroid": _point(result.centroids[i]),
-                   "cost": float(result.cost[i]), "cell": result.cells[i].tolist()}
-                  for i in range(len(case.positions))]
+        agents = [
+            {
+                "mass": float(result.mass[i]),
+                "centroid": _point(result.centroids[i]),
+                "cost": float(result.cost[i]),
+                "cell": result.cells[i].tolist(),
+            }
+            for i in range(len(case.positions))
+        ]
         return {"method": "exact", "agents": agents, "total_cost": result.total_cost}
     resolution = case.grid_resolution
     sensors = list(case.sensors)
@@ -122,13 +136,23 @@ def compute(case: Case) -> dict:
         result = grid_partition(sensors, case.region, case.positions, case.density, resolution)
     except ValueError as exc:
         raise InputError(str(exc)) from None
-    agents = [{"mass": float(result.mass[i]), "centroid": _point(result.centroids[i]),
-               "cost": float(result.cost[i]), "mass_error": _float(result.mass_error[i]),
-               "centroid_error": _float(result.centroid_error[i]),
-               "cost_error": _float(result.cost_error[i])}
-              for i in range(len(case.positions))]
-    return {"method": "grid", "resolution": resolution, "agents": agents,
-            "total_cost": result.total_cost}
+    agents = [
+        {
+            "mass": float(result.mass[i]),
+            "centroid": _point(result.centroids[i]),
+            "cost": float(result.cost[i]),
+            "mass_error": _float(result.mass_error[i]),
+            "centroid_error": _float(result.centroid_error[i]),
+            "cost_error": _float(result.cost_error[i]),
+        }
+        for i in range(len(case.positions))
+    ]
+    return {
+        "method": "grid",
+        "resolution": resolution,
+        "agents": agents,
+        "total_cost": result.total_cost,
+    }
 
 
 def cells_from_text(text: str) -> dict:
@@ -141,8 +165,9 @@ def decode_json(text: str) -> Any:
     try:
         return json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
-        raise InputError(f"input: not valid JSON ({exc.msg} at line {exc.lineno}, "
-                         f"column {exc.colno})") from None
+        raise InputError(
+            f"input: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})"
+        ) from None
 
 
 def _unique_keys(pairs: list[tuple[str, Any]]) -> Mapping:
@@ -165,12 +190,20 @@ def _point(value: np.ndarray) -> list[float | None]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``anicov cells``."""
-    parser.description = ("Compute the anisotropic Voronoi partition of one configuration: "
-                          "per-agent mass, centroid and cost (JSON on stdout).")
-    parser.add_argument("case", metavar="CASE.json",
-                        help="the configuration file, or '-' to read standard input")
-    parser.add_argument("--indent", type=int, default=None, metavar="N",
-                        help="pretty-print the JSON output with N spaces (default: one line)")
+    parser.description = (
+        "Compute the anisotropic Voronoi partition of one configuration: "
+        "per-agent mass, centroid and cost (JSON on stdout)."
+    )
+    parser.add_argument(
+        "case", metavar="CASE.json", help="the configuration file, or '-' to read standard input"
+    )
+    parser.add_argument(
+        "--indent",
+        type=int,
+        default=None,
+        metavar="N",
+        help="pretty-print the JSON output with N spaces (default: one line)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -182,8 +215,11 @@ def run(args: argparse.Namespace) -> int:
             with open(args.case, encoding="utf-8") as handle:
                 text = handle.read()
     except (OSError, UnicodeDecodeError) as exc:
-        print(f"anicov cells: CASE: cannot read {args.case!r}: "
-              f"{getattr(exc, 'strerror', None) or exc}", file=sys.stderr)
+        print(
+            f"anicov cells: CASE: cannot read {args.case!r}: "
+            f"{getattr(exc, 'strerror', None) or exc}",
+            file=sys.stderr,
+        )
         return 2
     try:
         result = cells_from_text(text)

@@ -35,8 +35,9 @@ _ENTRY = re.compile(r"^(\S[^:]*?) : (.+)$")
 
 def _markdown(text: str) -> str:
     """Markdown for reST inline markup in ``text``: ``x`` -> `x`, :class:`~a.b.C` -> `C`."""
-    text = _ROLE.sub(lambda m: f"`{m.group(2).rsplit('.', 1)[-1] if m.group(1) else m.group(2)}`",
-                     text)
+    text = _ROLE.sub(
+        lambda m: f"`{m.group(2).rsplit('.', 1)[-1] if m.group(1) else m.group(2)}`", text
+    )
     return text.replace("``", "`")
 
 
@@ -85,8 +86,10 @@ def message_table(cls: type) -> str:
     missing = [name for name in fields if name not in documented]
     extra = [name for name in documented if name not in fields]
     if missing or extra or len(set(documented)) != len(documented):
-        raise ValueError(f"{cls.__name__}: fields without a Parameters entry {missing}, "
-                         f"entries without a field {extra} (or an entry given twice)")
+        raise ValueError(
+            f"{cls.__name__}: fields without a Parameters entry {missing}, "
+            f"entries without a field {extra} (or an entry given twice)"
+        )
     order = {name: i for i, name in enumerate(fields)}
     lines = [f"### `{cls.KIND}`: {cls.__name__}", ""]
     for paragraph in _markdown(head).split("\n\n"):
@@ -96,8 +99,12 @@ def message_table(cls: type) -> str:
         required = {_required(fields[name]) for name in names}
         if len(required) != 1:
             raise ValueError(f"{cls.__name__}: {names} share an entry but not a default")
-        cells = [", ".join(f"`{name}`" for name in names), _markdown(_wire_type(kind)),
-                 required.pop(), _markdown(text)]
+        cells = [
+            ", ".join(f"`{name}`" for name in names),
+            _markdown(_wire_type(kind)),
+            required.pop(),
+            _markdown(text),
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -122,10 +129,14 @@ def main(argv: list[str] | None = None) -> int:
     With ``--check``, writes nothing and returns 1 if the file is out of date (0 if not);
     otherwise writes the file if it changed and returns 0.
     """
-    parser = argparse.ArgumentParser(prog="python -m anicov.docs", description=__doc__.split(
-        "\n", 1)[0])
-    parser.add_argument("--check", action="store_true",
-                        help="exit 1 if docs/wire.md differs from what would be written")
+    parser = argparse.ArgumentParser(
+        prog="python -m anicov.docs", description=__doc__.split("\n", 1)[0]
+    )
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="exit 1 if docs/wire.md differs from what would be written",
+    )
     args = parser.parse_args(argv)
     text = WIRE_DOC.read_text(encoding="utf-8")
     new = updated(text)

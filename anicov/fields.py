@@ -1,5 +1,7 @@
-"""Checkers for every untrusted value: wire messages, process configs, case, study and
-scenario files; and the one error type they raise.
+"""Checkers for every untrusted value, and the one error type they raise.
+
+The untrusted values are wire messages, process configs, case, study and scenario files,
+and TLS certificate and key files.
 
 Each checker takes the value and its field path (``"cmd.vx_m_s"``,
 ``"density.components[0].cov"``) and returns the value normalised (Python scalars and
@@ -36,6 +38,12 @@ from anicov.geometry import ConvexRegion, GaussianBump, GaussianMixture, Sensor,
 
 INT64_MAX = 2**63 - 1
 DENSITY_KINDS = ("uniform", "gaussian_mixture")
+PEM_LABELS = {
+    "certificate": ("CERTIFICATE",),
+    "private key": ("PRIVATE KEY", "EC PRIVATE KEY", "RSA PRIVATE KEY"),
+}
+"""PEM block labels :meth:`Checks.pem_file` accepts for each kind of file (what Zenoh's
+TLS reads: X.509 certificates; PKCS#8, SEC1 or PKCS#1 keys)."""
 
 
 class InputError(ValueError):
@@ -88,13 +96,18 @@ def density_to_dict(d) -> dict:
     """A density as the table :meth:`Checks.density` reads."""
     if isinstance(d, UniformDensity):
         return {"kind": "uniform", "value": d.value}
-    return {"kind": "gaussian_mixture", "base": d.base,
-            "components": [{"weight": b.weight, "mean": list(b.mean),
-                            "cov": [list(r) for r in b.cov]} for b in d.bumps]}
+    return {
+        "kind": "gaussian_mixture",
+        "base": d.base,
+        "components": [
+            {"weight": b.weight, "mean": list(b.mean), "cov": [list(r) for r in b.cov]}
+            for b in d.bumps
+        ],
+    }
 
 
 def _truncated(text: str, limit: int) -> str:
-    return text if len(text) <= limit else f"{text[:limit - 3]}..."
+    return text if len(text) <= limit else f"{text[: limit - 3]}..."
 
 
 _LISTS = (list, tuple)  # isinstance with a tuple of types is faster than with a union
@@ -147,14 +160,16 @@ class Checks:
     def require(self, source: Mapping, key: str, path: str) -> Any:
         """``source[key]``, or a ``missing_field`` error naming ``child(path, key)``."""
         if key not in source:
-            raise InputError(f"{child(path, key)}: required field is missing",
-                             kind="missing_field")
+            raise InputError(f"{child(path, key)}: required field is missing", kind="missing_field")
         return source[key]
 
-    def keys(self, source: Mapping, path: str, required: Iterable[str] = (),
-             optional: Iterable[str] = ()) -> None:
-        """Refuse unknown keys of ``source`` (they are usually typos), then missing
-        ``required`` ones."""
+    def keys(
+        self, source: Mapping, path: str, required: Iterable[str] = (), optional: Iterable[str] = ()
+    ) -> None:
+        """Refuse unknown keys of ``source`` (they are usually typos), then missing ones.
+
+        The missing keys refused are those of ``required``; ``optional`` keys may be absent.
+        """
         required = tuple(required)
         allowed = {*required, *optional}
         unknown = unknown_fields(source, allowed)
@@ -165,14 +180,20 @@ class Checks:
 
     # -- scalars ---------------------------------------------------------------------
 
-    def number(self, value: Any, name: str, *, minimum: float | None = None,
-               maximum: float | None = None, positive: bool = False) -> float:
+    def number(
+        self,
+        value: Any,
+        name: str,
+        *,
+        minimum: float | None = None,
+        maximum: float | None = None,
+        positive: bool = False,
+    ) -> float:
         """A finite real number (not a bool), optionally bounded; returned as ``float``."""
         if type(value) is not float:  # a Python float needs no conversion
             value = self._scalar(value, name, False)
         if not math.isfinite(value):
-            raise InputError(f"{name}: expected a finite number, got {value!r}",
-                             kind="not_finite")
+            raise InputError(f"{name}: expected a finite number, got {value!r}", kind="not_finite")
         if positive and value <= 0:
             raise InputError(f"{name}: expected a number > 0, got {value!r}")
         if minimum is not None and value < minimum:
@@ -181,10 +202,14 @@ class Checks:
             raise InputError(f"{name}: expected a number <= {maximum}, got {value!r}")
         return value
 
-    def integer(self, value: Any, name: str, *, minimum: float = 0,
-                maximum: float = INT64_MAX) -> int:
-        """An integer (not a bool, not a float such as ``5.0``) in ``[minimum, maximum]``
-        (``-math.inf`` / ``math.inf``: unbounded on that side); returned as ``int``."""
+    def integer(
+        self, value: Any, name: str, *, minimum: float = 0, maximum: float = INT64_MAX
+    ) -> int:
+        """An integer in ``[minimum, maximum]``, returned as ``int``.
+
+        Not a bool, not a float such as ``5.0``. A bound of ``-math.inf`` / ``math.inf``
+        leaves that side unbounded.
+        """
         if type(value) is not int:  # a Python int needs no conversion
             value = self._scalar(value, name, True)
         if not minimum <= value <= maximum:
@@ -194,17 +219,20 @@ class Checks:
     def boolean(self, value: Any, name: str) -> bool:
         """A bool (``true``/``false``, not 0/1)."""
         if not isinstance(value, bool | np.bool_):
-            raise InputError(f"{name}: expected true or false, got {self.found(value)}",
-                             kind="bad_type")
+            raise InputError(
+                f"{name}: expected true or false, got {self.found(value)}", kind="bad_type"
+            )
         return bool(value)
 
-    def text(self, value: Any, name: str, *, max_length: int | None = None,
-             choices: Iterable[str] = ()) -> str:
-        """A string of at most ``max_length`` characters (default :attr:`text_limit`), one
-        of ``choices`` if given."""
+    def text(
+        self, value: Any, name: str, *, max_length: int | None = None, choices: Iterable[str] = ()
+    ) -> str:
+        """A string of at most ``max_length`` characters, one of ``choices`` if given.
+
+        ``max_length`` defaults to :attr:`text_limit`.
+        """
         if not isinstance(value, str):
-            raise InputError(f"{name}: expected a string, got {self.found(value)}",
-                             kind="bad_type")
+            raise InputError(f"{name}: expected a string, got {self.found(value)}", kind="bad_type")
         limit = self.text_limit if max_length is None else max_length
         if limit is not None and len(value) > limit:
             raise InputError(f"{name}: longer than {limit} characters")
@@ -216,10 +244,10 @@ class Checks:
     def _scalar(self, value: Any, name: str, integral: bool) -> int | float:
         """``value`` as a Python ``int`` (``integral``) or ``float``; bools are refused."""
         if isinstance(value, bool | np.bool_) or not isinstance(
-                value, Integral if integral else Real):
+            value, Integral if integral else Real
+        ):
             what = "an integer" if integral else "a number"
-            raise InputError(f"{name}: expected {what}, got {self.found(value)}",
-                             kind="bad_type")
+            raise InputError(f"{name}: expected {what}, got {self.found(value)}", kind="bad_type")
         if integral:
             return int(value)
         try:
@@ -233,13 +261,21 @@ class Checks:
         """A list of finite numbers, shape (n,), as Python floats; ``length`` fixes n."""
         return self._numbers(value, name, False, None, length)
 
-    def int_list(self, value: Any, name: str, *, minimum: int = 0, maximum: int = INT64_MAX,
-                 length: int | None = None) -> list[int]:
+    def int_list(
+        self,
+        value: Any,
+        name: str,
+        *,
+        minimum: int = 0,
+        maximum: int = INT64_MAX,
+        length: int | None = None,
+    ) -> list[int]:
         """A list of integers in ``[minimum, maximum]``, shape (n,), as Python ints."""
         return self._numbers(value, name, True, None, length, minimum, maximum)
 
-    def float_array(self, value: Any, name: str, *, columns: int | None = None,
-                    length: int | None = None) -> np.ndarray:
+    def float_array(
+        self, value: Any, name: str, *, columns: int | None = None, length: int | None = None
+    ) -> np.ndarray:
         """A read-only float64 array of finite numbers, shape (n,) or (n, columns).
 
         ``length`` fixes n when given.
@@ -247,10 +283,20 @@ class Checks:
         items = self._numbers(value, name, False, columns, length)
         return frozen_array(items, np.float64, columns)
 
-    def int_array(self, value: Any, name: str, *, minimum: int = 0, maximum: int = INT64_MAX,
-                  columns: int | None = None, length: int | None = None) -> np.ndarray:
-        """A read-only int64 array with entries in ``[minimum, maximum]``, shape (n,) or
-        (n, columns)."""
+    def int_array(
+        self,
+        value: Any,
+        name: str,
+        *,
+        minimum: int = 0,
+        maximum: int = INT64_MAX,
+        columns: int | None = None,
+        length: int | None = None,
+    ) -> np.ndarray:
+        """A read-only int64 array with entries in ``[minimum, maximum]``.
+
+        Shape (n,), or (n, columns) if ``columns`` is given.
+        """
         items = self._numbers(value, name, True, columns, length, minimum, maximum)
         return frozen_array(items, np.int64, columns)
 
@@ -269,12 +315,21 @@ class Checks:
             value = value.tolist()  # a 0-d array gives a scalar, refused below
         if not isinstance(value, _LISTS):
             what = "integers" if integral else "numbers"
-            raise InputError(f"{name}: expected a list of {what}, got {self.found(value)}",
-                             kind="bad_type")
+            raise InputError(
+                f"{name}: expected a list of {what}, got {self.found(value)}", kind="bad_type"
+            )
         return list(value)
 
-    def _numbers(self, value: Any, name: str, integral: bool, columns: int | None,
-                 length: int | None, minimum: int = 0, maximum: int = INT64_MAX) -> list:
+    def _numbers(
+        self,
+        value: Any,
+        name: str,
+        integral: bool,
+        columns: int | None,
+        length: int | None,
+        minimum: int = 0,
+        maximum: int = INT64_MAX,
+    ) -> list:
         """The validated entries of a list (or array) of shape (n,) or (n, columns).
 
         The one checker behind the column checkers: it works on plain Python values (cheap
@@ -293,24 +348,26 @@ class Checks:
                 if isinstance(row, np.ndarray):
                     row = row.tolist()
                 if not isinstance(row, _LISTS) or len(row) != columns:
-                    raise InputError(f"{name}: expected shape (n, {columns}), got row "
-                                     f"{self.found(row)}", kind="bad_shape")
+                    raise InputError(
+                        f"{name}: expected shape (n, {columns}), got row {self.found(row)}",
+                        kind="bad_shape",
+                    )
                 items += row
         if not (_INTS if integral else _FLOATS).issuperset(map(type, items)):
             # Other entries (ints for floats, numpy scalars, bools, strings, lists) are rare:
             # convert or refuse them one by one.
             for item in items:
                 if isinstance(item, list | tuple | np.ndarray):
-                    raise InputError(f"{name}: expected a flat list, got {self.found(item)}",
-                                     kind="bad_shape")
+                    raise InputError(
+                        f"{name}: expected a flat list, got {self.found(item)}", kind="bad_shape"
+                    )
             # (A loop, not a comprehension: its closure would cost every call cells.)
             converted = []
             for item in items:
                 converted.append(self._scalar(item, name, integral))
             items = converted
         if length is not None and count != length:
-            raise InputError(f"{name}: expected {length} entries, got {count}",
-                             kind="bad_shape")
+            raise InputError(f"{name}: expected {length} entries, got {count}", kind="bad_shape")
         if integral:
             if items and not (minimum <= min(items) and max(items) <= maximum):
                 raise InputError(f"{name}: integers must be in [{minimum}, {maximum}]")
@@ -320,46 +377,57 @@ class Checks:
 
     # -- lists, points and matrices (files) ------------------------------------------
 
-    def sequence(self, value: Any, name: str, *, min_length: int = 0,
-                 length: int | None = None) -> list:
+    def sequence(
+        self, value: Any, name: str, *, min_length: int = 0, length: int | None = None
+    ) -> list:
         """A list (JSON array, TOML array) with a length constraint."""
         if not isinstance(value, _LISTS):
-            raise InputError(f"{name}: expected a list, got {self.found(value)}",
-                             kind="bad_type")
+            raise InputError(f"{name}: expected a list, got {self.found(value)}", kind="bad_type")
         if length is not None and len(value) != length:
-            raise InputError(f"{name}: expected a list of {length}, got {len(value)} entries",
-                             kind="bad_shape")
+            raise InputError(
+                f"{name}: expected a list of {length}, got {len(value)} entries", kind="bad_shape"
+            )
         if len(value) < min_length:
-            raise InputError(f"{name}: expected a list of at least {min_length}, "
-                             f"got {len(value)} entries", kind="bad_shape")
+            raise InputError(
+                f"{name}: expected a list of at least {min_length}, got {len(value)} entries",
+                kind="bad_shape",
+            )
         return list(value)
 
     def point(self, value: Any, name: str, *, sizes: tuple[int, ...] = (2,)) -> np.ndarray:
-        """An ``[x, y]`` pair of finite numbers -> shape (2,); with ``sizes``, a row of
-        that many (e.g. ``(2, 3)`` for ``[x, y]`` or ``[x, y, theta]``)."""
+        """An ``[x, y]`` pair of finite numbers -> shape (2,), or a row of a length in ``sizes``.
+
+        ``sizes`` gives the lengths allowed (e.g. ``(2, 3)`` for ``[x, y]`` or
+        ``[x, y, theta]``).
+        """
         if not isinstance(value, _LISTS) or len(value) not in sizes:
-            shape = ("[x, y] (two numbers)" if sizes == (2,)
-                     else f"a row of {' or '.join(map(str, sizes))} numbers")
-            raise InputError(f"{name}: expected {shape}, got {self.found(value)}",
-                             kind="bad_shape")
+            shape = (
+                "[x, y] (two numbers)"
+                if sizes == (2,)
+                else f"a row of {' or '.join(map(str, sizes))} numbers"
+            )
+            raise InputError(f"{name}: expected {shape}, got {self.found(value)}", kind="bad_shape")
         return np.array([self.number(v, child(name, i)) for i, v in enumerate(value)])
 
     def points(self, value: Any, name: str, *, min_length: int = 1) -> np.ndarray:
         """A list of ``[x, y]`` pairs -> shape (n, 2)."""
         items = self.sequence(value, name, min_length=min_length)
-        return np.array([self.point(p, child(name, i))
-                         for i, p in enumerate(items)]).reshape(-1, 2)
+        return np.array([self.point(p, child(name, i)) for i, p in enumerate(items)]).reshape(-1, 2)
 
     def matrix2(self, value: Any, name: str) -> np.ndarray:
         """A 2 x 2 matrix given as ``[[m00, m01], [m10, m11]]``."""
         if not isinstance(value, _LISTS) or len(value) != 2:
-            raise InputError(f"{name}: expected a 2x2 list [[xx, xy], [yx, yy]], "
-                             f"got {self.found(value)}", kind="bad_shape")
+            raise InputError(
+                f"{name}: expected a 2x2 list [[xx, xy], [yx, yy]], got {self.found(value)}",
+                kind="bad_shape",
+            )
         rows = []
         for i, row in enumerate(value):
             if not isinstance(row, _LISTS) or len(row) != 2:
-                raise InputError(f"{child(name, i)}: expected a row of two numbers, "
-                                 f"got {self.found(row)}", kind="bad_shape")
+                raise InputError(
+                    f"{child(name, i)}: expected a row of two numbers, got {self.found(row)}",
+                    kind="bad_shape",
+                )
             rows.append([self.number(v, child(child(name, i), j)) for j, v in enumerate(row)])
         return np.array(rows)
 
@@ -384,17 +452,24 @@ class Checks:
         return Sensor(a, b, c, theta)
 
     def density(self, value: Any, name: str = "density"):
-        """``{kind = "uniform", value = 1}`` or
-        ``{kind = "gaussian_mixture", base, components = [{weight, mean, cov}, ...]}``."""
+        """A :class:`UniformDensity` or :class:`GaussianMixture`, checked from its map.
+
+        The map is ``{kind = "uniform", value = 1}`` or
+        ``{kind = "gaussian_mixture", base, components = [{weight, mean, cov}, ...]}``.
+        """
         source = self.mapping(value, name)
         if "kind" not in source:
-            raise InputError(f"{child(name, 'kind')}: required field is missing; expected "
-                             f"{self.one_of(DENSITY_KINDS)}", kind="missing_field")
+            raise InputError(
+                f"{child(name, 'kind')}: required field is missing; expected "
+                f"{self.one_of(DENSITY_KINDS)}",
+                kind="missing_field",
+            )
         kind = self.text(source["kind"], child(name, "kind"), choices=DENSITY_KINDS)
         if kind == "uniform":
             self.keys(source, name, required=("kind",), optional=("value",))
-            return UniformDensity(self.number(source.get("value", 1.0), child(name, "value"),
-                                              positive=True))
+            return UniformDensity(
+                self.number(source.get("value", 1.0), child(name, "value"), positive=True)
+            )
         self.keys(source, name, required=("kind", "base", "components"))
         base = self.number(source["base"], child(name, "base"), minimum=0.0)
         components = child(name, "components")
@@ -421,13 +496,17 @@ class Checks:
         tol = 1e-9 * max(where.diameter, 1.0)
         inside = where.contains(result, tol=tol)
         for i in np.flatnonzero(~inside)[:1]:
-            raise InputError(f"{child(name, int(i))}: expected a point inside the region, "
-                             f"got {result[i].tolist()}")
+            raise InputError(
+                f"{child(name, int(i))}: expected a point inside the region, "
+                f"got {result[i].tolist()}"
+            )
         for i in range(len(result)):
-            same = np.flatnonzero(np.all(result[i + 1:] == result[i], axis=1))
+            same = np.flatnonzero(np.all(result[i + 1 :] == result[i], axis=1))
             if len(same):
-                raise InputError(f"{child(name, int(i + 1 + same[0]))}: expected distinct "
-                                 f"positions, but it equals {child(name, i)}")
+                raise InputError(
+                    f"{child(name, int(i + 1 + same[0]))}: expected distinct "
+                    f"positions, but it equals {child(name, i)}"
+                )
         return result
 
     # -- files -----------------------------------------------------------------------
@@ -443,6 +522,30 @@ class Checks:
             raise InputError(f"{name}: {path} is not valid JSON ({exc})") from None
         return self.mapping(data, name)
 
+    def pem_file(self, value: Any, name: str, what: str = "certificate") -> bytes:
+        """The bytes of PEM file ``value`` holding a ``what`` (:data:`PEM_LABELS`).
+
+        Checks only that the file is readable and has a ``-----BEGIN <label>-----`` line
+        of that kind; whether the certificate or key inside is valid is for the parser
+        (:mod:`deploy.tls`) or for the TLS handshake to say.
+        """
+        path = self.text(value, name)
+        expected = f"a PEM {what} file"
+        try:
+            with open(path, "rb") as stream:
+                data = stream.read()
+        except OSError as exc:
+            raise InputError(
+                f"{name}: expected {expected}, cannot read {path!r}: {exc.strerror}"
+            ) from None
+        labels = PEM_LABELS[what]
+        if not any(f"-----BEGIN {label}-----".encode() in data for label in labels):
+            raise InputError(
+                f"{name}: expected {expected} (a '-----BEGIN {labels[0]}-----' "
+                f"block), got {path!r} without one"
+            )
+        return data
+
 
 class ProseChecks(Checks):
     """The checkers, worded as :data:`PROSE` (see the module docstring)."""
@@ -451,6 +554,7 @@ class ProseChecks(Checks):
     text_limit = None
 
     def found(self, value: Any) -> str:
+        """A found value for people: ``a table``, ``a list of 3``, or a short repr."""
         if isinstance(value, Mapping):
             return "a table"
         if isinstance(value, _LISTS):
@@ -458,16 +562,22 @@ class ProseChecks(Checks):
         return _truncated(repr(value), 40)
 
     def one_of(self, choices: tuple) -> str:
+        """``"one of 'a', 'b'"`` for the allowed values ``choices``."""
         return f"one of {', '.join(map(repr, choices))}"
 
     def not_a_map(self, value: Any, name: str) -> str:
+        """The message for a ``value`` at ``name`` (or the whole input) that is not a table."""
         return f"{name or 'input'}: expected a table/object, got {self.found(value)}"
 
     def unknown(self, name: str, unknown: list[str], allowed: set[str]) -> str:
-        return (f"{child(name, unknown[0])}: unknown field; expected one of "
-                f"{', '.join(sorted(allowed))}")
+        """The message for the first of the ``unknown`` keys of ``name``, listing ``allowed``."""
+        return (
+            f"{child(name, unknown[0])}: unknown field; expected one of "
+            f"{', '.join(sorted(allowed))}"
+        )
 
     def out_of_range(self, name: str, value: int, minimum: float, maximum: float) -> str:
+        """The message for an integer outside ``[minimum, maximum]``, naming the bound broken."""
         if value < minimum:
             return f"{name}: expected an integer >= {minimum}, got {value}"
         return f"{name}: expected an integer <= {maximum}, got {value}"
@@ -482,5 +592,5 @@ PROSE = ProseChecks()
 def _reprefix(message: str, old: str, new: str) -> str:
     """Geometry errors start with ``old`` (e.g. ``"region: ..."``); put ``new`` there."""
     if message.startswith(old):
-        return new + message[len(old):]
+        return new + message[len(old) :]
     return f"{new}: {message}"

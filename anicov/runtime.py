@@ -117,14 +117,18 @@ class Ticker:
 def add_node_arguments(
     parser: argparse.ArgumentParser, description: str, config_option: str, config_help: str
 ) -> None:
-    """Arguments of a node process (``anicov world``, ``anicov tracker``): its required
-    config file ``config_option``, the Zenoh flags and ``--log-level``."""
+    """Add the arguments of a node process (``anicov world``, ``anicov tracker``) to ``parser``.
+
+    They are its required config file ``config_option``, the Zenoh flags and
+    ``--log-level``; ``description`` becomes the parser's description.
+    """
     from anicov.wire.session import add_zenoh_arguments  # here: this module imports no Zenoh
 
     parser.description = description
     parser.add_argument(config_option, required=True, metavar="FILE", help=config_help)
     add_zenoh_arguments(parser)
     add_logging_argument(parser)
+
 
 def run_node(
     args: argparse.Namespace,

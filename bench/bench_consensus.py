@@ -85,8 +85,7 @@ startup_timeout_s = 300.0
 
 def spread_rad(theta_rad: np.ndarray) -> np.ndarray:
     """Largest distance modulo pi from the doubled-angle mean, per row of (T, n) angles."""
-    mean = 0.5 * np.arctan2(np.sin(2 * theta_rad).mean(axis=1),
-                            np.cos(2 * theta_rad).mean(axis=1))
+    mean = 0.5 * np.arctan2(np.sin(2 * theta_rad).mean(axis=1), np.cos(2 * theta_rad).mean(axis=1))
     gap = (theta_rad - mean[:, None] + math.pi / 2) % math.pi - math.pi / 2
     return np.abs(gap).max(axis=1)
 
@@ -109,8 +108,21 @@ def run_once(n: int, seed: int, folder: Path) -> dict:
     out = folder / f"run-{n}"
     started = time.monotonic()
     result = subprocess.run(
-        [sys.executable, "-m", "deploy.cli", "run", str(scenario), "--out", str(out),
-         "--no-progress"], cwd=ROOT, capture_output=True, text=True, timeout=900)
+        [
+            sys.executable,
+            "-m",
+            "deploy.cli",
+            "run",
+            str(scenario),
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     wall_s = time.monotonic() - started
     if result.returncode != 0:
         return {"n": n, "error": result.stderr[-2000:], "wall_s": wall_s}
@@ -120,9 +132,12 @@ def run_once(n: int, seed: int, folder: Path) -> dict:
     spread = spread_rad(theta)
     summary = json.loads((out / "summary.json").read_text())
     return {
-        "n": n, "wall_s": wall_s, "sim_end_s": float(sim_s[-1]),
+        "n": n,
+        "wall_s": wall_s,
+        "sim_end_s": float(sim_s[-1]),
         "stop_reason": summary.get("stop_reason"),
-        "initial_spread_rad": float(spread[0]), "final_spread_rad": float(spread[-1]),
+        "initial_spread_rad": float(spread[0]),
+        "final_spread_rad": float(spread[-1]),
         "agreement_s": {f"{t:g}": agreement_time_s(sim_s, spread, t) for t in THRESHOLDS_RAD},
     }
 
@@ -132,12 +147,14 @@ def format_report(report: dict) -> str:
     m = report["machine"]
     head = " | ".join(f"agreement < {t:g} rad, s" for t in THRESHOLDS_RAD)
     lines = [
-        "# Orientation consensus: agreement time against N", "",
+        "# Orientation consensus: agreement time against N",
+        "",
         f"Command: `{report['command']}`  ",
         f"Date (UTC): {report['date_utc']}; commit {report['git']['commit']}; uncommitted "
         f"changes: {', '.join(report['git']['uncommitted']) or 'none'}  ",
         f"Machine: {m['cpu']}, {m['logical_cpus']} logical CPUs, {m['platform']}, Python "
-        f"{m['python']}; load average at start {report['load_average_start'][0]:.2f}", "",
+        f"{m['python']}; load average at start {report['load_average_start'][0]:.2f}",
+        "",
         f"| N | initial spread, rad | {head} | final spread, rad | stop | sim s | wall s |",
         "|---|---|" + "---|" * len(THRESHOLDS_RAD) + "---|---|---|---|",
     ]
@@ -146,13 +163,20 @@ def format_report(report: dict) -> str:
             lines.append(f"| {run['n']} | failed: {run['error'].splitlines()[-1]} |")
             continue
         times = " | ".join(f"{run['agreement_s'][f'{t:g}']:.1f}" for t in THRESHOLDS_RAD)
-        lines.append(f"| {run['n']} | {run['initial_spread_rad']:.2f} | {times} | "
-                     f"{run['final_spread_rad']:.1e} | {run['stop_reason']} | "
-                     f"{run['sim_end_s']:.1f} | {run['wall_s']:.0f} |")
+        lines.append(
+            f"| {run['n']} | {run['initial_spread_rad']:.2f} | {times} | "
+            f"{run['final_spread_rad']:.1e} | {run['stop_reason']} | "
+            f"{run['sim_end_s']:.1f} | {run['wall_s']:.0f} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one consensus run per size in ``--sizes`` from ``argv``; the exit status, 0.
+
+    Each run's figures are printed as JSON as it ends; then the table, written with the
+    whole report to ``consensus.json`` and ``consensus.md`` in ``--out-dir``.
+    """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[8, 16, 32])
     parser.add_argument("--seed", type=int, default=1)
@@ -160,11 +184,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     report = {
         "benchmark": "consensus",
-        "command": " ".join([".venv/bin/python", "bench/bench_consensus.py",
-                             *(argv or sys.argv[1:])]),
+        "command": " ".join(
+            [".venv/bin/python", "bench/bench_consensus.py", *(argv or sys.argv[1:])]
+        ),
         "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "git": git_state(), "machine": machine_info(),
-        "load_average_start": list(os.getloadavg()), "runs": [],
+        "git": git_state(),
+        "machine": machine_info(),
+        "load_average_start": list(os.getloadavg()),
+        "runs": [],
     }
     with tempfile.TemporaryDirectory(prefix="bench-consensus-") as scratch:
         for n in args.sizes:
@@ -174,8 +201,9 @@ def main(argv: list[str] | None = None) -> int:
     text = format_report(report)
     print(text)
     args.out_dir.mkdir(parents=True, exist_ok=True)
-    (args.out_dir / "consensus.json").write_text(json.dumps(report, indent=1) + "\n",
-                                                 encoding="utf-8")
+    (args.out_dir / "consensus.json").write_text(
+        json.dumps(report, indent=1) + "\n", encoding="utf-8"
+    )
     (args.out_dir / "consensus.md").write_text(text, encoding="utf-8")
     return 0
 

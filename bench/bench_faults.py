@@ -1,5 +1,7 @@
-"""Lossy and slow links: the swarm with every agent behind an impaired link, per profile and
-per wire setting (the measurements behind ``docs/wire.md#quality-of-service``).
+"""Lossy and slow links: the swarm with every agent behind an impaired link.
+
+Per profile and per wire setting: the measurements behind
+``docs/wire.md#quality-of-service``.
 
 Each run is ``python -m tests.integration.netns --kill --profile P``: ``anicov run`` of
 the 8-robot scenario of ``tests/integration/netns.py`` with each agent in its own network
@@ -12,7 +14,9 @@ A *variant* reverts some of the wire settings in every process of the run, throu
 constants of :mod:`anicov.wire.session` before any node starts (:data:`VARIANTS`):
 ``before`` is the wire as it was before these measurements (Zenoh's defaults: every
 publisher DROP at priority DATA, batched; 64 KiB batches; the kernel's socket buffers;
-a 2 s lease), ``after`` the current code, the others one choice each undone.
+a 2 s lease), ``after`` the current code, the others one choice each undone. Each run
+records the send buffer its agents had (``agent_sndbuf``, None: the kernel's; the
+``agents-sndbuf-*`` variants change the agents' alone), shown per row.
 
     .venv/bin/python bench/bench_faults.py [--profiles loss delay rate combined]
         [--variants before after] [--reps 1]
@@ -42,12 +46,17 @@ RESULTS = ROOT / "bench" / "results"
 RUN_TIMEOUT_S = 600.0
 
 _ALL_KINDS = ("truth", "poses", "sensor", "cmd", "status", "event", "world_status")
-_ZENOH_DEFAULT = {"congestion_control": "DROP", "priority": "DATA", "express": False,
-                  "reliability": "RELIABLE"}
+_ZENOH_DEFAULT = {
+    "congestion_control": "DROP",
+    "priority": "DATA",
+    "express": False,
+    "reliability": "RELIABLE",
+}
 VARIANTS = {
-    "before": {"qos": {kind: _ZENOH_DEFAULT for kind in _ALL_KINDS},
-               "session": {"BATCH_SIZE_BYTES": 65535, "TCP_SNDBUF_BYTES": None,
-                           "LEASE_S": 2.0}},
+    "before": {
+        "qos": {kind: _ZENOH_DEFAULT for kind in _ALL_KINDS},
+        "session": {"BATCH_SIZE_BYTES": 65535, "TCP_SNDBUF_BYTES": None, "LEASE_S": 2.0},
+    },
     "after": {},
     "poses-batched": {"qos": {"poses": {"express": False}}},
     "poses-block": {"qos": {"poses": {"congestion_control": "BLOCK"}}},
@@ -55,6 +64,8 @@ VARIANTS = {
     "batch-64k": {"session": {"BATCH_SIZE_BYTES": 65535}},
     "sndbuf-kernel": {"session": {"TCP_SNDBUF_BYTES": None}},
     "sndbuf-16k": {"session": {"TCP_SNDBUF_BYTES": 16384}},
+    "agents-sndbuf-8k": {"session": {"TCP_SNDBUF_BYTES": 8192}, "only": "agents"},
+    "agents-sndbuf-16k": {"session": {"TCP_SNDBUF_BYTES": 16384}, "only": "agents"},
     "agents-sndbuf-kernel": {"session": {"TCP_SNDBUF_BYTES": None}, "only": "agents"},
     "lease-2s": {"session": {"LEASE_S": 2.0}},
     "lease-3s": {"session": {"LEASE_S": 3.0}},
@@ -89,37 +100,77 @@ if _override:
 '''
 
 
+def agent_sndbuf(variant: str) -> int | None:
+    """The agents' TCP send buffer in a run of ``variant`` (None: the kernel's)."""
+    from anicov.wire import session
+
+    return VARIANTS[variant].get("session", {}).get("TCP_SNDBUF_BYTES", session.TCP_SNDBUF_BYTES)
+
+
 def one_run(profile: str, variant: str, work: Path, site: Path, seed: int) -> dict:
     """One run; its outcome and link figures, with the load and wall time around it."""
     out = work / f"{profile}-{variant}-{seed}"
     while out.exists():  # an earlier invocation kept it
         out = out.with_name(out.name + "+")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(ROOT)]),
-           "ANICOV_BENCH_OVERRIDE": json.dumps(VARIANTS[variant])}
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(site), str(ROOT)]),
+        "ANICOV_BENCH_OVERRIDE": json.dumps(VARIANTS[variant]),
+    }
     load_before = os.getloadavg()[0]
     started = time.monotonic()
     proc = subprocess.run(
-        [sys.executable, "-m", "tests.integration.netns", "--kill", "--profile", profile,
-         "--seed", str(seed), "--out", str(out)],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+        [
+            sys.executable,
+            "-m",
+            "tests.integration.netns",
+            "--kill",
+            "--profile",
+            profile,
+            "--seed",
+            str(seed),
+            "--out",
+            str(out),
+        ],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
+    )
     wall_s = time.monotonic() - started
     result_path = out / "netns-result.json"
     if not result_path.exists():
-        return {"profile": profile, "variant": variant, "seed": seed, "error":
-                (proc.stderr or proc.stdout)[-2000:], "wall_s": wall_s}
+        return {
+            "profile": profile,
+            "variant": variant,
+            "agent_sndbuf": agent_sndbuf(variant),
+            "seed": seed,
+            "error": (proc.stderr or proc.stdout)[-2000:],
+            "wall_s": wall_s,
+        }
     result = json.loads(result_path.read_text())
-    return {"profile": profile, "variant": variant, "seed": seed, "exit_code": proc.returncode,
-            "wall_s": wall_s, "load_1min": [load_before, os.getloadavg()[0]],
-            "outcome": result["outcome"], "links": result["links"],
-            "packets": _packets(result["packets"])}
+    return {
+        "profile": profile,
+        "variant": variant,
+        "agent_sndbuf": agent_sndbuf(variant),
+        "seed": seed,
+        "exit_code": proc.returncode,
+        "wall_s": wall_s,
+        "load_1min": [load_before, os.getloadavg()[0]],
+        "outcome": result["outcome"],
+        "links": result["links"],
+        "packets": _packets(result["packets"]),
+    }
 
 
 def _packets(counts: dict) -> dict:
     """Per direction, summed over the agents: packets, lost, dropped at the full queue."""
     total: dict[str, dict[str, int]] = {}
     for name, row in counts.items():
-        side = total.setdefault(name.rsplit(":", 1)[1], {"packets": 0, "bytes": 0, "lost": 0,
-                                                         "queue_full": 0})
+        side = total.setdefault(
+            name.rsplit(":", 1)[1], {"packets": 0, "bytes": 0, "lost": 0, "queue_full": 0}
+        )
         for key in side:
             side[key] += row[key]
     return total
@@ -136,23 +187,36 @@ def _fmt(value, spec: str = ".2f") -> str:
 
 def table(runs: list[dict]) -> str:
     """One row per (profile, variant): medians over the repetitions (and their count)."""
-    rows = ["| profile | variant | runs | converged, s | error at the kill | token lost, s | "
-            "detection, s | re-deployed, s | final error | loop p50 / p99, s | "
-            "commands lost | spurious token losses | collisions |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    keys = sorted({(r["profile"], r["variant"]) for r in runs},
-                  key=lambda k: (list(PROFILE_ORDER).index(k[0]) if k[0] in PROFILE_ORDER
-                                 else 99, list(VARIANTS).index(k[1])))
-    for profile, variant in keys:
-        group = [r for r in runs if (r["profile"], r["variant"]) == (profile, variant)
-                 and "outcome" in r and r["outcome"]]
+    rows = [
+        "| profile | variant | agents' sndbuf | runs | converged, s | error at the kill | "
+        "token lost, s | detection, s | re-deployed, s | final error | loop p50 / p99, s | "
+        "commands lost | spurious token losses | collisions |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    keys = sorted(
+        {(r["profile"], r["variant"], r.get("agent_sndbuf")) for r in runs},
+        key=lambda k: (
+            list(PROFILE_ORDER).index(k[0]) if k[0] in PROFILE_ORDER else 99,
+            list(VARIANTS).index(k[1]) if k[1] in VARIANTS else 99,
+            k[2] or 0,
+        ),
+    )
+    for profile, variant, sndbuf in keys:
+        group = [
+            r
+            for r in runs
+            if (r["profile"], r["variant"], r.get("agent_sndbuf")) == (profile, variant, sndbuf)
+            and "outcome" in r
+            and r["outcome"]
+        ]
         if not group:
             continue
         o = [r["outcome"] for r in group]
         links = [r["links"] for r in group]
         stopped = sum(x["stop_reason"] == "converged" for x in o)
         rows.append(
-            f"| {profile} | {variant} | {len(group)} ({stopped} re-converged) "
+            f"| {profile} | {variant} | {'kernel' if sndbuf is None else sndbuf} "
+            f"| {len(group)} ({stopped} re-converged) "
             f"| {_fmt(_median([x['converged_s'] for x in o]), '.1f')} "
             f"| {_fmt(_median([100 * x['error'] for x in o]), '+.2f')} % "
             f"| {_fmt(_median([x.get('token_lost_s') for x in o]))} "
@@ -163,7 +227,8 @@ def table(runs: list[dict]) -> str:
             f"{_fmt(_median([lk['loop_latency_s']['p99'] for lk in links]))} "
             f"| {_fmt(_median([100 * lk['commands_lost'] for lk in links]), '.1f')} % "
             f"| {' '.join(str(len(lk['spurious_losses'])) for lk in links)} "
-            f"| {' '.join(str(len(x['collisions'])) for x in o)} |")
+            f"| {' '.join(str(len(x['collisions'])) for x in o)} |"
+        )
     return "\n".join(rows)
 
 
@@ -171,27 +236,54 @@ PROFILE_ORDER = ("clean", "loss", "delay", "rate", "combined", "one-slow")
 
 
 def main() -> int:
+    """Run the profiles and variants asked for; write the results."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--profiles", nargs="+", default=["loss", "delay", "rate", "combined"],
-                        choices=PROFILE_ORDER)
-    parser.add_argument("--variants", nargs="+", default=["before", "after"],
-                        choices=list(VARIANTS))
+    parser.add_argument(
+        "--profiles",
+        nargs="+",
+        default=["loss", "delay", "rate", "combined"],
+        choices=PROFILE_ORDER,
+    )
+    parser.add_argument(
+        "--variants", nargs="+", default=["before", "after"], choices=list(VARIANTS)
+    )
     parser.add_argument("--reps", type=int, default=1)
-    parser.add_argument("--first-seed", type=int, default=0,
-                        help="emulator seed of the first repetition (then +1 each)")
-    parser.add_argument("--fresh", action="store_true",
-                        help="start a new results file instead of appending")
-    parser.add_argument("--results", default="faults-links",
-                        help="results file name in bench/results/ (default faults-links)")
-    parser.add_argument("--keep", type=Path, metavar="DIR",
-                        help="keep the run folders in DIR (default: a temporary directory)")
+    parser.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="emulator seed of the first repetition (then +1 each)",
+    )
+    parser.add_argument(
+        "--fresh", action="store_true", help="start a new results file instead of appending"
+    )
+    parser.add_argument(
+        "--results",
+        default="faults-links",
+        help="results file name in bench/results/ (default faults-links)",
+    )
+    parser.add_argument(
+        "--keep",
+        type=Path,
+        metavar="DIR",
+        help="keep the run folders in DIR (default: a temporary directory)",
+    )
+    parser.add_argument(
+        "--table-only", action="store_true", help="only rewrite the .md from the .json (no runs)"
+    )
     args = parser.parse_args()
+    if args.table_only:
+        stored = json.loads((RESULTS / f"{args.results}.json").read_text())
+        (RESULTS / f"{args.results}.md").write_text(
+            markdown(stored["runs"], stored["machine"], stored.get("notes", []))
+        )
+        return 0
     machine = machine_info()
     print(json.dumps(machine), flush=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
     store = RESULTS / f"{args.results}.json"
-    previous = [] if args.fresh or not store.exists() else json.loads(store.read_text())["runs"]
-    runs = list(previous)
+    stored = {} if args.fresh or not store.exists() else json.loads(store.read_text())
+    runs, notes = list(stored.get("runs", [])), stored.get("notes", [])
     with tempfile.TemporaryDirectory(prefix="bench-faults-") as tmp:
         site = Path(tmp) / "site"
         site.mkdir()
@@ -205,24 +297,42 @@ def main() -> int:
                     run["date"] = datetime.datetime.now().isoformat(timespec="seconds")
                     runs.append(run)
                     o = run.get("outcome") or {}
-                    print(f"{profile:9s} {variant:14s} rep {rep}: stop {o.get('stop_reason')} "
-                          f"converged {_fmt(o.get('converged_s'), '.1f')} s, detection "
-                          f"{_fmt(o.get('detection_s'))} s, final error "
-                          f"{_fmt(100 * o['final_error'] if 'final_error' in o else None)} %, "
-                          f"spurious {len((run.get('links') or {}).get('spurious_losses', []))}"
-                          f", {run['wall_s']:.0f} s wall"
-                          + (f"\n{run['error']}" if "error" in run else ""), flush=True)
-                    store.write_text(json.dumps({"machine": machine, "git": git_state(),
-                                                 "runs": runs}, indent=1) + "\n")
-    text = table(runs)
-    (RESULTS / f"{args.results}.md").write_text(
-        f"# Lossy and slow links\n\n`.venv/bin/python bench/bench_faults.py` "
-        f"({len(runs)} runs; medians per row; the last two columns list each run)\n\n"
-        f"Machine: {machine['cpu']}, {machine['usable_cpus']} usable cores, "
-        f"{machine['platform']}, Python {machine['python']}, eclipse-zenoh "
-        f"{machine['versions']['eclipse-zenoh']}\n\n{text}\n")
-    print(text)
+                    print(
+                        f"{profile:9s} {variant:14s} rep {rep}: stop {o.get('stop_reason')} "
+                        f"converged {_fmt(o.get('converged_s'), '.1f')} s, detection "
+                        f"{_fmt(o.get('detection_s'))} s, final error "
+                        f"{_fmt(100 * o['final_error'] if 'final_error' in o else None)} %, "
+                        f"spurious {len((run.get('links') or {}).get('spurious_losses', []))}"
+                        f", {run['wall_s']:.0f} s wall"
+                        + (f"\n{run['error']}" if "error" in run else ""),
+                        flush=True,
+                    )
+                    store.write_text(
+                        json.dumps(
+                            {"machine": machine, "git": git_state(), "notes": notes, "runs": runs},
+                            indent=1,
+                        )
+                        + "\n"
+                    )
+    (RESULTS / f"{args.results}.md").write_text(markdown(runs, machine, notes))
+    print(table(runs))
     return 0
+
+
+def markdown(runs: list[dict], machine: dict, notes: list[str]) -> str:
+    """``faults-links.md``: the table of :func:`table` with its machine and notes."""
+    dates = sorted(r["date"] for r in runs if r.get("date"))
+    span = f"{dates[0]} to {dates[-1]}" if dates else "-"
+    return (
+        f"# Lossy and slow links\n\n`.venv/bin/python bench/bench_faults.py` "
+        f"({len(runs)} runs, {span}; medians per row; the last two columns list each "
+        f"run)\n\nMachine: {machine['cpu']}, {machine['usable_cpus']} usable cores, "
+        f"{machine['platform']}, Python {machine['python']}, eclipse-zenoh "
+        f"{machine['versions']['eclipse-zenoh']}\n\n"
+        + "".join(f"Note: {note}\n\n" for note in notes)
+        + table(runs)
+        + "\n"
+    )
 
 
 if __name__ == "__main__":

@@ -42,15 +42,15 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from common import machine_info, wait_for  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from common import machine_info, wait_for
 
-from anicov.study.simulate import Law, Problem, simulate  # noqa: E402
-from deploy import report, traffic  # noqa: E402
-from deploy.recording import read_recording  # noqa: E402
-from deploy.scenario import load_scenario, scenario_path  # noqa: E402
-from deploy.topology import chain  # noqa: E402
+from anicov.study.simulate import Law, Problem, simulate
+from deploy import report, traffic
+from deploy.recording import read_recording
+from deploy.scenario import load_scenario, scenario_path
+from deploy.topology import chain
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_TIMEOUT_S = 600.0
@@ -59,8 +59,7 @@ KINDS = ("truth", "poses", "cmd", "status", "world_status", "event", "sensor")
 
 def secured(name: str, folder: Path) -> Path:
     """The scenario with ``[security] enabled = true`` (the ACL is what counts)."""
-    text = scenario_path(name).read_text() if not Path(name).is_file() else \
-        Path(name).read_text()
+    text = scenario_path(name).read_text() if not Path(name).is_file() else Path(name).read_text()
     if "[security]" in text:
         raise SystemExit(f"{name}: already has a [security] table; give one without it")
     path = folder / "scenario-secured.toml"
@@ -70,11 +69,28 @@ def secured(name: str, folder: Path) -> Path:
 
 def launch(scenario: Path, out: Path, routers: int, time_scale: float) -> subprocess.Popen:
     """``anicov run`` with the routers' trace on, output in ``out.parent/<name>.txt``."""
-    argv = [sys.executable, "-m", "deploy.cli", "run", str(scenario), "--out", str(out),
-            "--routers", str(routers), "--time-scale", f"{time_scale:g}", "--no-progress"]
+    argv = [
+        sys.executable,
+        "-m",
+        "deploy.cli",
+        "run",
+        str(scenario),
+        "--out",
+        str(out),
+        "--routers",
+        str(routers),
+        "--time-scale",
+        f"{time_scale:g}",
+        "--no-progress",
+    ]
     log = (out.parent / f"{out.name}.txt").open("wb")
-    return subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT,
-                            env={**os.environ, **traffic.TRACE_ENV, "PYTHONUNBUFFERED": "1"})
+    return subprocess.Popen(
+        argv,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        cwd=ROOT,
+        env={**os.environ, **traffic.TRACE_ENV, "PYTHONUNBUFFERED": "1"},
+    )
 
 
 def finish(popen: subprocess.Popen, out: Path) -> dict:
@@ -87,8 +103,10 @@ def finish(popen: subprocess.Popen, out: Path) -> dict:
 
 def counted(out: Path, routers: int, swarm: str) -> traffic.Traffic:
     """The messages of the run's routers (whole run)."""
-    zids = [json.loads((out / "security" / f"router-{k}.json5").read_text())["id"]
-            for k in range(routers)]
+    zids = [
+        json.loads((out / "security" / f"router-{k}.json5").read_text())["id"]
+        for k in range(routers)
+    ]
     logs = {k: (out / "logs" / f"router-{k}.log").read_text() for k in range(routers)}
     return traffic.traffic(logs, zids, swarm)
 
@@ -103,8 +121,10 @@ def traffic_rows(found: traffic.Traffic) -> list[dict]:
 
 
 def _rates(found: traffic.Traffic, counts) -> dict:
-    return {"total": found.rate(counts),
-            **{kind: counts.get(kind, 0) / found.window_s for kind in KINDS}}
+    return {
+        "total": found.rate(counts),
+        **{kind: counts.get(kind, 0) / found.window_s for kind in KINDS},
+    }
 
 
 def cost_curve(out: Path) -> tuple[np.ndarray, np.ndarray, object]:
@@ -120,10 +140,16 @@ def kill_figures(recording, robots: list[int], kill_ns: int) -> dict:
     stop_ns = report.end_ns(recording)
     result = {}
     for robot in robots:
-        downs = [t for t, r, alive in recording.liveliness if r == robot and not alive
-                 and t >= kill_ns - 10**9]
-        ups = [t for t, r, alive in recording.liveliness if r == robot and alive
-               and downs and t > downs[0]]
+        downs = [
+            t
+            for t, r, alive in recording.liveliness
+            if r == robot and not alive and t >= kill_ns - 10**9
+        ]
+        ups = [
+            t
+            for t, r, alive in recording.liveliness
+            if r == robot and alive and downs and t > downs[0]
+        ]
         vanished = downs[0] if downs else None
         back = ups[0] if ups else None
         truth = recording.truth
@@ -133,11 +159,13 @@ def kill_figures(recording, robots: list[int], kill_ns: int) -> dict:
         still = np.flatnonzero(window & ~moving)
         result[robot] = {
             "vanished_after_kill_s": None if vanished is None else (vanished - kill_ns) * 1e-9,
-            "dropped_by_all_survivors_s": None if vanished is None else report.detection_s(
-                recording, vanished, robot, back or stop_ns),
+            "dropped_by_all_survivors_s": None
+            if vanished is None
+            else report.detection_s(recording, vanished, robot, back or stop_ns),
             "back_after_kill_s": None if back is None else (back - kill_ns) * 1e-9,
-            "halted_after_kill_s": None if not len(still) else
-            (truth.log_ns[1:][still[0]] - kill_ns) * 1e-9,
+            "halted_after_kill_s": None
+            if not len(still)
+            else (truth.log_ns[1:][still[0]] - kill_ns) * 1e-9,
         }
     return result
 
@@ -201,12 +229,14 @@ def plot_kill(recording, robot: int, kill_ns: int, path: Path) -> None:
     by_robot: dict[int, list] = {}
     for log_ns, s in recording.statuses:
         if s.robot != robot and span[0] <= log_ns <= span[1]:
-            by_robot.setdefault(int(s.robot), []).append((log_ns, int(robot in
-                                                                      s.neighbours.tolist())))
+            by_robot.setdefault(int(s.robot), []).append(
+                (log_ns, int(robot in s.neighbours.tolist()))
+            )
     for other, points in sorted(by_robot.items()):
         points = np.array(points)
-        axes[1].step(wall(points[:, 0]), points[:, 1] + 0.03 * other, where="post",
-                     label=f"robot {other}")
+        axes[1].step(
+            wall(points[:, 0]), points[:, 1] + 0.03 * other, where="post", label=f"robot {other}"
+        )
     axes[1].set_ylabel(f"lists {robot} as\nneighbour")
     axes[1].legend(fontsize=7, ncol=3)
     truth = recording.truth
@@ -221,30 +251,46 @@ def plot_kill(recording, robot: int, kill_ns: int, path: Path) -> None:
     for ax in axes:
         ax.axvline(0, color="r", ls="--", lw=1)
     axes[0].set_xlim(wall(span[0]), wall(span[1]))
-    axes[0].set_title(f"robot {robot} while its router is SIGKILLed and restarted "
-                      "(red: the kill)", fontsize=9)
+    axes[0].set_title(
+        f"robot {robot} while its router is SIGKILLed and restarted (red: the kill)", fontsize=9
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
 def table(rows: list[dict]) -> str:
+    """A Markdown table of :func:`traffic_rows`: one line per row, msgs/s total and by kind.
+
+    Kinds no row has any message of are left out.
+    """
     kinds = [k for k in KINDS if any(row[k] for row in rows)]
-    lines = ["| | total | " + " | ".join(kinds) + " |",
-             "|---|---|" + "---|" * len(kinds)]
+    lines = ["| | total | " + " | ".join(kinds) + " |", "|---|---|" + "---|" * len(kinds)]
     for row in rows:
-        lines.append(f"| {row['what']} | {row['total']:.1f} | "
-                     + " | ".join(f"{row[k]:.1f}" for k in kinds) + " |")
+        lines.append(
+            f"| {row['what']} | {row['total']:.1f} | "
+            + " | ".join(f"{row[k]:.1f}" for k in kinds)
+            + " |"
+        )
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the traffic run and the kill run from the arguments ``argv``; the exit status, 0.
+
+    Prints the tables and writes ``routers.json``, ``routers.md`` and the three figures to
+    ``--out-dir``; exits with a message if the kill run ends before ``--kill-at-s``.
+    """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper-5.1")
     parser.add_argument("--routers", type=int, default=3)
     parser.add_argument("--time-scale", type=float, default=2.0)
-    parser.add_argument("--kill-at-s", type=float, default=6.0,
-                        help="simulated time at which the last router is SIGKILLed")
+    parser.add_argument(
+        "--kill-at-s",
+        type=float,
+        default=6.0,
+        help="simulated time at which the last router is SIGKILLed",
+    )
     parser.add_argument("--out-dir", type=Path, default=ROOT / "bench" / "results")
     args = parser.parse_args(argv)
     machine = machine_info()
@@ -259,24 +305,34 @@ def main(argv: list[str] | None = None) -> int:
     found = counted(out, args.routers, summary["swarm"])
     rows = traffic_rows(found)
     problem = Problem(scenario.region, scenario.density, sensor=scenario.shared_sensor)
-    reference = simulate(problem, scenario.robots.xy_m,
-                         Law("euler", scenario.agent.gain_1_s, 0.02), 1e-7, 100_000)
+    reference = simulate(
+        problem, scenario.robots.xy_m, Law("euler", scenario.agent.gain_1_s, 0.02), 1e-7, 100_000
+    )
 
     killed = args.routers - 1
     out_kill = work / "kill"
     popen = launch(path, out_kill, args.routers, args.time_scale)
     log = out_kill.parent / f"{out_kill.name}.txt"
+
     def reached() -> bool:
         times = re.findall(r"\bt\s+([0-9.]+) s \|", log.read_text(errors="replace"))
         return bool(times) and float(times[-1]) >= args.kill_at_s
 
     try:
-        wait_for(reached, RUN_TIMEOUT_S, f"simulated {args.kill_at_s} s",
-                 abort=lambda: popen.poll() is not None and "the run ended")
+        wait_for(
+            reached,
+            RUN_TIMEOUT_S,
+            f"simulated {args.kill_at_s} s",
+            abort=lambda: popen.poll() is not None and "the run ended",
+        )
     except RuntimeError:
         raise SystemExit(f"the kill run ended before {args.kill_at_s} s; see {log}") from None
-    pid = int(re.search(rf"started router-{killed} \(pid (\d+)\)",
-                        (out_kill / "logs" / "launcher.log").read_text())[1])
+    pid = int(
+        re.search(
+            rf"started router-{killed} \(pid (\d+)\)",
+            (out_kill / "logs" / "launcher.log").read_text(),
+        )[1]
+    )
     kill_ns = time.time_ns()
     os.killpg(pid, signal.SIGKILL)
     summary_kill = finish(popen, out_kill)
@@ -287,49 +343,67 @@ def main(argv: list[str] | None = None) -> int:
     failure = kill_figures(recording, topology.robots_of(killed), kill_ns)
     kill_wall_s = (kill_ns - recording.truth.log_ns[0]) * 1e-9
     args.out_dir.mkdir(parents=True, exist_ok=True)
-    plot_links(rows, args.out_dir / "routers-links.png",
-               f"{args.scenario}, {args.routers} routers (chain), time scale "
-               f"{args.time_scale:g}: messages/s per router link vs published")
-    plot_cost({"traffic run": (t_s, cost), f"router-{killed} killed": (t_kill, cost_kill)},
-              reference.final_cost, kill_wall_s, args.out_dir / "routers-cost.png")
+    plot_links(
+        rows,
+        args.out_dir / "routers-links.png",
+        f"{args.scenario}, {args.routers} routers (chain), time scale "
+        f"{args.time_scale:g}: messages/s per router link vs published",
+    )
+    plot_cost(
+        {"traffic run": (t_s, cost), f"router-{killed} killed": (t_kill, cost_kill)},
+        reference.final_cost,
+        kill_wall_s,
+        args.out_dir / "routers-cost.png",
+    )
     robot = topology.robots_of(killed)[0]
     plot_kill(recording, robot, kill_ns, args.out_dir / "routers-kill.png")
 
     result = {
-        "machine": machine, "command": " ".join(["bench/bench_routers.py", *(argv or
-                                                                             sys.argv[1:])]),
-        "date": started, "scenario": args.scenario, "routers": args.routers,
-        "time_scale": args.time_scale, "placement": {
-            f"router-{k}": topology.robots_of(k) for k in range(args.routers)},
-        "traffic": {"window_s": found.window_s, "rows": rows,
-                    "final_cost": summary["final_cost"],
-                    "centralized_final_cost": reference.final_cost,
-                    "cost_error": summary["final_cost"] / reference.final_cost - 1,
-                    "converged": summary["converged"]},
-        "kill": {"router": f"router-{killed}", "at_sim_s": args.kill_at_s, "robots": failure,
-                 "final_cost": summary_kill["final_cost"],
-                 "converged": summary_kill["converged"], "events": summary_kill["events"],
-                 "rows": kill_rows},
+        "machine": machine,
+        "command": " ".join(["bench/bench_routers.py", *(argv or sys.argv[1:])]),
+        "date": started,
+        "scenario": args.scenario,
+        "routers": args.routers,
+        "time_scale": args.time_scale,
+        "placement": {f"router-{k}": topology.robots_of(k) for k in range(args.routers)},
+        "traffic": {
+            "window_s": found.window_s,
+            "rows": rows,
+            "final_cost": summary["final_cost"],
+            "centralized_final_cost": reference.final_cost,
+            "cost_error": summary["final_cost"] / reference.final_cost - 1,
+            "converged": summary["converged"],
+        },
+        "kill": {
+            "router": f"router-{killed}",
+            "at_sim_s": args.kill_at_s,
+            "robots": failure,
+            "final_cost": summary_kill["final_cost"],
+            "converged": summary_kill["converged"],
+            "events": summary_kill["events"],
+            "rows": kill_rows,
+        },
     }
     (args.out_dir / "routers.json").write_text(json.dumps(result, indent=2) + "\n")
     failure_lines = "\n".join(
-        f"| {r} | " + " | ".join("-" if v is None else f"{v:.3f}" for v in figures.values())
-        + " |" for r, figures in failure.items())
-    text = f"""Machine: {machine['cpu']}, {machine['logical_cpus']} logical CPUs, \
-{machine['platform']}, Python {machine['python']}, load average \
-{machine['load_average'][0]:.1f}
-Command: {result['command']} ({started})
+        f"| {r} | " + " | ".join("-" if v is None else f"{v:.3f}" for v in figures.values()) + " |"
+        for r, figures in failure.items()
+    )
+    text = f"""Machine: {machine["cpu"]}, {machine["logical_cpus"]} logical CPUs, \
+{machine["platform"]}, Python {machine["python"]}, load average \
+{machine["load_average"][0]:.1f}
+Command: {result["command"]} ({started})
 
 {args.scenario} on {args.routers} routers in a chain, time scale {args.time_scale:g}, \
-secured, routers' ACL trace on; placement {result['placement']} (world, tracker, recorder \
+secured, routers' ACL trace on; placement {result["placement"]} (world, tracker, recorder \
 on router-0).
 
 Traffic run ({found.window_s:.1f} s wall, messages/s):
 
 {table(rows)}
 
-Final cost {summary['final_cost']:.6f}, centralized {reference.final_cost:.6f} \
-({100 * result['traffic']['cost_error']:+.3f} %), converged {summary['converged']}.
+Final cost {summary["final_cost"]:.6f}, centralized {reference.final_cost:.6f} \
+({100 * result["traffic"]["cost_error"]:+.3f} %), converged {summary["converged"]}.
 
 router-{killed} SIGKILLed at {args.kill_at_s:g} s simulated (wall seconds after the kill):
 
@@ -337,7 +411,7 @@ router-{killed} SIGKILLed at {args.kill_at_s:g} s simulated (wall seconds after 
 |---|---|---|---|---|
 {failure_lines}
 
-Final cost {summary_kill['final_cost']:.6f}, converged {summary_kill['converged']}.
+Final cost {summary_kill["final_cost"]:.6f}, converged {summary_kill["converged"]}.
 """
     (args.out_dir / "routers.md").write_text(text)
     print(text)

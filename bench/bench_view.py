@@ -5,7 +5,8 @@
    sends a swarm's wire traffic at the rates of a real run: the world's truth at 100 Hz,
    the camera's pose tiles at 30 frames/s (tiles of about four robots), every agent's
    status at 5 Hz (a six-vertex cell each), N liveliness tokens; the robots circle, so
-   every frame redraws every robot (no entity is ever reused). ``python -m viewer`` joins
+   every frame moves and turns every robot (its two transforms) and every status moves
+   the line from its position to its centroid (an entity). ``python -m viewer`` joins
    with the view config of that region and sensor at ``--rate`` (default 10 Hz) while a
    Foxglove client in this process (:class:`ViewClient`: the SDK's WebSocket protocol,
    counting what it receives) watches. The viewer's CPU (utime + stime from
@@ -65,8 +66,9 @@ TRUTH_HZ, CAMERA_HZ, STATUS_HZ = 100.0, 30.0, 5.0
 ORBIT_M, ORBIT_PERIOD_S = 0.2, 20.0
 CLOCK_TICKS_PER_S = os.sysconf("SC_CLK_TCK")
 SUBPROTOCOL = "foxglove.sdk.v1"
-LAYOUT_TOPICS = frozenset({"/scene", "/tf", "/detections", "/swarm", "/events",
-                           *(f"/robot/{r}" for r in range(4))})
+LAYOUT_TOPICS = frozenset(
+    {"/scene", "/tf", "/detections", "/swarm", "/events", *(f"/robot/{r}" for r in range(4))}
+)
 
 
 # -- the publisher (child process) -------------------------------------------------------------
@@ -84,14 +86,22 @@ def layout(n: int) -> tuple[float, np.ndarray, float]:
 
 def cell_around(x: float, y: float, half: float) -> list[list[float]]:
     """A six-vertex cell of half-width ``half`` (m) around (x, y)."""
-    return [[x - half, y - half], [x, y - half], [x + half, y - half], [x + half, y + half],
-            [x, y + half], [x - half, y + half]]
+    return [
+        [x - half, y - half],
+        [x, y - half],
+        [x + half, y - half],
+        [x + half, y + half],
+        [x, y + half],
+        [x - half, y + half],
+    ]
 
 
 def traffic(n: int):
-    """The wire traffic of N robots, one truth period (10 ms) at a time: yields lists of
-    ``(key, payload)``: the truth frame, every pose tile of a camera frame when one is due,
-    and the statuses due (robots staggered so that each reports at 5 Hz)."""
+    """The wire traffic of N robots, one truth period (10 ms) at a time.
+
+    Yields lists of ``(key, payload)``: the truth frame, every pose tile of a camera frame
+    when one is due, and the statuses due (robots staggered so that each reports at 5 Hz).
+    """
     from anicov.wire import PoseFrame, Status, TileGrid, TruthFrame, pose_key, status_key, truth_key
 
     side, centres, spacing = layout(n)
@@ -104,24 +114,62 @@ def traffic(n: int):
         angle = phases + 2 * math.pi * t_s / ORBIT_PERIOD_S
         xy = centres + ORBIT_M * np.column_stack([np.cos(angle), np.sin(angle)])
         heading = angle + math.pi / 2
-        out = [(truth_key(SWARM), TruthFrame(
-            stamp_s=t_s, seq=step, radius_m=0.05, ids=list(range(n)), x_m=xy[:, 0],
-            y_m=xy[:, 1], theta_rad=heading).encode())]
+        out = [
+            (
+                truth_key(SWARM),
+                TruthFrame(
+                    stamp_s=t_s,
+                    seq=step,
+                    radius_m=0.05,
+                    ids=list(range(n)),
+                    x_m=xy[:, 0],
+                    y_m=xy[:, 1],
+                    theta_rad=heading,
+                ).encode(),
+            )
+        ]
         if t_s * CAMERA_HZ >= frame:
             owner = grid.tiles_of(xy)
             for tile in grid.all_tiles():
                 here = np.flatnonzero((owner[:, 0] == tile[0]) & (owner[:, 1] == tile[1]))
-                out.append((pose_key(SWARM, *tile), PoseFrame(
-                    stamp_s=t_s, seq=frame, tile=tile, ids=here.tolist(), x_m=xy[here, 0],
-                    y_m=xy[here, 1], theta_rad=heading[here]).encode()))
+                out.append(
+                    (
+                        pose_key(SWARM, *tile),
+                        PoseFrame(
+                            stamp_s=t_s,
+                            seq=frame,
+                            tile=tile,
+                            ids=here.tolist(),
+                            x_m=xy[here, 0],
+                            y_m=xy[here, 1],
+                            theta_rad=heading[here],
+                        ).encode(),
+                    )
+                )
             frame += 1
         for robot in range(step % every, n, every):
             x, y = centres[robot]
-            out.append((status_key(SWARM, robot), Status(
-                robot=robot, seq=step, stamp_s=t_s, position=xy[robot], centroid=(x, y),
-                mass=spacing ** 2, cost=0.1, cell=cell_around(x, y, spacing / 2),
-                neighbours=[(robot + k) % n for k in (1, 2, 3, 4, 5, 6)], certified=True,
-                converged=False, stale=False, drops={}, rate_hz=12.0).encode()))
+            out.append(
+                (
+                    status_key(SWARM, robot),
+                    Status(
+                        robot=robot,
+                        seq=step,
+                        stamp_s=t_s,
+                        position=xy[robot],
+                        centroid=(x, y),
+                        mass=spacing**2,
+                        cost=0.1,
+                        cell=cell_around(x, y, spacing / 2),
+                        neighbours=[(robot + k) % n for k in (1, 2, 3, 4, 5, 6)],
+                        certified=True,
+                        converged=False,
+                        stale=False,
+                        drops={},
+                        rate_hz=12.0,
+                    ).encode(),
+                )
+            )
         yield out
         step += 1
 
@@ -154,11 +202,13 @@ def publish(endpoint: str, n: int, duration_s: float) -> int:
 
 
 def main_thread_cost(n: int, rate_hz: float, ticks: int) -> dict:
-    """The viewer's main-thread work per scene tick, in this process and in thread CPU
-    time (so less sensitive to the machine's other load than the process's CPU): the
-    same steps as :mod:`viewer.node` (the newest payload of each key decoded, applied,
-    a frame built and logged, here into an in-memory MCAP), on :func:`traffic`. Not
-    counted: Zenoh's receiving threads and the WebSocket server's."""
+    """The viewer's main-thread work per scene tick, in this process, in thread CPU time.
+
+    Thread CPU time is less sensitive to the machine's other load than the process's
+    CPU. The same steps as :mod:`viewer.node` (the newest payload of each key decoded,
+    applied, a frame built and logged, here into an in-memory MCAP), on :func:`traffic`.
+    Not counted: Zenoh's receiving threads and the WebSocket server's.
+    """
     import io
 
     import foxglove
@@ -188,8 +238,9 @@ def main_thread_cost(n: int, rate_hz: float, ticks: int) -> dict:
     for tick, newest in enumerate(batches):
         time_ns = tick * round(1e9 / rate_hz)
         clock = [time.thread_time()]
-        messages = [drops.decode(kinds[key.split("/")[2]], payload, key)
-                    for key, payload in newest.items()]
+        messages = [
+            drops.decode(kinds[key.split("/")[2]], payload, key) for key, payload in newest.items()
+        ]
         clock.append(time.thread_time())
         for message in messages:
             if isinstance(message, Status):
@@ -210,26 +261,37 @@ def main_thread_cost(n: int, rate_hz: float, ticks: int) -> dict:
     # after 50 ticks: the trails and caches are full
     ms = {part: float(np.median(values[50:])) for part, values in cpu.items()}
     total = np.sum([values[50:] for values in cpu.values()], axis=0)
-    return {"n": n, "rate_hz": rate_hz, "ticks": ticks, "ms_per_tick": ms,
-            "total_ms_per_tick": {"median": float(np.median(total)),
-                                  "p90": float(np.percentile(total, 90))},
-            "cpu_pct_at_rate": float(np.median(total)) * rate_hz / 10,
-            "load_average": list(os.getloadavg())}
+    return {
+        "n": n,
+        "rate_hz": rate_hz,
+        "ticks": ticks,
+        "ms_per_tick": ms,
+        "total_ms_per_tick": {
+            "median": float(np.median(total)),
+            "p90": float(np.percentile(total, 90)),
+        },
+        "cpu_pct_at_rate": float(np.median(total)) * rate_hz / 10,
+        "load_average": list(os.getloadavg()),
+    }
 
 
 def view_config(n: int, side: float) -> dict:
     """The view config of the synthetic swarm (:mod:`viewer.config`)."""
-    return {"region": [[0, 0], [side, 0], [side, side], [0, side]],
-            "density": {"kind": "uniform", "value": 1.0}, "sensors": [SENSOR] * n,
-            "cells": "exact"}
+    return {
+        "region": [[0, 0], [side, 0], [side, side], [0, side]],
+        "density": {"kind": "uniform", "value": 1.0},
+        "sensors": [SENSOR] * n,
+        "cells": "exact",
+    }
 
 
 # -- a Foxglove client ------------------------------------------------------------------------
 
 
 class ViewClient:
-    """A Foxglove WebSocket client in a thread: subscribes to the channels the viewer
-    advertises (also those advertised later) and counts the messages and bytes received.
+    """A Foxglove WebSocket client in a thread, counting the messages and bytes received.
+
+    It subscribes to the channels the viewer advertises (also those advertised later).
 
     Parameters
     ----------
@@ -271,15 +333,14 @@ class ViewClient:
                         if message.get("op") == "advertise":
                             subscriptions = []
                             for channel in message["channels"]:
-                                if self.topics is not None and \
-                                        channel["topic"] not in self.topics:
+                                if self.topics is not None and channel["topic"] not in self.topics:
                                     continue
                                 subscribed += 1
-                                subscriptions.append({"id": subscribed,
-                                                      "channelId": channel["id"]})
+                                subscriptions.append({"id": subscribed, "channelId": channel["id"]})
                             if subscriptions:
-                                socket.send(json.dumps({"op": "subscribe",
-                                                        "subscriptions": subscriptions}))
+                                socket.send(
+                                    json.dumps({"op": "subscribe", "subscriptions": subscriptions})
+                                )
                 return
             except (OSError, ConnectionClosed, TimeoutError):
                 self._stop.wait(0.5)
@@ -294,7 +355,7 @@ class ViewClient:
 
 
 def cpu_s(pid: int) -> float:
-    """utime + stime of process ``pid`` (all its threads), seconds."""
+    """CPU time (utime + stime) of process ``pid`` (all its threads), seconds."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS_PER_S
 
@@ -312,9 +373,13 @@ def window(pids: dict[str, int], seconds: float) -> dict:
     time.sleep(seconds)  # the measurement window itself
     busy1, t1 = machine_busy()
     cpu = {name: 100 * (cpu_s(pid) - before[name]) / (t1 - t0) for name, pid in pids.items()}
-    return {"cpu_pct": cpu, "machine_busy_pct": 100 * (busy1 - busy0) / (t1 - t0),
-            "foreign_cpu_pct": 100 * (busy1 - busy0) / (t1 - t0) - sum(cpu.values()),
-            "load_average": list(os.getloadavg()), "seconds": t1 - t0}
+    return {
+        "cpu_pct": cpu,
+        "machine_busy_pct": 100 * (busy1 - busy0) / (t1 - t0),
+        "foreign_cpu_pct": 100 * (busy1 - busy0) / (t1 - t0) - sum(cpu.values()),
+        "load_average": list(os.getloadavg()),
+        "seconds": t1 - t0,
+    }
 
 
 def viewer_alone(n: int, rate_hz: float, warmup_s: float, window_s: float, log) -> dict:
@@ -324,27 +389,61 @@ def viewer_alone(n: int, rate_hz: float, warmup_s: float, window_s: float, log) 
     side, _, _ = layout(n)
     session, (endpoint,) = open_router()
     port = free_port()
-    with tempfile.TemporaryDirectory(prefix="bench-view-") as scratch, session, \
-            contextlib.ExitStack() as stack:
+    with (
+        tempfile.TemporaryDirectory(prefix="bench-view-") as scratch,
+        session,
+        contextlib.ExitStack() as stack,
+    ):
         config = Path(scratch) / "view.json"
         config.write_text(json.dumps(view_config(n, side)))
         duration_s = 30 + 3 * warmup_s + 3 * window_s
         publisher = subprocess.Popen(
-            [sys.executable, str(Path(__file__).resolve()), "--child-publish", endpoint,
-             "--n", str(n), "--duration", str(duration_s)], cwd=ROOT,
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            [
+                sys.executable,
+                str(Path(__file__).resolve()),
+                "--child-publish",
+                endpoint,
+                "--n",
+                str(n),
+                "--duration",
+                str(duration_s),
+            ],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         stack.callback(publisher.wait, 30)
         stack.callback(publisher.terminate)
         assert publisher.stdout.readline().strip() == "publishing", "publisher did not start"
         viewer = subprocess.Popen(
-            [sys.executable, "-m", "viewer", "--connect", endpoint, "--swarm", SWARM,
-             "--port", str(port), "--rate", str(rate_hz), "--view-config", str(config)],
-            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            [
+                sys.executable,
+                "-m",
+                "viewer",
+                "--connect",
+                endpoint,
+                "--swarm",
+                SWARM,
+                "--port",
+                str(port),
+                "--rate",
+                str(rate_hz),
+                "--view-config",
+                str(config),
+            ],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         stack.callback(viewer.wait, 30)
         stack.callback(viewer.terminate)
         assert "serving swarm" in viewer.stdout.readline(), "viewer did not start"
-        log(f"  viewer at N = {n}, {rate_hz:g} Hz: three windows of {window_s:g} s (layout "
-            f"topics, every channel, no client), each after {warmup_s:g} s")
+        log(
+            f"  viewer at N = {n}, {rate_hz:g} Hz: three windows of {window_s:g} s (layout "
+            f"topics, every channel, no client), each after {warmup_s:g} s"
+        )
         pids = {"viewer": viewer.pid, "publisher": publisher.pid, "bench": os.getpid()}
         windows = {}
         for label, topics in (("layout", LAYOUT_TOPICS), ("every_channel", None)):
@@ -353,10 +452,10 @@ def viewer_alone(n: int, rate_hz: float, warmup_s: float, window_s: float, log) 
             time.sleep(warmup_s)  # the trails fill, the caches settle
             received0 = (client.messages, client.bytes)
             watched = windows[label] = window(pids, window_s)
-            watched["client_messages_per_s"] = (client.messages - received0[0]) / watched[
-                "seconds"]
-            watched["client_kbytes_per_s"] = (client.bytes - received0[1]) / watched[
-                "seconds"] / 1e3
+            watched["client_messages_per_s"] = (client.messages - received0[0]) / watched["seconds"]
+            watched["client_kbytes_per_s"] = (
+                (client.bytes - received0[1]) / watched["seconds"] / 1e3
+            )
             client.stop()
         time.sleep(warmup_s)
         windows["no_client"] = window(pids, window_s)
@@ -368,8 +467,17 @@ def swarm_pair(n: int, log) -> dict:
     figures = {}
     for label, flags in (("off", []), ("on", ["--view"])):
         name = f"view-swarm-{label}"
-        command = [sys.executable, str(ROOT / "bench" / "bench_swarm.py"), "--sizes", str(n),
-                   "--profile-sizes", "--model-sizes", "--results-name", name, *flags]
+        command = [
+            sys.executable,
+            str(ROOT / "bench" / "bench_swarm.py"),
+            "--sizes",
+            str(n),
+            "--profile-sizes",
+            "--model-sizes",
+            "--results-name",
+            name,
+            *flags,
+        ]
         log(f"  swarm N = {n}, viewer {label}: {' '.join(command[1:])}")
         subprocess.run(command, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
         report = json.loads((ROOT / "bench" / "results" / f"{name}.json").read_text())
@@ -379,62 +487,91 @@ def swarm_pair(n: int, log) -> dict:
             continue
         scoped = run["groups"]["scoped"]
         figures[label] = {
-            "command": report["command"], "rate_hz": scoped["rate_hz"],
-            "latency_ms": scoped["latency_ms"], "healthy": run["healthy"],
+            "command": report["command"],
+            "rate_hz": scoped["rate_hz"],
+            "latency_ms": scoped["latency_ms"],
+            "healthy": run["healthy"],
             "frames_per_s": run["tracker_stream"]["frames_per_s"],
             "view_cpu_pct": run["others"].get("view", {}).get("cpu_pct"),
             "machine_busy_pct": run["machine_busy_pct"],
             "foreign_cpu_pct": run["foreign_cpu_pct"],
-            "load_average": run["load_average_window_end"]}
+            "load_average": run["load_average_window_end"],
+        }
     return figures
 
 
 def format_report(report: dict) -> str:
+    """The Markdown of ``report`` (what :func:`main` builds).
+
+    The viewer alone (CPU in % of one core per window), its main-thread cost per scene
+    tick (ms), and, if run, the swarm with and without the viewer (rates in Hz, latency in
+    ms, CPU in %).
+    """
     m, alone = report["machine"], report["viewer"]
     lines = [
-        "# Live view benchmark (`anicov view`)", "",
+        "# Live view benchmark (`anicov view`)",
+        "",
         f"Command: `{report['command']}`  ",
         f"Date (UTC): {report['date_utc']}  ",
         f"Machine: {m['cpu']}, {m['logical_cpus']} logical CPUs, {m['platform']}, Python "
         f"{m['python']}, foxglove-sdk {m['versions']['foxglove-sdk']}, eclipse-zenoh "
-        f"{m['versions']['eclipse-zenoh']}; shared with other work (load averages below).", "",
-        f"## The viewer alone: N = {alone['n']}, scene at {alone['rate_hz']:g} Hz", "",
+        f"{m['versions']['eclipse-zenoh']}; shared with other work (load averages below).",
+        "",
+        f"## The viewer alone: N = {alone['n']}, scene at {alone['rate_hz']:g} Hz",
+        "",
         f"Synthetic traffic from one publisher process (truth {TRUTH_HZ:g} Hz, camera "
         f"{CAMERA_HZ:g} frames/s, statuses {STATUS_HZ:g} Hz per robot, every robot moving), "
         f"region {alone['region_side_m']:.1f} m square. CPU in % of one core (goal: the "
-        "viewer <= 10 %).", "",
+        "viewer <= 10 %).",
+        "",
         "| window | viewer CPU % | publisher CPU % | client received | machine busy % "
         "| other CPU % | load average (1, 5, 15 min) |",
-        "|---|---:|---:|---|---:|---:|---|"]
-    for label, key in (("client subscribed to the layout's topics", "layout"),
-                       ("client subscribed to every channel", "every_channel"),
-                       ("no client (no frames built)", "no_client")):
+        "|---|---:|---:|---|---:|---:|---|",
+    ]
+    for label, key in (
+        ("client subscribed to the layout's topics", "layout"),
+        ("client subscribed to every channel", "every_channel"),
+        ("no client (no frames built)", "no_client"),
+    ):
         w = alone["windows"][key]
-        received = (f"{w['client_messages_per_s']:.0f} msg/s, {w['client_kbytes_per_s']:.0f} kB/s"
-                    if "client_messages_per_s" in w else "-")
-        lines.append(f"| {label} | {w['cpu_pct']['viewer']:.1f} | {w['cpu_pct']['publisher']:.1f}"
-                     f" | {received} | {w['machine_busy_pct']:.0f} | {w['foreign_cpu_pct']:.0f} "
-                     f"| {', '.join(f'{x:.1f}' for x in w['load_average'])} |")
+        received = (
+            f"{w['client_messages_per_s']:.0f} msg/s, {w['client_kbytes_per_s']:.0f} kB/s"
+            if "client_messages_per_s" in w
+            else "-"
+        )
+        lines.append(
+            f"| {label} | {w['cpu_pct']['viewer']:.1f} | {w['cpu_pct']['publisher']:.1f}"
+            f" | {received} | {w['machine_busy_pct']:.0f} | {w['foreign_cpu_pct']:.0f} "
+            f"| {', '.join(f'{x:.1f}' for x in w['load_average'])} |"
+        )
     cost = report["main_thread"]
     parts = ", ".join(f"{part} {ms:.2f} ms" for part, ms in cost["ms_per_tick"].items())
-    lines += ["", f"The viewer's main-thread work per scene tick, in one process and in thread "
-              f"CPU time (the same steps on the same traffic: the newest payload of each key "
-              f"decoded, applied, a frame built and logged; without Zenoh's receiving threads "
-              f"and the WebSocket server's), median of {cost['ticks']} ticks: {parts}; total "
-              f"{cost['total_ms_per_tick']['median']:.1f} ms (p90 "
-              f"{cost['total_ms_per_tick']['p90']:.1f} ms), {cost['cpu_pct_at_rate']:.1f} % of "
-              f"a core at {cost['rate_hz']:g} Hz (load average "
-              f"{', '.join(f'{x:.1f}' for x in cost['load_average'])})."]
+    lines += [
+        "",
+        f"The viewer's main-thread work per scene tick, in one process and in thread "
+        f"CPU time (the same steps on the same traffic: the newest payload of each key "
+        f"decoded, applied, a frame built and logged; without Zenoh's receiving threads "
+        f"and the WebSocket server's), median of {cost['ticks']} ticks: {parts}; total "
+        f"{cost['total_ms_per_tick']['median']:.1f} ms (p90 "
+        f"{cost['total_ms_per_tick']['p90']:.1f} ms), {cost['cpu_pct_at_rate']:.1f} % of "
+        f"a core at {cost['rate_hz']:g} Hz (load average "
+        f"{', '.join(f'{x:.1f}' for x in cost['load_average'])}).",
+    ]
     swarm = report.get("swarm")
     if swarm:
-        lines += ["", f"## A swarm of N = {report['swarm_n']} with and without the viewer", "",
-                  "`bench/bench_swarm.py` (its README: agents at 12 Hz, camera 30 frames/s); "
-                  "rate median / min over the agents, frame-to-command latency over all their "
-                  "commands. With the viewer: `anicov run --view` and a Foxglove client "
-                  "subscribed to every channel.", "",
-                  "| viewer | rate Hz med / min | latency ms p50 / p99 | camera frames/s "
-                  "| viewer CPU % | machine busy % | other CPU % | load average |",
-                  "|---|---|---|---:|---:|---:|---:|---|"]
+        lines += [
+            "",
+            f"## A swarm of N = {report['swarm_n']} with and without the viewer",
+            "",
+            "`bench/bench_swarm.py` (its README: agents at 12 Hz, camera 30 frames/s); "
+            "rate median / min over the agents, frame-to-command latency over all their "
+            "commands. With the viewer: `anicov run --view` and a Foxglove client "
+            "subscribed to every channel.",
+            "",
+            "| viewer | rate Hz med / min | latency ms p50 / p99 | camera frames/s "
+            "| viewer CPU % | machine busy % | other CPU % | load average |",
+            "|---|---|---|---:|---:|---:|---:|---|",
+        ]
         for label in ("off", "on"):
             s = swarm[label]
             if "error" in s:
@@ -446,20 +583,32 @@ def format_report(report: dict) -> str:
                 f"{s['latency_ms']['p50']:.0f} / {s['latency_ms']['p99']:.0f} | "
                 f"{s['frames_per_s']:.1f} | {view} | {s['machine_busy_pct']:.0f} | "
                 f"{s['foreign_cpu_pct']:.0f} | "
-                f"{', '.join(f'{x:.1f}' for x in s['load_average'])} |")
-        lines += ["", "Commands: " + "; ".join(f"`{swarm[k]['command']}`" for k in ("off", "on")
-                                               if "command" in swarm[k])]
+                f"{', '.join(f'{x:.1f}' for x in s['load_average'])} |"
+            )
+        lines += [
+            "",
+            "Commands: "
+            + "; ".join(f"`{swarm[k]['command']}`" for k in ("off", "on") if "command" in swarm[k]),
+        ]
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark with the command-line arguments ``argv``; the exit status.
+
+    Measures the viewer alone, its main-thread cost and (unless ``--swarm-n 0``) the
+    swarm with and without it; prints the report and writes ``view.json`` and ``view.md``
+    to ``--out-dir``. With ``--child-publish ENDPOINT`` it is instead the publisher
+    process of the synthetic traffic, for ``--duration`` seconds.
+    """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=100, help="robots of the viewer-alone part")
     parser.add_argument("--rate", type=float, default=10.0, help="scene frames per second")
     parser.add_argument("--warmup", type=float, default=10.0, help="wall s before a window")
     parser.add_argument("--window", type=float, default=20.0, help="measurement window, s")
-    parser.add_argument("--swarm-n", type=int, default=60,
-                        help="robots of the swarm part (0: skip it)")
+    parser.add_argument(
+        "--swarm-n", type=int, default=60, help="robots of the swarm part (0: skip it)"
+    )
     parser.add_argument("--out-dir", type=Path, default=ROOT / "bench" / "results")
     parser.add_argument("--child-publish", metavar="ENDPOINT", help=argparse.SUPPRESS)
     parser.add_argument("--duration", type=float, help=argparse.SUPPRESS)
@@ -469,15 +618,21 @@ def main(argv: list[str] | None = None) -> int:
 
     command = " ".join([".venv/bin/python", "bench/bench_view.py", *(argv or sys.argv[1:])])
     info = machine_info(("foxglove-sdk", "eclipse-zenoh"))
-    print(f"machine: {info['cpu']}, {info['logical_cpus']} CPUs; load "
-          f"{os.getloadavg()[0]:.2f}", flush=True)
-    report = {"benchmark": "view", "command": command,
-              "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-              "machine": info,
-              "viewer": viewer_alone(args.n, args.rate, args.warmup, args.window,
-                                     lambda text: print(text, flush=True)),
-              "main_thread": main_thread_cost(args.n, args.rate, 200),
-              "swarm_n": args.swarm_n}
+    print(
+        f"machine: {info['cpu']}, {info['logical_cpus']} CPUs; load {os.getloadavg()[0]:.2f}",
+        flush=True,
+    )
+    report = {
+        "benchmark": "view",
+        "command": command,
+        "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "machine": info,
+        "viewer": viewer_alone(
+            args.n, args.rate, args.warmup, args.window, lambda text: print(text, flush=True)
+        ),
+        "main_thread": main_thread_cost(args.n, args.rate, 200),
+        "swarm_n": args.swarm_n,
+    }
     if args.swarm_n:
         report["swarm"] = swarm_pair(args.swarm_n, lambda text: print(text, flush=True))
     text = format_report(report)

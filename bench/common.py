@@ -36,16 +36,23 @@ MEASURED = (":/agents", ":/anicov", ":/tracker", ":/sim_world", ":/deploy")
 
 
 def machine_info(packages: Sequence[str] = VERSIONED) -> dict:
-    """The machine: ``cpu`` (model name), ``logical_cpus``, ``usable_cpus`` (this
-    process's affinity), ``memory_gb``, ``platform``, ``python``, ``load_average`` (1, 5
-    and 15 min, now) and ``versions``: each of ``packages`` -> its installed version (None
-    if absent)."""
+    """The machine, and the installed versions of ``packages``, as a dict.
+
+    ``cpu`` (model name), ``logical_cpus``, ``usable_cpus`` (this process's affinity),
+    ``memory_gb``, ``platform``, ``python``, ``load_average`` (1, 5 and 15 min, now) and
+    ``versions``: each of ``packages`` -> its installed version (None if absent).
+    """
     cpu = "unknown"
     memory_gb = float("nan")
     try:
-        cpu = next((line.split(":", 1)[1].strip() for line in
-                    Path("/proc/cpuinfo").read_text().splitlines()
-                    if line.startswith("model name")), platform.processor() or cpu)
+        cpu = next(
+            (
+                line.split(":", 1)[1].strip()
+                for line in Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("model name")
+            ),
+            platform.processor() or cpu,
+        )
         memory_kb = re.search(r"MemTotal:\s+(\d+)", Path("/proc/meminfo").read_text())
         memory_gb = int(memory_kb[1]) * 1024 / 1e9 if memory_kb else memory_gb
     except OSError:
@@ -56,34 +63,52 @@ def machine_info(packages: Sequence[str] = VERSIONED) -> dict:
             versions[package] = importlib.metadata.version(package)
         except importlib.metadata.PackageNotFoundError:
             versions[package] = None
-    return {"cpu": cpu, "logical_cpus": os.cpu_count(),
-            "usable_cpus": len(os.sched_getaffinity(0)), "memory_gb": memory_gb,
-            "platform": platform.platform(), "python": platform.python_version(),
-            "load_average": list(os.getloadavg()), "versions": versions}
+    return {
+        "cpu": cpu,
+        "logical_cpus": os.cpu_count(),
+        "usable_cpus": len(os.sched_getaffinity(0)),
+        "memory_gb": memory_gb,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "load_average": list(os.getloadavg()),
+        "versions": versions,
+    }
 
 
 def git_state(paths: Sequence[str] = MEASURED) -> dict:
-    """``commit`` (HEAD, short; None outside git) and ``uncommitted``: the changed files
-    under ``paths`` (git pathspecs, ``:/`` from the repository root)."""
+    """``commit`` (HEAD, short; None outside git) and ``uncommitted`` files under ``paths``.
+
+    ``uncommitted``: the changed files under ``paths`` (git pathspecs, ``:/`` from the
+    repository root).
+    """
+
     def git(*args: str) -> str | None:
         try:
-            return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
-                                  check=True).stdout
+            return subprocess.run(
+                ["git", *args], cwd=ROOT, capture_output=True, text=True, check=True
+            ).stdout
         except (OSError, subprocess.CalledProcessError):
             return None
 
     commit = git("rev-parse", "--short", "HEAD")
     status = git("status", "--porcelain", "--", *paths) or ""
-    return {"commit": commit.strip() if commit else None,
-            "uncommitted": [line[3:] for line in status.splitlines()]}
+    return {
+        "commit": commit.strip() if commit else None,
+        "uncommitted": [line[3:] for line in status.splitlines()],
+    }
 
 
 class WaitTimeout(RuntimeError):
     """:func:`wait_for` gave up: the deadline passed, or its ``abort`` said why."""
 
 
-def wait_for(predicate: Callable[[], Any], timeout_s: float, what: str = "a condition",
-             interval_s: float = 0.05, abort: Callable[[], Any] | None = None) -> Any:
+def wait_for(
+    predicate: Callable[[], Any],
+    timeout_s: float,
+    what: str = "a condition",
+    interval_s: float = 0.05,
+    abort: Callable[[], Any] | None = None,
+) -> Any:
     """Poll ``predicate`` until it returns a truthy value (returned) or ``timeout_s`` passes.
 
     ``abort`` (checked after each miss) returns a reason to give up early, e.g. that a
@@ -103,19 +128,24 @@ def wait_for(predicate: Callable[[], Any], timeout_s: float, what: str = "a cond
 
 
 def free_port() -> int:
-    """A TCP port on the loopback interface that the kernel just reported free (the
-    launcher's own probe, :func:`deploy.router.free_loopback_endpoint`)."""
+    """A TCP port on the loopback interface that the kernel just reported free.
+
+    The launcher's own probe, :func:`deploy.router.free_loopback_endpoint`.
+    """
     from deploy.router import free_loopback_endpoint
 
     return int(free_loopback_endpoint().rsplit(":", 1)[1])
 
 
 def module_at(rev: str, path: str):
-    """The module ``path`` (e.g. ``anicov/geometry/general.py``) as it is in git revision
-    ``rev``, imported beside the current one: it is named ``<package>._<stem>_before``, so
-    its relative imports resolve to the current package."""
-    source = subprocess.run(["git", "show", f"{rev}:{path}"], cwd=ROOT, capture_output=True,
-                            text=True, check=True).stdout
+    """The module ``path`` as it is in git revision ``rev``, imported beside the current one.
+
+    ``path`` e.g. ``anicov/geometry/general.py``. The copy is named
+    ``<package>._<stem>_before``, so its relative imports resolve to the current package.
+    """
+    source = subprocess.run(
+        ["git", "show", f"{rev}:{path}"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout
     package, stem = path.removesuffix(".py").replace("/", ".").rsplit(".", 1)
     copy = Path(tempfile.mkdtemp()) / f"{stem}_before.py"
     copy.write_text(source)

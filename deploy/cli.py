@@ -34,7 +34,8 @@ def main(argv: list[str] | None = None) -> int:
     """
     parser = argparse.ArgumentParser(
         prog="anicov",
-        description="Voronoi coverage control with anisotropic sensors, as processes over Zenoh.")
+        description="Voronoi coverage control with anisotropic sensors, as processes over Zenoh.",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     chosen = (argv if argv is not None else sys.argv[1:])[:1]
     for name, (module_name, help_text) in SUBCOMMANDS.items():

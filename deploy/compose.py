@@ -10,9 +10,9 @@ Services, all from one image (``${ANICOV_IMAGE:-anicov:latest}``) and all with
 ``init: true`` (Docker's tini as PID 1 forwards SIGTERM, so ``docker-compose down`` is
 a clean stop and every process exits 0):
 
-- ``router``: ``anicov router --listen tcp/0.0.0.0:7447 --config /security/router.json5``;
-  every other process is a client of ``tcp/router:7447`` (multicast scouting is off in
-  every anicov process);
+- ``router``: ``anicov router --listen tls/0.0.0.0:7447 --config /security/router.json5``;
+  every other process is a client of ``tls/router:7447`` (multicast scouting is off in
+  every anicov process; ``tcp/`` when ``--insecure`` or ``[security] tls = false``);
 - ``recorder``: every message into ``/results/run.mcap`` on the named volume
   ``results``, closed cleanly on SIGTERM;
 - ``agent-0`` ... ``agent-{n-1}``: one service per robot, so a robot id is a service
@@ -33,19 +33,23 @@ per simulated host, ``router-0`` .. ``router-{K-1}``, each on its own network ``
 and on the shared network ``backbone``, over which router ``k`` dials every router before
 it (a mesh). The world, the tracker, the recorder and the view are on ``host-0``, the
 agents split evenly (agent ``i`` of ``n`` on ``host-<i*K//n>``); every client sits on its
-host's network only and connects to ``tcp/router-<k>:7447``. Each router gets its own
+host's network only and connects to ``tls/router-<k>:7447``. Each router gets its own
 credentials (``security/router-<k>.json5``, ``users-<k>.txt``, mounted at the same
 ``/security/`` paths), and its Zenoh log level from ``ANICOV_ROUTER_LOG`` (as
 ``RUST_LOG``; default ``error``), which :mod:`deploy.traffic` uses to count the messages
 on each link.
 
 Secured by default (``--insecure`` opts out): the router requires a user and password
-and applies the access control of :mod:`deploy.security`. The credentials are never part
-of the generated (committed) files: :func:`write_credentials` makes fresh ones in
-``DIR/security/`` each time ``anicov compose`` runs (the folder's ``.gitignore`` keeps
-them out of git). The router mounts ``router.json5`` and ``users.txt`` read-only as
-``/security/``; every other service (but ``report``, which only reads the volume) mounts
-only its own ``<user>.json5``, read-only, as ``/run/anicov/<user>.json5`` and gets it as
+and applies the access control of :mod:`deploy.security`, and every link is ``tls/`` with
+mutual TLS (unless the scenario says ``[security] tls = false``): the run CA, and a
+certificate and key per process, the router's naming its service (``router``,
+``router-<k>``). The credentials are never part of the generated (committed) files:
+:func:`write_credentials` makes fresh ones in ``DIR/security/`` each time ``anicov
+compose`` runs (the folder's ``.gitignore`` keeps them out of git). The router mounts
+``router.json5`` and ``users.txt`` (and ``ca.pem``, its own ``.pem`` and ``.key``)
+read-only in ``/security/``; every other service (but ``report``, which only reads the
+volume) mounts only its own ``<user>.json5`` (and ``ca.pem``, ``<user>.pem``,
+``<user>.key``), read-only, in ``/run/anicov/`` and gets ``/run/anicov/<user>.json5`` as
 ``--config``. The files stay 0600 in a 0700 folder and, when ``anicov compose`` runs as
 root, are owned by the containers' uid 10001 (:data:`CONTAINER_UID`); otherwise it says
 how to hand them over (docs/compose.md, *Secured by default*).
@@ -73,7 +77,10 @@ CONFIG_DIR = "config"
 SCENARIO_FILE = "scenario.toml"
 IMAGE = "${ANICOV_IMAGE:-anicov:latest}"
 ROUTER_PORT = 7447
-ROUTER_ENDPOINT = f"tcp/router:{ROUTER_PORT}"
+ROUTER = "router"
+"""The router's service name with one router (the name its certificate carries)."""
+ROUTER_ENDPOINT = f"tls/{ROUTER}:{ROUTER_PORT}"
+"""Where a secured project's clients find the router (``tcp/`` when insecure)."""
 NETWORK = "swarm"
 RESULTS_VOLUME = "results"
 RESULTS_DIR = "/results"
@@ -121,13 +128,36 @@ def swarm_name(scenario: Scenario) -> str:
         raise InputError(f"{exc}; set 'swarm' in the scenario") from None
 
 
-def _service(command: list[str], depends_on: list[str], user: str | None,
-             *mounts: str, networks: tuple[str, ...] = (NETWORK,)) -> dict:
-    """A client service; with ``user``, its own credentials mounted and given as --config."""
+def _mounted(names: list[str], directory: str) -> list[str]:
+    """Read-only mounts of ``security/<name>`` as ``<directory>/<name>``."""
+    return [f"./{SECURITY_DIR}/{name}:{directory}/{name}:ro" for name in names]
+
+
+def tls_names(name: str) -> list[str]:
+    """The TLS files a process mounts: the CA certificate, its own certificate and key."""
+    return [security.CA_FILE, security.certificate_file(name), security.key_file(name)]
+
+
+def _service(
+    command: list[str],
+    depends_on: list[str],
+    user: str | None,
+    *mounts: str,
+    networks: tuple[str, ...] = (NETWORK,),
+    tls: bool = False,
+) -> dict:
+    """A client service, running ``command`` in the image.
+
+    With ``user``, its own credentials (and with ``tls`` its certificate files) mounted
+    and given as --config.
+    """
     if user is not None:
         client = f"{CLIENT_CONFIG_DIR}/{user}.json5"
         command = [*command, "--config", client]
-        mounts = (f"./{SECURITY_DIR}/{user}.json5:{client}:ro", *mounts)
+        mounts = (
+            *_mounted([f"{user}.json5", *(tls_names(user) if tls else [])], CLIENT_CONFIG_DIR),
+            *mounts,
+        )
     return {
         "image": IMAGE,
         "init": True,
@@ -138,13 +168,25 @@ def _service(command: list[str], depends_on: list[str], user: str | None,
     }
 
 
-def _router_service(secure: bool, config: str, dictionary: str, *, connect: list[str] = (),
-                    networks: tuple[str, ...] = (NETWORK,), depends_on: list[str] = (),
-                    environment: dict | None = None) -> dict:
-    """A router service listening on :data:`ROUTER_PORT`, dialling ``connect``; secured, it
-    mounts ``security/<config>`` and ``security/<dictionary>`` at the paths of
-    :data:`ROUTER_SECURITY_DIR` that its config names."""
-    command = ["router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}"]
+def _router_service(
+    secure: bool,
+    config: str,
+    dictionary: str,
+    *,
+    connect: list[str] = (),
+    networks: tuple[str, ...] = (NETWORK,),
+    depends_on: list[str] = (),
+    environment: dict | None = None,
+    tls: str | None = None,
+) -> dict:
+    """A router service listening on :data:`ROUTER_PORT`, dialling ``connect``.
+
+    Secured, it mounts ``security/<config>`` and ``security/<dictionary>`` at the paths of
+    :data:`ROUTER_SECURITY_DIR` that its config names, and with ``tls`` (its certificate's
+    name) the CA certificate, its certificate and key, on ``tls/``.
+    """
+    scheme = "tls" if tls else "tcp"
+    command = ["router", "--listen", f"{scheme}/0.0.0.0:{ROUTER_PORT}"]
     for endpoint in connect:
         command += ["--connect", endpoint]
     router = {"image": IMAGE, "init": True, "command": command, "networks": list(networks)}
@@ -156,9 +198,19 @@ def _router_service(secure: bool, config: str, dictionary: str, *, connect: list
         router["command"] += ["--config", f"{ROUTER_SECURITY_DIR}/{security.ROUTER_FILE}"]
         router["volumes"] = [
             f"./{SECURITY_DIR}/{name}:{ROUTER_SECURITY_DIR}/{mounted}:ro"
-            for name, mounted in ((config, security.ROUTER_FILE),
-                                  (dictionary, security.DICTIONARY_FILE))]
+            for name, mounted in (
+                (config, security.ROUTER_FILE),
+                (dictionary, security.DICTIONARY_FILE),
+            )
+        ]
+        if tls:
+            router["volumes"] += _mounted(tls_names(tls), ROUTER_SECURITY_DIR)
     return router
+
+
+def uses_tls(scenario: Scenario, secure: bool) -> bool:
+    """Whether the project's links are ``tls/``: secured, unless ``[security] tls = false``."""
+    return secure and scenario.security.tls
 
 
 def topology_of(scenario: Scenario, routers: int | None) -> Topology | None:
@@ -175,14 +227,15 @@ def topology_of(scenario: Scenario, routers: int | None) -> Topology | None:
     return topology if routers > 1 else None
 
 
-def compose_document(scenario: Scenario, secure: bool = True,
-                     routers: int | None = None) -> dict:
+def compose_document(scenario: Scenario, secure: bool = True, routers: int | None = None) -> dict:
     """The compose file of ``scenario`` as plain data (see the module docstring).
 
     ``routers``: several routers, one per host (``None`` or 1: one router, ``router``).
     """
     swarm = swarm_name(scenario)
     topology = topology_of(scenario, routers)
+    tls = uses_tls(scenario, secure)
+    scheme = "tls" if tls else "tcp"
 
     def user(name: str) -> str | None:
         return name if secure else None
@@ -194,45 +247,100 @@ def compose_document(scenario: Scenario, secure: bool = True,
         return (NETWORK,) if topology is None else (host_network(router_of(name)),)
 
     def flags(name: str) -> list[str]:
-        endpoint = ROUTER_ENDPOINT if topology is None else \
-            f"tcp/{router_name(router_of(name))}:{ROUTER_PORT}"
-        return ["--mode", "client", "--connect", endpoint, "--swarm", swarm]
+        host = ROUTER if topology is None else router_name(router_of(name))
+        return ["--mode", "client", "--connect", f"{scheme}/{host}:{ROUTER_PORT}", "--swarm", swarm]
 
     if topology is None:
-        network_services = {"router": _router_service(secure, security.ROUTER_FILE,
-                                                      security.DICTIONARY_FILE)}
+        network_services = {
+            ROUTER: _router_service(
+                secure,
+                security.ROUTER_FILE,
+                security.DICTIONARY_FILE,
+                tls=security.ROUTER if tls else None,
+            )
+        }
     else:
-        network_services = {name: _router_service(
-            secure, security.router_file(k), security.dictionary_file(k),
-            connect=[f"tcp/{router_name(j)}:{ROUTER_PORT}" for j in topology.dials(k)],
-            networks=(host_network(k), BACKBONE),
-            depends_on=[router_name(j) for j in topology.dials(k)],
-            environment={"RUST_LOG": ROUTER_LOG}) for k, name in enumerate(topology.names)}
+        network_services = {
+            name: _router_service(
+                secure,
+                security.router_file(k),
+                security.dictionary_file(k),
+                connect=[f"{scheme}/{router_name(j)}:{ROUTER_PORT}" for j in topology.dials(k)],
+                networks=(host_network(k), BACKBONE),
+                depends_on=[router_name(j) for j in topology.dials(k)],
+                environment={"RUST_LOG": ROUTER_LOG},
+                tls=name if tls else None,
+            )
+            for k, name in enumerate(topology.names)
+        }
     results = f"{RESULTS_VOLUME}:{RESULTS_DIR}"
     agents = [agent_name(robot) for robot in range(scenario.n)]
     services = {
         **network_services,
         "recorder": _service(
-            ["recorder", "--out", f"{RESULTS_DIR}/run.mcap",
-             "--scenario", f"{MOUNTED_CONFIG_DIR}/{SCENARIO_FILE}", *flags("recorder")],
-            list(network_services), user(security.RECORDER), results,
-            networks=networks("recorder")),
+            [
+                "recorder",
+                "--out",
+                f"{RESULTS_DIR}/run.mcap",
+                "--scenario",
+                f"{MOUNTED_CONFIG_DIR}/{SCENARIO_FILE}",
+                *flags("recorder"),
+            ],
+            list(network_services),
+            user(security.RECORDER),
+            results,
+            networks=networks("recorder"),
+            tls=tls,
+        ),
     }
     for robot, name in enumerate(agents):
         services[name] = _service(
-            ["agent", "--id", str(robot), "--agent-config",
-             f"{MOUNTED_CONFIG_DIR}/{name}.json", *flags(name)], ["recorder"], user(name),
-            networks=networks(name))
+            [
+                "agent",
+                "--id",
+                str(robot),
+                "--agent-config",
+                f"{MOUNTED_CONFIG_DIR}/{name}.json",
+                *flags(name),
+            ],
+            ["recorder"],
+            user(name),
+            networks=networks(name),
+            tls=tls,
+        )
     services["tracker"] = _service(
-        ["tracker", "--tracker-config", f"{MOUNTED_CONFIG_DIR}/tracker.json",
-         *flags("tracker")], agents, user(security.TRACKER), networks=networks("tracker"))
+        ["tracker", "--tracker-config", f"{MOUNTED_CONFIG_DIR}/tracker.json", *flags("tracker")],
+        agents,
+        user(security.TRACKER),
+        networks=networks("tracker"),
+        tls=tls,
+    )
     services["world"] = _service(
         ["world", "--world-config", f"{MOUNTED_CONFIG_DIR}/world.json", *flags("world")],
-        ["tracker"], user(security.WORLD), networks=networks("world"))
+        ["tracker"],
+        user(security.WORLD),
+        networks=networks("world"),
+        tls=tls,
+    )
     services["view"] = {
-        **_service(["view", "--host", "0.0.0.0", "--port", str(VIEW_PORT), "--view-config",
-                    f"{MOUNTED_CONFIG_DIR}/view.json", "--join-timeout", "0", *flags("view")],
-                   list(network_services)[:1], user(security.VIEW), networks=networks("view")),
+        **_service(
+            [
+                "view",
+                "--host",
+                "0.0.0.0",
+                "--port",
+                str(VIEW_PORT),
+                "--view-config",
+                f"{MOUNTED_CONFIG_DIR}/view.json",
+                "--join-timeout",
+                "0",
+                *flags("view"),
+            ],
+            list(network_services)[:1],
+            user(security.VIEW),
+            networks=networks("view"),
+            tls=tls,
+        ),
         "profiles": [VIEW_PROFILE],
         "ports": [VIEW_PUBLISHED],
     }
@@ -244,10 +352,14 @@ def compose_document(scenario: Scenario, secure: bool = True,
         "volumes": [results],
         "network_mode": "none",
     }
-    names = [NETWORK] if topology is None else \
-        [*map(host_network, range(topology.routers)), BACKBONE]
-    return {"services": services, "networks": {name: {} for name in names},
-            "volumes": {RESULTS_VOLUME: {}}}
+    names = (
+        [NETWORK] if topology is None else [*map(host_network, range(topology.routers)), BACKBONE]
+    )
+    return {
+        "services": services,
+        "networks": {name: {} for name in names},
+        "volumes": {RESULTS_VOLUME: {}},
+    }
 
 
 def to_yaml(value: object, indent: int = 0) -> str:
@@ -271,12 +383,14 @@ def with_time_scale(scenario: Scenario, time_scale: float | None) -> Scenario:
     if time_scale is None:
         return scenario
     time_scale = check.number(time_scale, "--time-scale", positive=True)
-    return dataclasses.replace(scenario,
-                               run=dataclasses.replace(scenario.run, time_scale=time_scale))
+    return dataclasses.replace(
+        scenario, run=dataclasses.replace(scenario.run, time_scale=time_scale)
+    )
 
 
-def project_files(scenario: Scenario, command: str, secure: bool = True,
-                  routers: int | None = None) -> dict[str, str]:
+def project_files(
+    scenario: Scenario, command: str, secure: bool = True, routers: int | None = None
+) -> dict[str, str]:
     """Every file of the compose folder but the credentials: relative path -> text.
 
     Parameters
@@ -292,9 +406,11 @@ def project_files(scenario: Scenario, command: str, secure: bool = True,
     """
     swarm = swarm_name(scenario)
     topology = topology_of(scenario, routers)
-    configs = {"world": process_configs.world_config(scenario),
-               "tracker": process_configs.tracker_config(scenario),
-               "view": process_configs.view_config(scenario)}
+    configs = {
+        "world": process_configs.world_config(scenario),
+        "tracker": process_configs.tracker_config(scenario),
+        "view": process_configs.view_config(scenario),
+    }
     for robot in range(scenario.n):
         configs[agent_name(robot)] = process_configs.agent_config(scenario, robot, swarm)
     header = (
@@ -303,10 +419,13 @@ def project_files(scenario: Scenario, command: str, secure: bool = True,
         f"# {scenario.description or scenario.name}: {scenario.n} robots, swarm {swarm!r}, "
         f"time scale {scenario.run.time_scale:g}.\n"
         + ("" if topology is None else _topology_comment(topology))
-        + (f"#   anicov compose {command} --out DIR   # fresh credentials in DIR/"
-           f"{SECURITY_DIR}/ (never committed)\n" if secure else
-           "#   insecure: the router admits anyone who reaches it\n") +
-        "#   docker-compose up -d            # the swarm runs until stopped\n"
+        + (
+            f"#   anicov compose {command} --out DIR   # fresh credentials in DIR/"
+            f"{SECURITY_DIR}/ (never committed)\n"
+            if secure
+            else "#   insecure: the router admits anyone who reaches it\n"
+        )
+        + "#   docker-compose up -d            # the swarm runs until stopped\n"
         "#   docker-compose stop             # world first, recorder closes run.mcap\n"
         f"#   docker-compose run --rm {REPORT_PROFILE}   # summary.json + figures in the "
         f"'{RESULTS_VOLUME}' volume\n"
@@ -314,9 +433,10 @@ def project_files(scenario: Scenario, command: str, secure: bool = True,
         f"ws://127.0.0.1:{VIEW_PORT}\n"
         "#   docker-compose down -v          # containers, network and volume\n"
     )
-    files = {COMPOSE_FILE: header + to_yaml(
-        compose_document(scenario, secure, routers)) + "\n",
-             f"{CONFIG_DIR}/{SCENARIO_FILE}": scenario.source}
+    files = {
+        COMPOSE_FILE: header + to_yaml(compose_document(scenario, secure, routers)) + "\n",
+        f"{CONFIG_DIR}/{SCENARIO_FILE}": scenario.source,
+    }
     if secure:
         files[GITIGNORE] = f"{SECURITY_DIR}/\n"
     for name, config in configs.items():
@@ -326,14 +446,18 @@ def project_files(scenario: Scenario, command: str, secure: bool = True,
 
 def _topology_comment(topology: Topology) -> str:
     """Header lines of a project on several routers: who is on which host."""
-    lines = [f"# {topology.routers} routers, one per host network, linked over "
-             f"'{BACKBONE}' (router k dials every router before it):\n"]
+    lines = [
+        f"# {topology.routers} routers, one per host network, linked over "
+        f"'{BACKBONE}' (router k dials every router before it):\n"
+    ]
     for k in range(topology.routers):
         robots = topology.robots_of(k)
         others = "world, tracker, recorder, view, " if k == 0 else ""
-        lines.append(f"#   {host_network(k)}: {router_name(k)}, {others}"
-                     f"agent{'s' if len(robots) > 1 else ''} "
-                     f"{', '.join(map(str, robots))}\n")
+        lines.append(
+            f"#   {host_network(k)}: {router_name(k)}, {others}"
+            f"agent{'s' if len(robots) > 1 else ''} "
+            f"{', '.join(map(str, robots))}\n"
+        )
     lines.append("#   ANICOV_ROUTER_LOG=... sets the routers' RUST_LOG (default error)\n")
     return "".join(lines)
 
@@ -349,8 +473,9 @@ def write(files: dict[str, str], out: Path) -> None:
     out.chmod(0o755)
 
 
-def write_credentials(scenario: Scenario, out: Path,
-                      routers: int | None = None) -> security.SecurityFiles:
+def write_credentials(
+    scenario: Scenario, out: Path, routers: int | None = None
+) -> security.SecurityFiles:
     """Fresh credentials of the compose run in ``out/security/`` (0700 folder, 0600 files).
 
     The router's ``dictionary_file`` is where its service mounts ``users.txt``; with
@@ -362,44 +487,81 @@ def write_credentials(scenario: Scenario, out: Path,
     """
     dictionary = f"{ROUTER_SECURITY_DIR}/{security.DICTIONARY_FILE}"
     topology = topology_of(scenario, routers)
+    tls = {
+        "tls": uses_tls(scenario, True),
+        "router_dir": ROUTER_SECURITY_DIR,
+        "client_dir": CLIENT_CONFIG_DIR,
+    }
     if topology is None:
-        files = security.generate(out / SECURITY_DIR, swarm_name(scenario), range(scenario.n),
-                                  dictionary_path=dictionary)
+        files = security.generate(
+            out / SECURITY_DIR,
+            swarm_name(scenario),
+            range(scenario.n),
+            dictionary_path=dictionary,
+            hosts=(ROUTER,),
+            **tls,
+        )
     else:
-        files = security.generate_routers(out / SECURITY_DIR, swarm_name(scenario),
-                                          range(scenario.n), topology,
-                                          dictionary_path=dictionary)
-    paths = [files.folder, *dict.fromkeys([files.router, *files.routers]),
-             *dict.fromkeys([files.dictionary, *files.dictionaries]), *files.clients.values()]
+        files = security.generate_routers(
+            out / SECURITY_DIR,
+            swarm_name(scenario),
+            range(scenario.n),
+            topology,
+            dictionary_path=dictionary,
+            **tls,
+        )
+    paths = [files.folder, *sorted(files.folder.iterdir())]  # only what generate wrote
     if os.geteuid() == 0:
         for path in paths:
             os.chown(path, CONTAINER_UID, CONTAINER_UID)
     elif os.geteuid() != CONTAINER_UID:
-        print(f"anicov compose: {files.folder} is yours with mode 0600, unreadable by the "
-              f"containers (uid {CONTAINER_UID}): run `sudo chown -R "
-              f"{CONTAINER_UID}:{CONTAINER_UID} {files.folder}` (docs/compose.md)",
-              file=sys.stderr)
+        print(
+            f"anicov compose: {files.folder} is yours with mode 0600, unreadable by the "
+            f"containers (uid {CONTAINER_UID}): run `sudo chown -R "
+            f"{CONTAINER_UID}:{CONTAINER_UID} {files.folder}` (docs/compose.md)",
+            file=sys.stderr,
+        )
     return files
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``anicov compose``."""
-    parser.description = ("Write a scenario's docker-compose folder: compose.yaml and the "
-                          "process configs it mounts.")
-    parser.add_argument("scenario", metavar="SCENARIO",
-                        help="a name under deploy/scenarios/ (e.g. paper-5.1) or a TOML path")
-    parser.add_argument("--out", type=Path, metavar="DIR", required=True,
-                        help="output folder, e.g. deploy/compose/paper-5.1")
-    parser.add_argument("--time-scale", type=float, metavar="X",
-                        help="override run.time_scale (simulated seconds per wall second)")
-    parser.add_argument("--routers", type=int, metavar="K",
-                        help="one router per host on K hosts, each with its own network, linked "
-                             "over a 'backbone' network; world, tracker and recorder on host 0, "
-                             "the agents split evenly (docs/routers.md)")
-    parser.add_argument("--insecure", action="store_true",
-                        help="no credentials and no access control: the router admits anyone "
-                             "who reaches it (default: secured, fresh credentials in "
-                             "DIR/security/)")
+    parser.description = (
+        "Write a scenario's docker-compose folder: compose.yaml and the process configs it mounts."
+    )
+    parser.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        help="a name under deploy/scenarios/ (e.g. paper-5.1) or a TOML path",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        required=True,
+        help="output folder, e.g. deploy/compose/paper-5.1",
+    )
+    parser.add_argument(
+        "--time-scale",
+        type=float,
+        metavar="X",
+        help="override run.time_scale (simulated seconds per wall second)",
+    )
+    parser.add_argument(
+        "--routers",
+        type=int,
+        metavar="K",
+        help="one router per host on K hosts, each with its own network, linked "
+        "over a 'backbone' network; world, tracker and recorder on host 0, "
+        "the agents split evenly (docs/routers.md)",
+    )
+    parser.add_argument(
+        "--insecure",
+        action="store_true",
+        help="no credentials and no access control: the router admits anyone "
+        "who reaches it (default: secured, fresh credentials in "
+        "DIR/security/)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -413,8 +575,7 @@ def run(args: argparse.Namespace) -> int:
         command += " --insecure"
     try:
         scenario = with_time_scale(load_scenario(args.scenario), args.time_scale)
-        files = project_files(scenario, command, secure=not args.insecure,
-                              routers=args.routers)
+        files = project_files(scenario, command, secure=not args.insecure, routers=args.routers)
     except InputError as exc:
         print(f"anicov compose: {exc}", file=sys.stderr)
         return 2

@@ -54,8 +54,9 @@ class LiveFeed:
         Fed by :meth:`drain` with the world's and the tracker's stamps.
     """
 
-    def __init__(self, session: zenoh.Session, swarm: str, view: SwarmView,
-                 clock: SimClock) -> None:
+    def __init__(
+        self, session: zenoh.Session, swarm: str, view: SwarmView, clock: SimClock
+    ) -> None:
         self.view = view
         self.clock = clock
         self.world_seen = False
@@ -69,11 +70,17 @@ class LiveFeed:
         # only the newest world status and pose frame matter: rings of one
         self._statuses, self._world, self._pose = (
             session.declare_subscriber(key, zenoh.handlers.RingChannel(capacity))
-            for key, capacity in ((status_wildcard(swarm), STATUS_RING),
-                                  (world_status_key(swarm), 1), (pose_key(swarm, 0, 0), 1)))
+            for key, capacity in (
+                (status_wildcard(swarm), STATUS_RING),
+                (world_status_key(swarm), 1),
+                (pose_key(swarm, 0, 0), 1),
+            )
+        )
         self._liveliness = session.liveliness().declare_subscriber(
-            alive_wildcard(swarm), self._drops.guarded(self._on_token), history=True)
+            alive_wildcard(swarm), self._drops.guarded(self._on_token), history=True
+        )
         self._arrived_after_s = time.monotonic()  # what the status ring holds arrived later
+        self.published = 0  # events published so far (run_end says how many came before it)
 
     def _decode(self, kind: type, sample: zenoh.Sample):
         return self._drops.decode(kind, sample.payload.to_bytes(), str(sample.key_expr))
@@ -135,6 +142,7 @@ class LiveFeed:
         sim_s = self.clock.now(time.monotonic())
         event = Event(stamp_s=sim_s, name=name, robot=robot, detail=json.dumps(detail))
         self._events.put(event.encode())
+        self.published += 1
         return sim_s
 
     def close(self) -> None:

@@ -38,9 +38,16 @@ PLOT_PIXELS_PER_SIDE = 400
 CELL_ALPHA = 0.22
 ELLIPSE_SPAN = 0.6
 """The largest sensor ellipse's major axis, as a fraction of sqrt(|Q| / n)."""
-ACTION_COLOURS = {"kill": "tab:red", "exit": "tab:red", "restart": "tab:green",
-                  "respawn": "tab:green", "stop_tracker": "tab:orange",
-                  "start_tracker": "tab:blue"}
+ACTION_COLOURS = {
+    "kill": "tab:red",
+    "exit": "tab:red",
+    "restart": "tab:green",
+    "respawn": "tab:green",
+    "hang": "tab:purple",
+    "resume": "tab:olive",
+    "stop_tracker": "tab:orange",
+    "start_tracker": "tab:blue",
+}
 
 
 def _colour(index: int):
@@ -54,29 +61,45 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
     alive = run.alive[last]
     fig = Figure(figsize=(7.2, 7.2 * _aspect(scenario.region)))
     ax = fig.subplots()
-    ax.add_patch(Polygon(scenario.region.vertices, closed=True, fill=False, lw=1.5,
-                         color="black", zorder=4))
+    ax.add_patch(
+        Polygon(scenario.region.vertices, closed=True, fill=False, lw=1.5, color="black", zorder=4)
+    )
     columns = np.flatnonzero(alive)
     final_sensors = _sensors(scenario, truth.ids, run.sensor_theta_rad[last])
     xy = truth.xy_m[last]
     centroids = None
     if len(columns):
         try:
-            centroids = _draw_cells(ax, scenario, run.method, run.resolution_m,
-                                    [final_sensors[c] for c in columns], xy[columns], columns)
+            centroids = _draw_cells(
+                ax,
+                scenario,
+                run.method,
+                run.resolution_m,
+                [final_sensors[c] for c in columns],
+                xy[columns],
+                columns,
+            )
         except ValueError as exc:  # e.g. bodies pressed onto one point: no partition
-            ax.text(0.5, 0.01, f"no final partition: {exc}", transform=ax.transAxes,
-                    ha="center", va="bottom", fontsize=8, color="tab:red")
+            ax.text(
+                0.5,
+                0.01,
+                f"no final partition: {exc}",
+                transform=ax.transAxes,
+                ha="center",
+                va="bottom",
+                fontsize=8,
+                color="tab:red",
+            )
     if centroids is not None:
-        ax.plot(centroids[:, 0], centroids[:, 1], "k+", ms=13, mew=1.2, zorder=6,
-                label="final centroid")
+        ax.plot(
+            centroids[:, 0], centroids[:, 1], "k+", ms=13, mew=1.2, zorder=6, label="final centroid"
+        )
     level = _ellipse_level(scenario, max(1, len(columns)))
     start_sensors = _sensors(scenario, truth.ids, run.sensor_theta_rad[0])
     for column, robot in enumerate(truth.ids):
         path_xy = truth.xy_m[: run.frames, column]
         colour = _colour(column)
-        _ellipse(ax, start_sensors[column], path_xy[0], level, colour, lw=0.9, ls="--",
-                 alpha=0.45)
+        _ellipse(ax, start_sensors[column], path_xy[0], level, colour, lw=0.9, ls="--", alpha=0.45)
         ax.plot(path_xy[:, 0], path_xy[:, 1], "-", color=colour, lw=1.2, zorder=3)
         ax.plot(*path_xy[0], "s", color=colour, ms=7, mfc="white", mew=1.5, zorder=5)
         if alive[column]:
@@ -86,22 +109,34 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
             gone = int(np.argmin(run.alive[:, column]))
             ax.plot(*path_xy[gone], "x", color=colour, ms=10, mew=2.5, zorder=7)
         if len(truth.ids) <= MAX_LABELLED:
-            ax.annotate(str(int(robot)), path_xy[0], textcoords="offset points",
-                        xytext=(5, -11), fontsize=8, color=colour)
+            ax.annotate(
+                str(int(robot)),
+                path_xy[0],
+                textcoords="offset points",
+                xytext=(5, -11),
+                fontsize=8,
+                color=colour,
+            )
     kills = [e for e in summary["events"] if e["action"] in ("kill", "exit")]
     for event in kills:
         at = min(int(np.searchsorted(truth.sim_s[: run.frames], event["t_s"])), last)
         others = run.alive[at] & (truth.ids != event["robot"])
-        ax.plot(truth.xy_m[at, others, 0], truth.xy_m[at, others, 1], "D", color="0.2",
-                mfc="none", ms=8, mew=1.0)
+        ax.plot(
+            truth.xy_m[at, others, 0],
+            truth.xy_m[at, others, 1],
+            "D",
+            color="0.2",
+            mfc="none",
+            ms=8,
+            mew=1.0,
+        )
     if kills:
         ax.plot([], [], "D", color="0.2", mfc="none", label="at the failure")
     ax.plot([], [], "s", color="0.3", mfc="white", label="start")
     ax.plot([], [], "o", color="0.3", label="end")
     if not np.all(alive):
         ax.plot([], [], "x", color="0.3", mew=2.5, label="failed")
-    ax.plot([], [], "-", color="0.3", lw=1.8,
-            label=rf"sensor level set $\|q-p\|_L = {level:.2g}$")
+    ax.plot([], [], "-", color="0.3", lw=1.8, label=rf"sensor level set $\|q-p\|_L = {level:.2g}$")
     ax.plot([], [], "--", color="0.3", lw=0.9, alpha=0.6, label="sensor at the start")
     xmin, ymin, xmax, ymax = scenario.region.bounds
     pad = 0.03 * max(xmax - xmin, ymax - ymin)
@@ -115,18 +150,22 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
     cost_text = "" if final is None else f", H = {final:.4g}"
     if final is not None and summary.get("final_cost_error") is not None:
         cost_text += f" ± {summary['final_cost_error']:.2g}"
-    ax.set_title(f"{scenario.name}: trajectories and final partition ({how}{cost_text})",
-                 fontsize=10)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, framealpha=0.9,
-              borderaxespad=0.0)
+    ax.set_title(
+        f"{scenario.name}: trajectories and final partition ({how}{cost_text})", fontsize=10
+    )
+    ax.legend(
+        loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, framealpha=0.9, borderaxespad=0.0
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=DPI, bbox_inches="tight")  # the legend sits outside the axes
 
 
 def _sensors(scenario, ids, theta_rad) -> list[Sensor]:
     """Each robot's sensor (``ids`` order) turned to ``theta_rad`` (n,)."""
-    return [Sensor(s.a, s.b, s.c, float(theta)) for s, theta in
-            zip((scenario.sensors[int(r)] for r in ids), theta_rad, strict=True)]
+    return [
+        Sensor(s.a, s.b, s.c, float(theta))
+        for s, theta in zip((scenario.sensors[int(r)] for r in ids), theta_rad, strict=True)
+    ]
 
 
 def _draw_cells(ax, scenario, method: str, resolution_m, sensors, xy_m, columns):
@@ -137,27 +176,54 @@ def _draw_cells(ax, scenario, method: str, resolution_m, sensors, xy_m, columns)
     if method == "exact":
         cells = partition(sensors[0], scenario.region, xy_m, scenario.density)
         for cell, column in zip(cells.cells, columns, strict=True):
-            ax.add_patch(Polygon(cell, closed=True, facecolor=_colour(column),
-                                 alpha=CELL_ALPHA, edgecolor="0.35", lw=0.8, zorder=1))
+            ax.add_patch(
+                Polygon(
+                    cell,
+                    closed=True,
+                    facecolor=_colour(column),
+                    alpha=CELL_ALPHA,
+                    edgecolor="0.35",
+                    lw=0.8,
+                    zorder=1,
+                )
+            )
         return cells.centroids
     xmin, ymin, xmax, ymax = scenario.region.bounds
-    grid = grid_partition(sensors, scenario.region, xy_m, scenario.density,
-                          max(xmax - xmin, ymax - ymin) / PLOT_PIXELS_PER_SIDE)
+    grid = grid_partition(
+        sensors,
+        scenario.region,
+        xy_m,
+        scenario.density,
+        max(xmax - xmin, ymax - ymin) / PLOT_PIXELS_PER_SIDE,
+    )
     labels = grid.labels
     palette = np.array([to_rgba(_colour(c), CELL_ALPHA) for c in columns] + [(0, 0, 0, 0)])
     image = palette[np.where(labels >= 0, labels, len(columns))]
     ny, nx = labels.shape
     x0, y0 = grid.origin
     h = grid.resolution
-    ax.imshow(image, origin="lower", interpolation="nearest", zorder=1,
-              extent=(x0, x0 + nx * h, y0, y0 + ny * h))
+    ax.imshow(
+        image,
+        origin="lower",
+        interpolation="nearest",
+        zorder=1,
+        extent=(x0, x0 + nx * h, y0, y0 + ny * h),
+    )
     xs, ys = x0 + (np.arange(nx) + 0.5) * h, y0 + (np.arange(ny) + 0.5) * h
     for k in range(len(columns)):  # each cell's outline, pieces included
         if np.any(labels == k):
-            ax.contour(xs, ys, (labels == k).astype(float), levels=[0.5], colors="0.35",
-                       linewidths=0.8, zorder=2)
-    return general_partition(sensors, scenario.region, xy_m, scenario.density,
-                             resolution_m).centroids
+            ax.contour(
+                xs,
+                ys,
+                (labels == k).astype(float),
+                levels=[0.5],
+                colors="0.35",
+                linewidths=0.8,
+                zorder=2,
+            )
+    return general_partition(
+        sensors, scenario.region, xy_m, scenario.density, resolution_m
+    ).centroids
 
 
 def _ellipse_level(scenario, n_alive: int) -> float:
@@ -175,9 +241,18 @@ def _ellipse(ax, sensor: Sensor, centre, level: float, colour, **style) -> None:
     Its semi-axes are ``level a / c`` along the sensor's orientation and ``level b / c``
     across it.
     """
-    ax.add_patch(Ellipse(centre, 2 * level * sensor.a / sensor.c,
-                         2 * level * sensor.b / sensor.c, angle=np.degrees(sensor.theta),
-                         fill=False, edgecolor=colour, zorder=4, **style))
+    ax.add_patch(
+        Ellipse(
+            centre,
+            2 * level * sensor.a / sensor.c,
+            2 * level * sensor.b / sensor.c,
+            angle=np.degrees(sensor.theta),
+            fill=False,
+            edgecolor=colour,
+            zorder=4,
+            **style,
+        )
+    )
 
 
 def _aspect(region) -> float:
@@ -186,10 +261,27 @@ def _aspect(region) -> float:
 
 
 def _mark_events(ax, summary: dict) -> None:
-    for event in summary["events"]:
+    """Draw a vertical line per event.
+
+    Each is labelled, or with more than :data:`MAX_LABELLED` of them (a chaos run) one
+    label per action.
+    """
+    events = summary["events"]
+    labelled: set[str] = set()
+    for event in events:
         robot = "" if event["robot"] is None else f" {event['robot']}"
-        ax.axvline(event["t_s"], color=ACTION_COLOURS.get(event["action"], "0.5"), ls="--",
-                   lw=1.0, label=f"{event['action']}{robot} at {event['t_s']:.1f} s")
+        if len(events) <= MAX_LABELLED:
+            label = f"{event['action']}{robot} at {event['t_s']:.1f} s"
+        else:
+            label = None if event["action"] in labelled else event["action"]
+            labelled.add(event["action"])
+        ax.axvline(
+            event["t_s"],
+            color=ACTION_COLOURS.get(event["action"], "0.5"),
+            ls="--",
+            lw=1.0 if len(events) <= MAX_LABELLED else 0.5,
+            label=label,
+        )
 
 
 def cost(recording, run, summary: dict, path: Path) -> None:
@@ -198,20 +290,41 @@ def cost(recording, run, summary: dict, path: Path) -> None:
     fig = Figure(figsize=(6.4, 4.0))
     ax = fig.subplots()
     if run.method == "exact":
-        ax.plot(sim_s, run.cost, "-", color="tab:blue", lw=1.5,
-                label="H (true poses, exact cells)")
+        ax.plot(sim_s, run.cost, "-", color="tab:blue", lw=1.5, label="H (true poses, exact cells)")
     else:
-        ax.plot(sim_s, run.cost, "-", color="tab:blue", lw=1.5,
-                label=f"H (true poses and sensors, general cells at {run.resolution_m:.2g} m)")
-        ax.fill_between(sim_s, np.maximum(run.cost - run.cost_error, 1e-12 * run.cost),
-                        run.cost + run.cost_error, color="tab:blue", alpha=0.2, lw=0,
-                        label="stated error bound")
+        ax.plot(
+            sim_s,
+            run.cost,
+            "-",
+            color="tab:blue",
+            lw=1.5,
+            label=f"H (true poses and sensors, general cells at {run.resolution_m:.2g} m)",
+        )
+        ax.fill_between(
+            sim_s,
+            np.maximum(run.cost - run.cost_error, 1e-12 * run.cost),
+            run.cost + run.cost_error,
+            color="tab:blue",
+            alpha=0.2,
+            lw=0,
+            label="stated error bound",
+        )
     if summary["final_cost"] is not None:
-        ax.axhline(summary["final_cost"], color="0.4", ls=":", lw=1.0,
-                   label=f"final H = {summary['final_cost']:.4g}")
+        ax.axhline(
+            summary["final_cost"],
+            color="0.4",
+            ls=":",
+            lw=1.0,
+            label=f"final H = {summary['final_cost']:.4g}",
+        )
     if summary["settling_time_s"] is not None:
-        ax.axvline(summary["settling_time_s"], color="0.4", ls="-.", lw=1.0,
-                   label=f"settled (10 %) at {summary['settling_time_s']:.1f} s")
+        ax.axvline(
+            summary["settling_time_s"],
+            color="0.4",
+            ls="-.",
+            lw=1.0,
+            label=f"settled (10 %) at {summary['settling_time_s']:.1f} s",
+        )
     _mark_events(ax, summary)
     ax.set_yscale("log")  # the start dwarfs the tail otherwise
     ax.set_xlabel("t [s] (simulated)")
@@ -231,8 +344,9 @@ def min_distance(recording, run, summary: dict, path: Path) -> None:
     fig = Figure(figsize=(6.4, 4.0))
     ax = fig.subplots()
     ax.plot(sim_s, distance, "-", color="tab:blue", lw=1.5, label="min distance")
-    ax.axhline(contact, color="tab:red", ls="--", lw=1.0,
-               label=f"bodies touch (2r = {contact:g} m)")
+    ax.axhline(
+        contact, color="tab:red", ls="--", lw=1.0, label=f"bodies touch (2r = {contact:g} m)"
+    )
     _mark_events(ax, summary)
     ax.set_ylim(bottom=0)
     ax.set_xlabel("t [s] (simulated)")

@@ -12,18 +12,24 @@
    With ``[security] enabled = true`` the router admits only the run's processes: each
    gets its own user and password (``--config security/<name>.json5``) and the router
    applies the access control of :mod:`deploy.security` (fresh credentials in the run
-   folder's ``security/``, or ``--credentials DIR`` for an existing router).
+   folder's ``security/``, or ``--credentials DIR`` for an existing router). Unless
+   ``[security] tls = false``, every link is then ``tls/`` with mutual TLS: the hosted
+   router and the ``--routers`` listen on ``tls/127.0.0.1`` ports, each process shows
+   its own certificate signed by the run CA (``security/<name>.pem``), and a
+   ``--connect`` endpoint must be ``tls/`` too.
 3. Start order, each step waited for with a deadline: the recorder (its ready line),
    with ``--view`` the live view (``anicov view``, its ready line: then the launcher
    prints where to connect), the agents (every liveliness token), the tracker (its ready
    line), the world (its first status). Starting the world last is the start gate:
    simulated time 0 is when every agent is already listening, so no robot gets a head
    start.
-4. Watch: live progress, the scheduled events (:mod:`deploy.schedule`), each announced
-   on ``anicov/{swarm}/event`` so it is recorded; a process that exits by itself is
-   respawned if its table says ``respawn = true`` (the ros2-launch habit, at most
-   :data:`MAX_RESPAWNS` times); stop at ``run.max_time_s``, at convergence
-   (``run.stop_when_converged``), on Ctrl-C, or when the world, tracker or recorder dies.
+4. Watch: live progress, the scheduled events and the ``[chaos]`` faults
+   (:mod:`deploy.schedule`: kill, restart, hang / resume by SIGSTOP / SIGCONT, stop and
+   start the tracker), each announced on ``anicov/{swarm}/event`` so it is recorded; a
+   process that exits by itself is respawned if its table says ``respawn = true`` (the
+   ros2-launch habit, at most :data:`MAX_RESPAWNS` times); stop at ``run.max_time_s``, at
+   convergence (``run.stop_when_converged``), on Ctrl-C, or when the world, tracker or
+   recorder dies.
 5. Stop (:mod:`deploy.supervisor`): agents, then tracker, world and view, each SIGINT ->
    SIGTERM -> SIGKILL; the ``run_end`` event carries the exit codes and tells the
    recorder to close ``run.mcap``; then the report is built from it (:mod:`deploy.report`).
@@ -54,7 +60,7 @@ from deploy.recorder import RUN_END_EVENT
 from deploy.router import OPEN_ATTEMPTS, free_loopback_endpoint, open_router
 from deploy.run_folder import RunFolder, agent_name, default_out
 from deploy.scenario import Scenario, load_scenario
-from deploy.schedule import Action, Schedule
+from deploy.schedule import Action, Schedule, chaos_actions
 from deploy.supervisor import ProcessSpec, Supervisor, wait_until
 from deploy.topology import Topology, chain, is_router
 
@@ -97,10 +103,18 @@ class Launcher:
         Agents killed from outside by a signal do not fail the run (:func:`outcome`).
     """
 
-    def __init__(self, scenario: Scenario, folder: RunFolder, swarm: str, connect: list[str],
-                 progress: Progress, credentials: security.SecurityFiles | None = None,
-                 view_port: int | None = None, allow_kills: bool = False,
-                 routers: int | None = None) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        folder: RunFolder,
+        swarm: str,
+        connect: list[str],
+        progress: Progress,
+        credentials: security.SecurityFiles | None = None,
+        view_port: int | None = None,
+        allow_kills: bool = False,
+        routers: int | None = None,
+    ) -> None:
         self.scenario = scenario
         self.folder = folder
         self.swarm = swarm
@@ -113,8 +127,9 @@ class Launcher:
         self.view = SwarmView()
         self.clock = SimClock(scenario.run.time_scale)
         self.hold = ConvergedHold()
-        self.schedule = Schedule(scenario.events)
+        self.schedule = Schedule(scenario.events, chaos_actions(scenario.chaos, scenario.n))
         self._killed: set[str] = set()
+        self._hung: set[str] = set()  # SIGSTOPped by a hang, until its resume
         self._stopped: set[str] = set()
         self._reported: set[str] = set()
         self._lost: set[str] = set()  # gone before the stop, not by the launcher
@@ -122,8 +137,7 @@ class Launcher:
         self.feed: LiveFeed | None = None
         # --routers K: K router processes on loopback in a chain, each process a client of
         # its own host's (deploy.topology); else None (one router, hosted or --connect)
-        self.topology: Topology | None = None if routers is None else chain(routers,
-                                                                            scenario.n)
+        self.topology: Topology | None = None if routers is None else chain(routers, scenario.n)
         self._router_endpoints: list[str] = []
 
     # -- zenoh ---------------------------------------------------------------------------
@@ -136,15 +150,19 @@ class Launcher:
         tried again on another port.
         """
         timeout_s = self.scenario.run.startup_timeout_s
+        scheme = self.credentials.scheme if self.credentials else "tcp"
         for name in self.topology.names:
             for attempt in range(1, OPEN_ATTEMPTS + 1):
-                self._router_endpoints.append(free_loopback_endpoint())
+                self._router_endpoints.append(free_loopback_endpoint(scheme))
                 child = self.supervisor.start(self.spec(name))
 
                 def gone(child=child, name=name) -> str | None:
-                    return None if child.exit_code is None else \
-                        f"{name} exited with code {child.exit_code} while starting (see " \
+                    return (
+                        None
+                        if child.exit_code is None
+                        else f"{name} exited with code {child.exit_code} while starting (see "
                         f"{self.folder.log(name)})"
+                    )
 
                 try:
                     ready = wait_until(child.is_ready, timeout_s, gone)
@@ -154,29 +172,41 @@ class Launcher:
                         raise StartupError(str(exc)) from None
                     continue
                 if not ready:
-                    raise StartupError(f"{name} not ready within {timeout_s:g} s (see "
-                                       f"{self.folder.log(name)})")
+                    raise StartupError(
+                        f"{name} not ready within {timeout_s:g} s (see {self.folder.log(name)})"
+                    )
                 break
         self._endpoints = list(self._router_endpoints)
 
     def _stop_routers(self) -> dict[str, int]:
         """Stop the routers (last of all: the recorder needs them until it is done)."""
-        names = [n for n in self.topology.names if n in self.supervisor.children] \
-            if self.topology else []
+        names = (
+            [n for n in self.topology.names if n in self.supervisor.children]
+            if self.topology
+            else []
+        )
         return self.supervisor.stop(names) if names else {}
 
     def _open_network(self) -> zenoh.Session:
         secured = self.credentials
         if self.topology is not None:  # the launcher is a client of router 0, on host 0
             self._start_routers()
-            return zenoh.open(make_config(
-                "client", connect=self._router_endpoints[:1],
-                config_file=secured.client("launcher") if secured else None))
+            return zenoh.open(
+                make_config(
+                    "client",
+                    connect=self._router_endpoints[:1],
+                    config_file=secured.client("launcher") if secured else None,
+                )
+            )
         if self.connect:
             self._endpoints = list(self.connect)
-            return zenoh.open(make_config("client", connect=self.connect,
-                                          config_file=secured.client("launcher") if secured
-                                          else None))
+            return zenoh.open(
+                make_config(
+                    "client",
+                    connect=self.connect,
+                    config_file=secured.client("launcher") if secured else None,
+                )
+            )
         # the router's own session is not subject to its access control
         session, self._endpoints = open_router(config_file=secured.router if secured else None)
         return session
@@ -185,8 +215,11 @@ class Launcher:
 
     def _zenoh_flags(self, name: str) -> list[str]:
         flags = ["--mode", "client", "--swarm", self.swarm]
-        endpoints = [self._router_endpoints[self.topology.router_of(name)]] \
-            if self.topology is not None else self._endpoints
+        endpoints = (
+            [self._router_endpoints[self.topology.router_of(name)]]
+            if self.topology is not None
+            else self._endpoints
+        )
         for endpoint in endpoints:
             flags += ["--connect", endpoint]
         if self.credentials:
@@ -194,8 +227,10 @@ class Launcher:
         return flags
 
     def spec(self, name: str) -> ProcessSpec:
-        """How to start process ``name`` (``recorder``, ``view``, ``world``, ``tracker``,
-        ``agent-I``)."""
+        """How to start process ``name``.
+
+        ``name``: ``recorder``, ``view``, ``world``, ``tracker``, ``agent-I``.
+        """
         python, folder = sys.executable, self.folder
         if is_router(name):  # the same port on a respawn, so its clients find it again
             k = self.topology.router_of(name)
@@ -206,26 +241,58 @@ class Launcher:
                 argv += ["--config", str(self.credentials.routers[k])]
             return ProcessSpec(name, tuple(argv), folder.log(name), r"router listening on ")
         if name == "recorder":
-            argv = [python, "-m", "deploy.recorder", "--out", str(folder.mcap),
-                    "--scenario", str(folder.scenario)]
+            argv = [
+                python,
+                "-m",
+                "deploy.recorder",
+                "--out",
+                str(folder.mcap),
+                "--scenario",
+                str(folder.scenario),
+            ]
             ready = r"recording anicov/"
         elif name == "world":
             argv = [python, "-m", "sim_world", "--world-config", str(folder.config(name))]
             ready = None
         elif name == VIEW:  # joins before the agents, so it sees the run from its start
-            argv = [python, "-m", "viewer", "--view-config", str(folder.config(name)),
-                    "--port", str(self.view_port), "--join-timeout", "0"]
-            return ProcessSpec(name, (*argv, *self._zenoh_flags(name)), folder.log(name),
-                               r"anicov view: serving ", nice=VIEW_NICE)
+            argv = [
+                python,
+                "-m",
+                "viewer",
+                "--view-config",
+                str(folder.config(name)),
+                "--port",
+                str(self.view_port),
+                "--join-timeout",
+                "0",
+            ]
+            return ProcessSpec(
+                name,
+                (*argv, *self._zenoh_flags(name)),
+                folder.log(name),
+                r"anicov view: serving ",
+                nice=VIEW_NICE,
+            )
         elif name == "tracker":
             argv = [python, "-m", "tracker", "--tracker-config", str(folder.config(name))]
             ready = r"tracker '[^']+': "
         else:
             robot = int(name.removeprefix("agent-"))
-            argv = [python, "-m", "agents", "--id", str(robot),
-                    "--agent-config", str(folder.config(name))]
-            return ProcessSpec(name, (*argv, *self._zenoh_flags(name)), folder.log(name),
-                               nice=self.scenario.run.agent_nice)
+            argv = [
+                python,
+                "-m",
+                "agents",
+                "--id",
+                str(robot),
+                "--agent-config",
+                str(folder.config(name)),
+            ]
+            return ProcessSpec(
+                name,
+                (*argv, *self._zenoh_flags(name)),
+                folder.log(name),
+                nice=self.scenario.run.agent_nice,
+            )
         return ProcessSpec(name, (*argv, *self._zenoh_flags(name)), folder.log(name), ready)
 
     def _wait(self, what: str, predicate, names: list[str], interrupt) -> None:
@@ -233,8 +300,12 @@ class Launcher:
             if interrupt.is_set():
                 return "interrupted"
             dead = [n for n in names if self.supervisor.children[n].exit_code is not None]
-            return f"{dead[0]} exited with code {self.supervisor.children[dead[0]].exit_code}" \
-                f" while starting (see {self.folder.log(dead[0])})" if dead else None
+            return (
+                f"{dead[0]} exited with code {self.supervisor.children[dead[0]].exit_code}"
+                f" while starting (see {self.folder.log(dead[0])})"
+                if dead
+                else None
+            )
 
         def ready() -> bool:
             self.feed.drain()
@@ -245,30 +316,43 @@ class Launcher:
         except RuntimeError as exc:
             raise StartupError(str(exc)) from None
         if not ok:
-            raise StartupError(f"{what} not ready within {self.scenario.run.startup_timeout_s:g}"
-                               f" s (see the logs in {self.folder.root / 'logs'})")
+            raise StartupError(
+                f"{what} not ready within {self.scenario.run.startup_timeout_s:g}"
+                f" s (see the logs in {self.folder.root / 'logs'})"
+            )
 
     def start_all(self, interrupt) -> None:
-        """Recorder, view, agents, tracker, world, each waited for (raises
-        :class:`StartupError`)."""
+        """Recorder, view, agents, tracker, world, each waited for.
+
+        Raises :class:`StartupError`.
+        """
         recorder = self.supervisor.start(self.spec("recorder"))
         self._wait("the recorder", recorder.is_ready, ["recorder"], interrupt)
         if self.view_port is not None:
             view = self.supervisor.start(self.spec(VIEW))
             self._wait("the live view", view.is_ready, [VIEW], interrupt)
-            self.progress.announce(f"live view: ws://127.0.0.1:{self.view_port} (Foxglove: Open "
-                                   f"connection > Foxglove WebSocket; layout {LAYOUT})")
+            self.progress.announce(
+                f"live view: ws://127.0.0.1:{self.view_port} (Foxglove: Open "
+                f"connection > Foxglove WebSocket; layout {LAYOUT})"
+            )
         agents = [agent_name(r) for r in range(self.scenario.n)]
         for name in agents:
             self.supervisor.start(self.spec(name))
-        self._wait(f"{len(agents)} agents",
-                   lambda: len(self.view.alive) == self.scenario.n, agents, interrupt)
+        self._wait(
+            f"{len(agents)} agents",
+            lambda: len(self.view.alive) == self.scenario.n,
+            agents,
+            interrupt,
+        )
         tracker = self.supervisor.start(self.spec("tracker"))
         self._wait("the tracker", tracker.is_ready, ["tracker"], interrupt)
         self.supervisor.start(self.spec("world"))
-        self._wait("the world and the first camera frame",
-                   lambda: self.feed.world_seen and self.feed.poses_seen, ["world", "tracker"],
-                   interrupt)
+        self._wait(
+            "the world and the first camera frame",
+            lambda: self.feed.world_seen and self.feed.poses_seen,
+            ["world", "tracker"],
+            interrupt,
+        )
 
     def _resolve(self, robot: int | str | None) -> int | None:
         """A robot id, or the alive robot picked by a selector (``"bottom"``...)."""
@@ -284,22 +368,46 @@ class Launcher:
         """Do one scheduled action and announce it."""
         robot = self._resolve(action.robot)
         detail: dict = {"trigger": action.trigger}
-        if action.action in ("kill", "restart") and robot is None:
-            self.progress.announce(f"event {action.action}: no alive robot matches "
-                                   f"{action.robot!r}; skipped")
+        if action.action in ("kill", "restart", "hang", "resume") and robot is None:
+            self.progress.announce(
+                f"event {action.action}: no alive robot matches {action.robot!r}; skipped"
+            )
+            return
+        name = None if robot is None else agent_name(robot)
+        child = self.supervisor.children.get(name) if name else None
+        running = child is not None and child.exit_code is None
+        if action.action in ("kill", "hang") and (not running or name in self._hung):
+            self.progress.announce(f"event {action.action}: {name} is not running; skipped")
+            return
+        if action.action == "resume" and name not in self._hung:
+            self.progress.announce(f"event resume: {name} is not hung; skipped")
             return
         sim_s = self.clock.now(time.monotonic())
         if action.action == "kill":
-            name = agent_name(robot)
-            child = self.supervisor.children[name]
             detail["pid"] = child.pid
             self._killed.add(name)
             self.view.on_liveliness(robot, False)
             detail["exit_code"] = self.supervisor.kill(name)
         elif action.action == "restart":
-            self._killed.discard(agent_name(robot))
-            self._reported.discard(agent_name(robot))
-            detail["pid"] = self.supervisor.start(self.spec(agent_name(robot))).pid
+            if running:  # a restart of a running agent: a graceful stop first
+                if name in self._hung:
+                    child.signal_group(signal.SIGCONT)
+                    self._hung.discard(name)
+                self._stopped.add(name)
+                detail["stopped_pid"] = child.pid
+                detail["exit_code"] = self.supervisor.stop([name])[name]
+                self._stopped.discard(name)
+            self._killed.discard(name)
+            self._reported.discard(name)
+            detail["pid"] = self.supervisor.start(self.spec(name)).pid
+        elif action.action == "hang":
+            detail["pid"] = child.pid
+            child.signal_group(signal.SIGSTOP)
+            self._hung.add(name)
+        elif action.action == "resume":
+            detail["pid"] = child.pid
+            child.signal_group(signal.SIGCONT)
+            self._hung.discard(name)
         elif action.action == "stop_tracker":
             # announced when the camera goes dark, not after the tracker's graceful exit
             self._stopped.add("tracker")
@@ -319,12 +427,17 @@ class Launcher:
         self.progress.announce(f"t {sim_s:7.2f} s: {action.action}{who} ({action.trigger})")
 
     def _respawns(self, name: str) -> bool:
-        """Whether ``name`` is declared ``respawn`` (a router always is) and has respawns
-        left."""
+        """Whether ``name`` is declared ``respawn`` and has respawns left.
+
+        A router always is declared ``respawn``.
+        """
         if is_router(name):  # the network: restarted on its port, its clients rejoin
             return self.supervisor.starts[name] <= MAX_RESPAWNS
-        declared = self.scenario.camera.respawn if name == "tracker" \
+        declared = (
+            self.scenario.camera.respawn
+            if name == "tracker"
             else name.startswith("agent-") and self.scenario.agent.respawn
+        )
         return declared and self.supervisor.starts[name] <= MAX_RESPAWNS
 
     def _unexpected_exit(self) -> str | None:
@@ -334,8 +447,10 @@ class Launcher:
                 continue
             if name == VIEW:
                 self._reported.add(name)
-                self.progress.announce(f"the live view exited with code {code} (see "
-                                       f"{self.folder.log(name)}); the run goes on")
+                self.progress.announce(
+                    f"the live view exited with code {code} (see "
+                    f"{self.folder.log(name)}); the run goes on"
+                )
                 continue
             robot = int(name.removeprefix("agent-")) if name.startswith("agent-") else None
             if self._respawns(name):
@@ -347,8 +462,11 @@ class Launcher:
                 return f"{name} exited with code {code} (see {self.folder.log(name)})"
             self._reported.add(name)  # once; the survivors carry on
             self.feed.publish("exit", robot, exit_code=code)
-            self.progress.announce(f"{name} died of {_signal_name(code)}" if code < 0
-                                   else f"{name} exited by itself with code {code}")
+            self.progress.announce(
+                f"{name} died of {_signal_name(code)}"
+                if code < 0
+                else f"{name} exited by itself with code {code}"
+            )
         return None
 
     def watch(self, interrupt) -> str:
@@ -362,9 +480,16 @@ class Launcher:
             for action in self.schedule.due(sim_s, settled):
                 self.apply(action)
                 settled = False
-            self.progress.update(Snapshot(sim_s, self.view.cost, len(self.view.alive),
-                                          self.scenario.n, self.view.max_offset_m,
-                                          held_s if self.view.converged else None))
+            self.progress.update(
+                Snapshot(
+                    sim_s,
+                    self.view.cost,
+                    len(self.view.alive),
+                    self.scenario.n,
+                    self.view.max_offset_m,
+                    held_s if self.view.converged else None,
+                )
+            )
             if interrupt.is_set():
                 return "interrupted"
             if sim_s >= run.max_time_s:
@@ -381,20 +506,35 @@ class Launcher:
         self.feed.drain()
         self.feed.publish("run_stop", reason=reason, alive=sorted(self.view.alive))
         recorder = self.supervisor.children.get("recorder")
-        if recorder is not None and recorder.exit_code is None and not wait_until(
+        if (
+            recorder is not None
+            and recorder.exit_code is None
+            and not wait_until(
                 lambda: "recorded event run_stop" in recorder.output(),
-                self.scenario.run.stop_timeout_s):
-            log.warning("the recorder did not confirm run_stop; the report may see the "
-                        "shutdown as failures")
+                self.scenario.run.stop_timeout_s,
+            )
+        ):
+            log.warning(
+                "the recorder did not confirm run_stop; the report may see the shutdown as failures"
+            )
+        for name in sorted(self._hung):  # a stopped process cannot stop gracefully
+            self.supervisor.children[name].signal_group(signal.SIGCONT)
+        self._hung.clear()
         names = self.supervisor.running()
-        self._lost = {n for n in self.supervisor.exited()
-                      if n not in self._killed and n not in self._stopped}
+        self._lost = {
+            n for n in self.supervisor.exited() if n not in self._killed and n not in self._stopped
+        }
         agents = [n for n in names if n.startswith("agent-")]
         for group in (agents, [n for n in ("tracker", "world", VIEW) if n in names]):
             self.supervisor.stop(group)
-        codes = {name: child.exit_code for name, child in self.supervisor.children.items()
-                 if name != "recorder" and not is_router(name)}
-        self.feed.publish(RUN_END_EVENT, reason=reason, exit_codes=codes)
+        codes = {
+            name: child.exit_code
+            for name, child in self.supervisor.children.items()
+            if name != "recorder" and not is_router(name)
+        }
+        self.feed.publish(
+            RUN_END_EVENT, reason=reason, exit_codes=codes, events_before=self.feed.published
+        )
         if recorder is not None:
             if recorder.wait(self.scenario.run.stop_timeout_s) is None:
                 log.warning("the recorder did not finish after run_end; stopping it")
@@ -406,6 +546,10 @@ class Launcher:
         """The whole run; returns the exit code of ``anicov run``."""
         try:
             session = self._open_network()
+        except InputError as exc:  # e.g. a certificate file of --credentials gone missing
+            log.error("%s", exc)
+            self._stop_routers()
+            return EXIT_BAD_INPUT
         except (zenoh.ZError, StartupError) as exc:
             where = " ".join(self.connect or self._router_endpoints) or "a free loopback port"
             log.error("cannot open the Zenoh network on %s: %s", where, exc)
@@ -413,14 +557,23 @@ class Launcher:
             return EXIT_FAILED
         with stop_on_signals() as interrupt, session:
             self.feed = LiveFeed(session, self.swarm, self.view, self.clock)
-            log.info("run %r: swarm %r on %s, folder %s", self.scenario.name, self.swarm,
-                     " ".join(self._endpoints), self.folder.root)
+            log.info(
+                "run %r: swarm %r on %s, folder %s",
+                self.scenario.name,
+                self.swarm,
+                " ".join(self._endpoints),
+                self.folder.root,
+            )
             started = time.monotonic()
             try:
                 self.start_all(interrupt)
-                self.feed.publish("run_start", scenario=self.scenario.name, n=self.scenario.n,
-                             time_scale=self.scenario.run.time_scale,
-                             endpoints=self._endpoints)
+                self.feed.publish(
+                    "run_start",
+                    scenario=self.scenario.name,
+                    n=self.scenario.n,
+                    time_scale=self.scenario.run.time_scale,
+                    endpoints=self._endpoints,
+                )
                 reason = self.watch(interrupt)
             except StartupError as exc:
                 reason = f"startup failed: {exc}"
@@ -433,8 +586,12 @@ class Launcher:
         log.info("all processes stopped after %.1f s wall; exit codes %s", wall_s, codes)
         if self.folder.mcap.exists():
             summary = report.build(self.folder.root)
-            log.info("report: final cost %s, converged %s, in %s", summary["final_cost"],
-                     summary["converged"], self.folder.root)
+            log.info(
+                "report: final cost %s, converged %s, in %s",
+                summary["final_cost"],
+                summary["converged"],
+                self.folder.root,
+            )
         code, level, line = outcome(reason, codes, self._killed, self._lost, self.allow_kills)
         log.log(level, "%s", line)
         return code
@@ -447,8 +604,13 @@ def _signal_name(code: int) -> str:
         return f"signal {-code}"
 
 
-def outcome(reason: str, codes: dict[str, int], scheduled: set[str], lost: set[str],
-            allow_kills: bool = False) -> tuple[int, int, str]:
+def outcome(
+    reason: str,
+    codes: dict[str, int],
+    scheduled: set[str],
+    lost: set[str],
+    allow_kills: bool = False,
+) -> tuple[int, int, str]:
     """The exit code of ``anicov run``, and the level and text of its last line.
 
     Parameters
@@ -476,38 +638,63 @@ def outcome(reason: str, codes: dict[str, int], scheduled: set[str], lost: set[s
         run cannot go on without the others. The line says which processes did what.
     """
     lost = set(lost) - set(scheduled)
-    killed = sorted((n for n in lost if n.startswith("agent-") and codes.get(n, 0) < 0
-                     and -codes[n] in OUTSIDE_SIGNALS), key=_process_order)
-    left = sorted((n for n in lost if n.startswith("agent-") and codes.get(n) == 0),
-                  key=_process_order)
-    failed = {n: c for n, c in sorted(codes.items(), key=lambda item: _process_order(item[0]))
-              if c != 0 and n not in scheduled and n not in killed}
+    killed = sorted(
+        (
+            n
+            for n in lost
+            if n.startswith("agent-") and codes.get(n, 0) < 0 and -codes[n] in OUTSIDE_SIGNALS
+        ),
+        key=_process_order,
+    )
+    left = sorted(
+        (n for n in lost if n.startswith("agent-") and codes.get(n) == 0), key=_process_order
+    )
+    failed = {
+        n: c
+        for n, c in sorted(codes.items(), key=lambda item: _process_order(item[0]))
+        if c != 0 and n not in scheduled and n not in killed
+    }
     ended = reason in ("converged", "max_time")
     what = []
     if failed:
-        what.append(", ".join(
-            f"{n} exited by itself with code {c}" if c > 0 and n in lost
-            else f"{n} died of {_signal_name(c)}" if n in lost
-            else f"{n} exited with code {c} at the stop" if c > 0
-            else f"{n} had to be SIGKILLed at the stop" if -c == signal.SIGKILL
-            else f"{n} died of {_signal_name(c)} at the stop"
-            for n, c in failed.items()))
+        what.append(
+            ", ".join(
+                f"{n} exited by itself with code {c}"
+                if c > 0 and n in lost
+                else f"{n} died of {_signal_name(c)}"
+                if n in lost
+                else f"{n} exited with code {c} at the stop"
+                if c > 0
+                else f"{n} had to be SIGKILLed at the stop"
+                if -c == signal.SIGKILL
+                else f"{n} died of {_signal_name(c)} at the stop"
+                for n, c in failed.items()
+            )
+        )
     if killed:
-        what.append(f"{_count(killed, 'agent')} killed from outside by a signal, not by the "
-                    f"schedule ({', '.join(f'{n} {_signal_name(codes[n])}' for n in killed)})"
-                    + ("; the survivors went on without them" if ended else ""))
+        what.append(
+            f"{_count(killed, 'agent')} killed from outside by a signal, not by the "
+            f"schedule ({', '.join(f'{n} {_signal_name(codes[n])}' for n in killed)})"
+            + ("; the survivors went on without them" if ended else "")
+        )
     if left:
         what.append(f"{_count(left, 'agent')} exited by itself with code 0 ({', '.join(left)})")
     if reason == "interrupted":
         return EXIT_INTERRUPTED, logging.WARNING, "; ".join(["run interrupted", *what])
     if failed or not ended:
         sep = ", but " if ended else "; "
-        return EXIT_FAILED, logging.ERROR, f"run failed: {reason}" + (
-            sep + "; ".join(what) if what else "")
+        return (
+            EXIT_FAILED,
+            logging.ERROR,
+            f"run failed: {reason}" + (sep + "; ".join(what) if what else ""),
+        )
     line = "; ".join([f"run ended: {reason}", *what])
     if killed and not allow_kills:
-        return EXIT_KILLED, logging.WARNING, (f"{line}; exit code {EXIT_KILLED} (with "
-                                              "--allow-kills such kills count as intended)")
+        return (
+            EXIT_KILLED,
+            logging.WARNING,
+            (f"{line}; exit code {EXIT_KILLED} (with --allow-kills such kills count as intended)"),
+        )
     if killed:
         return EXIT_OK, logging.INFO, f"{line}; allowed by --allow-kills"
     return EXIT_OK, logging.INFO, line if what else f"{line}; every process stopped cleanly"
@@ -526,39 +713,79 @@ def _count(names: list[str], noun: str) -> str:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``anicov run``."""
-    parser.description = ("Run a scenario as separate processes (world, tracker, recorder, "
-                          "one agent per robot) over Zenoh, then write the report.")
-    parser.add_argument("scenario", metavar="SCENARIO",
-                        help="a name under deploy/scenarios/ (e.g. paper-5.1) or a TOML path")
-    parser.add_argument("--out", type=Path, metavar="DIR",
-                        help="run folder (default: runs/<scenario>-<timestamp>)")
-    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                        help="use the router at ENDPOINT (e.g. tcp/127.0.0.1:7447) instead of "
-                             "hosting one on a free loopback port (repeatable)")
-    parser.add_argument("--routers", type=int, metavar="K",
-                        help="start K router processes on loopback in a chain, one per "
-                             "simulated host: world, tracker, recorder on the first, the agents "
-                             "split evenly, each process a client of its own host's router "
-                             "(docs/routers.md)")
-    parser.add_argument("--credentials", type=Path, metavar="DIR",
-                        help="for a scenario with [security] enabled: the credentials written "
-                             "by python -m deploy.security that the router (--connect) was "
-                             "started with (default: fresh ones in the run folder)")
-    parser.add_argument("--view", action="store_true",
-                        help="serve the live view for Foxglove beside the swarm (anicov view; "
-                             "prints where to connect)")
-    parser.add_argument("--view-port", type=int, default=DEFAULT_VIEW_PORT, metavar="PORT",
-                        help=f"the live view's WebSocket port on 127.0.0.1 (default "
-                             f"{DEFAULT_VIEW_PORT})")
-    parser.add_argument("--allow-kills", action="store_true",
-                        help="agents killed from outside by a signal (e.g. kill -9 by hand, to "
-                             "test failures) do not fail the run: exit code 0 instead of 3")
-    parser.add_argument("--no-progress", action="store_true",
-                        help="plain progress lines instead of a live terminal line")
-    parser.add_argument("--time-scale", type=float, metavar="X",
-                        help="override run.time_scale (simulated seconds per wall second)")
-    parser.add_argument("--max-time", type=float, metavar="SECONDS",
-                        help="override run.max_time_s (simulated seconds)")
+    parser.description = (
+        "Run a scenario as separate processes (world, tracker, recorder, "
+        "one agent per robot) over Zenoh, then write the report."
+    )
+    parser.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        help="a name under deploy/scenarios/ (e.g. paper-5.1) or a TOML path",
+    )
+    parser.add_argument(
+        "--out", type=Path, metavar="DIR", help="run folder (default: runs/<scenario>-<timestamp>)"
+    )
+    parser.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="use the router at ENDPOINT (e.g. tcp/127.0.0.1:7447) instead of "
+        "hosting one on a free loopback port (repeatable)",
+    )
+    parser.add_argument(
+        "--routers",
+        type=int,
+        metavar="K",
+        help="start K router processes on loopback in a chain, one per "
+        "simulated host: world, tracker, recorder on the first, the agents "
+        "split evenly, each process a client of its own host's router "
+        "(docs/routers.md)",
+    )
+    parser.add_argument(
+        "--credentials",
+        type=Path,
+        metavar="DIR",
+        help="for a scenario with [security] enabled: the credentials written "
+        "by python -m deploy.security that the router (--connect) was "
+        "started with (default: fresh ones in the run folder)",
+    )
+    parser.add_argument(
+        "--view",
+        action="store_true",
+        help="serve the live view for Foxglove beside the swarm (anicov view; "
+        "prints where to connect)",
+    )
+    parser.add_argument(
+        "--view-port",
+        type=int,
+        default=DEFAULT_VIEW_PORT,
+        metavar="PORT",
+        help=f"the live view's WebSocket port on 127.0.0.1 (default {DEFAULT_VIEW_PORT})",
+    )
+    parser.add_argument(
+        "--allow-kills",
+        action="store_true",
+        help="agents killed from outside by a signal (e.g. kill -9 by hand, to "
+        "test failures) do not fail the run: exit code 0 instead of 3",
+    )
+    parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="plain progress lines instead of a live terminal line",
+    )
+    parser.add_argument(
+        "--time-scale",
+        type=float,
+        metavar="X",
+        help="override run.time_scale (simulated seconds per wall second)",
+    )
+    parser.add_argument(
+        "--max-time",
+        type=float,
+        metavar="SECONDS",
+        help="override run.max_time_s (simulated seconds)",
+    )
     add_logging_argument(parser)
 
 
@@ -573,43 +800,72 @@ def _overridden(scenario: Scenario, args: argparse.Namespace) -> Scenario:
     return dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, **changes))
 
 
-def _credentials(scenario: Scenario, swarm: str, folder: RunFolder,
-                 args: argparse.Namespace) -> security.SecurityFiles | None:
+def _credentials(
+    scenario: Scenario, swarm: str, folder: RunFolder, args: argparse.Namespace
+) -> security.SecurityFiles | None:
     """A secured run's credentials: given (``--credentials``), or fresh in ``security/``."""
     if not scenario.security.enabled:
         if args.credentials is not None:
             raise InputError("--credentials: the scenario has no [security] enabled = true")
         return None
+    tls = scenario.security.tls
     if args.routers is not None:
         if args.credentials is not None:
-            raise InputError("--credentials: --routers starts its own routers, with fresh "
-                             "credentials in the run folder")
-        return security.generate_routers(folder.root / "security", swarm, range(scenario.n),
-                                         chain(args.routers, scenario.n))
+            raise InputError(
+                "--credentials: --routers starts its own routers, with fresh "
+                "credentials in the run folder"
+            )
+        return security.generate_routers(
+            folder.root / "security",
+            swarm,
+            range(scenario.n),
+            chain(args.routers, scenario.n),
+            tls=tls,
+        )
     if args.credentials is None:
         if args.connect:
-            raise InputError("--credentials: a secured scenario on an existing router needs "
-                             "the credentials that router was started with (python -m "
-                             "deploy.security --swarm NAME --robots N --out DIR, then anicov "
-                             "router --config DIR/router.json5)")
-        return security.generate(folder.root / "security", swarm, range(scenario.n))
+            raise InputError(
+                "--credentials: a secured scenario on an existing router needs "
+                "the credentials that router was started with (python -m "
+                "deploy.security --swarm NAME --robots N --out DIR, then anicov "
+                "router --config DIR/router.json5)"
+            )
+        return security.generate(folder.root / "security", swarm, range(scenario.n), tls=tls)
     if scenario.swarm is None:
-        raise InputError("swarm: a secured scenario with --credentials needs the swarm name "
-                         "the credentials were written for")
-    users = ["launcher", "recorder", "world", "tracker", *map(agent_name, range(scenario.n)),
-             *([VIEW] if args.view else [])]
+        raise InputError(
+            "swarm: a secured scenario with --credentials needs the swarm name "
+            "the credentials were written for"
+        )
+    users = [
+        "launcher",
+        "recorder",
+        "world",
+        "tracker",
+        *map(agent_name, range(scenario.n)),
+        *([VIEW] if args.view else []),
+    ]
     try:
-        return security.existing(args.credentials, users)
+        files = security.existing(args.credentials, users)
     except ValueError as exc:
         raise InputError(f"--credentials: {exc}") from None
+    for endpoint in args.connect:
+        if not endpoint.startswith(f"{files.scheme}/"):
+            what = "mutual TLS (ca.pem)" if files.ca else "plain tcp/ (no ca.pem)"
+            raise InputError(
+                f"--connect: expected {files.scheme}/ endpoints, the credentials "
+                f"in {files.folder} are for {what}; got {endpoint!r}"
+            )
+    return files
 
 
 def _configure_logging(level: str, folder: RunFolder, progress: Progress, live: bool) -> None:
     """Log to stderr (through the live line when it is on) and to ``logs/launcher.log``."""
     root = logging.getLogger()
     root.setLevel(level)
-    for handler in (AnnounceHandler(progress) if live else logging.StreamHandler(),
-                    logging.FileHandler(folder.log("launcher"))):
+    for handler in (
+        AnnounceHandler(progress) if live else logging.StreamHandler(),
+        logging.FileHandler(folder.log("launcher")),
+    ):
         handler.setFormatter(logging.Formatter(LOG_FORMAT))
         root.addHandler(handler)
 
@@ -619,12 +875,14 @@ def run(args: argparse.Namespace) -> int:
     try:
         scenario = _overridden(load_scenario(args.scenario), args)
         if args.view and not 1 <= args.view_port <= 65535:
-            raise InputError(f"--view-port: expected an integer in [1, 65535], got "
-                             f"{args.view_port}")
+            raise InputError(
+                f"--view-port: expected an integer in [1, 65535], got {args.view_port}"
+            )
         if args.routers is not None:
             if args.connect:
-                raise InputError("--routers: starts its own routers; it cannot be combined "
-                                 "with --connect")
+                raise InputError(
+                    "--routers: starts its own routers; it cannot be combined with --connect"
+                )
             chain(args.routers, scenario.n)  # checks K against the robots
         folder = RunFolder(args.out or default_out(scenario.name))
     except InputError as exc:
@@ -640,6 +898,14 @@ def run(args: argparse.Namespace) -> int:
     live = sys.stderr.isatty() and not args.no_progress
     progress = Progress(sys.stderr, live)
     _configure_logging(args.log_level, folder, progress, live)
-    return Launcher(scenario, folder, swarm, list(args.connect), progress, credentials,
-                    args.view_port if args.view else None,
-                    allow_kills=args.allow_kills, routers=args.routers).execute()
+    return Launcher(
+        scenario,
+        folder,
+        swarm,
+        list(args.connect),
+        progress,
+        credentials,
+        args.view_port if args.view else None,
+        allow_kills=args.allow_kills,
+        routers=args.routers,
+    ).execute()

@@ -58,8 +58,12 @@ class SwarmView:
         dead = self.dead
         for robot in self.alive:
             status = self.statuses.get(robot)
-            if status is None or self.received_s[robot] < self.since_s or not status.converged \
-                    or dead.intersection(status.neighbours.tolist()):
+            if (
+                status is None
+                or self.received_s[robot] < self.since_s
+                or not status.converged
+                or dead.intersection(status.neighbours.tolist())
+            ):
                 return False
         return True
 

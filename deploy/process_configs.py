@@ -46,12 +46,14 @@ def world_config(scenario: Scenario) -> dict:
     return {
         "region": scenario.region.to_list(),
         "model": dynamics.model,
-        "robots": [{"id": i, "x_m": x, "y_m": y, "theta_rad": theta,
-                    "mount": _mount(scenario, i)}
-                   for i, (x, y, theta) in enumerate(scenario.robots.poses)],
+        "robots": [
+            {"id": i, "x_m": x, "y_m": y, "theta_rad": theta, "mount": _mount(scenario, i)}
+            for i, (x, y, theta) in enumerate(scenario.robots.poses)
+        ],
         "radius_m": dynamics.radius_m,
         "max_sensor_rate_rad_s": scenario.mount.max_sensor_rate_rad_s,
-        "max_speed_m_s": speed if math.isfinite(speed)
+        "max_speed_m_s": speed
+        if math.isfinite(speed)
         else scenario.region.diameter * world.physics_rate_hz,
         "max_turn_rate_rad_s": turn if math.isfinite(turn) else math.pi * world.physics_rate_hz,
         "physics_rate_hz": world.physics_rate_hz,
@@ -120,8 +122,11 @@ def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
         config.update(
             cells="general",
             metric_floor=metric_floor(scenario.sensors),
-            mount={"kind": mount.kind, "offset_rad": mount.offset_rad,
-                   "max_rate_rad_s": mount.max_sensor_rate_rad_s * scenario.run.time_scale},
+            mount={
+                "kind": mount.kind,
+                "offset_rad": mount.offset_rad,
+                "max_rate_rad_s": mount.max_sensor_rate_rad_s * scenario.run.time_scale,
+            },
             orientation=agent.orientation,
             sensor_period_s=agent.sensor_period_s / scenario.run.time_scale,
         )

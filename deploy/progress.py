@@ -50,10 +50,11 @@ def format_snapshot(snap: Snapshot) -> str:
     """``t 12.3 s | H 1.2346 | alive 3/3 | max|p-C| 0.012 m | converged 0.8 s``."""
     cost = "-" if math.isnan(snap.cost) else f"{snap.cost:.5g}"
     offset = "-" if math.isnan(snap.max_offset_m) else f"{snap.max_offset_m:.3f} m"
-    state = "moving" if snap.converged_for_s is None \
-        else f"converged {snap.converged_for_s:.1f} s"
-    return (f"t {snap.sim_s:7.2f} s | H {cost} | alive {snap.alive}/{snap.total} | "
-            f"max|p-C| {offset} | {state}")
+    state = "moving" if snap.converged_for_s is None else f"converged {snap.converged_for_s:.1f} s"
+    return (
+        f"t {snap.sim_s:7.2f} s | H {cost} | alive {snap.alive}/{snap.total} | "
+        f"max|p-C| {offset} | {state}"
+    )
 
 
 class Progress:

@@ -33,6 +33,9 @@
   seconds.
 - The scenario file is attached (``scenario.toml``) and the run's identity is in the
   metadata record ``anicov.run``, so ``anicov report`` needs nothing but this file.
+- The summary indexes the chunks, not each channel's messages in them: those message
+  indexes would hold the writer's memory growing by about 5 KB per chunk for the whole
+  run. A reader seeks by chunk (``make_reader(...).iter_messages`` works as before).
 
 It prints ``recorded event NAME`` for every launcher event it has written (so the
 launcher can wait until ``run_stop`` is on file before it stops the agents, whose
@@ -52,7 +55,7 @@ from typing import NamedTuple
 
 import msgpack
 import zenoh
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from anicov.runtime import add_logging_argument, configure_logging, stop_on_signals
 from anicov.wire import WIRE_VERSION, alive_wildcard
@@ -105,8 +108,13 @@ def wire_head(payload: bytes, kind: str) -> bytes | None:
     header = 1 if b"\x80" <= first <= b"\x8f" else {b"\xde": 3, b"\xdf": 5}.get(first)
     if header is None:
         return None
-    head = payload[:header] + msgpack.packb("v") + msgpack.packb(WIRE_VERSION) \
-        + msgpack.packb("kind") + msgpack.packb(kind)
+    head = (
+        payload[:header]
+        + msgpack.packb("v")
+        + msgpack.packb(WIRE_VERSION)
+        + msgpack.packb("kind")
+        + msgpack.packb(kind)
+    )
     return head if payload.startswith(head) else None
 
 
@@ -125,13 +133,22 @@ class McapLog:
 
     def __init__(self, path: Path, metadata: dict[str, str], scenario_text: str) -> None:
         self._stream = path.open("wb")
-        self._writer = Writer(self._stream, chunk_size=CHUNK_BYTES,
-                              compression=CompressionType.ZSTD)
+        # indexed by chunk only: the per-channel message indexes would cost the writer
+        # about 5 KB of memory per chunk (the offset of each channel's index, kept for the
+        # summary until close), +7.9 % RSS over a 20-minute soak (bench/results/chaos.md);
+        # the report and the replay read the file sequentially
+        self._writer = Writer(
+            self._stream,
+            chunk_size=CHUNK_BYTES,
+            compression=CompressionType.ZSTD,
+            index_types=IndexType.CHUNK,
+        )
         self._writer.start(profile="", library="anicov-recorder")
         now = time.time_ns()
         self._writer.add_metadata(RUN_METADATA, metadata)
-        self._writer.add_attachment(now, now, SCENARIO_ATTACHMENT, "application/toml",
-                                    scenario_text.encode())
+        self._writer.add_attachment(
+            now, now, SCENARIO_ATTACHMENT, "application/toml", scenario_text.encode()
+        )
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
         self._sequence: dict[int, int] = {}
@@ -167,8 +184,13 @@ class McapLog:
             self._channels[(item.key, kind)] = channel
         sequence = self._sequence.get(channel, 0)
         self._sequence[channel] = sequence + 1
-        self._writer.add_message(channel, log_time=item.log_time_ns, data=item.payload,
-                                 publish_time=item.log_time_ns, sequence=sequence)
+        self._writer.add_message(
+            channel,
+            log_time=item.log_time_ns,
+            data=item.payload,
+            publish_time=item.log_time_ns,
+            sequence=sequence,
+        )
         self.count += 1
         return kind
 
@@ -203,8 +225,9 @@ class _Intake:
         Sample -> the bytes to record.
     """
 
-    def __init__(self, subscriber: zenoh.Subscriber, capacity: int,
-                 payload: Callable[[zenoh.Sample], bytes]) -> None:
+    def __init__(
+        self, subscriber: zenoh.Subscriber, capacity: int, payload: Callable[[zenoh.Sample], bytes]
+    ) -> None:
         self._subscriber = subscriber
         self._capacity = capacity
         self._payload = payload
@@ -225,17 +248,19 @@ class _Intake:
             batch.append(Received(str(sample.key_expr), payload(sample), time.time_ns()))
         self.full += 1
         if self.full == 1:
-            log.warning("%s: a whole ring of %d samples queued; older ones may be lost "
-                        "(further ones are only counted)", self._subscriber.key_expr,
-                        self._capacity)
+            log.warning(
+                "%s: a whole ring of %d samples queued; older ones may be lost "
+                "(further ones are only counted)",
+                self._subscriber.key_expr,
+                self._capacity,
+            )
 
     def undeclare(self) -> None:
         """Undeclare the subscription (what is still queued is lost: take it first)."""
         self._subscriber.undeclare()
 
 
-def main(out: Path, scenario: Path, swarm: str, zenoh_config: zenoh.Config,
-         stop) -> int:
+def main(out: Path, scenario: Path, swarm: str, zenoh_config: zenoh.Config, stop) -> int:
     """Record until ``stop`` is set or the ``run_end`` event arrives; exit code 0.
 
     Parameters
@@ -255,17 +280,28 @@ def main(out: Path, scenario: Path, swarm: str, zenoh_config: zenoh.Config,
     def token(sample: zenoh.Sample) -> bytes:
         return alive if sample.kind == zenoh.SampleKind.PUT else gone
 
-    metadata = {"swarm": swarm, "wire_version": str(WIRE_VERSION),
-                "started_unix_ns": str(time.time_ns())}
+    metadata = {
+        "swarm": swarm,
+        "wire_version": str(WIRE_VERSION),
+        "started_unix_ns": str(time.time_ns()),
+    }
     recording = McapLog(out, metadata, scenario.read_text(encoding="utf-8"))
     with zenoh.open(zenoh_config) as session:
         intakes = (  # a batch's token changes first: they are rare, and order the data
-            _Intake(session.liveliness().declare_subscriber(
-                alive_wildcard(swarm), zenoh.handlers.RingChannel(TOKEN_RING), history=True),
-                TOKEN_RING, token),
-            _Intake(session.declare_subscriber(f"anicov/{swarm}/**",
-                                               zenoh.handlers.RingChannel(DATA_RING)),
-                    DATA_RING, lambda sample: sample.payload.to_bytes()),
+            _Intake(
+                session.liveliness().declare_subscriber(
+                    alive_wildcard(swarm), zenoh.handlers.RingChannel(TOKEN_RING), history=True
+                ),
+                TOKEN_RING,
+                token,
+            ),
+            _Intake(
+                session.declare_subscriber(
+                    f"anicov/{swarm}/**", zenoh.handlers.RingChannel(DATA_RING)
+                ),
+                DATA_RING,
+                lambda sample: sample.payload.to_bytes(),
+            ),
         )
         print(f"recording anicov/{swarm}/** to {out}", flush=True)
         ended = False
@@ -293,9 +329,13 @@ def main(out: Path, scenario: Path, swarm: str, zenoh_config: zenoh.Config,
             recording.write(item)
     recording.close()
     full = sum(intake.full for intake in intakes)
-    log.info("recorded %d messages to %s (%s)%s", recording.count, out,
-             "run ended" if ended else "stopped by signal",
-             f"; {full} batches took a whole ring (possibly lossy)" if full else "")
+    log.info(
+        "recorded %d messages to %s (%s)%s",
+        recording.count,
+        out,
+        "run ended" if ended else "stopped by signal",
+        f"; {full} batches took a whole ring (possibly lossy)" if full else "",
+    )
     return 0
 
 
@@ -303,8 +343,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of the recorder."""
     parser.description = "Record every message of one anicov run to an MCAP file."
     parser.add_argument("--out", required=True, type=Path, metavar="FILE.mcap")
-    parser.add_argument("--scenario", required=True, type=Path, metavar="FILE.toml",
-                        help="scenario file, attached to the recording")
+    parser.add_argument(
+        "--scenario",
+        required=True,
+        type=Path,
+        metavar="FILE.toml",
+        help="scenario file, attached to the recording",
+    )
     add_zenoh_arguments(parser)
     add_logging_argument(parser)
 

@@ -97,8 +97,11 @@ class Recording:
 
     def to_sim_s(self, log_ns) -> np.ndarray:
         """Receive times (ns) to simulated seconds, interpolated along the truth frames."""
-        return np.interp(np.asarray(log_ns, dtype=np.int64) - self.truth.log_ns[0],
-                         self.truth.log_ns - self.truth.log_ns[0], self.truth.sim_s)
+        return np.interp(
+            np.asarray(log_ns, dtype=np.int64) - self.truth.log_ns[0],
+            self.truth.log_ns - self.truth.log_ns[0],
+            self.truth.sim_s,
+        )
 
     def event(self, name: str) -> tuple[int, Event] | None:
         """The first event called ``name``, with its receive time, or None."""
@@ -141,8 +144,14 @@ class _Collector:
 
     def add(self, kind: str, topic: str, message: Message) -> None:
         self.counts[kind] = self.counts.get(kind, 0) + 1
-        decoder = {"truth": TruthFrame, "status": Status, "event": Event,
-                   "world_status": WorldStatus, "poses": PoseFrame, "cmd": Command}.get(kind)
+        decoder = {
+            "truth": TruthFrame,
+            "status": Status,
+            "event": Event,
+            "world_status": WorldStatus,
+            "poses": PoseFrame,
+            "cmd": Command,
+        }.get(kind)
         try:
             if decoder is not None:
                 value = decoder.decode(message.data)
@@ -231,5 +240,11 @@ def _truth(frames: list[tuple[int, TruthFrame]]) -> Truth:
         theta[row, cols] = frame.theta_rad
         if frame.sensor_theta_rad is not None:
             sensor[row, cols] = frame.sensor_theta_rad
-    return Truth(np.array([t for t, _ in frames], dtype=np.int64),
-                 np.array([f.stamp_s for _, f in frames]), ids, xy, theta, sensor)
+    return Truth(
+        np.array([t for t, _ in frames], dtype=np.int64),
+        np.array([f.stamp_s for _, f in frames]),
+        ids,
+        xy,
+        theta,
+        sensor,
+    )

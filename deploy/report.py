@@ -63,11 +63,12 @@ from deploy.monitor import SwarmView
 from deploy.recording import Recording, read_recording
 from viewer import replay
 
-ACTIONS = ("kill", "restart", "stop_tracker", "start_tracker", "exit", "respawn")
+ACTIONS = ("kill", "restart", "hang", "resume", "stop_tracker", "start_tracker", "exit", "respawn")
 """Events of the summary: the scheduled actions, and processes that exited by themselves
 (``exit``: an agent the survivors must do without) or were respawned."""
-FAILURES = ("kill", "exit")
-RECOVERIES = ("restart", "respawn")
+FAILURES = ("kill", "hang", "exit")
+"""Events after which the survivors must drop a robot (a hung one: once its lease ends)."""
+RECOVERIES = ("restart", "resume", "respawn")
 """Events that bring a robot back: the end of its failure's window."""
 SETTLING_BAND = 0.1
 EXACT, QUADTREE = "exact", "quadtree"
@@ -131,7 +132,8 @@ def sensor_orientations(recording: Recording) -> np.ndarray:
     else:
         fallback = np.broadcast_to(
             np.array([scenario.sensors[int(r)].theta for r in truth.ids]),
-            truth.sensor_theta_rad.shape)
+            truth.sensor_theta_rad.shape,
+        )
     return np.where(np.isnan(truth.sensor_theta_rad), fallback, truth.sensor_theta_rad)
 
 
@@ -164,13 +166,17 @@ def actual_sensors(recording: Recording, alive: np.ndarray, theta_rad: np.ndarra
     Each is the scenario's ``a, b, c`` for that robot, at its orientation.
     """
     sensors = recording.scenario.sensors
-    return [Sensor(s.a, s.b, s.c, float(theta)) for s, theta in
-            ((sensors[int(r)], theta_rad[c]) for c, r in enumerate(recording.truth.ids)
-             if alive[c])]
+    return [
+        Sensor(s.a, s.b, s.c, float(theta))
+        for s, theta in (
+            (sensors[int(r)], theta_rad[c]) for c, r in enumerate(recording.truth.ids) if alive[c]
+        )
+    ]
 
 
-def frame_cells(recording: Recording, method: str, xy_m: np.ndarray, alive: np.ndarray,
-                theta_rad: np.ndarray) -> Partition | GeneralPartition | None:
+def frame_cells(
+    recording: Recording, method: str, xy_m: np.ndarray, alive: np.ndarray, theta_rad: np.ndarray
+) -> Partition | GeneralPartition | None:
     """The partition of the robots ``alive`` (n,) by ``method``; None when it is undefined.
 
     The robots are at positions ``xy_m`` (n, 2) with sensor orientations ``theta_rad`` (n,).
@@ -182,26 +188,31 @@ def frame_cells(recording: Recording, method: str, xy_m: np.ndarray, alive: np.n
         return None
     try:
         if method == EXACT:
-            return partition(scenario.shared_sensor, scenario.region, xy_m[alive],
-                             scenario.density)
-        return general_partition(actual_sensors(recording, alive, theta_rad), scenario.region,
-                                 xy_m[alive], scenario.density, scenario.cell_resolution_m)
+            return partition(scenario.shared_sensor, scenario.region, xy_m[alive], scenario.density)
+        return general_partition(
+            actual_sensors(recording, alive, theta_rad),
+            scenario.region,
+            xy_m[alive],
+            scenario.density,
+            scenario.cell_resolution_m,
+        )
     except ValueError:
         return None
 
 
-def coverage_cost(recording: Recording, xy_m: np.ndarray, alive: np.ndarray,
-                  theta_rad: np.ndarray | None = None) -> float:
+def coverage_cost(
+    recording: Recording, xy_m: np.ndarray, alive: np.ndarray, theta_rad: np.ndarray | None = None
+) -> float:
     """``H`` of the robots ``alive`` (n,) at positions ``xy_m`` (n, 2); nan when undefined.
 
     With sensor orientations ``theta_rad`` (n,) (default: the scenario's), by
     :func:`cells_method`; undefined as in :func:`frame_cells`.
     """
     if theta_rad is None:
-        theta_rad = np.array([recording.scenario.sensors[int(r)].theta
-                              for r in recording.truth.ids])
-    cells = frame_cells(recording, cells_method(recording, theta_rad), xy_m, alive,
-                        theta_rad)
+        theta_rad = np.array(
+            [recording.scenario.sensors[int(r)].theta for r in recording.truth.ids]
+        )
+    cells = frame_cells(recording, cells_method(recording, theta_rad), xy_m, alive, theta_rad)
     return float("nan") if cells is None else cells.total_cost
 
 
@@ -229,13 +240,17 @@ def series(recording: Recording) -> Series:
     memo: dict[bytes, tuple[float, float]] = {}
 
     def evaluate(i: int) -> None:
-        key = alive[i].tobytes() + truth.xy_m[i][alive[i]].tobytes() \
-            + theta[i][alive[i]].tobytes()
+        key = alive[i].tobytes() + truth.xy_m[i][alive[i]].tobytes() + theta[i][alive[i]].tobytes()
         if key not in memo:  # a robot standing still is not recomputed
             cells = frame_cells(recording, method, truth.xy_m[i], alive[i], theta[i])
-            memo[key] = (float("nan"), float("nan")) if cells is None else (
-                cells.total_cost,
-                float(np.sum(cells.cost_error)) if method == QUADTREE else 0.0)
+            memo[key] = (
+                (float("nan"), float("nan"))
+                if cells is None
+                else (
+                    cells.total_cost,
+                    float(np.sum(cells.cost_error)) if method == QUADTREE else 0.0,
+                )
+            )
         known[i] = memo[key]
 
     for i in sorted(picks):
@@ -255,9 +270,17 @@ def series(recording: Recording) -> Series:
         d = pairwise_distances(truth.xy_m[i][alive[i]])
         if len(d):
             min_distance[i] = d.min()
-    return Series(frames, alive, index, cost, min_distance, method,
-                  recording.scenario.cell_resolution_m if method == QUADTREE else None,
-                  error, theta)
+    return Series(
+        frames,
+        alive,
+        index,
+        cost,
+        min_distance,
+        method,
+        recording.scenario.cell_resolution_m if method == QUADTREE else None,
+        error,
+        theta,
+    )
 
 
 def settling_time_s(sim_s: np.ndarray, cost: np.ndarray, final: float) -> float:
@@ -270,8 +293,9 @@ def settling_time_s(sim_s: np.ndarray, cost: np.ndarray, final: float) -> float:
     return float(sim_s[min(above[-1] + 1, len(sim_s) - 1)])
 
 
-def failure_window(recording: Recording, event_ns: int, robot: int,
-                   stop_ns: int) -> tuple[int, int]:
+def failure_window(
+    recording: Recording, event_ns: int, robot: int, stop_ns: int
+) -> tuple[int, int]:
     """The receive-time window ``(start_ns, end_ns]`` of a failure of ``robot``.
 
     The failure is the one announced at ``event_ns``. The window starts at the failure: the
@@ -288,10 +312,10 @@ def failure_window(recording: Recording, event_ns: int, robot: int,
         if who == robot:
             vanished = None if alive else log_ns
     start_ns = event_ns if vanished is None else min(event_ns, vanished)
-    back = [t for t, e in recording.events if e.name in RECOVERIES and e.robot == robot
-            and t > event_ns]
-    back += [t for t, who, alive in recording.liveliness if who == robot and alive
-             and t > event_ns]
+    back = [
+        t for t, e in recording.events if e.name in RECOVERIES and e.robot == robot and t > event_ns
+    ]
+    back += [t for t, who, alive in recording.liveliness if who == robot and alive and t > event_ns]
     return start_ns, min([stop_ns, *back])
 
 
@@ -309,8 +333,7 @@ def _downs(recording: Recording) -> dict[int, list[tuple[int, bool]]]:
     return {robot: sorted(items) for robot, items in changes.items()}
 
 
-def detection_s(recording: Recording, event_ns: int, robot: int,
-                stop_ns: int) -> float | None:
+def detection_s(recording: Recording, event_ns: int, robot: int, stop_ns: int) -> float | None:
     """Wall seconds from a failure of ``robot`` until every survivor had dropped it for good.
 
     The failure is the one announced at ``event_ns``; only the survivors that had it as a
@@ -372,8 +395,9 @@ def _alive_at(history: list[tuple[int, bool]], log_ns: int) -> bool:
     return state
 
 
-def event_entries(recording: Recording, costs_s: np.ndarray, cost: np.ndarray,
-                  final: float) -> list[dict]:
+def event_entries(
+    recording: Recording, costs_s: np.ndarray, cost: np.ndarray, final: float
+) -> list[dict]:
     """The scheduled actions of the run with their times, detection and settling."""
     actions = [(t, e) for t, e in recording.events if e.name in ACTIONS]
     stop_ns = end_ns(recording)
@@ -381,14 +405,24 @@ def event_entries(recording: Recording, costs_s: np.ndarray, cost: np.ndarray,
     for log_ns, event in actions:
         at_s = float(recording.to_sim_s(log_ns))
         detail = recording.detail(event)
-        entry = {"action": event.name, "robot": event.robot, "t_s": at_s,
-                 "trigger": detail.get("trigger")}
+        entry = {
+            "action": event.name,
+            "robot": event.robot,
+            "t_s": at_s,
+            "trigger": detail.get("trigger"),
+        }
         later = costs_s >= at_s
-        entry["settling_s"] = _number_or_none(
-            settling_time_s(costs_s[later], cost[later], final) - at_s) if np.any(later) else None
+        entry["settling_s"] = (
+            _number_or_none(settling_time_s(costs_s[later], cost[later], final) - at_s)
+            if np.any(later)
+            else None
+        )
         if event.name in FAILURES:  # each failure on its own window (failure_window)
-            entry["detection_s"] = None if event.robot is None else detection_s(
-                recording, log_ns, event.robot, stop_ns)
+            entry["detection_s"] = (
+                None
+                if event.robot is None
+                else detection_s(recording, log_ns, event.robot, stop_ns)
+            )
         entries.append(entry)
     return entries
 
@@ -397,9 +431,11 @@ def converged_at_stop(recording: Recording) -> bool:
     """Replay statuses, tokens and events up to ``run_stop`` through :class:`SwarmView`."""
     view = SwarmView()
     stop_ns = end_ns(recording)
-    stream = [(t, 0, s) for t, s in recording.statuses] \
-        + [(t, 1, (r, a)) for t, r, a in recording.liveliness] \
+    stream = (
+        [(t, 0, s) for t, s in recording.statuses]
+        + [(t, 1, (r, a)) for t, r, a in recording.liveliness]
         + [(t, 2, e) for t, e in recording.events if e.name in ACTIONS]
+    )
     for log_ns, kind, item in sorted(stream, key=lambda entry: (entry[0], entry[1])):
         if log_ns > stop_ns:
             break
@@ -433,13 +469,22 @@ def summarize(recording: Recording, run: Series) -> dict:
         "cells_method": run.method,
         "cell_resolution_m": run.resolution_m,
         "final_cost_error": _number_or_none(float(run.cost_error[-1]))
-        if run.method == QUADTREE else None,
-        "final_positions": {str(int(r)): truth.xy_m[last, c].tolist()
-                            for c, r in enumerate(truth.ids) if final_alive[c]},
-        "initial_orientations": {str(int(r)): _number_or_none(float(run.sensor_theta_rad[0, c]))
-                                 for c, r in enumerate(truth.ids)},
-        "final_orientations": {str(int(r)): _number_or_none(float(run.sensor_theta_rad[last, c]))
-                               for c, r in enumerate(truth.ids) if final_alive[c]},
+        if run.method == QUADTREE
+        else None,
+        "final_positions": {
+            str(int(r)): truth.xy_m[last, c].tolist()
+            for c, r in enumerate(truth.ids)
+            if final_alive[c]
+        },
+        "initial_orientations": {
+            str(int(r)): _number_or_none(float(run.sensor_theta_rad[0, c]))
+            for c, r in enumerate(truth.ids)
+        },
+        "final_orientations": {
+            str(int(r)): _number_or_none(float(run.sensor_theta_rad[last, c]))
+            for c, r in enumerate(truth.ids)
+            if final_alive[c]
+        },
         "failed_robots": [int(r) for c, r in enumerate(truth.ids) if not final_alive[c]],
         "settling_time_s": _number_or_none(settling_time_s(cost_s, run.cost, final)),
         "min_distance_m": float(np.min(run.min_distance_m)),
@@ -459,8 +504,12 @@ def frame_to_command_s(latency_ns: np.ndarray) -> dict:
     if not len(latency_ns):
         return {"p50": None, "p99": None, "max": None, "commands": 0}
     p50, p99 = np.percentile(latency_ns, [50, 99]) / 1e9
-    return {"p50": float(p50), "p99": float(p99), "max": float(latency_ns.max()) / 1e9,
-            "commands": int(len(latency_ns))}
+    return {
+        "p50": float(p50),
+        "p99": float(p99),
+        "max": float(latency_ns.max()) / 1e9,
+        "commands": int(len(latency_ns)),
+    }
 
 
 def _number_or_none(value: float) -> float | None:
@@ -474,22 +523,24 @@ def build(run_dir: Path) -> dict:
     recording = read_recording(run_dir / "run.mcap")
     run = series(recording)
     summary = summarize(recording, run)
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n",
-                                          encoding="utf-8")
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     figures.trajectories(recording, run, summary, run_dir / "trajectories.png")
     figures.cost(recording, run, summary, run_dir / "cost.png")
     figures.min_distance(recording, run, summary, run_dir / "min_distance.png")
-    replay.write(run_dir / "run.mcap", run_dir / replay.FOXGLOVE_MCAP,
-                 process_configs.view_config(recording.scenario))
+    replay.write(
+        run_dir / "run.mcap",
+        run_dir / replay.FOXGLOVE_MCAP,
+        process_configs.view_config(recording.scenario),
+    )
     return summary
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``anicov report``."""
-    parser.description = ("Rebuild a run's summary.json and figures, and its foxglove.mcap, "
-                          "from its run.mcap.")
-    parser.add_argument("run_dir", type=Path, metavar="RUN_DIR",
-                        help="run folder holding run.mcap")
+    parser.description = (
+        "Rebuild a run's summary.json and figures, and its foxglove.mcap, from its run.mcap."
+    )
+    parser.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="run folder holding run.mcap")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -499,6 +550,12 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         print(f"anicov report: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps({k: summary[k] for k in ("final_cost", "settling_time_s",
-                                              "min_distance_m", "converged")}))
+    print(
+        json.dumps(
+            {
+                k: summary[k]
+                for k in ("final_cost", "settling_time_s", "min_distance_m", "converged")
+            }
+        )
+    )
     return 0

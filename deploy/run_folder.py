@@ -28,8 +28,9 @@ class RunFolder:
     def __init__(self, root: Path) -> None:
         self.root = root
         if self.mcap.exists():
-            raise InputError(f"--out: {str(root)!r} already holds a run (run.mcap); choose a "
-                             "new folder")
+            raise InputError(
+                f"--out: {str(root)!r} already holds a run (run.mcap); choose a new folder"
+            )
         (root / "config").mkdir(parents=True, exist_ok=True)
         (root / "logs").mkdir(exist_ok=True)
 
@@ -54,9 +55,11 @@ class RunFolder:
     def write_configs(self, scenario: Scenario, swarm: str) -> None:
         """The scenario copy and every process's JSON config."""
         self.scenario.write_text(scenario.source, encoding="utf-8")
-        configs = {"world": process_configs.world_config(scenario),
-                   "tracker": process_configs.tracker_config(scenario),
-                   "view": process_configs.view_config(scenario)}
+        configs = {
+            "world": process_configs.world_config(scenario),
+            "tracker": process_configs.tracker_config(scenario),
+            "view": process_configs.view_config(scenario),
+        }
         for robot in range(scenario.n):
             configs[agent_name(robot)] = process_configs.agent_config(scenario, robot, swarm)
         for name, config in configs.items():

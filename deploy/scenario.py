@@ -29,7 +29,10 @@ from deploy.scenario_fields import REQUIRED, Table
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 MODELS = ("single_integrator", "unicycle")
-ACTIONS = ("kill", "restart", "stop_tracker", "start_tracker")
+ACTIONS = ("kill", "restart", "hang", "resume", "stop_tracker", "start_tracker")
+#: What ``[chaos]`` may do to an agent: SIGKILL it (restarted ``down_s`` later), SIGSTOP it
+#: (SIGCONT ``down_s`` later), restart it (stopped gracefully and started again at once).
+CHAOS_FAULTS = ("kill", "hang", "restart")
 SELECTORS = ("bottom", "top", "left", "right")
 ORIENTATIONS = ("fixed", "optimise", "consensus")
 ORIENTATION_LAWS = ("discrete", "gradient")
@@ -200,7 +203,7 @@ class ScheduledEvent:
 
     ``robot`` is an id, a selector of :data:`SELECTORS` (``kill`` only) or ``None`` for
     tracker actions. ``duration_s`` undoes the action after that many sim seconds
-    (``kill`` -> restart, ``stop_tracker`` -> start).
+    (``kill`` -> restart, ``hang`` -> resume, ``stop_tracker`` -> start).
     """
 
     action: str
@@ -211,14 +214,46 @@ class ScheduledEvent:
 
 
 @dataclass(frozen=True)
+class Chaos:
+    """``[chaos]``: a fault every ``period_s`` (simulated) to a random agent, seeded.
+
+    The faults start at ``start_s`` (default ``period_s``) and the last one starts before
+    ``until_s`` (default ``run.max_time_s``); each is drawn from ``faults`` and hits a
+    robot drawn from all the robots, both with ``random.Random(seed)``, so a scenario
+    file replays the same chaos. ``kill`` and ``hang`` are undone ``down_s`` later
+    (restart, SIGCONT), before the next fault (``down_s < period_s``), so exactly one
+    robot is down at a time. ``tracker_restarts`` spreads that many tracker stops, each
+    ``tracker_down_s`` long, evenly over the faults' span, halfway between two of them.
+    ``period_s = None`` (no ``[chaos]`` table) is no chaos.
+    """
+
+    period_s: float | None = None
+    start_s: float | None = None
+    until_s: float | None = None
+    seed: int = 0
+    faults: tuple[str, ...] = CHAOS_FAULTS
+    down_s: float = 8.0
+    tracker_restarts: int = 0
+    tracker_down_s: float = 1.0
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the scenario has chaos."""
+        return self.period_s is not None
+
+
+@dataclass(frozen=True)
 class Security:
     """``[security]``: whether the router admits only the run's processes.
 
     ``enabled = true``: user/password authentication with one user per process and the
-    access control of :mod:`deploy.security` (default off).
+    access control of :mod:`deploy.security` (default off); ``tls`` (default on, used
+    only when enabled): every link ``tls/`` with mutual TLS, a run CA and a certificate
+    per process (:mod:`deploy.tls`).
     """
 
     enabled: bool
+    tls: bool = True
 
 
 @dataclass(frozen=True)
@@ -241,6 +276,7 @@ class Scenario:
     events: tuple[ScheduledEvent, ...]
     security: Security
     source: str
+    chaos: Chaos = Chaos()
 
     @property
     def n(self) -> int:
@@ -255,8 +291,10 @@ class Scenario:
 
     @property
     def cell_resolution_m(self) -> float:
-        """The agents' finest general-cell box side, metres: ``[agent] cell_resolution_m``,
-        or :data:`CELL_SIDE_FRACTION` of a typical cell's side ``sqrt(area(Q) / n)``.
+        """The agents' finest general-cell box side, metres.
+
+        ``[agent] cell_resolution_m``, or :data:`CELL_SIDE_FRACTION` of a typical cell's
+        side ``sqrt(area(Q) / n)``.
 
         Relative to the cells, not to Q, so that the cells' relative error stays put as
         the swarm grows. (The quadtree rounds it down to Q's side over a power of two: in
@@ -270,16 +308,22 @@ class Scenario:
 
     @property
     def buffer_horizon_s(self) -> float:
-        """``[agent] buffer_horizon_s``, or the world's command timeout: the longest time
-        the world applies one command, sim seconds."""
+        """The agents' buffer horizon, sim seconds.
+
+        ``[agent] buffer_horizon_s``, or the world's command timeout: the longest time the
+        world applies one command.
+        """
         horizon = self.agent.buffer_horizon_s
         return self.world.command_timeout_s if horizon is None else horizon
 
     @property
     def general_cells(self) -> bool:
         """Whether the agents need general cells: sensors differ or orientations move."""
-        return self.shared_sensor is None or self.agent.orientation != "fixed" or (
-            self.mount.kind == "body")
+        return (
+            self.shared_sensor is None
+            or self.agent.orientation != "fixed"
+            or (self.mount.kind == "body")
+        )
 
 
 def scenario_names() -> list[str]:
@@ -295,8 +339,9 @@ def scenario_path(name_or_path: str | Path) -> Path:
     shipped = SCENARIO_DIR / f"{name_or_path}.toml"
     if shipped.is_file():
         return shipped
-    raise InputError(f"scenario: expected a file or one of {scenario_names()}, "
-                     f"got {str(name_or_path)!r}")
+    raise InputError(
+        f"scenario: expected a file or one of {scenario_names()}, got {str(name_or_path)!r}"
+    )
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -332,16 +377,36 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
     run = _run(top.table("run"))
     events = tuple(_event(t, robots.n) for t in top.tables("events"))
     security = _security(top.table("security"))
+    chaos = _chaos(top.table("chaos"), run) if top.has("chaos") else Chaos()
     top.finish()
-    return Scenario(name, description, swarm, region, density, sensors, robots, dynamics,
-                    mount, agent, camera, world, run, events, security, text)
+    return Scenario(
+        name,
+        description,
+        swarm,
+        region,
+        density,
+        sensors,
+        robots,
+        dynamics,
+        mount,
+        agent,
+        camera,
+        world,
+        run,
+        events,
+        security,
+        text,
+        chaos,
+    )
 
 
 def _sensors(top: Table, n: int) -> tuple[Sensor, ...]:
     given = [key for key in ("sensor", "sensors", "random_sensors") if top.has(key)]
     if len(given) > 1:
-        raise InputError(f"{given[1]}: give sensor (shared), sensors (one per robot) or "
-                         f"random_sensors, not both {given[0]} and {given[1]}")
+        raise InputError(
+            f"{given[1]}: give sensor (shared), sensors (one per robot) or "
+            f"random_sensors, not both {given[0]} and {given[1]}"
+        )
     if top.has("sensors"):
         raw = top.raw("sensors")
         if not isinstance(raw, list) or len(raw) != n:
@@ -353,29 +418,39 @@ def _sensors(top: Table, n: int) -> tuple[Sensor, ...]:
 
 
 def _random_sensors(table: Table, n: int) -> tuple[Sensor, ...]:
-    """``[random_sensors]``: ``a``, ``b`` (m) and ``theta_rad`` drawn uniformly from their
-    ``[lo, hi]`` ranges with ``seed``; ``c`` shared (default 1)."""
+    """``[random_sensors]``: ``a``, ``b`` (m) and ``theta_rad`` drawn uniformly with ``seed``.
+
+    Each from its ``[lo, hi]`` range; ``c`` shared (default 1).
+    """
     ranges = {}
     for key in ("a", "b", "theta_rad"):
-        lo, hi = table.point(key, [-math.pi / 2, math.pi / 2] if key == "theta_rad"
-                             else REQUIRED)
+        lo, hi = table.point(key, [-math.pi / 2, math.pi / 2] if key == "theta_rad" else REQUIRED)
         if hi < lo or (key != "theta_rad" and lo <= 0):
-            raise table.error(key, "[lo, hi] with lo <= hi" + ("" if key == "theta_rad"
-                                                                 else " and lo > 0"), [lo, hi])
+            raise table.error(
+                key,
+                "[lo, hi] with lo <= hi" + ("" if key == "theta_rad" else " and lo > 0"),
+                [lo, hi],
+            )
         ranges[key] = (lo, hi)
     c = table.number("c", 1.0, positive=True)
     rng = np.random.default_rng(table.integer("seed", 0, minimum=0))
     table.finish()
     draws = {key: rng.uniform(lo, hi, n) for key, (lo, hi) in ranges.items()}
-    return tuple(Sensor(float(a), float(b), c, float(t))
-                 for a, b, t in zip(draws["a"], draws["b"], draws["theta_rad"], strict=True))
+    return tuple(
+        Sensor(float(a), float(b), c, float(t))
+        for a, b, t in zip(draws["a"], draws["b"], draws["theta_rad"], strict=True)
+    )
 
 
 def _mount(table: Table, model: str) -> Mount:
     kind = table.text("kind", "world", choices=MOUNTS)
     if kind == "body" and model != "unicycle":
-        raise table.error("kind", "'world' or 'turret' ('body' turns with the heading of a "
-                          "unicycle; dynamics.model is 'single_integrator')", kind)
+        raise table.error(
+            "kind",
+            "'world' or 'turret' ('body' turns with the heading of a "
+            "unicycle; dynamics.model is 'single_integrator')",
+            kind,
+        )
     rate = table.number("max_sensor_rate_rad_s", 1.0, positive=True)
     offset = table.number("offset_rad", 0.0)
     if kind != "turret" and table.has("max_sensor_rate_rad_s"):
@@ -402,20 +477,26 @@ def _robots(table: Table, region: ConvexRegion, radius_m: float) -> Robots:
     gap = pairwise_distances(robots.xy_m)
     if len(gap) and gap.min() < 2 * radius_m:
         i, j = (int(k[np.argmin(gap)]) for k in np.triu_indices(robots.n, k=1))
-        raise InputError(f"robots.poses: robots {i} and {j} start {gap.min():.3g} m apart, "
-                         f"closer than two body radii (2 x dynamics.radius_m = "
-                         f"{2 * radius_m:g} m)")
+        raise InputError(
+            f"robots.poses: robots {i} and {j} start {gap.min():.3g} m apart, "
+            f"closer than two body radii (2 x dynamics.radius_m = "
+            f"{2 * radius_m:g} m)"
+        )
     return robots
 
 
-def _random_poses(table: Table, region: ConvexRegion,
-                  contact_m: float) -> tuple[tuple[float, float, float], ...]:
+def _random_poses(
+    table: Table, region: ConvexRegion, contact_m: float
+) -> tuple[tuple[float, float, float], ...]:
     n = table.integer("n", minimum=1, maximum=10_000)
     seed = table.integer("seed", minimum=0)
     lo, hi = (np.array(corner) for corner in table.points("box_m", min_count=2))
     if len(table.raw("box_m")) != 2 or np.any(hi <= lo):
-        raise table.error("box_m", "[[xmin, ymin], [xmax, ymax]] with xmin < xmax, ymin < ymax",
-                          table.raw("box_m"))
+        raise table.error(
+            "box_m",
+            "[[xmin, ymin], [xmax, ymax]] with xmin < xmax, ymin < ymax",
+            table.raw("box_m"),
+        )
     heading = table.number("heading_rad", 0.0)
     separation = table.number("min_separation_m", contact_m, minimum=contact_m)
     table.finish()
@@ -424,12 +505,15 @@ def _random_poses(table: Table, region: ConvexRegion,
     for _ in range(200 * n):
         candidate = lo + (hi - lo) * rng.random(2)
         if region.contains(candidate) and all(
-                np.linalg.norm(candidate - p) >= separation for p in chosen):
+            np.linalg.norm(candidate - p) >= separation for p in chosen
+        ):
             chosen.append(candidate)
             if len(chosen) == n:
                 return tuple((float(p[0]), float(p[1]), heading) for p in chosen)
-    raise InputError(f"robots.box_m: could not place {n} robots {separation} m apart inside "
-                     "the box and the region; enlarge the box or lower min_separation_m")
+    raise InputError(
+        f"robots.box_m: could not place {n} robots {separation} m apart inside "
+        "the box and the region; enlarge the box or lower min_separation_m"
+    )
 
 
 def _dynamics(table: Table) -> Dynamics:
@@ -440,8 +524,9 @@ def _dynamics(table: Table) -> Dynamics:
         raise InputError("dynamics.max_turn_rate_rad_s: only for model 'unicycle'")
     radius = table.number("radius_m", 0.05, positive=True)
     table.finish()
-    return Dynamics(model, math.inf if speed is None else speed,
-                    math.inf if turn is None else turn, radius)
+    return Dynamics(
+        model, math.inf if speed is None else speed, math.inf if turn is None else turn, radius
+    )
 
 
 def _agent(table: Table, model: str, mount: Mount) -> AgentLaw:
@@ -457,25 +542,29 @@ def _agent(table: Table, model: str, mount: Mount) -> AgentLaw:
             other = "unicycle" if law == "single_integrator" else "single_integrator"
             raise InputError(f"{table.name(name)}: only for law {other!r}")
     control_rate = table.number("control_rate_hz", 20.0, positive=True)
-    status_rate = table.number("status_rate_hz", min(DEFAULT_STATUS_RATE_HZ, control_rate),
-                               positive=True)
+    status_rate = table.number(
+        "status_rate_hz", min(DEFAULT_STATUS_RATE_HZ, control_rate), positive=True
+    )
     queue = table.integer("pose_queue_frames", 1, minimum=1, maximum=100_000)
     pose_timeout = table.number("pose_timeout_s", 0.5, positive=True)
     threshold = table.number("converge_threshold_m", 0.01, positive=True)
     respawn = table.boolean("respawn", False)
     orientation = table.text("orientation", "fixed", choices=ORIENTATIONS)
     if orientation != "fixed" and mount.kind != "turret":
-        raise table.error("orientation", f"'fixed' with mount.kind {mount.kind!r} (only a "
-                          "turret can steer its sensor; a body mount turns with the "
-                          "unicycle's steering input)", orientation)
+        raise table.error(
+            "orientation",
+            f"'fixed' with mount.kind {mount.kind!r} (only a "
+            "turret can steer its sensor; a body mount turns with the "
+            "unicycle's steering input)",
+            orientation,
+        )
     orientation_law = table.text("orientation_law", "discrete", choices=ORIENTATION_LAWS)
     if orientation != "optimise" and table.has("orientation_law"):
         raise InputError(f"{table.name('orientation_law')}: only for orientation 'optimise'")
     gradient = orientation == "optimise" and orientation_law == "gradient"
     if gradient or table.has("gain_theta_1_s"):
         if not gradient:
-            raise InputError(f"{table.name('gain_theta_1_s')}: only for orientation_law "
-                             "'gradient'")
+            raise InputError(f"{table.name('gain_theta_1_s')}: only for orientation_law 'gradient'")
         gain_theta = table.number("gain_theta_1_s", positive=True)
     else:
         gain_theta = None
@@ -485,10 +574,26 @@ def _agent(table: Table, model: str, mount: Mount) -> AgentLaw:
     margin = table.number("buffer_margin_m", 0.0, minimum=0.0)
     horizon = table.number("buffer_horizon_s", None, positive=True)
     table.finish()
-    return AgentLaw(law, values["gain_1_s"], values["gain_v_1_s"], values["gain_omega_1_s"],
-                    control_rate, status_rate, queue, pose_timeout, threshold, respawn,
-                    orientation, orientation_law, gain_theta, resolution, sensor_period,
-                    buffered, margin, horizon)
+    return AgentLaw(
+        law,
+        values["gain_1_s"],
+        values["gain_v_1_s"],
+        values["gain_omega_1_s"],
+        control_rate,
+        status_rate,
+        queue,
+        pose_timeout,
+        threshold,
+        respawn,
+        orientation,
+        orientation_law,
+        gain_theta,
+        resolution,
+        sensor_period,
+        buffered,
+        margin,
+        horizon,
+    )
 
 
 def _camera(table: Table) -> Camera:
@@ -533,20 +638,65 @@ def _run(table: Table) -> RunControl:
 
 
 def _security(table: Table) -> Security:
-    security = Security(enabled=table.boolean("enabled", False))
+    security = Security(enabled=table.boolean("enabled", False), tls=table.boolean("tls", True))
     table.finish()
     return security
+
+
+def _chaos(table: Table, run: RunControl) -> Chaos:
+    period = table.number("period_s", positive=True)
+    start = table.number("start_s", period, minimum=0.0)
+    until = table.number("until_s", run.max_time_s, positive=True)
+    faults = table.raw("faults", list(CHAOS_FAULTS))
+    if (
+        not isinstance(faults, list)
+        or not faults
+        or len(set(map(str, faults))) != len(faults)
+        or any(not isinstance(f, str) or f not in CHAOS_FAULTS for f in faults)
+    ):
+        raise table.error(
+            "faults", f"a non-empty list of distinct names from {list(CHAOS_FAULTS)}", faults
+        )
+    down = table.number("down_s", 8.0, positive=True)
+    if down >= period:
+        raise table.error(
+            "down_s",
+            f"a number < period_s ({period:g}): a fault is undone before the next one",
+            down,
+        )
+    restarts = table.integer("tracker_restarts", 0, minimum=0)
+    tracker_down = table.number("tracker_down_s", 1.0, positive=True)
+    if restarts and tracker_down >= period / 2:
+        raise table.error(
+            "tracker_down_s",
+            f"a number < period_s / 2 ({period / 2:g}): the "
+            "tracker is back before the next agent fault",
+            tracker_down,
+        )
+    chaos = Chaos(
+        period,
+        start,
+        until,
+        table.integer("seed", 0, minimum=0),
+        tuple(faults),
+        down,
+        restarts,
+        tracker_down,
+    )
+    table.finish()
+    return chaos
 
 
 def _event(table: Table, n: int) -> ScheduledEvent:
     action = table.text("action", choices=ACTIONS)
     if table.has("at_s") == table.has("at"):
-        raise InputError(f"{table.name('at_s')}: give exactly one of at_s (sim seconds) or "
-                         "at = \"converged\"")
+        raise InputError(
+            f'{table.name("at_s")}: give exactly one of at_s (sim seconds) or at = "converged"'
+        )
     at_s = table.number("at_s", None, minimum=0.0)
     at_converged = table.text("at", None, choices=("converged",)) is not None
     robot: int | str | None = None
-    if action in ("kill", "restart"):
+    if action in ("kill", "restart", "hang", "resume"):
         value = table.raw("robot")
         if action == "kill" and value in SELECTORS:
             robot = value
@@ -555,10 +705,12 @@ def _event(table: Table, n: int) -> ScheduledEvent:
     elif table.has("robot"):
         raise InputError(f"{table.name('robot')}: not used by action {action!r}")
     duration = None
-    if action in ("kill", "stop_tracker"):
+    if action in ("kill", "hang", "stop_tracker"):
         duration = table.number("duration_s", None, positive=True)
     elif table.has("duration_s"):
-        raise InputError(f"{table.name('duration_s')}: only for 'kill' (restart after) and "
-                         "'stop_tracker' (start again after)")
+        raise InputError(
+            f"{table.name('duration_s')}: only for 'kill' (restart after), "
+            "'hang' (resume after) and 'stop_tracker' (start again after)"
+        )
     table.finish()
     return ScheduledEvent(action, at_s, at_converged, robot, duration)

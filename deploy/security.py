@@ -11,6 +11,14 @@
 - ``<user>.json5`` per process: its own ``transport.auth.usrpwd {user, password}``, to be
   given as ``--config`` (it is merged into the session config, the flags still decide the
   mode and endpoints).
+- mutual TLS (:mod:`deploy.tls`; unless ``--no-tls``): ``ca.pem``, the run CA's
+  certificate (its key is never written); ``router.pem`` and ``router.key``, the router's
+  certificate (``127.0.0.1``, ``localhost``, ``::1`` and every ``--host``) and key;
+  ``<user>.pem`` and ``<user>.key`` per process. ``router.json5`` and each ``<user>.json5``
+  then also set ``transport.link.tls`` (:func:`router_tls_config`,
+  :func:`client_tls_config`) and ``transport.link.protocols: ["tls"]``: every link is
+  ``tls/``, both ends show a certificate the run CA signed, and a secured process cannot
+  open a plaintext link at all.
 
 Users (one per process instance): ``world``, ``tracker``, ``launcher``, ``recorder``,
 ``view`` (the live view, ``anicov view``: read-only, like the recorder) and ``agent-<i>``
@@ -97,6 +105,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from anicov.fields import InputError
 from anicov.wire.keys import (
     PREFIX,
     alive_key,
@@ -112,17 +121,29 @@ from anicov.wire.keys import (
     world_status_key,
 )
 from anicov.wire.messages import MAX_ROBOT_ID
+from deploy import tls as certs
 from deploy.topology import Topology, router_name
 
 WORLD, TRACKER, LAUNCHER, RECORDER, VIEW = "world", "tracker", "launcher", "recorder", "view"
 DICTIONARY_FILE = "users.txt"
 ROUTER_FILE = "router.json5"
+ROUTER = "router"
+"""Name of the router's certificate and key files, and its CN (one router)."""
+CA_FILE = "ca.pem"
+CERTIFICATE_SUFFIX, KEY_SUFFIX = ".pem", ".key"
+TLS, TCP = "tls", "tcp"
 PASSWORD_BYTES = 24  # 32 URL-safe characters, never ':' (the dictionary's separator)
 FILE_MODE = 0o600
 FOLDER_MODE = 0o700
 INGRESS, EGRESS = "ingress", "egress"
-ROUTER_PEER_MESSAGES = ("put", "declare_subscriber", "liveliness_token", "declare_queryable",
-                        "query", "reply")
+ROUTER_PEER_MESSAGES = (
+    "put",
+    "declare_subscriber",
+    "liveliness_token",
+    "declare_queryable",
+    "query",
+    "reply",
+)
 """What a router lets a peer router do, both flows, on the swarm's keys (module docstring)."""
 
 
@@ -168,9 +189,11 @@ class Grant:
 
     def __post_init__(self) -> None:
         if bool(self.queryable) != bool(self.incoming_queries):
-            raise ValueError("incoming_queries: expected key expressions exactly when "
-                             f"queryable is given, got queryable={self.queryable!r}, "
-                             f"incoming_queries={self.incoming_queries!r}")
+            raise ValueError(
+                "incoming_queries: expected key expressions exactly when "
+                f"queryable is given, got queryable={self.queryable!r}, "
+                f"incoming_queries={self.incoming_queries!r}"
+            )
 
     def entries(self, swarm: str) -> dict[tuple[str, str], tuple[str, ...]]:
         """``{(flow, message): key expressions}`` this grant allows, in a stable order."""
@@ -219,11 +242,15 @@ def grants(swarm: str, robots: Iterable[int]) -> dict[str, Grant]:
     """
     everything = swarm_wildcard(swarm)
     users = {
-        WORLD: Grant(publish=(truth_key(swarm), world_status_key(swarm)),
-                     subscribe=(cmd_wildcard(swarm),)),
+        WORLD: Grant(
+            publish=(truth_key(swarm), world_status_key(swarm)), subscribe=(cmd_wildcard(swarm),)
+        ),
         TRACKER: Grant(publish=(pose_keys(swarm),), subscribe=(truth_key(swarm),)),
-        LAUNCHER: Grant(publish=(event_key(swarm),), subscribe=(everything,),
-                        watch_tokens=(alive_wildcard(swarm),)),
+        LAUNCHER: Grant(
+            publish=(event_key(swarm),),
+            subscribe=(everything,),
+            watch_tokens=(alive_wildcard(swarm),),
+        ),
         RECORDER: Grant(subscribe=(everything,), watch_tokens=(alive_wildcard(swarm),)),
         VIEW: Grant(subscribe=(everything,), watch_tokens=(alive_wildcard(swarm),)),
     }  # the launcher's, recorder's and view's ``everything`` includes the sensor states
@@ -244,8 +271,9 @@ def grants(swarm: str, robots: Iterable[int]) -> dict[str, Grant]:
     return users
 
 
-def access_control(swarm: str, users: Mapping[str, Grant],
-                   peers: Mapping[str, dict] | None = None) -> dict:
+def access_control(
+    swarm: str, users: Mapping[str, Grant], peers: Mapping[str, dict] | None = None
+) -> dict:
     """The router's ``access_control`` block: default deny, one subject and policy per user.
 
     Each user gets one rule per (flow, message) it needs, with id
@@ -257,20 +285,35 @@ def access_control(swarm: str, users: Mapping[str, Grant],
     rules, subjects, policies = [], [], []
     entries = {user: grant.entries(swarm) for user, grant in users.items()}
     for router in peers or {}:
-        entries[router] = {(flow, message): (swarm_wildcard(swarm),)
-                           for flow in (INGRESS, EGRESS) for message in ROUTER_PEER_MESSAGES}
+        entries[router] = {
+            (flow, message): (swarm_wildcard(swarm),)
+            for flow in (INGRESS, EGRESS)
+            for message in ROUTER_PEER_MESSAGES
+        }
     for user, allowed in entries.items():
         rule_ids = []
         for (flow, message), keys in allowed.items():
             rule_id = f"{user} {flow} {message}"
-            rules.append({"id": rule_id, "permission": "allow", "flows": [flow],
-                          "messages": [message], "key_exprs": list(keys)})
+            rules.append(
+                {
+                    "id": rule_id,
+                    "permission": "allow",
+                    "flows": [flow],
+                    "messages": [message],
+                    "key_exprs": list(keys),
+                }
+            )
             rule_ids.append(rule_id)
         subject = (peers or {}).get(user, {"usernames": [user]})
         subjects.append({"id": user, **subject})
         policies.append({"id": user, "rules": rule_ids, "subjects": [user]})
-    return {"enabled": True, "default_permission": "deny", "rules": rules,
-            "subjects": subjects, "policies": policies}
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    }
 
 
 def peer_subject(router: str, zid: str, dials_us: bool) -> dict:
@@ -315,14 +358,77 @@ def secured_router_config(dictionary_file: str | Path, acl: dict) -> dict:
     Endpoints and mode come from the router's flags; the router has no credentials of its
     own (it only accepts connections).
     """
-    return {"transport": {"auth": {"usrpwd": {"dictionary_file": str(dictionary_file)}}},
-            "access_control": acl}
+    return {
+        "transport": {"auth": {"usrpwd": {"dictionary_file": str(dictionary_file)}}},
+        "access_control": acl,
+    }
 
 
 def client_credentials_config(credentials: Credentials) -> dict:
     """Client session config fragment: this process's own user and password."""
-    return {"transport": {"auth": {"usrpwd": {"user": credentials.user,
-                                              "password": credentials.password}}}}
+    return {
+        "transport": {
+            "auth": {"usrpwd": {"user": credentials.user, "password": credentials.password}}
+        }
+    }
+
+
+def certificate_file(name: str) -> str:
+    """File name of ``name``'s certificate (a user, ``router`` or ``router-<k>``)."""
+    return f"{name}{CERTIFICATE_SUFFIX}"
+
+
+def key_file(name: str) -> str:
+    """File name of ``name``'s private key."""
+    return f"{name}{KEY_SUFFIX}"
+
+
+def client_tls_config(ca: str | Path, certificate: str | Path, key: str | Path) -> dict:
+    """Client session config fragment: mutual TLS with this certificate, trusting ``ca``.
+
+    ``protocols: ["tls"]`` makes Zenoh refuse any other link (a ``tcp/`` endpoint fails
+    instead of talking in the clear); ``verify_name_on_connect`` checks that the router's
+    certificate names the host of the endpoint dialled.
+    """
+    return {
+        "transport": {
+            "link": {
+                "protocols": [TLS],
+                "tls": {
+                    "root_ca_certificate": str(ca),
+                    "connect_certificate": str(certificate),
+                    "connect_private_key": str(key),
+                    "enable_mtls": True,
+                    "verify_name_on_connect": True,
+                },
+            }
+        }
+    }
+
+
+def router_tls_config(ca: str | Path, certificate: str | Path, key: str | Path) -> dict:
+    """Router session config fragment: listens with mutual TLS, dials with the same certificate.
+
+    Listening, a client must show a certificate ``ca`` signed; it dials other routers
+    with the same certificate.
+    """
+    config = client_tls_config(ca, certificate, key)
+    config["transport"]["link"]["tls"].update(
+        listen_certificate=str(certificate), listen_private_key=str(key)
+    )
+    return config
+
+
+def merged(*configs: dict) -> dict:
+    """The configs merged key by key (a later value wins; nested maps are merged)."""
+    result: dict = {}
+    for config in configs:
+        for key, value in config.items():
+            if isinstance(value, dict) and isinstance(result.get(key), dict):
+                result[key] = merged(result[key], value)
+            else:
+                result[key] = value
+    return result
 
 
 @dataclass(frozen=True)
@@ -350,6 +456,17 @@ class SecurityFiles:
     dictionaries: tuple[Path, ...] = ()
     #: Each router's Zenoh id, by router index.
     zids: tuple[str, ...] = ()
+    #: The run CA's certificate with mutual TLS (every link ``tls/``); None: plain ``tcp/``.
+    ca: Path | None = None
+
+    @property
+    def scheme(self) -> str:
+        """The endpoints' protocol these credentials are for: ``tls`` or ``tcp``."""
+        return TCP if self.ca is None else TLS
+
+    def tls_files(self, name: str) -> tuple[Path, Path]:
+        """``name``'s certificate and key (a user, ``router`` or ``router-<k>``)."""
+        return self.folder / certificate_file(name), self.folder / key_file(name)
 
     def client(self, user: str) -> Path:
         """The client config of ``user`` (``KeyError`` naming the known users otherwise)."""
@@ -371,8 +488,79 @@ def _json5(config: dict) -> str:
     return json.dumps(config, indent=2) + "\n"  # JSON is json5
 
 
-def generate(out: str | Path, swarm: str, robots: Iterable[int],
-             dictionary_path: str | None = None) -> SecurityFiles:
+class _Tls:
+    """Writes a run's certificates into ``folder`` and the TLS fragments that name them.
+
+    ``router_dir`` and ``client_dir``: where the routers and the other processes will find
+    the files (e.g. the mount points in their containers); default: ``folder`` itself.
+    """
+
+    def __init__(
+        self,
+        folder: Path,
+        swarm: str,
+        ca: certs.Authority | None,
+        router_dir: str | None,
+        client_dir: str | None,
+    ) -> None:
+        """Write the CA certificate (``ca``, or a fresh run CA whose key stays in memory)."""
+        self.folder = folder
+        self.authority = ca or certs.new_ca(f"anicov run CA {swarm}")
+        self.router_dir, self.client_dir = router_dir, client_dir
+        _write_private(folder / CA_FILE, self.authority.pem)
+
+    @staticmethod
+    def forget(folder: Path) -> None:
+        """Without TLS: remove an earlier call's CA certificate from ``folder``.
+
+        So :func:`existing` does not take the folder for a TLS one.
+        """
+        (folder / CA_FILE).unlink(missing_ok=True)
+
+    def _at(self, directory: str | None, name: str) -> str:
+        return f"{directory.rstrip('/')}/{name}" if directory else str(self.folder / name)
+
+    def _issue(
+        self, name: str, hosts: Iterable[str], server: bool, directory: str | None
+    ) -> tuple[str, str, str]:
+        issued = certs.issue(self.authority, name, hosts, server)
+        _write_private(self.folder / certificate_file(name), issued.certificate)
+        _write_private(self.folder / key_file(name), issued.key)
+        return (
+            self._at(directory, CA_FILE),
+            self._at(directory, certificate_file(name)),
+            self._at(directory, key_file(name)),
+        )
+
+    def router(self, name: str, hosts: Iterable[str]) -> dict:
+        """Issue router ``name``'s certificate for ``hosts``; its config fragment."""
+        return router_tls_config(*self._issue(name, hosts, True, self.router_dir))
+
+    def client(self, user: str) -> dict:
+        """Issue ``user``'s client certificate; its config fragment."""
+        return client_tls_config(*self._issue(user, (user,), False, self.client_dir))
+
+
+def _router_hosts(name: str | None, hosts: Iterable[str]) -> tuple[str, ...]:
+    """The router certificate's names: loopback, its own name (a compose service), ``hosts``."""
+    names = (*certs.LOOPBACK_NAMES, *([name] if name else []), *hosts)
+    for host in names:
+        certs.subject_name(host)  # InputError naming ``hosts`` if it is no host name
+    return tuple(dict.fromkeys(names))
+
+
+def generate(
+    out: str | Path,
+    swarm: str,
+    robots: Iterable[int],
+    dictionary_path: str | None = None,
+    *,
+    tls: bool = True,
+    hosts: Iterable[str] = (),
+    ca: certs.Authority | None = None,
+    router_dir: str | None = None,
+    client_dir: str | None = None,
+) -> SecurityFiles:
     """Write fresh credentials, the router config and one client config per user.
 
     Parameters
@@ -386,27 +574,54 @@ def generate(out: str | Path, swarm: str, robots: Iterable[int],
     dictionary_path : str, optional
         The dictionary's path as the router will open it (e.g. where it is mounted in the
         router's container); default: its absolute path here.
+    tls : bool
+        Mutual TLS too (the default): the run CA, a certificate and key per process and
+        for the router, and the ``transport.link.tls`` of every config (module docstring).
+    hosts : iterable of str
+        More names (IP addresses or DNS names) the router is dialled by, for its
+        certificate; ``127.0.0.1``, ``localhost`` and ``::1`` always.
+    ca : deploy.tls.Authority, optional
+        Your own CA to sign with (:func:`deploy.tls.load_ca`); default: a fresh run CA,
+        whose key is dropped once the certificates are signed.
+    router_dir, client_dir : str, optional
+        Where the router and the other processes will find the certificate files (their
+        mount points in containers); default: their absolute paths here.
 
     Returns
     -------
     SecurityFiles
         Absolute paths of the files written.
+
+    Raises
+    ------
+    InputError
+        A host that is neither an IP address nor a DNS name.
     """
     users = grants(swarm, robots)
+    router_hosts = _router_hosts(None, hosts) if tls else ()
     folder = Path(out).resolve()
     folder.mkdir(mode=FOLDER_MODE, parents=True, exist_ok=True)
     folder.chmod(FOLDER_MODE)
     credentials = new_credentials(users)
+    secured = _Tls(folder, swarm, ca, router_dir, client_dir) if tls else _Tls.forget(folder)
     dictionary = folder / DICTIONARY_FILE
     _write_private(dictionary, dictionary_text(credentials.values()))
     router = folder / ROUTER_FILE
     acl = access_control(swarm, users)
-    _write_private(router, _json5(secured_router_config(dictionary_path or dictionary, acl)))
+    config = secured_router_config(dictionary_path or dictionary, acl)
+    if secured:
+        config = merged(config, secured.router(ROUTER, router_hosts))
+    _write_private(router, _json5(config))
     clients = {}
     for user, creds in credentials.items():
         clients[user] = folder / f"{user}.json5"
-        _write_private(clients[user], _json5(client_credentials_config(creds)))
-    return SecurityFiles(folder, router, dictionary, clients)
+        config = client_credentials_config(creds)
+        if secured:
+            config = merged(config, secured.client(user))
+        _write_private(clients[user], _json5(config))
+    return SecurityFiles(
+        folder, router, dictionary, clients, ca=folder / CA_FILE if secured else None
+    )
 
 
 def router_file(router: int) -> str:
@@ -419,8 +634,19 @@ def dictionary_file(router: int) -> str:
     return f"users-{router}.txt"
 
 
-def generate_routers(out: str | Path, swarm: str, robots: Iterable[int], topology: Topology,
-                     dictionary_path: str | None = None) -> SecurityFiles:
+def generate_routers(
+    out: str | Path,
+    swarm: str,
+    robots: Iterable[int],
+    topology: Topology,
+    dictionary_path: str | None = None,
+    *,
+    tls: bool = True,
+    hosts: Iterable[str] = (),
+    ca: certs.Authority | None = None,
+    router_dir: str | None = None,
+    client_dir: str | None = None,
+) -> SecurityFiles:
     """Fresh credentials for a swarm on several routers (module docstring, *Several routers*).
 
     Writes the client configs ``<user>.json5`` of every process (as :func:`generate`), and
@@ -439,38 +665,68 @@ def generate_routers(out: str | Path, swarm: str, robots: Iterable[int], topolog
     dictionary_path : str, optional
         Where every router will open its dictionary (e.g. the mount point in its
         container); default: the absolute path of its ``users-<k>.txt`` here.
+    tls, hosts, ca, router_dir, client_dir
+        As for :func:`generate`; router ``k``'s certificate (``router-<k>.pem``) also names
+        ``router-<k>`` (its compose service), and it dials the other routers with it.
     """
     users = grants(swarm, robots)
+    for name in topology.names:
+        _router_hosts(name, hosts)
     folder = Path(out).resolve()
     folder.mkdir(mode=FOLDER_MODE, parents=True, exist_ok=True)
     folder.chmod(FOLDER_MODE)
     credentials = new_credentials([*users, *topology.names])
+    secured = _Tls(folder, swarm, ca, router_dir, client_dir) if tls else _Tls.forget(folder)
     zids = tuple(new_zid() for _ in range(topology.routers))
     routers, dictionaries = [], []
     for k, name in enumerate(topology.names):
         local = topology.processes(k, list(users))
         dictionary = folder / dictionary_file(k)
-        _write_private(dictionary, dictionary_text(
-            [credentials[u] for u in local] + [credentials[router_name(j)]
-                                               for j in topology.dialled_by(k)]))
-        peers = {router_name(j): peer_subject(router_name(j), zids[j], dials_us=True)
-                 for j in topology.dialled_by(k)}
-        peers.update({router_name(j): peer_subject(router_name(j), zids[j], dials_us=False)
-                      for j in topology.dials(k)})
-        config = secured_router_config(dictionary_path or dictionary, access_control(
-            swarm, {u: users[u] for u in local}, peers))
+        _write_private(
+            dictionary,
+            dictionary_text(
+                [credentials[u] for u in local]
+                + [credentials[router_name(j)] for j in topology.dialled_by(k)]
+            ),
+        )
+        peers = {
+            router_name(j): peer_subject(router_name(j), zids[j], dials_us=True)
+            for j in topology.dialled_by(k)
+        }
+        peers.update(
+            {
+                router_name(j): peer_subject(router_name(j), zids[j], dials_us=False)
+                for j in topology.dials(k)
+            }
+        )
+        config = secured_router_config(
+            dictionary_path or dictionary,
+            access_control(swarm, {u: users[u] for u in local}, peers),
+        )
         config["id"] = zids[k]
-        config["transport"]["auth"]["usrpwd"].update(
-            user=name, password=credentials[name].password)
+        config["transport"]["auth"]["usrpwd"].update(user=name, password=credentials[name].password)
+        if secured:
+            config = merged(config, secured.router(name, _router_hosts(name, hosts)))
         routers.append(folder / router_file(k))
         _write_private(routers[-1], _json5(config))
         dictionaries.append(dictionary)
     clients = {}
     for user in users:
         clients[user] = folder / f"{user}.json5"
-        _write_private(clients[user], _json5(client_credentials_config(credentials[user])))
-    return SecurityFiles(folder, routers[0], dictionaries[0], clients, tuple(routers),
-                         tuple(dictionaries), zids)
+        config = client_credentials_config(credentials[user])
+        if secured:
+            config = merged(config, secured.client(user))
+        _write_private(clients[user], _json5(config))
+    return SecurityFiles(
+        folder,
+        routers[0],
+        dictionaries[0],
+        clients,
+        tuple(routers),
+        tuple(dictionaries),
+        zids,
+        ca=folder / CA_FILE if secured else None,
+    )
 
 
 def existing(folder: str | Path, users: Iterable[str] = ()) -> SecurityFiles:
@@ -482,33 +738,84 @@ def existing(folder: str | Path, users: Iterable[str] = ()) -> SecurityFiles:
     users : iterable of str
         Users that must have a client config there.
 
+    With a ``ca.pem`` there (mutual TLS), each of ``users`` must also have its certificate
+    and key, the certificate signed by that CA, valid now, and the key its own.
+
     Raises
     ------
     ValueError
-        Naming the folder and what is missing.
+        Naming the folder and what is missing or wrong (:class:`InputError`).
     """
     folder = Path(folder).resolve()
     router, dictionary = folder / ROUTER_FILE, folder / DICTIONARY_FILE
     if not router.is_file() or not dictionary.is_file():
-        raise ValueError(f"{folder}: expected {ROUTER_FILE} and {DICTIONARY_FILE} written by "
-                         "python -m deploy.security")
+        raise InputError(
+            f"{folder}: expected {ROUTER_FILE} and {DICTIONARY_FILE} written by "
+            "python -m deploy.security"
+        )
     names = [line.partition(":")[0] for line in dictionary.read_text().splitlines() if line]
     clients = {name: folder / f"{name}.json5" for name in names}
     missing = sorted({*users} - {name for name, path in clients.items() if path.is_file()})
     if missing:
-        raise ValueError(f"{folder}: no credentials for {missing}")
-    return SecurityFiles(folder, router, dictionary, clients)
+        raise InputError(f"{folder}: no credentials for {missing}")
+    ca = folder / CA_FILE
+    files = SecurityFiles(folder, router, dictionary, clients, ca=ca if ca.is_file() else None)
+    if files.ca is not None:
+        for user in users:
+            certs.check_issued(ca, *files.tls_files(user), field=str(folder))
+    return files
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``python -m deploy.security``."""
     parser.description = __doc__.splitlines()[0]
-    parser.add_argument("--swarm", required=True, type=validate_swarm, metavar="NAME",
-                        help="swarm (run) name the ACL is written for")
-    parser.add_argument("--robots", required=True, type=int, metavar="N",
-                        help="number of robots; agent users get ids 0 .. N-1")
-    parser.add_argument("--out", required=True, type=Path, metavar="DIR",
-                        help="folder to write the credentials and configs into")
+    parser.add_argument(
+        "--swarm",
+        required=True,
+        type=validate_swarm,
+        metavar="NAME",
+        help="swarm (run) name the ACL is written for",
+    )
+    parser.add_argument(
+        "--robots",
+        required=True,
+        type=int,
+        metavar="N",
+        help="number of robots; agent users get ids 0 .. N-1",
+    )
+    parser.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        metavar="DIR",
+        help="folder to write the credentials and configs into",
+    )
+    parser.add_argument(
+        "--host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a name or IP address the clients dial the router by, for its "
+        "certificate (repeatable; 127.0.0.1, localhost, ::1 always)",
+    )
+    parser.add_argument(
+        "--ca-cert",
+        type=Path,
+        metavar="FILE",
+        help="sign with your own CA (PEM certificate; with --ca-key) instead of a fresh run CA",
+    )
+    parser.add_argument(
+        "--ca-key",
+        type=Path,
+        metavar="FILE",
+        help="the private key of --ca-cert (PEM, unencrypted)",
+    )
+    parser.add_argument(
+        "--no-tls",
+        action="store_true",
+        help="no certificates: authentication and access control on plain "
+        "tcp/ endpoints (readable by anyone on the path)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -516,8 +823,23 @@ def run(args: argparse.Namespace) -> int:
     if args.robots < 0:
         print(f"--robots: expected a number >= 0, got {args.robots}", file=sys.stderr)
         return 2
-    files = generate(args.out, args.swarm, range(args.robots))
+    try:
+        if (args.ca_cert is None) != (args.ca_key is None):
+            raise InputError("--ca-key: expected --ca-cert and --ca-key together, or neither")
+        if args.no_tls and (args.ca_cert or args.host):
+            raise InputError("--no-tls: expected no --ca-cert, --ca-key or --host with it")
+        for host in args.host:
+            certs.subject_name(host, "--host")
+        ca = certs.load_ca(args.ca_cert, args.ca_key) if args.ca_cert else None
+        files = generate(
+            args.out, args.swarm, range(args.robots), tls=not args.no_tls, hosts=args.host, ca=ca
+        )
+    except InputError as exc:
+        print(f"python -m deploy.security: {exc}", file=sys.stderr)
+        return 2
     print(f"router config {files.router}")
+    if files.ca is not None:
+        print(f"CA certificate {files.ca} (every link tls/, mutual TLS)")
     for user, path in files.clients.items():
         print(f"{user} {path}")
     return 0

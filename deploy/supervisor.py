@@ -1,4 +1,4 @@
-"""Child processes of a run: spawn with a log file, watch, kill, stop gracefully.
+r"""Child processes of a run: spawn with a log file, watch, kill, stop gracefully.
 
 No orphans, by two mechanisms:
 
@@ -6,7 +6,7 @@ No orphans, by two mechanisms:
   it can be signalled as a group (with anything it forks) and the terminal's Ctrl-C
   reaches only the launcher, which then stops the children in order;
 - every child is started through a tiny exec stub that sets Linux
-  ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` and then ``exec``\\ s the real command, so the
+  ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` and then ``exec``\ s the real command, so the
   kernel kills the child if the launcher dies, even by SIGKILL. The stub runs in the
   fresh child (single-threaded), not as a ``preexec_fn`` in the forked launcher, which
   holds Zenoh threads and would risk a deadlock. The death signal fires when the
@@ -93,13 +93,24 @@ class Child:
         spec.log_path.parent.mkdir(parents=True, exist_ok=True)
         with spec.log_path.open("ab") as out:
             self._log_offset = out.tell()
-            out.write(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} start: "
-                      f"{' '.join(spec.argv)}\n".encode())
+            out.write(
+                f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} start: {' '.join(spec.argv)}\n".encode()
+            )
             out.flush()
             self.popen = subprocess.Popen(
-                [sys.executable, "-I", "-S", "-c", _EXEC_STUB, str(os.getpid()), str(spec.nice),
-                 *spec.argv],
-                stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
+                [
+                    sys.executable,
+                    "-I",
+                    "-S",
+                    "-c",
+                    _EXEC_STUB,
+                    str(os.getpid()),
+                    str(spec.nice),
+                    *spec.argv,
+                ],
+                stdin=subprocess.DEVNULL,
+                stdout=out,
+                stderr=subprocess.STDOUT,
                 start_new_session=True,
             )
 
@@ -181,24 +192,34 @@ class Supervisor:
             running = [c for c in running if c.exit_code is None]
             if not running:
                 break
-            log.warning("%s still running %.1f s after %s", [c.spec.name for c in running],
-                        self.stop_timeout_s, sig.name)
+            log.warning(
+                "%s still running %.1f s after %s",
+                [c.spec.name for c in running],
+                self.stop_timeout_s,
+                sig.name,
+            )
         for name in names:
             self.children[name].signal_group(signal.SIGKILL)  # leftovers in the group
         return {name: self.children[name].popen.wait() for name in names}
 
     def exited(self) -> dict[str, int]:
         """Exit codes of the children that are no longer running."""
-        return {name: code for name, child in self.children.items()
-                if (code := child.exit_code) is not None}
+        return {
+            name: code
+            for name, child in self.children.items()
+            if (code := child.exit_code) is not None
+        }
 
     def running(self) -> list[str]:
         """Names of the children still running."""
         return [name for name, child in self.children.items() if child.exit_code is None]
 
 
-def wait_until(predicate: Callable[[], bool], timeout_s: float,
-               give_up: Callable[[], str | None] = lambda: None) -> bool:
+def wait_until(
+    predicate: Callable[[], bool],
+    timeout_s: float,
+    give_up: Callable[[], str | None] = lambda: None,
+) -> bool:
     """Poll ``predicate`` until it holds (True) or ``timeout_s`` passes (False).
 
     ``give_up`` returns a reason to stop waiting early (e.g. a child died), raised as

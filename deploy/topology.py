@@ -65,16 +65,18 @@ class Topology:
 
     def __post_init__(self) -> None:
         if not 1 <= self.routers <= max(1, self.robots):
-            raise InputError(f"--routers: expected an integer from 1 to the number of robots "
-                             f"({self.robots}), got {self.routers}")
+            raise InputError(
+                f"--routers: expected an integer from 1 to the number of robots "
+                f"({self.robots}), got {self.routers}"
+            )
         pairs = [frozenset(link) for link in self.links]
         for k, j in self.links:
             if not (0 <= k < self.routers and 0 <= j < self.routers) or k == j:
-                raise ValueError(f"links: expected pairs of distinct routers below "
-                                 f"{self.routers}, got {(k, j)}")
+                raise ValueError(
+                    f"links: expected pairs of distinct routers below {self.routers}, got {(k, j)}"
+                )
         if len(set(pairs)) != len(pairs):
-            raise ValueError(f"links: expected each pair of routers at most once, got "
-                             f"{self.links}")
+            raise ValueError(f"links: expected each pair of routers at most once, got {self.links}")
 
     @property
     def names(self) -> list[str]:
@@ -98,8 +100,7 @@ class Topology:
             return 0
         if process.startswith(AGENT_PREFIX) and process.removeprefix(AGENT_PREFIX).isdigit():
             return self.host_of_robot(int(process.removeprefix(AGENT_PREFIX)))
-        raise ValueError(f"process: expected one of {list(HOST_0)} or agent-<id>, got "
-                         f"{process!r}")
+        raise ValueError(f"process: expected one of {list(HOST_0)} or agent-<id>, got {process!r}")
 
     def processes(self, router: int, names: list[str]) -> list[str]:
         """Those of ``names`` that are clients of ``router``, in their order."""
@@ -125,5 +126,4 @@ def chain(routers: int, robots: int) -> Topology:
 
 def mesh(routers: int, robots: int) -> Topology:
     """Router ``k`` dials every router ``j < k``: each pair linked once."""
-    return Topology(routers, robots,
-                    tuple((k, j) for k in range(1, routers) for j in range(k)))
+    return Topology(routers, robots, tuple((k, j) for k in range(1, routers) for j in range(k)))

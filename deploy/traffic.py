@@ -39,9 +39,12 @@ _DECISION = re.compile(
     r"^(?P<ts>\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(?:\.\d+)?Z)\s.*?ThreadId\((?P<thread>\d+)\)"
     r".*?access_control: (?P<cached>Using cached result: )?(?P<zid>[0-9a-f]{1,32})"
     r"(?: on \S+)? is (?:un)?authorized to (?P<action>.+?) \((?P<flow>ingress|egress)\) "
-    r"on (?P<key>\S+)\s*$")
-_CACHING = re.compile(r"ThreadId\((?P<thread>\d+)\).*?access_control: ACL \((?:ingress|egress)\)"
-                      r": caching permissions for `(?P<key>[^`]+)`")
+    r"on (?P<key>\S+)\s*$"
+)
+_CACHING = re.compile(
+    r"ThreadId\((?P<thread>\d+)\).*?access_control: ACL \((?:ingress|egress)\)"
+    r": caching permissions for `(?P<key>[^`]+)`"
+)
 
 
 @dataclass(frozen=True)
@@ -148,8 +151,9 @@ class Traffic:
         head = f"{'':14s} {'msgs/s':>8s}  " + " ".join(f"{k:>12s}" for k in kinds)
 
         def row(label: str, counts: Counter) -> str:
-            return (f"{label:14s} {self.rate(counts):8.1f}  " + " ".join(
-                f"{counts.get(k, 0) / self.window_s:12.1f}" for k in kinds))
+            return f"{label:14s} {self.rate(counts):8.1f}  " + " ".join(
+                f"{counts.get(k, 0) / self.window_s:12.1f}" for k in kinds
+            )
 
         lines = [head, row("published", self.total_published)]
         lines += [row(f"router {k} -> {j}", c) for (k, j), c in sorted(self.links.items())]
@@ -157,8 +161,13 @@ class Traffic:
         return "\n".join(lines)
 
 
-def traffic(logs: Mapping[int, str], zids: Sequence[str], swarm: str,
-            start_s: float | None = None, end_s: float | None = None) -> Traffic:
+def traffic(
+    logs: Mapping[int, str],
+    zids: Sequence[str],
+    swarm: str,
+    start_s: float | None = None,
+    end_s: float | None = None,
+) -> Traffic:
     """Count the puts of the routers' logs in the window ``[start_s, end_s)``.
 
     Parameters
@@ -177,13 +186,21 @@ def traffic(logs: Mapping[int, str], zids: Sequence[str], swarm: str,
         If no put is in the window (was the router started with :data:`TRACE_ENV`?).
     """
     index = {zid: k for k, zid in enumerate(zids)}
-    puts = {k: [p for p in parse_log(text) if (start_s is None or p.t_s >= start_s)
-                and (end_s is None or p.t_s < end_s)] for k, text in logs.items()}
+    puts = {
+        k: [
+            p
+            for p in parse_log(text)
+            if (start_s is None or p.t_s >= start_s) and (end_s is None or p.t_s < end_s)
+        ]
+        for k, text in logs.items()
+    }
     times = [p.t_s for found in puts.values() for p in found]
     if not times:
-        raise ValueError("no Put in the routers' logs in the window: start the routers with "
-                         f"{' '.join(f'{k}={v}' for k, v in TRACE_ENV.items())} and the "
-                         "access control on (a secured run)")
+        raise ValueError(
+            "no Put in the routers' logs in the window: start the routers with "
+            f"{' '.join(f'{k}={v}' for k, v in TRACE_ENV.items())} and the "
+            "access control on (a secured run)"
+        )
     first = min(times) if start_s is None else start_s
     last = max(times) if end_s is None else end_s
     result = Traffic(max(last - first, 1e-9))

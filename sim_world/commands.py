@@ -1,5 +1,8 @@
-"""The newest velocity command of each robot, which robots are halted, and the newest
-sensor set point of each robot (pure)."""
+"""The robots' newest commands, halts and sensor set points (pure).
+
+The newest velocity command of each robot, which robots are halted, and the newest
+sensor set point of each robot.
+"""
 
 from __future__ import annotations
 

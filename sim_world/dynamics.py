@@ -132,8 +132,10 @@ class SensorMounts:
 
 
 def _check_mounts(kinds: np.ndarray, *angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The turret and body masks of ``kinds``, shape (n,); refuses unknown mount kinds and
-    angle arrays not of shape ``kinds.shape`` or not finite."""
+    """The turret and body masks of ``kinds``, shape (n,).
+
+    Refuses unknown mount kinds and angle arrays not of shape ``kinds.shape`` or not finite.
+    """
     turret, body = kinds == MOUNT_TURRET, kinds == MOUNT_BODY
     if not np.all(turret | body | (kinds == MOUNT_WORLD)):
         raise ValueError(f"mounts.kinds: expected entries of {list(MOUNTS)}, got {kinds.tolist()}")
@@ -146,8 +148,10 @@ def _check_mounts(kinds: np.ndarray, *angles: np.ndarray) -> tuple[np.ndarray, n
 
 
 def _wrap(theta_rad: np.ndarray, half_period: float) -> np.ndarray:
-    """Angles wrapped into (-half_period, half_period]; those already there unchanged (so
-    wrapping is exact where it has nothing to do)."""
+    """Angles wrapped into (-half_period, half_period].
+
+    Those already there unchanged (so wrapping is exact where it has nothing to do).
+    """
     theta = np.asarray(theta_rad, dtype=float)
     wrapped = half_period - np.mod(half_period - theta, 2 * half_period)
     # mod rounds to the full period for a tiny negative argument, which lands on -half.
@@ -161,8 +165,10 @@ def wrap_angle(theta_rad: np.ndarray) -> np.ndarray:
 
 
 def wrap_axis(theta_rad: np.ndarray) -> np.ndarray:
-    """Axis angles (orientations modulo pi) wrapped into (-pi/2, pi/2], same shape; angles
-    already there are unchanged."""
+    """Axis angles (orientations modulo pi) wrapped into (-pi/2, pi/2], same shape.
+
+    Angles already there are unchanged.
+    """
     return _wrap(theta_rad, 0.5 * math.pi)
 
 

@@ -134,8 +134,10 @@ class _Inbox:
         return self._table.controls(now_s)
 
     def set_points(self) -> np.ndarray:
-        """Sensor set points, radians, shape (n,), NaN: none (as
-        :meth:`~sim_world.commands.CommandTable.set_points`)."""
+        """Sensor set points, radians, shape (n,), NaN: none.
+
+        As :meth:`~sim_world.commands.CommandTable.set_points`.
+        """
         return self._table.set_points()
 
 
@@ -165,8 +167,9 @@ def main(
         # Wire QoS (anicov.wire.qos): truth is superseded every frame (DROP); a world
         # status carries the collisions since the last one, so it must arrive (BLOCK).
         truth_pub = session.declare_publisher(wire.truth_key(swarm), **QOS["truth"].publisher())
-        status_pub = session.declare_publisher(wire.world_status_key(swarm),
-                                               **QOS["world_status"].publisher())
+        status_pub = session.declare_publisher(
+            wire.world_status_key(swarm), **QOS["world_status"].publisher()
+        )
         commands = session.declare_subscriber(
             wire.cmd_wildcard(swarm), zenoh.handlers.RingChannel(COMMAND_RING)
         )
@@ -179,6 +182,7 @@ def main(
             config.time_scale,
         )
         truth_pub.put(world.truth().encode())
+        published = {"truth": 1, "world_status": 0}
         ticker = Ticker(config.dt_s / config.time_scale)
         while ticker.wait(stop):
             controls, halted = inbox.controls(commands, world.now_s)
@@ -186,19 +190,28 @@ def main(
             truth = world.truth()
             if truth is not None:
                 truth_pub.put(truth.encode())
-            status = world.status(halted, drops.snapshot(), {
-                "commands": inbox.accepted,
-                "commands_lost": inbox.lost,
-                "command_ring_full": inbox.ring_full,
-                "late_ticks": ticker.late_ticks,
-            })
+                published["truth"] += 1
+            status = world.status(
+                halted,
+                drops.snapshot(),
+                {
+                    "commands": inbox.accepted,
+                    "commands_lost": inbox.lost,
+                    "command_ring_full": inbox.ring_full,
+                    "late_ticks": ticker.late_ticks,
+                },
+            )
             if status is not None:
                 status_pub.put(status.encode())
+                published["world_status"] += 1
         commands.undeclare()
     log.info(
-        "world stopped at t = %.3f s after %d steps; drops %s",
+        "world stopped at t = %.3f s after %d steps, %d truth frames and %d statuses "
+        "published; drops %s",
         world.now_s,
         world.steps,
+        published["truth"],
+        published["world_status"],
         drops.snapshot(),
     )
     return 0
@@ -216,6 +229,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``anicov world``: runs until SIGINT/SIGTERM (:func:`run_node`)."""
-    return run_node(args, lambda: load_world_config(args.world_config),
-                    lambda config, zenoh_config, stop: main(config, zenoh_config, args.swarm, stop),
-                    log)
+    return run_node(
+        args,
+        lambda: load_world_config(args.world_config),
+        lambda config, zenoh_config, stop: main(config, zenoh_config, args.swarm, stop),
+        log,
+    )

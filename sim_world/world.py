@@ -48,14 +48,24 @@ class World:
         return self.steps // self._config.truth_every_steps + 1
 
     def advance(self, controls: np.ndarray, set_points: np.ndarray) -> None:
-        """One physics step: ``controls`` (n, 2) in the model's units, sensor
-        ``set_points`` (n,) radians (NaN: none)."""
+        """One physics step.
+
+        ``controls`` (n, 2) in the model's units, sensor ``set_points`` (n,) radians
+        (NaN: none).
+        """
         config = self._config
-        self.state = step(self.state, controls, config.dt_s, config.model, config.limits,
-                          config.region)
-        self.sensor_rad = step_mounts(config.mounts.kinds, self.sensor_rad, set_points,
-                                      self.state.theta_rad, config.mounts.offset_rad,
-                                      config.limits.max_sensor_rate_rad_s, config.dt_s)
+        self.state = step(
+            self.state, controls, config.dt_s, config.model, config.limits, config.region
+        )
+        self.sensor_rad = step_mounts(
+            config.mounts.kinds,
+            self.sensor_rad,
+            set_points,
+            self.state.theta_rad,
+            config.mounts.offset_rad,
+            config.limits.max_sensor_rate_rad_s,
+            config.dt_s,
+        )
         self.steps += 1
         self._contacts.update(map(tuple, collisions(self.state, config.radius_m).tolist()))
 
@@ -75,11 +85,15 @@ class World:
             sensor_theta_rad=self.sensor_rad,
         )
 
-    def status(self, halted: np.ndarray, drops: dict[str, int],
-               counters: dict[str, int]) -> WorldStatus | None:
-        """The status of this step, if one is due: the robots ``halted`` (bool, (n,)), the
-        contacts since the last status, ``drops`` and the shell's ``counters`` (the world's
-        own ``steps`` and ``truth_frames`` added). The contacts then start over."""
+    def status(
+        self, halted: np.ndarray, drops: dict[str, int], counters: dict[str, int]
+    ) -> WorldStatus | None:
+        """The status of this step, if one is due.
+
+        The robots ``halted`` (bool, (n,)), the contacts since the last status, ``drops``
+        and the shell's ``counters`` (the world's own ``steps`` and ``truth_frames`` added).
+        The contacts then start over.
+        """
         if self.now_s < self._next_status_s - _TIME_SLACK_S:
             return None
         status = WorldStatus(

@@ -61,5 +61,8 @@ def _no_handler_errors(request: pytest.FixtureRequest):
     if isinstance(tmp_path, Path) and tmp_path.exists():
         found += _logged_in_files(tmp_path)
     if found:
-        pytest.fail("our own code raised in a guarded handler (a bug, see the traceback in "
-                    "the log):\n" + "\n".join(found[:10]), pytrace=False)
+        pytest.fail(
+            "our own code raised in a guarded handler (a bug, see the traceback in "
+            "the log):\n" + "\n".join(found[:10]),
+            pytrace=False,
+        )

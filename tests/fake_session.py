@@ -43,8 +43,9 @@ class FakeSample:
         self.key_expr, self.payload, self.kind = key_expr, payload, kind
 
 
-def sample(key: str, payload: bytes = b"", kind: zenoh.SampleKind = zenoh.SampleKind.PUT
-           ) -> FakeSample:
+def sample(
+    key: str, payload: bytes = b"", kind: zenoh.SampleKind = zenoh.SampleKind.PUT
+) -> FakeSample:
     """A sample on ``key``."""
     return FakeSample(key, FakePayload(payload), kind)
 
@@ -77,8 +78,9 @@ class FakeSubscriber(_Declared):
     ``capacity`` samples (a delivery to a full ring drops its oldest).
     """
 
-    def __init__(self, session: FakeSession, key: str, handler,
-                 capacity: int | None = None) -> None:
+    def __init__(
+        self, session: FakeSession, key: str, handler, capacity: int | None = None
+    ) -> None:
         super().__init__(session, key)
         if isinstance(handler, Callback):
             self._callback = handler.callback
@@ -158,8 +160,11 @@ class _Liveliness:
         return token
 
     def get(self, key: str, **_options) -> list:
-        return [FakeReply(sample(token)) for token in sorted(self._session.tokens)
-                if _intersects(key, token)]
+        return [
+            FakeReply(sample(token))
+            for token in sorted(self._session.tokens)
+            if _intersects(key, token)
+        ]
 
 
 def _intersects(a: str, b: str) -> bool:
@@ -221,8 +226,11 @@ class FakeSession:
 
     def deliver(self, key: str, payload: bytes = b"") -> int:
         """``payload`` on ``key`` to every matching data subscriber; how many got it."""
-        targets = [s for s in self.declared(FakeSubscriber)
-                   if not getattr(s, "liveliness", False) and _intersects(s.key, key)]
+        targets = [
+            s
+            for s in self.declared(FakeSubscriber)
+            if not getattr(s, "liveliness", False) and _intersects(s.key, key)
+        ]
         for subscriber in targets:
             subscriber.offer(sample(key, payload))
         return len(targets)

@@ -86,7 +86,7 @@ def main(
             newest.put(truth)
 
     maker = FrameMaker(config.camera, config.grid, np.random.default_rng(config.seed))
-    frames = 0
+    frames = published = 0
     with zenoh.open(zenoh_config) as session:
         publishers = {
             # Wire QoS (anicov.wire.qos): a stale pose is worth nothing, so DROP, express
@@ -111,12 +111,14 @@ def main(
             for frame in maker.on_truth(truth):
                 for pose_frame in frame:
                     publishers[pose_frame.tile].put(pose_frame.encode())
+                    published += 1
                 frames += 1
         subscriber.undeclare()
     log.info(
-        "tracker stopped after %d frames (%d skipped, %d truth frames superseded, "
-        "%d world restarts); drops %s",
+        "tracker stopped after %d frames, %d pose frames published (%d skipped, %d truth "
+        "frames superseded, %d world restarts); drops %s",
         frames,
+        published,
         maker.skipped_frames,
         newest.superseded,
         maker.restarts,
@@ -137,6 +139,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``anicov tracker``: runs until SIGINT/SIGTERM; 0, or 2 on bad input."""
-    return run_node(args, lambda: load_tracker_config(args.tracker_config),
-                    lambda config, zenoh_config, stop: main(config, zenoh_config, args.swarm, stop),
-                    log)
+    return run_node(
+        args,
+        lambda: load_tracker_config(args.tracker_config),
+        lambda config, zenoh_config, stop: main(config, zenoh_config, args.swarm, stop),
+        log,
+    )

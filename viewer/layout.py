@@ -35,9 +35,16 @@ def _series(path: str, label: str) -> dict:
 
 
 def _plot(title: str, series: list[dict]) -> dict:
-    return {"foxglovePanelTitle": title, "paths": series, "showXAxisLabels": True,
-            "showYAxisLabels": True, "showLegend": True, "legendDisplay": "floating",
-            "isSynced": True, "xAxisVal": "timestamp"}
+    return {
+        "foxglovePanelTitle": title,
+        "paths": series,
+        "showXAxisLabels": True,
+        "showYAxisLabels": True,
+        "showLegend": True,
+        "legendDisplay": "floating",
+        "isSynced": True,
+        "xAxisVal": "timestamp",
+    }
 
 
 def _robots(field: str) -> list[dict]:
@@ -50,41 +57,76 @@ def layout() -> dict:
         "foxglovePanelTitle": "swarm",
         "followMode": "follow-none",
         "followTf": "world",
-        "cameraState": {"perspective": False, "distance": 12, "phi": 0.01, "thetaOffset": 0,
-                        "target": [0, 0, 0], "targetOffset": [2.5, 2, 0],
-                        "targetOrientation": [0, 0, 0, 1], "fovy": 45, "near": 0.01,
-                        "far": 5000},
-        "scene": {"enableStats": False, "backgroundColor": "#202830",
-                  "transforms": {"showLabel": False, "visible": False}},
-        "topics": {SCENE_TOPIC: {"visible": True}, TF_TOPIC: {"visible": True},
-                   DETECTIONS_TOPIC: {"visible": True, "type": "axis", "axisScale": 0.05}},
+        "cameraState": {
+            "perspective": False,
+            "distance": 12,
+            "phi": 0.01,
+            "thetaOffset": 0,
+            "target": [0, 0, 0],
+            "targetOffset": [2.5, 2, 0],
+            "targetOrientation": [0, 0, 0, 1],
+            "fovy": 45,
+            "near": 0.01,
+            "far": 5000,
+        },
+        "scene": {
+            "enableStats": False,
+            "backgroundColor": "#202830",
+            "transforms": {"showLabel": False, "visible": False},
+        },
+        "topics": {
+            SCENE_TOPIC: {"visible": True},
+            TF_TOPIC: {"visible": True},
+            DETECTIONS_TOPIC: {"visible": True, "type": "axis", "axisScale": 0.05},
+        },
         "layers": {"grid": {"visible": False, "layerId": "foxglove.Grid"}},
     }
     configs = {
         "3D!anicov": three_d,
         "Plot!cost": _plot("coverage cost H", [_series(f"{SWARM_TOPIC}.cost", "H")]),
-        "Plot!offset": _plot("|p - C| [m]", [_series(f"{SWARM_TOPIC}.max_offset_m", "max"),
-                                             *_robots("offset_m")]),
-        "Plot!rate": _plot("control rate [Hz]", [_series(f"{SWARM_TOPIC}.min_rate_hz", "min"),
-                                                 *_robots("rate_hz")]),
-        "Plot!health": _plot("drops, neighbours, alive", [
-            _series(f"{SWARM_TOPIC}.drops", "drops"),
-            _series(f"{SWARM_TOPIC}.mean_neighbours", "mean neighbours"),
-            _series(f"{SWARM_TOPIC}.alive", "alive")]),
-        "RosOut!events": {"foxglovePanelTitle": "events", "searchTerms": [], "minLogLevel": 1,
-                          "topicToRender": EVENTS_TOPIC},
+        "Plot!offset": _plot(
+            "|p - C| [m]", [_series(f"{SWARM_TOPIC}.max_offset_m", "max"), *_robots("offset_m")]
+        ),
+        "Plot!rate": _plot(
+            "control rate [Hz]", [_series(f"{SWARM_TOPIC}.min_rate_hz", "min"), *_robots("rate_hz")]
+        ),
+        "Plot!health": _plot(
+            "drops, neighbours, alive",
+            [
+                _series(f"{SWARM_TOPIC}.drops", "drops"),
+                _series(f"{SWARM_TOPIC}.mean_neighbours", "mean neighbours"),
+                _series(f"{SWARM_TOPIC}.alive", "alive"),
+            ],
+        ),
+        "RosOut!events": {
+            "foxglovePanelTitle": "events",
+            "searchTerms": [],
+            "minLogLevel": 1,
+            "topicToRender": EVENTS_TOPIC,
+        },
     }
-    plots = {"direction": "column", "splitPercentage": 50,
-             "first": {"direction": "column", "first": "Plot!cost", "second": "Plot!offset"},
-             "second": {"direction": "column", "first": "Plot!rate", "second": "Plot!health"}}
+    plots = {
+        "direction": "column",
+        "splitPercentage": 50,
+        "first": {"direction": "column", "first": "Plot!cost", "second": "Plot!offset"},
+        "second": {"direction": "column", "first": "Plot!rate", "second": "Plot!health"},
+    }
     return {
         "configById": configs,
         "globalVariables": {},
         "userNodes": {},
         "playbackConfig": {"speed": 1},
-        "layout": {"direction": "row", "splitPercentage": 60, "first": "3D!anicov",
-                   "second": {"direction": "column", "splitPercentage": 72, "first": plots,
-                              "second": "RosOut!events"}},
+        "layout": {
+            "direction": "row",
+            "splitPercentage": 60,
+            "first": "3D!anicov",
+            "second": {
+                "direction": "column",
+                "splitPercentage": 72,
+                "first": plots,
+                "second": "RosOut!events",
+            },
+        },
     }
 
 

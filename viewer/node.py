@@ -16,7 +16,9 @@ status and sensor state of each robot. The camera's tiles, the busiest stream, a
 subscribed only while a client subscribes to ``/detections`` or the truth is silent
 (then the camera places the robots). Liveliness changes and launcher events are rare
 and must not be lost: callbacks queue them in order. Each tick applies what arrived to
-the :class:`~viewer.scene.SwarmScene` and, while a client subscribes, logs one frame.
+the :class:`~viewer.scene.SwarmScene` and, while a client subscribes, logs one frame:
+what changed since the last one, and a keyframe of the whole scene every second and as
+soon as a client subscribes to ``/scene`` or ``/tf`` (the server tells the loop).
 Bad payloads are counted by kind (:class:`~anicov.wire.DropCounter`, the first of each
 kind logged) and dropped.
 
@@ -59,7 +61,7 @@ from anicov.wire import (
 )
 from anicov.wire.session import add_zenoh_arguments, make_config
 from viewer.config import load_view_config
-from viewer.outlet import Outlet
+from viewer.outlet import SCENE_TOPIC, TF_TOPIC, Outlet
 from viewer.scene import SwarmScene
 
 log = logging.getLogger("anicov.view")
@@ -83,6 +85,30 @@ class ViewError(Exception):
         self.code = code
 
 
+class _Subscriptions:
+    """The WebSocket server's listener: flags a keyframe when a client subscribes.
+
+    A subscription to the scene or the transforms sets the flag (called on the server's
+    thread; the loop takes the flag).
+    """
+
+    def __init__(self) -> None:
+        self._keyframe = threading.Event()
+
+    def on_subscribe(
+        self, client: foxglove.websocket.Client, channel: foxglove.websocket.ChannelView
+    ) -> None:
+        if channel.topic in (SCENE_TOPIC, TF_TOPIC):
+            self._keyframe.set()
+
+    def keyframe_wanted(self) -> bool:
+        """Whether a client subscribed to the scene or the transforms since the last call."""
+        if not self._keyframe.is_set():
+            return False
+        self._keyframe.clear()
+        return True
+
+
 class _Intake:
     """The viewer's subscriptions on ``session`` and what they queued since the last take.
 
@@ -102,12 +128,19 @@ class _Intake:
         self._session = session
         self._truth = session.declare_subscriber(truth_key(swarm), ring(1))
         self._poses: zenoh.Subscriber | None = None  # declared while the camera is wanted
-        self._rings = [(session.declare_subscriber(key, ring(RING)), kind) for key, kind in (
-            (sensor_wildcard(swarm), SensorState), (status_wildcard(swarm), Status))]
+        self._rings = [
+            (session.declare_subscriber(key, ring(RING)), kind)
+            for key, kind in (
+                (sensor_wildcard(swarm), SensorState),
+                (status_wildcard(swarm), Status),
+            )
+        ]
         self._event_sub = session.declare_subscriber(
-            event_key(swarm), drops.guarded(lambda s: self._events.put(s.payload.to_bytes())))
+            event_key(swarm), drops.guarded(lambda s: self._events.put(s.payload.to_bytes()))
+        )
         self._liveliness = session.liveliness().declare_subscriber(
-            alive_wildcard(swarm), drops.guarded(self._on_token), history=True)
+            alive_wildcard(swarm), drops.guarded(self._on_token), history=True
+        )
         self.heard = False
 
     def _on_token(self, sample: zenoh.Sample) -> None:
@@ -122,12 +155,15 @@ class _Intake:
         return self._drops.decode(kind, sample.payload.to_bytes(), str(sample.key_expr))
 
     def _want_camera(self, wanted: bool) -> list:
-        """The pose subscription while ``wanted`` (declared or undeclared as needed): the
-        camera's frames are the busiest stream, and only detections (or a world without
-        truth) need them."""
+        """The pose subscription while ``wanted`` (declared or undeclared as needed).
+
+        The camera's frames are the busiest stream, and only detections (or a world
+        without truth) need them. Returns ``[(subscriber, PoseFrame)]``, or ``[]``.
+        """
         if wanted and self._poses is None:
             self._poses = self._session.declare_subscriber(
-                pose_wildcard(self._swarm), zenoh.handlers.RingChannel(RING))
+                pose_wildcard(self._swarm), zenoh.handlers.RingChannel(RING)
+            )
         elif not wanted and self._poses is not None:
             self._poses.undeclare()
             self._poses = None
@@ -182,14 +218,25 @@ class _Intake:
     def undeclare(self) -> None:
         """Undeclare every subscription."""
         self._want_camera(False)
-        for subscription in (self._truth, *(s for s, _ in self._rings), self._event_sub,
-                             self._liveliness):
+        for subscription in (
+            self._truth,
+            *(s for s, _ in self._rings),
+            self._event_sub,
+            self._liveliness,
+        ):
             subscription.undeclare()
 
 
-def serve(scene: SwarmScene, zenoh_config: zenoh.Config, swarm: str, where: str,
-          server_address: tuple[str, int], rate_hz: float, join_timeout_s: float,
-          stop: threading.Event) -> int:
+def serve(
+    scene: SwarmScene,
+    zenoh_config: zenoh.Config,
+    swarm: str,
+    where: str,
+    server_address: tuple[str, int],
+    rate_hz: float,
+    join_timeout_s: float,
+    stop: threading.Event,
+) -> int:
     """Serve the swarm until ``stop`` is set; exit code 0 (raises :class:`ViewError`).
 
     Parameters
@@ -212,13 +259,21 @@ def serve(scene: SwarmScene, zenoh_config: zenoh.Config, swarm: str, where: str,
     host, port = server_address
     context = foxglove.Context()
     outlet = Outlet(context)
+    subscriptions = _Subscriptions()
     try:
-        server = foxglove.start_server(name=f"anicov {swarm}", host=host, port=port,
-                                       context=context)
+        server = foxglove.start_server(
+            name=f"anicov {swarm}",
+            host=host,
+            port=port,
+            context=context,
+            server_listener=subscriptions,
+        )
     except RuntimeError as exc:
-        raise ViewError(f"cannot serve on {host}:{port}: {str(exc).removeprefix('FoxgloveError: ')}"
-                        f" (is another viewer running? choose another --port)",
-                        EXIT_FAILED) from None
+        raise ViewError(
+            f"cannot serve on {host}:{port}: {str(exc).removeprefix('FoxgloveError: ')}"
+            f" (is another viewer running? choose another --port)",
+            EXIT_FAILED,
+        ) from None
     drops = DropCounter(log)
     frames = 0
     try:
@@ -226,12 +281,16 @@ def serve(scene: SwarmScene, zenoh_config: zenoh.Config, swarm: str, where: str,
             session = zenoh.open(zenoh_config)
         except zenoh.ZError as exc:
             reason = str(exc).split(" at /", 1)[0]  # not the Rust source location
-            raise ViewError(f"cannot reach the Zenoh network at {where}: {reason}",
-                            EXIT_FAILED) from None
+            raise ViewError(
+                f"cannot reach the Zenoh network at {where}: {reason}", EXIT_FAILED
+            ) from None
         with session:
             intake = _Intake(session, swarm, drops)
-            print(f"{PROGRAM}: serving swarm {swarm!r} on ws://{host}:{server.port} "
-                  f"(Foxglove: Open connection > Foxglove WebSocket)", flush=True)
+            print(
+                f"{PROGRAM}: serving swarm {swarm!r} on ws://{host}:{server.port} "
+                f"(Foxglove: Open connection > Foxglove WebSocket)",
+                flush=True,
+            )
             joined_s = time.monotonic()
             ticker = Ticker(1.0 / rate_hz)
             # What was made before the loop lives as long as it: the cyclic collector then
@@ -240,36 +299,50 @@ def serve(scene: SwarmScene, zenoh_config: zenoh.Config, swarm: str, where: str,
             while ticker.wait(stop):
                 now_ns = time.time_ns()
                 intake.take(scene, outlet, now_ns)
-                if not intake.heard and join_timeout_s > 0 \
-                        and time.monotonic() - joined_s > join_timeout_s:
+                if (
+                    not intake.heard
+                    and join_timeout_s > 0
+                    and time.monotonic() - joined_s > join_timeout_s
+                ):
                     raise ViewError(
                         f"nothing heard from swarm {swarm!r} at {where} within "
                         f"{join_timeout_s:g} s: is the swarm name right (anicov run logs it) "
-                        f"and the swarm running?", EXIT_BAD_INPUT)
+                        f"and the swarm running?",
+                        EXIT_BAD_INPUT,
+                    )
                 if outlet.wanted:
-                    outlet.frame(scene.frame(now_ns), now_ns)
+                    outlet.frame(scene.frame(now_ns, subscriptions.keyframe_wanted()), now_ns)
                     frames += 1
             intake.undeclare()
     finally:
         outlet.close()
         server.stop()
-    log.info("view stopped after %d frames (%d late ticks); drops %s", frames,
-             ticker.late_ticks, drops.snapshot())
+    log.info(
+        "view stopped after %d frames (%d late ticks); drops %s",
+        frames,
+        ticker.late_ticks,
+        drops.snapshot(),
+    )
     return EXIT_OK
 
 
 def zenoh_config_of(args: argparse.Namespace) -> tuple[zenoh.Config, str]:
-    """The viewer's Zenoh config (a client of ``--connect``, by default the local router's
-    standard port) and the endpoints as text; :class:`ViewError` (exit 2) on bad flags."""
+    """The viewer's Zenoh config and the endpoints as text; :class:`ViewError` on bad flags.
+
+    The config is a client of ``--connect``, by default the local router's standard port;
+    the error carries exit code 2.
+    """
     if args.credentials is not None and args.config is not None:
         raise ViewError("give --credentials or --config, not both", EXIT_BAD_INPUT)
     config_file = args.config
     if args.credentials is not None:
         config_file = Path(args.credentials) / f"{CREDENTIALS_USER}.json5"
         if not config_file.is_file():
-            raise ViewError(f"--credentials: {args.credentials} has no {config_file.name} "
-                            "(written by python -m deploy.security for a secured swarm)",
-                            EXIT_BAD_INPUT)
+            raise ViewError(
+                f"--credentials: {args.credentials} has no {config_file.name} "
+                "(written by python -m deploy.security for a secured swarm)",
+                EXIT_BAD_INPUT,
+            )
     connect = args.connect or ([] if config_file else [DEFAULT_CONNECT])
     try:
         config = make_config(args.mode, connect, args.listen, config_file)
@@ -281,22 +354,47 @@ def zenoh_config_of(args: argparse.Namespace) -> tuple[zenoh.Config, str]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``anicov view`` / ``python -m viewer``."""
     parser.description = "Serve a running swarm live to Foxglove (WebSocket)."
-    parser.add_argument("--host", default=DEFAULT_HOST,
-                        help=f"address the WebSocket server binds (default {DEFAULT_HOST}; "
-                             "0.0.0.0 for every interface)")
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT,
-                        help=f"WebSocket port (default {DEFAULT_PORT}; 0 picks a free one)")
-    parser.add_argument("--credentials", type=Path, metavar="DIR",
-                        help=f"a secured swarm's credentials (python -m deploy.security): "
-                             f"joins as the read-only user {CREDENTIALS_USER!r}")
-    parser.add_argument("--view-config", type=Path, metavar="FILE",
-                        help="region, density and sensors of the run (config/view.json of a "
-                             "run folder; format: viewer.config)")
-    parser.add_argument("--rate", type=float, default=SCENE_RATE_HZ, metavar="HZ",
-                        help=f"scene frames per second (default {SCENE_RATE_HZ:g})")
-    parser.add_argument("--join-timeout", type=float, default=JOIN_TIMEOUT_S, metavar="S",
-                        help=f"fail if nothing of the swarm is heard within S seconds "
-                             f"(default {JOIN_TIMEOUT_S:g}; 0 waits for ever)")
+    parser.add_argument(
+        "--host",
+        default=DEFAULT_HOST,
+        help=f"address the WebSocket server binds (default {DEFAULT_HOST}; "
+        "0.0.0.0 for every interface)",
+    )
+    parser.add_argument(
+        "--port",
+        type=int,
+        default=DEFAULT_PORT,
+        help=f"WebSocket port (default {DEFAULT_PORT}; 0 picks a free one)",
+    )
+    parser.add_argument(
+        "--credentials",
+        type=Path,
+        metavar="DIR",
+        help=f"a secured swarm's credentials (python -m deploy.security): "
+        f"joins as the read-only user {CREDENTIALS_USER!r}",
+    )
+    parser.add_argument(
+        "--view-config",
+        type=Path,
+        metavar="FILE",
+        help="region, density and sensors of the run (config/view.json of a "
+        "run folder; format: viewer.config)",
+    )
+    parser.add_argument(
+        "--rate",
+        type=float,
+        default=SCENE_RATE_HZ,
+        metavar="HZ",
+        help=f"scene frames per second (default {SCENE_RATE_HZ:g})",
+    )
+    parser.add_argument(
+        "--join-timeout",
+        type=float,
+        default=JOIN_TIMEOUT_S,
+        metavar="S",
+        help=f"fail if nothing of the swarm is heard within S seconds "
+        f"(default {JOIN_TIMEOUT_S:g}; 0 waits for ever)",
+    )
     add_zenoh_arguments(parser)
     parser.set_defaults(mode="client")
     add_logging_argument(parser)
@@ -308,8 +406,9 @@ def run(args: argparse.Namespace) -> int:
         if not args.rate > 0:
             raise ViewError(f"--rate: expected a number > 0, got {args.rate!r}", EXIT_BAD_INPUT)
         if not 0 <= args.port <= 65535:
-            raise ViewError(f"--port: expected an integer in [0, 65535], got {args.port}",
-                            EXIT_BAD_INPUT)
+            raise ViewError(
+                f"--port: expected an integer in [0, 65535], got {args.port}", EXIT_BAD_INPUT
+            )
         try:
             config = load_view_config(args.view_config)
         except InputError as exc:
@@ -319,8 +418,16 @@ def run(args: argparse.Namespace) -> int:
         if args.log_level != "DEBUG":  # the SDK's server start and stop are no news
             logging.getLogger("foxglove").setLevel(logging.WARNING)
         with stop_on_signals() as stop:
-            return serve(SwarmScene(config), zenoh_config, args.swarm, where,
-                         (args.host, args.port), args.rate, args.join_timeout, stop)
+            return serve(
+                SwarmScene(config),
+                zenoh_config,
+                args.swarm,
+                where,
+                (args.host, args.port),
+                args.rate,
+                args.join_timeout,
+                stop,
+            )
     except ViewError as exc:
         print(f"{PROGRAM}: {exc}", file=sys.stderr, flush=True)
         return exc.code

@@ -1,12 +1,16 @@
-"""The view's Foxglove channels: one set of topics and schemas for the live server and the
-replay file (:mod:`viewer.node` serves them, :mod:`viewer.replay` writes them to MCAP).
+"""The view's Foxglove channels: one set of topics and schemas for the live view and replay.
+
+The same for the live server and the replay file (:mod:`viewer.node` serves them,
+:mod:`viewer.replay` writes them to MCAP).
 
 ==================  ==========================  =============================================
 topic               schema                      what
 ==================  ==========================  =============================================
 ``/scene``          ``foxglove.SceneUpdate``    robots, sensors, cells, centroids, trails,
-                                                region (:mod:`viewer.scene`)
-``/tf``             ``foxglove.FrameTransforms`` ``world`` -> ``robot/<id>``
+                                                region (:mod:`viewer.scene`): what changed,
+                                                and a keyframe every second
+``/tf``             ``foxglove.FrameTransforms`` ``world`` -> ``robot/<id>`` ->
+                                                ``robot/<id>/sensor``
 ``/detections``     ``foxglove.PosesInFrame``   the newest camera frame's robots
 ``/swarm``          ``anicov.SwarmMetrics``     H, alive, max ``|p - C|``, ... per frame
                     (JSON)
@@ -17,8 +21,7 @@ topic               schema                      what
 ==================  ==========================  =============================================
 
 Every message is logged with its ``log_time`` in Unix nanoseconds (the receive time of
-the wire messages it was made from); simulated time is inside the messages (``t_s``,
-the entities' ``stamp_s`` metadata).
+the wire messages it was made from); simulated time is inside the messages (``t_s``).
 """
 
 from __future__ import annotations
@@ -65,8 +68,10 @@ class Outlet:
     @property
     def wanted(self) -> bool:
         """Whether anything listens to a frame's channels (a subscribed client, a file)."""
-        return any(channel.has_sinks() for channel in
-                   (self.scene, self.transforms, self.detections, self.swarm))
+        return any(
+            channel.has_sinks()
+            for channel in (self.scene, self.transforms, self.detections, self.swarm)
+        )
 
     def frame(self, frame: Frame, time_ns: int) -> None:
         """Log one scene frame at ``time_ns`` (Unix ns)."""
@@ -77,13 +82,16 @@ class Outlet:
         self.swarm.log(frame.swarm, log_time=time_ns)
 
     def robot(self, metrics: dict, time_ns: int) -> None:
-        """Log one robot's metrics (:data:`~viewer.scene.ROBOT_SCHEMA`) at ``time_ns``; the
-        channel is made (advertised) the first time, the message encoded only if wanted."""
+        """Log one robot's metrics (:data:`~viewer.scene.ROBOT_SCHEMA`) at ``time_ns``.
+
+        The channel is made (advertised) the first time, the message encoded only if wanted.
+        """
         robot = metrics["robot"]
         channel = self._robots.get(robot)
         if channel is None:
-            channel = self._robots[robot] = Channel(robot_topic(robot), schema=ROBOT_SCHEMA,
-                                                    context=self._context)
+            channel = self._robots[robot] = Channel(
+                robot_topic(robot), schema=ROBOT_SCHEMA, context=self._context
+            )
         if channel.has_sinks():
             channel.log(metrics, log_time=time_ns)
 
@@ -93,6 +101,12 @@ class Outlet:
 
     def close(self) -> None:
         """Close every channel (a client sees them unadvertised)."""
-        for channel in (self.scene, self.transforms, self.detections, self.swarm, self.events,
-                        *self._robots.values()):
+        for channel in (
+            self.scene,
+            self.transforms,
+            self.detections,
+            self.swarm,
+            self.events,
+            *self._robots.values(),
+        ):
             channel.close()

@@ -5,9 +5,10 @@ the same :class:`~viewer.scene.SwarmScene` and :class:`~viewer.outlet.Outlet` as
 view, so the file has the live view's topics and schemas and opens in Foxglove with the
 same layout. Time is the recorded receive time (Unix ns): a scene frame every
 ``1 / rate_hz`` seconds of it (the live view's default 10 Hz) from the first truth frame,
-each made of what had arrived by then; each status gives its robot's metrics and each
-event its log at its own receive time. As live, only the newest truth frame, pose tile
-and sensor state before a frame are decoded.
+each made of what had arrived by then (deltas, and a keyframe every second of receive
+time, the first frame included, so a seek shows the whole scene within a second); each
+status gives its robot's metrics and each event its log at its own receive time. As
+live, only the newest truth frame, pose tile and sensor state before a frame are decoded.
 
 A recording cut short (a crashed recorder) is converted up to its last complete chunk.
 Payloads that do not decode are counted and skipped (:class:`~anicov.wire.DropCounter`).
@@ -41,8 +42,9 @@ _LATEST = {"truth": TruthFrame, "poses": PoseFrame, "sensor": SensorState}
 class _Replay:
     """The conversion in progress: the scene, the outlet and the newest undecoded payloads."""
 
-    def __init__(self, scene: SwarmScene, outlet: Outlet, period_ns: int,
-                 drops: DropCounter) -> None:
+    def __init__(
+        self, scene: SwarmScene, outlet: Outlet, period_ns: int, drops: DropCounter
+    ) -> None:
         self.scene, self.outlet, self.period_ns, self.drops = scene, outlet, period_ns, drops
         self.latest: dict[str, tuple[str, bytes, int]] = {}  # topic -> (kind, payload, ns)
         self.next_ns: int | None = None

@@ -6,25 +6,40 @@ statuses, sensor states, liveliness, launcher events), each with the time it arr
 replay), and builds, on request, the Foxglove messages of :mod:`viewer.outlet`'s topics.
 It opens no socket and reads no clock: time is an argument.
 
-The scene (``foxglove.SceneUpdate``), all in the ``world`` frame (x, y in metres, z up):
+Frames (``foxglove.FrameTransforms``, x, y in metres, z up): ``world`` -> ``robot/<id>``
+(the robot's position, its heading as yaw) -> ``robot/<id>/sensor`` (turned to the
+sensor's orientation: the world's axes when no sensor is known).
 
-- entity ``robot/<id>`` per robot: its body (a cylinder of the truth's radius) and
-  heading (an arrow), its sensor ellipse (the level set ``||q - p||_L = s`` whose area is
-  the cell's, ``s = c sqrt(|V| / (pi a b))``, so a robot at its optimum sits in a cell
-  shaped like its ellipse; the region's share ``|Q| / n`` while the cell is unknown), its
-  cell (the polygon of its status, outline and translucent fill; in the general case the
-  viewer's own grid partition: label-image fill and staircase outline), its centroid (a
-  sphere, joined to the robot by a line), its trail and its id. A robot whose liveliness
-  token is gone is drawn grey with a red cross where it stopped, and keeps its trail;
-- entity ``region``: Q's outline (the view config's, else the hull of the cells).
+The scene (``foxglove.SceneUpdate``), five entities per robot and the region:
+
+- ``robot/<id>`` in frame ``robot/<id>`` (frame-locked: it follows the transform): the
+  body (a cylinder of the truth's radius) and heading (an arrow); metadata ``robot``,
+  ``source`` and ``alive``. A robot whose liveliness token is gone is drawn grey with a red
+  cross where it stopped, and keeps its trail;
+- ``robot/<id>/sensor`` in frame ``robot/<id>/sensor`` (frame-locked): the sensor ellipse
+  (the level set ``||q - p||_L = s`` whose area is the cell's, ``s = c sqrt(|V| / (pi a
+  b))``, so a robot at its optimum sits in a cell shaped like its ellipse; the region's
+  share ``|Q| / n`` while the cell is unknown) and the robot's id;
+- ``robot/<id>/cell`` in ``world``: the cell (the polygon of its status, outline and
+  translucent fill; in the general case the viewer's own grid partition: label-image fill
+  and staircase outline);
+- ``robot/<id>/centroid`` in ``world``: the centroid of its status (a sphere), joined by a
+  line to the position the status was computed at (the status's ``|p - C|``);
+- ``robot/<id>/trail`` in ``world``: its trail;
+- ``region`` in ``world``: Q's outline (the view config's, else the hull of the cells).
+
+Deltas and keyframes: an entity is sent only when what it draws changed (a robot that
+only moved changes nothing but its transforms), and a transform only when its pose
+changed; every :data:`KEYFRAME_PERIOD_NS` (and whenever the caller asks, e.g. when a
+client subscribes) a keyframe resends everything: an ``ALL`` deletion, then every entity
+and every transform. Entities that go away (a lost robot's cell) are deleted by id.
 
 Robot poses come from the world's truth while it is heard (within :data:`TRUTH_HOLD_NS`),
-else from the camera (hardware without a simulator). Each robot entity's metadata holds
-``robot``, ``stamp_s`` (the simulated time of the pose drawn), ``source`` and ``alive``.
+else from the camera (hardware without a simulator); the simulated time of the poses is
+the swarm metrics' ``t_s``.
 
-Also: ``foxglove.FrameTransforms`` from ``world`` to ``robot/<id>`` (heading as yaw),
-``foxglove.PosesInFrame`` of the newest camera frame, JSON metrics of the swarm per frame
-and of a robot per status (:data:`SWARM_SCHEMA`, :data:`ROBOT_SCHEMA`), and
+Also: ``foxglove.PosesInFrame`` of the newest camera frame, JSON metrics of the swarm
+per frame and of a robot per status (:data:`SWARM_SCHEMA`, :data:`ROBOT_SCHEMA`), and
 ``foxglove.Log`` for launcher events, lost robots, failure detection by the survivors and
 convergence.
 """
@@ -57,6 +72,8 @@ from foxglove.messages import (
     PosesInFrame,
     Quaternion,
     SceneEntity,
+    SceneEntityDeletion,
+    SceneEntityDeletionType,
     SceneUpdate,
     SpherePrimitive,
     TextPrimitive,
@@ -71,6 +88,13 @@ from viewer.config import ViewConfig
 
 WORLD_FRAME = "world"
 REGION_ENTITY = "region"
+KEYFRAME_PERIOD_NS = 1_000_000_000
+"""A keyframe (every entity and transform, after an ``ALL`` deletion) at least this often
+(ns of ``time_ns``); between keyframes only what changed is sent."""
+LABEL_ANGLE_STEP = math.radians(5)
+"""The id label sits above the robot in the world (the sensor frame turned back by the
+sensor's orientation, rounded to this step, rad): a turret's turn moves it no more than
+half a step off, and its entity is resent only once the rounded angle changes."""
 TRUTH_HOLD_NS = 1_000_000_000
 """Robot poses come from the camera once the truth has been silent this long (ns)."""
 TRAIL_POINTS = 100
@@ -94,6 +118,7 @@ LEVELS = {"kill": LogLevel.Warning, "exit": LogLevel.Warning}
 """Log level of launcher events by name (others: Info)."""
 
 _IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+_ORIGIN = Vector3(x=0.0, y=0.0, z=0.0)
 _GREY = Color(r=0.55, g=0.55, b=0.55, a=1.0)
 _RED = Color(r=0.9, g=0.1, b=0.1, a=1.0)
 _BLACK = Color(r=0.1, g=0.1, b=0.1, a=1.0)
@@ -105,16 +130,20 @@ SWARM_SCHEMA = {
     "description": "The swarm at one scene frame (times simulated seconds, lengths metres)",
     "properties": {
         "t_s": {"type": "number", "description": "simulated time of the poses drawn, s"},
-        "cost": {"type": "number",
-                 "description": "H: sum of the alive agents' latest reported cost terms"},
+        "cost": {
+            "type": "number",
+            "description": "H: sum of the alive agents' latest reported cost terms",
+        },
         "alive": {"type": "integer", "description": "robots whose liveliness token is up"},
         "robots": {"type": "integer", "description": "robots seen"},
         "max_offset_m": {"type": "number", "description": "largest |p - C| of the alive, m"},
         "min_rate_hz": {"type": "number", "description": "smallest control rate, Hz"},
         "drops": {"type": "integer", "description": "inputs dropped, summed over agents"},
         "mean_neighbours": {"type": "number", "description": "mean Voronoi neighbours"},
-        "converged": {"type": "boolean",
-                      "description": "every alive agent converged, no dead neighbour"},
+        "converged": {
+            "type": "boolean",
+            "description": "every alive agent converged, no dead neighbour",
+        },
     },
 }
 ROBOT_SCHEMA = {
@@ -143,17 +172,23 @@ class Frame(NamedTuple):
     Attributes
     ----------
     scene : SceneUpdate
+        Every entity (after an ``ALL`` deletion) in a keyframe, else those that changed
+        and the deletions of those that went.
     transforms : FrameTransforms
+        Every robot's two transforms in a keyframe, else those that changed.
     detections : PosesInFrame or None
         The newest camera frame, if one arrived since the last frame.
     swarm : dict
         :data:`SWARM_SCHEMA` metrics.
+    keyframe : bool
+        Whether this frame is a keyframe.
     """
 
     scene: SceneUpdate
     transforms: FrameTransforms
     detections: PosesInFrame | None
     swarm: dict
+    keyframe: bool = False
 
 
 def timestamp(time_ns: int) -> Timestamp:
@@ -173,15 +208,19 @@ def robot_colour(robot: int, alpha: float = 1.0) -> Color:
 
 
 def ellipse_outline(sensor: Sensor, level: float) -> np.ndarray:
-    """Points of ``||q||_L = level`` around the origin, shape (:data:`ELLIPSE_POINTS`, 2),
-    metres: ``F^-1 (level cos t, level sin t)``."""
+    """Points of ``||q||_L = level`` around the origin, shape (:data:`ELLIPSE_POINTS`, 2), m.
+
+    ``F^-1 (level cos t, level sin t)``.
+    """
     t = np.linspace(0.0, 2 * np.pi, ELLIPSE_POINTS, endpoint=False)
     return sensor.to_physical(level * np.column_stack([np.cos(t), np.sin(t)]))
 
 
 def ellipse_level(sensor: Sensor, area_m2: float) -> float:
-    """The level ``s`` whose ellipse ``||q - p||_L = s`` has area ``area_m2`` (> 0):
-    ``pi s^2 a b / c^2 = area``, rounded to :data:`ELLIPSE_BINS` steps per e-fold."""
+    """The level ``s`` whose ellipse ``||q - p||_L = s`` has area ``area_m2`` (> 0).
+
+    ``pi s^2 a b / c^2 = area``, rounded to :data:`ELLIPSE_BINS` steps per e-fold.
+    """
     level = sensor.c * math.sqrt(area_m2 / (math.pi * sensor.a * sensor.b))
     return math.exp(round(math.log(level) * ELLIPSE_BINS) / ELLIPSE_BINS)
 
@@ -211,11 +250,16 @@ def _points(xy: np.ndarray, z: float) -> list[Point3]:
     return [Point3(x=x, y=y, z=z) for x, y in xy.tolist()]
 
 
-def _line(points: list[Point3], colour: Color, thickness: float,
-          kind: LinePrimitiveLineType = LinePrimitiveLineType.LineStrip,
-          pose: Pose | None = None) -> LinePrimitive:
-    return LinePrimitive(type=kind, points=points, color=colour, thickness=thickness,
-                         scale_invariant=True, pose=pose)
+def _line(
+    points: list[Point3],
+    colour: Color,
+    thickness: float,
+    kind: LinePrimitiveLineType = LinePrimitiveLineType.LineStrip,
+    pose: Pose | None = None,
+) -> LinePrimitive:
+    return LinePrimitive(
+        type=kind, points=points, color=colour, thickness=thickness, scale_invariant=True, pose=pose
+    )
 
 
 def fan_triangles(vertices: np.ndarray, z: float, colour: Color) -> TriangleListPrimitive:
@@ -235,31 +279,88 @@ def _runs(edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rows, starts, ends
 
 
-def label_image(mask: np.ndarray, origin: np.ndarray, pixel_m: float, z: float,
-                colour: Color, outline: Color) -> tuple[TriangleListPrimitive, LinePrimitive]:
-    """One cell of a label image as primitives: the pixels of ``mask`` (ny, nx; row 0 at
-    the bottom, pixel (0, 0) with its lower-left corner at ``origin``, side ``pixel_m``
-    metres) filled as one rectangle per row run, and its boundary as merged pixel edges."""
+def label_image(
+    mask: np.ndarray, origin: np.ndarray, pixel_m: float, z: float, colour: Color, outline: Color
+) -> tuple[TriangleListPrimitive, LinePrimitive]:
+    """One cell of a label image as primitives: its filled pixels and its boundary.
+
+    The pixels of ``mask`` (ny, nx; row 0 at the bottom, pixel (0, 0) with its lower-left
+    corner at ``origin``, side ``pixel_m`` metres) filled as one rectangle per row run,
+    and its boundary as merged pixel edges.
+    """
     x0, y0 = float(origin[0]), float(origin[1])
     rows, starts, ends = _runs(mask)
     left, right = x0 + starts * pixel_m, x0 + ends * pixel_m
     bottom = y0 + rows * pixel_m
     top = bottom + pixel_m
-    corners = np.stack([left, bottom, right, bottom, right, top,
-                        left, bottom, right, top, left, top], axis=1).reshape(-1, 2)
+    corners = np.stack(
+        [left, bottom, right, bottom, right, top, left, bottom, right, top, left, top], axis=1
+    ).reshape(-1, 2)
     fill = TriangleListPrimitive(points=_points(corners, z), color=colour)
     padded = np.pad(mask, 1)
     vertical = padded[1:-1, 1:] != padded[1:-1, :-1]  # (ny, nx + 1): edges at x = x0 + j h
     horizontal = padded[1:, 1:-1] != padded[:-1, 1:-1]  # (ny + 1, nx): edges at y = y0 + i h
     cols, lo, hi = _runs(vertical.T)
-    segments = [np.stack([x0 + cols * pixel_m, y0 + lo * pixel_m,
-                          x0 + cols * pixel_m, y0 + hi * pixel_m], axis=1)]
+    segments = [
+        np.stack(
+            [x0 + cols * pixel_m, y0 + lo * pixel_m, x0 + cols * pixel_m, y0 + hi * pixel_m], axis=1
+        )
+    ]
     rows, lo, hi = _runs(horizontal)
-    segments.append(np.stack([x0 + lo * pixel_m, y0 + rows * pixel_m,
-                              x0 + hi * pixel_m, y0 + rows * pixel_m], axis=1))
+    segments.append(
+        np.stack(
+            [x0 + lo * pixel_m, y0 + rows * pixel_m, x0 + hi * pixel_m, y0 + rows * pixel_m], axis=1
+        )
+    )
     ends_xy = np.concatenate(segments).reshape(-1, 2)
-    return fill, _line(_points(ends_xy, z + 0.001), outline, 1.5,
-                       LinePrimitiveLineType.LineList)
+    return fill, _line(_points(ends_xy, z + 0.001), outline, 1.5, LinePrimitiveLineType.LineList)
+
+
+class _Update:
+    """A scene update in the making: an entity goes out only if what it draws is new.
+
+    Each entity is put with the version of what it draws, and goes out only if that
+    version is new (or in a keyframe, which goes out whole).
+
+    Parameters
+    ----------
+    sent : dict
+        Entity id -> (version, entity) of what was last sent, updated here.
+    stamp : Timestamp
+        The frame's time, of the entities made now and of the deletions.
+    keyframe : bool
+        Send every entity put, after an ``ALL`` deletion.
+    """
+
+    def __init__(self, sent: dict[str, tuple], stamp: Timestamp, keyframe: bool) -> None:
+        self._sent, self._stamp, self.keyframe = sent, stamp, keyframe
+        self._entities: list[SceneEntity] = []
+        self._deletions = (
+            [SceneEntityDeletion(timestamp=stamp, type=SceneEntityDeletionType.All)]
+            if keyframe
+            else []
+        )
+
+    def put(self, entity_id: str, version, build) -> None:
+        """Entity ``entity_id`` at ``version``; ``build(stamp)`` makes it if that is new."""
+        sent = self._sent.get(entity_id)
+        if sent is None or sent[0] != version:
+            sent = self._sent[entity_id] = (version, build(self._stamp))
+            self._entities.append(sent[1])
+        elif self.keyframe:
+            self._entities.append(sent[1])
+
+    def drop(self, entity_id: str) -> None:
+        """Entity ``entity_id`` is no more: deleted if it was sent."""
+        if self._sent.pop(entity_id, None) is not None and not self.keyframe:
+            self._deletions.append(
+                SceneEntityDeletion(
+                    timestamp=self._stamp, type=SceneEntityDeletionType.MatchingId, id=entity_id
+                )
+            )
+
+    def message(self) -> SceneUpdate:
+        return SceneUpdate(deletions=self._deletions, entities=self._entities)
 
 
 @dataclass
@@ -278,11 +379,20 @@ class _Robot:
     alive: bool = True
     trail: deque = field(default_factory=lambda: deque(maxlen=TRAIL_POINTS))
     trail_xy: tuple[float, float] | None = None
+    trail_added: int = 0  # points ever added to the trail (its version)
     colours: tuple = ()  # body, cell fill, trail, lost trail
-    status_cache: tuple = ()  # (status, outline, fill, area_m2, centroid sphere)
-    trail_cache: tuple = ()  # (points, newest point, line)
-    ellipse_cache: tuple = ()
+    names: tuple = ()  # entity ids: body (and its frame), sensor (and its frame), cell,
+    #                    centroid, trail
+    cell_key: bytes | None = None  # the latest status's polygon (exact cells; None: none)
+    cell_area_m2: float | None = None  # its area
+    centroid_key: bytes | None = None  # the latest status's position and centroid
     general: tuple | None = None  # (fill, outline, area_m2) of the viewer's grid partition
+    general_key: bytes | None = None  # its pixels (packed)
+    body_tf: tuple | None = None  # (x, y, heading) of the last robot/<id> transform made
+    sensor_tf: float | None = None  # the turn of the last robot/<id>/sensor one, rad
+    drawn: tuple | None = None  # the versions of its five entities when last put
+    sphere: tuple = (None, None, None)  # ((x, y, r), sphere, point) of its centroid
+    ellipse: tuple = (None, None)  # ((sensor, area_m2), (a, b, c, level)) last drawn
 
 
 class SwarmScene:
@@ -296,6 +406,7 @@ class SwarmScene:
 
     def __init__(self, config: ViewConfig) -> None:
         self.config = config
+        self._general = config.general  # (a property: read once)
         self._robots: dict[int, _Robot] = {}
         self._radius_m = 0.05
         self._truth_ns = -1
@@ -310,6 +421,12 @@ class SwarmScene:
         self._general_ns = -GENERAL_CELLS_PERIOD_NS
         self._hull_ns = -HULL_PERIOD_NS
         self._region_entity: SceneEntity | None = None
+        self._region_vertices: np.ndarray | None = None
+        self._region_version = 0
+        self._region_area_m2 = config.region.area if config.region is not None else None
+        self._order: list[int] = []  # robot ids, sorted
+        self._sent: dict[str, tuple] = {}  # entity id -> (version, entity) last sent
+        self._keyframe_ns: int | None = None
         if config.region is not None:
             self._set_region(config.region.vertices)
         diameter = config.region.diameter if config.region is not None else 1.0
@@ -321,8 +438,21 @@ class SwarmScene:
         state = self._robots.get(robot)
         if state is None:
             state = self._robots[robot] = _Robot(robot)
-            state.colours = (robot_colour(robot), robot_colour(robot, CELL_ALPHA),
-                             robot_colour(robot, 0.8), robot_colour(robot, 0.4))
+            state.colours = (
+                robot_colour(robot),
+                robot_colour(robot, CELL_ALPHA),
+                robot_colour(robot, 0.8),
+                robot_colour(robot, 0.4),
+            )
+            name = f"robot/{robot}"
+            state.names = (
+                name,
+                f"{name}/sensor",
+                f"{name}/cell",
+                f"{name}/centroid",
+                f"{name}/trail",
+            )
+            self._order = sorted(self._robots)
         return state
 
     def _moved(self, state: _Robot, x: float, y: float) -> None:
@@ -330,15 +460,22 @@ class SwarmScene:
         if last is None or math.hypot(x - last[0], y - last[1]) >= self._trail_step_m:
             state.trail.append(Point3(x=x, y=y, z=0.003))
             state.trail_xy = (x, y)
+            state.trail_added += 1
 
     def on_truth(self, truth: TruthFrame, time_ns: int) -> None:
         """The world's ground truth of every robot (the newest frame is enough)."""
         self._truth_ns = time_ns
         self._radius_m = truth.radius_m
         sensor = truth.sensor_theta_rad
-        for column, (robot, x, y, theta) in enumerate(zip(
-                truth.ids.tolist(), truth.x_m.tolist(), truth.y_m.tolist(),
-                truth.theta_rad.tolist(), strict=True)):
+        for column, (robot, x, y, theta) in enumerate(
+            zip(
+                truth.ids.tolist(),
+                truth.x_m.tolist(),
+                truth.y_m.tolist(),
+                truth.theta_rad.tolist(),
+                strict=True,
+            )
+        ):
             state = self._robot(robot)
             state.truth = (x, y, theta, truth.stamp_s)
             state.truth_ns = time_ns
@@ -353,17 +490,23 @@ class SwarmScene:
         self._poses[frame.tile] = frame
         self._camera_seq = max(self._camera_seq, frame.seq)
         camera_only = self.camera_needed(time_ns)
-        for robot, x, y, theta in zip(frame.ids.tolist(), frame.x_m.tolist(),
-                                      frame.y_m.tolist(), frame.theta_rad.tolist(),
-                                      strict=True):
+        for robot, x, y, theta in zip(
+            frame.ids.tolist(),
+            frame.x_m.tolist(),
+            frame.y_m.tolist(),
+            frame.theta_rad.tolist(),
+            strict=True,
+        ):
             state = self._robot(robot)
             state.camera = (x, y, theta, frame.stamp_s)
             if camera_only:
                 self._moved(state, x, y)
 
     def camera_needed(self, time_ns: int) -> bool:
-        """Whether the camera places the robots at ``time_ns`` (no truth heard within
-        :data:`TRUTH_HOLD_NS`)."""
+        """Whether the camera places the robots at ``time_ns``.
+
+        It does when no truth was heard within :data:`TRUTH_HOLD_NS`.
+        """
         return time_ns - self._truth_ns > TRUTH_HOLD_NS
 
     def on_sensor(self, state: SensorState) -> None:
@@ -378,6 +521,12 @@ class SwarmScene:
         state = self._robot(status.robot)
         state.status, state.status_ns = status, time_ns
         state.offset_m = _offset_m(status)
+        cell = status.cell
+        key = cell.tobytes() if len(cell) >= 3 and not self._general else None
+        if key != state.cell_key:  # (a converged agent reports the same cell again)
+            state.cell_key = key
+            state.cell_area_m2 = None if key is None else polygon_area(cell)
+        state.centroid_key = status.position.tobytes() + status.centroid.tobytes()
         self._changed_ns = time_ns
         return robot_metrics(status, state.offset_m)
 
@@ -395,18 +544,28 @@ class SwarmScene:
             self._log(time_ns, LogLevel.Info, f"robot {robot} joined (liveliness token up)")
         else:
             self._pending[robot] = time_ns
-            self._log(time_ns, LogLevel.Warning,
-                      f"robot {robot} lost: liveliness token gone{self._at(state)}")
+            self._log(
+                time_ns,
+                LogLevel.Warning,
+                f"robot {robot} lost: liveliness token gone{self._at(state)}",
+            )
         self._changed_ns = time_ns
 
     def on_event(self, event: Event, time_ns: int) -> None:
-        """A launcher event (kill, restart, run_start, ...), logged as it is. After
-        ``run_stop`` the agents leave in order: their tokens no longer count as losses."""
+        """A launcher event (kill, restart, run_start, ...), logged as it is.
+
+        After ``run_stop`` the agents leave in order: their tokens no longer count as
+        losses.
+        """
         self._stopping |= event.name == STOP_EVENT
         who = "" if event.robot is None else f" robot {event.robot}"
         detail = _detail(event.detail)
-        self._log(time_ns, LEVELS.get(event.name, LogLevel.Info),
-                  f"{event.name}{who} at t = {event.stamp_s:.2f} s{detail}", name="launcher")
+        self._log(
+            time_ns,
+            LEVELS.get(event.name, LogLevel.Info),
+            f"{event.name}{who} at t = {event.stamp_s:.2f} s{detail}",
+            name="launcher",
+        )
 
     def take_logs(self) -> list[tuple[int, Log]]:
         """The logs made since the last call, with their times (ns), in order.
@@ -424,8 +583,9 @@ class SwarmScene:
     # -- derived events ------------------------------------------------------------------
 
     def _log(self, time_ns: int, level: LogLevel, message: str, name: str = "view") -> None:
-        self._logs.append((time_ns, Log(timestamp=timestamp(time_ns), level=level,
-                                        message=message, name=name)))
+        self._logs.append(
+            (time_ns, Log(timestamp=timestamp(time_ns), level=level, message=message, name=name))
+        )
 
     @staticmethod
     def _at(state: _Robot) -> str:
@@ -439,23 +599,30 @@ class SwarmScene:
         """Log each lost robot once every survivor's status after the loss has dropped it."""
         for lost, since_ns in list(self._pending.items()):
             survivors = [s for s in self._alive() if s.robot != lost]
-            if survivors and all(s.status_ns > since_ns
-                                 and lost not in s.status.neighbours.tolist()
-                                 for s in survivors):
+            if survivors and all(
+                s.status_ns > since_ns and lost not in s.status.neighbours.tolist()
+                for s in survivors
+            ):
                 del self._pending[lost]
-                self._log(time_ns, LogLevel.Info,
-                          f"robot {lost}'s failure detected: every survivor "
-                          f"({len(survivors)}) dropped it within "
-                          f"{(time_ns - since_ns) * 1e-9:.3f} s (wall)")
+                self._log(
+                    time_ns,
+                    LogLevel.Info,
+                    f"robot {lost}'s failure detected: every survivor "
+                    f"({len(survivors)}) dropped it within "
+                    f"{(time_ns - since_ns) * 1e-9:.3f} s (wall)",
+                )
 
     def _check_convergence(self, time_ns: int) -> None:
         converged = self.converged
         if converged and not self._converged:
             alive = self._alive()
             cost = sum(s.status.cost for s in alive)
-            self._log(time_ns, LogLevel.Info,
-                      f"swarm converged: {len(alive)} robots at their centroids, "
-                      f"H = {cost:.6g} (t = {max(s.status.stamp_s for s in alive):.2f} s)")
+            self._log(
+                time_ns,
+                LogLevel.Info,
+                f"swarm converged: {len(alive)} robots at their centroids, "
+                f"H = {cost:.6g} (t = {max(s.status.stamp_s for s in alive):.2f} s)",
+            )
         self._converged = converged
 
     @property
@@ -463,8 +630,10 @@ class SwarmScene:
         """Every alive agent's latest status says converged and lists no dead robot."""
         alive = self._alive()
         dead = {s.robot for s in self._robots.values() if not s.alive}
-        return bool(alive) and all(s.status.converged and not dead.intersection(
-            s.status.neighbours.tolist()) for s in alive)
+        return bool(alive) and all(
+            s.status.converged and not dead.intersection(s.status.neighbours.tolist())
+            for s in alive
+        )
 
     # -- output --------------------------------------------------------------------------
 
@@ -476,8 +645,10 @@ class SwarmScene:
         return (state.truth, "truth") if state.truth is not None else None
 
     def _sensor(self, state: _Robot) -> Sensor | None:
-        """The robot's sensor: its own sensor state, else the config's; turned to the
-        truth's orientation when it carries one."""
+        """The robot's sensor: its own sensor state, else the config's.
+
+        Turned to the truth's orientation when it carries one.
+        """
         own = state.sensor_state
         if own is not None:
             sensor = own.to_sensor()
@@ -489,190 +660,390 @@ class SwarmScene:
             sensor = Sensor(sensor.a, sensor.b, sensor.c, state.sensor_theta_rad)
         return sensor
 
-    def frame(self, time_ns: int) -> Frame:
-        """The scene, transforms, detections and swarm metrics at ``time_ns``."""
-        if self.config.general and time_ns - self._general_ns >= GENERAL_CELLS_PERIOD_NS:
+    def frame(self, time_ns: int, keyframe: bool = False) -> Frame:
+        """The scene, transforms, detections and swarm metrics at ``time_ns``.
+
+        A keyframe (an ``ALL`` deletion, then every entity and every transform) when
+        ``keyframe`` is asked for, on the first frame and once the last keyframe is
+        :data:`KEYFRAME_PERIOD_NS` old; otherwise the entities whose drawing changed since
+        the last frame (and deletions of those that went) and the transforms that changed.
+        """
+        if self._general and time_ns - self._general_ns >= GENERAL_CELLS_PERIOD_NS:
             self._general_cells()
             self._general_ns = time_ns
         if self.config.region is None and time_ns - self._hull_ns >= HULL_PERIOD_NS:
             self._hull()
             self._hull_ns = time_ns
+        if (
+            keyframe
+            or self._keyframe_ns is None
+            or time_ns - self._keyframe_ns >= KEYFRAME_PERIOD_NS
+        ):
+            keyframe, self._keyframe_ns = True, time_ns
         stamp = timestamp(time_ns)
-        entities, transforms = [], []
+        update = _Update(self._sent, stamp, keyframe)
+        transforms: list[FrameTransform] = []
         share_m2 = self._share_m2()
         t_s = -math.inf
-        for robot in sorted(self._robots):
+        for robot in self._order:
             state = self._robots[robot]
             posed = self._pose(state, time_ns)
             if posed is None:
                 continue
             (x, y, theta, stamp_s), source = posed
-            t_s = max(t_s, stamp_s)
-            heading = yaw(theta)
-            transforms.append(FrameTransform(
-                timestamp=stamp, parent_frame_id=WORLD_FRAME, child_frame_id=f"robot/{robot}",
-                translation=Vector3(x=x, y=y, z=0.0), rotation=heading))
-            entities.append(self._entity(state, x, y, heading, stamp_s, source, stamp, share_m2))
+            if stamp_s > t_s:
+                t_s = stamp_s
+            sensor = self._sensor(state)
+            self._transforms(state, x, y, theta, sensor, stamp, keyframe, transforms)
+            self._entities(state, source, sensor, share_m2, update)
         if self._region_entity is not None:
-            entities.append(self._region_entity)
-        return Frame(SceneUpdate(entities=entities), FrameTransforms(transforms=transforms),
-                     self._detections(stamp), self._swarm(t_s))
+            update.put(REGION_ENTITY, self._region_version, lambda _: self._region_entity)
+        return Frame(
+            update.message(),
+            FrameTransforms(transforms=transforms),
+            self._detections(stamp),
+            self._swarm(t_s),
+            keyframe,
+        )
 
     def _share_m2(self) -> float | None:
         """``|Q| / n`` over the alive robots (the ellipse area while a cell is unknown)."""
-        region = self.config.region
         alive = sum(s.alive for s in self._robots.values())
-        return region.area / alive if region is not None and alive else None
+        return self._region_area_m2 / alive if self._region_area_m2 and alive else None
 
-    def _entity(self, state: _Robot, x: float, y: float, heading: Quaternion, stamp_s: float,
-                source: str, stamp: Timestamp, share_m2: float | None) -> SceneEntity:
-        r = self._radius_m
-        robot = state.robot
-        colour, _, trail_colour, lost_colour = state.colours
-        metadata = [_pair("robot", str(robot)), KeyValuePair(key="stamp_s", value=repr(stamp_s)),
-                    _pair("source", source), _pair("alive", "true" if state.alive else "false")]
-        trail = self._trail(state, trail_colour if state.alive else lost_colour)
-        pose = Pose(position=Vector3(x=x, y=y, z=r / 2), orientation=heading)  # body, arrow
-        body = CylinderPrimitive(pose=pose, size=_body_size(r),
-                                 color=colour if state.alive else _GREY)
-        label = TextPrimitive(pose=Pose(position=Vector3(x=x, y=y + 1.8 * r, z=r),
-                                        orientation=_IDENTITY), billboard=True, font_size=14,
-                              scale_invariant=True, color=_WHITE if state.alive else _GREY,
-                              text=str(robot) if state.alive else f"{robot} (lost)")
+    @staticmethod
+    def _transforms(
+        state: _Robot,
+        x: float,
+        y: float,
+        theta: float,
+        sensor: Sensor | None,
+        stamp: Timestamp,
+        keyframe: bool,
+        out: list,
+    ) -> None:
+        """Append to ``out`` the robot's transforms that changed since they were last made.
+
+        All of them in a keyframe: ``world`` -> ``robot/<id>`` (position, heading) and
+        ``robot/<id>`` -> ``robot/<id>/sensor`` (the sensor's orientation less the heading:
+        it changes only when one of them turns).
+        """
+        body = (x, y, theta)
+        if keyframe or body != state.body_tf:
+            state.body_tf = body
+            out.append(
+                FrameTransform(
+                    timestamp=stamp,
+                    parent_frame_id=WORLD_FRAME,
+                    child_frame_id=state.names[0],
+                    translation=Vector3(x=x, y=y, z=0.0),
+                    rotation=yaw(theta),
+                )
+            )
+        turn = (0.0 if sensor is None else sensor.theta) - theta
+        if keyframe or turn != state.sensor_tf:
+            state.sensor_tf = turn
+            out.append(
+                FrameTransform(
+                    timestamp=stamp,
+                    parent_frame_id=state.names[0],
+                    child_frame_id=state.names[1],
+                    translation=_ORIGIN,
+                    rotation=yaw(turn),
+                )
+            )
+
+    def _entities(
+        self,
+        state: _Robot,
+        source: str,
+        sensor: Sensor | None,
+        share_m2: float | None,
+        update: _Update,
+    ) -> None:
+        """Put the robot's five entities into ``update``, each with the version of what it draws.
+
+        So only the changed ones are remade and sent.
+        """
+        r, alive, general = self._radius_m, state.alive, self._general
+        if not alive:
+            area_m2 = None
+        elif general:
+            area_m2 = None if state.general is None else state.general[2]
+        else:
+            area_m2 = state.cell_area_m2
+        ellipse = None
+        if alive and sensor is not None and (area_m2 or share_m2):
+            shape = (sensor, area_m2 or share_m2)
+            if state.ellipse[0] != shape:  # (a level is a log and an exp: once per area)
+                state.ellipse = (
+                    shape,
+                    (sensor.a, sensor.b, sensor.c, ellipse_level(sensor, area_m2 or share_m2)),
+                )
+            ellipse = state.ellipse[1]
+        label_steps = 0 if sensor is None else round(sensor.theta / LABEL_ANGLE_STEP)
+        cell = None if not alive else state.general_key if general else state.cell_key
+        centroid = (state.centroid_key, r) if alive and state.status is not None else None
+        trail = (state.trail_added, alive) if len(state.trail) >= 2 else None
+        versions = ((alive, source, r), (alive, ellipse, label_steps, r), cell, centroid, trail)
+        if versions == state.drawn and not update.keyframe:
+            return  # (most robots, most frames: nothing but their transforms changed)
+        state.drawn = versions
+        body_id, sensor_id, cell_id, centroid_id, trail_id = state.names
+        update.put(body_id, versions[0], lambda stamp: self._body(state, source, stamp))
+        update.put(
+            sensor_id,
+            versions[1],
+            lambda stamp: self._sensor_entity(state, ellipse, label_steps, stamp),
+        )
+        if cell is None:
+            update.drop(cell_id)
+        else:
+            update.put(cell_id, cell, lambda stamp: self._cell_entity(state, stamp))
+        if centroid is None:
+            update.drop(centroid_id)
+        else:
+            update.put(centroid_id, centroid, lambda stamp: self._centroid_entity(state, stamp))
+        if trail is not None:
+            update.put(trail_id, trail, lambda stamp: self._trail_entity(state, stamp))
+
+    def _body(self, state: _Robot, source: str, stamp: Timestamp) -> SceneEntity:
+        """``robot/<id>`` in its own frame: body and heading, or a lost robot's grey body.
+
+        A lost robot's grey body comes with a red cross.
+        """
+        r, robot, name = self._radius_m, state.robot, state.names[0]
+        metadata = [
+            _pair("robot", str(robot)),
+            _pair("source", source),
+            _pair("alive", "true" if state.alive else "false"),
+        ]
+        pose = Pose(position=Vector3(x=0.0, y=0.0, z=r / 2), orientation=_IDENTITY)
+        body = CylinderPrimitive(
+            pose=pose, size=_body_size(r), color=state.colours[0] if state.alive else _GREY
+        )
         if not state.alive:
-            cross = np.array([[x - r, y - r], [x + r, y + r], [x - r, y + r], [x + r, y - r]])
-            return SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id=f"robot/{robot}",
-                               metadata=metadata, cylinders=[body], texts=[label],
-                               lines=[*trail, _line(_points(cross, 2 * r), _RED, 4,
-                                                    LinePrimitiveLineType.LineList)])
-        lines, triangles, spheres = list(trail), [], []
-        area_m2 = self._cell(state, lines, triangles)
-        sensor = self._sensor(state)
-        if sensor is not None and (area_m2 or share_m2):
-            lines.append(self._ellipse(state, sensor, area_m2 or share_m2, x, y))
-        if state.status is not None:
-            _, _, _, _, sphere, centre = self._status_primitives(state)
-            spheres.append(sphere)
-            lines.append(_line([Point3(x=x, y=y, z=0.005), centre], _BLACK, 1.0))
-        arrow = ArrowPrimitive(pose=pose, shaft_length=1.4 * r, shaft_diameter=0.3 * r,
-                               head_length=0.8 * r, head_diameter=0.7 * r, color=_BLACK)
-        return SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id=f"robot/{robot}",
-                           metadata=metadata, cylinders=[body], arrows=[arrow], texts=[label],
-                           spheres=spheres, lines=lines, triangles=triangles)
+            cross = np.array([[-r, -r], [r, r], [-r, r], [r, -r]])
+            return SceneEntity(
+                timestamp=stamp,
+                frame_id=name,
+                frame_locked=True,
+                id=name,
+                metadata=metadata,
+                cylinders=[body],
+                lines=[_line(_points(cross, 2 * r), _RED, 4, LinePrimitiveLineType.LineList)],
+            )
+        arrow = ArrowPrimitive(
+            pose=pose,
+            shaft_length=1.4 * r,
+            shaft_diameter=0.3 * r,
+            head_length=0.8 * r,
+            head_diameter=0.7 * r,
+            color=_BLACK,
+        )
+        return SceneEntity(
+            timestamp=stamp,
+            frame_id=name,
+            frame_locked=True,
+            id=name,
+            metadata=metadata,
+            cylinders=[body],
+            arrows=[arrow],
+        )
 
-    def _trail(self, state: _Robot, colour: Color) -> list[LinePrimitive]:
-        """The robot's trail as a line (remade only when it grew)."""
-        if len(state.trail) < 2:
-            return []
-        key = (state.trail[-1], colour)
-        if not state.trail_cache or state.trail_cache[0] != key:
-            state.trail_cache = (key, _line(list(state.trail), colour, 1.5))
-        return [state.trail_cache[1]]
+    def _sensor_entity(
+        self, state: _Robot, ellipse: tuple | None, label_steps: int, stamp: Timestamp
+    ) -> SceneEntity:
+        """``robot/<id>/sensor`` in the sensor's frame: the ellipse and the id label.
 
-    def _status_primitives(self, state: _Robot) -> tuple:
-        """(status, cell outline or None, cell fill or None, cell area m^2 or None, centroid
-        sphere, centroid point) of the robot's latest status, made once per status."""
-        status = state.status
-        if not state.status_cache or state.status_cache[0] is not status:
+        The ellipse ``(a, b, c, level)`` (axis-aligned there) and the id label, placed
+        above the robot in the world (the frame's orientation in the world,
+        ``label_steps * LABEL_ANGLE_STEP``, undone).
+        """
+        r, robot, name = self._radius_m, state.robot, state.names[1]
+        angle = label_steps * LABEL_ANGLE_STEP
+        label = TextPrimitive(
+            pose=Pose(
+                position=Vector3(x=1.8 * r * math.sin(angle), y=1.8 * r * math.cos(angle), z=r),
+                orientation=_IDENTITY,
+            ),
+            billboard=True,
+            font_size=14,
+            scale_invariant=True,
+            color=_WHITE if state.alive else _GREY,
+            text=str(robot) if state.alive else f"{robot} (lost)",
+        )
+        lines = []
+        if ellipse is not None:
+            a, b, c, level = ellipse
+            lines.append(
+                _line(
+                    _points(ellipse_outline(Sensor(a, b, c), level), 0.004),
+                    state.colours[0],
+                    2.0,
+                    LinePrimitiveLineType.LineLoop,
+                )
+            )
+        return SceneEntity(
+            timestamp=stamp,
+            frame_id=name,
+            frame_locked=True,
+            id=name,
+            metadata=[_pair("robot", str(robot))],
+            texts=[label],
+            lines=lines,
+        )
+
+    def _cell_entity(self, state: _Robot, stamp: Timestamp) -> SceneEntity:
+        """``robot/<id>/cell``: the status's polygon, or the viewer's general cell."""
+        if self._general:
+            fill, outline, _ = state.general
+        else:
             colour, fill_colour, _, _ = state.colours
-            cell = status.cell
-            r = self._radius_m
-            cx, cy = status.centroid.tolist()
+            cell = state.status.cell
+            outline = _line(_points(cell, 0.002), colour, 2.0, LinePrimitiveLineType.LineLoop)
+            fill = fan_triangles(cell, 0.001, fill_colour)
+        return SceneEntity(
+            timestamp=stamp,
+            frame_id=WORLD_FRAME,
+            id=state.names[2],
+            metadata=[_pair("robot", str(state.robot))],
+            lines=[outline],
+            triangles=[fill],
+        )
+
+    def _centroid_entity(self, state: _Robot, stamp: Timestamp) -> SceneEntity:
+        """``robot/<id>/centroid``: the status's centroid, joined to its position."""
+        r = self._radius_m
+        (px, py), (cx, cy) = state.status.position.tolist(), state.status.centroid.tolist()
+        if state.sphere[0] != (cx, cy, r):  # (a robot on its way: the same centroid)
             sphere = SpherePrimitive(
                 pose=Pose(position=Vector3(x=cx, y=cy, z=0.005), orientation=_IDENTITY),
-                size=Vector3(x=r, y=r, z=r), color=colour)
-            polygon = len(cell) >= 3 and not self.config.general
-            state.status_cache = (
-                status,
-                _line(_points(cell, 0.002), colour, 2.0, LinePrimitiveLineType.LineLoop)
-                if polygon else None,
-                fan_triangles(cell, 0.001, fill_colour) if polygon else None,
-                polygon_area(cell) if polygon else None,
-                sphere, Point3(x=cx, y=cy, z=0.005))
-        return state.status_cache
+                size=Vector3(x=r, y=r, z=r),
+                color=state.colours[0],
+            )
+            state.sphere = ((cx, cy, r), sphere, Point3(x=cx, y=cy, z=0.005))
+        _, sphere, centre = state.sphere
+        return SceneEntity(
+            timestamp=stamp,
+            frame_id=WORLD_FRAME,
+            id=state.names[3],
+            metadata=[_pair("robot", str(state.robot))],
+            spheres=[sphere],
+            lines=[_line([Point3(x=px, y=py, z=0.005), centre], _BLACK, 1.0)],
+        )
 
-    def _cell(self, state: _Robot, lines: list, triangles: list) -> float | None:
-        """Append the robot's cell primitives; its area (m^2), or None when unknown."""
-        if self.config.general:
-            if state.general is None:
-                return None
-            fill, outline, area_m2 = state.general
-            triangles.append(fill)
-            lines.append(outline)
-            return area_m2
-        if state.status is None:
-            return None
-        _, outline, fill, area_m2, _, _ = self._status_primitives(state)
-        if outline is None:
-            return None
-        lines.append(outline)
-        triangles.append(fill)
-        return area_m2
-
-    def _ellipse(self, state: _Robot, sensor: Sensor, area_m2: float, x: float,
-                 y: float) -> LinePrimitive:
-        level = ellipse_level(sensor, area_m2)
-        key = (sensor, level)
-        if not state.ellipse_cache or state.ellipse_cache[0] != key:
-            state.ellipse_cache = (key, _points(ellipse_outline(sensor, level), 0.0))
-        pose = Pose(position=Vector3(x=x, y=y, z=0.004), orientation=_IDENTITY)
-        return _line(state.ellipse_cache[1], state.colours[0], 2.0,
-                     LinePrimitiveLineType.LineLoop, pose)
+    def _trail_entity(self, state: _Robot, stamp: Timestamp) -> SceneEntity:
+        """``robot/<id>/trail``: its last :data:`TRAIL_POINTS` positions."""
+        _, _, colour, lost_colour = state.colours
+        return SceneEntity(
+            timestamp=stamp,
+            frame_id=WORLD_FRAME,
+            id=state.names[4],
+            metadata=[_pair("robot", str(state.robot))],
+            lines=[_line(list(state.trail), colour if state.alive else lost_colour, 1.5)],
+        )
 
     def _general_cells(self) -> None:
-        """Every alive robot's curved cell from a grid partition (truth poses, sensors)."""
+        """Every alive robot's curved cell from a grid partition (truth poses, sensors).
+
+        A cell's primitives are remade only when its pixels changed.
+        """
         config = self.config
         alive = [s for s in self._robots.values() if s.alive and (s.truth or s.camera)]
         sensors = [self._sensor(s) for s in alive]
-        for state in self._robots.values():
-            state.general = None
-        if config.region is None or config.density is None or not alive \
-                or any(s is None for s in sensors):
-            return
-        xy = np.array([(s.truth or s.camera)[:2] for s in alive])
-        xmin, ymin, xmax, ymax = config.region.bounds
+        cells: dict[int, tuple] = {}
         try:
-            grid = grid_partition(sensors, config.region, xy, config.density,
-                                  max(xmax - xmin, ymax - ymin) / GRID_PIXELS)
-        except ValueError:  # e.g. two robots on one point: no partition
-            return
-        h = grid.resolution
-        for k, state in enumerate(alive):
-            mask = grid.labels == k
-            if mask.any():
-                fill, outline = label_image(mask, grid.origin, h, 0.001,
-                                            robot_colour(state.robot, CELL_ALPHA),
-                                            robot_colour(state.robot))
-                state.general = (fill, outline, float(np.count_nonzero(mask)) * h * h)
+            if (
+                config.region is None
+                or config.density is None
+                or not alive
+                or any(s is None for s in sensors)
+            ):
+                return
+            xy = np.array([(s.truth or s.camera)[:2] for s in alive])
+            xmin, ymin, xmax, ymax = config.region.bounds
+            try:
+                grid = grid_partition(
+                    sensors,
+                    config.region,
+                    xy,
+                    config.density,
+                    max(xmax - xmin, ymax - ymin) / GRID_PIXELS,
+                )
+            except ValueError:  # e.g. two robots on one point: no partition
+                return
+            h = grid.resolution
+            for k, state in enumerate(alive):
+                mask = grid.labels == k
+                if not mask.any():
+                    continue
+                key = (mask.shape, np.packbits(mask).tobytes())
+                if key == state.general_key:
+                    cells[state.robot] = (state.general, key)
+                    continue
+                fill, outline = label_image(
+                    mask,
+                    grid.origin,
+                    h,
+                    0.001,
+                    robot_colour(state.robot, CELL_ALPHA),
+                    robot_colour(state.robot),
+                )
+                cells[state.robot] = ((fill, outline, float(np.count_nonzero(mask)) * h * h), key)
+        finally:
+            for state in self._robots.values():
+                state.general, state.general_key = cells.get(state.robot, (None, None))
 
     def _hull(self) -> None:
-        """The region's outline as the convex hull of every reported cell (Q is convex,
-        so once every cell is known this is Q itself)."""
-        cells = [s.status.cell for s in self._robots.values()
-                 if s.status is not None and len(s.status.cell)]
+        """The region's outline as the convex hull of every reported cell.
+
+        Q is convex, so once every cell is known this is Q itself.
+        """
+        cells = [
+            s.status.cell
+            for s in self._robots.values()
+            if s.status is not None and len(s.status.cell)
+        ]
         if cells:
             hull = shapely.MultiPoint(np.concatenate(cells)).convex_hull
             if isinstance(hull, shapely.Polygon):
                 self._set_region(np.array(hull.exterior.coords)[:-1])
 
     def _set_region(self, vertices: np.ndarray) -> None:
+        vertices = np.asarray(vertices, dtype=float)
+        if self._region_vertices is not None and np.array_equal(vertices, self._region_vertices):
+            return
+        self._region_vertices = vertices
+        self._region_version += 1
         width = 0.004 * ConvexRegion(vertices).diameter if len(vertices) >= 3 else 0.01
         self._region_entity = SceneEntity(
-            frame_id=WORLD_FRAME, id=REGION_ENTITY,
+            frame_id=WORLD_FRAME,
+            id=REGION_ENTITY,
             metadata=[KeyValuePair(key="kind", value="region")],
-            lines=[LinePrimitive(type=LinePrimitiveLineType.LineLoop,
-                                 points=_points(np.asarray(vertices, dtype=float), 0.0),
-                                 color=_WHITE, thickness=width)])
+            lines=[
+                LinePrimitive(
+                    type=LinePrimitiveLineType.LineLoop,
+                    points=_points(vertices, 0.0),
+                    color=_WHITE,
+                    thickness=width,
+                )
+            ],
+        )
 
     def _detections(self, stamp: Timestamp) -> PosesInFrame | None:
         """The robots of the newest camera frame, if it is new."""
         if self._camera_seq == self._sent_camera_seq:
             return None
         self._sent_camera_seq = self._camera_seq
-        poses = [Pose(position=Vector3(x=x, y=y, z=0.0), orientation=yaw(theta))
-                 for frame in self._poses.values() if frame.seq == self._camera_seq
-                 for x, y, theta in zip(frame.x_m.tolist(), frame.y_m.tolist(),
-                                        frame.theta_rad.tolist(), strict=True)]
+        poses = [
+            Pose(position=Vector3(x=x, y=y, z=0.0), orientation=yaw(theta))
+            for frame in self._poses.values()
+            if frame.seq == self._camera_seq
+            for x, y, theta in zip(
+                frame.x_m.tolist(), frame.y_m.tolist(), frame.theta_rad.tolist(), strict=True
+            )
+        ]
         return PosesInFrame(timestamp=stamp, frame_id=WORLD_FRAME, poses=poses)
 
     def _swarm(self, t_s: float) -> dict:
@@ -687,7 +1058,8 @@ class SwarmScene:
             "min_rate_hz": min((s.rate_hz for s in statuses), default=0.0),
             "drops": sum(sum(s.drops.values()) for s in statuses),
             "mean_neighbours": float(np.mean([len(s.neighbours) for s in statuses]))
-            if statuses else 0.0,
+            if statuses
+            else 0.0,
             "converged": self.converged,
         }
 
@@ -698,13 +1070,20 @@ def _offset_m(status: Status) -> float:
 
 
 def robot_metrics(status: Status, offset_m: float) -> dict:
-    """An agent's status, with its ``|p - C|`` ``offset_m``, as :data:`ROBOT_SCHEMA`
-    metrics."""
-    return {"robot": status.robot, "t_s": status.stamp_s, "offset_m": offset_m,
-            "rate_hz": status.rate_hz, "drops": sum(status.drops.values()),
-            "neighbours": len(status.neighbours), "cost": status.cost, "mass": status.mass,
-            "certified": status.certified, "converged": status.converged,
-            "stale": status.stale}
+    """An agent's status, with its ``|p - C|`` ``offset_m``, as :data:`ROBOT_SCHEMA` metrics."""
+    return {
+        "robot": status.robot,
+        "t_s": status.stamp_s,
+        "offset_m": offset_m,
+        "rate_hz": status.rate_hz,
+        "drops": sum(status.drops.values()),
+        "neighbours": len(status.neighbours),
+        "cost": status.cost,
+        "mass": status.mass,
+        "certified": status.certified,
+        "converged": status.converged,
+        "stale": status.stale,
+    }
 
 
 def _detail(text: str) -> str:

@@ -91,8 +91,9 @@ class BufferedCell:
         return len(self.polygon) == 0
 
 
-def buffered_cell(region: ConvexRegion, own, others, radius_m: float, obstacles=None,
-                  bound=None) -> BufferedCell:
+def buffered_cell(
+    region: ConvexRegion, own, others, radius_m: float, obstacles=None, bound=None
+) -> BufferedCell:
     """Robot i's buffered cell ``K_i`` (module docstring).
 
     Parameters
@@ -204,8 +205,9 @@ def project_in_metric(polygon, point, sensor: Sensor | None = None) -> np.ndarra
     return point + back
 
 
-def buffered_target(polygon, own, centroid, sensor: Sensor | None = None,
-                    step_fraction: float = 1.0) -> np.ndarray:
+def buffered_target(
+    polygon, own, centroid, sensor: Sensor | None = None, step_fraction: float = 1.0
+) -> np.ndarray:
     """The point robot i drives to: its centroid, pulled into the buffered cell.
 
     ``g = p + (Pi_K(p + s (C - p)) - p) / s`` with ``Pi_K`` the projection onto the

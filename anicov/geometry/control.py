@@ -49,15 +49,17 @@ def unicycle(positions, headings, centroids, gain_v: float, gain_omega: float):
     return -gain_v * along, 2 * gain_omega * angle
 
 
-def lloyd_step(sensor: Sensor, region: ConvexRegion, positions,
-               density: Density) -> tuple[np.ndarray, Partition]:
+def lloyd_step(
+    sensor: Sensor, region: ConvexRegion, positions, density: Density
+) -> tuple[np.ndarray, Partition]:
     """One discrete Lloyd step: every agent jumps to its centroid. Returns (new, partition)."""
     cells = partition(sensor, region, positions, density)
     return cells.centroids.copy(), cells
 
 
-def euler_step(sensor: Sensor, region: ConvexRegion, positions, density: Density,
-               gain: float, dt_s: float) -> tuple[np.ndarray, Partition]:
+def euler_step(
+    sensor: Sensor, region: ConvexRegion, positions, density: Density, gain: float, dt_s: float
+) -> tuple[np.ndarray, Partition]:
     """One explicit Euler step of eq. 20: ``p + dt u`` (``k dt <= 1`` keeps p in Q)."""
     cells = partition(sensor, region, positions, density)
     velocity = single_integrator(cells.positions, cells.centroids, gain)

@@ -34,8 +34,9 @@ class UniformDensity:
     value: float = 1.0
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.value, int | float) and math.isfinite(self.value)
-                and self.value > 0):
+        if not (
+            isinstance(self.value, int | float) and math.isfinite(self.value) and self.value > 0
+        ):
             raise ValueError(f"density.value: expected a finite number > 0, got {self.value!r}")
 
     def __call__(self, points) -> np.ndarray:
@@ -75,8 +76,9 @@ class GaussianBump:
     cov: tuple[tuple[float, float], tuple[float, float]]
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.weight, int | float) and math.isfinite(self.weight)
-                and self.weight >= 0):
+        if not (
+            isinstance(self.weight, int | float) and math.isfinite(self.weight) and self.weight >= 0
+        ):
             raise ValueError(f"weight: expected a finite number >= 0, got {self.weight!r}")
         mean = _finite_array(self.mean, (2,), "mean")
         cov = _finite_array(self.cov, (2, 2), "cov")
@@ -107,8 +109,7 @@ class GaussianMixture:
     bumps: tuple[GaussianBump, ...]
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.base, int | float) and math.isfinite(self.base)
-                and self.base >= 0):
+        if not (isinstance(self.base, int | float) and math.isfinite(self.base) and self.base >= 0):
             raise ValueError(f"density.base: expected a finite number >= 0, got {self.base!r}")
         object.__setattr__(self, "bumps", tuple(self.bumps))
         if self.base == 0 and not any(b.weight > 0 for b in self.bumps):
@@ -146,8 +147,9 @@ class GaussianMixture:
 Density = UniformDensity | GaussianMixture
 
 
-def _bump_moments(bumps: list[GaussianBump], soup: PolygonSoup,
-                  origins: np.ndarray | None) -> Moments:
+def _bump_moments(
+    bumps: list[GaussianBump], soup: PolygonSoup, origins: np.ndarray | None
+) -> Moments:
     """Sum over bumps, all in one vectorised pass over a leading bump axis K."""
     chol = np.stack([b.chol for b in bumps])  # (K, 2, 2), A_k
     means = np.array([b.mean for b in bumps])  # (K, 2)
@@ -159,13 +161,17 @@ def _bump_moments(bumps: list[GaussianBump], soup: PolygonSoup,
     offset = means[:, None, :] - (0.0 if origins is None else origins[None])  # (K, n, 2)
     offset = np.broadcast_to(offset, (len(bumps), soup.count, 2))
     first_u = np.einsum("kij,knj->kni", chol, m1)  # A M1
-    second = (m0[..., None, None] * np.einsum("kni,knj->knij", offset, offset)
-              + np.einsum("kni,knj->knij", offset, first_u)
-              + np.einsum("kni,knj->knij", first_u, offset)
-              + np.einsum("kia,knab,kjb->knij", chol, m2, chol))
-    return Moments(np.einsum("k,kn->n", scale, m0),
-                   np.einsum("k,kni->ni", scale, m0[..., None] * offset + first_u),
-                   np.einsum("k,knij->nij", scale, second))
+    second = (
+        m0[..., None, None] * np.einsum("kni,knj->knij", offset, offset)
+        + np.einsum("kni,knj->knij", offset, first_u)
+        + np.einsum("kni,knj->knij", first_u, offset)
+        + np.einsum("kia,knab,kjb->knij", chol, m2, chol)
+    )
+    return Moments(
+        np.einsum("k,kn->n", scale, m0),
+        np.einsum("k,kni->ni", scale, m0[..., None] * offset + first_u),
+        np.einsum("k,knij->nij", scale, second),
+    )
 
 
 def standard_normal_moments(soup: PolygonSoup, u1: np.ndarray, u2: np.ndarray):
@@ -218,8 +224,7 @@ def standard_normal_moments(soup: PolygonSoup, u1: np.ndarray, u2: np.ndarray):
 
     total_swept = soup.sum_by_polygon(swept, axis=1)
     turns = np.round(total_swept / _TWO_PI)
-    snapped = np.where(np.abs(total_swept - _TWO_PI * turns) < 1e-9, _TWO_PI * turns,
-                       total_swept)
+    snapped = np.where(np.abs(total_swept - _TWO_PI * turns) < 1e-9, _TWO_PI * turns, total_swept)
     mass = snapped - soup.sum_by_polygon(owen, axis=1)
 
     decay = np.exp(-0.5 * h * h)

@@ -77,8 +77,12 @@ from .sensor import Sensor
 #: boxes have side ``side / (_COARSE_BOXES 2^levels)``.
 _COARSE_BOXES = 4
 #: Their centres, row by row from the lower left, in units of their side.
-_COARSE_GRID = np.column_stack([np.tile(np.arange(_COARSE_BOXES) + 0.5, _COARSE_BOXES),
-                                np.repeat(np.arange(_COARSE_BOXES) + 0.5, _COARSE_BOXES)])
+_COARSE_GRID = np.column_stack(
+    [
+        np.tile(np.arange(_COARSE_BOXES) + 0.5, _COARSE_BOXES),
+        np.repeat(np.arange(_COARSE_BOXES) + 0.5, _COARSE_BOXES),
+    ]
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,9 +142,17 @@ def metric_floor(sensors) -> float:
     return min(s.min_stretch**2 for s in sensors)
 
 
-def general_cell(sensor: Sensor, region: ConvexRegion, own, known, known_sensors,
-                 density: Density, floor: float, resolution_m: float,
-                 known_radius_m: float = math.inf) -> GeneralCell:
+def general_cell(
+    sensor: Sensor,
+    region: ConvexRegion,
+    own,
+    known,
+    known_sensors,
+    density: Density,
+    floor: float,
+    resolution_m: float,
+    known_radius_m: float = math.inf,
+) -> GeneralCell:
     """Agent i's cell from ``known`` other agents with their own sensors.
 
     Parameters
@@ -164,16 +176,19 @@ def general_cell(sensor: Sensor, region: ConvexRegion, own, known, known_sensors
     own = np.asarray(own, dtype=float).reshape(2)
     known = np.asarray(known, dtype=float).reshape(-1, 2)
     if len(known_sensors) != len(known):
-        raise ValueError(f"known_sensors: expected one per known agent ({len(known)}), "
-                         f"got {len(known_sensors)}")
+        raise ValueError(
+            f"known_sensors: expected one per known agent ({len(known)}), got {len(known_sensors)}"
+        )
     if not (floor > 0 and math.isfinite(floor)):
         raise ValueError(f"floor: expected a finite number > 0, got {floor!r}")
     constraints = _constraints(sensor, region, own, known, known_sensors)
     xmin, ymin, xmax, ymax = region.bounds
     side = max(xmax - xmin, ymax - ymin)
     if not (resolution_m > 0 and side / resolution_m <= 2**20):
-        raise ValueError(f"resolution_m: expected a number > 0 giving at most 2^20 boxes "
-                         f"along Q's side {side}, got {resolution_m!r}")
+        raise ValueError(
+            f"resolution_m: expected a number > 0 giving at most 2^20 boxes "
+            f"along Q's side {side}, got {resolution_m!r}"
+        )
     levels = max(0, math.ceil(math.log2(side / (_COARSE_BOXES * resolution_m))))
     leaf_side = side / (_COARSE_BOXES * 2**levels)
     centres = _COARSE_GRID * (side / _COARSE_BOXES) + (xmin - own[0], ymin - own[1])
@@ -209,8 +224,9 @@ class GeneralPartition:
         return float(np.sum(self.cost))
 
 
-def general_partition(sensors, region: ConvexRegion, positions, density: Density,
-                      resolution_m: float) -> GeneralPartition:
+def general_partition(
+    sensors, region: ConvexRegion, positions, density: Density, resolution_m: float
+) -> GeneralPartition:
     """:func:`general_cell` of every agent from all the others, ``positions`` (n, 2).
 
     The metric floor is that of ``sensors`` themselves (:func:`metric_floor`).
@@ -221,14 +237,22 @@ def general_partition(sensors, region: ConvexRegion, positions, density: Density
         raise ValueError(f"sensors: expected one per agent ({n}), got {len(sensors)}")
     floor = metric_floor(sensors)
     cells = tuple(
-        general_cell(sensors[i], region, positions[i], np.delete(positions, i, axis=0),
-                     [s for j, s in enumerate(sensors) if j != i], density, floor,
-                     resolution_m)
+        general_cell(
+            sensors[i],
+            region,
+            positions[i],
+            np.delete(positions, i, axis=0),
+            [s for j, s in enumerate(sensors) if j != i],
+            density,
+            floor,
+            resolution_m,
+        )
         for i in range(n)
     )
     mass = np.array([c.mass for c in cells])
-    centroids = np.array([c.centroid if c.mass > 0 else positions[i]
-                          for i, c in enumerate(cells)]).reshape(n, 2)
+    centroids = np.array(
+        [c.centroid if c.mass > 0 else positions[i] for i, c in enumerate(cells)]
+    ).reshape(n, 2)
     return GeneralPartition(
         cells=cells,
         mass=mass,
@@ -254,8 +278,9 @@ class _Constraints:
     agents: int
 
 
-def _constraints(sensor: Sensor, region: ConvexRegion, own: np.ndarray, known: np.ndarray,
-                 known_sensors) -> _Constraints:
+def _constraints(
+    sensor: Sensor, region: ConvexRegion, own: np.ndarray, known: np.ndarray, known_sensors
+) -> _Constraints:
     agents = len(known)
     table = np.zeros((agents + len(region.offsets), 8))
     if agents:
@@ -330,8 +355,9 @@ class _Quadtree:
         Their ``f`` and ``grad f`` at the box's centre.
     """
 
-    def __init__(self, constraints: _Constraints, centres: np.ndarray, half: float,
-                 levels: int) -> None:
+    def __init__(
+        self, constraints: _Constraints, centres: np.ndarray, half: float, levels: int
+    ) -> None:
         table = constraints.table
         count = table.shape[1]
         kept_x, kept_y, kept_sizes = [], [], []
@@ -341,8 +367,7 @@ class _Quadtree:
         row = np.tile(np.arange(count), len(cx))
         while True:
             x, y = cx.take(box), cy.take(box)
-            a_xx, a_xy, a_yy, b_x, b_y, e, curvature, tie = (column.take(row)
-                                                             for column in table)
+            a_xx, a_xy, a_yy, b_x, b_y, e, curvature, tie = (column.take(row) for column in table)
             u = a_xx * x + a_xy * y
             v = a_xy * x + a_yy * y
             gx, gy = 2 * u + b_x, 2 * v + b_y
@@ -379,19 +404,32 @@ class _Quadtree:
             row = np.repeat(row, k)
             cx = (cx[:, None] + half * offsets[:, 0]).ravel()
             cy = (cy[:, None] + half * offsets[:, 1]).ravel()
-        self.kept_centres = (np.column_stack([np.concatenate(kept_x), np.concatenate(kept_y)])
-                             if kept_x else np.zeros((0, 2)))
+        self.kept_centres = (
+            np.column_stack([np.concatenate(kept_x), np.concatenate(kept_y)])
+            if kept_x
+            else np.zeros((0, 2))
+        )
         self.kept_half = np.repeat([h for _, h in kept_sizes], [n for n, _ in kept_sizes])
         order = np.argsort(box, kind="stable")  # a child's pairs keep its parent's order
         self.leaf_centres, self.leaf_half = np.column_stack([cx, cy]), half
         self.pair_box, self.pair_row = box.take(order), row.take(order)
-        self.pair_value, self.pair_gx, self.pair_gy = (value.take(order), gx.take(order),
-                                                       gy.take(order))
+        self.pair_value, self.pair_gx, self.pair_gy = (
+            value.take(order),
+            gx.take(order),
+            gy.take(order),
+        )
 
 
-def _measure(sensor: Sensor, own: np.ndarray, density: Density, floor: float,
-             known_radius_m: float, constraints: _Constraints, tree: _Quadtree,
-             leaf_side: float) -> GeneralCell:
+def _measure(
+    sensor: Sensor,
+    own: np.ndarray,
+    density: Density,
+    floor: float,
+    known_radius_m: float,
+    constraints: _Constraints,
+    tree: _Quadtree,
+    leaf_side: float,
+) -> GeneralCell:
     half = tree.leaf_half
     leaves = tree.leaf_centres
     cut = _cut_leaves(tree)
@@ -417,15 +455,14 @@ def _measure(sensor: Sensor, own: np.ndarray, density: Density, floor: float,
     y = (boxes[:, 1:] + halves[:, None] * _SQUARE[:, 1]).ravel()
     (l_xx, l_xy), (l_yx, l_yy) = metric.tolist()
     cost = (l_xx * x + (l_xy + l_yx) * y) * x + l_yy * y * y  # x^T L x
-    required_radius_m = float(np.max(np.sqrt(x * x + y * y) + np.sqrt(cost / floor),
-                                     initial=0.0))
+    required_radius_m = float(np.max(np.sqrt(x * x + y * y) + np.sqrt(cost / floor), initial=0.0))
 
     delta = density.max_value * float(misassigned.sum())
     offset = first / mass if mass > 0 else np.full(2, np.nan)
     centroid_error = cost_error = 0.0
     if delta > 0:  # the finest boxes' corners come first
         uncertain = np.repeat(misassigned > 0, 4)
-        x, y, cost = x[:len(uncertain)], y[:len(uncertain)], cost[:len(uncertain)]
+        x, y, cost = x[: len(uncertain)], y[: len(uncertain)], cost[: len(uncertain)]
         dx, dy = x[uncertain] - offset[0], y[uncertain] - offset[1]
         gap = math.sqrt(float(np.max(dx * dx + dy * dy)))
         centroid_error = delta * gap / (mass - delta) if mass > delta else math.inf
@@ -525,12 +562,14 @@ def _cut_leaves(tree: _Quadtree) -> _Pieces:
     ax, ay = np.abs(lx.take(at)), np.abs(ly.take(at))
     bounding[active.take(starts)] = ~multi.take(at) & (
         (np.abs(v.take(at)) < (half * (1 - _TIE)) * (ax + ay))
-        | (np.minimum(ax, ay) <= _TIE * (ax + ay)))
+        | (np.minimum(ax, ay) <= _TIE * (ax + ay))
+    )
 
     rows = np.flatnonzero(multi)
     if len(rows):
-        px, py, emitted = _cut_again(px, py, emitted, rows, box, value, gx, gy, half,
-                                     active, bounding)
+        px, py, emitted = _cut_again(
+            px, py, emitted, rows, box, value, gx, gy, half, active, bounding
+        )
     emitted &= ~emptied[:, None] & (_counts(emitted) >= 3)[:, None]  # (< 3: nothing)
     bounding[active] &= ~emptied.take(box)
     px += centres[:, :1]
@@ -557,21 +596,24 @@ def _cut_again(px, py, emitted, rows, box, value, gx, gy, half, active, bounding
         line = np.zeros((3, len(rows)))
         line[0] = 1.0
         pick = first.take(more) + j
-        line[0, more], line[1, more], line[2, more] = (value.take(pick), gx.take(pick),
-                                                       gy.take(pick))
+        line[0, more], line[1, more], line[2, more] = (
+            value.take(pick),
+            gx.take(pick),
+            gy.take(pick),
+        )
         mx, my, me = _compacted(*_cut_slots(mx, my, me, *line))
     me &= (_counts(me) >= 3)[:, None]
     # Their pairs, box by box (pairs are sorted by box), and the row of each.
     picked = np.repeat(first - np.cumsum(np.append(0, cuts[:-1])), cuts) + np.arange(cuts.sum())
     at = np.repeat(np.arange(len(rows)), cuts)
     fx, fy, fe = mx.take(at, axis=0), my.take(at, axis=0), me.take(at, axis=0)
-    lv, lx, ly = (value.take(picked)[:, None], gx.take(picked)[:, None],
-                  gy.take(picked)[:, None])
+    lv, lx, ly = (value.take(picked)[:, None], gx.take(picked)[:, None], gy.take(picked)[:, None])
     reach = half * (np.abs(lx) + np.abs(ly))
     on_line = fe & (np.abs(lv + lx * fx + ly * fy) <= _TIE * (np.abs(lv) + reach))
     along = lx * fy - ly * fx
-    span = (np.max(np.where(on_line, along, -np.inf), axis=1)
-            - np.min(np.where(on_line, along, np.inf), axis=1))
+    span = np.max(np.where(on_line, along, -np.inf), axis=1) - np.min(
+        np.where(on_line, along, np.inf), axis=1
+    )
     bounding[active.take(picked)] = span > _TIE * reach[:, 0]
     width = mx.shape[1]
     if width > 8:  # (more than four cuts of one box)
@@ -583,8 +625,14 @@ def _cut_again(px, py, emitted, rows, box, value, gx, gy, half, active, bounding
     return px, py, emitted
 
 
-def _cut_slots(x: np.ndarray, y: np.ndarray, emitted: np.ndarray, value: np.ndarray,
-               gx: np.ndarray, gy: np.ndarray):
+def _cut_slots(
+    x: np.ndarray,
+    y: np.ndarray,
+    emitted: np.ndarray,
+    value: np.ndarray,
+    gx: np.ndarray,
+    gy: np.ndarray,
+):
     """Polygons in slots (u, W) cut by the half-planes ``value + gx x + gy y >= 0`` (u,).
 
     Returns the new slots (u, 2 W): x, y and mask. A polygon of fewer than 3 vertices is
@@ -672,26 +720,30 @@ def _green(x: np.ndarray, y: np.ndarray, emitted: np.ndarray) -> np.ndarray:
     sx, sy = x0 + x1, y0 + y1
     # x0^2 + x0 x1 + x1^2 = (x0 + x1)^2 - x0 x1 (both >= (x0^2 + x1^2) / 2: no cancellation)
     # and x0 y1 + 2 x0 y0 + 2 x1 y1 + x1 y0 = (x0 + x1)(y0 + y1) + x0 y0 + x1 y1.
-    return np.array([
-        float(cross.sum()) / 2,
-        float(np.vdot(sx, cross)) / 6,
-        float(np.vdot(sy, cross)) / 6,
-        float(np.vdot(sx * sx - x0 * x1, cross)) / 12,
-        float(np.vdot(sx * sy + x0 * y0 + x1 * y1, cross)) / 24,
-        float(np.vdot(sy * sy - y0 * y1, cross)) / 12,
-    ])
+    return np.array(
+        [
+            float(cross.sum()) / 2,
+            float(np.vdot(sx, cross)) / 6,
+            float(np.vdot(sy, cross)) / 6,
+            float(np.vdot(sx * sx - x0 * x1, cross)) / 12,
+            float(np.vdot(sx * sy + x0 * y0 + x1 * y1, cross)) / 24,
+            float(np.vdot(sy * sy - y0 * y1, cross)) / 12,
+        ]
+    )
 
 
 def _soup(tree: _Quadtree, cut: _Pieces, offset: np.ndarray) -> PolygonSoup:
     """The kept squares and the non-empty cut boxes as one soup, shifted by ``offset``."""
-    squares = (tree.kept_centres[:, None, :]
-               + tree.kept_half[:, None, None] * _SQUARE).reshape(-1, 2)
+    squares = (tree.kept_centres[:, None, :] + tree.kept_half[:, None, None] * _SQUARE).reshape(
+        -1, 2
+    )
     sizes = np.concatenate([np.full(len(tree.kept_centres), 4, dtype=np.intp), cut.sizes])
     return PolygonSoup(np.concatenate([squares, cut.vertices]) + offset, sizes)
 
 
-def _moments(density: Density, tree: _Quadtree, cut: _Pieces,
-             own: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+def _moments(
+    density: Density, tree: _Quadtree, cut: _Pieces, own: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray]:
     """Mass, first moment (2,) and second moment (2, 2) about ``own`` of the cell.
 
     The kept squares and the pieces are relative to ``own``.
@@ -701,15 +753,25 @@ def _moments(density: Density, tree: _Quadtree, cut: _Pieces,
         if soup.count == 0:
             return 0.0, np.zeros(2), np.zeros((2, 2))
         moments = density.moments(soup, origins=np.broadcast_to(own, (soup.count, 2)))
-        return (float(moments.mass.sum()), moments.first.sum(axis=0),
-                moments.second.sum(axis=0))
+        return (float(moments.mass.sum()), moments.first.sum(axis=0), moments.second.sum(axis=0))
     x, y, half = tree.kept_centres[:, 0], tree.kept_centres[:, 1], tree.kept_half
     area = 4 * half * half
     ax, ay = area * x, area * y
     spread = float(area @ (half * half)) / 3  # int d d^T over a square: h^2 / 3 of its area
-    m, fx, fy, sxx, sxy, syy = (cut.green + [float(area.sum()), float(ax.sum()), float(ay.sum()),
-                                             float(ax @ x) + spread, float(ax @ y),
-                                             float(ay @ y) + spread]).tolist()
+    m, fx, fy, sxx, sxy, syy = (
+        cut.green
+        + [
+            float(area.sum()),
+            float(ax.sum()),
+            float(ay.sum()),
+            float(ax @ x) + spread,
+            float(ax @ y),
+            float(ay @ y) + spread,
+        ]
+    ).tolist()
     value = density.value
-    return (value * m, np.array([value * fx, value * fy]),
-            np.array([[value * sxx, value * sxy], [value * sxy, value * syy]]))
+    return (
+        value * m,
+        np.array([value * fx, value * fy]),
+        np.array([[value * sxx, value * sxy], [value * sxy, value * syy]]),
+    )

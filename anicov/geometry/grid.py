@@ -70,8 +70,9 @@ class GridPartition:
         return float(np.sum(self.cost))
 
 
-def grid_partition(sensors: list[Sensor], region: ConvexRegion, positions, density: Density,
-                   resolution: float) -> GridPartition:
+def grid_partition(
+    sensors: list[Sensor], region: ConvexRegion, positions, density: Density, resolution: float
+) -> GridPartition:
     """The anisotropic partition of Definition 1 for one sensor per agent.
 
     Parameters
@@ -90,8 +91,9 @@ def grid_partition(sensors: list[Sensor], region: ConvexRegion, positions, densi
     xmin, ymin, xmax, ymax = region.bounds
     nx, ny = int(np.ceil((xmax - xmin) / resolution)), int(np.ceil((ymax - ymin) / resolution))
     if nx * ny > 50_000_000:
-        raise ValueError(f"resolution: {resolution} gives {nx * ny} pixels; expected at most "
-                         "50 million")
+        raise ValueError(
+            f"resolution: {resolution} gives {nx * ny} pixels; expected at most 50 million"
+        )
     origin = np.array([xmin, ymin])
     xs = xmin + (np.arange(nx) + 0.5) * resolution
     ys = ymin + (np.arange(ny) + 0.5) * resolution
@@ -138,16 +140,26 @@ def grid_partition(sensors: list[Sensor], region: ConvexRegion, positions, densi
     with np.errstate(invalid="ignore", divide="ignore"):
         centroid_error = misassigned * reach / mass
     cost_error = misassigned * reach_cost + smooth * np.max(reach_cost, initial=0.0)
-    return GridPartition(labels, origin, float(resolution), mass, centroids, cost,
-                         mass_error, centroid_error, cost_error)
+    return GridPartition(
+        labels,
+        origin,
+        float(resolution),
+        mass,
+        centroids,
+        cost,
+        mass_error,
+        centroid_error,
+        cost_error,
+    )
 
 
 def _mixed_pixels(labels: np.ndarray, xs: np.ndarray, ys: np.ndarray):
     """(agent, pixel centre) pairs for pixels whose 3 x 3 block mixes labels, agent in it."""
     padded = np.pad(labels, 1, constant_values=-1)
     ny, nx = labels.shape
-    shifts = [padded[1 + dy:1 + dy + ny, 1 + dx:1 + dx + nx]
-              for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+    shifts = [
+        padded[1 + dy : 1 + dy + ny, 1 + dx : 1 + dx + nx] for dy in (-1, 0, 1) for dx in (-1, 0, 1)
+    ]
     block = np.stack(shifts)  # (9, ny, nx)
     mixed = np.any(block != labels[None], axis=0)
     my, mx = np.nonzero(mixed)

@@ -70,8 +70,14 @@ _ON_BISECTOR_REL = 1e-7  # a vertex this close (relative to R_i^2) to a bisector
 _TINY = float(np.finfo(float).tiny)
 
 
-def local_cell(sensor: Sensor, region: ConvexRegion, own, known, density: Density,
-               known_radius_m: float = np.inf) -> LocalCell:
+def local_cell(
+    sensor: Sensor,
+    region: ConvexRegion,
+    own,
+    known,
+    density: Density,
+    known_radius_m: float = np.inf,
+) -> LocalCell:
     """Agent's own cell from ``known`` other positions (m, 2).
 
     The cell is clipped in solution space (:func:`~anicov.geometry.partition.clip_cell`);
@@ -93,8 +99,18 @@ def local_cell(sensor: Sensor, region: ConvexRegion, own, known, density: Densit
     known_z = sensor.to_solution(np.asarray(known, dtype=float).reshape(-1, 2) - own)
     cell_z = clip_cell(sensor.to_solution(region.vertices - own).tolist(), known_z)
     if not cell_z:
-        return LocalCell(np.zeros((0, 2)), 0.0, np.full(2, np.nan), np.zeros((2, 2)),
-                         np.zeros(0, dtype=np.intp), 0.0, 0.0, 0.0, 0.0, True)
+        return LocalCell(
+            np.zeros((0, 2)),
+            0.0,
+            np.full(2, np.nan),
+            np.zeros((2, 2)),
+            np.zeros(0, dtype=np.intp),
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            True,
+        )
     reach_sq = max([x * x + y * y for x, y in cell_z])
     about_own = sensor.to_physical(np.array(cell_z))  # q - p_i, (k, 2)
     cell = own + about_own
@@ -118,8 +134,7 @@ def local_cell(sensor: Sensor, region: ConvexRegion, own, known, density: Densit
     )
 
 
-def _moments_about_own(density: Density, own: np.ndarray, cell: np.ndarray,
-                       about_own: np.ndarray):
+def _moments_about_own(density: Density, own: np.ndarray, cell: np.ndarray, about_own: np.ndarray):
     """Moments of ``density`` over the polygon ``cell`` (k, 2) about the point ``own`` (2,).
 
     ``about_own`` is ``cell - own``. Returns ``mass``, the centroid's offset
@@ -128,7 +143,8 @@ def _moments_about_own(density: Density, own: np.ndarray, cell: np.ndarray,
     """
     if isinstance(density, UniformDensity):
         mass, first_x, first_y, s_xx, s_xy, s_yy = (
-            density.value * m for m in polygon_moments(about_own.tolist()))
+            density.value * m for m in polygon_moments(about_own.tolist())
+        )
         offset = (first_x / mass, first_y / mass) if mass != 0 else (math.nan, math.nan)
         return mass, offset, (s_xx, s_xy, s_yy)
     soup = PolygonSoup(cell, np.array([len(cell)]))
@@ -139,8 +155,7 @@ def _moments_about_own(density: Density, own: np.ndarray, cell: np.ndarray,
     return float(moments.mass[0]), (dx, dy), (s_xx, s_xy, s_yy)
 
 
-def _bisector_neighbours(cell_z: Vertices, reach_sq: float,
-                         known_z: np.ndarray) -> np.ndarray:
+def _bisector_neighbours(cell_z: Vertices, reach_sq: float, known_z: np.ndarray) -> np.ndarray:
     """Indices of the rows of ``known_z`` (m, 2) with two vertices of ``cell_z`` on their bisector.
 
     In solution space relative to ``z_i``; ``reach_sq = R_i^2``.
@@ -155,7 +170,11 @@ def _bisector_neighbours(cell_z: Vertices, reach_sq: float,
     tol = _ON_BISECTOR_REL * max(reach_sq, _TINY)
     normals = iter(known_z.take(near, axis=0).ravel().tolist())  # nx0, ny0, nx1, ny1, ...
     candidates = zip(near.tolist(), gap_sq.take(near).tolist(), normals, normals, strict=True)
-    return np.array([
-        j for j, n_sq, nx, ny in candidates
-        if sum(abs(n_sq - 2 * (ux * nx + uy * ny)) <= tol for ux, uy in cell_z) >= 2
-    ], dtype=np.intp)
+    return np.array(
+        [
+            j
+            for j, n_sq, nx, ny in candidates
+            if sum(abs(n_sq - 2 * (ux * nx + uy * ny)) <= tol for ux, uy in cell_z) >= 2
+        ],
+        dtype=np.intp,
+    )

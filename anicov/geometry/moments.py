@@ -139,8 +139,7 @@ class Moments:
     second: np.ndarray
 
     def __add__(self, other: Moments) -> Moments:
-        return Moments(self.mass + other.mass, self.first + other.first,
-                       self.second + other.second)
+        return Moments(self.mass + other.mass, self.first + other.first, self.second + other.second)
 
     def scaled(self, factor: float) -> Moments:
         """The moments of ``factor`` times the density: every moment times ``factor``."""
@@ -156,8 +155,9 @@ class Moments:
         return np.einsum("nij,ij->n", self.second, metric)
 
 
-def cell_centroids(moments: Moments, soup: PolygonSoup, max_density: float,
-                   origins: np.ndarray | None = None) -> np.ndarray:
+def cell_centroids(
+    moments: Moments, soup: PolygonSoup, max_density: float, origins: np.ndarray | None = None
+) -> np.ndarray:
     """Centroids ``first / mass``, shape (n, 2), falling back to the area centroid.
 
     Where a cell's mass is below ``1e-13 * max_density * area`` (a Gaussian-mixture cell
@@ -181,10 +181,13 @@ def uniform_moments(soup: PolygonSoup, origins: np.ndarray | None = None) -> Mom
     start, end = soup.start, soup.end
     if origins is not None:
         start, end = start - origins[soup.owner], end - origins[soup.owner]
-    sums = soup.sum_by_polygon(np.column_stack(
-        edge_terms(start[:, 0], start[:, 1], end[:, 0], end[:, 1])))
-    second = np.stack([np.stack([sums[:, 3], sums[:, 4]], axis=-1),
-                       np.stack([sums[:, 4], sums[:, 5]], axis=-1)], axis=-2)
+    sums = soup.sum_by_polygon(
+        np.column_stack(edge_terms(start[:, 0], start[:, 1], end[:, 0], end[:, 1]))
+    )
+    second = np.stack(
+        [np.stack([sums[:, 3], sums[:, 4]], axis=-1), np.stack([sums[:, 4], sums[:, 5]], axis=-1)],
+        axis=-2,
+    )
     return Moments(sums[:, 0], sums[:, 1:3], second)
 
 

@@ -108,8 +108,9 @@ def consensus_state(theta_rad: float) -> np.ndarray:
 
 def consensus_update(own: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
     """The mean of ``own`` (2,) and the neighbours' states (m, 2): the new own state."""
-    states = np.vstack([np.asarray(own, dtype=float), np.asarray(neighbours, dtype=float)
-                        .reshape(-1, 2)])
+    states = np.vstack(
+        [np.asarray(own, dtype=float), np.asarray(neighbours, dtype=float).reshape(-1, 2)]
+    )
     return states.mean(axis=0)
 
 

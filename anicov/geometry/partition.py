@@ -73,8 +73,9 @@ def partition(sensor: Sensor, region: ConvexRegion, positions, density: Density)
     return measure(sensor, positions, cells, density)
 
 
-def measure(sensor: Sensor, positions: np.ndarray, cells: PolygonSoup,
-            density: Density) -> Partition:
+def measure(
+    sensor: Sensor, positions: np.ndarray, cells: PolygonSoup, density: Density
+) -> Partition:
     """Moments and costs of given physical cells (one per position)."""
     about_agent: Moments = density.moments(cells, origins=positions)
     offsets = cell_centroids(about_agent, cells, density.max_value, positions)
@@ -107,8 +108,9 @@ def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
     outside = (cells.vertices @ region.normals.T - region.offsets) > 0  # (V, k)
     crosses = cells.sum_by_polygon(outside) > 0  # (n, k)
     parallel = _near_parallel_edges(region)
-    whole = (cells.sizes == 0) | np.any(crosses[:, parallel[:, 0]] & crosses[:, parallel[:, 1]],
-                                        axis=1)
+    whole = (cells.sizes == 0) | np.any(
+        crosses[:, parallel[:, 0]] & crosses[:, parallel[:, 1]], axis=1
+    )
     which = np.flatnonzero(np.any(crosses, axis=1) | whole)
     if not len(which):
         return cells
@@ -122,7 +124,7 @@ def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
     normals = region.normals.tolist()
     flat, counts, start = [], [], 0  # the new cells' vertices, relative to their sites
     for i, size, cut, offsets in zip(which.tolist(), sizes, edges, own_offsets, strict=True):
-        polygon, start = relative[start:start + size], start + size
+        polygon, start = relative[start : start + size], start + size
         if whole[i]:
             polygon = (_clipped(region, sites, i) - sites[i]).tolist()
         else:
@@ -131,13 +133,15 @@ def voronoi_cells(region: ConvexRegion, sites: np.ndarray) -> PolygonSoup:
         flat.extend(polygon)
         counts.append(len(polygon))
     counts = np.array(counts, dtype=np.intp)
-    redone = np.array(flat, dtype=float).reshape(-1, 2) + np.repeat(sites.take(which, axis=0),
-                                                                      counts, axis=0)
+    redone = np.array(flat, dtype=float).reshape(-1, 2) + np.repeat(
+        sites.take(which, axis=0), counts, axis=0
+    )
     return _replaced(cells, which, redone, counts)
 
 
-def _replaced(soup: PolygonSoup, which: np.ndarray, vertices: np.ndarray,
-              sizes: np.ndarray) -> PolygonSoup:
+def _replaced(
+    soup: PolygonSoup, which: np.ndarray, vertices: np.ndarray, sizes: np.ndarray
+) -> PolygonSoup:
     """``soup`` with its polygons ``which`` (ascending indices) replaced by new polygons.
 
     The new polygons are those of ``vertices`` (V, 2) with ``sizes``, one after another in
@@ -150,15 +154,17 @@ def _replaced(soup: PolygonSoup, which: np.ndarray, vertices: np.ndarray,
     keep = kept[soup.owner]
     owners = np.concatenate([soup.owner[keep], np.repeat(which, sizes)])
     order = np.argsort(owners, kind="stable")  # each polygon's vertices stay in order
-    return PolygonSoup(np.concatenate([soup.vertices[keep], vertices]).take(order, axis=0),
-                       all_sizes)
+    return PolygonSoup(
+        np.concatenate([soup.vertices[keep], vertices]).take(order, axis=0), all_sizes
+    )
 
 
 def _near_parallel_edges(region: ConvexRegion) -> np.ndarray:
     """Pairs (p, 2) of edges ``i < j`` whose outward normals are less than ~1e-2 rad apart."""
     normals = region.normals
-    cross = np.abs(normals[:, None, 0] * normals[None, :, 1]
-                   - normals[:, None, 1] * normals[None, :, 0])
+    cross = np.abs(
+        normals[:, None, 0] * normals[None, :, 1] - normals[:, None, 1] * normals[None, :, 0]
+    )
     close = (cross < _NEAR_PARALLEL) & (normals @ normals.T > 0)
     return np.argwhere(np.triu(close, 1))
 
@@ -194,8 +200,9 @@ def _cells_of(points: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     # Circumcentre relative to the first corner (no cancellation with |points| large).
     twice_area = 2.0 * (bx * cy - by * cx)
     b_sq, c_sq = bx * bx + by * by, cx * cx + cy * cy
-    centres = corner + np.column_stack([(cy * b_sq - by * c_sq) / twice_area,
-                                        (bx * c_sq - cx * b_sq) / twice_area])
+    centres = corner + np.column_stack(
+        [(cy * b_sq - by * c_sq) / twice_area, (bx * c_sq - cx * b_sq) / twice_area]
+    )
     site = simplices.ravel()
     triangle = np.repeat(np.arange(len(simplices)), 3)
     ours = site < n
@@ -272,9 +279,10 @@ def _clip_halfplane(polygon: Vertices, nx: float, ny: float, offset: float) -> V
 def _collinear(sites: np.ndarray) -> bool:
     d = sites - sites[0]
     scale = float(np.max(np.abs(d))) or 1.0
-    return bool(np.all(np.abs(d[:, 0] * d[-1, 1] - d[:, 1] * d[-1, 0]) <= 1e-12 * scale * scale)
-                and np.all(np.abs(d[1:, 0] * d[1, 1] - d[1:, 1] * d[1, 0])
-                           <= 1e-12 * scale * scale))
+    return bool(
+        np.all(np.abs(d[:, 0] * d[-1, 1] - d[:, 1] * d[-1, 0]) <= 1e-12 * scale * scale)
+        and np.all(np.abs(d[1:, 0] * d[1, 1] - d[1:, 1] * d[1, 0]) <= 1e-12 * scale * scale)
+    )
 
 
 def _checked_positions(positions, region: ConvexRegion) -> np.ndarray:
@@ -283,14 +291,16 @@ def _checked_positions(positions, region: ConvexRegion) -> np.ndarray:
     except (TypeError, ValueError):
         raise ValueError("positions: expected a list of [x, y] pairs") from None
     if positions.ndim != 2 or positions.shape[1] != 2 or len(positions) == 0:
-        raise ValueError(f"positions: expected a non-empty list of [x, y], got shape "
-                         f"{positions.shape}")
+        raise ValueError(
+            f"positions: expected a non-empty list of [x, y], got shape {positions.shape}"
+        )
     if not np.all(np.isfinite(positions)):
         raise ValueError("positions: expected finite numbers")
     outside = np.flatnonzero(~region.contains(positions, tol=1e-9 * max(region.diameter, 1.0)))
     if len(outside):
-        raise ValueError(f"positions[{outside[0]}]: {positions[outside[0]].tolist()} is outside "
-                         "the region")
+        raise ValueError(
+            f"positions[{outside[0]}]: {positions[outside[0]].tolist()} is outside the region"
+        )
     ordered = positions[np.lexsort(positions.T[::-1])]
     if np.any(np.all(ordered[1:] == ordered[:-1], axis=1)):
         raise ValueError("positions: two agents share one position")

@@ -50,8 +50,9 @@ class ConvexRegion:
     def rectangle(cls, width: float, height: float, origin=(0.0, 0.0)) -> ConvexRegion:
         """Axis-aligned rectangle ``[x0, x0 + width] x [y0, y0 + height]``."""
         x0, y0 = float(origin[0]), float(origin[1])
-        return cls(np.array([[x0, y0], [x0 + width, y0], [x0 + width, y0 + height],
-                             [x0, y0 + height]]))
+        return cls(
+            np.array([[x0, y0], [x0 + width, y0], [x0 + width, y0 + height], [x0, y0 + height]])
+        )
 
     @property
     def area(self) -> float:
@@ -95,11 +96,13 @@ class ConvexRegion:
             edge = np.roll(self.vertices, -1, axis=0) - start
             outside = flat[~inside]
             rel = outside[:, None, :] - start[None, :, :]
-            t = np.clip(np.einsum("pkj,kj->pk", rel, edge) / np.einsum("kj,kj->k", edge, edge),
-                        0.0, 1.0)
+            t = np.clip(
+                np.einsum("pkj,kj->pk", rel, edge) / np.einsum("kj,kj->k", edge, edge), 0.0, 1.0
+            )
             nearest = start[None, :, :] + t[..., None] * edge[None, :, :]
-            gap = np.einsum("pkj,pkj->pk", nearest - outside[:, None, :],
-                            nearest - outside[:, None, :])
+            gap = np.einsum(
+                "pkj,pkj->pk", nearest - outside[:, None, :], nearest - outside[:, None, :]
+            )
             out[~inside] = nearest[np.arange(len(outside)), np.argmin(gap, axis=1)]
         return out.reshape(points.shape)
 

@@ -19,17 +19,26 @@ from .config import builtin_studies, load_study
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``anicov study``."""
-    parser.description = ("Run a centralized numerical study of the paper's Section 5 and "
-                          "write results.json and its figures.")
-    parser.add_argument("study", metavar="STUDY",
-                        help="a built-in study (" + ", ".join(builtin_studies())
-                        + ") or a path to a study TOML file")
-    parser.add_argument("--out", metavar="DIR", type=Path, default=None,
-                        help="output folder (default: out/<study name>)")
-    parser.add_argument("--no-progress", action="store_true",
-                        help="no progress bar on stderr")
-    parser.add_argument("--no-figures", action="store_true",
-                        help="write results.json only")
+    parser.description = (
+        "Run a centralized numerical study of the paper's Section 5 and "
+        "write results.json and its figures."
+    )
+    parser.add_argument(
+        "study",
+        metavar="STUDY",
+        help="a built-in study ("
+        + ", ".join(builtin_studies())
+        + ") or a path to a study TOML file",
+    )
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        type=Path,
+        default=None,
+        help="output folder (default: out/<study name>)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    parser.add_argument("--no-figures", action="store_true", help="write results.json only")
 
 
 def _tqdm_progress(enabled: bool):
@@ -37,8 +46,15 @@ def _tqdm_progress(enabled: bool):
 
     @contextmanager
     def progress(description: str, total: int):
-        bar = tqdm(total=total, desc=description, unit="step", file=sys.stderr,
-                   disable=not enabled, dynamic_ncols=True, leave=True)
+        bar = tqdm(
+            total=total,
+            desc=description,
+            unit="step",
+            file=sys.stderr,
+            disable=not enabled,
+            dynamic_ncols=True,
+            leave=True,
+        )
 
         def callback(step: int, cost: float) -> None:
             bar.update(1)
@@ -68,8 +84,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        print(f"anicov study: --out: cannot create {str(out_dir)!r}: {exc.strerror or exc}",
-              file=sys.stderr)
+        print(
+            f"anicov study: --out: cannot create {str(out_dir)!r}: {exc.strerror or exc}",
+            file=sys.stderr,
+        )
         return 2
     result = run_study(config, _tqdm_progress(not args.no_progress))
     document = results_document(result)
@@ -88,29 +106,30 @@ def run(args: argparse.Namespace) -> int:
 
 def summary_text(document: dict, elapsed_s: float) -> str:
     """A short table of the runs for the terminal."""
-    lines = [f"study {document['study']['name']}: {len(document['runs'])} run(s) in "
-             f"{elapsed_s:.1f} s",
-             f"{'run':>14} {'N':>4} {'steps':>6} {'conv':>5} {'settle':>6} "
-             f"{'final H':>12} {'± bound':>8} {'min dist':>9} {'max|p-C|':>9} {'s':>6}"]
+    lines = [
+        f"study {document['study']['name']}: {len(document['runs'])} run(s) in {elapsed_s:.1f} s",
+        f"{'run':>14} {'N':>4} {'steps':>6} {'conv':>5} {'settle':>6} "
+        f"{'final H':>12} {'± bound':>8} {'min dist':>9} {'max|p-C|':>9} {'s':>6}",
+    ]
     for r in document["runs"]:
         min_d = r["min_distance"]
         label = r["label"]
         if r.get("common_theta") is not None:
             label = f"common {r['common_theta']:.3f}"
-        lines.append(f"{label:>14} {r['n']:>4} {r['steps']:>6} "
-                     f"{'yes' if r['converged'] else 'no':>5} {r['settling_step']:>6} "
-                     f"{r['final_cost']:>12.6g} {r['final_cost_error_bound']:>8.2g} "
-                     f"{(f'{min_d:.3g}' if min_d is not None else '-'):>9} "
-                     f"{r['final_centroid_gap']:>9.2g} {r['elapsed_s']:>6.1f}")
+        lines.append(
+            f"{label:>14} {r['n']:>4} {r['steps']:>6} "
+            f"{'yes' if r['converged'] else 'no':>5} {r['settling_step']:>6} "
+            f"{r['final_cost']:>12.6g} {r['final_cost_error_bound']:>8.2g} "
+            f"{(f'{min_d:.3g}' if min_d is not None else '-'):>9} "
+            f"{r['final_centroid_gap']:>9.2g} {r['elapsed_s']:>6.1f}"
+        )
     comparison = document.get("orientation_comparison")
     if comparison is not None:
         parts = [f"fixed H = {comparison['fixed']['final_cost']:.6g}"]
         if "best_common" in comparison:
             best = comparison["best_common"]
-            parts.append(f"best common θ = {best['theta']:.4f} rad: H = "
-                         f"{best['final_cost']:.6g}")
+            parts.append(f"best common θ = {best['theta']:.4f} rad: H = {best['final_cost']:.6g}")
         parts.append(f"optimised H = {comparison['optimised']['final_cost']:.6g}")
         certain = "" if comparison["best_is_certain"] else " (within the error bounds)"
-        lines.append("orientation: " + "; ".join(parts) + f"; best: {comparison['best']}"
-                     + certain)
+        lines.append("orientation: " + "; ".join(parts) + f"; best: {comparison['best']}" + certain)
     return "\n".join(lines)

@@ -32,10 +32,28 @@ DEFAULT_COMMON_ORIENTATIONS = 12
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 #: Default finest quadtree box side (general case): this fraction of Q's longest side.
 DEFAULT_RESOLUTION_FRACTION = 1.0 / 250
-TOP_LEVEL_KEYS = ("name", "description", "region", "density", "sensor", "sensors",
-                  "resolution", "agents", "sweep", "law", "gain", "dt_s", "tolerance",
-                  "max_steps", "isotropic_comparison", "orientation", "gain_theta_1_s",
-                  "tolerance_theta_rad", "orientation_comparison", "common_orientations")
+TOP_LEVEL_KEYS = (
+    "name",
+    "description",
+    "region",
+    "density",
+    "sensor",
+    "sensors",
+    "resolution",
+    "agents",
+    "sweep",
+    "law",
+    "gain",
+    "dt_s",
+    "tolerance",
+    "max_steps",
+    "isotropic_comparison",
+    "orientation",
+    "gain_theta_1_s",
+    "tolerance_theta_rad",
+    "orientation_comparison",
+    "common_orientations",
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -152,10 +170,12 @@ class StudyConfig:
             agents["start_box"] = self.agents.start_box.tolist()
         if self.agents.initial_positions is not None:
             agents["initial_positions"] = self.agents.initial_positions.tolist()
-        out: dict[str, Any] = {"name": self.name, "description": self.description,
-                               "region": ([list(v) for v in self.region_vertices]
-                                          or self.region.to_list()),
-                               "density": density_to_dict(self.density)}
+        out: dict[str, Any] = {
+            "name": self.name,
+            "description": self.description,
+            "region": ([list(v) for v in self.region_vertices] or self.region.to_list()),
+            "density": density_to_dict(self.density),
+        }
         if self.sensor is not None:
             out["sensor"] = sensor_to_dict(self.sensor)
         else:
@@ -169,8 +189,11 @@ class StudyConfig:
         if self.law == "euler":
             out["gain"] = self.gain
             out["dt_s"] = self.dt_s
-        out.update(tolerance=self.tolerance, max_steps=self.max_steps,
-                   isotropic_comparison=self.isotropic_comparison)
+        out.update(
+            tolerance=self.tolerance,
+            max_steps=self.max_steps,
+            isotropic_comparison=self.isotropic_comparison,
+        )
         if self.orientation_comparison:
             out["orientation_comparison"] = True
             if self.common_orientations is not None:
@@ -204,12 +227,14 @@ def read_study_text(source: str | Path) -> tuple[str, str]:
         try:
             return path.read_text(encoding="utf-8"), str(path)
         except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(f"study: cannot read {source!r}: "
-                             f"{getattr(exc, 'strerror', None) or exc}") from None
+            raise InputError(
+                f"study: cannot read {source!r}: {getattr(exc, 'strerror', None) or exc}"
+            ) from None
     names = builtin_studies()
     if source not in names:
-        raise InputError(f"study: expected a built-in study ({', '.join(names)}) or a .toml "
-                         f"file, got {source!r}")
+        raise InputError(
+            f"study: expected a built-in study ({', '.join(names)}) or a .toml file, got {source!r}"
+        )
     text = resources.files("anicov").joinpath("studies", f"{source}.toml").read_text("utf-8")
     return text, source
 
@@ -226,13 +251,18 @@ def parse_study_text(text: str, label: str = "study") -> StudyConfig:
 def parse_study(data: Mapping) -> StudyConfig:
     """Validate a decoded study table."""
     source = check.mapping(data, "")
-    check.keys(source, "", required=("name", "region", "density", "agents", "law",
-                                     "tolerance", "max_steps"),
-               optional=tuple(k for k in TOP_LEVEL_KEYS))
+    check.keys(
+        source,
+        "",
+        required=("name", "region", "density", "agents", "law", "tolerance", "max_steps"),
+        optional=tuple(k for k in TOP_LEVEL_KEYS),
+    )
     name = check.text(source["name"], "name")
     if not NAME_PATTERN.match(name):
-        raise InputError(f"name: expected letters, digits, '.', '_' or '-' (it names the "
-                         f"output folder), got {name!r}")
+        raise InputError(
+            f"name: expected letters, digits, '.', '_' or '-' (it names the "
+            f"output folder), got {name!r}"
+        )
     description = check.text(source.get("description", ""), "description")
     region = check.region(source["region"], "region")
     region_vertices = check.points(source["region"], "region")
@@ -248,22 +278,27 @@ def parse_study(data: Mapping) -> StudyConfig:
     agents = _agents(source["agents"], region, sweep)
 
     if ("sensor" in source) == ("sensors" in source):
-        raise InputError("sensor: expected exactly one of 'sensor' (shared by all agents) "
-                         "or 'sensors' (one per agent), got "
-                         + ("both" if "sensor" in source else "neither"))
+        raise InputError(
+            "sensor: expected exactly one of 'sensor' (shared by all agents) "
+            "or 'sensors' (one per agent), got " + ("both" if "sensor" in source else "neither")
+        )
     orientation, comparison = _orientation(source, sweep)
     turning = orientation == "optimise" or comparison
     sensor, sensors, resolution = None, None, None
     if "sensor" in source:
         sensor = check.sensor(source["sensor"], "sensor")
         if "resolution" in source and not turning:
-            raise InputError("resolution: only used with 'sensors' (the general case) or "
-                             "orientation = \"optimise\"; a shared 'sensor' with fixed "
-                             "orientations is computed exactly")
+            raise InputError(
+                "resolution: only used with 'sensors' (the general case) or "
+                "orientation = \"optimise\"; a shared 'sensor' with fixed "
+                "orientations is computed exactly"
+            )
     else:
         if sweep is not None:
-            raise InputError("sensors: one sensor per agent cannot go with 'sweep' (N "
-                             "varies); use a shared 'sensor'")
+            raise InputError(
+                "sensors: one sensor per agent cannot go with 'sweep' (N "
+                "varies); use a shared 'sensor'"
+            )
         raw = check.sequence(source["sensors"], "sensors", min_length=1)
         if len(raw) != agents.n:
             raise InputError(f"sensors: expected one per agent ({agents.n}), got {len(raw)}")
@@ -280,62 +315,94 @@ def parse_study(data: Mapping) -> StudyConfig:
     if law == "euler":
         for key in ("gain", "dt_s"):
             if key not in source:
-                raise InputError(f"{key}: required field is missing (law = \"euler\")")
+                raise InputError(f'{key}: required field is missing (law = "euler")')
         gain = check.number(source["gain"], "gain", positive=True)
         dt_s = check.number(source["dt_s"], "dt_s", positive=True)
         if gain * dt_s > 1:
-            raise InputError(f"dt_s: expected gain * dt_s <= 1 (an Euler step must not "
-                             f"overshoot the centroid), got {gain} * {dt_s} = {gain * dt_s}")
+            raise InputError(
+                f"dt_s: expected gain * dt_s <= 1 (an Euler step must not "
+                f"overshoot the centroid), got {gain} * {dt_s} = {gain * dt_s}"
+            )
     else:
         for key in ("gain", "dt_s"):
             if key in source:
-                raise InputError(f"{key}: only used with law = \"euler\" (law = \"lloyd\" "
-                                 "jumps to the centroid)")
+                raise InputError(
+                    f'{key}: only used with law = "euler" (law = "lloyd" jumps to the centroid)'
+                )
     gain_theta = _gain_theta(source, law, orientation, comparison)
     tolerance = check.number(source["tolerance"], "tolerance", positive=True)
     max_steps = check.integer(source["max_steps"], "max_steps", minimum=1)
     tolerance_theta = None
     if "tolerance_theta_rad" in source:
         if not turning:
-            raise InputError("tolerance_theta_rad: only used with orientation = \"optimise\" "
-                             "or orientation_comparison = true (fixed orientations do not "
-                             "turn)")
-        tolerance_theta = check.number(source["tolerance_theta_rad"], "tolerance_theta_rad",
-                                       positive=True)
+            raise InputError(
+                'tolerance_theta_rad: only used with orientation = "optimise" '
+                "or orientation_comparison = true (fixed orientations do not "
+                "turn)"
+            )
+        tolerance_theta = check.number(
+            source["tolerance_theta_rad"], "tolerance_theta_rad", positive=True
+        )
     elif turning:
         tolerance_theta = tolerance / region.diameter
     common = None
     if "common_orientations" in source:
         if not comparison:
-            raise InputError("common_orientations: only used with orientation_comparison = "
-                             "true")
+            raise InputError("common_orientations: only used with orientation_comparison = true")
         if sensor is None:
-            raise InputError("common_orientations: only used with a shared 'sensor' (every "
-                             "agent turned to one common orientation), not with 'sensors'")
-        common = check.integer(source["common_orientations"], "common_orientations",
-                               minimum=1, maximum=360)
+            raise InputError(
+                "common_orientations: only used with a shared 'sensor' (every "
+                "agent turned to one common orientation), not with 'sensors'"
+            )
+        common = check.integer(
+            source["common_orientations"], "common_orientations", minimum=1, maximum=360
+        )
     elif comparison and sensor is not None:
         common = DEFAULT_COMMON_ORIENTATIONS
-    isotropic = check.boolean(source.get("isotropic_comparison", False),
-                              "isotropic_comparison")
-    return StudyConfig(name, description, region, density, sensor, sensors, resolution,
-                       agents, sweep, law, gain, dt_s, tolerance, max_steps, isotropic,
-                       tuple(map(tuple, region_vertices.tolist())), orientation, gain_theta,
-                       tolerance_theta, comparison, common)
+    isotropic = check.boolean(source.get("isotropic_comparison", False), "isotropic_comparison")
+    return StudyConfig(
+        name,
+        description,
+        region,
+        density,
+        sensor,
+        sensors,
+        resolution,
+        agents,
+        sweep,
+        law,
+        gain,
+        dt_s,
+        tolerance,
+        max_steps,
+        isotropic,
+        tuple(map(tuple, region_vertices.tolist())),
+        orientation,
+        gain_theta,
+        tolerance_theta,
+        comparison,
+        common,
+    )
 
 
 def _orientation(source: Mapping, sweep: tuple[int, ...] | None) -> tuple[str, bool]:
     """(``orientation``, ``orientation_comparison``) of a study table."""
-    comparison = check.boolean(source.get("orientation_comparison", False),
-                               "orientation_comparison")
+    comparison = check.boolean(
+        source.get("orientation_comparison", False), "orientation_comparison"
+    )
     if comparison and sweep is not None:
-        raise InputError("orientation_comparison: cannot go with 'sweep' (N varies); compare "
-                         "one set of starts at a time")
+        raise InputError(
+            "orientation_comparison: cannot go with 'sweep' (N varies); compare "
+            "one set of starts at a time"
+        )
     if "orientation" in source and comparison:
-        raise InputError("orientation: not used with orientation_comparison = true (it runs "
-                         "both 'fixed' and 'optimise'); remove one")
-    orientation = check.text(source.get("orientation", "fixed"), "orientation",
-                             choices=ORIENTATIONS)
+        raise InputError(
+            "orientation: not used with orientation_comparison = true (it runs "
+            "both 'fixed' and 'optimise'); remove one"
+        )
+    orientation = check.text(
+        source.get("orientation", "fixed"), "orientation", choices=ORIENTATIONS
+    )
     return orientation, comparison
 
 
@@ -344,32 +411,37 @@ def _gain_theta(source: Mapping, law: str, orientation: str, comparison: bool) -
     turning = orientation == "optimise" or comparison
     if law == "euler" and turning:
         if "gain_theta_1_s" not in source:
-            why = ("orientation_comparison = true" if comparison
-                   else "orientation = \"optimise\"")
-            raise InputError(f"gain_theta_1_s: required field is missing (law = \"euler\" "
-                             f"with {why}: k_theta of theta_dot = -k_theta dH/dtheta, "
-                             "rad/s per (cost/rad))")
+            why = "orientation_comparison = true" if comparison else 'orientation = "optimise"'
+            raise InputError(
+                f'gain_theta_1_s: required field is missing (law = "euler" '
+                f"with {why}: k_theta of theta_dot = -k_theta dH/dtheta, "
+                "rad/s per (cost/rad))"
+            )
         return check.number(source["gain_theta_1_s"], "gain_theta_1_s", positive=True)
     if "gain_theta_1_s" in source:
         if law != "euler":
-            raise InputError("gain_theta_1_s: only used with law = \"euler\" (law = "
-                             "\"lloyd\" turns each sensor straight to its cell's best "
-                             "orientation)")
-        raise InputError("gain_theta_1_s: only used with orientation = \"optimise\" or "
-                         "orientation_comparison = true (orientation = \"fixed\" holds "
-                         "theta)")
+            raise InputError(
+                'gain_theta_1_s: only used with law = "euler" (law = '
+                '"lloyd" turns each sensor straight to its cell\'s best '
+                "orientation)"
+            )
+        raise InputError(
+            'gain_theta_1_s: only used with orientation = "optimise" or '
+            'orientation_comparison = true (orientation = "fixed" holds '
+            "theta)"
+        )
     return None
 
 
 def _agents(value: Any, region: ConvexRegion, sweep: tuple[int, ...] | None) -> AgentsConfig:
     source = check.mapping(value, "agents")
-    check.keys(source, "agents",
-               optional=("n", "seed", "start_box", "initial_positions"))
+    check.keys(source, "agents", optional=("n", "seed", "start_box", "initial_positions"))
     has_box, has_list = "start_box" in source, "initial_positions" in source
     if has_box == has_list:
-        raise InputError("agents.start_box: expected exactly one of 'start_box' (random "
-                         "starts) or 'initial_positions', got "
-                         + ("both" if has_box else "neither"))
+        raise InputError(
+            "agents.start_box: expected exactly one of 'start_box' (random "
+            "starts) or 'initial_positions', got " + ("both" if has_box else "neither")
+        )
     n = None
     if "n" in source:
         n = check.integer(source["n"], "agents.n", minimum=1)
@@ -377,15 +449,16 @@ def _agents(value: Any, region: ConvexRegion, sweep: tuple[int, ...] | None) -> 
             raise InputError("agents.n: not used with 'sweep' (the sweep gives N); remove one")
     if has_list:
         if sweep is not None:
-            raise InputError("agents.initial_positions: cannot go with 'sweep' (N varies); "
-                             "use 'start_box'")
+            raise InputError(
+                "agents.initial_positions: cannot go with 'sweep' (N varies); use 'start_box'"
+            )
         if "seed" in source:
             raise InputError("agents.seed: only used with 'start_box' (random starts)")
-        positions = check.positions(source["initial_positions"],
-                                    "agents.initial_positions", region)
+        positions = check.positions(source["initial_positions"], "agents.initial_positions", region)
         if n is not None and n != len(positions):
-            raise InputError(f"agents.n: expected {len(positions)} (the number of "
-                             f"initial_positions), got {n}")
+            raise InputError(
+                f"agents.n: expected {len(positions)} (the number of initial_positions), got {n}"
+            )
         positions.setflags(write=False)
         return AgentsConfig(len(positions), None, None, positions)
     if "seed" not in source:
@@ -395,15 +468,22 @@ def _agents(value: Any, region: ConvexRegion, sweep: tuple[int, ...] | None) -> 
         raise InputError("agents.n: required field is missing (or give 'sweep')")
     box = check.points(source["start_box"], "agents.start_box", min_length=2)
     if len(box) != 2:
-        raise InputError(f"agents.start_box: expected [[xmin, ymin], [xmax, ymax]], got "
-                         f"{len(box)} points")
+        raise InputError(
+            f"agents.start_box: expected [[xmin, ymin], [xmax, ymax]], got {len(box)} points"
+        )
     if not np.all(box[0] < box[1]):
-        raise InputError(f"agents.start_box: expected xmin < xmax and ymin < ymax, got "
-                         f"{box.tolist()}")
-    corners = np.array([[box[0, 0], box[0, 1]], [box[1, 0], box[0, 1]],
-                        [box[1, 0], box[1, 1]], [box[0, 0], box[1, 1]]])
+        raise InputError(
+            f"agents.start_box: expected xmin < xmax and ymin < ymax, got {box.tolist()}"
+        )
+    corners = np.array(
+        [
+            [box[0, 0], box[0, 1]],
+            [box[1, 0], box[0, 1]],
+            [box[1, 0], box[1, 1]],
+            [box[0, 0], box[1, 1]],
+        ]
+    )
     if not np.all(region.contains(corners, tol=0.0)):
-        raise InputError(f"agents.start_box: expected a box inside the region, got "
-                         f"{box.tolist()}")
+        raise InputError(f"agents.start_box: expected a box inside the region, got {box.tolist()}")
     box.setflags(write=False)
     return AgentsConfig(n, seed, box, None)

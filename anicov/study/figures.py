@@ -187,11 +187,22 @@ def physical_view(record: StudyRun, title: str | None = None) -> SpatialView:
     sensors = _final_sensors(record)
     cells, grid = _partition_at(record, final, sensors)
     kind = "isotropic" if record.label == "isotropic" else "anisotropic"
-    title = title or (f"Physical space: {kind} sensors ({_sensor_text(record)}), "
-                      f"N = {record.n}\nfinal {kind} Voronoi partition")
-    return SpatialView(record.problem.region.vertices, cells, grid, record.run.positions,
-                       _level_sets(record, final, sensors), None, title,
-                       f"x [{LENGTH}]", f"y [{LENGTH}]", density=_density_image(record))
+    title = title or (
+        f"Physical space: {kind} sensors ({_sensor_text(record)}), "
+        f"N = {record.n}\nfinal {kind} Voronoi partition"
+    )
+    return SpatialView(
+        record.problem.region.vertices,
+        cells,
+        grid,
+        record.run.positions,
+        _level_sets(record, final, sensors),
+        None,
+        title,
+        f"x [{LENGTH}]",
+        f"y [{LENGTH}]",
+        density=_density_image(record),
+    )
 
 
 def solution_view(record: StudyRun) -> SpatialView:
@@ -202,11 +213,19 @@ def solution_view(record: StudyRun) -> SpatialView:
     F = problem.sensor.F
     cells, _ = _partition_at(record, record.run.final_positions)
     z = record.run.positions @ F.T
-    return SpatialView(problem.region.vertices @ F.T, [c @ F.T for c in cells], None, z, [],
-                       None, f"Solution space z = F p ({_sensor_text(record)}), "
-                       f"N = {record.n}\nfinal ordinary Voronoi partition of F Q",
-                       "z₁ = (F p)₁ [dimensionless]", "z₂ = (F p)₂ [dimensionless]",
-                       density=_density_image(record, problem.sensor.F_inv))
+    return SpatialView(
+        problem.region.vertices @ F.T,
+        [c @ F.T for c in cells],
+        None,
+        z,
+        [],
+        None,
+        f"Solution space z = F p ({_sensor_text(record)}), "
+        f"N = {record.n}\nfinal ordinary Voronoi partition of F Q",
+        "z₁ = (F p)₁ [dimensionless]",
+        "z₂ = (F p)₂ [dimensionless]",
+        density=_density_image(record, problem.sensor.F_inv),
+    )
 
 
 def initial_view(record: StudyRun, box: np.ndarray | None) -> SpatialView:
@@ -214,11 +233,20 @@ def initial_view(record: StudyRun, box: np.ndarray | None) -> SpatialView:
     start = record.run.initial_positions
     cells, grid = _partition_at(record, start)
     seed = "" if record.seed is None else f", seed {record.seed}"
-    return SpatialView(record.problem.region.vertices, cells, grid, start[None], [], box,
-                       f"Initial condition: N = {record.n}{seed}\n"
-                       f"initial anisotropic partition ({_sensor_text(record)})",
-                       f"x [{LENGTH}]", f"y [{LENGTH}]", markers="initial",
-                       density=_density_image(record))
+    return SpatialView(
+        record.problem.region.vertices,
+        cells,
+        grid,
+        start[None],
+        [],
+        box,
+        f"Initial condition: N = {record.n}{seed}\n"
+        f"initial anisotropic partition ({_sensor_text(record)})",
+        f"x [{LENGTH}]",
+        f"y [{LENGTH}]",
+        markers="initial",
+        density=_density_image(record),
+    )
 
 
 def final_view(record: StudyRun) -> SpatialView:
@@ -226,11 +254,20 @@ def final_view(record: StudyRun) -> SpatialView:
     final = record.run.final_positions
     sensors = _final_sensors(record)
     cells, grid = _partition_at(record, final, sensors)
-    return SpatialView(record.problem.region.vertices, cells, grid, final[None],
-                       _level_sets(record, final, sensors), None,
-                       f"After {record.run.steps} {record.law.kind} steps: N = {record.n}\n"
-                       "final anisotropic partition", f"x [{LENGTH}]", f"y [{LENGTH}]",
-                       markers="final", density=_density_image(record))
+    return SpatialView(
+        record.problem.region.vertices,
+        cells,
+        grid,
+        final[None],
+        _level_sets(record, final, sensors),
+        None,
+        f"After {record.run.steps} {record.law.kind} steps: N = {record.n}\n"
+        "final anisotropic partition",
+        f"x [{LENGTH}]",
+        f"y [{LENGTH}]",
+        markers="final",
+        density=_density_image(record),
+    )
 
 
 def sweep_summary(result: StudyResult) -> SweepSummary:
@@ -239,18 +276,24 @@ def sweep_summary(result: StudyResult) -> SweepSummary:
     n = np.array([r.n for r in runs])
     reference = None
     problem = runs[0].problem
-    if (problem.exact and isinstance(problem.density, UniformDensity)
-            and all(r.run.method == "exact" for r in runs)):
+    if (
+        problem.exact
+        and isinstance(problem.density, UniformDensity)
+        and all(r.run.method == "exact" for r in runs)
+    ):
         # Fejes Toth: in F Q (area |det F| A) N points have cost >= N G (area / N)^2; the
         # map back to Q divides by |det F|, and phi = value scales it.
         area = problem.region.area
-        reference = (HEXAGON_MOMENT * problem.density.value * problem.sensor.det_F
-                     * area * area / n)
-    return SweepSummary(n, np.array([r.run.settling_step for r in runs]),
-                        np.array([r.run.final_cost for r in runs]),
-                        np.array([r.run.steps for r in runs]),
-                        np.array([r.run.converged for r in runs]), reference,
-                        f"{_sensor_text(runs[0])}, {runs[0].law.kind} law")
+        reference = HEXAGON_MOMENT * problem.density.value * problem.sensor.det_F * area * area / n
+    return SweepSummary(
+        n,
+        np.array([r.run.settling_step for r in runs]),
+        np.array([r.run.final_cost for r in runs]),
+        np.array([r.run.steps for r in runs]),
+        np.array([r.run.converged for r in runs]),
+        reference,
+        f"{_sensor_text(runs[0])}, {runs[0].law.kind} law",
+    )
 
 
 # ----------------------------------------------------------------------------- plots
@@ -268,34 +311,52 @@ def _draw_spatial(ax, view: SpatialView) -> list:
     handles = []
     if view.density is not None:
         outline = Polygon(view.region, closed=True, transform=ax.transData)
-        shade = ax.contourf(view.density.x, view.density.y, view.density.phi, levels=12,
-                            cmap="Greys", alpha=0.35, zorder=0)
+        shade = ax.contourf(
+            view.density.x,
+            view.density.y,
+            view.density.phi,
+            levels=12,
+            cmap="Greys",
+            alpha=0.35,
+            zorder=0,
+        )
         shade.set_clip_path(outline)
         handles.append(Patch(facecolor="0.6", alpha=0.35, label="density φ (darker = higher)"))
     if view.grid is not None:
         labels = view.grid.labels
         masked = np.ma.masked_less(labels, 0)
-        ax.imshow(masked, origin="lower", extent=view.grid.extent, interpolation="nearest",
-                  cmap=ListedColormap(colours), vmin=-0.5, vmax=n - 0.5, alpha=0.25)
+        ax.imshow(
+            masked,
+            origin="lower",
+            extent=view.grid.extent,
+            interpolation="nearest",
+            cmap=ListedColormap(colours),
+            vmin=-0.5,
+            vmax=n - 0.5,
+            alpha=0.25,
+        )
         x0, x1, y0, y1 = view.grid.extent
         ny, nx = labels.shape
         xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
         ys = y0 + (np.arange(ny) + 0.5) * (y1 - y0) / ny
         for i in np.unique(labels[labels >= 0]):
-            ax.contour(xs, ys, (labels == i).astype(float), levels=[0.5], colors="0.35",
-                       linewidths=0.8)
-        handles.append(Patch(facecolor="0.9", edgecolor="0.35",
-                             label="Voronoi cells (curved: label image)"))
+            ax.contour(
+                xs, ys, (labels == i).astype(float), levels=[0.5], colors="0.35", linewidths=0.8
+            )
+        handles.append(
+            Patch(facecolor="0.9", edgecolor="0.35", label="Voronoi cells (curved: label image)")
+        )
     if view.cells is not None:
         for i, cell in enumerate(view.cells):
             if len(cell):
-                ax.add_patch(Polygon(cell, closed=True, facecolor=colours[i], alpha=0.15,
-                                     edgecolor="none"))
-                ax.add_patch(Polygon(cell, closed=True, fill=False, edgecolor="0.35",
-                                     linewidth=0.8))
+                ax.add_patch(
+                    Polygon(cell, closed=True, facecolor=colours[i], alpha=0.15, edgecolor="none")
+                )
+                ax.add_patch(
+                    Polygon(cell, closed=True, fill=False, edgecolor="0.35", linewidth=0.8)
+                )
         handles.append(Patch(facecolor="0.9", edgecolor="0.35", label="Voronoi cells"))
-    ax.add_patch(Polygon(view.region, closed=True, fill=False, edgecolor="black",
-                         linewidth=1.6))
+    ax.add_patch(Polygon(view.region, closed=True, fill=False, edgecolor="black", linewidth=1.6))
     handles.append(Line2D([], [], color="black", linewidth=1.6, label="region boundary"))
     if view.box is not None:
         (x0, y0), (x1, y1) = view.box
@@ -303,23 +364,59 @@ def _draw_spatial(ax, view: SpatialView) -> list:
         handles.append(Line2D([], [], color="0.3", linestyle="--", label="start box"))
     for i, (centre, width, height, angle) in enumerate(view.ellipses):
         if view.sensor_axes:
-            ax.add_patch(Ellipse(centre, width, height, angle=angle, fill=False,
-                                 edgecolor=colours[i], linewidth=1.6, zorder=4))
-            along = 0.5 * max(width, height) * np.array([math.cos(math.radians(angle)),
-                                                        math.sin(math.radians(angle))])
+            ax.add_patch(
+                Ellipse(
+                    centre,
+                    width,
+                    height,
+                    angle=angle,
+                    fill=False,
+                    edgecolor=colours[i],
+                    linewidth=1.6,
+                    zorder=4,
+                )
+            )
+            along = (
+                0.5
+                * max(width, height)
+                * np.array([math.cos(math.radians(angle)), math.sin(math.radians(angle))])
+            )
             if height > width:  # the long axis is b, across a
                 along = 0.5 * height * np.array([-along[1], along[0]]) / np.hypot(*along)
-            ax.plot(*np.transpose([centre - along, centre + along]), "-", color="black",
-                    linewidth=0.9, zorder=4)
+            ax.plot(
+                *np.transpose([centre - along, centre + along]),
+                "-",
+                color="black",
+                linewidth=0.9,
+                zorder=4,
+            )
         else:
-            ax.add_patch(Ellipse(centre, width, height, angle=angle, fill=False,
-                                 edgecolor="0.25", linestyle=":", linewidth=1.0))
+            ax.add_patch(
+                Ellipse(
+                    centre,
+                    width,
+                    height,
+                    angle=angle,
+                    fill=False,
+                    edgecolor="0.25",
+                    linestyle=":",
+                    linewidth=1.0,
+                )
+            )
     if view.ellipses and view.sensor_axes:
-        handles.append(Line2D([], [], color="0.25", linewidth=1.6,
-                              label="sensor level set ‖q − p‖_L = r, long axis"))
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color="0.25",
+                linewidth=1.6,
+                label="sensor level set ‖q − p‖_L = r, long axis",
+            )
+        )
     elif view.ellipses:
-        handles.append(Line2D([], [], color="0.25", linestyle=":",
-                              label="sensor level set ‖q − p‖_L = r"))
+        handles.append(
+            Line2D([], [], color="0.25", linestyle=":", label="sensor level set ‖q − p‖_L = r")
+        )
     traj = view.trajectories
     marker_size = 7 if n <= 10 else 4.5
     if len(traj) > 1:
@@ -328,16 +425,46 @@ def _draw_spatial(ax, view: SpatialView) -> list:
         handles.append(Line2D([], [], color="0.3", linewidth=1.4, label="trajectory"))
     if view.markers in ("both", "initial"):
         for i in range(n):
-            ax.plot(*traj[0, i], "s", color=colours[i], markeredgecolor="black",
-                    markersize=marker_size, zorder=5)
-        handles.append(Line2D([], [], marker="s", linestyle="none", color="0.6",
-                              markeredgecolor="black", label="initial position"))
+            ax.plot(
+                *traj[0, i],
+                "s",
+                color=colours[i],
+                markeredgecolor="black",
+                markersize=marker_size,
+                zorder=5,
+            )
+        handles.append(
+            Line2D(
+                [],
+                [],
+                marker="s",
+                linestyle="none",
+                color="0.6",
+                markeredgecolor="black",
+                label="initial position",
+            )
+        )
     if view.markers in ("both", "final"):
         for i in range(n):
-            ax.plot(*traj[-1, i], "o", color=colours[i], markeredgecolor="black",
-                    markersize=marker_size, zorder=6)
-        handles.append(Line2D([], [], marker="o", linestyle="none", color="0.6",
-                              markeredgecolor="black", label="final position"))
+            ax.plot(
+                *traj[-1, i],
+                "o",
+                color=colours[i],
+                markeredgecolor="black",
+                markersize=marker_size,
+                zorder=6,
+            )
+        handles.append(
+            Line2D(
+                [],
+                [],
+                marker="o",
+                linestyle="none",
+                color="0.6",
+                markeredgecolor="black",
+                label="final position",
+            )
+        )
     lo, hi = view.region.min(axis=0), view.region.max(axis=0)
     pad = 0.04 * float(np.max(hi - lo))
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
@@ -363,8 +490,14 @@ def plot_spatial(view: SpatialView, path: Path) -> Path:
     fig = Figure(figsize=(width, min(width * aspect, 7.5) + 1.2))
     ax = fig.subplots()
     handles = _draw_spatial(ax, view)
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2,
-              fontsize=8, frameon=False)
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.12),
+        ncol=2,
+        fontsize=8,
+        frameon=False,
+    )
     return _save(fig, path)
 
 
@@ -376,16 +509,23 @@ def plot_initial_and_final(initial: SpatialView, final: SpatialView, path: Path)
     extra = _draw_spatial(axes[1], final)
     labels = {h.get_label() for h in handles}
     handles += [h for h in extra if h.get_label() not in labels]
-    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8, frameon=False,
-               bbox_to_anchor=(0.5, -0.02))
+    fig.legend(
+        handles=handles,
+        loc="lower center",
+        ncol=4,
+        fontsize=8,
+        frameon=False,
+        bbox_to_anchor=(0.5, -0.02),
+    )
     fig.subplots_adjust(bottom=0.16, wspace=0.25)
     return _save(fig, path)
 
 
 def _step_axis(ax, record: StudyRun, time_axis: bool = True) -> None:
     if record.law.kind == "euler":
-        ax.set_xlabel(f"step k (Euler, dt = {record.law.dt_s:g} s, gain k = "
-                      f"{record.law.gain:g} 1/s)")
+        ax.set_xlabel(
+            f"step k (Euler, dt = {record.law.dt_s:g} s, gain k = {record.law.gain:g} 1/s)"
+        )
         if not time_axis:
             return
         dt = record.law.dt_s
@@ -414,8 +554,11 @@ def plot_distances(record: StudyRun, path: Path) -> Path:
     ax.set_ylim(bottom=0.0)
     ax.set_ylabel(f"distance ‖p_i − p_j‖ [{LENGTH}]")
     _step_axis(ax, record)
-    ax.set_title(f"Pairwise distances, N = {run.n} ({_sensor_text(record)}): "
-                 f"minimum over the run {run.min_distance:.3g} > 0", fontsize=10)
+    ax.set_title(
+        f"Pairwise distances, N = {run.n} ({_sensor_text(record)}): "
+        f"minimum over the run {run.min_distance:.3g} > 0",
+        fontsize=10,
+    )
     ax.grid(True, linewidth=0.3, alpha=0.6)
     ax.legend(fontsize=8, ncol=2 if d.shape[1] > 3 else 1, loc="lower right")
     return _save(fig, path)
@@ -428,14 +571,27 @@ def plot_cost(record: StudyRun, path: Path) -> Path:
     fig = Figure(figsize=(7, 6))
     top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 2]})
     top.plot(steps, run.costs, color="tab:blue", linewidth=1.6, label="H(p(k))")
-    top.axhline(run.final_cost, color="0.4", linestyle="--", linewidth=0.9,
-                label=f"final H = {run.final_cost:.5g}")
+    top.axhline(
+        run.final_cost,
+        color="0.4",
+        linestyle="--",
+        linewidth=0.9,
+        label=f"final H = {run.final_cost:.5g}",
+    )
     settle = run.settling_step
-    top.axvline(settle, color="tab:orange", linestyle=":", linewidth=1.2,
-                label=f"settling step {settle} (within 10 % of final)")
+    top.axvline(
+        settle,
+        color="tab:orange",
+        linestyle=":",
+        linewidth=1.2,
+        label=f"settling step {settle} (within 10 % of final)",
+    )
     top.set_ylabel("cost H (eq. 10) [φ · length²]")
-    top.set_title(f"Coverage cost, N = {run.n} ({_sensor_text(record)}), "
-                  f"{'monotone' if run.monotone else 'NOT monotone'}", fontsize=10)
+    top.set_title(
+        f"Coverage cost, N = {run.n} ({_sensor_text(record)}), "
+        f"{'monotone' if run.monotone else 'NOT monotone'}",
+        fontsize=10,
+    )
     top.legend(fontsize=8)
     top.grid(True, linewidth=0.3, alpha=0.6)
     gap = run.costs - run.final_cost
@@ -445,9 +601,9 @@ def plot_cost(record: StudyRun, path: Path) -> Path:
     bottom.grid(True, which="both", linewidth=0.3, alpha=0.5)
     _step_axis(bottom, record, time_axis=False)
     if record.law.kind == "euler":
-        top.secondary_xaxis("top", functions=(lambda k: k * record.law.dt_s,
-                                              lambda t: t / record.law.dt_s)
-                            ).set_xlabel("time t [s]")
+        top.secondary_xaxis(
+            "top", functions=(lambda k: k * record.law.dt_s, lambda t: t / record.law.dt_s)
+        ).set_xlabel("time t [s]")
     fig.tight_layout()
     return _save(fig, path)
 
@@ -459,8 +615,14 @@ def plot_settling(summary: SweepSummary, path: Path) -> Path:
     ax.plot(summary.n, summary.settling_step, "o-", color="tab:blue", label="settling step")
     missed = ~summary.converged
     if np.any(missed):
-        ax.plot(summary.n[missed], summary.settling_step[missed], "x", color="tab:red",
-                markersize=10, label="did not converge within max_steps")
+        ax.plot(
+            summary.n[missed],
+            summary.settling_step[missed],
+            "x",
+            color="tab:red",
+            markersize=10,
+            label="did not converge within max_steps",
+        )
     ax.set_xlabel("number of agents N")
     ax.set_ylabel("settling step (H within 10 % of final) [steps]")
     ax.set_title(f"Number of agents vs settling time\n{summary.title}", fontsize=10)
@@ -479,8 +641,13 @@ def plot_final_cost(summary: SweepSummary, path: Path) -> Path:
     if summary.reference_cost is not None:
         dense = np.linspace(summary.n.min(), summary.n.max(), 200)
         scale = summary.reference_cost[0] * summary.n[0]
-        ax.plot(dense, scale / dense, "--", color="0.4",
-                label="hexagonal lower bound (Fejes Tóth) ∝ 1/N")
+        ax.plot(
+            dense,
+            scale / dense,
+            "--",
+            color="0.4",
+            label="hexagonal lower bound (Fejes Tóth) ∝ 1/N",
+        )
     ax.set_xlabel("number of agents N")
     ax.set_ylabel("final cost H (eq. 10) [φ · length²]")
     ax.set_title(f"Number of agents vs final cost\n{summary.title}", fontsize=10)
@@ -517,8 +684,11 @@ def _bound_text(record: StudyRun) -> str:
     return f" ± {bound:.2g}" if bound > 0 else ""
 
 
-_RUN_STYLE = {"fixed": ("tab:blue", "-"), "common": ("tab:green", "--"),
-              "optimised": ("tab:red", "-")}
+_RUN_STYLE = {
+    "fixed": ("tab:blue", "-"),
+    "common": ("tab:green", "--"),
+    "optimised": ("tab:red", "-"),
+}
 
 
 def _pi_ticks(ax, values: np.ndarray) -> None:
@@ -545,9 +715,15 @@ def plot_orientation_cost(result: StudyResult, path: Path) -> Path:
     for record in runs:
         colour, style = _RUN_STYLE[record.label]
         steps = np.arange(record.run.steps + 1)
-        top.plot(steps, record.run.costs, style, color=colour, linewidth=1.7,
-                 label=f"{_run_name(record)}: final H = {record.run.final_cost:.5g}"
-                 f"{_bound_text(record)}")
+        top.plot(
+            steps,
+            record.run.costs,
+            style,
+            color=colour,
+            linewidth=1.7,
+            label=f"{_run_name(record)}: final H = {record.run.final_cost:.5g}"
+            f"{_bound_text(record)}",
+        )
     finals = np.array([r.run.final_cost for r in runs])
     highest = max(float(np.max(r.run.costs)) for r in runs)
     logarithmic = highest > 10 * float(finals.min())
@@ -566,16 +742,20 @@ def plot_orientation_cost(result: StudyResult, path: Path) -> Path:
     inset = top.inset_axes((0.38, 0.22, 0.58, 0.4) if logarithmic else (0.38, 0.08, 0.58, 0.36))
     for record in runs:
         colour, style = _RUN_STYLE[record.label]
-        inset.plot(np.arange(record.run.steps + 1), record.run.costs, style, color=colour,
-                   linewidth=1.5)
+        inset.plot(
+            np.arange(record.run.steps + 1), record.run.costs, style, color=colour, linewidth=1.5
+        )
     spread = max(float(finals.max() - finals.min()), 1e-3 * float(finals.max()))
     inset.set_ylim(finals.min() - 0.3 * spread, finals.max() + 0.5 * spread)
     inset.set_xlim(longest // 4, longest)
     inset.tick_params(labelsize=7)
     inset.set_title("zoom on the final costs (linear)", fontsize=7)
     inset.grid(True, linewidth=0.3, alpha=0.5)
-    top.set_title(f"Coverage cost, N = {optimised.n}, {optimised.law.kind} law: orientation "
-                  "fixed vs optimised\nfrom the same start", fontsize=10)
+    top.set_title(
+        f"Coverage cost, N = {optimised.n}, {optimised.law.kind} law: orientation "
+        "fixed vs optimised\nfrom the same start",
+        fontsize=10,
+    )
     top.grid(True, which="both", linewidth=0.3, alpha=0.5)
     top.legend(fontsize=8)
     thetas = optimised.run.orientations
@@ -589,8 +769,9 @@ def plot_orientation_cost(result: StudyResult, path: Path) -> Path:
     bottom.legend(fontsize=7, ncol=min(optimised.n, 6), loc="best")
     _step_axis(bottom, optimised, time_axis=False)
     if optimised.law.kind == "euler":
-        bottom.set_xlabel(bottom.get_xlabel() + f", k_θ = {optimised.law.gain_theta_1_s:g} "
-                          "rad/s per (cost/rad)")
+        bottom.set_xlabel(
+            bottom.get_xlabel() + f", k_θ = {optimised.law.gain_theta_1_s:g} rad/s per (cost/rad)"
+        )
     fig.tight_layout()
     return _save(fig, path)
 
@@ -605,13 +786,21 @@ def plot_common_orientations(result: StudyResult, path: Path) -> Path:
     fig = Figure(figsize=(7, 4.3))
     ax = fig.subplots()
     ax.plot(theta, cost, "o-", color="tab:green", label="all agents fixed at one common θ")
-    ax.plot([best.common_theta], [best.run.final_cost], "*", color="tab:green",
-            markersize=16, markeredgecolor="black",
-            label=f"best common θ = {angle_text(best.common_theta)}: H = "
-            f"{best.run.final_cost:.5g}")
-    ax.axhline(optimised.run.final_cost, color="tab:red", linewidth=1.4,
-               label=f"orientations optimised: H = {optimised.run.final_cost:.5g}"
-               f"{_bound_text(optimised)}")
+    ax.plot(
+        [best.common_theta],
+        [best.run.final_cost],
+        "*",
+        color="tab:green",
+        markersize=16,
+        markeredgecolor="black",
+        label=f"best common θ = {angle_text(best.common_theta)}: H = {best.run.final_cost:.5g}",
+    )
+    ax.axhline(
+        optimised.run.final_cost,
+        color="tab:red",
+        linewidth=1.4,
+        label=f"orientations optimised: H = {optimised.run.final_cost:.5g}{_bound_text(optimised)}",
+    )
     ticks = np.arange(5) * (math.pi / 4)
     ax.set_xticks(ticks)
     ax.set_xticklabels([angle_text(float(t)) for t in ticks])
@@ -621,8 +810,11 @@ def plot_common_orientations(result: StudyResult, path: Path) -> Path:
     every = np.append(cost, optimised.run.final_cost)
     spread = float(every.max() - every.min()) or 0.1 * float(every.max())
     ax.set_ylim(every.min() - 0.15 * spread, every.max() + 0.35 * spread)
-    ax.set_title(f"Final cost vs common fixed orientation ({len(common)} values k π / "
-                 f"{len(common)}), N = {optimised.n}, {optimised.law.kind} law", fontsize=10)
+    ax.set_title(
+        f"Final cost vs common fixed orientation ({len(common)} values k π / "
+        f"{len(common)}), N = {optimised.n}, {optimised.law.kind} law",
+        fontsize=10,
+    )
     ax.grid(True, linewidth=0.3, alpha=0.6)
     ax.legend(fontsize=8, loc="upper right")
     return _save(fig, path)
@@ -634,12 +826,23 @@ def orientation_view(record: StudyRun) -> SpatialView:
     sensors = _final_sensors(record)
     cells, grid = _partition_at(record, final, sensors)
     method = "exact cells" if cells is not None else "curved cells"
-    title = (f"{_run_name(record)}\nfinal H = {record.run.final_cost:.5g}"
-             f"{_bound_text(record)} ({method})")
-    return SpatialView(record.problem.region.vertices, cells, grid, record.run.positions,
-                       _level_sets(record, final, sensors), None, title,
-                       f"x [{LENGTH}]", f"y [{LENGTH}]", density=_density_image(record),
-                       sensor_axes=True)
+    title = (
+        f"{_run_name(record)}\nfinal H = {record.run.final_cost:.5g}"
+        f"{_bound_text(record)} ({method})"
+    )
+    return SpatialView(
+        record.problem.region.vertices,
+        cells,
+        grid,
+        record.run.positions,
+        _level_sets(record, final, sensors),
+        None,
+        title,
+        f"x [{LENGTH}]",
+        f"y [{LENGTH}]",
+        density=_density_image(record),
+        sensor_axes=True,
+    )
 
 
 def plot_orientation_partitions(result: StudyResult, path: Path) -> Path:
@@ -656,10 +859,19 @@ def plot_orientation_partitions(result: StudyResult, path: Path) -> Path:
             if h.get_label() not in labels:
                 labels.add(h.get_label())
                 handles.append(h)
-    fig.suptitle(f"Final partitions from the same start, N = {views[0].trajectories.shape[1]}"
-                 f" ({result.config.law} law)", fontsize=11)
-    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8, frameon=False,
-               bbox_to_anchor=(0.5, -0.03))
+    fig.suptitle(
+        f"Final partitions from the same start, N = {views[0].trajectories.shape[1]}"
+        f" ({result.config.law} law)",
+        fontsize=11,
+    )
+    fig.legend(
+        handles=handles,
+        loc="lower center",
+        ncol=4,
+        fontsize=8,
+        frameon=False,
+        bbox_to_anchor=(0.5, -0.03),
+    )
     fig.tight_layout(rect=(0, 0.06, 1, 1))
     return _save(fig, path)
 
@@ -679,16 +891,19 @@ def write_figures(result: StudyResult, out_dir: Path) -> list[Path]:
         summary = sweep_summary(result)
         runs = sorted(result.anisotropic, key=lambda r: r.n)
         example = runs[len(runs) // 2]
-        written.append(plot_initial_and_final(initial_view(example, config.agents.start_box),
-                                              final_view(example),
-                                              out_dir / "fig9_initial_condition.png"))
+        written.append(
+            plot_initial_and_final(
+                initial_view(example, config.agents.start_box),
+                final_view(example),
+                out_dir / "fig9_initial_condition.png",
+            )
+        )
         written.append(plot_settling(summary, out_dir / "fig10_settling.png"))
         written.append(plot_final_cost(summary, out_dir / "fig11_final_cost.png"))
         return written
     if config.orientation_comparison:
         written.append(plot_orientation_cost(result, out_dir / "orientation_cost.png"))
-        written.append(plot_orientation_partitions(result,
-                                                   out_dir / "orientation_partitions.png"))
+        written.append(plot_orientation_partitions(result, out_dir / "orientation_partitions.png"))
         if result.best_common is not None:
             written.append(plot_common_orientations(result, out_dir / "orientation_common.png"))
     main = result.main
@@ -696,8 +911,9 @@ def write_figures(result: StudyResult, out_dir: Path) -> list[Path]:
         written.append(plot_spatial(solution_view(main), out_dir / "fig6a_solution_space.png"))
     written.append(plot_spatial(physical_view(main), out_dir / "fig6b_physical_space.png"))
     if result.isotropic:
-        written.append(plot_spatial(physical_view(result.isotropic[0]),
-                                    out_dir / "fig6c_isotropic.png"))
+        written.append(
+            plot_spatial(physical_view(result.isotropic[0]), out_dir / "fig6c_isotropic.png")
+        )
     written.append(plot_distances(main, out_dir / "fig7_pairwise_distances.png"))
     written.append(plot_cost(main, out_dir / "fig8_cost.png"))
     return written

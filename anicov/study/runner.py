@@ -112,8 +112,13 @@ def _silent(description: str, total: int) -> Iterator[Callable[[int, float], Non
 
 def problem_of(config: StudyConfig) -> Problem:
     """The simulation problem a study describes."""
-    return Problem(config.region, config.density, sensor=config.sensor,
-                   sensors=config.sensors, resolution=config.resolution)
+    return Problem(
+        config.region,
+        config.density,
+        sensor=config.sensor,
+        sensors=config.sensors,
+        resolution=config.resolution,
+    )
 
 
 def law_of(config: StudyConfig, orientation: str | None = None) -> Law:
@@ -152,30 +157,46 @@ def run_study(config: StudyConfig, progress: Progress = _silent) -> StudyResult:
         start, seed = initial_positions(config, n)
         if config.orientation_comparison:
             jobs.append(("fixed", n, seed, problem, law_of(config, "fixed"), start, None))
-            jobs.append(("optimised", n, seed, problem, law_of(config, "optimise"), start,
-                         None))
+            jobs.append(("optimised", n, seed, problem, law_of(config, "optimise"), start, None))
             if config.common_orientations is not None:
                 for theta in evenly_spaced_orientations(config.common_orientations):
-                    jobs.append(("common", n, seed, problem.with_orientation(float(theta)),
-                                 law_of(config, "fixed"), start, float(theta)))
+                    jobs.append(
+                        (
+                            "common",
+                            n,
+                            seed,
+                            problem.with_orientation(float(theta)),
+                            law_of(config, "fixed"),
+                            start,
+                            float(theta),
+                        )
+                    )
         else:
             jobs.append(("anisotropic", n, seed, problem, law_of(config), start, None))
         if config.isotropic_comparison:
-            jobs.append(("isotropic", n, seed, problem.isotropic(), law_of(config, "fixed"),
-                         start, None))
+            jobs.append(
+                ("isotropic", n, seed, problem.isotropic(), law_of(config, "fixed"), start, None)
+            )
     for index, (label, n, seed, run_problem, law, start, theta) in enumerate(jobs, 1):
         fixed = runs[0] if runs and runs[0].label == "fixed" else None
-        if theta is not None and fixed is not None and _same_axis(theta,
-                                                                  config.sensor.theta):
-            runs.append(StudyRun(label, seed, fixed.problem, fixed.law, fixed.run,
-                                 fixed.elapsed_s, theta))
+        if theta is not None and fixed is not None and _same_axis(theta, config.sensor.theta):
+            runs.append(
+                StudyRun(label, seed, fixed.problem, fixed.law, fixed.run, fixed.elapsed_s, theta)
+            )
             continue
         what = label if theta is None else f"common θ={theta:.3f}"
         description = f"[{index}/{len(jobs)}] {what} N={n}"
         with progress(description, config.max_steps) as callback:
             t0 = time.perf_counter()
-            run = simulate(run_problem, start, law, config.tolerance, config.max_steps,
-                           on_step=callback, tolerance_theta_rad=config.tolerance_theta_rad)
+            run = simulate(
+                run_problem,
+                start,
+                law,
+                config.tolerance,
+                config.max_steps,
+                on_step=callback,
+                tolerance_theta_rad=config.tolerance_theta_rad,
+            )
             elapsed = time.perf_counter() - t0
         runs.append(StudyRun(label, seed, run_problem, law, run, elapsed, theta))
     return StudyResult(config, tuple(runs), time.perf_counter() - started)
@@ -189,20 +210,30 @@ def run_document(record: StudyRun) -> dict:
     """The results.json entry of one run."""
     run = record.run
     entry = {
-        "label": record.label, "n": run.n, "seed": record.seed, "law": record.law.kind,
-        "gain": record.law.gain, "dt_s": record.law.dt_s,
-        "orientation": record.law.orientation, "gain_theta_1_s": record.law.gain_theta_1_s,
+        "label": record.label,
+        "n": run.n,
+        "seed": record.seed,
+        "law": record.law.kind,
+        "gain": record.law.gain,
+        "dt_s": record.law.dt_s,
+        "orientation": record.law.orientation,
+        "gain_theta_1_s": record.law.gain_theta_1_s,
         "common_theta": record.common_theta,
         "method": run.method,
-        "steps": run.steps, "converged": run.converged,
-        "initial_cost": float(run.costs[0]), "final_cost": run.final_cost,
+        "steps": run.steps,
+        "converged": run.converged,
+        "initial_cost": float(run.costs[0]),
+        "final_cost": run.final_cost,
         "settling_step": run.settling_step,
         "min_distance": _finite(run.min_distance),
         "final_centroid_gap": run.centroid_gap,
         "cost_monotone": run.monotone,
         "final_cost_error_bound": run.final_cost_bound,
-        "final_cell_cost_error_max": (0.0 if run.final.cost_error is None
-                                      else float(np.max(run.final.cost_error, initial=0.0))),
+        "final_cell_cost_error_max": (
+            0.0
+            if run.final.cost_error is None
+            else float(np.max(run.final.cost_error, initial=0.0))
+        ),
         "elapsed_s": round(record.elapsed_s, 4),
         "initial_positions": run.initial_positions.tolist(),
         "final_positions": run.final_positions.tolist(),
@@ -232,16 +263,20 @@ def comparison_document(result: StudyResult) -> dict | None:
         return None
 
     def summary(record: StudyRun) -> dict:
-        return {"final_cost": record.run.final_cost,
-                "final_cost_error_bound": record.run.final_cost_bound,
-                "final_orientations": record.run.final_orientations.tolist()}
+        return {
+            "final_cost": record.run.final_cost,
+            "final_cost_error_bound": record.run.final_cost_bound,
+            "final_orientations": record.run.final_orientations.tolist(),
+        }
 
     candidates = {"fixed": fixed[0], "optimised": optimised[0]}
     out: dict = {"fixed": summary(fixed[0]), "optimised": summary(optimised[0])}
     best_common = result.best_common
     if best_common is not None:
-        out["common"] = [{"theta": r.common_theta, "final_cost": r.run.final_cost}
-                         for r in result.labelled("common")]
+        out["common"] = [
+            {"theta": r.common_theta, "final_cost": r.run.final_cost}
+            for r in result.labelled("common")
+        ]
         out["best_common"] = {"theta": best_common.common_theta, **summary(best_common)}
         candidates["best_common"] = best_common
     best = min(candidates, key=lambda k: candidates[k].run.final_cost)
@@ -249,7 +284,9 @@ def comparison_document(result: StudyResult) -> dict | None:
     out["best"] = best
     out["best_is_certain"] = all(
         top.final_cost + top.final_cost_bound < r.run.final_cost - r.run.final_cost_bound
-        for k, r in candidates.items() if k != best and r.run is not top)
+        for k, r in candidates.items()
+        if k != best and r.run is not top
+    )
     return out
 
 

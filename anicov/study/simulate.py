@@ -124,13 +124,13 @@ class Problem:
         """Every agent's sensor at the start, length ``n``."""
         if self.sensors is not None:
             if len(self.sensors) != n:
-                raise ValueError(f"sensors: expected one per agent ({n}), "
-                                 f"got {len(self.sensors)}")
+                raise ValueError(f"sensors: expected one per agent ({n}), got {len(self.sensors)}")
             return self.sensors
         return (self.sensor,) * n
 
-    def evaluate(self, positions: np.ndarray, sensors: tuple[Sensor, ...] | None = None,
-                 second: bool = False) -> Snapshot:
+    def evaluate(
+        self, positions: np.ndarray, sensors: tuple[Sensor, ...] | None = None, second: bool = False
+    ) -> Snapshot:
         """Moments of the anisotropic Voronoi partition of ``positions`` (n, 2).
 
         Parameters
@@ -158,8 +158,9 @@ class Problem:
         else:
             if not (self.resolution and self.resolution > 0):
                 raise ValueError("resolution: expected a number > 0 for unequal sensors")
-            cells = general_partition(list(sensors), self.region, positions, self.density,
-                                      self.resolution)
+            cells = general_partition(
+                list(sensors), self.region, positions, self.density, self.resolution
+            )
             mass, centroids, cost = cells.mass, cells.centroids, cells.cost
             moments, cost_error = cells.second, cells.cost_error
             method = "quadtree"
@@ -168,9 +169,14 @@ class Problem:
             centroids = np.where(empty[:, None], positions, centroids)
             if moments is not None:
                 moments = np.where(empty[:, None, None], 0.0, moments)
-        return Snapshot(np.asarray(mass), np.asarray(centroids), np.asarray(cost),
-                        None if moments is None else np.asarray(moments),
-                        None if cost_error is None else np.asarray(cost_error), method)
+        return Snapshot(
+            np.asarray(mass),
+            np.asarray(centroids),
+            np.asarray(cost),
+            None if moments is None else np.asarray(moments),
+            None if cost_error is None else np.asarray(cost_error),
+            method,
+        )
 
     def isotropic(self) -> Problem:
         """The same problem with circular sensors ``a = b = c = 1`` (paper Fig. 6c)."""
@@ -178,16 +184,26 @@ class Problem:
 
     def with_orientation(self, theta_rad: float) -> Problem:
         """Every agent with the shared sensor turned to ``theta_rad`` (fixed, exact)."""
-        if self.sensor is None or (self.sensors is not None
-                                   and any(s != self.sensor for s in self.sensors)):
+        if self.sensor is None or (
+            self.sensors is not None and any(s != self.sensor for s in self.sensors)
+        ):
             raise ValueError("problem: a common orientation needs one shared sensor")
         s = self.sensor
-        return Problem(self.region, self.density, sensor=Sensor(s.a, s.b, s.c, theta_rad),
-                       resolution=self.resolution)
+        return Problem(
+            self.region,
+            self.density,
+            sensor=Sensor(s.a, s.b, s.c, theta_rad),
+            resolution=self.resolution,
+        )
 
 
-def second_about(second: np.ndarray, mass: np.ndarray, centroids: np.ndarray,
-                 positions: np.ndarray, new_positions: np.ndarray) -> np.ndarray:
+def second_about(
+    second: np.ndarray,
+    mass: np.ndarray,
+    centroids: np.ndarray,
+    positions: np.ndarray,
+    new_positions: np.ndarray,
+) -> np.ndarray:
     """Second moments (n, 2, 2) of the same cells about ``new_positions`` (n, 2).
 
     ``M_u = int (q - u)(q - u)^T phi = M_p - m (d_c d_u^T + d_u d_c^T) + m d_u d_u^T`` with
@@ -197,8 +213,11 @@ def second_about(second: np.ndarray, mass: np.ndarray, centroids: np.ndarray,
     d_c = centroids - positions
     d_u = new_positions - positions
     cross = np.einsum("ni,nj->nij", d_c, d_u)
-    return (second - mass[:, None, None] * (cross + np.swapaxes(cross, 1, 2))
-            + mass[:, None, None] * np.einsum("ni,nj->nij", d_u, d_u))
+    return (
+        second
+        - mass[:, None, None] * (cross + np.swapaxes(cross, 1, 2))
+        + mass[:, None, None] * np.einsum("ni,nj->nij", d_u, d_u)
+    )
 
 
 @dataclass(frozen=True)
@@ -228,14 +247,16 @@ class Law:
 
     def __post_init__(self) -> None:
         if self.orientation not in ORIENTATIONS:
-            raise ValueError(f"law: expected orientation 'fixed' or 'optimise', got "
-                             f"{self.orientation!r}")
+            raise ValueError(
+                f"law: expected orientation 'fixed' or 'optimise', got {self.orientation!r}"
+            )
         turning = self.kind == "euler" and self.orientation == "optimise"
         if turning and not (self.gain_theta_1_s and self.gain_theta_1_s > 0):
             raise ValueError("law: euler with orientation 'optimise' needs gain_theta_1_s > 0")
         if not turning and self.gain_theta_1_s is not None:
-            raise ValueError("law: gain_theta_1_s is only used by euler with orientation "
-                             "'optimise'")
+            raise ValueError(
+                "law: gain_theta_1_s is only used by euler with orientation 'optimise'"
+            )
         if self.kind == "lloyd":
             return
         if self.kind != "euler":
@@ -259,20 +280,27 @@ class Law:
             return centroids.copy()
         return positions - self.dt_s * self.gain * (positions - centroids)
 
-    def turn(self, sensors: tuple[Sensor, ...], positions: np.ndarray,
-             moved: np.ndarray, snapshot: Snapshot) -> np.ndarray:
+    def turn(
+        self,
+        sensors: tuple[Sensor, ...],
+        positions: np.ndarray,
+        moved: np.ndarray,
+        snapshot: Snapshot,
+    ) -> np.ndarray:
         """Next orientations (n,), radians (the current ones when fixed)."""
         thetas = np.array([s.theta for s in sensors])
         if not self.optimises:
             return thetas
         if self.kind == "lloyd":
-            about = second_about(snapshot.second, snapshot.mass, snapshot.centroids,
-                                 positions, moved)
-            return np.array([optimal_orientation(s, m) for s, m in zip(sensors, about,
-                                                                       strict=True)])
-        gradient = np.array([orientation_gradient(s, m) for s, m in zip(sensors,
-                                                                        snapshot.second,
-                                                                        strict=True)])
+            about = second_about(
+                snapshot.second, snapshot.mass, snapshot.centroids, positions, moved
+            )
+            return np.array(
+                [optimal_orientation(s, m) for s, m in zip(sensors, about, strict=True)]
+            )
+        gradient = np.array(
+            [orientation_gradient(s, m) for s, m in zip(sensors, snapshot.second, strict=True)]
+        )
         return thetas - self.dt_s * self.gain_theta_1_s * gradient
 
 
@@ -402,9 +430,15 @@ def default_tolerance_theta(tolerance: float, region: ConvexRegion) -> float:
     return tolerance / region.diameter
 
 
-def simulate(problem: Problem, initial_positions, law: Law, tolerance: float,
-             max_steps: int, on_step: Callable[[int, float], None] | None = None,
-             tolerance_theta_rad: float | None = None) -> Run:
+def simulate(
+    problem: Problem,
+    initial_positions,
+    law: Law,
+    tolerance: float,
+    max_steps: int,
+    on_step: Callable[[int, float], None] | None = None,
+    tolerance_theta_rad: float | None = None,
+) -> Run:
     """Run the coverage law from ``initial_positions`` (n, 2) until it settles.
 
     Parameters
@@ -425,13 +459,14 @@ def simulate(problem: Problem, initial_positions, law: Law, tolerance: float,
     if tolerance_theta_rad is None:
         tolerance_theta_rad = default_tolerance_theta(tolerance, problem.region)
     if not (tolerance_theta_rad > 0):
-        raise ValueError(f"tolerance_theta_rad: expected a number > 0, got "
-                         f"{tolerance_theta_rad!r}")
+        raise ValueError(f"tolerance_theta_rad: expected a number > 0, got {tolerance_theta_rad!r}")
     current = np.array(initial_positions, dtype=float).reshape(-1, 2)
     sensors = problem.initial_sensors(len(current))
     if law.optimises and not (problem.resolution and problem.resolution > 0):
-        raise ValueError("resolution: expected a number > 0 when orientations are optimised "
-                         "(their cells need the quadtree)")
+        raise ValueError(
+            "resolution: expected a number > 0 when orientations are optimised "
+            "(their cells need the quadtree)"
+        )
     history, turns, costs, bounds, methods = [current], [], [], [], []
     thetas = np.array([s.theta for s in sensors])
     turns.append(thetas)
@@ -448,8 +483,9 @@ def simulate(problem: Problem, initial_positions, law: Law, tolerance: float,
         turned = float(np.max(np.abs(new_thetas - thetas), initial=0.0))
         current, thetas = moved, new_thetas
         if law.optimises:
-            sensors = tuple(Sensor(s.a, s.b, s.c, float(t)) for s, t in zip(sensors, thetas,
-                                                                            strict=True))
+            sensors = tuple(
+                Sensor(s.a, s.b, s.c, float(t)) for s, t in zip(sensors, thetas, strict=True)
+            )
         history.append(current)
         turns.append(thetas)
         if on_step is not None:
@@ -463,9 +499,16 @@ def simulate(problem: Problem, initial_positions, law: Law, tolerance: float,
     if final.method not in methods:
         methods.append(final.method)
     exact = methods == ["exact"]
-    return Run(np.stack(history), np.array(costs), final, converged,
-               np.stack(turns) if law.optimises else None,
-               None if exact else np.array(bounds), sensors, tuple(methods))
+    return Run(
+        np.stack(history),
+        np.array(costs),
+        final,
+        converged,
+        np.stack(turns) if law.optimises else None,
+        None if exact else np.array(bounds),
+        sensors,
+        tuple(methods),
+    )
 
 
 def random_start(rng: np.random.Generator, box, n: int) -> np.ndarray:

@@ -34,8 +34,7 @@ class DropCounter:
         Monotonic clock, seconds (rate-limits the tracebacks of :meth:`guarded`).
     """
 
-    def __init__(self, logger: logging.Logger, clock: Callable[[], float] = time.monotonic
-                 ) -> None:
+    def __init__(self, logger: logging.Logger, clock: Callable[[], float] = time.monotonic) -> None:
         self._logger = logger
         self._clock = clock
         self._lock = threading.Lock()
@@ -80,8 +79,11 @@ class DropCounter:
                     self._next_traceback_s = now_s + HANDLER_ERROR_LOG_PERIOD_S
                     untold, self._untold = self._untold, 0
                 self._logger.exception(
-                    "%s in %s%s", HANDLER_ERROR_LOG, getattr(handler, "__qualname__", handler),
-                    f" ({untold} more since the last traceback)" if untold else "")
+                    "%s in %s%s",
+                    HANDLER_ERROR_LOG,
+                    getattr(handler, "__qualname__", handler),
+                    f" ({untold} more since the last traceback)" if untold else "",
+                )
 
         return safe
 

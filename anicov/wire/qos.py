@@ -18,6 +18,9 @@ never worth a retransmission; over the TCP links of today's sessions Zenoh still
 them reliably, see the docs). Commands are express at a higher priority than the rest,
 so a robot's command never waits behind its own status.
 
+Truth crosses no radio: it travels at INTERACTIVE_LOW, a priority no robot's link carries,
+which a router queues deeper (``anicov.wire.session.ROUTER_WIRED_QUEUE_BATCHES``).
+
 Liveliness tokens (``alive``, ``claim``) are declarations, not publications: Zenoh sends
 them reliably, at its control priority, and they have no options here.
 """
@@ -59,8 +62,11 @@ class KeyQos:
 
     def put(self) -> dict:
         """Keyword arguments of ``session.put`` (which takes no reliability)."""
-        return {"congestion_control": self.congestion_control, "priority": self.priority,
-                "express": self.express}
+        return {
+            "congestion_control": self.congestion_control,
+            "priority": self.priority,
+            "express": self.express,
+        }
 
 
 _DROP, _BLOCK = zenoh.CongestionControl.DROP, zenoh.CongestionControl.BLOCK
@@ -69,7 +75,7 @@ _RELIABLE, _BEST_EFFORT = zenoh.Reliability.RELIABLE, zenoh.Reliability.BEST_EFF
 
 #: The options of every published message kind (the ``kind`` of its payload).
 QOS: dict[str, KeyQos] = {
-    "truth": KeyQos(_DROP, _P.DATA, False, _RELIABLE),
+    "truth": KeyQos(_DROP, _P.INTERACTIVE_LOW, False, _RELIABLE),
     "poses": KeyQos(_DROP, _P.DATA, True, _BEST_EFFORT),
     "sensor": KeyQos(_DROP, _P.DATA_HIGH, False, _RELIABLE),
     "cmd": KeyQos(_DROP, _P.INTERACTIVE_HIGH, True, _RELIABLE),

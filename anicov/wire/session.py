@@ -3,7 +3,8 @@
 Every process takes the same flags (:func:`add_zenoh_arguments`) and builds its
 ``zenoh.Config`` with :func:`make_config`. Multicast scouting is always disabled: peers
 find each other only through explicit ``--connect`` / ``--listen`` endpoints (e.g.
-``tcp/127.0.0.1:7447``), so tests and runs on one machine never cross-talk.
+``tcp/127.0.0.1:7447``, or ``tls/127.0.0.1:7447`` with the mutual TLS of a secured run's
+``--config``), so tests and runs on one machine never cross-talk.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from pathlib import Path
 
 import zenoh
 
+from anicov.fields import PROSE, InputError
 from anicov.wire.keys import validate_swarm
 
 MODES = ("peer", "client", "router")
@@ -36,6 +38,24 @@ BATCH_SIZE_BYTES = 4096
 #: it nor put a command before a status: the router's poses toward a robot arrived seconds
 #: old, and a robot whose uplink was saturated lost its liveliness (bench/faults.md).
 TCP_SNDBUF_BYTES: int | None = 4096
+#: Batches a router queues per link at the priorities it forwards to the wired side only
+#: (:data:`ROUTER_WIRED_PRIORITIES`: commands to the world, statuses and world statuses
+#: to the launcher and the recorder; none of them goes to a robot), instead of Zenoh's 2.
+#: Thirty agents' commands reach the router at once each tick: with 2 batches, whenever
+#: the router's sending thread was not scheduled within Zenoh's 1 ms wait before a drop,
+#: the recorder lost commands the world got (bench/results/chaos.md). The priorities that
+#: do reach robots (poses, sensor states) keep 2, so a slow robot's queue stays short.
+ROUTER_WIRED_QUEUE_BATCHES = 16
+ROUTER_WIRED_PRIORITIES = ("interactive_high", "interactive_low", "data_low", "background")
+#: The certificate and key files of ``transport/link/tls`` (what each must hold), checked
+#: by :func:`make_config` so that a missing or wrong file is one line naming its field.
+TLS_FILES = {
+    "root_ca_certificate": "certificate",
+    "listen_certificate": "certificate",
+    "listen_private_key": "private key",
+    "connect_certificate": "certificate",
+    "connect_private_key": "private key",
+}
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
@@ -84,16 +104,22 @@ def make_config(
         Every session uses a link lease of :data:`LEASE_S` (keep-alives every quarter of
         it), so a peer that stops answering (a SIGSTOPped agent) loses its session, and
         with it its liveliness token, within about ``LEASE_S``; batches of at most
-        :data:`BATCH_SIZE_BYTES` and, unless the file sets ``transport/link/tcp/so_sndbuf``,
+        :data:`BATCH_SIZE_BYTES` and, unless the file sets ``so_sndbuf`` in
+        ``transport/link/tcp`` (``tcp/`` links) or ``transport/link/tls`` (``tls/``),
         TCP send buffers of :data:`TCP_SNDBUF_BYTES`, so a slow link neither starves the
-        lease nor hoards stale samples (``docs/wire.md#session``).
+        lease nor hoards stale samples (``docs/wire.md#session``); a router's queues of
+        :data:`ROUTER_WIRED_QUEUE_BATCHES` at :data:`ROUTER_WIRED_PRIORITIES`.
     config_file : path, optional
         A json5 Zenoh config loaded first.
 
     Raises
     ------
     ValueError
-        On an unknown mode, or a client with nowhere to connect to.
+        On an unknown mode, or a client with nowhere to connect to; an
+        :class:`~anicov.fields.InputError` naming the field for an endpoint whose protocol
+        the file's ``transport/link/protocols`` excludes, a TLS certificate or key file
+        (:data:`TLS_FILES`) that is missing or holds no PEM block of its kind, or mutual
+        TLS without the files it needs.
     """
     if mode not in MODES:
         raise ValueError(f"mode: expected one of {list(MODES)}, got {mode!r}")
@@ -112,11 +138,74 @@ def make_config(
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("transport/link/tx/lease", str(int(LEASE_S * 1000)))
     config.insert_json5("transport/link/tx/batch_size", str(BATCH_SIZE_BYTES))
-    if TCP_SNDBUF_BYTES and json.loads(config.get_json("transport/link/tcp/so_sndbuf")) is None:
-        config.insert_json5("transport/link/tcp/so_sndbuf", str(TCP_SNDBUF_BYTES))
+    queues = _get(config, "transport/link/tx/queue/size")
+    if mode == "router" and queues == _DEFAULT_QUEUE_SIZES:  # unless the file sets them
+        config.insert_json5(
+            "transport/link/tx/queue/size",
+            json.dumps(
+                {**queues, **dict.fromkeys(ROUTER_WIRED_PRIORITIES, ROUTER_WIRED_QUEUE_BATCHES)}
+            ),
+        )
+    for link in ("tcp", "tls"):
+        if TCP_SNDBUF_BYTES and _get(config, f"transport/link/{link}/so_sndbuf") is None:
+            config.insert_json5(f"transport/link/{link}/so_sndbuf", str(TCP_SNDBUF_BYTES))
     if mode == "client" and not connect and not config_file:
         raise ValueError("connect: a client needs at least one --connect endpoint")
+    try:
+        _check_links(config, mode)
+    except InputError as exc:
+        raise InputError(
+            f"{exc} (config file {config_file})" if config_file else str(exc), exc.kind
+        ) from None
     return config
+
+
+def _get(config: zenoh.Config, key: str):
+    return json.loads(config.get_json(key))
+
+
+_DEFAULT_QUEUE_SIZES = _get(zenoh.Config(), "transport/link/tx/queue/size")
+
+
+def _check_links(config: zenoh.Config, mode: str) -> None:
+    """The endpoints fit ``transport/link/protocols``; the TLS files are there and PEM."""
+    protocols = _get(config, "transport/link/protocols")
+    endpoints = {}
+    for flow in ("connect", "listen"):
+        listed = _get(config, f"{flow}/endpoints")
+        default = isinstance(listed, dict)  # Zenoh's per-mode defaults (a peer listens)
+        endpoints[flow] = [str(e) for e in ((listed.get(mode) if default else listed) or [])]
+        for endpoint in endpoints[flow] if protocols else ():
+            if endpoint.partition("/")[0] not in protocols:
+                hint = f" (Zenoh's default for a {mode}; use --mode client)" if default else ""
+                raise InputError(
+                    f"{flow}: expected {' or '.join(f'{p}/' for p in protocols)} "
+                    f"endpoints (transport.link.protocols is {protocols}), got "
+                    f"{endpoint!r}{hint}"
+                )
+    tls = _get(config, "transport/link/tls")
+    for field, what in TLS_FILES.items():
+        if tls.get(field) is not None:
+            PROSE.pem_file(tls[field], f"transport.link.tls.{field}", what)
+    mutual = bool(tls.get("enable_mtls"))
+    needed = {
+        "listen": (
+            "listen_certificate",
+            "listen_private_key",
+            *(("root_ca_certificate",) if mutual else ()),
+        ),
+        "connect": ("connect_certificate", "connect_private_key") if mutual else (),
+    }
+    for flow, fields in needed.items():
+        if any(e.startswith("tls/") for e in endpoints[flow]):
+            for field in fields:
+                if tls.get(field) is None:
+                    why = "mutual TLS (enable_mtls)" if mutual or flow == "connect" else "TLS"
+                    raise InputError(
+                        f"transport.link.tls.{field}: required for {why} on "
+                        f"{flow} endpoints tls/..., missing",
+                        kind="missing_field",
+                    )
 
 
 def router_config(listen: Sequence[str]) -> zenoh.Config:

@@ -2,8 +2,9 @@
 
 Its three subscribers (``anicov/{swarm}/poses/*/*``, ``cmd/*`` and ``status/*``) are
 callbacks, on purpose: each only stamps the sample's arrival (``time.monotonic()``, first
-thing) and stores it, which a ring drained later could not do. From that capture, over a
-window of arrival time:
+thing) and stores it, which a ring drained later could not do. A liveliness subscriber
+of ``alive/*`` notes every agent token that vanishes (:attr:`Capture.tokens_lost`: an
+agent lost before the run's stop). From that capture, over a window of arrival time:
 
 - per robot (:class:`AgentSeen`): its commands, their rate and frame-to-command latencies
   (``t_cmd - t_frame``: when the command arrived, when the pose tile carrying that robot
@@ -37,15 +38,21 @@ class Capture:
     poses: list = field(default_factory=list)
     cmds: list = field(default_factory=list)
     status: list = field(default_factory=list)
+    #: ``(receive time, robot)`` of every liveliness token that vanished (a lost agent).
+    tokens_lost: list = field(default_factory=list)
     first_pose_s: float | None = None
 
     def subscribe(self, session, swarm: str) -> list:
-        """Declare the three subscribers on ``session``; returns them."""
+        """Declare the three subscribers and a liveliness one on ``session``; return them.
+
+        The liveliness subscriber notes every agent token that vanishes.
+        """
         from zenoh.handlers import Callback
 
         def store(into: list):
             def callback(sample) -> None:
                 into.append((time.monotonic(), str(sample.key_expr), sample.payload.to_bytes()))
+
             return Callback(callback, indirect=False)
 
         def on_pose(sample) -> None:
@@ -54,9 +61,20 @@ class Capture:
                 self.first_pose_s = now
             self.poses.append((now, str(sample.key_expr), sample.payload.to_bytes()))
 
+        def on_alive(sample) -> None:
+            import zenoh
+
+            if sample.kind == zenoh.SampleKind.DELETE:
+                robot = str(sample.key_expr).rsplit("/", 1)[-1]
+                self.tokens_lost.append((time.monotonic(), int(robot)))
+
         return [
-            session.declare_subscriber(f"anicov/{swarm}/poses/*/*",
-                                       Callback(on_pose, indirect=False)),
+            session.liveliness().declare_subscriber(
+                f"anicov/{swarm}/alive/*", Callback(on_alive, indirect=False)
+            ),
+            session.declare_subscriber(
+                f"anicov/{swarm}/poses/*/*", Callback(on_pose, indirect=False)
+            ),
             session.declare_subscriber(f"anicov/{swarm}/cmd/*", store(self.cmds)),
             session.declare_subscriber(f"anicov/{swarm}/status/*", store(self.status)),
         ]
@@ -89,22 +107,30 @@ class AgentSeen:
 
 @dataclass(frozen=True)
 class TrackerStream:
-    """The tracker's frames as received: per second, simulated seconds per wall second,
-    and how many tiles carried them."""
+    """The tracker's frames as received.
+
+    Per second (``frames_per_s``), simulated seconds per wall second (``sim_per_wall``),
+    and how many tiles carried them (``tiles``).
+    """
 
     frames_per_s: float
     sim_per_wall: float
     tiles: int
 
     def healthy(self, frame_rate_hz: float) -> bool:
-        """Whether the pose pipeline kept up: the camera rate and the world's clock within
-        5 %."""
+        """Whether the pose pipeline kept up.
+
+        The camera rate and the world's clock within 5 %.
+        """
         return self.frames_per_s >= 0.95 * frame_rate_hz and self.sim_per_wall >= 0.95
 
 
 def frame_times(poses: list) -> dict[tuple[float, int], float]:
-    """From the pose samples: ``(stamp, robot) ->`` when its first tile of that frame
-    arrived."""
+    """From the pose samples, when each robot's first tile of each frame arrived.
+
+    Returns ``(stamp, robot) ->`` when its first tile of that frame arrived
+    (``time.monotonic()`` s, as captured).
+    """
     seen: dict[tuple[float, int], float] = {}
     for t, _key, payload in poses:
         body = msgpack.unpackb(payload)
@@ -133,16 +159,19 @@ def agent_figures(capture: Capture, start_s: float, end_s: float) -> dict[int, A
     for t, _key, payload in capture.status:
         if start_s <= t < end_s:
             body = msgpack.unpackb(payload)
-            statuses[body["robot"]].append((t, body.get("rx_messages", {}),
-                                            body.get("rx_bytes", {})))
+            statuses[body["robot"]].append(
+                (t, body.get("rx_messages", {}), body.get("rx_bytes", {}))
+            )
     for robot, history in statuses.items():
         entry = out[robot]
         (t0, m0, b0), (t1, m1, b1) = history[0], history[-1]
         dt = t1 - t0
         for name, first, last in (("rx_msgs_per_s", m0, m1), ("rx_bytes_per_s", b0, b1)):
             for suffix, channels in RX_FIGURES.items():
-                delta = sum(last.get(c, 0) - first.get(c, 0)
-                            for c in (channels or first.keys() | last.keys()))
+                delta = sum(
+                    last.get(c, 0) - first.get(c, 0)
+                    for c in (channels or first.keys() | last.keys())
+                )
                 setattr(entry, name + suffix, delta / dt if dt > 0 else math.nan)
     for entry in out.values():
         entry.rate_hz = entry.commands / (end_s - start_s)
@@ -153,13 +182,16 @@ def tracker_figures(capture: Capture, start_s: float, end_s: float) -> TrackerSt
     """Frames per second received, and simulated seconds per wall second, in the window."""
     window = capture.poses_within(start_s, end_s)
     by_stamp: dict[float, float] = {}
-    for t, stamp in sorted({(t, msgpack.unpackb(p)["stamp_s"]) for t, _, p in window},
-                           key=lambda x: (x[1], x[0])):
+    for t, stamp in sorted(
+        {(t, msgpack.unpackb(p)["stamp_s"]) for t, _, p in window}, key=lambda x: (x[1], x[0])
+    ):
         by_stamp.setdefault(stamp, t)  # a frame's first tile to arrive
     if len(by_stamp) < 2:
         return TrackerStream(math.nan, math.nan, 0)
     pairs = sorted(by_stamp.items())
     (s0, t0), (s1, t1) = pairs[0], pairs[-1]
-    return TrackerStream(len(pairs) / (end_s - start_s),
-                         (s1 - s0) / (t1 - t0) if t1 > t0 else math.nan,
-                         len({key for _, key, _ in window}))
+    return TrackerStream(
+        len(pairs) / (end_s - start_s),
+        (s1 - s0) / (t1 - t0) if t1 > t0 else math.nan,
+        len({key for _, key, _ in window}),
+    )

@@ -21,9 +21,11 @@ from .scenario import RunSettings, scenario_of
 
 @dataclass(frozen=True)
 class ModelRates:
-    """Inbound pose traffic per agent implied by a :class:`TileModel`, per second: the
-    samples (``*_msgs``) and payload bytes (``*_bytes``) delivered, every frame of each
-    tile listened to (what the agent takes of them: :func:`~bench.swarm.report.demand`)."""
+    """Inbound pose traffic per agent implied by a :class:`TileModel`, per second.
+
+    The samples (``*_msgs``) and payload bytes (``*_bytes``) delivered, every frame of each
+    tile listened to (what the agent takes of them: :func:`~bench.swarm.report.demand`).
+    """
 
     scoped_msgs: float
     scoped_msgs_max: float
@@ -34,9 +36,11 @@ class ModelRates:
 
 @dataclass(frozen=True)
 class TileModel:
-    """The tiles the asked agents need at ``n`` robots, of ``tiles`` in all: per agent
-    asked, how many (``scoped_tiles``) and their payload bytes per camera frame
-    (``scoped_bytes_per_frame``); ``all_bytes_per_frame``: every tile's."""
+    """The tiles the asked agents need at ``n`` robots, of ``tiles`` in all.
+
+    Per agent asked, how many (``scoped_tiles``) and their payload bytes per camera frame
+    (``scoped_bytes_per_frame``); ``all_bytes_per_frame``: every tile's.
+    """
 
     n: int
     tiles: int
@@ -49,14 +53,18 @@ class TileModel:
     def rates(self) -> ModelRates:
         """The traffic per agent at :attr:`frames_per_s` (median and max over agents)."""
         fps = self.frames_per_s
-        return ModelRates(fps * float(np.median(self.scoped_tiles)),
-                          fps * max(self.scoped_tiles),
-                          fps * float(np.median(self.scoped_bytes_per_frame)),
-                          fps * self.tiles, fps * self.all_bytes_per_frame)
+        return ModelRates(
+            fps * float(np.median(self.scoped_tiles)),
+            fps * max(self.scoped_tiles),
+            fps * float(np.median(self.scoped_bytes_per_frame)),
+            fps * self.tiles,
+            fps * self.all_bytes_per_frame,
+        )
 
 
-def scoping_model(scenario, frames: int = 3, lloyd_steps: int = 30, max_agents: int = 60,
-                  seed: int = 0) -> TileModel:
+def scoping_model(
+    scenario, frames: int = 3, lloyd_steps: int = 30, max_agents: int = 60, seed: int = 0
+) -> TileModel:
     """Which tiles the agents of ``scenario`` ask for (see the module docstring).
 
     The robots are first moved by ``lloyd_steps`` centralized Lloyd steps from their start
@@ -83,24 +91,53 @@ def scoping_model(scenario, frames: int = 3, lloyd_steps: int = 30, max_agents: 
 
     def frame(tile, seq):
         mine = np.flatnonzero(np.all(owner == tile, axis=1))
-        return PoseFrame(stamp_s=seq / scenario.camera.frame_rate_hz, seq=seq, tile=tile,
-                         ids=mine.tolist(), x_m=xy[mine, 0].tolist(),
-                         y_m=xy[mine, 1].tolist(), theta_rad=[0.0] * len(mine))
+        return PoseFrame(
+            stamp_s=seq / scenario.camera.frame_rate_hz,
+            seq=seq,
+            tile=tile,
+            ids=mine.tolist(),
+            x_m=xy[mine, 0].tolist(),
+            y_m=xy[mine, 1].tolist(),
+            theta_rad=[0.0] * len(mine),
+        )
 
     size = {tile: len(frame(tile, 0).encode()) for tile in grid.all_tiles()}
     counts, sizes = [], []
-    robots = range(scenario.n) if scenario.n <= max_agents else sorted(
-        np.random.default_rng(seed).choice(scenario.n, max_agents, replace=False).tolist())
+    robots = (
+        range(scenario.n)
+        if scenario.n <= max_agents
+        else sorted(
+            np.random.default_rng(seed).choice(scenario.n, max_agents, replace=False).tolist()
+        )
+    )
     for robot in robots:
         config = parse_agent_config(process_configs.agent_config(scenario, robot, "model"))
-        book = PoseBook(robot, config.region, grid, config.region_tolerance_m,
-                        config.max_frame_lag, config.pose_timeout_s, DropCounter(logger), logger)
+        book = PoseBook(
+            robot,
+            config.region,
+            grid,
+            config.region_tolerance_m,
+            config.max_frame_lag,
+            config.pose_timeout_s,
+            DropCounter(logger),
+            logger,
+        )
         core = AgentCore(config, grid, logger)
         sensors = SensorBook(robot)
         for other, sensor in enumerate(scenario.sensors):
             book.set_alive(other, True)
-            sensors.add(SensorState(robot=other, seq=0, stamp_s=0.0, a=sensor.a, b=sensor.b,
-                                    c=sensor.c, theta_rad=sensor.theta, mount="world"))
+            sensors.add(
+                SensorState(
+                    robot=other,
+                    seq=0,
+                    stamp_s=0.0,
+                    a=sensor.a,
+                    b=sensor.b,
+                    c=sensor.c,
+                    theta_rad=sensor.theta,
+                    mount="world",
+                )
+            )
         for seq in range(frames):
             for tile in grid.all_tiles():
                 book.add(tile, frame(tile, seq), 0.0)
@@ -108,8 +145,15 @@ def scoping_model(scenario, frames: int = 3, lloyd_steps: int = 30, max_agents: 
         tiles = grid.all_tiles() if decision.tiles is None else sorted(decision.tiles)
         counts.append(len(tiles))
         sizes.append(sum(size[tile] for tile in tiles))
-    return TileModel(scenario.n, len(size), len(counts), counts, sizes, sum(size.values()),
-                     scenario.camera.frame_rate_hz)
+    return TileModel(
+        scenario.n,
+        len(size),
+        len(counts),
+        counts,
+        sizes,
+        sum(size.values()),
+        scenario.camera.frame_rate_hz,
+    )
 
 
 def model_of(n: int, settings: RunSettings) -> TileModel:

@@ -31,8 +31,10 @@ class ProcStat:
 
 @dataclass(frozen=True)
 class CpuSample:
-    """A process's CPU seconds so far (all threads, and by thread group) at ``t``
-    (``time.monotonic()``)."""
+    """A process's CPU seconds so far at ``t`` (``time.monotonic()``).
+
+    All threads (``cpu_s``), and by thread group (``threads``).
+    """
 
     cpu_s: float
     threads: dict[str, float]
@@ -49,12 +51,16 @@ class CpuUse:
 
 @dataclass(frozen=True)
 class Memory:
-    """RSS, peak RSS, anonymous RSS and PSS, MB (NaN where ``/proc`` did not say)."""
+    """RSS, peak RSS, anonymous RSS and PSS, MB, and the thread count.
+
+    NaN where ``/proc`` did not say; a thread count of 0: unknown.
+    """
 
     rss_mb: float = math.nan
     peak_rss_mb: float = math.nan
     anon_mb: float = math.nan
     pss_mb: float = math.nan
+    threads: int = 0
 
 
 def parse_proc_stat(text: str) -> ProcStat:
@@ -63,7 +69,7 @@ def parse_proc_stat(text: str) -> ProcStat:
     The command name (field 2) is in parentheses and may hold spaces or parentheses, so
     the fields are counted from the last ``)``.
     """
-    rest = text[text.rindex(")") + 2:].split()
+    rest = text[text.rindex(")") + 2 :].split()
     # rest[0] is field 3 (state): utime is field 14, stime 15, num_threads 20.
     return ProcStat((int(rest[11]) + int(rest[12])) / CLOCK_TICKS_PER_S, int(rest[17]))
 
@@ -103,8 +109,12 @@ def classify(argv: list[str], folder: str) -> str | None:
         return None
     if "--child-run" in argv:
         return "launcher"
-    for module, name in (("sim_world", "world"), ("tracker", "tracker"),
-                         ("deploy.recorder", "recorder"), ("viewer", "view")):
+    for module, name in (
+        ("sim_world", "world"),
+        ("tracker", "tracker"),
+        ("deploy.recorder", "recorder"),
+        ("viewer", "view"),
+    ):
         if "-m" in argv and module in argv:
             return name
     if "agents" in argv and "--id" in argv:
@@ -113,8 +123,10 @@ def classify(argv: list[str], folder: str) -> str | None:
 
 
 def thread_group(comm: str, pid_comm: str) -> str:
-    """Coarse thread class of an agent: ``main`` (control ticks: taking and decoding the
-    poses, deciding, publishing) or the Zenoh pool name (transport, filling the rings).
+    """Coarse thread class of an agent: ``main`` or the Zenoh pool name.
+
+    ``main``: control ticks (taking and decoding the poses, deciding, publishing); the Zenoh
+    pool name: transport, filling the rings.
 
     Zenoh names its runtime threads ``app-0``, ``rx-1``, ``net-0``... (digits stripped).
     """
@@ -162,7 +174,7 @@ def cpu_snapshot(pids: dict[str, int], proc: Path = PROC) -> dict[str, CpuSample
 
 
 def memory_snapshot(pids: dict[str, int], proc: Path = PROC) -> dict[str, Memory]:
-    """Per process: RSS, peak RSS, anonymous RSS and PSS, MB."""
+    """Per process: RSS, peak RSS, anonymous RSS and PSS, MB, and its thread count."""
     snap = {}
     for name, pid in pids.items():
         here = proc / str(pid)
@@ -174,13 +186,21 @@ def memory_snapshot(pids: dict[str, int], proc: Path = PROC) -> dict[str, Memory
             pss = parse_smaps_rollup((here / "smaps_rollup").read_text())
         except OSError:
             pss = math.nan
-        snap[name] = Memory(status.get("VmRSS", math.nan), status.get("VmHWM", math.nan),
-                            status.get("RssAnon", math.nan), pss)
+        try:
+            threads = parse_proc_stat((here / "stat").read_text()).threads
+        except OSError:
+            threads = 0
+        snap[name] = Memory(
+            status.get("VmRSS", math.nan),
+            status.get("VmHWM", math.nan),
+            status.get("RssAnon", math.nan),
+            pss,
+            threads,
+        )
     return snap
 
 
-def cpu_percent(before: dict[str, CpuSample], after: dict[str, CpuSample]
-                ) -> dict[str, CpuUse]:
+def cpu_percent(before: dict[str, CpuSample], after: dict[str, CpuSample]) -> dict[str, CpuUse]:
     """CPU % of one core per process, and per thread group, between two snapshots."""
     out = {}
     for name, first in before.items():
@@ -188,9 +208,10 @@ def cpu_percent(before: dict[str, CpuSample], after: dict[str, CpuSample]
         if last is None:
             continue
         dt = last.t - first.t
-        out[name] = CpuUse(100 * (last.cpu_s - first.cpu_s) / dt,
-                           {g: 100 * (last.threads.get(g, 0.0) - c) / dt
-                            for g, c in first.threads.items()})
+        out[name] = CpuUse(
+            100 * (last.cpu_s - first.cpu_s) / dt,
+            {g: 100 * (last.threads.get(g, 0.0) - c) / dt for g, c in first.threads.items()},
+        )
     return out
 
 
@@ -204,10 +225,13 @@ def busy_pct(before: tuple[float, float, float], after: tuple[float, float, floa
     return 100 * (after[1] - before[1]) / (after[0] - before[0])
 
 
-def wait_for_quiet(max_busy_pct: float, timeout_s: float, sample_s: float = 3.0,
-                   proc: Path = PROC) -> float:
-    """Wait until the machine's CPU use (all processes) over ``sample_s`` is below
-    ``max_busy_pct`` (% of one core), at most ``timeout_s``; returns the last sample."""
+def wait_for_quiet(
+    max_busy_pct: float, timeout_s: float, sample_s: float = 3.0, proc: Path = PROC
+) -> float:
+    """Wait until the machine's CPU use is below ``max_busy_pct``; return the last sample.
+
+    CPU use of all processes over ``sample_s``, % of one core; wait at most ``timeout_s``.
+    """
     deadline = time.monotonic() + timeout_s
     while True:
         first = machine_cpu(proc)

@@ -112,8 +112,9 @@ class NodeReplay:
     ``node`` (the :class:`~agents.node.AgentNode`).
     """
 
-    def __init__(self, config, robots: int, sensors: Sequence | None, start_s: float,
-                 timed: bool = True) -> None:
+    def __init__(
+        self, config, robots: int, sensors: Sequence | None, start_s: float, timed: bool = True
+    ) -> None:
         from agents.node import AgentNode
         from anicov.wire import (
             PoseFrame,
@@ -132,8 +133,10 @@ class NodeReplay:
                 self.puts.append((str(key), payload))  # no one here subscribes to it
 
         swarm, depth = config.swarm, config.pose_queue_frames
-        every_tile, tiles = pose_wildcard(swarm), len(
-            TileGrid.from_region(config.region, config.tile_size_m).all_tiles())
+        every_tile, tiles = (
+            pose_wildcard(swarm),
+            len(TileGrid.from_region(config.region, config.tile_size_m).all_tiles()),
+        )
 
         def ring_capacity(key: str) -> int | None:  # agents.node.AgentNode._scope's rings
             if key == every_tile:
@@ -144,10 +147,19 @@ class NodeReplay:
         for robot in range(robots):
             self.session.set_alive(alive_key(swarm, robot), True)
         for robot, sensor in enumerate(sensors or ()):
-            state = SensorState(robot=robot, seq=0, stamp_s=0.0, a=sensor.a, b=sensor.b,
-                                c=sensor.c, theta_rad=sensor.theta, mount="world")
-            self.session.answer(sensor_robot_wildcard(swarm, robot),
-                                sensor_key(swarm, 0, 0, robot), state.encode())
+            state = SensorState(
+                robot=robot,
+                seq=0,
+                stamp_s=0.0,
+                a=sensor.a,
+                b=sensor.b,
+                c=sensor.c,
+                theta_rad=sensor.theta,
+                mount="world",
+            )
+            self.session.answer(
+                sensor_robot_wildcard(swarm, robot), sensor_key(swarm, 0, 0, robot), state.encode()
+            )
         self.status_key = status_key(swarm, config.robot)
         self.now_s = start_s
         logger = logging.getLogger("bench.replay")
@@ -174,8 +186,11 @@ class NodeReplay:
         node.drops.decode = timed_decode
 
     def _time(self, owner, name: str, part: str) -> None:
-        """Count the thread CPU time of ``owner.name(...)`` as ``part``: the node's own
-        method, wrapped on this instance (an AttributeError if the node has no such step)."""
+        """Count the thread CPU time of ``owner.name(...)`` as ``part``.
+
+        The node's own method, wrapped on this instance (an AttributeError if the node has
+        no such step).
+        """
         inner = getattr(owner, name)
 
         def timed(*args, **kwargs):
@@ -188,8 +203,10 @@ class NodeReplay:
         setattr(owner, name, timed)
 
     def run(self, poses: list, around_tick: Callable | None = None) -> ReplayCost:
-        """Deliver ``poses`` ``(arrival s, key, payload)`` in order, ticking on schedule;
-        ``around_tick(tick, now_s)``, if given, makes each tick call."""
+        """Deliver ``poses`` ``(arrival s, key, payload)`` in order, ticking on schedule.
+
+        ``around_tick(tick, now_s)``, if given, makes each tick call.
+        """
         node, session = self.node, self.session
         period_s = node.control_period_s
         next_tick_s = poses[0][0]
@@ -215,32 +232,44 @@ class NodeReplay:
         rest_s = spent["tick"] - spent["take"] - spent["decide"] - spent["publish"]
         per_sample, per_tick = 1e6 / max(taken, 1), 1e3 / max(ticks, 1)
         return ReplayCost(
-            delivered_per_s=delivered / duration_s, taken_per_s=taken / duration_s,
+            delivered_per_s=delivered / duration_s,
+            taken_per_s=taken / duration_s,
             superseded_per_s=received.get("poses_superseded", 0) / duration_s,
-            ticks_per_s=ticks / duration_s, statuses_per_s=statuses / duration_s,
-            decode_us=per_sample * spent["decode"], book_us=per_sample * book_s,
-            decide_ms=per_tick * spent["decide"], publish_ms=per_tick * spent["publish"],
+            ticks_per_s=ticks / duration_s,
+            statuses_per_s=statuses / duration_s,
+            decode_us=per_sample * spent["decode"],
+            book_us=per_sample * book_s,
+            decide_ms=per_tick * spent["decide"],
+            publish_ms=per_tick * spent["publish"],
             other_ms=per_tick * rest_s,
-            cpu_pct=ReplayCpu(100 * spent["take"] / duration_s,
-                              100 * (spent["tick"] - spent["take"]) / duration_s))
+            cpu_pct=ReplayCpu(
+                100 * spent["take"] / duration_s, 100 * (spent["tick"] - spent["take"]) / duration_s
+            ),
+        )
 
 
-def replay_agent(config_path: Path, poses: list, robots: int,
-                 sensors: Sequence | None = None) -> ReplayCost:
-    """The agent of ``config_path`` (its launcher-written config) replayed on ``poses``
-    (``(arrival time s, key, payload)`` in arrival order: the capture of every tile), with
-    ``robots`` alive and, for general cells, ``sensors`` (robot -> its
-    :class:`~anicov.geometry.Sensor`) known on request; see the module docstring."""
+def replay_agent(
+    config_path: Path, poses: list, robots: int, sensors: Sequence | None = None
+) -> ReplayCost:
+    """The agent of ``config_path`` (its launcher-written config) replayed on ``poses``.
+
+    ``poses``: ``(arrival time s, key, payload)`` in arrival order, the capture of every
+    tile. Replayed with ``robots`` alive and, for general cells, ``sensors`` (robot -> its
+    :class:`~anicov.geometry.Sensor`) known on request; see the module docstring.
+    """
     from agents.config import load_agent_config
 
     config = load_agent_config(config_path)
     return NodeReplay(config, robots, sensors if config.general else None, poses[0][0]).run(poses)
 
 
-def profile_agent(config_path: Path, poses: list, robots: int,
-                  sensors: Sequence | None = None) -> list[ProfileRow]:
-    """:func:`replay_agent` under cProfile (on during the ticks): the
-    :data:`PROFILE_ROWS` functions of largest own time."""
+def profile_agent(
+    config_path: Path, poses: list, robots: int, sensors: Sequence | None = None
+) -> list[ProfileRow]:
+    """:func:`replay_agent` under cProfile (on during the ticks).
+
+    Returns the :data:`PROFILE_ROWS` functions of largest own time.
+    """
     from agents.config import load_agent_config
 
     config = load_agent_config(config_path)
@@ -253,10 +282,13 @@ def profile_agent(config_path: Path, poses: list, robots: int,
         finally:
             profiler.disable()
 
-    NodeReplay(config, robots, sensors if config.general else None, poses[0][0],
-            timed=False).run(poses, profiled)
+    NodeReplay(config, robots, sensors if config.general else None, poses[0][0], timed=False).run(
+        poses, profiled
+    )
     stats = pstats.Stats(profiler)
     total = sum(row[2] for row in stats.stats.values()) or 1.0
     rows = sorted(stats.stats.items(), key=lambda kv: -kv[1][2])[:PROFILE_ROWS]
-    return [ProfileRow(f"{Path(file).name}:{line}({name})", 100 * row[2] / total, row[1])
-            for (file, line, name), row in rows]
+    return [
+        ProfileRow(f"{Path(file).name}:{line}({name})", 100 * row[2] / total, row[1])
+        for (file, line, name), row in rows
+    ]

@@ -50,6 +50,18 @@ class Spread:
 
     @classmethod
     def of(cls, values) -> Spread:
+        """The spread of ``values``, those that are None or NaN left out.
+
+        Parameters
+        ----------
+        values : iterable of float or None
+            One value per agent.
+
+        Returns
+        -------
+        Spread
+            Median, minimum and maximum of the rest; all NaN if none is left.
+        """
         data = [v for v in values if v is not None and not math.isnan(v)]
         if not data:
             return cls(math.nan, math.nan, math.nan)
@@ -67,8 +79,25 @@ class Latency:
 
     @classmethod
     def of(cls, values_ms: list[float]) -> Latency:
-        return cls(percentile(values_ms, 50), percentile(values_ms, 99),
-                   max(values_ms, default=math.nan), len(values_ms))
+        """The latency figures of ``values_ms``.
+
+        Parameters
+        ----------
+        values_ms : list of float
+            Frame-to-command latencies, milliseconds, one per command.
+
+        Returns
+        -------
+        Latency
+            Their 50th and 99th percentiles and maximum (NaN if there are none), and how
+            many there are.
+        """
+        return cls(
+            percentile(values_ms, 50),
+            percentile(values_ms, 99),
+            max(values_ms, default=math.nan),
+            len(values_ms),
+        )
 
 
 @dataclass(frozen=True)
@@ -102,6 +131,9 @@ class AgentResult:
     rx_bytes_per_s: float
     rx_bytes_per_s_poses: float
     rx_bytes_per_s_taken: float
+    threads: int = 0  # at the window's end (0: unknown)
+    tokens_lost: int = 0  # times its liveliness token vanished before the window's end
+    what_if: bool = False  # in the half of --what-if-zenoh-runtime
 
 
 @dataclass
@@ -124,12 +156,22 @@ class Group:
         """``members`` and all their commands' latencies (NaN figures if none)."""
         groups = sorted({g for a in members for g in a.threads_pct})
         return cls(
-            len(members), Spread.of(a.rate_hz for a in members), Latency.of(latencies_ms),
-            *(Spread.of(getattr(a, name) for a in members)
-              for name in ("cpu_pct", "rss_mb", "pss_mb", "rx_msgs_per_s",
-                           "rx_msgs_per_s_taken", "rx_bytes_per_s")),
-            {g: float(np.median([a.threads_pct.get(g, 0.0) for a in members]))
-             for g in groups})
+            len(members),
+            Spread.of(a.rate_hz for a in members),
+            Latency.of(latencies_ms),
+            *(
+                Spread.of(getattr(a, name) for a in members)
+                for name in (
+                    "cpu_pct",
+                    "rss_mb",
+                    "pss_mb",
+                    "rx_msgs_per_s",
+                    "rx_msgs_per_s_taken",
+                    "rx_bytes_per_s",
+                )
+            ),
+            {g: float(np.median([a.threads_pct.get(g, 0.0) for a in members])) for g in groups},
+        )
 
 
 @dataclass
@@ -156,17 +198,19 @@ class RunResult:
     unmatched_commands: int
     healthy: bool
     model: TileModel
-    groups: dict[str, Group]  # "scoped", "listen_all"
+    groups: dict[str, Group]  # "scoped", "listen_all" (+ "runtime_what_if", "runtime_as_is")
     others: dict[str, ProcessFigures]
     replay: ReplayCost | None
     per_agent: list[AgentResult]
 
     @property
     def scoped(self) -> Group:
+        """The group of the scoped agents (those not listening to every tile)."""
         return self.groups["scoped"]
 
     @property
     def listen_all(self) -> Group:
+        """The group of the agents that listen to every tile."""
         return self.groups["listen_all"]
 
 
@@ -180,8 +224,12 @@ class FailedRun:
 
 @dataclass(frozen=True)
 class DemandAtN:
-    """The estimate at one size: pose samples delivered and taken per agent per second, CPU
-    % of one core per agent and for all N agents."""
+    """The estimate at one size: pose rates and CPU use of the agents.
+
+    Pose samples delivered (``delivered_per_s``) and taken (``taken_per_s``) per agent per
+    second; CPU % of one core per agent (``agent_pct``) and for all N agents
+    (``agents_pct``).
+    """
 
     delivered_per_s: float
     taken_per_s: float
@@ -204,6 +252,12 @@ class Demand:
 
 @dataclass(frozen=True)
 class Target:
+    """One target of the benchmark, judged.
+
+    ``target``: what is aimed at, in words; ``met``: whether the runs met it; ``detail``:
+    the figures (or the missing run) it was judged on.
+    """
+
     target: str
     met: bool
     detail: str
@@ -226,14 +280,28 @@ class Report:
     demand: Demand | None = None
 
     def to_dict(self) -> dict:
-        return {"benchmark": "swarm", "command": self.command, "date_utc": self.date_utc,
-                "git": self.git, "machine": self.machine,
-                "settings": asdict(self.settings) | {"sensor": self.sensor, "time_scale": 1.0,
-                                                     "noise": False},
-                "wall_s": self.wall_s, "runs": [asdict(run) for run in self.runs],
-                "models": [asdict(model) for model in self.models],
-                "targets": [asdict(target) for target in self.targets],
-                "demand": None if self.demand is None else asdict(self.demand)}
+        """The results JSON of this invocation.
+
+        Returns
+        -------
+        dict
+            The fields as plain data (dataclasses as dicts), ``"benchmark": "swarm"``, and
+            the settings with the sensor, ``time_scale`` 1.0 and ``noise`` False added.
+        """
+        return {
+            "benchmark": "swarm",
+            "command": self.command,
+            "date_utc": self.date_utc,
+            "git": self.git,
+            "machine": self.machine,
+            "settings": asdict(self.settings)
+            | {"sensor": self.sensor, "time_scale": 1.0, "noise": False},
+            "wall_s": self.wall_s,
+            "runs": [asdict(run) for run in self.runs],
+            "models": [asdict(model) for model in self.models],
+            "targets": [asdict(target) for target in self.targets],
+            "demand": None if self.demand is None else asdict(self.demand),
+        }
 
 
 def measured(runs: list[RunResult | FailedRun]) -> dict[int, RunResult]:
@@ -245,27 +313,37 @@ def measured(runs: list[RunResult | FailedRun]) -> dict[int, RunResult]:
 
 
 def traffic_target(by_n: dict[int, RunResult], models: dict[int, TileModel]) -> Target:
-    """Scoped inbound traffic flat in N: judged on the model from
-    :data:`TRAFFIC_REFERENCE_N` on."""
+    """Scoped inbound traffic flat in N.
+
+    Judged on the model from :data:`TRAFFIC_REFERENCE_N` on.
+    """
     sizes = sorted(models)
     rates = {n: models[n].rates() for n in sizes}
     far = [n for n in sizes if n >= TRAFFIC_REFERENCE_N]
-    growth = max(rates[n].scoped_msgs for n in far) / rates[far[0]].scoped_msgs - 1 \
-        if len(far) > 1 else math.nan
+    growth = (
+        max(rates[n].scoped_msgs for n in far) / rates[far[0]].scoped_msgs - 1
+        if len(far) > 1
+        else math.nan
+    )
     every = rates[far[-1]].all_msgs / rates[far[0]].all_msgs if len(far) > 1 else math.nan
     seen = ", ".join(
         f"N={n}: {run.scoped.rx_msgs_per_s.median:.0f} (all tiles "
         f"{run.listen_all.rx_msgs_per_s.median:.0f}"
-        f"{'' if run.healthy else ', pipeline behind'})" for n, run in sorted(by_n.items()))
-    model = ", ".join(f"N={n}: {rates[n].scoped_msgs:.0f} (all tiles "
-                      f"{rates[n].all_msgs:.0f})" for n in sizes)
-    return Target("inbound traffic per agent does not grow with N (fixed density)",
-                  not math.isnan(growth) and growth <= TRAFFIC_GROWTH_TOLERANCE,
-                  f"model (each agent's own core at the converged configuration), median "
-                  f"msg/s: {model}; from N = {far[0] if far else '-'} to "
-                  f"{far[-1] if far else '-'} at most {100 * growth:+.0f} % scoped "
-                  f"(tolerance +{100 * TRAFFIC_GROWTH_TOLERANCE:.0f} %) while every tile "
-                  f"grows x{every:.1f}. Measured median rx msg/s: {seen}")
+        f"{'' if run.healthy else ', pipeline behind'})"
+        for n, run in sorted(by_n.items())
+    )
+    model = ", ".join(
+        f"N={n}: {rates[n].scoped_msgs:.0f} (all tiles {rates[n].all_msgs:.0f})" for n in sizes
+    )
+    return Target(
+        "inbound traffic per agent does not grow with N (fixed density)",
+        not math.isnan(growth) and growth <= TRAFFIC_GROWTH_TOLERANCE,
+        f"model (each agent's own core at the converged configuration), median "
+        f"msg/s: {model}; from N = {far[0] if far else '-'} to "
+        f"{far[-1] if far else '-'} at most {100 * growth:+.0f} % scoped "
+        f"(tolerance +{100 * TRAFFIC_GROWTH_TOLERANCE:.0f} %) while every tile "
+        f"grows x{every:.1f}. Measured median rx msg/s: {seen}",
+    )
 
 
 def targets(runs: list[RunResult | FailedRun], models: dict[int, TileModel]) -> list[Target]:
@@ -273,29 +351,40 @@ def targets(runs: list[RunResult | FailedRun], models: dict[int, TileModel]) -> 
     by_n = measured(runs)
     at = by_n.get(TARGET_N)
     if at is None:
-        return [Target(f"N = {TARGET_N} ran", False, f"no run at N = {TARGET_N}"),
-                traffic_target(by_n, models)]
+        return [
+            Target(f"N = {TARGET_N} ran", False, f"no run at N = {TARGET_N}"),
+            traffic_target(by_n, models),
+        ]
     scoped, every = at.scoped, at.per_agent
     slow = [a.robot for a in every if a.rate_hz < TARGET_RATE_HZ]
     rss = max(a.rss_mb for a in every)
     return [
-        Target(f"N = {TARGET_N}: every agent >= {TARGET_RATE_HZ:g} Hz", not slow,
-               f"min {min(a.rate_hz for a in every):.2f} Hz over all {len(every)} agents "
-               f"(scoped: median {scoped.rate_hz.median:.2f}, min {scoped.rate_hz.min:.2f}); "
-               f"{len(slow)} below"),
-        Target(f"N = {TARGET_N}: p99 latency <= {TARGET_P99_MS:g} ms",
-               scoped.latency_ms.p99 <= TARGET_P99_MS,
-               f"p99 {scoped.latency_ms.p99:.1f} ms (p50 {scoped.latency_ms.p50:.1f} ms, "
-               f"{scoped.latency_ms.commands} commands of the scoped agents)"),
-        Target(f"N = {TARGET_N}: RSS <= {TARGET_RSS_MB:g} MB per agent", rss <= TARGET_RSS_MB,
-               f"max {rss:.1f} MB, median {scoped.rss_mb.median:.1f} MB "
-               f"(PSS median {scoped.pss_mb.median:.1f} MB)"),
+        Target(
+            f"N = {TARGET_N}: every agent >= {TARGET_RATE_HZ:g} Hz",
+            not slow,
+            f"min {min(a.rate_hz for a in every):.2f} Hz over all {len(every)} agents "
+            f"(scoped: median {scoped.rate_hz.median:.2f}, min {scoped.rate_hz.min:.2f}); "
+            f"{len(slow)} below",
+        ),
+        Target(
+            f"N = {TARGET_N}: p99 latency <= {TARGET_P99_MS:g} ms",
+            scoped.latency_ms.p99 <= TARGET_P99_MS,
+            f"p99 {scoped.latency_ms.p99:.1f} ms (p50 {scoped.latency_ms.p50:.1f} ms, "
+            f"{scoped.latency_ms.commands} commands of the scoped agents)",
+        ),
+        Target(
+            f"N = {TARGET_N}: RSS <= {TARGET_RSS_MB:g} MB per agent",
+            rss <= TARGET_RSS_MB,
+            f"max {rss:.1f} MB, median {scoped.rss_mb.median:.1f} MB "
+            f"(PSS median {scoped.pss_mb.median:.1f} MB)",
+        ),
         traffic_target(by_n, models),
     ]
 
 
-def demand(runs: list[RunResult | FailedRun], models: dict[int, TileModel],
-           control_rate_hz: float) -> Demand | None:
+def demand(
+    runs: list[RunResult | FailedRun], models: dict[int, TileModel], control_rate_hz: float
+) -> Demand | None:
     """CPU the agents would need at full rate, from a reference run's costs and the model.
 
     The reference is the smallest healthy run with a replay (else the smallest run with
@@ -331,34 +420,60 @@ def demand(runs: list[RunResult | FailedRun], models: dict[int, TileModel],
         taken = delivered * min(1.0, control_rate_hz / model.frames_per_s)
         agent_pct = 100 * (taken * sample_s + delivered * rest_s + control_rate_hz * tick_s)
         per_n[n] = DemandAtN(delivered, taken, agent_pct, n * agent_pct)
-    return Demand(reference.n, reference.healthy, replay.robot, 1e6 * sample_s, 1e6 * rest_s,
-                  1e3 * tick_s, per_n)
+    return Demand(
+        reference.n,
+        reference.healthy,
+        replay.robot,
+        1e6 * sample_s,
+        1e6 * rest_s,
+        1e3 * tick_s,
+        per_n,
+    )
 
 
 # -- markdown ---------------------------------------------------------------------------------
 
 
 def _f(value: float | None, digits: int = 1) -> str:
-    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) \
+    return (
+        "-"
+        if value is None or (isinstance(value, float) and math.isnan(value))
         else f"{value:.{digits}f}"
+    )
 
 
 def _threads(threads_pct: dict[str, float]) -> str:
     """Thread groups by CPU, largest first, those of at least 0.05 %."""
-    return ", ".join(f"{k} {v:.1f}" for k, v in sorted(threads_pct.items(),
-                                                        key=lambda kv: -kv[1]) if v >= 0.05)
+    return ", ".join(
+        f"{k} {v:.1f}" for k, v in sorted(threads_pct.items(), key=lambda kv: -kv[1]) if v >= 0.05
+    )
 
 
 def _header(report: Report) -> list[str]:
     m, s = report.machine, report.settings
     v = m["versions"]
-    nice = (f"; what-if: the agents run at nice +{s.agent_nice} instead of the scenario "
-            "default") if s.agent_nice is not None else ""
+    nice = (
+        (f"; what-if: the agents run at nice +{s.agent_nice} instead of the scenario default")
+        if s.agent_nice is not None
+        else ""
+    )
     if s.router_drop_wait_us is not None:
-        nice += (f"; what-if: the router drops a sample for a congested subscriber after "
-                 f"{s.router_drop_wait_us} us (Zenoh default 1000 us)")
+        nice += (
+            f"; what-if: the router drops a sample for a congested subscriber after "
+            f"{s.router_drop_wait_us} us (Zenoh default 1000 us)"
+        )
+    if s.zenoh_runtime is not None:
+        half = {
+            "even": "the even-numbered agents",
+            "odd": "the odd-numbered agents",
+            "random": "a seeded random half of the agents",
+        }[s.what_if_half]
+        nice += (
+            f"; what-if: {half} run with `ZENOH_RUNTIME={s.zenoh_runtime}`, the others as they are"
+        )
     return [
-        "# Swarm benchmark: N agent processes, tracker at 30 Hz", "",
+        "# Swarm benchmark: N agent processes, tracker at 30 Hz",
+        "",
         f"Command: `{report.command}`  ",
         f"Date (UTC): {report.date_utc}; commit {report.git['commit']}; uncommitted "
         f"changes: {', '.join(report.git['uncommitted']) or 'none'}  ",
@@ -370,7 +485,9 @@ def _header(report: Report) -> list[str]:
         f"{s.tile_size_m:g} m, sensor (2, 1, 1, -pi/6), uniform density, single "
         f"integrators, control {s.control_rate_hz:g} Hz, camera {s.frame_rate_hz:g} "
         f"frames/s, noise off; warm-up {s.warmup_s:g} s then a {s.window_s:g} s "
-        f"window (wall); {s.listen_all} agents per run listen to every tile{nice}.", ""]
+        f"window (wall); {s.listen_all} agents per run listen to every tile{nice}.",
+        "",
+    ]
 
 
 def _runs_table(report: Report) -> list[str]:
@@ -381,7 +498,8 @@ def _runs_table(report: Report) -> list[str]:
         "processes outside the run used meanwhile (the machine is shared). Inbound traffic "
         "as the agents counted it: *rx* is every sample Zenoh delivered (pose samples taken "
         "at a tick + those a one-frame ring overwrote first + liveliness), *taken* the pose "
-        "samples decoded (at most one per tile per tick):", "",
+        "samples decoded (at most one per tile per tick):",
+        "",
         "| N | region | tiles | rate Hz med / min | latency ms p50 / p99 | CPU % med / max "
         "| RSS MB med / max | PSS MB med | rx msg/s med / max | taken msg/s med "
         "| rx kB/s med / max | all-tiles rx msg/s med | all-tiles rx kB/s med "
@@ -404,11 +522,16 @@ def _runs_table(report: Report) -> list[str]:
             f"| {_f(g.rx_msgs_per_s_taken.median, 0)} "
             f"| {_f(g.rx_bytes_per_s.median / 1e3)} / {_f(g.rx_bytes_per_s.max / 1e3)} "
             f"| {_f(a.rx_msgs_per_s.median, 0)} | {_f(a.rx_bytes_per_s.median / 1e3)} "
-            f"| {_f(run.agent_cpu_total_pct, 0)} | {_f(run.foreign_cpu_pct, 0)} |")
-    lines += ["", "The all-tiles agents (`listen_all_tiles = true`) of the same runs:", "",
-              "| N | agents | rate Hz med / min | latency ms p50 / p99 | CPU % med | "
-              "rx msg/s med | taken msg/s med | rx kB/s med |",
-              "|---:|---:|---|---|---:|---:|---:|---:|"]
+            f"| {_f(run.agent_cpu_total_pct, 0)} | {_f(run.foreign_cpu_pct, 0)} |"
+        )
+    lines += [
+        "",
+        "The all-tiles agents (`listen_all_tiles = true`) of the same runs:",
+        "",
+        "| N | agents | rate Hz med / min | latency ms p50 / p99 | CPU % med | "
+        "rx msg/s med | taken msg/s med | rx kB/s med |",
+        "|---:|---:|---|---|---:|---:|---:|---:|",
+    ]
     for run in measured(report.runs).values():
         a = run.listen_all
         if a.agents:
@@ -418,49 +541,128 @@ def _runs_table(report: Report) -> list[str]:
                 f"| {_f(a.latency_ms.p50)} / {_f(a.latency_ms.p99)} "
                 f"| {_f(a.cpu_pct.median)} | {_f(a.rx_msgs_per_s.median, 0)} "
                 f"| {_f(a.rx_msgs_per_s_taken.median, 0)} "
-                f"| {_f(a.rx_bytes_per_s.median / 1e3)} |")
+                f"| {_f(a.rx_bytes_per_s.median / 1e3)} |"
+            )
     return lines
 
 
 def _models_table(report: Report) -> list[str]:
     by_n = measured(report.runs)
-    lines = ["", "Inbound pose traffic delivered per agent: the model (each agent's own "
-             "core asked which tiles it needs at the converged configuration, times the "
-             "camera rate; no processes) beside what the agents counted in the runs (rx: "
-             "every sample delivered):", "",
-             "| N | tiles | scoped tiles med / max | scoped msg/s | scoped kB/s "
-             "| every tile msg/s | every tile kB/s | measured scoped rx msg/s "
-             "| measured all-tiles rx msg/s |",
-             "|---:|---:|---|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "",
+        "Inbound pose traffic delivered per agent: the model (each agent's own "
+        "core asked which tiles it needs at the converged configuration, times the "
+        "camera rate; no processes) beside what the agents counted in the runs (rx: "
+        "every sample delivered):",
+        "",
+        "| N | tiles | scoped tiles med / max | scoped msg/s | scoped kB/s "
+        "| every tile msg/s | every tile kB/s | measured scoped rx msg/s "
+        "| measured all-tiles rx msg/s |",
+        "|---:|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for model in report.models:
         rates, run = model.rates(), by_n.get(model.n)
         if run is None:
             seen = "| - | - |"
         else:
             behind = "" if run.healthy else " (behind)"
-            seen = (f"| {_f(run.scoped.rx_msgs_per_s.median, 0)}{behind} "
-                    f"| {_f(run.listen_all.rx_msgs_per_s.median, 0)}{behind} |")
+            seen = (
+                f"| {_f(run.scoped.rx_msgs_per_s.median, 0)}{behind} "
+                f"| {_f(run.listen_all.rx_msgs_per_s.median, 0)}{behind} |"
+            )
         lines.append(
             f"| {model.n} | {model.tiles} | {np.median(model.scoped_tiles):g} / "
             f"{max(model.scoped_tiles)} | {rates.scoped_msgs:.0f} "
             f"| {rates.scoped_bytes / 1e3:.1f} | {rates.all_msgs:.0f} "
-            f"| {rates.all_bytes / 1e3:.1f} {seen}")
+            f"| {rates.all_bytes / 1e3:.1f} {seen}"
+        )
     return lines
 
 
 def _others_table(report: Report) -> list[str]:
-    lines = ["", "Other processes (CPU % of one core over the window / RSS MB), tracker "
-             "stream as received, where a scoped agent's CPU goes (median % by thread):", "",
-             "| N | world | tracker | recorder | launcher | bench + router | frames/s "
-             "| sim s per wall s | startup s | machine busy before % | agent threads % |",
-             "|---:|---|---|---|---|---|---:|---:|---:|---:|---|"]
+    lines = [
+        "",
+        "Other processes (CPU % of one core over the window / RSS MB), tracker "
+        "stream as received, where a scoped agent's CPU goes (median % by thread):",
+        "",
+        "| N | world | tracker | recorder | launcher | bench + router | frames/s "
+        "| sim s per wall s | startup s | machine busy before % | agent threads % |",
+        "|---:|---|---|---|---|---|---:|---:|---:|---:|---|",
+    ]
     for run in measured(report.runs).values():
-        cells = " | ".join(f"{_f(run.others[k].cpu_pct, 0)} / {_f(run.others[k].rss_mb, 0)}"
-                           for k in ("world", "tracker", "recorder", "launcher", "bench"))
+        cells = " | ".join(
+            f"{_f(run.others[k].cpu_pct, 0)} / {_f(run.others[k].rss_mb, 0)}"
+            for k in ("world", "tracker", "recorder", "launcher", "bench")
+        )
         stream = run.tracker_stream
-        lines.append(f"| {run.n} | {cells} | {_f(stream.frames_per_s)} "
-                     f"| {_f(stream.sim_per_wall, 3)} | {_f(run.startup_s)} "
-                     f"| {_f(run.busy_before_pct, 0)} | {_threads(run.scoped.threads_pct)} |")
+        lines.append(
+            f"| {run.n} | {cells} | {_f(stream.frames_per_s)} "
+            f"| {_f(stream.sim_per_wall, 3)} | {_f(run.startup_s)} "
+            f"| {_f(run.busy_before_pct, 0)} | {_threads(run.scoped.threads_pct)} |"
+        )
+    return lines
+
+
+def _median(values) -> float:
+    data = [v for v in values if not math.isnan(v)]
+    return float(np.median(data)) if data else math.nan
+
+
+def _runtime_table(report: Report) -> list[str]:
+    """``--what-if-zenoh-runtime``: the what-if and as-is scoped agents side by side.
+
+    The even (what-if) and odd (as is) scoped agents of each run side by side, and the
+    median difference.
+    """
+    spec = report.settings.zenoh_runtime
+    runs = [r for r in measured(report.runs).values() if "runtime_what_if" in r.groups]
+    if spec is None or not runs:
+        return []
+    lines = [
+        "",
+        f"What-if `ZENOH_RUNTIME={spec}` ({report.settings.what_if_half} half of "
+        "the scoped agents) beside the others as they are, in the same run: medians "
+        "over the agents of "
+        "each half (rate also min; latency p50 / p99 over all their commands); CPU "
+        "per tick is an agent's CPU over its control rate; threads at the window's "
+        "end; rx: every sample Zenoh delivered to it; tokens lost: liveliness tokens "
+        "that vanished before the window's end:",
+        "",
+        "| N | half | agents | rate Hz med / min | latency ms p50 / p99 "
+        "| CPU % | CPU ms per tick | CPU % by thread | RSS MB | PSS MB | threads "
+        "| rx msg/s | tokens lost |",
+        "|---:|---|---:|---|---|---:|---:|---|---:|---:|---:|---:|---:|",
+    ]
+    for run in runs:
+        medians = {}
+        for label, name in (("runtime_what_if", "what-if"), ("runtime_as_is", "as is")):
+            g = run.groups[label]
+            members = [
+                a
+                for a in run.per_agent
+                if not a.listen_all and a.what_if == (label == "runtime_what_if")
+            ]
+            m = medians[label] = {
+                "cpu": g.cpu_pct.median,
+                "tick": _median([10 * a.cpu_pct / a.rate_hz for a in members if a.rate_hz > 0]),
+                "rss": g.rss_mb.median,
+                "pss": g.pss_mb.median,
+                "threads": _median([float(a.threads) for a in members if a.threads]),
+            }
+            lines.append(
+                f"| {run.n} | {name} | {g.agents} | {_f(g.rate_hz.median, 2)} / "
+                f"{_f(g.rate_hz.min, 2)} | {_f(g.latency_ms.p50)} / {_f(g.latency_ms.p99)} "
+                f"| {_f(m['cpu'], 2)} | {_f(m['tick'], 3)} | {_threads(g.threads_pct)} "
+                f"| {_f(m['rss'])} | {_f(m['pss'])} | {_f(m['threads'], 0)} "
+                f"| {_f(g.rx_msgs_per_s.median, 0)} | {sum(a.tokens_lost for a in members)} |"
+            )
+        a, b = medians["runtime_what_if"], medians["runtime_as_is"]
+        lines.append(
+            f"| {run.n} | difference | | | | {a['cpu'] - b['cpu']:+.2f} "
+            f"| {a['tick'] - b['tick']:+.3f} | | {a['rss'] - b['rss']:+.1f} "
+            f"| {a['pss'] - b['pss']:+.1f} | {a['threads'] - b['threads']:+.0f} "
+            "| | |"
+        )
     return lines
 
 
@@ -472,7 +674,8 @@ def _replays(report: Report) -> list[str]:
             continue
         agent = run.per_agent[replay.robot]
         lines += [
-            "", f"Where the time of a scoped agent goes at N = {run.n} (robot "
+            "",
+            f"Where the time of a scoped agent goes at N = {run.n} (robot "
             f"{replay.robot}, the median CPU): its measured CPU {agent.cpu_pct:.1f} % "
             f"(by thread: {_threads(agent.threads_pct)}). Its own node (`AgentNode`) "
             f"replayed in-process on a fake session (no Zenoh) on the "
@@ -485,10 +688,15 @@ def _replays(report: Report) -> list[str]:
             f"{replay.publish_ms:.2f} ms publishing the command, and the status "
             f"{replay.statuses_per_s:.1f} times/s, + {replay.other_ms:.2f} ms the rest of "
             f"the tick) = {replay.cpu_pct.ticks:.1f} %. Largest own time under cProfile "
-            "(during the ticks):", "",
-            "| function | own time % | calls |", "|---|---:|---:|"]
-        lines += [f"| `{row.function}` | {row.own_pct:.1f} | {row.calls} |"
-                  for row in replay.top_own_time[:10]]
+            "(during the ticks):",
+            "",
+            "| function | own time % | calls |",
+            "|---|---:|---:|",
+        ]
+        lines += [
+            f"| `{row.function}` | {row.own_pct:.1f} | {row.calls} |"
+            for row in replay.top_own_time[:10]
+        ]
     return lines
 
 
@@ -498,7 +706,8 @@ def _demand_table(report: Report) -> list[str]:
         return []
     cores = 100 * report.machine["usable_cpus"]
     lines = [
-        "", f"CPU the agents need at full rate (estimate): from the "
+        "",
+        f"CPU the agents need at full rate (estimate): from the "
         f"{'healthy' if estimate.reference_healthy else '(behind!)'} N = "
         f"{estimate.reference_n} run, a pose sample taken costs an agent "
         f"{estimate.sample_us:.0f} us of Python (decode + pose book, replayed), a "
@@ -506,21 +715,35 @@ def _demand_table(report: Report) -> list[str]:
         f"CPU (Zenoh transport and rings, GIL), a control tick "
         f"{estimate.tick_ms:.2f} ms; with the model's tiles x {s.frame_rate_hz:g} "
         f"frames/s delivered, tiles x {min(s.frame_rate_hz, s.control_rate_hz):g}/s "
-        f"taken (one per tile per tick at most) and {s.control_rate_hz:g} ticks/s:", "",
+        f"taken (one per tile per tick at most) and {s.control_rate_hz:g} ticks/s:",
+        "",
         "| N | delivered/s per agent | taken/s per agent | CPU % per agent "
         "| all agents CPU % | x the machine |",
-        "|---:|---:|---:|---:|---:|---:|"]
-    lines += [f"| {n} | {e.delivered_per_s:.0f} | {e.taken_per_s:.0f} | {e.agent_pct:.1f} "
-              f"| {e.agents_pct:.0f} | {e.agents_pct / cores:.1f} |"
-              for n, e in sorted(estimate.per_n.items())]
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
+    lines += [
+        f"| {n} | {e.delivered_per_s:.0f} | {e.taken_per_s:.0f} | {e.agent_pct:.1f} "
+        f"| {e.agents_pct:.0f} | {e.agents_pct / cores:.1f} |"
+        for n, e in sorted(estimate.per_n.items())
+    ]
     return lines
 
 
 def format_report(report: Report) -> str:
     """Markdown: machine, settings, the tables, where the time goes, targets."""
-    lines = [*_header(report), *_runs_table(report), *_models_table(report),
-             *_others_table(report), *_replays(report), *_demand_table(report),
-             "", "Targets:", ""]
-    lines += [f"- **{'Met' if t.met else 'Missed'}**: {t.target}: {t.detail}"
-              for t in report.targets]
+    lines = [
+        *_header(report),
+        *_runs_table(report),
+        *_models_table(report),
+        *_others_table(report),
+        *_runtime_table(report),
+        *_replays(report),
+        *_demand_table(report),
+        "",
+        "Targets:",
+        "",
+    ]
+    lines += [
+        f"- **{'Met' if t.met else 'Missed'}**: {t.target}: {t.detail}" for t in report.targets
+    ]
     return "\n".join(lines) + "\n"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import random
 from dataclasses import dataclass
 
 SENSOR = {"a": 2.0, "b": 1.0, "c": 1.0, "theta": -math.pi / 6}  # paper Sec. 5.2
@@ -37,6 +38,21 @@ class RunSettings:
     sensors: str = "shared"
     orientation: str = "fixed"
     view: bool = False
+    #: What-if: the ``ZENOH_RUNTIME`` of half the agents (None: as every agent)...
+    zenoh_runtime: str | None = None
+    #: ...which half: "even" or "odd" ids, or "random" (:func:`what_if_robots`).
+    what_if_half: str = "even"
+
+
+def what_if_robots(n: int, settings: RunSettings) -> list[int]:
+    """The robots of the what-if half of the run of ``n``.
+
+    The even or odd ids, or ``n // 2`` of them drawn with the run's seed (no pattern in
+    start order or id).
+    """
+    if settings.what_if_half == "random":
+        return sorted(random.Random(settings.seed + n).sample(range(n), n // 2))
+    return list(range(settings.what_if_half == "odd", n, 2))
 
 
 def region_side_m(n: int, density_per_m2: float) -> float:
@@ -52,10 +68,21 @@ def tiles_of(n: int, settings: RunSettings) -> int:
     return max(1, math.ceil(side / settings.tile_size_m - 1e-9)) ** 2
 
 
-def scenario_toml(n: int, *, density_per_m2: float, tile_size_m: float, seed: int,
-                  control_rate_hz: float, frame_rate_hz: float, max_time_s: float,
-                  swarm: str, startup_timeout_s: float, sensors: str = "shared",
-                  orientation: str = "fixed", agent_nice: int | None = None) -> str:
+def scenario_toml(
+    n: int,
+    *,
+    density_per_m2: float,
+    tile_size_m: float,
+    seed: int,
+    control_rate_hz: float,
+    frame_rate_hz: float,
+    max_time_s: float,
+    swarm: str,
+    startup_timeout_s: float,
+    sensors: str = "shared",
+    orientation: str = "fixed",
+    agent_nice: int | None = None,
+) -> str:
     """The scenario of one run as TOML text.
 
     A square of area ``n / density_per_m2``, robots at seeded uniform random starts over
@@ -120,11 +147,17 @@ startup_timeout_s = {startup_timeout_s!r}
 
 def scenario_of(n: int, settings: RunSettings, swarm: str = "bench") -> str:
     """The scenario text of the run of ``n`` robots."""
-    return scenario_toml(n, density_per_m2=settings.density_per_m2,
-                         tile_size_m=settings.tile_size_m, seed=settings.seed + n,
-                         control_rate_hz=settings.control_rate_hz,
-                         frame_rate_hz=settings.frame_rate_hz,
-                         max_time_s=settings.warmup_s + settings.window_s + RUN_TAIL_S,
-                         swarm=swarm, startup_timeout_s=settings.startup_timeout_s,
-                         sensors=settings.sensors, orientation=settings.orientation,
-                         agent_nice=settings.agent_nice)
+    return scenario_toml(
+        n,
+        density_per_m2=settings.density_per_m2,
+        tile_size_m=settings.tile_size_m,
+        seed=settings.seed + n,
+        control_rate_hz=settings.control_rate_hz,
+        frame_rate_hz=settings.frame_rate_hz,
+        max_time_s=settings.warmup_s + settings.window_s + RUN_TAIL_S,
+        swarm=swarm,
+        startup_timeout_s=settings.startup_timeout_s,
+        sensors=settings.sensors,
+        orientation=settings.orientation,
+        agent_nice=settings.agent_nice,
+    )

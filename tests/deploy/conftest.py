@@ -52,9 +52,7 @@ def docker_engine() -> str:
 
 
 @pytest.fixture(scope="session")
-def anicov_image(
-    docker_engine: str, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[str]:
+def anicov_image(docker_engine: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """Tag of the project image: built by the script (cached), or ``$ANICOV_TEST_IMAGE``.
 
     The build tags ``anicov:latest`` and, in the same ``docker build``, a tag of this
@@ -75,7 +73,10 @@ def anicov_image(
         try:
             done = subprocess.run(
                 [str(BUILD_SCRIPT), "--tag", IMAGE_TAG, "--tag", session_tag],
-                stdout=out, stderr=subprocess.STDOUT, timeout=BUILD_TIMEOUT_S, check=False,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                timeout=BUILD_TIMEOUT_S,
+                check=False,
             )
         except subprocess.TimeoutExpired:
             pytest.fail(

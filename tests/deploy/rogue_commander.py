@@ -23,8 +23,11 @@ BURST = 50
 
 def command(law: str, seq: int) -> Command:
     """Robot 0 at full speed towards +x, whatever its agent says."""
-    controls = ({"vx_m_s": 1.0, "vy_m_s": 0.0} if law == "single_integrator"
-                else {"v_m_s": 1.0, "omega_rad_s": 0.0})
+    controls = (
+        {"vx_m_s": 1.0, "vy_m_s": 0.0}
+        if law == "single_integrator"
+        else {"v_m_s": 1.0, "omega_rad_s": 0.0}
+    )
     return Command(robot=0, seq=seq, stamp_s=1e6, pose_stamp_s=1e6, law=law, **controls)
 
 
@@ -41,7 +44,7 @@ def main(endpoint: str, swarm: str, law: str) -> int:
     while not stop.is_set():
         try:
             session = zenoh.open(config)
-        except Exception as exc:  # noqa: BLE001 - any refusal is the expected outcome
+        except Exception as exc:
             print("rogue refused", type(exc).__name__, str(exc)[:200], flush=True)
             stop.wait(0.5)
             continue

@@ -66,16 +66,17 @@ def main(endpoint: str, swarm: str, config_file: str | None = None) -> int:
     def on_truth(sample: zenoh.Sample) -> None:
         truth = TruthFrame.decode(sample.payload.to_bytes())
         with lock:
-            latest["positions"] = {int(r): [float(x), float(y)] for r, x, y
-                                   in zip(truth.ids, truth.x_m, truth.y_m, strict=True)}
+            latest["positions"] = {
+                int(r): [float(x), float(y)]
+                for r, x, y in zip(truth.ids, truth.x_m, truth.y_m, strict=True)
+            }
 
     with zenoh.open(make_config("client", connect=[endpoint], config_file=config_file)) as session:
         subscribers = [
             session.declare_subscriber(status_wildcard(swarm), on_status),
             session.declare_subscriber(world_status_key(swarm), on_world),
             session.declare_subscriber(truth_key(swarm), on_truth),
-            session.liveliness().declare_subscriber(alive_wildcard(swarm), on_token,
-                                                    history=True),
+            session.liveliness().declare_subscriber(alive_wildcard(swarm), on_token, history=True),
         ]
         while not stop.wait(PERIOD_S):
             with lock:
@@ -83,8 +84,11 @@ def main(endpoint: str, swarm: str, config_file: str | None = None) -> int:
                     "t_s": time.time(),  # the host's clock (containers share its kernel)
                     "alive": sorted(view.alive),
                     "converged": view.converged,
-                    "neighbours": {r: view.statuses[r].neighbours.tolist()
-                                   for r in sorted(view.alive) if r in view.statuses},
+                    "neighbours": {
+                        r: view.statuses[r].neighbours.tolist()
+                        for r in sorted(view.alive)
+                        if r in view.statuses
+                    },
                     **latest,
                 }
             print("probe", json.dumps(line), flush=True)

@@ -81,14 +81,26 @@ class ComposeProject:
     def __call__(self, *args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
         """``docker-compose -p NAME -f FOLDER/compose.yaml ARGS``."""
         done = subprocess.run(
-            ["docker-compose", "--no-ansi", "-p", self.name,
-             "-f", str(self.folder / compose.COMPOSE_FILE), *args],
-            capture_output=True, text=True, timeout=COMPOSE_TIMEOUT_S, check=False,
+            [
+                "docker-compose",
+                "--no-ansi",
+                "-p",
+                self.name,
+                "-f",
+                str(self.folder / compose.COMPOSE_FILE),
+                *args,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=COMPOSE_TIMEOUT_S,
+            check=False,
             env={**os.environ, "ANICOV_IMAGE": self.image},
         )
         if check and done.returncode != 0:
-            raise AssertionError(f"docker-compose {' '.join(args)} exited {done.returncode}\n"
-                                 f"{done.stdout}\n{done.stderr}")
+            raise AssertionError(
+                f"docker-compose {' '.join(args)} exited {done.returncode}\n"
+                f"{done.stdout}\n{done.stderr}"
+            )
         return done
 
     def container(self, service: str) -> str:
@@ -99,10 +111,13 @@ class ComposeProject:
         """Exit code of every stopped container of the project, by service."""
         ids = docker("ps", "-aq", "--filter", f"label=com.docker.compose.project={self.name}")
         codes = {}
-        for line in docker("inspect", "--format",
-                           '{{index .Config.Labels "com.docker.compose.service"}} '
-                           "{{.State.Running}} {{.State.ExitCode}}",
-                           *ids.stdout.split()).stdout.splitlines():
+        for line in docker(
+            "inspect",
+            "--format",
+            '{{index .Config.Labels "com.docker.compose.service"}} '
+            "{{.State.Running}} {{.State.ExitCode}}",
+            *ids.stdout.split(),
+        ).stdout.splitlines():
             service, running, code = line.split()
             if running == "false":
                 codes[service] = int(code)
@@ -128,15 +143,28 @@ class ComposeProject:
 class Probe:
     """``swarm_probe.py`` running in a container on the project's network."""
 
-    def __init__(self, scope: DockerScope, project: ComposeProject,
-                 endpoint: str = compose.ROUTER_ENDPOINT) -> None:
-        # the recorder's credentials: subscribe to everything, publish nothing
-        recorder = project.folder / compose.SECURITY_DIR / "recorder.json5"
+    def __init__(
+        self, scope: DockerScope, project: ComposeProject, endpoint: str = compose.ROUTER_ENDPOINT
+    ) -> None:
+        # the recorder's credentials: subscribe to everything, publish nothing; and its
+        # certificate files, where its config names them (mutual TLS)
+        folder = project.folder / compose.SECURITY_DIR
+        tls = [
+            f"{folder / name}:{compose.CLIENT_CONFIG_DIR}/{name}:ro"
+            for name in compose.tls_names("recorder")
+        ]
         self.container = scope.start(
-            project.image, "probe", "-c", PROBE.read_text(encoding="utf-8"),
-            endpoint, project.swarm, PROBE_CREDENTIALS,
-            network=project.network, volumes=[f"{recorder}:{PROBE_CREDENTIALS}:ro"],
-            entrypoint="python")
+            project.image,
+            "probe",
+            "-c",
+            PROBE.read_text(encoding="utf-8"),
+            endpoint,
+            project.swarm,
+            PROBE_CREDENTIALS,
+            network=project.network,
+            volumes=[f"{folder / 'recorder.json5'}:{PROBE_CREDENTIALS}:ro", *tls],
+            entrypoint="python",
+        )
         self._scope = scope
 
     @staticmethod
@@ -150,8 +178,9 @@ class Probe:
 
     def state(self) -> dict | None:
         """The newest ``probe`` line, parsed (robot keys as ints), or None."""
-        return self._parse(docker("logs", "--tail", "1", self.container,
-                                  check=False).stdout.strip())
+        return self._parse(
+            docker("logs", "--tail", "1", self.container, check=False).stdout.strip()
+        )
 
     def first(self, predicate: Callable[[dict], bool]) -> dict:
         """The earliest ``probe`` line so far for which ``predicate`` holds (fails if none)."""
@@ -161,25 +190,32 @@ class Probe:
                 return state
         pytest.fail("no probe line matches")
 
-    def wait(self, what: str, predicate: Callable[[dict], bool],
-             timeout_s: float = CONVERGE_TIMEOUT_S) -> dict:
+    def wait(
+        self, what: str, predicate: Callable[[dict], bool], timeout_s: float = CONVERGE_TIMEOUT_S
+    ) -> dict:
         """The first state for which ``predicate`` holds, within ``timeout_s``."""
+
         def holds() -> dict | None:
             state = self.state()
             return state if state is not None and predicate(state) else None
 
-        return wait_until(holds, timeout_s, what, interval_s=0.25,
-                          details=lambda: f"probe: {self.state()}")
+        return wait_until(
+            holds, timeout_s, what, interval_s=0.25, details=lambda: f"probe: {self.state()}"
+        )
 
     def converged(self, robots: list[int], timeout_s: float = CONVERGE_TIMEOUT_S) -> dict:
         """Wait until exactly ``robots`` are alive and the swarm is converged."""
-        return self.wait(f"robots {robots} alive and converged",
-                         lambda s: s["alive"] == robots and s["converged"], timeout_s)
+        return self.wait(
+            f"robots {robots} alive and converged",
+            lambda s: s["alive"] == robots and s["converged"],
+            timeout_s,
+        )
 
 
 @pytest.fixture
-def bring_up(anicov_image: str, docker_scope: DockerScope
-             ) -> Iterator[Callable[[str, float], tuple[ComposeProject, Probe]]]:
+def bring_up(
+    anicov_image: str, docker_scope: DockerScope
+) -> Iterator[Callable[[str, float], tuple[ComposeProject, Probe]]]:
     """``bring_up(scenario, time_scale)``: generate, ``up -d``, start the probe.
 
     Teardown (also on failure): the probe (the scope), then ``down -v --remove-orphans``
@@ -190,11 +226,13 @@ def bring_up(anicov_image: str, docker_scope: DockerScope
     def start(name: str, time_scale: float) -> tuple[ComposeProject, Probe]:
         scenario = compose.with_time_scale(load_scenario(name), time_scale)
         folder = Path(tempfile.mkdtemp(prefix=f"{docker_scope.prefix}-"))
-        compose.write(compose.project_files(scenario, f"{name} --time-scale {time_scale:g}"),
-                      folder)
+        compose.write(
+            compose.project_files(scenario, f"{name} --time-scale {time_scale:g}"), folder
+        )
         compose.write_credentials(scenario, folder)
-        project = ComposeProject(scenario, folder, docker_scope.prefix.replace("-", ""),
-                                 anicov_image)
+        project = ComposeProject(
+            scenario, folder, docker_scope.prefix.replace("-", ""), anicov_image
+        )
         projects.append(project)
         project("up", "-d")
         return project, Probe(docker_scope, project)
@@ -223,7 +261,8 @@ def cost(scenario: Scenario, positions: dict[int, list[float]], robots: list[int
 
 
 def test_paper_5_1_under_compose_reaches_the_centralized_configuration_and_reports(
-        bring_up, docker_scope: DockerScope) -> None:
+    bring_up, docker_scope: DockerScope
+) -> None:
     project, probe = bring_up("paper-5.1", 4.0)
     scenario = project.scenario
     robots = list(range(scenario.n))
@@ -234,18 +273,24 @@ def test_paper_5_1_under_compose_reaches_the_centralized_configuration_and_repor
 
     report = project("run", "--rm", compose.REPORT_PROFILE)
     assert report.returncode == 0, report.stderr
-    listing = docker_scope.run(project.image, "ls", "-c",
-                               "ls -l /results; cat /results/summary.json",
-                               volumes=[f"{project.volume}:/results:ro"], entrypoint="sh")
+    listing = docker_scope.run(
+        project.image,
+        "ls",
+        "-c",
+        "ls -l /results; cat /results/summary.json",
+        volumes=[f"{project.volume}:/results:ro"],
+        entrypoint="sh",
+    )
     assert listing.returncode == 0, listing.stderr
     for name in ("run.mcap", "trajectories.png", "cost.png", "min_distance.png"):
         assert name in listing.stdout, listing.stdout
-    summary = json.loads(listing.stdout[listing.stdout.index("{"):])
+    summary = json.loads(listing.stdout[listing.stdout.index("{") :])
     assert summary["converged"] and summary["recording_complete"], summary
     assert summary["failed_robots"] == [], summary
     # the continuous descent of eq. 20 (Euler, k dt = 0.02) from the scenario's start
     reference = centralized_final_cost(
-        scenario, scenario.robots.xy_m, Law("euler", scenario.agent.gain_1_s, CENTRAL_DT_S))
+        scenario, scenario.robots.xy_m, Law("euler", scenario.agent.gain_1_s, CENTRAL_DT_S)
+    )
     assert abs(summary["final_cost"] - reference) <= 0.01 * reference, (summary, reference)
 
 
@@ -259,17 +304,22 @@ def test_compose_kill_of_one_agent_the_survivors_redeploy(bring_up) -> None:
     at_kill = probe.state()["positions"]
     final = probe.wait(
         f"robot {dead} dropped by the survivors {survivors}, halted, and them converged",
-        lambda s: s["alive"] == survivors and s["converged"] and dead in s["halted"]
-        and not any(dead in s["neighbours"].get(r, [dead]) for r in survivors))
+        lambda s: (
+            s["alive"] == survivors
+            and s["converged"]
+            and dead in s["halted"]
+            and not any(dead in s["neighbours"].get(r, [dead]) for r in survivors)
+        ),
+    )
     reference = centralized_final_cost(
-        scenario, np.array([at_kill[r] for r in survivors]), Law("lloyd"))
+        scenario, np.array([at_kill[r] for r in survivors]), Law("lloyd")
+    )
     reached = cost(scenario, final["positions"], survivors)
     assert abs(reached - reference) <= 0.02 * reference, (reached, reference)
     assert project.exit_codes() == {f"agent-{dead}": 137}  # SIGKILL; the others still run
 
 
-def test_network_partition_of_one_agent_and_its_return(
-        bring_up, docker_scope: DockerScope) -> None:
+def test_network_partition_of_one_agent_and_its_return(bring_up, docker_scope: DockerScope) -> None:
     project, probe = bring_up("experiment-6.2", 2.0)
     scenario = project.scenario
     everyone = [0, 1, 2]
@@ -280,42 +330,64 @@ def test_network_partition_of_one_agent_and_its_return(
     docker("network", "disconnect", project.network, agent)
     # the world halts its body (no command within command_timeout_s); the others lose its
     # liveliness token once its Zenoh lease expires and partition Q without it
-    probe.wait(f"robot {cut} halted by the world and dropped by {others}",
-               lambda s: s["alive"] == others and cut in s["halted"]
-               and not any(cut in s["neighbours"].get(r, [cut]) for r in others),
-               DETECT_TIMEOUT_S)
+    probe.wait(
+        f"robot {cut} halted by the world and dropped by {others}",
+        lambda s: (
+            s["alive"] == others
+            and cut in s["halted"]
+            and not any(cut in s["neighbours"].get(r, [cut]) for r in others)
+        ),
+        DETECT_TIMEOUT_S,
+    )
     # cut off, its own pose goes stale, so it commands zero (its periodic log says so)
-    wait_until(lambda: "stale True" in docker_scope.logs(agent)[logged:], STALE_LOG_TIMEOUT_S,
-               f"agent {cut} logging that its pose is stale",
-               details=lambda: docker_scope.logs(agent)[logged:])
+    wait_until(
+        lambda: "stale True" in docker_scope.logs(agent)[logged:],
+        STALE_LOG_TIMEOUT_S,
+        f"agent {cut} logging that its pose is stale",
+        details=lambda: docker_scope.logs(agent)[logged:],
+    )
     probe.converged(others)
     docker("network", "connect", project.network, agent)
-    rejoined = probe.wait(f"robot {cut} back and commanding",
-                          lambda s: s["alive"] == everyone and cut not in s["halted"])
+    rejoined = probe.wait(
+        f"robot {cut} back and commanding",
+        lambda s: s["alive"] == everyone and cut not in s["halted"],
+    )
     final = probe.converged(everyone)
     assert all(final["neighbours"].get(r) for r in everyone), final
     reference = centralized_final_cost(
-        scenario, np.array([rejoined["positions"][r] for r in everyone]), Law("lloyd"))
+        scenario, np.array([rejoined["positions"][r] for r in everyone]), Law("lloyd")
+    )
     reached = cost(scenario, final["positions"], everyone)
     assert abs(reached - reference) <= 0.02 * reference, (reached, reference)
 
 
 def test_a_rogue_without_credentials_cannot_steer_a_robot_while_the_swarm_converges(
-        bring_up, docker_scope: DockerScope) -> None:
+    bring_up, docker_scope: DockerScope
+) -> None:
     project, probe = bring_up("paper-5.1", 4.0)
     scenario = project.scenario
     robots = list(range(scenario.n))
     rogue = docker_scope.start(
-        project.image, "rogue", "-c", ROGUE.read_text(encoding="utf-8"),
-        compose.ROUTER_ENDPOINT, project.swarm, scenario.agent.law,
-        network=project.network, entrypoint="python")
+        project.image,
+        "rogue",
+        "-c",
+        ROGUE.read_text(encoding="utf-8"),
+        compose.ROUTER_ENDPOINT,
+        project.swarm,
+        scenario.agent.law,
+        network=project.network,
+        entrypoint="python",
+    )
     docker_scope.wait_log(rogue, r"rogue refused", DETECT_TIMEOUT_S)
     converged = probe.converged(robots)
     # the rogue keeps trying on the converged swarm: wait for more of its attempts
     tried = docker_scope.logs(rogue).count("rogue refused")
-    wait_until(lambda: docker_scope.logs(rogue).count("rogue refused") >= tried + ATTACKS,
-               DETECT_TIMEOUT_S, f"{ATTACKS} more refused rogue attempts after convergence",
-               details=lambda: docker_scope.logs(rogue))
+    wait_until(
+        lambda: docker_scope.logs(rogue).count("rogue refused") >= tried + ATTACKS,
+        DETECT_TIMEOUT_S,
+        f"{ATTACKS} more refused rogue attempts after convergence",
+        details=lambda: docker_scope.logs(rogue),
+    )
     after = probe.wait("a state after the attack", lambda s: s["converged"], DETECT_TIMEOUT_S)
     log = docker_scope.logs(rogue)
     assert "rogue published" not in log, log

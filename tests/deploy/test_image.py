@@ -99,8 +99,12 @@ def test_named_volume_on_results_is_writable_and_persists(
     volume = docker_scope.volume("results")
     mount = f"{volume}:/results"
     write = docker_scope.run(
-        anicov_image, "write", "-c", "echo written > /results/probe.txt",
-        volumes=[mount], entrypoint="sh",
+        anicov_image,
+        "write",
+        "-c",
+        "echo written > /results/probe.txt",
+        volumes=[mount],
+        entrypoint="sh",
     )
     assert write.returncode == 0, write.stderr
     read = docker_scope.run(
@@ -114,8 +118,13 @@ def test_zenoh_message_crosses_containers_via_router_service_name(
 ) -> None:
     network = docker_scope.network()
     router = docker_scope.start(
-        anicov_image, "router", "router", "--listen", f"tcp/0.0.0.0:{ROUTER_PORT}",
-        network=network, aliases=["router"],
+        anicov_image,
+        "router",
+        "router",
+        "--listen",
+        f"tcp/0.0.0.0:{ROUTER_PORT}",
+        network=network,
+        aliases=["router"],
     )
     docker_scope.wait_log(router, rf"router listening on tcp/0\.0\.0\.0:{ROUTER_PORT}", 60.0)
 
@@ -123,13 +132,25 @@ def test_zenoh_message_crosses_containers_via_router_service_name(
     endpoint = f"tcp/router:{ROUTER_PORT}"
     key = f"anicov-test/{docker_scope.prefix}/hello"
     subscriber = docker_scope.start(
-        anicov_image, "sub", "-c", SUBSCRIBER, endpoint, key,
-        network=network, entrypoint="python",
+        anicov_image,
+        "sub",
+        "-c",
+        SUBSCRIBER,
+        endpoint,
+        key,
+        network=network,
+        entrypoint="python",
     )
     docker_scope.wait_log(subscriber, r"subscribed", 60.0)
     publisher = docker_scope.start(
-        anicov_image, "pub", "-c", PUBLISHER, endpoint, key,
-        network=network, entrypoint="python",
+        anicov_image,
+        "pub",
+        "-c",
+        PUBLISHER,
+        endpoint,
+        key,
+        network=network,
+        entrypoint="python",
     )
     publisher_host = docker_scope.inspect(publisher, "{{.Config.Hostname}}")
     docker_scope.wait_log(
@@ -146,7 +167,10 @@ def test_zenoh_message_crosses_containers_via_router_service_name(
 def test_second_base_build_is_cached(anicov_image: str) -> None:
     done = subprocess.run(
         # (the timeout allows for a concurrent build from another checkout holding the lock)
-        [str(BASE_SCRIPT)], capture_output=True, text=True, timeout=BUILD_TIMEOUT_S,
+        [str(BASE_SCRIPT)],
+        capture_output=True,
+        text=True,
+        timeout=BUILD_TIMEOUT_S,
         check=False,
     )
     assert done.returncode == 0, done.stderr

@@ -70,13 +70,16 @@ class MultiRouterProject(ComposeProject):
     def zids(self) -> list[str]:
         """Each router's Zenoh id, from its generated config."""
         folder = self.folder / compose.SECURITY_DIR
-        return [json.loads((folder / f"{router_name(k)}.json5").read_text())["id"]
-                for k in range(ROUTERS)]
+        return [
+            json.loads((folder / f"{router_name(k)}.json5").read_text())["id"]
+            for k in range(ROUTERS)
+        ]
 
 
 @pytest.fixture
-def bring_up(anicov_image: str, docker_scope: DockerScope, monkeypatch: pytest.MonkeyPatch
-             ) -> Iterator[Callable[..., tuple[MultiRouterProject, Probe]]]:
+def bring_up(
+    anicov_image: str, docker_scope: DockerScope, monkeypatch: pytest.MonkeyPatch
+) -> Iterator[Callable[..., tuple[MultiRouterProject, Probe]]]:
     """``bring_up(trace=False)``: generate paper-5.1 on three routers, ``up -d``, probe.
 
     With ``trace`` the routers log every message their access control passes.
@@ -88,15 +91,21 @@ def bring_up(anicov_image: str, docker_scope: DockerScope, monkeypatch: pytest.M
             monkeypatch.setenv(ROUTER_LOG_ENV, traffic.TRACE_ENV["RUST_LOG"])
         scenario = compose.with_time_scale(load_scenario("paper-5.1"), TIME_SCALE)
         folder = Path(tempfile.mkdtemp(prefix=f"{docker_scope.prefix}-"))
-        compose.write(compose.project_files(
-            scenario, f"paper-5.1 --time-scale {TIME_SCALE:g} --routers {ROUTERS}",
-            routers=ROUTERS), folder)
+        compose.write(
+            compose.project_files(
+                scenario,
+                f"paper-5.1 --time-scale {TIME_SCALE:g} --routers {ROUTERS}",
+                routers=ROUTERS,
+            ),
+            folder,
+        )
         compose.write_credentials(scenario, folder, ROUTERS)
-        project = MultiRouterProject(scenario, folder, docker_scope.prefix.replace("-", ""),
-                                     anicov_image)
+        project = MultiRouterProject(
+            scenario, folder, docker_scope.prefix.replace("-", ""), anicov_image
+        )
         projects.append(project)
         project("up", "-d")
-        return project, Probe(docker_scope, project, f"tcp/{router_name(0)}:7447")
+        return project, Probe(docker_scope, project, f"tls/{router_name(0)}:7447")
 
     yield start
     docker_scope.teardown()  # the probe holds host 0's network
@@ -114,31 +123,47 @@ def networks_of(container: str) -> set[str]:
 
 
 def test_three_hosts_converge_and_a_router_link_carries_only_what_is_subscribed(
-        bring_up, docker_scope: DockerScope) -> None:
+    bring_up, docker_scope: DockerScope
+) -> None:
     project, probe = bring_up(trace=True)
     scenario = project.scenario
     robots = list(range(scenario.n))
     for k in range(ROUTERS):
         assert networks_of(project.container(router_name(k))) == {
-            f"{project.name}_{compose.host_network(k)}", f"{project.name}_{compose.BACKBONE}"}
+            f"{project.name}_{compose.host_network(k)}",
+            f"{project.name}_{compose.BACKBONE}",
+        }
     for robot, host in enumerate((0, 0, 1, 2)):
         assert networks_of(project.container(f"agent-{robot}")) == {
-            f"{project.name}_{compose.host_network(host)}"}
+            f"{project.name}_{compose.host_network(host)}"
+        }
 
     probe.converged(robots)
     project("stop", "--timeout", "10")
-    services = [*map(router_name, range(ROUTERS)), "recorder", "tracker", "world",
-                *(f"agent-{r}" for r in robots)]
+    services = [
+        *map(router_name, range(ROUTERS)),
+        "recorder",
+        "tracker",
+        "world",
+        *(f"agent-{r}" for r in robots),
+    ]
     assert project.exit_codes() == dict.fromkeys(services, 0)
 
     report = project("run", "--rm", compose.REPORT_PROFILE)
     assert report.returncode == 0, report.stderr
-    listing = docker_scope.run(project.image, "cat", "-c", "cat /results/summary.json",
-                               volumes=[f"{project.volume}:/results:ro"], entrypoint="sh")
+    listing = docker_scope.run(
+        project.image,
+        "cat",
+        "-c",
+        "cat /results/summary.json",
+        volumes=[f"{project.volume}:/results:ro"],
+        entrypoint="sh",
+    )
     summary = json.loads(listing.stdout)
     assert summary["recording_complete"] and summary["failed_robots"] == [], summary
     reference = centralized_final_cost(
-        scenario, scenario.robots.xy_m, Law("euler", scenario.agent.gain_1_s, 0.02))
+        scenario, scenario.robots.xy_m, Law("euler", scenario.agent.gain_1_s, 0.02)
+    )
     assert abs(summary["final_cost"] - reference) <= 0.01 * reference, (summary, reference)
 
     counted = traffic.traffic(project.router_logs(), project.zids(), project.swarm)
@@ -160,8 +185,7 @@ def test_three_hosts_converge_and_a_router_link_carries_only_what_is_subscribed(
     assert sum(counted.total_crossing.values()) < sum(published.values())
 
 
-def test_a_killed_router_cuts_off_its_robot_and_the_restarted_one_brings_it_back(
-        bring_up) -> None:
+def test_a_killed_router_cuts_off_its_robot_and_the_restarted_one_brings_it_back(bring_up) -> None:
     project, probe = bring_up()
     scenario = project.scenario
     everyone = list(range(scenario.n))
@@ -175,14 +199,26 @@ def test_a_killed_router_cuts_off_its_robot_and_the_restarted_one_brings_it_back
     # no command reaches robot 3 (the world halts it) and its token is gone for the others
     dropped = probe.wait(
         f"robot 3 halted by the world and dropped by {survivors}",
-        lambda s: s["alive"] == survivors and 3 in s["halted"]
-        and not any(3 in s["neighbours"].get(r, [3]) for r in survivors), DETECT_TIMEOUT_S)
-    first = probe.first(lambda s: s["t_s"] > killed_at and s["alive"] == survivors
-                        and not any(3 in s["neighbours"].get(r, [3]) for r in survivors))
+        lambda s: (
+            s["alive"] == survivors
+            and 3 in s["halted"]
+            and not any(3 in s["neighbours"].get(r, [3]) for r in survivors)
+        ),
+        DETECT_TIMEOUT_S,
+    )
+    first = probe.first(
+        lambda s: (
+            s["t_s"] > killed_at
+            and s["alive"] == survivors
+            and not any(3 in s["neighbours"].get(r, [3]) for r in survivors)
+        )
+    )
     halted_at = probe.first(lambda s: s["t_s"] > killed_at and 3 in s["halted"])["t_s"]
-    print(f"\nrouter-{KILLED} killed: robot 3 gone and dropped by every survivor after "
-          f"{first['t_s'] - killed_at:.2f} s, halted by the world after "
-          f"{halted_at - killed_at:.2f} s (probe lines every 0.25 s)")
+    print(
+        f"\nrouter-{KILLED} killed: robot 3 gone and dropped by every survivor after "
+        f"{first['t_s'] - killed_at:.2f} s, halted by the world after "
+        f"{halted_at - killed_at:.2f} s (probe lines every 0.25 s)"
+    )
     assert first["t_s"] - killed_at < LEASE_S + PROBE_SLACK_S
     halted = probe.converged(survivors)
     assert halted["positions"][3] == dropped["positions"][3]  # it stands where it was halted
@@ -190,13 +226,15 @@ def test_a_killed_router_cuts_off_its_robot_and_the_restarted_one_brings_it_back
 
     started_at = time.time()
     docker("start", container)
-    rejoined = probe.wait("robot 3 back and commanding",
-                          lambda s: s["alive"] == everyone and 3 not in s["halted"])
+    rejoined = probe.wait(
+        "robot 3 back and commanding", lambda s: s["alive"] == everyone and 3 not in s["halted"]
+    )
     back = probe.first(lambda s: s["t_s"] > started_at and s["alive"] == everyone)
     print(f"router-{KILLED} started again: robot 3 back after {back['t_s'] - started_at:.2f} s")
     final = probe.converged(everyone)
     assert all(final["neighbours"].get(r) for r in everyone), final
     reference = centralized_final_cost(
-        scenario, np.array([rejoined["positions"][r] for r in everyone]), Law("lloyd"))
+        scenario, np.array([rejoined["positions"][r] for r in everyone]), Law("lloyd")
+    )
     reached = cost(scenario, final["positions"], everyone)
     assert abs(reached - reference) <= 0.02 * reference, (reached, reference)

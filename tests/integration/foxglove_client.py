@@ -44,7 +44,8 @@ class FoxgloveClient:
     def __init__(self, url: str, timeout_s: float = 10.0) -> None:
         self._stack = contextlib.ExitStack()
         self._socket = self._stack.enter_context(
-            connect(url, subprotocols=[SUBPROTOCOL], open_timeout=timeout_s))
+            connect(url, subprotocols=[SUBPROTOCOL], open_timeout=timeout_s)
+        )
         self.server_info = json.loads(self._socket.recv(timeout=timeout_s))
         assert self.server_info["op"] == "serverInfo", self.server_info
         self.channels: dict[str, dict] = {}
@@ -65,7 +66,7 @@ class FoxgloveClient:
         opcode, subscription, log_time_ns = _HEADER.unpack_from(raw)
         assert opcode == MESSAGE_DATA, opcode
         channel = self._subscriptions[subscription]
-        payload = raw[_HEADER.size:]
+        payload = raw[_HEADER.size :]
         if channel["encoding"] == "json":
             return channel["topic"], log_time_ns, json.loads(payload)
         decoded = protobuf_class(channel["schemaName"])()

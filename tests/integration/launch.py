@@ -33,8 +33,9 @@ class Launch:
         except subprocess.TimeoutExpired:
             self.popen.send_signal(signal.SIGINT)
             self.popen.wait(timeout=60)
-            raise AssertionError(f"anicov run took more than {timeout_s} s:\n"
-                                 f"{self.output()[-4000:]}") from None
+            raise AssertionError(
+                f"anicov run took more than {timeout_s} s:\n{self.output()[-4000:]}"
+            ) from None
 
     def signal(self, sig: signal.Signals) -> None:
         """Send ``sig`` to the launcher process only (as a terminal's Ctrl-C would)."""
@@ -44,13 +45,27 @@ class Launch:
 def launch(scenario: str | Path, out_dir: Path, *flags: str) -> Launch:
     """Start ``anicov run SCENARIO --out OUT_DIR --no-progress FLAGS...``."""
     log_path = out_dir.parent / f"{out_dir.name}.launcher.txt"
-    argv = [sys.executable, "-m", "deploy.cli", "run", str(scenario), "--out", str(out_dir),
-            "--no-progress", *flags]
+    argv = [
+        sys.executable,
+        "-m",
+        "deploy.cli",
+        "run",
+        str(scenario),
+        "--out",
+        str(out_dir),
+        "--no-progress",
+        *flags,
+    ]
     with log_path.open("wb") as log:
-        popen = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
-                                 stdin=subprocess.DEVNULL, cwd=REPO_ROOT,
-                                 env={**os.environ, "PYTHONUNBUFFERED": "1"},
-                                 start_new_session=True)
+        popen = subprocess.Popen(
+            argv,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            cwd=REPO_ROOT,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            start_new_session=True,
+        )
     return Launch(popen, out_dir, log_path)
 
 
@@ -61,8 +76,7 @@ def processes_mentioning(text: str) -> list[int]:
         if not entry.name.isdigit() or int(entry.name) == os.getpid():
             continue
         try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(
-                errors="replace")
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
         except OSError:
             continue
         if text in cmdline:
@@ -76,8 +90,11 @@ def assert_no_orphans(out_dir: Path, timeout_s: float = 10.0) -> None:
     On failure the leftovers are killed (so later tests start clean) and named.
     """
     try:
-        wait_for(lambda: not processes_mentioning(str(out_dir)), timeout_s,
-                 f"the processes of {out_dir} to be gone")
+        wait_for(
+            lambda: not processes_mentioning(str(out_dir)),
+            timeout_s,
+            f"the processes of {out_dir} to be gone",
+        )
     except AssertionError:
         left = processes_mentioning(str(out_dir))
         for pid in left:

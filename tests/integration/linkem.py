@@ -87,8 +87,10 @@ class Direction:
         if not 0.0 <= self.loss < 1.0:
             raise ValueError(f"loss: expected a probability in [0, 1), got {self.loss!r}")
         if not 0.0 <= self.jitter_s <= self.delay_s:
-            raise ValueError(f"jitter_s: expected 0 <= jitter_s <= delay_s ({self.delay_s}), "
-                             f"got {self.jitter_s!r}")
+            raise ValueError(
+                f"jitter_s: expected 0 <= jitter_s <= delay_s ({self.delay_s}), "
+                f"got {self.jitter_s!r}"
+            )
         if self.rate_bit_s is not None and self.rate_bit_s <= 0:
             raise ValueError(f"rate_bit_s: expected > 0 or None, got {self.rate_bit_s!r}")
         if self.queue_bytes < MTU_BYTES:
@@ -173,8 +175,9 @@ def serve(spec: dict, stop: list[bool]) -> dict[str, dict]:
         fds += [root, ns]
         label = link.get("name", link["ns"])
         for src, dst, key in ((ns, root, "up"), (root, ns, "down")):
-            pipes[src] = Pipe(f"{label}:{key}", src, dst, direction(link.get(key)),
-                              random.Random(rng.random()))
+            pipes[src] = Pipe(
+                f"{label}:{key}", src, dst, direction(link.get(key)), random.Random(rng.random())
+            )
     print(READY_LINE, flush=True)
     poller = select.poll()
     for fd in pipes:
@@ -216,8 +219,9 @@ def serve(spec: dict, stop: list[bool]) -> dict[str, dict]:
                 heapq.heappush(due, (at_s, order, pipe.dst, packet))
     for fd in fds:
         os.close(fd)
-    return {pipe.name: {**asdict(pipe.counts), "model": asdict(pipe.model)}
-            for pipe in pipes.values()}
+    return {
+        pipe.name: {**asdict(pipe.counts), "model": asdict(pipe.model)} for pipe in pipes.values()
+    }
 
 
 def main(argv: list[str]) -> int:

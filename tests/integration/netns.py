@@ -58,6 +58,10 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 NETNS_PREFIX = "acv-"
 ROUTER_READY = "router listening on"
 READY_TIMEOUT_S = 30.0
+#: The router's log filter (unless ``RUST_LOG`` is set): Zenoh's one DEBUG line per link
+#: that fails ("RX task failed: ... expired after 4000 milliseconds" for a lease, "...
+#: Connection reset by peer" for a closed socket), which :func:`link_closures` reads.
+ROUTER_LOG = "error,zenoh_transport::unicast::universal::link=debug"
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,15 @@ class Profile:
         link = self.robot_0 if robot == 0 and self.robot_0 is not None else self.link
         return dataclasses.asdict(link)
 
+    def max_transit_s(self) -> float:
+        """The longest a packet that entered a link can still take to leave it, seconds:
+        a full drop-tail buffer at the bottleneck rate, then the longest delay."""
+        longest = 0.0
+        for link in filter(None, (self.link, self.robot_0)):
+            queue_s = link.queue_bytes * 8.0 / link.rate_bit_s if link.rate_bit_s else 0.0
+            longest = max(longest, queue_s + link.delay_s + link.jitter_s)
+        return longest
+
 
 #: Per-agent bottleneck of the ``rate`` profiles, each direction (bench/faults.md has what
 #: an agent of the test scenario sends and receives unimpaired).
@@ -83,20 +96,37 @@ RATE_BIT_S = int(os.environ.get("ANICOV_NETNS_RATE_BIT_S", 64_000))
 QUEUE_BYTES = RATE_BIT_S // 16
 
 PROFILES = {
-    profile.name: profile for profile in (
+    profile.name: profile
+    for profile in (
         Profile("clean", Direction(), "no impairment (the namespaces and the emulator only)"),
         Profile("loss", Direction(loss=0.10), "10 % packet loss each way"),
-        Profile("delay", Direction(delay_s=0.100, jitter_s=0.030),
-                "100 +- 30 ms one-way delay each way (uniform, order kept)"),
-        Profile("rate", Direction(rate_bit_s=RATE_BIT_S, queue_bytes=QUEUE_BYTES),
-                f"{RATE_BIT_S // 1000} kbit/s per agent each way, {QUEUE_BYTES} B drop-tail "
-                "buffer"),
-        Profile("combined", Direction(loss=0.10, delay_s=0.100, jitter_s=0.030,
-                                      rate_bit_s=RATE_BIT_S, queue_bytes=QUEUE_BYTES),
-                "the three together"),
-        Profile("one-slow", Direction(), f"robot 0 alone behind {RATE_BIT_S // 2000} kbit/s "
-                "each way, the others unimpaired",
-                Direction(rate_bit_s=RATE_BIT_S // 2, queue_bytes=QUEUE_BYTES // 2)),
+        Profile(
+            "delay",
+            Direction(delay_s=0.100, jitter_s=0.030),
+            "100 +- 30 ms one-way delay each way (uniform, order kept)",
+        ),
+        Profile(
+            "rate",
+            Direction(rate_bit_s=RATE_BIT_S, queue_bytes=QUEUE_BYTES),
+            f"{RATE_BIT_S // 1000} kbit/s per agent each way, {QUEUE_BYTES} B drop-tail buffer",
+        ),
+        Profile(
+            "combined",
+            Direction(
+                loss=0.10,
+                delay_s=0.100,
+                jitter_s=0.030,
+                rate_bit_s=RATE_BIT_S,
+                queue_bytes=QUEUE_BYTES,
+            ),
+            "the three together",
+        ),
+        Profile(
+            "one-slow",
+            Direction(),
+            f"robot 0 alone behind {RATE_BIT_S // 2000} kbit/s each way, the others unimpaired",
+            Direction(rate_bit_s=RATE_BIT_S // 2, queue_bytes=QUEUE_BYTES // 2),
+        ),
     )
 }
 
@@ -190,8 +220,9 @@ def _ip(*args: str) -> None:
 def namespaces(tag: str) -> list[str]:
     """The namespaces of ``tag`` that exist now."""
     listed = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
-    return [line.split()[0] for line in listed.splitlines()
-            if line.startswith(f"{NETNS_PREFIX}{tag}-")]
+    return [
+        line.split()[0] for line in listed.splitlines() if line.startswith(f"{NETNS_PREFIX}{tag}-")
+    ]
 
 
 def remove_namespaces(tag: str) -> list[str]:
@@ -202,8 +233,9 @@ def remove_namespaces(tag: str) -> list[str]:
     """
     removed = []
     for name in namespaces(tag):
-        pids = subprocess.run(["ip", "netns", "pids", name], capture_output=True,
-                              text=True).stdout.split()
+        pids = subprocess.run(
+            ["ip", "netns", "pids", name], capture_output=True, text=True
+        ).stdout.split()
         for pid in pids:
             try:
                 os.kill(int(pid), signal.SIGKILL)
@@ -233,11 +265,13 @@ def _wait_for_line(child, line: str, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while line not in child.output():
         if child.exit_code is not None:
-            raise RuntimeError(f"{child.spec.name} exited with {child.exit_code}:\n"
-                               f"{child.output()[-2000:]}")
+            raise RuntimeError(
+                f"{child.spec.name} exited with {child.exit_code}:\n{child.output()[-2000:]}"
+            )
         if time.monotonic() > deadline:
-            raise RuntimeError(f"{child.spec.name} not ready in {timeout_s:g} s:\n"
-                               f"{child.output()[-2000:]}")
+            raise RuntimeError(
+                f"{child.spec.name} not ready in {timeout_s:g} s:\n{child.output()[-2000:]}"
+            )
         time.sleep(0.02)  # ok: poll interval inside a deadline loop
 
 
@@ -272,9 +306,16 @@ class Network:
         After exit: the emulator's packet counts by ``<device>:<up|down>``.
     """
 
-    def __init__(self, n: int, profile: Profile, workdir: Path, tag: str | None = None,
-                 seed: int = 0, router_config: Path | None = None,
-                 listen_config: str = "") -> None:
+    def __init__(
+        self,
+        n: int,
+        profile: Profile,
+        workdir: Path,
+        tag: str | None = None,
+        seed: int = 0,
+        router_config: Path | None = None,
+        listen_config: str = "",
+    ) -> None:
         self.n = n
         self.profile = profile
         self.workdir = Path(workdir)
@@ -315,15 +356,29 @@ class Network:
         subnet = _free_subnet()
         root_ip = f"10.{subnet}.0.1"
         spec_path = self.workdir / "linkem-spec.json"
-        spec_path.write_text(json.dumps({
-            "seed": self.seed, "stats": str(self.workdir / "linkem-counts.json"),
-            "links": [{"name": f"agent-{i}", "root": self.device(i, "r"),
-                       "ns": self.device(i, "a"), "up": self.profile.spec(i),
-                       "down": self.profile.spec(i)}
-                      for i in range(self.n)],
-        }, indent=1))
-        self._emulator = _spawn([sys.executable, "-m", "tests.integration.linkem",
-                                 str(spec_path)], self.workdir / "linkem.log")
+        spec_path.write_text(
+            json.dumps(
+                {
+                    "seed": self.seed,
+                    "stats": str(self.workdir / "linkem-counts.json"),
+                    "links": [
+                        {
+                            "name": f"agent-{i}",
+                            "root": self.device(i, "r"),
+                            "ns": self.device(i, "a"),
+                            "up": self.profile.spec(i),
+                            "down": self.profile.spec(i),
+                        }
+                        for i in range(self.n)
+                    ],
+                },
+                indent=1,
+            )
+        )
+        self._emulator = _spawn(
+            [sys.executable, "-m", "tests.integration.linkem", str(spec_path)],
+            self.workdir / "linkem.log",
+        )
         _wait_for_line(self._emulator, READY_LINE, READY_TIMEOUT_S)
         for i in range(self.n):
             ns, host = self.namespace(i), i + 2
@@ -331,22 +386,48 @@ class Network:
             _ip("netns", "add", ns)
             _ip("-n", ns, "link", "set", "lo", "up")
             _ip("link", "set", self.device(i, "a"), "netns", ns)
-            _ip("-n", ns, "addr", "add", f"{agent_ip}/32", "peer", f"{root_ip}/32",
-                "dev", self.device(i, "a"))
+            _ip(
+                "-n",
+                ns,
+                "addr",
+                "add",
+                f"{agent_ip}/32",
+                "peer",
+                f"{root_ip}/32",
+                "dev",
+                self.device(i, "a"),
+            )
             _ip("-n", ns, "link", "set", self.device(i, "a"), "up")
-            _ip("addr", "add", f"{root_ip}/32", "peer", f"{agent_ip}/32",
-                "dev", self.device(i, "r"))
+            _ip(
+                "addr", "add", f"{root_ip}/32", "peer", f"{agent_ip}/32", "dev", self.device(i, "r")
+            )
             _ip("link", "set", self.device(i, "r"), "up")
         from deploy.router import free_loopback_endpoint
 
         port = free_loopback_endpoint().rsplit(":", 1)[1]
         self.router_local, self.router_remote = f"tcp/127.0.0.1:{port}", f"tcp/{root_ip}:{port}"
         config = ["--config", str(self.router_config)] if self.router_config else []
-        remote = f"{self.router_remote}#{self.listen_config}" if self.listen_config \
+        remote = (
+            f"{self.router_remote}#{self.listen_config}"
+            if self.listen_config
             else self.router_remote
-        self._router = _spawn([sys.executable, "-m", "deploy.cli", "router", "--listen",
-                               self.router_local, "--listen", remote, *config],
-                              self.workdir / "router.log")
+        )
+        self._router = _spawn(
+            [
+                "env",
+                f"RUST_LOG={os.environ.get('RUST_LOG', ROUTER_LOG)}",
+                sys.executable,
+                "-m",
+                "deploy.cli",
+                "router",
+                "--listen",
+                self.router_local,
+                "--listen",
+                remote,
+                *config,
+            ],
+            self.workdir / "router.log",
+        )
         _wait_for_line(self._router, ROUTER_READY, READY_TIMEOUT_S)
 
     def close(self) -> None:
@@ -364,9 +445,15 @@ class Network:
             self.counts = json.loads(counts.read_text())
 
 
-def run_scenario(scenario_file: Path, out: Path, profile: Profile, tag: str | None = None,
-                 seed: int = 0, time_scale: float | None = None,
-                 max_time_s: float | None = None) -> tuple[int, dict | None, dict]:
+def run_scenario(
+    scenario_file: Path,
+    out: Path,
+    profile: Profile,
+    tag: str | None = None,
+    seed: int = 0,
+    time_scale: float | None = None,
+    max_time_s: float | None = None,
+) -> tuple[int, dict | None, dict]:
     """``anicov run SCENARIO --out OUT`` with every agent behind a link of ``profile``.
 
     Returns
@@ -381,11 +468,13 @@ def run_scenario(scenario_file: Path, out: Path, profile: Profile, tag: str | No
     from deploy.scenario import load_scenario
 
     scenario = load_scenario(scenario_file)
-    changes = {key: value for key, value in (("time_scale", time_scale),
-                                             ("max_time_s", max_time_s)) if value is not None}
+    changes = {
+        key: value
+        for key, value in (("time_scale", time_scale), ("max_time_s", max_time_s))
+        if value is not None
+    }
     if changes:
-        scenario = dataclasses.replace(scenario, run=dataclasses.replace(scenario.run,
-                                                                         **changes))
+        scenario = dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, **changes))
     folder = RunFolder(Path(out))
     swarm = scenario.swarm or f"{scenario.name}-{os.getpid()}-{time.strftime('%H%M%S')}"
     folder.write_configs(scenario, swarm)
@@ -402,12 +491,15 @@ def run_scenario(scenario_file: Path, out: Path, profile: Profile, tag: str | No
                     if not name.startswith("agent-"):
                         return spec
                     robot = int(name.removeprefix("agent-"))
-                    argv = [network.router_remote if arg == network.router_local else arg
-                            for arg in spec.argv]
+                    argv = [
+                        network.router_remote if arg == network.router_local else arg
+                        for arg in spec.argv
+                    ]
                     return dataclasses.replace(spec, argv=(*network.prefix(robot), *argv))
 
-            code = ImpairedLauncher(scenario, folder, swarm, [network.router_local],
-                                    Progress(sys.stderr, False)).execute()
+            code = ImpairedLauncher(
+                scenario, folder, swarm, [network.router_local], Progress(sys.stderr, False)
+            ).execute()
     finally:
         logging.getLogger().removeHandler(handler)
         handler.close()
@@ -421,6 +513,34 @@ def _percentiles(values, qs=(50, 99)) -> dict[str, float | None]:
     return {f"p{q}": (float(np.percentile(values, q)) if len(values) else None) for q in qs}
 
 
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+_RX_FAILED = re.compile(r"^(\S+Z) .*RX task failed: (.*?)(?: at /\S+)?$")
+_AGENT_ADDRESS = re.compile(r"10\.\d+\.(\d+)\.(\d+):\d+")
+
+
+def link_closures(router_log: Path) -> list[dict]:
+    """The agents' links the router saw fail, from its log (:data:`ROUTER_LOG`): each
+    ``{"unix_s", "robot", "reason"}``, ``reason`` Zenoh's (``"expired after 4000
+    milliseconds"``: the lease; ``"Connection reset by peer ..."``: the socket closed)."""
+    import datetime
+
+    closures = []
+    text = Path(router_log).read_text(errors="replace") if Path(router_log).exists() else ""
+    for line in text.splitlines():
+        match = _RX_FAILED.match(_ANSI.sub("", line))
+        if not match:
+            continue
+        stamp, what = match.groups()
+        hosts = [int(a) * 256 + int(b) for a, b in _AGENT_ADDRESS.findall(what)]
+        agents = [host - 2 for host in hosts if host >= 2]  # 10.R.0.1 is the router's
+        if not agents:
+            continue  # a loopback link (world, tracker, recorder, launcher)
+        unix_s = datetime.datetime.fromisoformat(stamp.replace("Z", "+00:00")).timestamp()
+        reason = "lease expired" if "expired after" in what else what.rsplit(": ", 1)[-1]
+        closures.append({"unix_s": unix_s, "robot": agents[0], "reason": reason})
+    return closures
+
+
 def link_figures(run_dir: Path) -> dict:
     """What the links did to a run, from its ``run.mcap`` (simulated seconds).
 
@@ -432,7 +552,11 @@ def link_figures(run_dir: Path) -> dict:
     - ``commands_lost``: fraction of command sequence numbers that never arrived.
     - ``stale_fraction``: fraction of statuses that say ``stale``.
     - ``spurious_losses``: liveliness tokens that vanished without a kill event
-      (a robot dropped by the swarm although its agent ran).
+      (a robot dropped by the swarm although its agent ran); ``spurious_outages`` the
+      same with the time ``t_s`` and ``back_s``, wall seconds until its token was back
+      (None: never before the end of the recording).
+    - ``link_failures``: every agent link the router saw fail before the stop
+      (:func:`link_closures`), with its simulated time ``t_s``: why a token vanished.
     """
     import msgpack
     from mcap.reader import make_reader
@@ -441,8 +565,9 @@ def link_figures(run_dir: Path) -> dict:
 
     run_dir = Path(run_dir)
     recording = read_recording(run_dir / "run.mcap")
-    stop_ns = next((t for t, e in recording.events if e.name == "run_stop"),
-                   int(recording.truth.log_ns[-1]))
+    stop_ns = next(
+        (t for t, e in recording.events if e.name == "run_stop"), int(recording.truth.log_ns[-1])
+    )
     swarm = recording.metadata["swarm"]
     cmd_ns, cmd_pose_s, cmd_robot, seqs = [], [], [], {}
     with (run_dir / "run.mcap").open("rb") as stream:
@@ -456,23 +581,50 @@ def link_figures(run_dir: Path) -> dict:
             seqs.setdefault(command["robot"], []).append(command["seq"])
     loop_s = recording.to_sim_s(np.array(cmd_ns, dtype=np.int64)) - np.array(cmd_pose_s)
     statuses = [(t, s) for t, s in recording.statuses if t <= stop_ns]
-    status_s = (recording.to_sim_s(np.array([t for t, _ in statuses], dtype=np.int64))
-                - np.array([s.stamp_s for _, s in statuses]))
+    status_s = recording.to_sim_s(np.array([t for t, _ in statuses], dtype=np.int64)) - np.array(
+        [s.stamp_s for _, s in statuses]
+    )
     sent = sum(max(s) - min(s) + 1 for s in seqs.values())
     arrived = sum(len(set(s)) for s in seqs.values())
     killed = {e.robot for _, e in recording.events if e.name in ("kill", "exit")}
-    spurious = [robot for t, robot, alive in recording.liveliness
-                if not alive and t < stop_ns and robot not in killed]
+    spurious = [
+        robot
+        for t, robot, alive in recording.liveliness
+        if not alive and t < stop_ns and robot not in killed
+    ]
+    outages = []  # each spurious loss: when, and how long until the token was back
+    for k, (t, robot, alive) in enumerate(recording.liveliness):
+        if alive or t >= stop_ns or robot in killed:
+            continue
+        back = next((u for u, r, up in recording.liveliness[k + 1 :] if r == robot and up), None)
+        outages.append(
+            {
+                "robot": robot,
+                "t_s": float(recording.to_sim_s(t)),
+                "back_s": None if back is None else (back - t) * 1e-9,
+            }
+        )
     robots = np.array(cmd_robot)
+    failures = [
+        {
+            "t_s": float(recording.to_sim_s(int(c["unix_s"] * 1e9))),
+            "robot": c["robot"],
+            "reason": c["reason"],
+        }
+        for c in link_closures(run_dir / "links" / "router.log")
+        if c["unix_s"] * 1e9 <= stop_ns
+    ]
     return {
         "loop_latency_s": _percentiles(loop_s),
-        "loop_latency_by_robot_s": {str(r): _percentiles(loop_s[robots == r])
-                                    for r in sorted(set(cmd_robot))},
+        "loop_latency_by_robot_s": {
+            str(r): _percentiles(loop_s[robots == r]) for r in sorted(set(cmd_robot))
+        },
         "status_latency_s": _percentiles(status_s),
         "commands_lost": (1.0 - arrived / sent) if sent else None,
-        "stale_fraction": (sum(s.stale for _, s in statuses) / len(statuses)
-                           if statuses else None),
+        "stale_fraction": (sum(s.stale for _, s in statuses) / len(statuses) if statuses else None),
         "spurious_losses": spurious,
+        "spurious_outages": outages,
+        "link_failures": failures,
     }
 
 
@@ -486,8 +638,7 @@ def centralized_cost(scenario, positions_m, law: str) -> float:
     from anicov.study.simulate import Law, Problem, simulate
 
     problem = Problem(scenario.region, scenario.density, sensor=scenario.shared_sensor)
-    chosen = Law("euler", scenario.agent.gain_1_s, CENTRAL_DT_S) if law == "euler" \
-        else Law("lloyd")
+    chosen = Law("euler", scenario.agent.gain_1_s, CENTRAL_DT_S) if law == "euler" else Law("lloyd")
     result = simulate(problem, positions_m, chosen, CENTRAL_TOLERANCE_M, 100_000)
     if not result.converged:
         raise RuntimeError("the centralized reference did not converge")
@@ -505,9 +656,12 @@ def outcome(run_dir: Path) -> dict:
     - With a kill: ``killed``; ``token_lost_s``: wall seconds from the kill event until
       the recorder (beside the router) saw the robot's liveliness token vanish, i.e. until
       the network knew (0 if it vanished before the event, which the launcher publishes
-      once the process is reaped); ``detection_s``: the report's (until every survivor
-      that had it as a neighbour had dropped it, which crosses each survivor's link twice
-      more);
+      once the process is reaped); ``silence_s``: from the last message of the robot the
+      recorder got (its last command or status, through the router) until then: the lease
+      runs from the last batch a link delivered, so this is at most the lease even when
+      the socket's close never reached the router; ``detection_s``: the report's (until
+      every survivor that had it as a neighbour had dropped it, which crosses each
+      survivor's link twice more);
       ``redeploy_s``: from the kill until the survivors had converged again;
       ``final_cost``, ``final_reference`` (the centralized Euler descent from the
       survivors' true positions at the kill: with seven robots Lloyd's iteration may end
@@ -523,8 +677,12 @@ def outcome(run_dir: Path) -> dict:
     scenario, truth = recording.scenario, recording.truth
     hold_s = scenario.run.converged_for_s
     kill = next(((t, e) for t, e in recording.events if e.name == "kill"), None)
-    result = {"stop_reason": summary["stop_reason"], "converged": summary["converged"],
-              "collisions": summary["collisions"], "min_distance_m": summary["min_distance_m"]}
+    result = {
+        "stop_reason": summary["stop_reason"],
+        "converged": summary["converged"],
+        "collisions": summary["collisions"],
+        "min_distance_m": summary["min_distance_m"],
+    }
     if kill is None:
         at = len(truth.log_ns) - 1
         result["converged_s"] = summary["final_time_s"] - hold_s
@@ -545,29 +703,57 @@ def outcome(run_dir: Path) -> dict:
     for t, robot, up in recording.liveliness:
         if robot == dead and (t <= kill_ns or lost is None):
             lost = None if up else t
+    heard = _last_heard_ns(run_dir, recording.metadata["swarm"], dead, lost)
     entry = next(e for e in summary["events"] if e["action"] == "kill")
     survivors = np.delete(truth.xy_m[at], int(np.flatnonzero(truth.ids == dead)[0]), axis=0)
-    result.update({
-        "killed": dead,
-        "token_lost_s": max(0.0, (lost - kill_ns) * 1e-9) if lost is not None else None,
-        "detection_s": entry["detection_s"],
-        "redeploy_s": (summary["final_time_s"] - hold_s - float(recording.to_sim_s(kill_ns))
-                       if summary["stop_reason"] == "converged" else None),
-        "final_cost": summary["final_cost"],
-        "final_reference": centralized_cost(scenario, survivors, "euler"),
-    })
+    result.update(
+        {
+            "killed": dead,
+            "token_lost_s": max(0.0, (lost - kill_ns) * 1e-9) if lost is not None else None,
+            "silence_s": (lost - heard) * 1e-9 if lost is not None and heard is not None else None,
+            "detection_s": entry["detection_s"],
+            "redeploy_s": (
+                summary["final_time_s"] - hold_s - float(recording.to_sim_s(kill_ns))
+                if summary["stop_reason"] == "converged"
+                else None
+            ),
+            "final_cost": summary["final_cost"],
+            "final_reference": centralized_cost(scenario, survivors, "euler"),
+        }
+    )
     result["final_error"] = result["final_cost"] / result["final_reference"] - 1.0
     return result
+
+
+def _last_heard_ns(run_dir: Path, swarm: str, robot: int, until_ns: int | None) -> int | None:
+    """Receive time of the last command or status of ``robot`` recorded up to ``until_ns``."""
+    from mcap.reader import make_reader
+
+    topics = {f"anicov/{swarm}/cmd/{robot}", f"anicov/{swarm}/status/{robot}"}
+    last = None
+    with (Path(run_dir) / "run.mcap").open("rb") as stream:
+        for _, _, message in make_reader(stream).iter_messages(topics=list(topics)):
+            if until_ns is None or message.log_time <= until_ns:
+                last = message.log_time if last is None else max(last, message.log_time)
+    return last
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m tests.integration.netns",
-        description="One anicov run with every agent behind an impaired link.")
-    parser.add_argument("scenario", type=Path, nargs="?",
-                        help="scenario file (default: SCENARIO, with --kill its kill event)")
-    parser.add_argument("--kill", action="store_true",
-                        help="with the default scenario: kill the bottom robot at convergence")
+        description="One anicov run with every agent behind an impaired link.",
+    )
+    parser.add_argument(
+        "scenario",
+        type=Path,
+        nargs="?",
+        help="scenario file (default: SCENARIO, with --kill its kill event)",
+    )
+    parser.add_argument(
+        "--kill",
+        action="store_true",
+        help="with the default scenario: kill the bottom robot at convergence",
+    )
     parser.add_argument("--profile", choices=sorted(PROFILES), default="combined")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--tag")
@@ -584,14 +770,30 @@ def main(argv: list[str] | None = None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         args.scenario = args.out.parent / f"{args.out.name}.toml"
         args.scenario.write_text(SCENARIO + (KILL_AT_CONVERGENCE if args.kill else ""))
-    code, summary, counts = run_scenario(args.scenario, args.out, PROFILES[args.profile],
-                                         args.tag, args.seed, args.time_scale, args.max_time)
+    code, summary, counts = run_scenario(
+        args.scenario,
+        args.out,
+        PROFILES[args.profile],
+        args.tag,
+        args.seed,
+        args.time_scale,
+        args.max_time,
+    )
     recorded = summary is not None and (args.out / "run.mcap").exists()
     figures = link_figures(args.out) if recorded else {}
-    checked = outcome(args.out) if recorded and args.scenario.read_text().startswith(
-        SCENARIO.splitlines()[0]) else {}
-    result = {"profile": args.profile, "exit_code": code, "outcome": checked,
-              "links": figures, "packets": counts, "summary": summary}
+    checked = (
+        outcome(args.out)
+        if recorded and args.scenario.read_text().startswith(SCENARIO.splitlines()[0])
+        else {}
+    )
+    result = {
+        "profile": args.profile,
+        "exit_code": code,
+        "outcome": checked,
+        "links": figures,
+        "packets": counts,
+        "summary": summary,
+    }
     (args.out / "netns-result.json").write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps({"exit_code": code, **checked, **figures}, indent=1))
     return code

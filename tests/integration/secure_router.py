@@ -23,20 +23,21 @@ from anicov.wire.session import make_config
 
 def main(argv: list[str] | None = None) -> int:
     """Serve the router until SIGINT/SIGTERM; 1 if the config or endpoint is refused."""
-    parser = argparse.ArgumentParser(prog="python -m tests.integration.secure_router",
-                                     description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m tests.integration.secure_router", description=__doc__.splitlines()[0]
+    )
     parser.add_argument("--config", required=True, help="router json5 config file")
     parser.add_argument("--listen", required=True, help="endpoint, e.g. tcp/127.0.0.1:7447")
     args = parser.parse_args(argv)
     try:
-        session = zenoh.open(make_config("router", listen=[args.listen],
-                                         config_file=args.config))
+        session = zenoh.open(make_config("router", listen=[args.listen], config_file=args.config))
     except (zenoh.ZError, ValueError) as exc:
         print(f"cannot open the router: {exc}", file=sys.stderr)
         return 1
     with stop_on_signals() as stop, session:
         print(f"router listening on {args.listen}", flush=True)
-        stop.wait()
+        while not stop.wait(0.2):  # timed: a SIGINT a Zenoh thread took still gets handled
+            pass
     return 0
 
 

@@ -368,9 +368,16 @@ def _race(endpoint: str, swarm: str, robot: int) -> dict[int, int]:
     from anicov.wire.session import make_config
 
     config = parse_agent_config(
-        {"swarm": swarm, "region": REGION, "density": {"kind": "uniform"}, "sensor": SENSOR,
-         "law": {"kind": "single_integrator", "k": GAIN_1_S}, "tile_size_m": TILE_M},
-        robot=robot)
+        {
+            "swarm": swarm,
+            "region": REGION,
+            "density": {"kind": "uniform"},
+            "sensor": SENSOR,
+            "law": {"kind": "single_integrator", "k": GAIN_1_S},
+            "tile_size_m": TILE_M,
+        },
+        robot=robot,
+    )
     barrier = threading.Barrier(2)
     stop = threading.Event()
     codes: dict[int, int] = {}
@@ -386,8 +393,11 @@ def _race(endpoint: str, swarm: str, robot: int) -> dict[int, int]:
     observer = zenoh.open(make_config("client", [endpoint]))
     try:
         wait_for(lambda: codes, STARTUP_S, f"robot {robot}: one agent to give up")
-        wait_for(lambda: _token_held(observer, alive_key(swarm, robot)), 10.0,
-                 f"robot {robot}: the other's alive token")
+        wait_for(
+            lambda: _token_held(observer, alive_key(swarm, robot)),
+            10.0,
+            f"robot {robot}: the other's alive token",
+        )
         running = [thread.is_alive() for thread in threads]
         assert running.count(True) == 1 and len(codes) == 1, (running, codes)
     finally:
@@ -399,7 +409,8 @@ def _race(endpoint: str, swarm: str, robot: int) -> dict[int, int]:
 
 
 def test_agents_started_in_the_same_instant_with_one_id_leave_exactly_one(
-        zenoh_router, swarm, caplog):
+    zenoh_router, swarm, caplog
+):
     """The duplicate-id race, round after round: exactly one of two agents started in
     the same instant with one id runs (and holds ``alive/{robot}``); the other exits
     with 2 and logs why. (Checking ``alive/{robot}`` before declaring it let both run.)"""
@@ -418,12 +429,19 @@ def _first_to_exit(children):
 def test_two_agent_processes_started_at_once_with_one_id_leave_one(rig):
     for robot in range(PROCESS_ROUNDS):
         twins = [rig.start(robot), rig.start(robot)]
-        loser = wait_for(lambda twins=twins: _first_to_exit(twins), STARTUP_S,
-                         f"robot {robot}: one process to give up")
+        loser = wait_for(
+            lambda twins=twins: _first_to_exit(twins),
+            STARTUP_S,
+            f"robot {robot}: one process to give up",
+        )
         assert loser.wait(timeout_s=1) == 2, loser.tail()
         assert "refusing to start" in loser.stderr()
         winner = twins[1 - twins.index(loser)]
-        wait_for(lambda robot=robot: rig.seen.last_status(robot) is not None, STARTUP_S,
-                 f"robot {robot}: the other one running", abort=rig.spawn.died)
+        wait_for(
+            lambda robot=robot: rig.seen.last_status(robot) is not None,
+            STARTUP_S,
+            f"robot {robot}: the other one running",
+            abort=rig.spawn.died,
+        )
         assert winner.alive, winner.tail()
         assert winner.stop() == 0, winner.tail()

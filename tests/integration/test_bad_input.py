@@ -74,7 +74,8 @@ def scenario_text(swarm: str) -> str:
     text = text.replace("[agent]\n", "[agent]\npose_queue_frames = 5000\n")
     return text.replace(
         "poses = [[0.30, 0.20, 0.0], [0.80, 0.35, 0.0], [0.25, 0.70, 0.0], [0.65, 0.85, 0.0]]",
-        "poses = [[0.30, 0.20, 0.0], [0.80, 0.35, 0.0], [0.25, 0.70, 0.0]]")
+        "poses = [[0.30, 0.20, 0.0], [0.80, 0.35, 0.0], [0.25, 0.70, 0.0]]",
+    )
 
 
 # -- the malformed payloads ------------------------------------------------------------------
@@ -127,25 +128,55 @@ def decode_kind(message_type, payload: bytes) -> str | None:
     return None
 
 
-def command_body(robot: int, seq: int = 0, law: str = "single_integrator",
-                 sensor_theta_rad: float | None = None) -> dict:
-    pair = {"vx_m_s": 0.0, "vy_m_s": 0.0} if law == "single_integrator" else \
-        {"v_m_s": 0.0, "omega_rad_s": 0.0}
-    return msgpack.unpackb(Command(robot=robot, seq=seq, stamp_s=0.5, pose_stamp_s=0.4, law=law,
-                                   sensor_theta_rad=sensor_theta_rad, **pair).encode())
+def command_body(
+    robot: int, seq: int = 0, law: str = "single_integrator", sensor_theta_rad: float | None = None
+) -> dict:
+    pair = (
+        {"vx_m_s": 0.0, "vy_m_s": 0.0}
+        if law == "single_integrator"
+        else {"v_m_s": 0.0, "omega_rad_s": 0.0}
+    )
+    return msgpack.unpackb(
+        Command(
+            robot=robot,
+            seq=seq,
+            stamp_s=0.5,
+            pose_stamp_s=0.4,
+            law=law,
+            sensor_theta_rad=sensor_theta_rad,
+            **pair,
+        ).encode()
+    )
 
 
 def pose_body(tile, seq: int = 0, ids=(1,), xy=(0.5, 0.5)) -> dict:
     n = len(ids)
-    return msgpack.unpackb(PoseFrame(stamp_s=0.25, seq=seq, tile=tile, ids=list(ids),
-                                     x_m=[xy[0]] * n, y_m=[xy[1]] * n,
-                                     theta_rad=[0.0] * n).encode())
+    return msgpack.unpackb(
+        PoseFrame(
+            stamp_s=0.25,
+            seq=seq,
+            tile=tile,
+            ids=list(ids),
+            x_m=[xy[0]] * n,
+            y_m=[xy[1]] * n,
+            theta_rad=[0.0] * n,
+        ).encode()
+    )
 
 
 def truth_body() -> dict:
-    return msgpack.unpackb(TruthFrame(stamp_s=0.1, seq=3, radius_m=0.05, ids=[0, 1],
-                                      x_m=[0.1, 0.2], y_m=[0.3, 0.4], theta_rad=[0.0, 0.0],
-                                      sensor_theta_rad=[0.5, -0.5]).encode())
+    return msgpack.unpackb(
+        TruthFrame(
+            stamp_s=0.1,
+            seq=3,
+            radius_m=0.05,
+            ids=[0, 1],
+            x_m=[0.1, 0.2],
+            y_m=[0.3, 0.4],
+            theta_rad=[0.0, 0.0],
+            sensor_theta_rad=[0.5, -0.5],
+        ).encode()
+    )
 
 
 class Fuzzer:
@@ -240,7 +271,8 @@ class Fuzzer:
 
 
 def test_thousands_of_malformed_payloads_are_counted_and_the_swarm_still_converges(
-        tmp_path, zenoh_router, swarm, inbox):
+    tmp_path, zenoh_router, swarm, inbox
+):
     scenario_file = tmp_path / "bad-input.toml"
     scenario_file.write_text(scenario_text(swarm))
     scenario = load_scenario(scenario_file)
@@ -259,12 +291,18 @@ def test_thousands_of_malformed_payloads_are_counted_and_the_swarm_still_converg
     out = tmp_path / "run"
     run = launch(scenario_file, out, "--connect", zenoh_router.endpoint)
     try:
+
         def running() -> bool:
             return {s.robot for s in statuses.messages()} == set(range(N)) and len(world) > 0
 
-        wait_for(running, STARTUP_S, "three agents' status and the world's",
-                 abort=lambda: f"launcher exited: {run.output()[-3000:]}"
-                 if run.popen.poll() is not None else None)
+        wait_for(
+            running,
+            STARTUP_S,
+            "three agents' status and the world's",
+            abort=lambda: (
+                f"launcher exited: {run.output()[-3000:]}" if run.popen.poll() is not None else None
+            ),
+        )
         assert world.latest().drops == {}
         fuzzer = Fuzzer(zenoh_router.session, swarm, grid)
         started = time.monotonic()
@@ -272,20 +310,30 @@ def test_thousands_of_malformed_payloads_are_counted_and_the_swarm_still_converg
         fuzzer.truth()
         fuzzer.poses(lambda: seqs[-1])
         fuzz_s = time.monotonic() - started
-        print(f"\nsent {fuzzer.sent} malformed payloads in {fuzz_s:.2f} s; world "
-              f"{dict(fuzzer.world_expected)}; tracker {dict(fuzzer.tracker_expected)}; "
-              f"poses {dict(fuzzer.pose_kinds)}")
+        print(
+            f"\nsent {fuzzer.sent} malformed payloads in {fuzz_s:.2f} s; world "
+            f"{dict(fuzzer.world_expected)}; tracker {dict(fuzzer.tracker_expected)}; "
+            f"poses {dict(fuzzer.pose_kinds)}"
+        )
         assert fuzzer.sent > 4000
 
         # the world counts every dropped command, by kind, and keeps publishing
-        wait_for(lambda: world.latest().drops == dict(fuzzer.world_expected), 30,
-                 "the world's drop counts to match what was sent",
-                 abort=lambda: None if run.popen.poll() is None else "launcher exited")
+        wait_for(
+            lambda: world.latest().drops == dict(fuzzer.world_expected),
+            30,
+            "the world's drop counts to match what was sent",
+            abort=lambda: None if run.popen.poll() is None else "launcher exited",
+        )
         # every agent still publishes and counts the malformed pose frames it received
         after = {r: max(s.seq for s in statuses.messages() if s.robot == r) for r in range(N)}
-        wait_for(lambda: all(any(s.robot == r and s.seq > after[r] + 5
-                                 for s in statuses.messages()) for r in range(N)),
-                 30, "more status from every agent after the fuzz")
+        wait_for(
+            lambda: all(
+                any(s.robot == r and s.seq > after[r] + 5 for s in statuses.messages())
+                for r in range(N)
+            ),
+            30,
+            "more status from every agent after the fuzz",
+        )
         last = {s.robot: s for s in statuses.messages()}
         for robot, status in last.items():
             assert "handler_error" not in status.drops, (robot, status.drops)
@@ -295,9 +343,19 @@ def test_thousands_of_malformed_payloads_are_counted_and_the_swarm_still_converg
         union = Counter()
         for status in last.values():
             union.update(status.drops)
-        for kind in ("not_msgpack", "bad_type", "missing_field", "not_finite", "version",
-                     "wrong_kind", "bad_shape", "too_large", "out_of_order", "tile_mismatch",
-                     "out_of_region"):  # (tile_outside_grid: only a wildcard subscriber hears
+        for kind in (
+            "not_msgpack",
+            "bad_type",
+            "missing_field",
+            "not_finite",
+            "version",
+            "wrong_kind",
+            "bad_shape",
+            "too_large",
+            "out_of_order",
+            "tile_mismatch",
+            "out_of_region",
+        ):  # (tile_outside_grid: only a wildcard subscriber hears
             # it, and these agents are scoped to their tiles by then)
             assert union[kind] > 0, (kind, dict(union))
         assert "handler_error" not in world.latest().drops
@@ -314,7 +372,8 @@ def test_thousands_of_malformed_payloads_are_counted_and_the_swarm_still_converg
     assert summary["converged"] and summary["recording_complete"], summary
     assert set(summary["exit_codes"].values()) == {0}, summary["exit_codes"]
     reference = centralized_final_cost(
-        scenario, scenario.robots.xy_m, Law("euler", scenario.agent.gain_1_s, CENTRAL_DT_S))
+        scenario, scenario.robots.xy_m, Law("euler", scenario.agent.gain_1_s, CENTRAL_DT_S)
+    )
     assert abs(summary["final_cost"] - reference) <= 0.01 * reference, (summary, reference)
 
     # the tracker counted every dropped truth payload, by kind (its last log line)

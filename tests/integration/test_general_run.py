@@ -46,10 +46,12 @@ def test_hetero_6_ends_where_the_centralized_descent_ends(tmp_path):
     summary = finished(launch("hetero-6", out), out)
     scenario = load_scenario("hetero-6")
     resolution_m = summary["cell_resolution_m"]
-    problem = Problem(scenario.region, scenario.density, sensors=scenario.sensors,
-                      resolution=resolution_m)
-    central = simulate(problem, scenario.robots.xy_m, Law("euler", 1.0, CENTRAL_DT_S),
-                       CENTRAL_TOLERANCE_M, 100_000)
+    problem = Problem(
+        scenario.region, scenario.density, sensors=scenario.sensors, resolution=resolution_m
+    )
+    central = simulate(
+        problem, scenario.robots.xy_m, Law("euler", 1.0, CENTRAL_DT_S), CENTRAL_TOLERANCE_M, 100_000
+    )
     assert central.converged
     bound = summary["final_cost_error"] + central.final.cost_bound
     assert abs(summary["final_cost"] - central.final_cost) <= bound, (summary, central)
@@ -59,8 +61,9 @@ def test_hetero_6_ends_where_the_centralized_descent_ends(tmp_path):
     final = {}
     for _, status in recording.statuses:
         final[status.robot] = status
-    assert all(final[r].certified and final[r].rx_messages.get("sensors", 0) > 0
-               for r in range(scenario.n))
+    assert all(
+        final[r].certified and final[r].rx_messages.get("sensors", 0) > 0 for r in range(scenario.n)
+    )
 
 
 def test_remark_4_turrets_end_below_the_best_common_fixed_orientation(tmp_path):
@@ -69,11 +72,17 @@ def test_remark_4_turrets_end_below_the_best_common_fixed_orientation(tmp_path):
     scenario = load_scenario("remark-4")
     start = scenario.sensors[0]
     best_common = Sensor(start.a, start.b, start.c, -np.pi / 2)
-    fixed = simulate(Problem(scenario.region, scenario.density, sensor=best_common),
-                     scenario.robots.xy_m, Law("euler", 1.0, CENTRAL_DT_S),
-                     CENTRAL_TOLERANCE_M, 100_000)
+    fixed = simulate(
+        Problem(scenario.region, scenario.density, sensor=best_common),
+        scenario.robots.xy_m,
+        Law("euler", 1.0, CENTRAL_DT_S),
+        CENTRAL_TOLERANCE_M,
+        100_000,
+    )
     assert summary["final_cost"] + summary["final_cost_error"] < fixed.final_cost, (
-        summary, fixed.final_cost)
+        summary,
+        fixed.final_cost,
+    )
     # the optimum mixes orientations (the study's: three strips along x, one across), which
     # no common orientation reaches
     turned = np.array(list(summary["final_orientations"].values()))

@@ -59,28 +59,36 @@ def finished(run, out) -> dict:
     return summary
 
 
-def test_three_routers_converge_and_only_what_is_subscribed_crosses_a_link(
-        tmp_path, monkeypatch):
+def test_three_routers_converge_and_only_what_is_subscribed_crosses_a_link(tmp_path, monkeypatch):
     monkeypatch.setenv(*next(iter(traffic.TRACE_ENV.items())))
     out = tmp_path / "run"
-    summary = finished(launch(secured_scenario(tmp_path), out, "--routers", str(ROUTERS),
-                              "--time-scale", TIME_SCALE), out)
+    summary = finished(
+        launch(
+            secured_scenario(tmp_path), out, "--routers", str(ROUTERS), "--time-scale", TIME_SCALE
+        ),
+        out,
+    )
     scenario = load_scenario("paper-5.1")
     problem = Problem(scenario.region, scenario.density, sensor=scenario.shared_sensor)
-    reference = simulate(problem, scenario.robots.xy_m,
-                         Law("euler", scenario.agent.gain_1_s, 0.02), 1e-7, 100_000)
+    reference = simulate(
+        problem, scenario.robots.xy_m, Law("euler", scenario.agent.gain_1_s, 0.02), 1e-7, 100_000
+    )
     assert reference.converged
     assert abs(summary["final_cost"] - reference.final_cost) <= 0.01 * reference.final_cost
 
     launcher = (out / "logs" / "launcher.log").read_text()
     for k in range(ROUTERS):
         assert f"started router-{k}" in launcher
-    agents = {r: re.search(r"--connect (\S+)", (out / "logs" / f"agent-{r}.log").read_text())[1]
-              for r in range(scenario.n)}
+    agents = {
+        r: re.search(r"--connect (\S+)", (out / "logs" / f"agent-{r}.log").read_text())[1]
+        for r in range(scenario.n)
+    }
     assert agents[0] == agents[1] != agents[2] != agents[3] != agents[0]  # hosts 0, 0, 1, 2
 
-    zids = [json.loads((out / "security" / f"router-{k}.json5").read_text())["id"]
-            for k in range(ROUTERS)]
+    zids = [
+        json.loads((out / "security" / f"router-{k}.json5").read_text())["id"]
+        for k in range(ROUTERS)
+    ]
     logs = {k: (out / "logs" / f"router-{k}.log").read_text() for k in range(ROUTERS)}
     counted = traffic.traffic(logs, zids, summary["swarm"])
     recorded = {k: v for k, v in summary["messages"].items() if k != "liveliness"}
@@ -96,7 +104,8 @@ def test_three_routers_converge_and_only_what_is_subscribed_crosses_a_link(
         assert counted.links[link]["poses"] == pytest.approx(published["poses"], rel=0.05)
     # robot 2's and 3's commands reach the world on router 0, robot 3's over two links
     assert counted.links[(1, 0)]["cmd"] == pytest.approx(
-        counted.published[1]["cmd"] + counted.published[2]["cmd"], rel=0.02)
+        counted.published[1]["cmd"] + counted.published[2]["cmd"], rel=0.02
+    )
     assert counted.links[(2, 1)]["cmd"] == pytest.approx(counted.published[2]["cmd"], rel=0.02)
     crossing = sum(counted.total_crossing.values())
     assert crossing < sum(published.values()), counted.table()  # the truth stays on host 0
@@ -105,16 +114,21 @@ def test_three_routers_converge_and_only_what_is_subscribed_crosses_a_link(
 
 def test_a_killed_router_is_restarted_and_its_robot_rejoins(tmp_path):
     out = tmp_path / "run"
-    run = launch(secured_scenario(tmp_path), out, "--routers", str(ROUTERS),
-                 "--time-scale", TIME_SCALE)
+    run = launch(
+        secured_scenario(tmp_path), out, "--routers", str(ROUTERS), "--time-scale", TIME_SCALE
+    )
     launcher_log = out / "logs" / "launcher.log"
 
     def moving() -> bool:
         times = re.findall(r"\bt\s+([0-9.]+) s \|", run.output())
         return bool(times) and float(times[-1]) >= KILL_AFTER_SIM_S
 
-    wait_for(moving, START_TIMEOUT_S, "the swarm moving",
-             abort=lambda: None if run.popen.poll() is None else run.output()[-3000:])
+    wait_for(
+        moving,
+        START_TIMEOUT_S,
+        "the swarm moving",
+        abort=lambda: None if run.popen.poll() is None else run.output()[-3000:],
+    )
     pid = int(re.search(r"started router-2 \(pid (\d+)\)", launcher_log.read_text())[1])
     os.killpg(pid, signal.SIGKILL)
     summary = finished(run, out)
@@ -129,8 +143,9 @@ def test_a_killed_router_is_restarted_and_its_robot_rejoins(tmp_path):
     downs = [t for t, robot, alive in recording.liveliness if robot == 3 and not alive]
     ups = [t for t, robot, alive in recording.liveliness if robot == 3 and alive]
     assert downs and ups[-1] > downs[0], recording.liveliness  # gone, then back
-    others = [t for t, robot, alive in recording.liveliness if robot != 3 and not alive
-              and t < ups[-1]]
+    others = [
+        t for t, robot, alive in recording.liveliness if robot != 3 and not alive and t < ups[-1]
+    ]
     assert not others, others  # the other hosts' robots never left
     # the world halted robot 3 once its last command timed out, until the router was back
     truth = recording.truth

@@ -62,10 +62,14 @@ def test_paper_5_1_reaches_the_centralized_configuration(tmp_path):
     scenario = load_scenario("paper-5.1")
     # the continuous descent of eq. 20 (Euler, k dt = 0.02), as the agents run it
     reference = centralized_final_cost(
-        scenario, scenario.robots.xy_m, Law("euler", scenario.agent.gain_1_s, CENTRAL_DT_S))
+        scenario, scenario.robots.xy_m, Law("euler", scenario.agent.gain_1_s, CENTRAL_DT_S)
+    )
     assert abs(summary["final_cost"] - reference) <= 0.01 * reference, (summary, reference)
-    assert summary["exit_codes"] == {**{f"agent-{i}": 0 for i in range(4)},
-                                     "tracker": 0, "world": 0}
+    assert summary["exit_codes"] == {
+        **{f"agent-{i}": 0 for i in range(4)},
+        "tracker": 0,
+        "world": 0,
+    }
     assert summary["min_distance_m"] > 2 * scenario.dynamics.radius_m
     assert summary["stop_reason"] == "converged"
 
@@ -104,9 +108,13 @@ def test_experiment_6_3_survivors_detect_the_failure_and_redeploy(failure_run):
     # and was still in flight, FLIGHT_S) ...
     swarm = recording.metadata["swarm"]
     with (out / "run.mcap").open("rb") as stream:
-        late = [message.log_time for _, _, message in make_reader(stream).iter_messages(
-            topics=[f"anicov/{swarm}/cmd/{dead}", f"anicov/{swarm}/status/{dead}"])
-            if message.log_time > kill_ns]
+        late = [
+            message.log_time
+            for _, _, message in make_reader(stream).iter_messages(
+                topics=[f"anicov/{swarm}/cmd/{dead}", f"anicov/{swarm}/status/{dead}"]
+            )
+            if message.log_time > kill_ns
+        ]
     assert not late
     kill_s = float(recording.to_sim_s(kill_ns))
     # ... and the world halts its body once its last command times out
@@ -122,8 +130,13 @@ def test_report_rebuilds_the_summary_from_the_mcap_alone(failure_run, tmp_path):
     copy = tmp_path / "copy"
     copy.mkdir()
     shutil.copy(out / "run.mcap", copy / "run.mcap")  # nothing else of the run
-    result = subprocess.run([sys.executable, "-m", "deploy.cli", "report", str(copy)],
-                            cwd=REPO_ROOT, capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [sys.executable, "-m", "deploy.cli", "report", str(copy)],
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     assert json.loads((copy / "summary.json").read_text()) == summary
     for name in ("trajectories.png", "cost.png", "min_distance.png"):

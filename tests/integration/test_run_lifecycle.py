@@ -52,7 +52,9 @@ def test_a_sigkilled_launcher_takes_its_children_along(tmp_path):
 
 def test_scheduled_kill_restart_and_silent_tracker(tmp_path):
     scenario = tmp_path / "events.toml"
-    scenario.write_text(scenario_path("paper-5.1").read_text() + """
+    scenario.write_text(
+        scenario_path("paper-5.1").read_text()
+        + """
 [[events]]
 at_s = 3.0
 action = "kill"
@@ -63,15 +65,15 @@ duration_s = 3.0   # restarted at 6 s
 at_s = 8.0
 action = "stop_tracker"
 duration_s = 2.0   # started again at 10 s
-""")
+"""
+    )
     out = tmp_path / "run"
     run = launch(scenario, out, "--time-scale", "4")
     assert run.wait() == 0, run.output()[-4000:]
     assert_no_orphans(out)
     summary = json.loads((out / "summary.json").read_text())
     actions = [(e["action"], e["robot"]) for e in summary["events"]]
-    assert actions == [("kill", 3), ("restart", 3), ("stop_tracker", None),
-                       ("start_tracker", None)]
+    assert actions == [("kill", 3), ("restart", 3), ("stop_tracker", None), ("start_tracker", None)]
     times = [e["t_s"] for e in summary["events"]]
     assert times == pytest.approx([3.0, 6.0, 8.0, 10.0], abs=0.5)
     assert summary["events"][0]["detection_s"] < 1.0
@@ -88,15 +90,15 @@ duration_s = 2.0   # started again at 10 s
 
 def test_an_agent_that_exits_by_itself_is_respawned_when_declared(tmp_path):
     scenario = tmp_path / "respawn.toml"
-    scenario.write_text(scenario_path("paper-5.1").read_text().replace(
-        "[agent]\n", "[agent]\nrespawn = true\n"))
+    scenario.write_text(
+        scenario_path("paper-5.1").read_text().replace("[agent]\n", "[agent]\nrespawn = true\n")
+    )
     out = tmp_path / "run"
     run = launch(scenario, out, "--time-scale", "4", "--max-time", "600")
     wait_for(lambda: "alive 4/4" in run.output(), STARTUP_S, "all four agents alive")
     (agent,) = processes_mentioning(str(out / "config" / "agent-1.json"))
     os.kill(agent, signal.SIGTERM)  # from outside the launcher: a clean exit it did not ask for
-    wait_for(lambda: "agent-1 exited with code 0; respawned" in run.output(), 60,
-             "the respawn")
+    wait_for(lambda: "agent-1 exited with code 0; respawned" in run.output(), 60, "the respawn")
     assert run.wait() == 0, run.output()[-4000:]  # and the run still converges
     assert_no_orphans(out)
     summary = json.loads((out / "summary.json").read_text())

@@ -14,8 +14,12 @@ finite = dict(allow_nan=False, allow_infinity=False)
 
 @st.composite
 def sensors(draw) -> Sensor:
-    return Sensor(a=draw(st.floats(0.3, 3.0)), b=draw(st.floats(0.3, 3.0)),
-                  c=draw(st.floats(0.5, 2.0)), theta=draw(st.floats(-np.pi, np.pi)))
+    return Sensor(
+        a=draw(st.floats(0.3, 3.0)),
+        b=draw(st.floats(0.3, 3.0)),
+        c=draw(st.floats(0.5, 2.0)),
+        theta=draw(st.floats(-np.pi, np.pi)),
+    )
 
 
 @st.composite
@@ -38,11 +42,13 @@ def _bent(draw, region: ConvexRegion) -> ConvexRegion:
     edge = draw(st.integers(0, len(vertices) - 1))
     start, end = vertices[edge], vertices[(edge + 1) % len(vertices)]
     rise = 10 ** draw(st.floats(-9, -2)) * float(np.linalg.norm(end - start))
-    along = np.sort(draw(st.lists(st.floats(0.05, 0.95), min_size=1, max_size=3,
-                                  unique=True)))
+    along = np.sort(draw(st.lists(st.floats(0.05, 0.95), min_size=1, max_size=3, unique=True)))
     assume(np.all(np.diff(along) > 0.02))
-    arc = (start + along[:, None] * (end - start)
-           + (4 * rise * along * (1 - along))[:, None] * region.normals[edge])
+    arc = (
+        start
+        + along[:, None] * (end - start)
+        + (4 * rise * along * (1 - along))[:, None] * region.normals[edge]
+    )
     try:
         return ConvexRegion(np.insert(vertices, edge + 1, arc, axis=0))
     except ValueError:  # a neighbouring vertex that turned less than the arc's slope
@@ -52,12 +58,18 @@ def _bent(draw, region: ConvexRegion) -> ConvexRegion:
 @st.composite
 def _hulls(draw) -> ConvexRegion:
     count = draw(st.integers(3, 10))
-    points = np.array(draw(st.lists(st.tuples(st.floats(0, 10, **finite),
-                                              st.floats(0, 10, **finite)),
-                                    min_size=count, max_size=count)))
+    points = np.array(
+        draw(
+            st.lists(
+                st.tuples(st.floats(0, 10, **finite), st.floats(0, 10, **finite)),
+                min_size=count,
+                max_size=count,
+            )
+        )
+    )
     try:
         hull = ConvexHull(points)
-    except Exception:  # noqa: BLE001 - qhull refuses degenerate inputs; skip them
+    except Exception:
         assume(False)
     assume(hull.volume > 2.0)
     try:
@@ -70,8 +82,9 @@ def _hulls(draw) -> ConvexRegion:
 
 
 @st.composite
-def positions_in(draw, region: ConvexRegion, min_count: int = 1, max_count: int = 12,
-                 min_gap: float = 1e-2) -> np.ndarray:
+def positions_in(
+    draw, region: ConvexRegion, min_count: int = 1, max_count: int = 12, min_gap: float = 1e-2
+) -> np.ndarray:
     """Distinct points strictly inside ``region``, shape (n, 2)."""
     count = draw(st.integers(min_count, max_count))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
@@ -79,8 +92,7 @@ def positions_in(draw, region: ConvexRegion, min_count: int = 1, max_count: int 
     points = []
     for _ in range(200 * count):
         q = rng.uniform([xmin, ymin], [xmax, ymax])
-        if region.contains(q, tol=-1e-3) and all(np.linalg.norm(q - p) > min_gap
-                                                   for p in points):
+        if region.contains(q, tol=-1e-3) and all(np.linalg.norm(q - p) > min_gap for p in points):
             points.append(q)
             if len(points) == count:
                 break
@@ -96,8 +108,11 @@ def mixtures(draw, region: ConvexRegion) -> GaussianMixture:
     for _ in range(draw(st.integers(1, 3))):
         sx, sy = draw(st.floats(0.2, 3.0)), draw(st.floats(0.2, 3.0))
         rho = draw(st.floats(-0.8, 0.8))
-        bumps.append(GaussianBump(
-            weight=draw(st.floats(0.1, 5.0)),
-            mean=(draw(st.floats(xmin - 1, xmax + 1)), draw(st.floats(ymin - 1, ymax + 1))),
-            cov=((sx * sx, rho * sx * sy), (rho * sx * sy, sy * sy))))
+        bumps.append(
+            GaussianBump(
+                weight=draw(st.floats(0.1, 5.0)),
+                mean=(draw(st.floats(xmin - 1, xmax + 1)), draw(st.floats(ymin - 1, ymax + 1))),
+                cov=((sx * sx, rho * sx * sy), (rho * sx * sy, sy * sy)),
+            )
+        )
     return GaussianMixture(base=draw(st.floats(0.0, 1.0)), bumps=tuple(bumps))

@@ -53,7 +53,8 @@ def test_robots_well_apart_drive_to_their_centroids_as_without_a_body():
         assert decision.certified and len(cell.buffered_m) >= 3
         np.testing.assert_array_equal(cell.target_m, cell.centroid_m)
         np.testing.assert_allclose(
-            decision.controls, -0.8 * (POSITIONS[robot] - expected.centroids[robot]), atol=1e-9)
+            decision.controls, -0.8 * (POSITIONS[robot] - expected.centroids[robot]), atol=1e-9
+        )
         # the certificate covers the buffered cell: everyone within 2 (reach + r) known
         reach = np.max(np.hypot(*(cell.buffered_m - POSITIONS[robot]).T))
         assert cell.required_radius_m >= 2 * (reach + RADIUS_M) - 1e-12
@@ -141,11 +142,14 @@ def test_general_cells_buffer_within_the_square_of_their_reach():
 def test_the_scenario_fields_reach_the_agent_config():
     scenario = load_scenario("crowded-start")
     config = process_configs.agent_config(scenario, 0, "probe")
-    assert (config["radius_m"], config["buffered"], config["buffer_margin_m"],
-            config["buffer_horizon_s"]) == (0.1, True, 0.01, scenario.world.command_timeout_s)
+    assert (
+        config["radius_m"],
+        config["buffered"],
+        config["buffer_margin_m"],
+        config["buffer_horizon_s"],
+    ) == (0.1, True, 0.01, scenario.world.command_timeout_s)
     assert parse_agent_config(config).buffer_m == pytest.approx(0.11)
-    text = scenario_path("crowded-start").read_text().replace(
-        "buffered = true", "buffered = false")
+    text = scenario_path("crowded-start").read_text().replace("buffered = true", "buffered = false")
     from deploy.scenario import parse_scenario
 
     unbuffered = parse_scenario(text)

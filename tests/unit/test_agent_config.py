@@ -86,13 +86,22 @@ def test_full_file_round_trip(tmp_path):
 
 
 def test_general_cells_and_orientation_control():
-    config = parse(cells="general", metric_floor=0.1, mount={"kind": "turret",
-                   "max_rate_rad_s": 0.5}, orientation="optimise")
+    config = parse(
+        cells="general",
+        metric_floor=0.1,
+        mount={"kind": "turret", "max_rate_rad_s": 0.5},
+        orientation="optimise",
+    )
     assert config.general and config.metric_floor == 0.1
     assert (config.orientation.mode, config.orientation.law) == ("optimise", "discrete")
     assert (config.mount.kind, config.mount.max_rate_rad_s) == ("turret", 0.5)
-    gradient = parse(cells="general", mount={"kind": "turret"}, orientation="optimise",
-                     orientation_law="gradient", gain_theta_1_s=2.0)
+    gradient = parse(
+        cells="general",
+        mount={"kind": "turret"},
+        orientation="optimise",
+        orientation_law="gradient",
+        gain_theta_1_s=2.0,
+    )
     assert gradient.orientation.gain_theta_1_s == 2.0
     body = parse(cells="general", mount={"kind": "body", "offset_rad": 0.3})
     assert body.mount.offset_rad == 0.3 and body.orientation.mode == "fixed"
@@ -132,16 +141,27 @@ def test_general_cells_and_orientation_control():
         ({"cells": "curved"}, "cells: expected one of 'exact', 'general'"),
         ({"cells": "general", "metric_floor": 0.5}, "metric_floor: expected at most"),
         ({"orientation": "optimise"}, "orientation: 'optimise' needs cells = 'general'"),
-        ({"cells": "general", "orientation": "consensus"},
-         "orientation: 'consensus' needs mount.kind = 'turret'"),
-        ({"cells": "general", "mount": {"kind": "body"}, "orientation": "optimise"},
-         "orientation: 'optimise' needs mount.kind = 'turret', got 'body'"),
+        (
+            {"cells": "general", "orientation": "consensus"},
+            "orientation: 'consensus' needs mount.kind = 'turret'",
+        ),
+        (
+            {"cells": "general", "mount": {"kind": "body"}, "orientation": "optimise"},
+            "orientation: 'optimise' needs mount.kind = 'turret', got 'body'",
+        ),
         ({"mount": {"kind": "gimbal"}}, "mount.kind: expected one of"),
         ({"mount": {"max_rate_rad_s": 0}}, "mount.max_rate_rad_s: expected a number > 0"),
         ({"mount": {"speed": 1}}, "mount.speed: unknown field"),
         ({"orientation_law": "gradient"}, "orientation_law: only used with orientation"),
-        ({"cells": "general", "mount": {"kind": "turret"}, "orientation": "optimise",
-          "orientation_law": "gradient"}, "gain_theta_1_s: required with orientation_law"),
+        (
+            {
+                "cells": "general",
+                "mount": {"kind": "turret"},
+                "orientation": "optimise",
+                "orientation_law": "gradient",
+            },
+            "gain_theta_1_s: required with orientation_law",
+        ),
         ({"gain_theta_1_s": 1}, "gain_theta_1_s: only used with orientation_law"),
         ({"converge_release_factor": 0.5}, "converge_release_factor: expected a number >= 1"),
         ({"max_speed_m_s": -1}, "max_speed_m_s: expected a number > 0"),

@@ -189,8 +189,7 @@ def test_content_cache_decides_as_a_recompute(seed, steps, law):
         "unicycle": {"kind": "unicycle", "k_v": 0.5, "k_omega": 0.5},
     }
     cached, recomputed = (
-        swarm_agent(robot, positions, initial_radius_m=3.0, law=laws[law], **WIDE)
-        for _ in range(2)
+        swarm_agent(robot, positions, initial_radius_m=3.0, law=laws[law], **WIDE) for _ in range(2)
     )
     tiles = None
     for step in ["same", *steps]:
@@ -419,9 +418,14 @@ def test_unicycle_turn_rate_limit():
     assert abs(omega) == pytest.approx(0.2) and abs(v) <= 0.01
 
 
-HETERO = [Sensor(3.0, 1.0, 1.0, -math.pi / 2), Sensor(2.0, 1.0, 1.0, 0.4),
-          Sensor(1.5, 0.8, 1.0, 1.1), Sensor(2.5, 1.2, 1.0, -0.3), Sensor(1.0, 1.0, 1.0, 0.0),
-          Sensor(2.0, 0.7, 1.0, 2.0)]
+HETERO = [
+    Sensor(3.0, 1.0, 1.0, -math.pi / 2),
+    Sensor(2.0, 1.0, 1.0, 0.4),
+    Sensor(1.5, 0.8, 1.0, 1.1),
+    Sensor(2.5, 1.2, 1.0, -0.3),
+    Sensor(1.0, 1.0, 1.0, 0.0),
+    Sensor(2.0, 0.7, 1.0, 2.0),
+]
 FLOOR = metric_floor(HETERO)
 GENERAL = {"cells": "general", "metric_floor": FLOOR, "cell_resolution_m": 0.02}
 TURRET = dict(GENERAL, mount={"kind": "turret", "max_rate_rad_s": 0.5})
@@ -431,33 +435,48 @@ def sensor_book(robot, sensors=HETERO, robots=None, consensus=None):
     book = SensorBook(robot)
     for other in range(len(sensors)) if robots is None else robots:
         s = sensors[other]
-        book.add(SensorState(robot=other, seq=0, stamp_s=0.0, a=s.a, b=s.b, c=s.c,
-                             theta_rad=s.theta, mount="turret",
-                             consensus=None if consensus is None else consensus[other]))
+        book.add(
+            SensorState(
+                robot=other,
+                seq=0,
+                stamp_s=0.0,
+                a=s.a,
+                b=s.b,
+                c=s.c,
+                theta_rad=s.theta,
+                mount="turret",
+                consensus=None if consensus is None else consensus[other],
+            )
+        )
     return book
 
 
 def general_agent(robot, **overrides):
     s = HETERO[robot]
-    settings = {**GENERAL, "initial_radius_m": 100.0,
-                "sensor": {"a": s.a, "b": s.b, "c": s.c, "theta": s.theta}, **overrides}
+    settings = {
+        **GENERAL,
+        "initial_radius_m": 100.0,
+        "sensor": {"a": s.a, "b": s.b, "c": s.c, "theta": s.theta},
+        **overrides,
+    }
     return swarm_agent(robot, **settings)
 
 
 def test_general_cells_equal_the_centralized_general_partition():
-    expected = general_partition(HETERO, make_config().region, POSITIONS,
-                                 make_config().density, 0.02)
+    expected = general_partition(
+        HETERO, make_config().region, POSITIONS, make_config().density, 0.02
+    )
     for robot in range(len(POSITIONS)):
         agent = general_agent(robot)
         agent.frame(POSITIONS)
         decision = agent.core.decide(agent.book.view(), 0.0, sensor_book(robot))
         assert decision.certified and decision.tiles is not None
-        np.testing.assert_allclose(decision.cell.centroid_m, expected.centroids[robot],
-                                   atol=1e-12)
+        np.testing.assert_allclose(decision.cell.centroid_m, expected.centroids[robot], atol=1e-12)
         assert decision.cell.cost == pytest.approx(expected.cost[robot], rel=1e-12)
         assert decision.cell.cost_error == expected.cells[robot].cost_error
         np.testing.assert_allclose(
-            decision.controls, -0.8 * (POSITIONS[robot] - expected.centroids[robot]), atol=1e-12)
+            decision.controls, -0.8 * (POSITIONS[robot] - expected.centroids[robot]), atol=1e-12
+        )
 
 
 def test_a_known_robot_without_its_sensor_voids_the_certificate():
@@ -483,8 +502,9 @@ def test_discrete_orientation_law_turns_toward_theta_star_at_the_rate_limit():
     target = optimal_orientation(first.sensor, first.cell.second)
     second = agent.core.decide(agent.book.view(), 0.05, book)  # one period at 20 Hz
     step = second.sensor.theta - first.sensor.theta
-    assert abs(step) == pytest.approx(min(0.5 * 0.05, abs(axis_difference(
-        target, first.sensor.theta))))
+    assert abs(step) == pytest.approx(
+        min(0.5 * 0.05, abs(axis_difference(target, first.sensor.theta)))
+    )
     assert np.sign(step) == np.sign(axis_difference(target, first.sensor.theta))
     assert not second.converged  # still turning
 
@@ -495,8 +515,12 @@ def test_an_optimising_agent_holds_an_orientation_within_the_settled_band():
     def start(theta):
         """An agent pointed at ``theta`` after its first tick, and its gap to theta*."""
         sensor = HETERO[0]
-        agent = general_agent(0, **TURRET, orientation="optimise", sensor={
-            "a": sensor.a, "b": sensor.b, "c": sensor.c, "theta": theta})
+        agent = general_agent(
+            0,
+            **TURRET,
+            orientation="optimise",
+            sensor={"a": sensor.a, "b": sensor.b, "c": sensor.c, "theta": theta},
+        )
         agent.frame(POSITIONS)
         first = agent.core.decide(agent.book.view(), 0.0, book)
         target = optimal_orientation(first.sensor, first.cell.second)
@@ -519,8 +543,9 @@ def test_an_optimising_agent_holds_an_orientation_within_the_settled_band():
 
 
 def test_gradient_orientation_law_steps_down_dh_dtheta():
-    agent = general_agent(0, **TURRET, orientation="optimise", orientation_law="gradient",
-                          gain_theta_1_s=0.01)
+    agent = general_agent(
+        0, **TURRET, orientation="optimise", orientation_law="gradient", gain_theta_1_s=0.01
+    )
     agent.frame(POSITIONS)
     book = sensor_book(0)
     first = agent.core.decide(agent.book.view(), 0.0, book)
@@ -528,7 +553,8 @@ def test_gradient_orientation_law_steps_down_dh_dtheta():
     gradient = orientation_gradient(first.sensor, first.cell.second)
     expected = -0.05 * 0.01 * gradient
     assert second.sensor.theta - first.sensor.theta == pytest.approx(
-        max(min(expected, 0.025), -0.025), rel=1e-12)
+        max(min(expected, 0.025), -0.025), rel=1e-12
+    )
 
 
 def test_consensus_averages_the_neighbours_doubled_angles():
@@ -543,7 +569,8 @@ def test_consensus_averages_the_neighbours_doubled_angles():
     # Two updates: s <- mean(s, s_j), then again with the same neighbour states.
     once = np.mean([states[0], *[states[j] for j in neighbours]], axis=0)
     np.testing.assert_allclose(
-        decision.consensus, np.mean([once, *[states[j] for j in neighbours]], axis=0))
+        decision.consensus, np.mean([once, *[states[j] for j in neighbours]], axis=0)
+    )
 
 
 def test_a_body_mount_points_with_the_heading():

@@ -42,9 +42,17 @@ class Clock:
 
 
 def make_node(robot=0, **overrides):
-    data = {"region": REGION, "density": {"kind": "uniform"}, "sensor": SENSOR,
-            "law": {"kind": "single_integrator", "k": 1.0}, "tile_size_m": 2.0,
-            "swarm": SWARM, "control_rate_hz": 10.0, "status_rate_hz": 5.0, **overrides}
+    data = {
+        "region": REGION,
+        "density": {"kind": "uniform"},
+        "sensor": SENSOR,
+        "law": {"kind": "single_integrator", "k": 1.0},
+        "tile_size_m": 2.0,
+        "swarm": SWARM,
+        "control_rate_hz": 10.0,
+        "status_rate_hz": 5.0,
+        **overrides,
+    }
     config = parse_agent_config(data, robot=robot)
     session, clock = FakeSession(), Clock()
     node = AgentNode(session, config, LOG, clock)
@@ -57,9 +65,15 @@ def film(session: FakeSession, config, seq: int, positions=POSITIONS) -> None:
     owner = grid.tiles_of(positions)
     for tile in grid.all_tiles():
         mine = np.flatnonzero(np.all(owner == tile, axis=1))
-        frame = PoseFrame(stamp_s=seq / 30, seq=seq, tile=tile, ids=mine.tolist(),
-                          x_m=positions[mine, 0].tolist(), y_m=positions[mine, 1].tolist(),
-                          theta_rad=[0.0] * len(mine))
+        frame = PoseFrame(
+            stamp_s=seq / 30,
+            seq=seq,
+            tile=tile,
+            ids=mine.tolist(),
+            x_m=positions[mine, 0].tolist(),
+            y_m=positions[mine, 1].tolist(),
+            theta_rad=[0.0] * len(mine),
+        )
         session.deliver(pose_key(SWARM, *tile), frame.encode())
 
 
@@ -73,12 +87,17 @@ def test_a_tick_takes_the_frame_and_commands_toward_the_exact_centroid():
         session.set_alive(alive_key(SWARM, robot), True)
     film(session, config, seq=0)
     decision = node.tick(clock())
-    expected = partition(Sensor(**{k: SENSOR[k] for k in ("a", "b", "c", "theta")}),
-                         ConvexRegion(REGION), POSITIONS, UniformDensity())
+    expected = partition(
+        Sensor(**{k: SENSOR[k] for k in ("a", "b", "c", "theta")}),
+        ConvexRegion(REGION),
+        POSITIONS,
+        UniformDensity(),
+    )
     commands = decoded(session.puts_on(cmd_key(SWARM, 0)))
     assert len(commands) == 1 and isinstance(commands[0], Command)
-    np.testing.assert_allclose([commands[0].vx_m_s, commands[0].vy_m_s],
-                               expected.centroids[0] - POSITIONS[0], atol=1e-12)
+    np.testing.assert_allclose(
+        [commands[0].vx_m_s, commands[0].vy_m_s], expected.centroids[0] - POSITIONS[0], atol=1e-12
+    )
     assert decision.certified
     statuses = decoded(session.puts_on(status_key(SWARM, 0)))
     assert len(statuses) == 1 and isinstance(statuses[0], Status)  # the first tick reports
@@ -118,6 +137,13 @@ def test_a_vanished_token_drops_the_robot_from_the_cell():
     after = node.tick(clock())
     assert 1 in before.cell.neighbours.tolist() or before.cell.mass < after.cell.mass
     assert after.cell.mass > before.cell.mass  # robot 1's share is now covered by others
-    assert math.isclose(after.cell.mass, partition(
-        Sensor(**{k: SENSOR[k] for k in ("a", "b", "c", "theta")}), ConvexRegion(REGION),
-        np.delete(POSITIONS, 1, axis=0), UniformDensity()).mass[0], rel_tol=1e-12)
+    assert math.isclose(
+        after.cell.mass,
+        partition(
+            Sensor(**{k: SENSOR[k] for k in ("a", "b", "c", "theta")}),
+            ConvexRegion(REGION),
+            np.delete(POSITIONS, 1, axis=0),
+            UniformDensity(),
+        ).mass[0],
+        rel_tol=1e-12,
+    )

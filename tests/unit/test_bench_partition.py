@@ -45,8 +45,25 @@ def test_grid_assignments_agree_and_cover_the_region(bench):
 
 
 def test_main_writes_a_complete_report(bench, tmp_path, capsys):
-    assert bench.main(["--sizes", "5", "--pixels", "20", "--repeats", "1", "--warmup", "0",
-                       "--check-cells", "2", "--out-dir", str(tmp_path)]) == 0
+    assert (
+        bench.main(
+            [
+                "--sizes",
+                "5",
+                "--pixels",
+                "20",
+                "--repeats",
+                "1",
+                "--warmup",
+                "0",
+                "--check-cells",
+                "2",
+                "--out-dir",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     report = json.loads((tmp_path / "partition.json").read_text())
     assert "| N | density |" in (tmp_path / "partition.md").read_text()
     assert "Targets" in capsys.readouterr().out
@@ -54,8 +71,7 @@ def test_main_writes_a_complete_report(bench, tmp_path, capsys):
     assert report["command"].startswith(".venv/bin/python bench/bench_partition.py")
     assert {"cpu", "versions", "blas", "environment"} <= set(report["machine"])
     assert {"numpy", "scipy", "shapely"} <= set(report["machine"]["versions"])
-    assert [(c["n"], c["density"]) for c in report["cases"]] == [(5, "uniform"),
-                                                                  (5, "gaussian")]
+    assert [(c["n"], c["density"]) for c in report["cases"]] == [(5, "uniform"), (5, "gaussian")]
     for case in report["cases"]:
         for method in ("exact", "grid_kdtree", "grid_dense"):
             timing = case["timing"][method]

@@ -56,9 +56,18 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def make_scenario(n=12, tile_size_m=1.5, control_rate_hz=12.0, sensors="shared"):
-    text = scenario_toml(n, density_per_m2=0.6, tile_size_m=tile_size_m, seed=3,
-                         control_rate_hz=control_rate_hz, frame_rate_hz=30.0, max_time_s=12.0,
-                         swarm="bench-test", startup_timeout_s=100.0, sensors=sensors)
+    text = scenario_toml(
+        n,
+        density_per_m2=0.6,
+        tile_size_m=tile_size_m,
+        seed=3,
+        control_rate_hz=control_rate_hz,
+        frame_rate_hz=30.0,
+        max_time_s=12.0,
+        swarm="bench-test",
+        startup_timeout_s=100.0,
+        sensors=sensors,
+    )
     return parse_scenario(text)
 
 
@@ -82,11 +91,16 @@ def frames_of(scenario, t0_s, count, rate_hz=30.0):
         t = t0_s + seq / rate_hz
         for tile in grid.all_tiles():
             mine = np.flatnonzero(np.all(owner == tile, axis=1))
-            frame = PoseFrame(stamp_s=seq / rate_hz, seq=seq, tile=tile, ids=mine.tolist(),
-                              x_m=xy[mine, 0].tolist(), y_m=xy[mine, 1].tolist(),
-                              theta_rad=[0.0] * len(mine))
-            samples.append((t + 0.0001 * tile[0], pose_key(scenario.swarm, *tile),
-                            frame.encode()))
+            frame = PoseFrame(
+                stamp_s=seq / rate_hz,
+                seq=seq,
+                tile=tile,
+                ids=mine.tolist(),
+                x_m=xy[mine, 0].tolist(),
+                y_m=xy[mine, 1].tolist(),
+                theta_rad=[0.0] * len(mine),
+            )
+            samples.append((t + 0.0001 * tile[0], pose_key(scenario.swarm, *tile), frame.encode()))
     return samples
 
 
@@ -138,32 +152,53 @@ def fake_proc(root: Path, utime: int) -> Path:
             (task / "comm").write_text(f"{comm}\n")
             (task / "stat").write_text(stat_line(pid + k, comm, ticks, 0))
 
-    process(4242, ["python", "-m", "agents", "--id", "12", "--agent-config",
-                   f"{folder}/config/agent-12.json"],
-            [("python3", 2 * utime), ("rx-1", utime), ("net-0", utime)],
-            "Name:\tpython3\nVmHWM:\t  81000 kB\nVmRSS:\t   80000 kB\nRssAnon:\t 39000 kB\n",
-            "Rss:  80000 kB\nPss:   40000 kB\n")
-    process(4300, ["python", "-m", "sim_world", "--world-config", f"{folder}/config/w.json"],
-            [("python3", utime)], "VmRSS:\t 50000 kB\n")
-    process(4400, ["python", "-m", "agents", "--id", "1", "--agent-config",
-                   "/tmp/run-8/config/agent-1.json"], [("python3", 1)])
+    process(
+        4242,
+        [
+            "python",
+            "-m",
+            "agents",
+            "--id",
+            "12",
+            "--agent-config",
+            f"{folder}/config/agent-12.json",
+        ],
+        [("python3", 2 * utime), ("rx-1", utime), ("net-0", utime)],
+        "Name:\tpython3\nVmHWM:\t  81000 kB\nVmRSS:\t   80000 kB\nRssAnon:\t 39000 kB\n",
+        "Rss:  80000 kB\nPss:   40000 kB\n",
+    )
+    process(
+        4300,
+        ["python", "-m", "sim_world", "--world-config", f"{folder}/config/w.json"],
+        [("python3", utime)],
+        "VmRSS:\t 50000 kB\n",
+    )
+    process(
+        4400,
+        ["python", "-m", "agents", "--id", "1", "--agent-config", "/tmp/run-8/config/agent-1.json"],
+        [("python3", 1)],
+    )
     (proc / "self").mkdir()
     (proc / "stat").write_text("cpu  100 5 50 800 20 1 4 0 0 0\ncpu0 1 2 3 4 5 6 7 8\n")
     return proc
 
 
 def test_proc_parsing_of_text():
-    stat = procfs.parse_proc_stat("4242 (odd (name) x) " + stat_line(0, "x", 250, 150, 7)
-                                  .split(") ", 1)[1])
+    stat = procfs.parse_proc_stat(
+        "4242 (odd (name) x) " + stat_line(0, "x", 250, 150, 7).split(") ", 1)[1]
+    )
     assert stat == procfs.ProcStat(400 / procfs.CLOCK_TICKS_PER_S, 7)
     own = procfs.parse_proc_stat(Path(f"/proc/{os.getpid()}/stat").read_text())
     assert own.cpu_s > 0 and own.threads >= 1
-    status = procfs.parse_proc_status("Name:\tpython\nVmHWM:\t  81000 kB\nVmRSS:\t 80000 kB\n"
-                                      "RssAnon:\t   39000 kB\nThreads:\t12\n")
+    status = procfs.parse_proc_status(
+        "Name:\tpython\nVmHWM:\t  81000 kB\nVmRSS:\t 80000 kB\n"
+        "RssAnon:\t   39000 kB\nThreads:\t12\n"
+    )
     assert status["VmRSS"] == pytest.approx(80000 * 1024 / 1e6)
     assert set(status) == {"VmHWM", "VmRSS", "RssAnon"}
-    assert procfs.parse_smaps_rollup("Rss:  80000 kB\nPss:   40000 kB\n") == \
-        pytest.approx(40000 * 1024 / 1e6)
+    assert procfs.parse_smaps_rollup("Rss:  80000 kB\nPss:   40000 kB\n") == pytest.approx(
+        40000 * 1024 / 1e6
+    )
     assert math.isnan(procfs.parse_smaps_rollup("Rss: 1 kB\n"))
     busy, total = procfs.parse_cpu_line("cpu  100 5 50 800 20 1 4 0 0 0\n")
     assert (busy, total) == (160 / procfs.CLOCK_TICKS_PER_S, 980 / procfs.CLOCK_TICKS_PER_S)
@@ -173,13 +208,25 @@ def test_proc_parsing_of_text():
 
 def test_classify_and_thread_groups():
     folder = "/tmp/run-7"
-    agent = ["python", "-m", "agents", "--id", "12", "--agent-config",
-             f"{folder}/config/agent-12.json", "--mode", "client"]
+    agent = [
+        "python",
+        "-m",
+        "agents",
+        "--id",
+        "12",
+        "--agent-config",
+        f"{folder}/config/agent-12.json",
+        "--mode",
+        "client",
+    ]
     assert procfs.classify(agent, folder) == "agent-12"
-    assert procfs.classify(["python", "-m", "deploy.recorder", "--out", f"{folder}/run.mcap"],
-                           folder) == "recorder"
-    assert procfs.classify(["python", "bench_swarm.py", "--child-run", folder], folder) == \
-        "launcher"
+    assert (
+        procfs.classify(["python", "-m", "deploy.recorder", "--out", f"{folder}/run.mcap"], folder)
+        == "recorder"
+    )
+    assert (
+        procfs.classify(["python", "bench_swarm.py", "--child-run", folder], folder) == "launcher"
+    )
     assert procfs.classify(agent, "/tmp/other") is None
     assert procfs.thread_group("python3", "python3") == "main"
     assert procfs.thread_group("rx-2", "python3") == "rx"
@@ -193,18 +240,22 @@ def test_processes_cpu_and_memory_from_a_fixture_proc(tmp_path):
     before = procfs.cpu_snapshot(pids, proc)
     assert before["agent-12"].cpu_s == pytest.approx(400 * tick)
     assert before["agent-12"].threads == pytest.approx(
-        {"main": 200 * tick, "rx": 100 * tick, "net": 100 * tick})
+        {"main": 200 * tick, "rx": 100 * tick, "net": 100 * tick}
+    )
     after = procfs.cpu_snapshot(pids, fake_proc(tmp_path / "after", utime=150))
-    after = {name: procfs.CpuSample(s.cpu_s, s.threads, before[name].t + 2.0)
-             for name, s in after.items()}
+    after = {
+        name: procfs.CpuSample(s.cpu_s, s.threads, before[name].t + 2.0)
+        for name, s in after.items()
+    }
     use = procfs.cpu_percent(before, after)
     # 200 more ticks over 2 s: 100 ticks per s
     assert use["agent-12"].cpu_pct == pytest.approx(100 * 100 * tick)
     assert use["agent-12"].threads_pct["rx"] == pytest.approx(100 * 25 * tick)
     memory = procfs.memory_snapshot(pids | {"gone": 9999}, proc)
     assert set(memory) == {"agent-12", "world"}
-    assert memory["agent-12"] == procfs.Memory(80000 * 1.024e-3, 81000 * 1.024e-3,
-                                               39000 * 1.024e-3, 40000 * 1.024e-3)
+    assert memory["agent-12"] == procfs.Memory(
+        80000 * 1.024e-3, 81000 * 1.024e-3, 39000 * 1.024e-3, 40000 * 1.024e-3, 3
+    )
     assert memory["world"].rss_mb == pytest.approx(51.2) and math.isnan(memory["world"].pss_mb)
     t, busy, total = procfs.machine_cpu(proc)
     assert (busy, total) == (160 * tick, 980 * tick)
@@ -220,18 +271,36 @@ def test_agent_figures_from_a_capture():
     capture.poses = frames_of(scenario, 100.0, 60)  # 2 s of frames, one tile
     for k in range(20):  # robot 1 at 10 Hz, 15 ms after frame 3k was received
         t = 100.0 + 3 * k / 30 + 0.015
-        command = Command(robot=1, seq=k, stamp_s=0.0, pose_stamp_s=3 * k / 30,
-                          law="single_integrator", vx_m_s=0.0, vy_m_s=0.0)
+        command = Command(
+            robot=1,
+            seq=k,
+            stamp_s=0.0,
+            pose_stamp_s=3 * k / 30,
+            law="single_integrator",
+            vx_m_s=0.0,
+            vy_m_s=0.0,
+        )
         capture.cmds.append((t, "anicov/bench-test/cmd/1", command.encode()))
     for k, t in enumerate((100.0, 101.0, 101.5)):
         grown = k * (k + 1)  # 0, 2, 6: 72 taken and 108 superseded over the window
-        status = Status(robot=1, seq=k, stamp_s=0.0, position=[0, 0], centroid=[0, 0],
-                        mass=1.0, cost=0.0, cell=[], neighbours=[], certified=True,
-                        converged=False, stale=False, drops={}, rate_hz=10.0,
-                        rx_messages={"poses": 12 * grown, "poses_superseded": 18 * grown,
-                                     "alive": 4 + k},
-                        rx_bytes={"poses": 1200 * grown, "poses_superseded": 1800 * grown,
-                                  "alive": 40})
+        status = Status(
+            robot=1,
+            seq=k,
+            stamp_s=0.0,
+            position=[0, 0],
+            centroid=[0, 0],
+            mass=1.0,
+            cost=0.0,
+            cell=[],
+            neighbours=[],
+            certified=True,
+            converged=False,
+            stale=False,
+            drops={},
+            rate_hz=10.0,
+            rx_messages={"poses": 12 * grown, "poses_superseded": 18 * grown, "alive": 4 + k},
+            rx_bytes={"poses": 1200 * grown, "poses_superseded": 1800 * grown, "alive": 40},
+        )
         capture.status.append((t, "anicov/bench-test/status/1", status.encode()))
     entry = agent_figures(capture, 100.0, 102.0)[1]
     assert entry.commands == 20 and entry.rate_hz == pytest.approx(10.0)
@@ -309,8 +378,10 @@ def test_replay_takes_only_the_newest_frame_of_a_tile_per_tick(tmp_path, monkeyp
     assert config["pose_queue_frames"] == 1 and config["status_rate_hz"] == 5.0
     path = agent_config(scenario, 1, tmp_path)
     # frame k at k/30 s, delayed 10 ms after the first so none arrives on a tick (k/10 s)
-    poses = [(t + (0.01 if seq else 0.0), key, payload)
-             for seq, (t, key, payload) in enumerate(frames_of(scenario, 50.0, 90))]
+    poses = [
+        (t + (0.01 if seq else 0.0), key, payload)
+        for seq, (t, key, payload) in enumerate(frames_of(scenario, 50.0, 90))
+    ]
     assert len({key for _, key, _ in poses}) == 1
     decoded = []
     decode = PoseFrame.decode
@@ -357,8 +428,9 @@ def test_replay_with_general_cells_answers_the_sensor_queries(tmp_path):
 
 def test_profile_rows_are_the_node_s_code(tmp_path):
     scenario = make_scenario(n=12)
-    rows = profile_agent(agent_config(scenario, 5, tmp_path), frames_of(scenario, 5.0, 15),
-                         scenario.n)
+    rows = profile_agent(
+        agent_config(scenario, 5, tmp_path), frames_of(scenario, 5.0, 15), scenario.n
+    )
     assert 0 < len(rows) <= 15 and all(row.own_pct >= 0 for row in rows)
     assert any(row.function.startswith(("node.py:", "poses.py:")) for row in rows)
     assert not any(row.function.startswith("replay.py:") for row in rows)
@@ -385,16 +457,48 @@ def test_percentile_spread_and_the_traffic_target():
 
 
 def agent(robot, cpu_pct=2.0, listen_all=False, rx=180.0):
-    return AgentResult(robot, listen_all, 12.0, 240, 0, 20.0, 50.0, cpu_pct, {"main": 1.5},
-                       46.0, 47.0, 20.0, 20.0, rx, rx, 72.0, 30e3, 30e3, 12e3)
+    return AgentResult(
+        robot,
+        listen_all,
+        12.0,
+        240,
+        0,
+        20.0,
+        50.0,
+        cpu_pct,
+        {"main": 1.5},
+        46.0,
+        47.0,
+        20.0,
+        20.0,
+        rx,
+        rx,
+        72.0,
+        30e3,
+        30e3,
+        12e3,
+    )
 
 
 def replay_cost(robot=0, **changes):
-    figures = dict(delivered_per_s=180.0, taken_per_s=72.0, superseded_per_s=108.0,
-                   ticks_per_s=12.0, statuses_per_s=5.0, decode_us=20.0, book_us=5.0,
-                   decide_ms=0.1, publish_ms=0.05, other_ms=0.02,
-                   cpu_pct=ReplayCpu(0.18, 0.2), robot=robot,
-                   top_own_time=[ProfileRow("node.py:300(tick)", 1.0, 3)]) | changes
+    figures = (
+        dict(
+            delivered_per_s=180.0,
+            taken_per_s=72.0,
+            superseded_per_s=108.0,
+            ticks_per_s=12.0,
+            statuses_per_s=5.0,
+            decode_us=20.0,
+            book_us=5.0,
+            decide_ms=0.1,
+            publish_ms=0.05,
+            other_ms=0.02,
+            cpu_pct=ReplayCpu(0.18, 0.2),
+            robot=robot,
+            top_own_time=[ProfileRow("node.py:300(tick)", 1.0, 3)],
+        )
+        | changes
+    )
     return ReplayCost(**figures)
 
 
@@ -403,22 +507,48 @@ def run_result(n=60, healthy=True, replay=None, per_agent=None):
     scoped = [a for a in per_agent if not a.listen_all]
     listen_all = [a for a in per_agent if a.listen_all]
     return RunResult(
-        n=n, region_side_m=10.0, tiles=16, listen_all_robots=[a.robot for a in listen_all],
-        exit_code=0, startup_s=3.0, total_wall_s=40.0, busy_before_pct=2.0, quiet_wait_s=3.0,
-        load_average_before=[1.0, 1.0, 1.0], load_average_window_end=[2.0, 1.0, 1.0],
-        machine_busy_pct=150.0, run_cpu_pct=149.0, foreign_cpu_pct=1.0, agents_found=3,
-        agent_cpu_total_pct=90.0, tracker_stream=TrackerStream(30.0, 1.0, 16),
-        unmatched_commands=0, healthy=healthy, model=model(n, 16, 6),
-        groups={"scoped": Group.of(scoped, [20.0, 50.0]),
-                "listen_all": Group.of(listen_all, [30.0] if listen_all else [])},
-        others={k: ProcessFigures(1.0, 40.0) for k in ("world", "tracker", "recorder",
-                                                        "launcher", "bench", "router", "view")},
-        replay=replay, per_agent=per_agent)
+        n=n,
+        region_side_m=10.0,
+        tiles=16,
+        listen_all_robots=[a.robot for a in listen_all],
+        exit_code=0,
+        startup_s=3.0,
+        total_wall_s=40.0,
+        busy_before_pct=2.0,
+        quiet_wait_s=3.0,
+        load_average_before=[1.0, 1.0, 1.0],
+        load_average_window_end=[2.0, 1.0, 1.0],
+        machine_busy_pct=150.0,
+        run_cpu_pct=149.0,
+        foreign_cpu_pct=1.0,
+        agents_found=3,
+        agent_cpu_total_pct=90.0,
+        tracker_stream=TrackerStream(30.0, 1.0, 16),
+        unmatched_commands=0,
+        healthy=healthy,
+        model=model(n, 16, 6),
+        groups={
+            "scoped": Group.of(scoped, [20.0, 50.0]),
+            "listen_all": Group.of(listen_all, [30.0] if listen_all else []),
+        },
+        others={
+            k: ProcessFigures(1.0, 40.0)
+            for k in ("world", "tracker", "recorder", "launcher", "bench", "router", "view")
+        },
+        replay=replay,
+        per_agent=per_agent,
+    )
 
 
 def test_demand_estimate_from_a_replayed_run():
-    replay = replay_cost(decode_us=100.0, book_us=100.0, decide_ms=1.0, publish_ms=0.4,
-                         other_ms=0.1, cpu_pct=ReplayCpu(2.4, 3.0))
+    replay = replay_cost(
+        decode_us=100.0,
+        book_us=100.0,
+        decide_ms=1.0,
+        publish_ms=0.4,
+        other_ms=0.1,
+        cpu_pct=ReplayCpu(2.4, 3.0),
+    )
     run = run_result(n=10, replay=replay, per_agent=[agent(0, cpu_pct=6.6, rx=120.0)])
     models = {60: TileModel(60, 16, 2, [6, 6], [900, 900], 2800, 30.0)}
     estimate = demand([run], models, 12.0)
@@ -444,13 +574,28 @@ def test_demand_estimate_from_a_replayed_run():
 def make_report(runs, models):
     settings = RunSettings(0.6, 2.5, 12.0, 30.0, 10.0, 20.0, 1, 1, 300.0)
     versions = dict.fromkeys(("eclipse-zenoh", "numpy", "scipy", "shapely", "msgpack"), "1")
-    machine = {"cpu": "cpu", "logical_cpus": 2, "usable_cpus": 2, "memory_gb": 8.0,
-               "platform": "linux", "python": "3", "versions": versions}
-    return Report(command="bench", date_utc="today", git={"commit": "abc", "uncommitted": []},
-                  machine=machine, settings=settings, sensor={"a": 2.0}, wall_s=60.0,
-                  runs=runs, models=list(models.values()),
-                  targets=[Target("t", True, "d")],
-                  demand=demand(runs, models, settings.control_rate_hz))
+    machine = {
+        "cpu": "cpu",
+        "logical_cpus": 2,
+        "usable_cpus": 2,
+        "memory_gb": 8.0,
+        "platform": "linux",
+        "python": "3",
+        "versions": versions,
+    }
+    return Report(
+        command="bench",
+        date_utc="today",
+        git={"commit": "abc", "uncommitted": []},
+        machine=machine,
+        settings=settings,
+        sensor={"a": 2.0},
+        wall_s=60.0,
+        runs=runs,
+        models=list(models.values()),
+        targets=[Target("t", True, "d")],
+        demand=demand(runs, models, settings.control_rate_hz),
+    )
 
 
 def test_report_renders_the_tables_and_keeps_the_json_shape():
@@ -496,6 +641,49 @@ def test_a_group_without_agents_renders_as_dashes():
     assert "The all-tiles agents" in text and "| 60 | 0 |" not in text
 
 
+def test_the_zenoh_runtime_what_if_compares_the_two_halves():
+    from dataclasses import replace
+
+    per_agent = [
+        replace(
+            agent(robot, cpu_pct=1.5 if robot % 2 == 0 else 2.0),
+            threads=t,
+            tokens_lost=int(robot == 3),
+            what_if=robot % 2 == 0,
+        )
+        for robot, t in enumerate((4, 8, 4, 8))
+    ]
+    run = run_result(per_agent=per_agent)
+    for label, odd in (("runtime_what_if", 0), ("runtime_as_is", 1)):
+        run.groups[label] = Group.of([a for a in per_agent if a.robot % 2 == odd], [20.0])
+    report = make_report([run], {60: run.model})
+    report.settings = replace(report.settings, zenoh_runtime="(rx: (handover: app))")
+    text = format_report(report)
+    assert "the even-numbered agents run with `ZENOH_RUNTIME=(rx: (handover: app))`" in text
+    # 1.5 % of a core at 12 Hz is 1.25 ms per tick; the odd agents 2 % and 1.667 ms
+    assert (
+        "| 60 | what-if | 2 | 12.00 / 12.00 | 20.0 / 20.0 | 1.50 | 1.250 | main 1.5 "
+        "| 46.0 | 20.0 | 4 | 180 | 0 |" in text
+    )
+    assert "| 60 | as is | 2 | 12.00 / 12.00 | 20.0 / 20.0 | 2.00 | 1.667 |" in text
+    assert "| 8 | 180 | 1 |" in text  # robot 3 lost its token once
+    assert "| 60 | difference | | | | -0.50 | -0.417 | | +0.0 | +0.0 | -4 | | |" in text
+    assert "What-if `ZENOH_RUNTIME" not in format_report(make_report([run_result()], {}))
+
+
+def test_the_what_if_half_is_the_even_or_odd_ids_or_a_seeded_draw():
+    from dataclasses import replace
+
+    from bench.swarm.scenario import what_if_robots
+
+    settings = RunSettings(0.6, 2.5, 12.0, 30.0, 10.0, 20.0, 0, 1, 300.0)
+    assert what_if_robots(5, settings) == [0, 2, 4]
+    assert what_if_robots(5, replace(settings, what_if_half="odd")) == [1, 3]
+    drawn = what_if_robots(60, replace(settings, what_if_half="random"))
+    assert len(drawn) == 30 == len(set(drawn)) and drawn != list(range(0, 60, 2))
+    assert drawn == what_if_robots(60, replace(settings, what_if_half="random"))
+
+
 # -- the command line ---------------------------------------------------------------------------
 
 
@@ -510,19 +698,87 @@ def cli():
     sys.modules.pop(spec.name, None)
 
 
-@pytest.mark.parametrize("argv", [
-    [],  # bench/README.md
-    ["--sizes", "60", "--profile-sizes", "--model-sizes", "--results-name", "view-swarm-on",
-     "--view"],  # bench/bench_view.py
-    ["--sizes", "10", "30", "60", "--control-rate", "20", "--model-sizes", "--results-name",
-     "swarm-20hz"],
-    ["--sizes", "30", "60", "--sensors", "random", "--orientation", "optimise",
-     "--control-rate", "10", "--listen-all", "2", "--profile-sizes", "--model-sizes", "100",
-     "200", "--results-name", "swarm-hetero", "--quiet", "60", "20"],
-    ["--sizes", "10", "--warmup", "5", "--window", "10", "--listen-all", "0",
-     "--agent-nice", "5", "--router", "process", "--router-drop-wait-us", "500",
-     "--keep-runs", "/tmp/x", "--report"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        [],  # bench/README.md
+        [
+            "--sizes",
+            "60",
+            "--profile-sizes",
+            "--model-sizes",
+            "--results-name",
+            "view-swarm-on",
+            "--view",
+        ],  # bench/bench_view.py
+        [
+            "--sizes",
+            "10",
+            "30",
+            "60",
+            "--control-rate",
+            "20",
+            "--model-sizes",
+            "--results-name",
+            "swarm-20hz",
+        ],
+        [
+            "--sizes",
+            "30",
+            "60",
+            "--sensors",
+            "random",
+            "--orientation",
+            "optimise",
+            "--control-rate",
+            "10",
+            "--listen-all",
+            "2",
+            "--profile-sizes",
+            "--model-sizes",
+            "100",
+            "200",
+            "--results-name",
+            "swarm-hetero",
+            "--quiet",
+            "60",
+            "20",
+        ],
+        [
+            "--sizes",
+            "10",
+            "--warmup",
+            "5",
+            "--window",
+            "10",
+            "--listen-all",
+            "0",
+            "--agent-nice",
+            "5",
+            "--router",
+            "process",
+            "--router-drop-wait-us",
+            "500",
+            "--keep-runs",
+            "/tmp/x",
+            "--report",
+        ],
+        [
+            "--sizes",
+            "60",
+            "--listen-all",
+            "0",
+            "--profile-sizes",
+            "--model-sizes",
+            "--what-if-zenoh-runtime",
+            "()",
+            "--what-if-half",
+            "random",
+            "--results-name",
+            "zenoh-runtime-60",
+        ],
+    ],
+)
 def test_the_documented_invocations_parse(cli, argv):
     settings = cli.settings_of(cli.parse_args(argv))
     assert isinstance(settings, RunSettings)
@@ -531,3 +787,4 @@ def test_the_documented_invocations_parse(cli, argv):
         assert settings.profile_sizes == ()
     if "--quiet" in argv:
         assert (settings.quiet_busy_pct, settings.quiet_timeout_s) == (60.0, 20.0)
+    assert settings.zenoh_runtime == ("()" if "--what-if-zenoh-runtime" in argv else None)

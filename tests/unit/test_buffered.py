@@ -39,8 +39,14 @@ def _polygon(vertices) -> shapely.Polygon:
 def _buffered_partition(sensor, region, positions, radius_m, obstacles=None):
     cells = partition(sensor, region, positions, UNIFORM)
     return cells, [
-        buffered_cell(region, positions[i], np.delete(positions, i, axis=0), radius_m,
-                      obstacles, bound=cells.cells[i])
+        buffered_cell(
+            region,
+            positions[i],
+            np.delete(positions, i, axis=0),
+            radius_m,
+            obstacles,
+            bound=cells.cells[i],
+        )
         for i in range(len(positions))
     ]
 
@@ -88,8 +94,10 @@ def test_a_robot_is_in_its_buffered_cell_iff_it_is_clear_of_everyone(swarm, stre
     cells, buffered = _buffered_partition(sensor, region, positions, radius_m)
     for i, cell in enumerate(buffered):
         others = np.delete(positions, i, axis=0)
-        clearance = min(float(np.min(np.hypot(*(others - positions[i]).T))) - 2 * radius_m,
-                        float(np.min(region.offsets - region.normals @ positions[i])) - radius_m)
+        clearance = min(
+            float(np.min(np.hypot(*(others - positions[i]).T))) - 2 * radius_m,
+            float(np.min(region.offsets - region.normals @ positions[i])) - radius_m,
+        )
         assume(abs(clearance) > 1e-6 * region.diameter)  # not on the edge of K
         assert cell.contains_own == (clearance > 0), (i, clearance)
         if cell.contains_own:
@@ -98,15 +106,15 @@ def test_a_robot_is_in_its_buffered_cell_iff_it_is_clear_of_everyone(swarm, stre
 
 @PROPERTY
 @given(swarms(min_count=3), st.floats(0.05, 1.0))
-def test_the_cell_from_the_robots_within_its_required_radius_is_the_cell_from_all(
-        swarm, fraction):
+def test_the_cell_from_the_robots_within_its_required_radius_is_the_cell_from_all(swarm, fraction):
     sensor, region, positions, radius_m = swarm
     own, others = positions[0], positions[1:]
     full = buffered_cell(region, own, others[1:], radius_m, obstacles=others[:1])
     known_radius_m = fraction * region.diameter
     near = np.hypot(*(others - own).T) <= known_radius_m
-    partial = buffered_cell(region, own, others[1:][near[1:]], radius_m,
-                            obstacles=others[:1][near[:1]])
+    partial = buffered_cell(
+        region, own, others[1:][near[1:]], radius_m, obstacles=others[:1][near[:1]]
+    )
     assert partial.required_radius_m >= 2 * radius_m
     if partial.required_radius_m <= known_radius_m:  # certified: exact
         if full.empty:
@@ -116,8 +124,11 @@ def test_the_cell_from_the_robots_within_its_required_radius_is_the_cell_from_al
             assert difference.area <= 1e-9 * region.area
     # fewer robots never give a smaller cell
     if not full.empty:
-        assert _polygon(partial.polygon).buffer(1e-9 * region.diameter).contains(
-            _polygon(full.polygon))
+        assert (
+            _polygon(partial.polygon)
+            .buffer(1e-9 * region.diameter)
+            .contains(_polygon(full.polygon))
+        )
 
 
 @PROPERTY
@@ -174,10 +185,16 @@ def test_the_synchronous_law_keeps_every_pair_2r_apart(seed, sensor, fraction, g
     alpha = gain_dt * fraction  # k dt, at most the fraction s the target was made for
     for _ in range(25):
         cells, buffered = _buffered_partition(sensor, region, positions, radius_m)
-        targets = np.array([
-            positions[i] if cell.empty else buffered_target(
-                cell.polygon, positions[i], cells.centroids[i], sensor, fraction)
-            for i, cell in enumerate(buffered)])
+        targets = np.array(
+            [
+                positions[i]
+                if cell.empty
+                else buffered_target(
+                    cell.polygon, positions[i], cells.centroids[i], sensor, fraction
+                )
+                for i, cell in enumerate(buffered)
+            ]
+        )
         positions = positions + alpha * (targets - positions)
         assert min_pairwise_distance(positions) >= 2 * radius_m * (1 - 1e-9)
         assert np.all(positions @ region.normals.T <= region.offsets - radius_m + 1e-9)
@@ -207,8 +224,12 @@ def test_the_unbuffered_law_of_that_start_collides():
         plain = plain + 0.1 * (cells.centroids - plain)
         closest["plain"] = min(closest["plain"], min_pairwise_distance(plain))
         cells, cut = _buffered_partition(sensor, region, buffered, radius_m)
-        targets = np.array([buffered_target(c.polygon, buffered[i], cells.centroids[i], sensor,
-                                            0.5) for i, c in enumerate(cut)])
+        targets = np.array(
+            [
+                buffered_target(c.polygon, buffered[i], cells.centroids[i], sensor, 0.5)
+                for i, c in enumerate(cut)
+            ]
+        )
         buffered = buffered + 0.1 * (targets - buffered)
         closest["buffered"] = min(closest["buffered"], min_pairwise_distance(buffered))
     assert closest["plain"] < 1.9 * radius_m, closest
@@ -217,8 +238,7 @@ def test_the_unbuffered_law_of_that_start_collides():
 
 def test_obstacles_take_the_whole_gap_and_coincident_robots_are_skipped():
     region = ConvexRegion.rectangle(4.0, 4.0)
-    cell = buffered_cell(region, [1.0, 1.0], [[1.0, 1.0], [3.0, 1.0]], 0.1,
-                         obstacles=[[1.0, 2.0]])
+    cell = buffered_cell(region, [1.0, 1.0], [[1.0, 1.0], [3.0, 1.0]], 0.1, obstacles=[[1.0, 2.0]])
     ys = cell.polygon[:, 1]
     xs = cell.polygon[:, 0]
     assert ys.max() == pytest.approx(2.0 - 0.2)  # 2 r below the obstacle
@@ -230,8 +250,9 @@ def test_obstacles_take_the_whole_gap_and_coincident_robots_are_skipped():
 
 def test_a_squeezed_robot_has_an_empty_cell_and_bad_input_is_refused():
     region = ConvexRegion.rectangle(1.0, 1.0)
-    squeezed = buffered_cell(region, [0.5, 0.5], [[0.5, 0.6], [0.5, 0.4], [0.4, 0.5],
-                                                  [0.6, 0.5]], 0.2)
+    squeezed = buffered_cell(
+        region, [0.5, 0.5], [[0.5, 0.6], [0.5, 0.4], [0.4, 0.5], [0.6, 0.5]], 0.2
+    )
     assert squeezed.empty and not squeezed.contains_own
     with pytest.raises(ValueError, match="radius_m"):
         buffered_cell(region, [0.5, 0.5], [], -0.1)

@@ -89,9 +89,11 @@ def test_grid_default_resolution_is_reported():
 
 
 def test_gaussian_mixture_moves_centroid_towards_bump():
-    density = {"kind": "gaussian_mixture", "base": 0.1,
-               "components": [{"weight": 1.0, "mean": [0.5, 1.0],
-                               "cov": [[0.2, 0.0], [0.0, 0.2]]}]}
+    density = {
+        "kind": "gaussian_mixture",
+        "base": 0.1,
+        "components": [{"weight": 1.0, "mean": [0.5, 1.0], "cov": [[0.2, 0.0], [0.0, 0.2]]}],
+    }
     result = compute(parse_case(case(density=density)))
     left = result["agents"][0]
     assert left["centroid"][0] < 0.9  # pulled from 1.0 towards the bump at x = 0.5
@@ -115,34 +117,71 @@ BAD_CASES = [
     (case(sensor={"a": 2, "b": True}), "sensor.b: expected a number"),
     (case(sensor={"a": 2, "b": 1, "theta": "-pi/2"}), "sensor.theta: expected a number"),
     (case(sensor={"a": 2}), "sensor.b: required field is missing"),
-    (case(sensor=None, sensors=[{"a": 1, "b": 1}, {"a": 1, "b": 1, "x": 0}]),
-     "sensors[1].x: unknown field"),
+    (
+        case(sensor=None, sensors=[{"a": 1, "b": 1}, {"a": 1, "b": 1, "x": 0}]),
+        "sensors[1].x: unknown field",
+    ),
     (case(resolution=0.01), "resolution: only used with 'sensors'"),
-    (case(sensor=None, sensors=[{"a": 1, "b": 1}, {"a": 2, "b": 1}], resolution=0),
-     "resolution: expected a number > 0"),
+    (
+        case(sensor=None, sensors=[{"a": 1, "b": 1}, {"a": 2, "b": 1}], resolution=0),
+        "resolution: expected a number > 0",
+    ),
     (case(density={"kind": "gauss"}), "density.kind: expected one of 'uniform'"),
     (case(density={}), "density.kind: required field is missing"),
     (case(density={"kind": "uniform", "value": 0}), "density.value: expected a number > 0"),
-    (case(density={"kind": "gaussian_mixture", "base": 0.1}),
-     "density.components: required field is missing"),
-    (case(density={"kind": "gaussian_mixture", "base": 0.1,
-                   "components": [{"weight": 1, "mean": [1, 1], "cov": [[1, 0], [0]]}]}),
-     "density.components[0].cov[1]: expected a row of two numbers"),
-    (case(density={"kind": "gaussian_mixture", "base": 0.1,
-                   "components": [{"weight": 1, "mean": [1, 1], "cov": [[1, 2], [2, 1]]}]}),
-     "density.components[0].cov: expected a positive definite matrix"),
-    (case(density={"kind": "gaussian_mixture", "base": 0.1,
-                   "components": [{"weight": -1, "mean": [1, 1], "cov": [[1, 0], [0, 1]]}]}),
-     "density.components[0].weight: expected a number >= 0"),
-    (case(density={"kind": "gaussian_mixture", "base": 0,
-                   "components": [{"weight": 0, "mean": [1, 1], "cov": [[1, 0], [0, 1]]}]}),
-     "density: base and every weight are 0"),
+    (
+        case(density={"kind": "gaussian_mixture", "base": 0.1}),
+        "density.components: required field is missing",
+    ),
+    (
+        case(
+            density={
+                "kind": "gaussian_mixture",
+                "base": 0.1,
+                "components": [{"weight": 1, "mean": [1, 1], "cov": [[1, 0], [0]]}],
+            }
+        ),
+        "density.components[0].cov[1]: expected a row of two numbers",
+    ),
+    (
+        case(
+            density={
+                "kind": "gaussian_mixture",
+                "base": 0.1,
+                "components": [{"weight": 1, "mean": [1, 1], "cov": [[1, 2], [2, 1]]}],
+            }
+        ),
+        "density.components[0].cov: expected a positive definite matrix",
+    ),
+    (
+        case(
+            density={
+                "kind": "gaussian_mixture",
+                "base": 0.1,
+                "components": [{"weight": -1, "mean": [1, 1], "cov": [[1, 0], [0, 1]]}],
+            }
+        ),
+        "density.components[0].weight: expected a number >= 0",
+    ),
+    (
+        case(
+            density={
+                "kind": "gaussian_mixture",
+                "base": 0,
+                "components": [{"weight": 0, "mean": [1, 1], "cov": [[1, 0], [0, 1]]}],
+            }
+        ),
+        "density: base and every weight are 0",
+    ),
     ([1, 2], "input: expected a table/object"),
 ]
 
 
-@pytest.mark.parametrize(("data", "message"), BAD_CASES,
-                         ids=[m.split(":")[0] + f"-{i}" for i, (_, m) in enumerate(BAD_CASES)])
+@pytest.mark.parametrize(
+    ("data", "message"),
+    BAD_CASES,
+    ids=[m.split(":")[0] + f"-{i}" for i, (_, m) in enumerate(BAD_CASES)],
+)
 def test_bad_input_names_the_field(data, message):
     with pytest.raises(InputError) as info:
         compute(parse_case(data))
@@ -160,8 +199,13 @@ def test_not_json_and_duplicate_keys():
 
 
 def _cli(*args, stdin: str | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "deploy.cli", "cells", *args],
-                          input=stdin, capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "deploy.cli", "cells", *args],
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_cli_exact_from_file(tmp_path):
@@ -185,12 +229,24 @@ def test_cli_grid_from_stdin():
     assert out["total_cost"] == pytest.approx(2 * CELL_COST, rel=1e-2)
 
 
-@pytest.mark.parametrize(("stdin", "message"), [
-    ("{not json", "anicov cells: input: not valid JSON"),
-    (json.dumps(case(density={"kind": "gaussian_mixture", "base": 0.1, "components": [
-        {"weight": 1, "mean": [1, 1], "cov": "big"}]})),
-     "anicov cells: density.components[0].cov: expected a 2x2 list"),
-])
+@pytest.mark.parametrize(
+    ("stdin", "message"),
+    [
+        ("{not json", "anicov cells: input: not valid JSON"),
+        (
+            json.dumps(
+                case(
+                    density={
+                        "kind": "gaussian_mixture",
+                        "base": 0.1,
+                        "components": [{"weight": 1, "mean": [1, 1], "cov": "big"}],
+                    }
+                )
+            ),
+            "anicov cells: density.components[0].cov: expected a 2x2 list",
+        ),
+    ],
+)
 def test_cli_bad_input_exits_2_with_one_line(stdin, message):
     done = _cli("-", stdin=stdin)
     assert done.returncode == 2
@@ -206,15 +262,23 @@ def test_cli_missing_file_exits_2(tmp_path):
 
 
 @settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 8),
-       a=st.floats(0.3, 4.0), b=st.floats(0.3, 4.0), theta=st.floats(-3.2, 3.2))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 8),
+    a=st.floats(0.3, 4.0),
+    b=st.floats(0.3, 4.0),
+    theta=st.floats(-3.2, 3.2),
+)
 def test_cells_tile_the_region(seed, n, a, b, theta):
     # whatever the sensor, the cells partition Q: masses add up to phi * area and the
     # mass-weighted centroids to the region's first moment
     rng = np.random.default_rng(seed)
     positions = rng.uniform([0.05, 0.05], [3.95, 1.95], size=(n, 2)).tolist()
-    data = case(positions=positions, sensor={"a": a, "b": b, "theta": theta},
-                density={"kind": "uniform", "value": 0.5})
+    data = case(
+        positions=positions,
+        sensor={"a": a, "b": b, "theta": theta},
+        density={"kind": "uniform", "value": 0.5},
+    )
     result = compute(parse_case(data))
     mass = np.array([agent["mass"] for agent in result["agents"]])
     centroids = np.array([agent["centroid"] for agent in result["agents"]])

@@ -32,7 +32,8 @@ def test_every_declared_dependency_is_pinned_within_its_range():
         name = canonicalize_name(requirement.name)
         assert name in pinned, f"constraints.txt: no pin for {requirement.name}"
         assert requirement.specifier.contains(pinned[name], prereleases=True), (
-            f"constraints.txt: {requirement.name}=={pinned[name]} is outside {text!r}")
+            f"constraints.txt: {requirement.name}=={pinned[name]} is outside {text!r}"
+        )
 
 
 def test_ci_and_the_image_build_install_through_the_constraints():

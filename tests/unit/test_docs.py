@@ -88,7 +88,8 @@ class Seen:
 
     allowed: dict[str, set[str]] = dataclasses.field(default_factory=lambda: defaultdict(set))
     required: dict[str, set[frozenset[str]]] = dataclasses.field(
-        default_factory=lambda: defaultdict(set))
+        default_factory=lambda: defaultdict(set)
+    )
     tables: set[str] = dataclasses.field(default_factory=set)  # scenario Table paths
 
 
@@ -125,7 +126,7 @@ def _schema_of(path: str, file_schema: str) -> tuple[str, str]:
     if path in ("sensor", "sensors[]"):
         return "sensor", ""
     if path == "density" or path.startswith("density."):
-        rest = path[len("density"):].lstrip(".")
+        rest = path[len("density") :].lstrip(".")
         return "density", f"{rest}." if rest else ""
     return file_schema, f"{path}." if path else ""
 
@@ -140,8 +141,9 @@ class Fields:
 
     @property
     def leaves(self) -> set[str]:
-        return {name for name in self.all
-                if name not in self.tables and f"{name}[]" not in self.tables}
+        return {
+            name for name in self.all if name not in self.tables and f"{name}[]" not in self.tables
+        }
 
 
 def schemas(seen: Seen, file_schema: str) -> dict[str, Fields]:
@@ -192,8 +194,9 @@ def doc_rows(marker: str) -> dict[str, list[Row]]:
                 if not row.startswith("|"):
                     break
                 cells = [cell.strip() for cell in row.strip().strip("|").split("|")]
-                names = tuple(f"{prefix}.{n}" if prefix else n
-                              for n in re.findall(r"`([^`]+)`", cells[0]))
+                names = tuple(
+                    f"{prefix}.{n}" if prefix else n for n in re.findall(r"`([^`]+)`", cells[0])
+                )
                 assert names, f"{path.name}:{row_number + 1}: no `name` in the first cell"
                 default = cells[header.index("default")] if "default" in header else None
                 found[schema].append(Row(names, default, f"{path.name}:{row_number + 1}"))
@@ -226,12 +229,14 @@ def check_schema(schema: str, fields: Fields, resolve: Callable[[str], Any] | No
         for name in row.names:
             if name in fields.required:
                 assert (row.default == "required") == fields.required[name], (
-                    f"{row.where}: {name} is {'' if fields.required[name] else 'not '}required")
+                    f"{row.where}: {name} is {'' if fields.required[name] else 'not '}required"
+                )
             is_literal, value = _literal(row.default)
             if is_literal:
                 assert resolve is not None, f"{row.where}: {schema} has no defaults to check"
                 assert resolve(name) == value, (
-                    f"{row.where}: {name} defaults to {resolve(name)!r}, docs say {value!r}")
+                    f"{row.where}: {name} defaults to {resolve(name)!r}, docs say {value!r}"
+                )
 
 
 def _attribute(obj: Any, dotted: str, renames: dict[str, str] | None = None) -> Any:
@@ -242,15 +247,27 @@ def _attribute(obj: Any, dotted: str, renames: dict[str, str] | None = None) -> 
 
 # -- cells, studies, sensors and densities ----------------------------------------------
 
-CASE = {"region": [[0, 0], [4, 0], [4, 3], [0, 3]], "positions": [[1, 1], [3, 2]],
-        "sensors": [{"a": 2, "b": 1}, {"a": 1, "b": 1, "c": 1, "theta": 0.5}],
-        "density": {"kind": "gaussian_mixture", "base": 0.1,
-                    "components": [{"weight": 1, "mean": [2, 1], "cov": [[1, 0], [0, 1]]}]},
-        "resolution": 0.1}
-MINIMAL_STUDY = {"name": "probe", "region": [[0, 0], [4, 0], [4, 3], [0, 3]],
-                 "density": {"kind": "uniform"}, "sensor": {"a": 2, "b": 1},
-                 "agents": {"initial_positions": [[1, 1], [3, 2]]}, "law": "lloyd",
-                 "tolerance": 1e-3, "max_steps": 10}
+CASE = {
+    "region": [[0, 0], [4, 0], [4, 3], [0, 3]],
+    "positions": [[1, 1], [3, 2]],
+    "sensors": [{"a": 2, "b": 1}, {"a": 1, "b": 1, "c": 1, "theta": 0.5}],
+    "density": {
+        "kind": "gaussian_mixture",
+        "base": 0.1,
+        "components": [{"weight": 1, "mean": [2, 1], "cov": [[1, 0], [0, 1]]}],
+    },
+    "resolution": 0.1,
+}
+MINIMAL_STUDY = {
+    "name": "probe",
+    "region": [[0, 0], [4, 0], [4, 3], [0, 3]],
+    "density": {"kind": "uniform"},
+    "sensor": {"a": 2, "b": 1},
+    "agents": {"initial_positions": [[1, 1], [3, 2]]},
+    "law": "lloyd",
+    "tolerance": 1e-3,
+    "max_steps": 10,
+}
 
 
 def test_the_case_file_table_lists_what_anicov_cells_accepts(monkeypatch):
@@ -259,8 +276,7 @@ def test_the_case_file_table_lists_what_anicov_cells_accepts(monkeypatch):
         shared = {key: value for key, value in CASE.items() if key not in ("sensors", "resolution")}
         anicov.cases.parse_case({**shared, "sensor": {"a": 2, "b": 1}})
     found = schemas(seen, "cells")
-    check_schema("cells", found["cells"], lambda name: getattr(anicov.cases.parse_case(CASE),
-                                                                 name))
+    check_schema("cells", found["cells"], lambda name: getattr(anicov.cases.parse_case(CASE), name))
 
 
 def test_the_study_file_table_lists_what_anicov_study_accepts(monkeypatch):
@@ -269,8 +285,7 @@ def test_the_study_file_table_lists_what_anicov_study_accepts(monkeypatch):
             load_study(name)
         parse_study(MINIMAL_STUDY)
     found = schemas(seen, "study")
-    check_schema("study", found["study"], lambda name: _attribute(parse_study(MINIMAL_STUDY),
-                                                                  name))
+    check_schema("study", found["study"], lambda name: _attribute(parse_study(MINIMAL_STUDY), name))
 
 
 def test_the_sensor_and_density_tables_list_what_every_file_accepts(monkeypatch):
@@ -280,8 +295,9 @@ def test_the_sensor_and_density_tables_list_what_every_file_accepts(monkeypatch)
         for name in scenario_names():
             load_scenario(name)
     found = schemas(seen, "other")
-    check_schema("sensor", found["sensor"],
-                 lambda name: getattr(PROSE.sensor({"a": 2, "b": 1}), name))
+    check_schema(
+        "sensor", found["sensor"], lambda name: getattr(PROSE.sensor({"a": 2, "b": 1}), name)
+    )
     check_schema("density", found["density"], None)
 
 
@@ -318,6 +334,20 @@ robot = "bottom"
 at_s = 5.0
 action = "restart"
 robot = 0
+[[events]]
+at_s = 6.0
+action = "hang"
+robot = 1
+duration_s = 1.0
+[chaos]
+period_s = 10.0
+start_s = 12.0
+until_s = 50.0
+seed = 3
+faults = ["kill", "hang"]
+down_s = 4.0
+tracker_restarts = 1
+tracker_down_s = 2.0
 """
 
 
@@ -329,8 +359,11 @@ def test_the_scenario_tables_list_what_anicov_run_accepts(monkeypatch):
             parse_scenario(text)
     found = schemas(seen, "scenario")
     scenario = parse_scenario(MINIMAL_SCENARIO)
-    check_schema("scenario", found["scenario"],
-                 lambda name: _attribute(scenario, name, {"tracker": "camera"}))
+    check_schema(
+        "scenario",
+        found["scenario"],
+        lambda name: _attribute(scenario, name, {"tracker": "camera"}),
+    )
 
 
 # -- the options of anicov run -----------------------------------------------------------

@@ -48,8 +48,7 @@ def heterogeneous_sensors(draw) -> Sensor:
 def swarms(draw, min_count: int = 2, max_count: int = 6, mixture: bool | None = None):
     """(sensors, region, positions, density): everyone with a sensor of its own."""
     region = draw(convex_regions())
-    positions = draw(positions_in(region, min_count=min_count, max_count=max_count,
-                                  min_gap=0.05))
+    positions = draw(positions_in(region, min_count=min_count, max_count=max_count, min_gap=0.05))
     own_sensors = [draw(heterogeneous_sensors()) for _ in positions]
     use_mixture = draw(st.booleans()) if mixture is None else mixture
     density = draw(mixtures(region)) if use_mixture else UNIFORM
@@ -62,8 +61,16 @@ def _others(items, i):
 
 def _cell(sensors_, region, positions, density, i, resolution_m, floor=None):
     floor = metric_floor(sensors_) if floor is None else floor
-    return general_cell(sensors_[i], region, positions[i], np.delete(positions, i, axis=0),
-                        _others(sensors_, i), density, floor, resolution_m)
+    return general_cell(
+        sensors_[i],
+        region,
+        positions[i],
+        np.delete(positions, i, axis=0),
+        _others(sensors_, i),
+        density,
+        floor,
+        resolution_m,
+    )
 
 
 def _raster_second_moments(grid, positions, density) -> np.ndarray:
@@ -82,9 +89,9 @@ def _raster_second_moments(grid, positions, density) -> np.ndarray:
     d = centres - positions[owner]
     second = np.zeros((len(positions), 2, 2))
     for k, m in ((0, 0), (0, 1), (1, 1)):
-        second[:, k, m] = np.bincount(owner, weight * (d[:, k] * d[:, m]
-                                                       + (k == m) * h * h / 12),
-                                      minlength=len(positions))
+        second[:, k, m] = np.bincount(
+            owner, weight * (d[:, k] * d[:, m] + (k == m) * h * h / 12), minlength=len(positions)
+        )
     second[:, 1, 0] = second[:, 0, 1]
     return second
 
@@ -104,27 +111,32 @@ def _second_bound(cell, sensor: Sensor) -> float:
 def test_general_cells_agree_with_a_fine_raster_within_both_stated_bounds(case):
     sensors_, region, positions, density = case
     resolution_m = region.diameter / 128
-    grid = grid_partition(sensors_, region, positions, density,
-                          resolution=region.diameter / 500)
+    grid = grid_partition(sensors_, region, positions, density, resolution=region.diameter / 500)
     grid_second = _raster_second_moments(grid, positions, density)
     scale = density.max_value * region.area  # rounding is relative to this
     for i, sensor in enumerate(sensors_):
         cell = _cell(sensors_, region, positions, density, i, resolution_m)
         assert cell.certified and cell.resolution_m <= resolution_m
-        assert abs(cell.mass - grid.mass[i]) <= (cell.mass_error + grid.mass_error[i]
-                                                 + 1e-12 * scale)
-        assert abs(cell.cost - grid.cost[i]) <= (cell.cost_error + grid.cost_error[i]
-                                                 + 1e-12 * scale * region.diameter**2)
+        assert abs(cell.mass - grid.mass[i]) <= (
+            cell.mass_error + grid.mass_error[i] + 1e-12 * scale
+        )
+        assert abs(cell.cost - grid.cost[i]) <= (
+            cell.cost_error + grid.cost_error[i] + 1e-12 * scale * region.diameter**2
+        )
         if grid.mass[i] > 0 and cell.mass > cell.mass_error:
             shift = float(np.linalg.norm(cell.centroid - grid.centroids[i]))
             assert shift <= cell.centroid_error + grid.centroid_error[i] + 1e-9
         # The raster's M: its misassigned mass times the largest |x|^2 there, which its
         # cost bound covers the same way as the cell's.
         gap = np.linalg.norm(cell.second - grid_second[i], ord=2)
-        assert gap <= (_second_bound(cell, sensor) + _second_bound_grid(grid, i, sensor)
-                       + 1e-12 * scale * region.diameter**2)
-        np.testing.assert_allclose(cell.cost, np.sum(sensor.L * cell.second), rtol=1e-12,
-                                   atol=1e-15 * scale)
+        assert gap <= (
+            _second_bound(cell, sensor)
+            + _second_bound_grid(grid, i, sensor)
+            + 1e-12 * scale * region.diameter**2
+        )
+        np.testing.assert_allclose(
+            cell.cost, np.sum(sensor.L * cell.second), rtol=1e-12, atol=1e-15 * scale
+        )
 
 
 def _second_bound_grid(grid, i, sensor: Sensor) -> float:
@@ -135,8 +147,9 @@ def _second_bound_grid(grid, i, sensor: Sensor) -> float:
 @given(swarms())
 def test_general_masses_sum_to_the_mass_of_the_region(case):
     sensors_, region, positions, density = case
-    cells = general_partition(sensors_, region, positions, density,
-                              resolution_m=region.diameter / 100)
+    cells = general_partition(
+        sensors_, region, positions, density, resolution_m=region.diameter / 100
+    )
     whole = density.moments(PolygonSoup(region.vertices, np.array([len(region.vertices)])))
     scale = density.max_value * region.area
     assert abs(cells.mass.sum() - whole.mass[0]) <= cells.mass_error.sum() + 1e-11 * scale
@@ -155,8 +168,10 @@ def test_the_pieces_are_disjoint_and_inside_the_region(case, seed):
     assert union.area == pytest.approx(sum(p.area for p in pieces), rel=1e-9, abs=1e-12)
     assert union.area == pytest.approx(cell.mass / density.value, rel=1e-9, abs=1e-12)
     assert union.difference(shapely.Polygon(region.vertices).buffer(1e-9)).area <= 1e-12
-    assert cell.reach_m >= float(np.max(np.linalg.norm(cell.pieces.vertices - positions[i],
-                                                       axis=1))) - 1e-12
+    assert (
+        cell.reach_m
+        >= float(np.max(np.linalg.norm(cell.pieces.vertices - positions[i], axis=1))) - 1e-12
+    )
 
 
 # -- disconnected and non-convex cells ------------------------------------------------------
@@ -205,6 +220,7 @@ def test_an_elongated_sensor_between_two_others_has_a_disconnected_cell():
 # -- equal metrics: the exact case ----------------------------------------------------------
 # (mass, centroid, M_i and cost as local_cell's to rounding; neighbours identical)
 
+
 @PROPERTY
 @given(st.data())
 def test_equal_metrics_give_the_exact_local_cell(data):
@@ -217,21 +233,36 @@ def test_equal_metrics_give_the_exact_local_cell(data):
     for i in range(len(positions)):
         others = np.delete(positions, i, axis=0)
         exact = local_cell(sensor, region, positions[i], others, density)
-        cell = general_cell(sensor, region, positions[i], others, [sensor] * len(others),
-                            density, metric_floor([sensor]), resolution_m)
+        cell = general_cell(
+            sensor,
+            region,
+            positions[i],
+            others,
+            [sensor] * len(others),
+            density,
+            metric_floor([sensor]),
+            resolution_m,
+        )
         assert cell.mass_error == cell.centroid_error == cell.cost_error == 0.0
         assert cell.mass == pytest.approx(exact.mass, rel=1e-12, abs=1e-13 * scale)
-        assert cell.cost == pytest.approx(exact.cost, rel=1e-12,
-                                          abs=1e-13 * scale * region.diameter**2)
-        np.testing.assert_allclose(cell.second, exact.second, rtol=1e-11,
-                                   atol=1e-13 * scale * region.diameter**2)
+        assert cell.cost == pytest.approx(
+            exact.cost, rel=1e-12, abs=1e-13 * scale * region.diameter**2
+        )
+        np.testing.assert_allclose(
+            cell.second, exact.second, rtol=1e-11, atol=1e-13 * scale * region.diameter**2
+        )
         if exact.mass > 1e-9 * scale:
-            np.testing.assert_allclose(cell.centroid, exact.centroid, rtol=0,
-                                       atol=1e-12 * region.diameter * scale / exact.mass)
+            np.testing.assert_allclose(
+                cell.centroid,
+                exact.centroid,
+                rtol=0,
+                atol=1e-12 * region.diameter * scale / exact.mass,
+            )
         np.testing.assert_array_equal(cell.neighbours, exact.neighbours)
 
 
 # -- certificate ----------------------------------------------------------------------------
+
 
 @PROPERTY
 @given(swarms(mixture=False), st.integers(0, 2**32 - 1))
@@ -250,18 +281,25 @@ def test_no_agent_beyond_the_required_radius_changes_the_cell(case, seed):
         intruders.append(positions[i] + distance * np.array([np.cos(angle), np.sin(angle)]))
         # Long axes up to the floor's 1 / sqrt(lambda): the weakest metric allowed.
         longest = 1 / math.sqrt(floor)
-        intruder_sensors.append(Sensor(longest * rng.uniform(0.3, 1.0), longest, 1.0,
-                                       rng.uniform(-np.pi, np.pi)))
+        intruder_sensors.append(
+            Sensor(longest * rng.uniform(0.3, 1.0), longest, 1.0, rng.uniform(-np.pi, np.pi))
+        )
     known = np.concatenate([np.delete(positions, i, axis=0), intruders])
-    crowded = general_cell(sensors_[i], region, positions[i], known,
-                           _others(sensors_, i) + intruder_sensors, density, floor,
-                           resolution_m)
+    crowded = general_cell(
+        sensors_[i],
+        region,
+        positions[i],
+        known,
+        _others(sensors_, i) + intruder_sensors,
+        density,
+        floor,
+        resolution_m,
+    )
     scale = density.max_value * region.area
     tolerance = 1e-12 * scale
     assert abs(crowded.mass - cell.mass) <= tolerance
     assert abs(crowded.cost - cell.cost) <= tolerance * region.diameter**2
-    np.testing.assert_allclose(crowded.second, cell.second,
-                               atol=tolerance * region.diameter**2)
+    np.testing.assert_allclose(crowded.second, cell.second, atol=tolerance * region.diameter**2)
     assert crowded.mass_error <= cell.mass_error + tolerance
     assert np.all(crowded.neighbours < len(positions) - 1)
 
@@ -279,16 +317,23 @@ def test_a_certified_cell_from_the_agents_within_its_radius_is_the_full_cell(cas
         distance = np.linalg.norm(others - positions[i], axis=1)
         radius = float(rng.uniform(0, 1.2 * full.required_radius_m))
         near = distance <= radius
-        mine = general_cell(sensors_[i], region, positions[i], others[near],
-                            [s for s, k in zip(_others(sensors_, i), near, strict=True) if k],
-                            density, floor, resolution_m, known_radius_m=radius)
+        mine = general_cell(
+            sensors_[i],
+            region,
+            positions[i],
+            others[near],
+            [s for s, k in zip(_others(sensors_, i), near, strict=True) if k],
+            density,
+            floor,
+            resolution_m,
+            known_radius_m=radius,
+        )
         assert mine.certified == (radius >= mine.required_radius_m)
         assert mine.required_radius_m >= full.required_radius_m - 1e-12
         if mine.certified:
             assert mine.mass == pytest.approx(full.mass, rel=1e-12, abs=1e-12)
             np.testing.assert_allclose(mine.second, full.second, rtol=1e-11, atol=1e-12)
-            np.testing.assert_array_equal(np.flatnonzero(near)[mine.neighbours],
-                                          full.neighbours)
+            np.testing.assert_array_equal(np.flatnonzero(near)[mine.neighbours], full.neighbours)
 
 
 def test_general_cell_refuses_bad_input_naming_the_field():
@@ -306,6 +351,7 @@ def test_general_cell_refuses_bad_input_naming_the_field():
 
 # -- the benchmark keeps working ------------------------------------------------------------
 
+
 def test_bench_general_writes_a_complete_report(tmp_path):
     """Smoke test of bench/bench_general.py on a tiny case: structure, never speed."""
     import importlib.util
@@ -316,9 +362,29 @@ def test_bench_general_writes_a_complete_report(tmp_path):
     spec = importlib.util.spec_from_file_location("bench_general", path)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    assert bench.main(["--scenarios", "6:3", "--resolutions", "0.2", "--fractions", "0.1",
-                       "--grid-resolutions", "0.05", "--grid-agents", "2", "--repeats", "1",
-                       "--reference-resolution", "0.05", "--out-dir", str(tmp_path)]) == 0
+    assert (
+        bench.main(
+            [
+                "--scenarios",
+                "6:3",
+                "--resolutions",
+                "0.2",
+                "--fractions",
+                "0.1",
+                "--grid-resolutions",
+                "0.05",
+                "--grid-agents",
+                "2",
+                "--repeats",
+                "1",
+                "--reference-resolution",
+                "0.05",
+                "--out-dir",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     report = json.loads((tmp_path / "general.json").read_text())
     assert "| method |" in (tmp_path / "general.md").read_text()
     (case,) = report["scenarios"]

@@ -37,24 +37,31 @@ def test_sensor_matrices_follow_eq_2():
     assert sensor.det_F == pytest.approx(abs(np.linalg.det(sensor.F)), rel=1e-14)
 
 
-@pytest.mark.parametrize("field,value", [("a", 0), ("b", -1), ("c", 0.0), ("a", math.nan),
-                                         ("theta", math.inf), ("a", "3")])
+@pytest.mark.parametrize(
+    "field,value",
+    [("a", 0), ("b", -1), ("c", 0.0), ("a", math.nan), ("theta", math.inf), ("a", "3")],
+)
 def test_sensor_refuses_bad_parameters_naming_the_field(field, value):
     kwargs = dict(a=3.0, b=1.0, c=1.0, theta=0.0) | {field: value}
     with pytest.raises(ValueError, match=f"sensor.{field}"):
         Sensor(**kwargs)
 
 
-@pytest.mark.parametrize("vertices,reason", [
-    ([[0, 0], [1, 1]], "at least 3"),
-    ([[0, 0], [1, 1], [2, 2]], "collinear"),
-    ([[0, 0], [2, 0], [1, 0.2], [1, 2]], "not convex"),
-    ([[0, 0], [2, 0], [0, 2], [2, 2]], "not convex"),
-    ([[math.cos(4 * math.pi * k / 5), math.sin(4 * math.pi * k / 5)] for k in range(5)],
-     "self-intersecting"),
-    ([[0, 0], [1, math.nan], [0, 1]], "finite"),
-    ("square", "vertices"),
-])
+@pytest.mark.parametrize(
+    "vertices,reason",
+    [
+        ([[0, 0], [1, 1]], "at least 3"),
+        ([[0, 0], [1, 1], [2, 2]], "collinear"),
+        ([[0, 0], [2, 0], [1, 0.2], [1, 2]], "not convex"),
+        ([[0, 0], [2, 0], [0, 2], [2, 2]], "not convex"),
+        (
+            [[math.cos(4 * math.pi * k / 5), math.sin(4 * math.pi * k / 5)] for k in range(5)],
+            "self-intersecting",
+        ),
+        ([[0, 0], [1, math.nan], [0, 1]], "finite"),
+        ("square", "vertices"),
+    ],
+)
 def test_region_refuses_bad_polygons(vertices, reason):
     with pytest.raises(ValueError, match=reason):
         ConvexRegion(vertices)
@@ -64,8 +71,7 @@ def test_region_normalises_orientation_and_drops_collinear_vertices():
     region = ConvexRegion([[0, 0], [0, 4], [5, 4], [5, 2], [5, 0], [0, 0]])
     assert len(region.vertices) == 4
     assert region.area == pytest.approx(20.0, rel=1e-15)
-    np.testing.assert_allclose(region.project([[7, 5], [1, 1], [-1, 2]]),
-                               [[5, 4], [1, 1], [0, 2]])
+    np.testing.assert_allclose(region.project([[7, 5], [1, 1], [-1, 2]]), [[5, 4], [1, 1], [0, 2]])
 
 
 def test_single_agent_owns_the_rectangle_with_exact_moments():
@@ -78,17 +84,18 @@ def test_single_agent_owns_the_rectangle_with_exact_moments():
     spread = np.diag([width**3 * height / 12, height**3 * width / 12])
     assert cells.polar[0] == pytest.approx(np.trace(sensor.L @ spread), rel=1e-12)
     offset = p - [2.5, 2.0]
-    assert cells.cost[0] == pytest.approx(cells.polar[0] + 20.0 * offset @ sensor.L @ offset,
-                                          rel=1e-12)
+    assert cells.cost[0] == pytest.approx(
+        cells.polar[0] + 20.0 * offset @ sensor.L @ offset, rel=1e-12
+    )
 
 
 def test_two_isotropic_agents_split_a_rectangle_in_halves():
-    cells = partition(Sensor(1, 1), ConvexRegion.rectangle(4, 2), [[1, 1], [3, 1]],
-                      UniformDensity(2.0))
+    cells = partition(
+        Sensor(1, 1), ConvexRegion.rectangle(4, 2), [[1, 1], [3, 1]], UniformDensity(2.0)
+    )
     np.testing.assert_allclose(cells.mass, [8.0, 8.0], rtol=1e-13)
     np.testing.assert_allclose(cells.centroids, [[1, 1], [3, 1]], atol=1e-13)
-    assert cells.total_cost == pytest.approx(2 * 2.0 * (2**3 * 2 / 12 + 2**3 * 2 / 12),
-                                             rel=1e-12)
+    assert cells.total_cost == pytest.approx(2 * 2.0 * (2**3 * 2 / 12 + 2**3 * 2 / 12), rel=1e-12)
 
 
 def test_anisotropic_split_follows_the_metric():
@@ -117,31 +124,53 @@ def test_gaussian_bump_far_inside_has_its_closed_form_moments():
     cov = np.array([[0.04, 0.01], [0.01, 0.02]])
     bump = GaussianBump(2.5, (5.0, 4.0), tuple(map(tuple, cov)))
     moments = GaussianMixture(0.0, (bump,)).moments(
-        PolygonSoup(ConvexRegion.rectangle(10, 8).vertices, np.array([4])))
+        PolygonSoup(ConvexRegion.rectangle(10, 8).vertices, np.array([4]))
+    )
     mass = 2.5 * 2 * math.pi * math.sqrt(np.linalg.det(cov))
     assert moments.mass[0] == pytest.approx(mass, rel=1e-13)
     np.testing.assert_allclose(moments.centroids()[0], [5.0, 4.0], rtol=1e-13)
-    np.testing.assert_allclose(moments.second[0] / mass - np.outer([5, 4], [5, 4]), cov,
-                               rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(
+        moments.second[0] / mass - np.outer([5, 4], [5, 4]), cov, rtol=1e-11, atol=1e-13
+    )
 
 
-@pytest.mark.parametrize("polygon", [
-    [[0.0, 0.0], [5.0, 0.0], [5.0, 4.0], [0.0, 4.0]],
-    [[1.0, 1.0], [4.0, 0.5], [2.0, 3.5]],
-    [[2.6, 0.2], [4.9, 0.4], [4.5, 2.5], [3.1, 1.9]],
-])
+@pytest.mark.parametrize(
+    "polygon",
+    [
+        [[0.0, 0.0], [5.0, 0.0], [5.0, 4.0], [0.0, 4.0]],
+        [[1.0, 1.0], [4.0, 0.5], [2.0, 3.5]],
+        [[2.6, 0.2], [4.9, 0.4], [4.5, 2.5], [3.1, 1.9]],
+    ],
+)
 def test_gaussian_mixture_moments_match_independent_quadrature_to_1e9(polygon):
-    mix = GaussianMixture(0.1, (GaussianBump(2.0, (1.0, 1.2), ((0.3, 0.1), (0.1, 0.2))),
-                                GaussianBump(0.7, (4.0, 3.0), ((1.5, -0.4), (-0.4, 0.6)))))
+    mix = GaussianMixture(
+        0.1,
+        (
+            GaussianBump(2.0, (1.0, 1.2), ((0.3, 0.1), (0.1, 0.2))),
+            GaussianBump(0.7, (4.0, 3.0), ((1.5, -0.4), (-0.4, 0.6))),
+        ),
+    )
     poly = np.array(polygon)
     moments = mix.moments(PolygonSoup(poly, np.array([len(poly)])))
-    got = [moments.mass[0], *moments.first[0], moments.second[0, 0, 0],
-           moments.second[0, 0, 1], moments.second[0, 1, 1]]
-    weights = [lambda x, y: np.ones_like(x), lambda x, y: x, lambda x, y: y, lambda x, y: x * x,
-               lambda x, y: x * y, lambda x, y: y * y]
+    got = [
+        moments.mass[0],
+        *moments.first[0],
+        moments.second[0, 0, 0],
+        moments.second[0, 0, 1],
+        moments.second[0, 1, 1],
+    ]
+    weights = [
+        lambda x, y: np.ones_like(x),
+        lambda x, y: x,
+        lambda x, y: y,
+        lambda x, y: x * x,
+        lambda x, y: x * y,
+        lambda x, y: y * y,
+    ]
     for value, weight in zip(got, weights, strict=True):
         reference = _polygon_quadrature(
-            poly, lambda x, y, w=weight: w(x, y) * mix(np.stack([x, y], axis=-1)))
+            poly, lambda x, y, w=weight: w(x, y) * mix(np.stack([x, y], axis=-1))
+        )
         assert value == pytest.approx(reference, rel=1e-9)
 
 
@@ -165,10 +194,15 @@ def _polygon_quadrature(poly: np.ndarray, f, order: int = 120) -> float:
     return total
 
 
-@pytest.mark.parametrize("bad,field", [
-    (dict(weight=-1.0), "weight"), (dict(mean=(0.0,)), "mean"),
-    (dict(cov=((1.0, 2.0), (2.0, 1.0))), "cov"), (dict(cov=((1.0, 0.1), (0.0, 1.0))), "cov"),
-])
+@pytest.mark.parametrize(
+    "bad,field",
+    [
+        (dict(weight=-1.0), "weight"),
+        (dict(mean=(0.0,)), "mean"),
+        (dict(cov=((1.0, 2.0), (2.0, 1.0))), "cov"),
+        (dict(cov=((1.0, 0.1), (0.0, 1.0))), "cov"),
+    ],
+)
 def test_gaussian_bump_refuses_bad_parameters(bad, field):
     kwargs = dict(weight=1.0, mean=(0.0, 0.0), cov=((1.0, 0.0), (0.0, 1.0))) | bad
     with pytest.raises(ValueError, match=field):
@@ -184,8 +218,12 @@ def test_partition_refuses_positions_outside_or_coincident():
 
 
 def test_collinear_agents_get_exact_strips():
-    cells = partition(Sensor(1, 1), ConvexRegion.rectangle(3, 1), [[0.5, 0.5], [1.5, 0.5],
-                                                                  [2.5, 0.5]], UniformDensity())
+    cells = partition(
+        Sensor(1, 1),
+        ConvexRegion.rectangle(3, 1),
+        [[0.5, 0.5], [1.5, 0.5], [2.5, 0.5]],
+        UniformDensity(),
+    )
     np.testing.assert_allclose(cells.mass, [1, 1, 1], rtol=1e-14)
 
 
@@ -204,8 +242,14 @@ def test_cells_are_exact_at_a_vertex_that_barely_turns(count, drop):
     cells = partition(sensor, region, positions, UniformDensity())
     z, solution_region = sensor.to_solution(positions), region.transformed(sensor.F)
     for i, cell in enumerate(cells.cells):
-        exact = np.array(clip_cell((solution_region.vertices - z[i]).tolist(),
-                                   np.delete(z, i, axis=0) - z[i])) + z[i]
+        exact = (
+            np.array(
+                clip_cell(
+                    (solution_region.vertices - z[i]).tolist(), np.delete(z, i, axis=0) - z[i]
+                )
+            )
+            + z[i]
+        )
         gap = np.linalg.norm(sensor.to_solution(cell)[:, None] - exact[None], axis=2)
         assert gap.shape[0] == gap.shape[1]
         assert max(gap.min(axis=0).max(), gap.min(axis=1).max()) <= 1e-12 * region.diameter
@@ -217,13 +261,21 @@ def test_local_cell_needs_the_neighbours_that_cut_it():
     rng = np.random.default_rng(7)
     positions = rng.uniform(0.5, 9.5, size=(40, 2))
     full = partition(sensor, region, positions, UniformDensity())
-    alone = local_cell(sensor, region, positions[0], np.zeros((0, 2)), UniformDensity(),
-                       known_radius_m=0.0)
+    alone = local_cell(
+        sensor, region, positions[0], np.zeros((0, 2)), UniformDensity(), known_radius_m=0.0
+    )
     assert not alone.certified and alone.mass == pytest.approx(100.0)
-    everyone_near = positions[1:][np.linalg.norm(positions[1:] - positions[0], axis=1)
-                                  <= alone.required_radius_m]
-    mine = local_cell(sensor, region, positions[0], everyone_near, UniformDensity(),
-                      known_radius_m=alone.required_radius_m)
+    everyone_near = positions[1:][
+        np.linalg.norm(positions[1:] - positions[0], axis=1) <= alone.required_radius_m
+    ]
+    mine = local_cell(
+        sensor,
+        region,
+        positions[0],
+        everyone_near,
+        UniformDensity(),
+        known_radius_m=alone.required_radius_m,
+    )
     assert mine.certified
     assert mine.mass == pytest.approx(full.mass[0], rel=1e-12)
     assert mine.required_radius_m < alone.required_radius_m
@@ -266,7 +318,11 @@ def test_clip_cell_keeps_an_uncut_polygon_and_empties_a_cut_away_one():
     assert clip_cell(square, np.array([[10.0, 0.0], [0.0, -5.0]])) is square  # bisectors miss
     assert clip_cell(square, np.array([[0.5, 0.5]])) == []  # all of it is nearer (0.5, 0.5)
     assert clip_cell(square, np.array([[3.0, 0.0]])) == [
-        (1.0, 1.0), (1.5, 1.0), (1.5, 2.0), (1.0, 2.0)]
+        (1.0, 1.0),
+        (1.5, 1.0),
+        (1.5, 2.0),
+        (1.0, 2.0),
+    ]
 
 
 def test_lloyd_converges_to_a_centroidal_configuration():
@@ -283,8 +339,9 @@ def test_euler_step_moves_along_eq_20():
     start = np.array([[1.0, 1.0], [3.0, 2.5]])
     moved, cells = euler_step(sensor, region, start, UniformDensity(), gain=0.5, dt_s=0.2)
     np.testing.assert_allclose(moved, start + 0.2 * 0.5 * (cells.centroids - start), atol=1e-15)
-    np.testing.assert_allclose(single_integrator(start, cells.centroids, 0.5),
-                               -0.5 * (start - cells.centroids))
+    np.testing.assert_allclose(
+        single_integrator(start, cells.centroids, 0.5), -0.5 * (start - cells.centroids)
+    )
 
 
 @pytest.mark.parametrize("heading", np.linspace(-math.pi, math.pi, 13))
@@ -342,6 +399,7 @@ def test_agents_on_the_boundary_of_the_region_get_exact_cells(count):
     cells = partition(sensor, region, positions, UniformDensity())
     assert cells.mass.sum() == pytest.approx(4.0, rel=1e-12)
     for i in range(count):
-        mine = local_cell(sensor, region, positions[i], np.delete(positions, i, axis=0),
-                          UniformDensity())
+        mine = local_cell(
+            sensor, region, positions[i], np.delete(positions, i, axis=0), UniformDensity()
+        )
         assert mine.mass == pytest.approx(cells.mass[i], rel=1e-9, abs=1e-14)

@@ -26,13 +26,21 @@ def imports(package: str) -> dict[str, set[str]]:
 
 
 def offending(package: str, forbidden: tuple[str, ...]) -> list[str]:
-    return [f"{path} imports {name}" for path, names in imports(package).items()
-            for name in sorted(names) if name == forbidden or name.startswith(forbidden)]
+    return [
+        f"{path} imports {name}"
+        for path, names in imports(package).items()
+        for name in sorted(names)
+        if name == forbidden or name.startswith(forbidden)
+    ]
 
 
 def test_geometry_imports_nothing_of_ours():
-    assert [f"{p} imports {n}" for p, names in imports("anicov/geometry").items()
-            for n in sorted(names) if not n.startswith("anicov.geometry")] == []
+    assert [
+        f"{p} imports {n}"
+        for p, names in imports("anicov/geometry").items()
+        for n in sorted(names)
+        if not n.startswith("anicov.geometry")
+    ] == []
 
 
 @pytest.mark.parametrize("package", ["agents", "tracker", "sim_world", "viewer"])

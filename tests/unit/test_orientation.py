@@ -55,15 +55,20 @@ def _cost(sensor: Sensor, theta: float, second: np.ndarray) -> float:
 
 # -- the metric's derivative and the best orientation ----------------------------------------
 
+
 @PROPERTY
 @given(elongated_sensors(), second_moments())
 def test_metric_derivative_and_gradient_match_finite_differences(sensor, second):
     step = 1e-6
     ahead, behind = sensor.rotated(step), sensor.rotated(-step)
-    np.testing.assert_allclose(metric_derivative(sensor), (ahead.L - behind.L) / (2 * step),
-                               atol=1e-7 * np.abs(sensor.L).max())
-    numeric = (_cost(sensor, sensor.theta + step, second)
-               - _cost(sensor, sensor.theta - step, second)) / (2 * step)
+    np.testing.assert_allclose(
+        metric_derivative(sensor),
+        (ahead.L - behind.L) / (2 * step),
+        atol=1e-7 * np.abs(sensor.L).max(),
+    )
+    numeric = (
+        _cost(sensor, sensor.theta + step, second) - _cost(sensor, sensor.theta - step, second)
+    ) / (2 * step)
     scale = np.abs(sensor.L).max() * np.abs(second).max()
     assert orientation_gradient(sensor, second) == pytest.approx(numeric, abs=1e-7 * scale)
 
@@ -91,13 +96,16 @@ def test_optimal_orientation_keeps_the_sensor_where_nothing_is_preferred():
     assert optimal_orientation(sensor, np.eye(2)) == 0.7
     assert optimal_orientation(Sensor(1.0, 1.0, theta=0.3), np.diag([3.0, 1.0])) == 0.3
     # The long axis follows the cell's long axis, whichever of a, b is the long one.
-    assert optimal_orientation(Sensor(2.0, 1.0, theta=0.1),
-                               np.diag([3.0, 1.0])) == pytest.approx(0.0, abs=1e-15)
-    assert optimal_orientation(Sensor(1.0, 2.0, theta=0.1),
-                               np.diag([3.0, 1.0])) == pytest.approx(math.pi / 2)
+    assert optimal_orientation(Sensor(2.0, 1.0, theta=0.1), np.diag([3.0, 1.0])) == pytest.approx(
+        0.0, abs=1e-15
+    )
+    assert optimal_orientation(Sensor(1.0, 2.0, theta=0.1), np.diag([3.0, 1.0])) == pytest.approx(
+        math.pi / 2
+    )
 
 
 # -- axis turns --------------------------------------------------------------------------------
+
 
 @PROPERTY
 @given(angles, angles)
@@ -110,7 +118,8 @@ def test_axis_difference_is_the_shortest_turn_modulo_pi(target, current):
     laps = (target - current - turn) / math.pi
     assert laps == pytest.approx(round(laps), abs=1e-9)
     assert axis_difference(target + math.pi, current) == pytest.approx(turn, abs=1e-9) or (
-        abs(abs(turn) - math.pi / 2) < 1e-9)
+        abs(abs(turn) - math.pi / 2) < 1e-9
+    )
 
 
 @PROPERTY
@@ -124,8 +133,7 @@ def test_turn_toward_respects_the_rate_limit_and_the_axis_period(current, target
     if before <= limit and before < math.pi / 2 - 1e-9:
         assert after == pytest.approx(0.0, abs=1e-9)  # arrived (modulo pi)
     if abs(abs(axis_difference(target, current)) - math.pi / 2) > 1e-6:
-        assert turn_toward(current, target + math.pi, limit) == pytest.approx(turned,
-                                                                              abs=1e-9)
+        assert turn_toward(current, target + math.pi, limit) == pytest.approx(turned, abs=1e-9)
 
 
 def test_turn_toward_refuses_a_negative_rate_limit():
@@ -134,6 +142,7 @@ def test_turn_toward_refuses_a_negative_rate_limit():
 
 
 # -- consensus ---------------------------------------------------------------------------------
+
 
 @st.composite
 def connected_graphs(draw) -> list[list[int]]:
@@ -158,13 +167,16 @@ def test_orientation_consensus_agrees_on_a_connected_graph(graph, data):
     states = [consensus_state(t) for t in thetas]
     np.testing.assert_allclose(consensus_state(thetas[0] + math.pi), states[0], atol=1e-12)
     for _ in range(400):
-        states = [consensus_update(states[i], np.array([states[j] for j in graph[i]]))
-                  for i in range(len(graph))]
+        states = [
+            consensus_update(states[i], np.array([states[j] for j in graph[i]]))
+            for i in range(len(graph))
+        ]
     states = np.array(states)
     # Each step shrinks the disagreement by the second eigenvalue of the averaging matrix,
     # at most ~0.95 on these graphs (a path of 8): 0.95^400 ~ 1e-9 of the start's.
-    np.testing.assert_allclose(states, np.broadcast_to(states.mean(axis=0), states.shape),
-                               atol=1e-7)
+    np.testing.assert_allclose(
+        states, np.broadcast_to(states.mean(axis=0), states.shape), atol=1e-7
+    )
     assume(np.linalg.norm(states[0]) > 1e-3)  # opposite axes can cancel: no common axis
     headings = [consensus_orientation(s, 0.0) for s in states]
     assert all(abs(axis_difference(h, headings[0])) <= 1e-6 for h in headings)
@@ -180,18 +192,18 @@ def test_consensus_orientation_halves_the_doubled_angle_and_falls_back_at_zero()
 
 # -- against the general cost H ----------------------------------------------------------------
 
+
 @st.composite
 def heterogeneous_swarms(draw, min_count: int, max_count: int):
     """(sensors, region, positions): a small swarm of elongated sensors of its own."""
     region = draw(convex_regions())
-    positions = draw(positions_in(region, min_count=min_count, max_count=max_count,
-                                  min_gap=0.1))
+    positions = draw(positions_in(region, min_count=min_count, max_count=max_count, min_gap=0.1))
     return [draw(elongated_sensors(min_ratio=1.5)) for _ in positions], region, positions
 
 
 def _turned(sensors, i, theta):
     s = sensors[i]
-    return [*sensors[:i], Sensor(s.a, s.b, s.c, theta), *sensors[i + 1:]]
+    return [*sensors[:i], Sensor(s.a, s.b, s.c, theta), *sensors[i + 1 :]]
 
 
 @SLOW
@@ -209,21 +221,36 @@ def test_orientation_gradient_matches_finite_differences_of_the_total_cost(case)
     """
     sensors, region, positions = case
     coarse = general_partition(sensors, region, positions, UNIFORM, region.diameter / 50)
-    i = int(np.argmax([abs(s.c**2 / s.a**2 - s.c**2 / s.b**2) * np.linalg.norm(m, ord=2)
-                       for s, m in zip(sensors, coarse.second, strict=True)]))
+    i = int(
+        np.argmax(
+            [
+                abs(s.c**2 / s.a**2 - s.c**2 / s.b**2) * np.linalg.norm(m, ord=2)
+                for s, m in zip(sensors, coarse.second, strict=True)
+            ]
+        )
+    )
     sensor, step = sensors[i], 0.01
     d_a, d_b = (sensor.c / sensor.a) ** 2, (sensor.c / sensor.b) ** 2
     for parts in (200, 400, 800, 1600):
         resolution_m = region.diameter / parts
-        at = {k: general_partition(_turned(sensors, i, sensor.theta + k * step), region,
-                                   positions, UNIFORM, resolution_m) for k in (-1, 0, 1)}
-        gradient = {k: orientation_gradient(_turned(sensors, i, sensor.theta + k * step)[i],
-                                            p.second[i]) for k, p in at.items()}
+        at = {
+            k: general_partition(
+                _turned(sensors, i, sensor.theta + k * step),
+                region,
+                positions,
+                UNIFORM,
+                resolution_m,
+            )
+            for k in (-1, 0, 1)
+        }
+        gradient = {
+            k: orientation_gradient(_turned(sensors, i, sensor.theta + k * step)[i], p.second[i])
+            for k, p in at.items()
+        }
         # Each H is within the sum of its cells' stated cost bounds; M_i within
         # cost_error_i / lambda_min(L_i) (test_general_cell._second_bound), and
         # |dL/dtheta| = |d_a - d_b| (spectral): the computed gradient within this.
-        slack = {k: 2 * abs(d_a - d_b) * p.cost_error[i] / min(d_a, d_b)
-                 for k, p in at.items()}
+        slack = {k: 2 * abs(d_a - d_b) * p.cost_error[i] / min(d_a, d_b) for k, p in at.items()}
         difference_bound = (at[1].cost_error.sum() + at[-1].cost_error.sum()) / (2 * step)
         scale = 2 * abs(d_a - d_b) * np.linalg.norm(at[0].second[i], ord=2)  # |dH/dtheta|
         if difference_bound + max(slack.values()) <= 0.1 * scale:
@@ -254,8 +281,12 @@ def test_the_alternating_law_never_increases_the_cost(case):
             # M about u = C: int (q - C)(q - C)^T phi = M_p - m (C - p)(C - p)^T.
             about_centroid = cell.second - cell.mass * np.outer(offset, offset)
             moved[i] = cell.centroid
-            turned[i] = Sensor(sensors[i].a, sensors[i].b, sensors[i].c,
-                               optimal_orientation(sensors[i], about_centroid))
+            turned[i] = Sensor(
+                sensors[i].a,
+                sensors[i].b,
+                sensors[i].c,
+                optimal_orientation(sensors[i], about_centroid),
+            )
         positions, sensors = moved, turned
         cells = general_partition(sensors, region, positions, UNIFORM, resolution_m)
         costs.append(cells.total_cost)
@@ -273,8 +304,8 @@ def test_the_second_moment_about_the_centroid_is_the_smallest():
     cell = general_partition(sensors, region, positions, UNIFORM, 0.01).cells[0]
     offset = cell.centroid - positions[0]
     about_centroid = cell.second - cell.mass * np.outer(offset, offset)
-    moments = UNIFORM.moments(cell.pieces, origins=np.broadcast_to(
-        cell.centroid, (cell.pieces.count, 2)))
-    np.testing.assert_allclose(about_centroid, moments.second.sum(axis=0), rtol=1e-10,
-                               atol=1e-12)
+    moments = UNIFORM.moments(
+        cell.pieces, origins=np.broadcast_to(cell.centroid, (cell.pieces.count, 2))
+    )
+    np.testing.assert_allclose(about_centroid, moments.second.sum(axis=0), rtol=1e-10, atol=1e-12)
     assert np.all(np.linalg.eigvalsh(cell.second - about_centroid) >= -1e-12)

@@ -58,8 +58,7 @@ def write_recording(path, complete: bool = True) -> None:
         log.write(Received(f"anicov/{SWARM}/{key}", message.encode(), ns(sim_s)))
 
     def event(name, sim_s, robot=None, **detail):
-        put("event", Event(stamp_s=sim_s, name=name, robot=robot, detail=json.dumps(detail)),
-            sim_s)
+        put("event", Event(stamp_s=sim_s, name=name, robot=robot, detail=json.dumps(detail)), sim_s)
 
     for robot in range(3):
         log.write(Received(f"anicov/{SWARM}/alive/{robot}", liveliness_payload(True), ns(-1)))
@@ -67,23 +66,53 @@ def write_recording(path, complete: bool = True) -> None:
     for k in range(FRAMES):
         t = k * FRAME_S
         xy = positions(t)
-        put("truth", TruthFrame(stamp_s=t, seq=k, radius_m=0.05, ids=[0, 1, 2], x_m=xy[:, 0],
-                                y_m=xy[:, 1], theta_rad=[0, 0, 0]), t + 0.001)
+        put(
+            "truth",
+            TruthFrame(
+                stamp_s=t,
+                seq=k,
+                radius_m=0.05,
+                ids=[0, 1, 2],
+                x_m=xy[:, 0],
+                y_m=xy[:, 1],
+                theta_rad=[0, 0, 0],
+            ),
+            t + 0.001,
+        )
         for robot in (0, 1, 2) if t < KILL_S else (0, 1):
             knows_2 = t < KILL_S + DETECTED_S or robot == 2
             neighbours = [r for r in (0, 1, 2) if r != robot and (r != 2 or knows_2)]
-            put(f"status/{robot}", Status(
-                robot=robot, seq=k, stamp_s=t, position=xy[robot], centroid=xy[robot],
-                mass=1.0, cost=0.1, cell=np.zeros((0, 2)), neighbours=neighbours,
-                certified=True, converged=t > 4.0, stale=False, drops={}, rate_hz=10.0),
-                t + 0.002)
+            put(
+                f"status/{robot}",
+                Status(
+                    robot=robot,
+                    seq=k,
+                    stamp_s=t,
+                    position=xy[robot],
+                    centroid=xy[robot],
+                    mass=1.0,
+                    cost=0.1,
+                    cell=np.zeros((0, 2)),
+                    neighbours=neighbours,
+                    certified=True,
+                    converged=t > 4.0,
+                    stale=False,
+                    drops={},
+                    rate_hz=10.0,
+                ),
+                t + 0.002,
+            )
         if k == 10:
-            put("world/status", WorldStatus(stamp_s=t, seq=0, halted=[], collisions=[[0, 1]],
-                                            drops={}, counters={}), t)
+            put(
+                "world/status",
+                WorldStatus(
+                    stamp_s=t, seq=0, halted=[], collisions=[[0, 1]], drops={}, counters={}
+                ),
+                t,
+            )
         if t == KILL_S:
             event("kill", t + 0.003, robot=2, trigger="at_s=2")
-            log.write(Received(f"anicov/{SWARM}/alive/2", liveliness_payload(False),
-                               ns(t + 0.01)))
+            log.write(Received(f"anicov/{SWARM}/alive/2", liveliness_payload(False), ns(t + 0.01)))
     log.flush()  # what a recorder has on disk when it dies here
     event("run_stop", 5.0, reason="converged")
     event("run_end", 5.1, exit_codes={"agent-0": 0, "agent-1": 0, "agent-2": -9})
@@ -101,8 +130,9 @@ def test_the_summary_states_what_happened(run_dir):
     summary = report.build(run_dir)
     scenario = parse_scenario(SCENARIO)
     final = positions(5.0)
-    expected = partition(scenario.shared_sensor, scenario.region, final[:2],
-                         scenario.density).total_cost
+    expected = partition(
+        scenario.shared_sensor, scenario.region, final[:2], scenario.density
+    ).total_cost
     assert summary["final_cost"] == pytest.approx(expected, rel=1e-12)
     assert summary["final_positions"] == {"0": final[0].tolist(), "1": final[1].tolist()}
     assert summary["failed_robots"] == [2]
@@ -130,8 +160,10 @@ def test_cost_is_the_exact_partition_of_the_robots_alive_at_each_instant(run_dir
         alive = [0, 1] if recording.truth.log_ns[index] > ns(KILL_S + 0.01) else [0, 1, 2]
         assert run.alive[index].tolist() == [r in alive for r in range(3)]
         xy = positions(t)[alive]
-        assert cost == pytest.approx(partition(scenario.shared_sensor, scenario.region, xy,
-                                               scenario.density).total_cost, rel=1e-12)
+        assert cost == pytest.approx(
+            partition(scenario.shared_sensor, scenario.region, xy, scenario.density).total_cost,
+            rel=1e-12,
+        )
 
 
 def test_settling_time_is_the_first_time_the_cost_stays_in_the_band():
@@ -151,19 +183,44 @@ def test_a_recording_cut_short_still_reads(tmp_path):
 def test_payloads_are_filed_by_kind_and_bad_ones_are_counted_on_reading(tmp_path):
     log = McapLog(tmp_path / "run.mcap", {"swarm": SWARM}, SCENARIO)
     key = f"anicov/{SWARM}/status/0"
-    status = Status(robot=0, seq=0, stamp_s=0.0, position=[0.2, 0.2], centroid=[0.2, 0.2],
-                    mass=1.0, cost=0.1, cell=np.zeros((0, 2)), neighbours=[1], certified=True,
-                    converged=False, stale=False, drops={}, rate_hz=10.0).encode()
-    filed = [log.write(Received(key, payload, ns(0.1 * k))) for k, payload in enumerate([
-        status,
-        b"\x93garbage",  # not a wire message, on a key that carried statuses
-        msgpack.packb({"kind": "status", "v": 1}),  # another layout: unpacked to find out
-        status[:-1],  # the head of a status: filed under its kind without being unpacked
-        status,
-    ])]
+    status = Status(
+        robot=0,
+        seq=0,
+        stamp_s=0.0,
+        position=[0.2, 0.2],
+        centroid=[0.2, 0.2],
+        mass=1.0,
+        cost=0.1,
+        cell=np.zeros((0, 2)),
+        neighbours=[1],
+        certified=True,
+        converged=False,
+        stale=False,
+        drops={},
+        rate_hz=10.0,
+    ).encode()
+    filed = [
+        log.write(Received(key, payload, ns(0.1 * k)))
+        for k, payload in enumerate(
+            [
+                status,
+                b"\x93garbage",  # not a wire message, on a key that carried statuses
+                msgpack.packb({"kind": "status", "v": 1}),  # another layout: unpacked to find out
+                status[:-1],  # the head of a status: filed under its kind without being unpacked
+                status,
+            ]
+        )
+    ]
     assert filed == ["status", "invalid", "status", "status", "status"]
-    truth = TruthFrame(stamp_s=0.0, seq=0, radius_m=0.05, ids=[0, 1, 2], x_m=[0.2, 0.4, 0.3],
-                       y_m=[0.2, 0.3, 0.6], theta_rad=[0, 0, 0])
+    truth = TruthFrame(
+        stamp_s=0.0,
+        seq=0,
+        radius_m=0.05,
+        ids=[0, 1, 2],
+        x_m=[0.2, 0.4, 0.3],
+        y_m=[0.2, 0.3, 0.6],
+        theta_rad=[0, 0, 0],
+    )
     log.write(Received(f"anicov/{SWARM}/truth", truth.encode(), ns(0.0)))
     log.close()
     recording = read_recording(tmp_path / "run.mcap")
@@ -184,15 +241,17 @@ def test_robots_on_the_boundary_still_get_exact_cells(corner):
     assert np.sum(cells.mass) == pytest.approx(scenario.region.area, rel=1e-12)
     for cell in cells.cells:
         assert np.all(scenario.region.contains(cell, tol=1e-9))
-    grid = grid_partition([scenario.shared_sensor] * 4, scenario.region, xy, scenario.density,
-                          0.002)
+    grid = grid_partition(
+        [scenario.shared_sensor] * 4, scenario.region, xy, scenario.density, 0.002
+    )
     assert cells.total_cost == pytest.approx(grid.total_cost, abs=grid.cost_error.sum())
 
 
 def test_the_report_survives_robots_pressed_onto_one_point(tmp_path, monkeypatch):
     """Two bodies on one spot have no partition; the figures say so instead of failing."""
-    monkeypatch.setattr(sys.modules[__name__], "END",
-                        np.array([[1.0, 1.0], [1.0, 1.0], [0.3, 0.6]]))
+    monkeypatch.setattr(
+        sys.modules[__name__], "END", np.array([[1.0, 1.0], [1.0, 1.0], [0.3, 0.6]])
+    )
     write_recording(tmp_path / "run.mcap")
     summary = report.build(tmp_path)
     assert (tmp_path / "trajectories.png").stat().st_size > 0
@@ -219,8 +278,7 @@ SIX_XY = np.array([[0.3, 0.3], [1.0, 0.3], [1.7, 0.3], [0.3, 1.7], [1.0, 1.7], [
 VANISH_S = {3: 2.001, 4: 2.011, 5: 2.021}
 EXIT_S = 2.07
 STATUS_LAG_S = 0.002  # a status of frame t is received at t + 2 ms
-DROPS = {0: {3: 21, 4: 21, 5: 21, 2: 42}, 1: {3: 21, 4: 22, 5: 22, 2: 42},
-         2: {3: 23, 4: 23, 5: 23}}
+DROPS = {0: {3: 21, 4: 21, 5: 21, 2: 42}, 1: {3: 21, 4: 22, 5: 22, 2: 42}, 2: {3: 23, 4: 23, 5: 23}}
 LATER_KILL_S = 4.0
 RESTART_S = 4.5
 
@@ -233,19 +291,32 @@ def write_overlapping(path, drops=DROPS, restart: bool = False) -> None:
         log.write(Received(f"anicov/{SWARM}/{key}", message.encode(), ns(at_s)))
 
     def token(robot, alive, at_s):
-        log.write(Received(f"anicov/{SWARM}/alive/{robot}", liveliness_payload(alive),
-                           ns(at_s)))
+        log.write(Received(f"anicov/{SWARM}/alive/{robot}", liveliness_payload(alive), ns(at_s)))
 
     def event(name, at_s, robot=None, **detail):
-        put("event", Event(stamp_s=at_s, name=name, robot=robot, detail=json.dumps(detail)),
-            at_s)
+        put("event", Event(stamp_s=at_s, name=name, robot=robot, detail=json.dumps(detail)), at_s)
 
     def status(robot, k, at_s, neighbours):
-        put(f"status/{robot}", Status(
-            robot=robot, seq=k, stamp_s=k * FRAME_S, position=SIX_XY[robot],
-            centroid=SIX_XY[robot], mass=1.0, cost=0.1, cell=np.zeros((0, 2)),
-            neighbours=neighbours, certified=True, converged=False, stale=False, drops={},
-            rate_hz=10.0), at_s)
+        put(
+            f"status/{robot}",
+            Status(
+                robot=robot,
+                seq=k,
+                stamp_s=k * FRAME_S,
+                position=SIX_XY[robot],
+                centroid=SIX_XY[robot],
+                mass=1.0,
+                cost=0.1,
+                cell=np.zeros((0, 2)),
+                neighbours=neighbours,
+                certified=True,
+                converged=False,
+                stale=False,
+                drops={},
+                rate_hz=10.0,
+            ),
+            at_s,
+        )
 
     def alive(robot, k):
         if robot in VANISH_S:
@@ -265,9 +336,19 @@ def write_overlapping(path, drops=DROPS, restart: bool = False) -> None:
     event("run_start", 0.0)
     for k in range(FRAMES):
         t = round(k * FRAME_S, 9)
-        put("truth", TruthFrame(stamp_s=t, seq=k, radius_m=0.05, ids=list(range(6)),
-                                x_m=SIX_XY[:, 0], y_m=SIX_XY[:, 1], theta_rad=[0] * 6),
-            t + 0.001)
+        put(
+            "truth",
+            TruthFrame(
+                stamp_s=t,
+                seq=k,
+                radius_m=0.05,
+                ids=list(range(6)),
+                x_m=SIX_XY[:, 0],
+                y_m=SIX_XY[:, 1],
+                theta_rad=[0] * 6,
+            ),
+            t + 0.001,
+        )
         for robot in range(6):
             if alive(robot, k):
                 status(robot, k, t + STATUS_LAG_S, listed(robot, k))
@@ -312,11 +393,9 @@ def test_the_failure_window_starts_at_the_failure_and_ends_when_the_robot_is_bac
     write_overlapping(tmp_path / "run.mcap", restart=True)
     recording = read_recording(tmp_path / "run.mcap")
     stop_ns = report.end_ns(recording)
-    assert report.failure_window(recording, ns(EXIT_S), 3, stop_ns) == (ns(VANISH_S[3]),
-                                                                        stop_ns)
+    assert report.failure_window(recording, ns(EXIT_S), 3, stop_ns) == (ns(VANISH_S[3]), stop_ns)
     kill_ns = ns(LATER_KILL_S + 0.003)
-    assert report.failure_window(recording, kill_ns, 2, stop_ns) == (kill_ns,
-                                                                     ns(RESTART_S + 0.003))
+    assert report.failure_window(recording, kill_ns, 2, stop_ns) == (kill_ns, ns(RESTART_S + 0.003))
     # listed again after its restart: still detected, on the window before it
     assert detections(tmp_path / "run.mcap")[2] == pytest.approx(0.199, abs=1e-6)
 
@@ -329,28 +408,53 @@ def test_a_survivor_that_never_drops_a_robot_leaves_only_that_figure_undefined(t
     assert all(found[r] is not None for r in (2, 3, 5)), found
 
 
-def test_frame_to_command_latency_runs_from_the_first_tile_of_the_frame_to_the_command(
-        tmp_path):
+def test_frame_to_command_latency_runs_from_the_first_tile_of_the_frame_to_the_command(tmp_path):
     log = McapLog(tmp_path / "run.mcap", {"swarm": SWARM}, SCENARIO)
-    truth = TruthFrame(stamp_s=0.0, seq=0, radius_m=0.05, ids=[0, 1, 2], x_m=[0.2, 0.4, 0.3],
-                       y_m=[0.2, 0.3, 0.6], theta_rad=[0, 0, 0])
+    truth = TruthFrame(
+        stamp_s=0.0,
+        seq=0,
+        radius_m=0.05,
+        ids=[0, 1, 2],
+        x_m=[0.2, 0.4, 0.3],
+        y_m=[0.2, 0.3, 0.6],
+        theta_rad=[0, 0, 0],
+    )
     log.write(Received(f"anicov/{SWARM}/truth", truth.encode(), ns(0.0)))
     expected_s = []
     for k in range(20):
         stamp_s, published_s = k / 30, 0.01 + k / 30
         for tile, delay_s in (((1, 0), 0.002), ((0, 0), 0.0)):  # written out of order
-            frame = PoseFrame(stamp_s=stamp_s, seq=k, tile=tile, ids=[0], x_m=[0.2], y_m=[0.2],
-                              theta_rad=[0.0])
-            log.write(Received(f"anicov/{SWARM}/poses/{tile[0]}/{tile[1]}", frame.encode(),
-                               ns(published_s + delay_s)))
+            frame = PoseFrame(
+                stamp_s=stamp_s, seq=k, tile=tile, ids=[0], x_m=[0.2], y_m=[0.2], theta_rad=[0.0]
+            )
+            log.write(
+                Received(
+                    f"anicov/{SWARM}/poses/{tile[0]}/{tile[1]}",
+                    frame.encode(),
+                    ns(published_s + delay_s),
+                )
+            )
         latency_s = 0.005 + 0.004 * k
-        command = Command(robot=0, seq=k, stamp_s=stamp_s, pose_stamp_s=stamp_s,
-                          law="single_integrator", vx_m_s=0.0, vy_m_s=0.0)
-        log.write(Received(f"anicov/{SWARM}/cmd/0", command.encode(),
-                           ns(published_s + latency_s)))
+        command = Command(
+            robot=0,
+            seq=k,
+            stamp_s=stamp_s,
+            pose_stamp_s=stamp_s,
+            law="single_integrator",
+            vx_m_s=0.0,
+            vy_m_s=0.0,
+        )
+        log.write(Received(f"anicov/{SWARM}/cmd/0", command.encode(), ns(published_s + latency_s)))
         expected_s.append(latency_s)
-    stray = Command(robot=0, seq=99, stamp_s=9.0, pose_stamp_s=9.0, law="single_integrator",
-                    vx_m_s=0.0, vy_m_s=0.0)  # its frame was never recorded: not counted
+    stray = Command(
+        robot=0,
+        seq=99,
+        stamp_s=9.0,
+        pose_stamp_s=9.0,
+        law="single_integrator",
+        vx_m_s=0.0,
+        vy_m_s=0.0,
+    )  # its frame was never recorded: not counted
     log.write(Received(f"anicov/{SWARM}/cmd/0", stray.encode(), ns(9.5)))
     log.close()
     recording = read_recording(tmp_path / "run.mcap")
@@ -361,4 +465,8 @@ def test_frame_to_command_latency_runs_from_the_first_tile_of_the_frame_to_the_c
     assert figures["p99"] == pytest.approx(np.percentile(expected_s, 99), abs=2e-9)
     assert figures["max"] == pytest.approx(max(expected_s), abs=2e-9)
     assert report.frame_to_command_s(np.zeros(0, dtype=np.int64)) == {
-        "p50": None, "p99": None, "max": None, "commands": 0}
+        "p50": None,
+        "p99": None,
+        "max": None,
+        "commands": 0,
+    }

@@ -80,13 +80,20 @@ def write_recording(path, scenario: str = SCENARIO, robots: int = 3) -> None:
         t = k * FRAME_S
         xy = positions(t)[:robots]
         sensor = None if k == 0 else orientations(t)[:robots]
-        frame = TruthFrame(stamp_s=t, seq=k, radius_m=0.05, ids=ids, x_m=xy[:, 0],
-                           y_m=xy[:, 1], theta_rad=[0.0] * robots, sensor_theta_rad=sensor)
+        frame = TruthFrame(
+            stamp_s=t,
+            seq=k,
+            radius_m=0.05,
+            ids=ids,
+            x_m=xy[:, 0],
+            y_m=xy[:, 1],
+            theta_rad=[0.0] * robots,
+            sensor_theta_rad=sensor,
+        )
         log.write(Received(f"anicov/{SWARM}/truth", frame.encode(), ns(t + 0.001)))
         if t == KILL_S and robots == 3:
             event("kill", t + 0.003, robot=2, trigger="at_s=2")
-            log.write(Received(f"anicov/{SWARM}/alive/2", liveliness_payload(False),
-                               ns(t + 0.01)))
+            log.write(Received(f"anicov/{SWARM}/alive/2", liveliness_payload(False), ns(t + 0.01)))
     event("run_stop", 5.0, reason="converged")
     event("run_end", 5.1, exit_codes={})
     log.close()
@@ -95,8 +102,10 @@ def write_recording(path, scenario: str = SCENARIO, robots: int = 3) -> None:
 def truth_sensors(scenario, sim_s: float, robots) -> list[Sensor]:
     """By hand: the scenario's a, b, c with the orientation the truth states at ``sim_s``."""
     theta = SCENARIO_THETA if sim_s == 0 else orientations(sim_s)
-    return [Sensor(scenario.sensors[r].a, scenario.sensors[r].b, scenario.sensors[r].c,
-                   float(theta[r])) for r in robots]
+    return [
+        Sensor(scenario.sensors[r].a, scenario.sensors[r].b, scenario.sensors[r].c, float(theta[r]))
+        for r in robots
+    ]
 
 
 @pytest.fixture
@@ -111,17 +120,24 @@ def test_the_summary_states_the_general_cells_and_the_orientations(run_dir):
     assert scenario.general_cells
     end_s = summary["final_time_s"]  # the last frame before run_stop
     assert end_s == pytest.approx(4.9)
-    final = general_partition(truth_sensors(scenario, end_s, [0, 1]), scenario.region,
-                              positions(end_s)[:2], scenario.density, RESOLUTION_M)
+    final = general_partition(
+        truth_sensors(scenario, end_s, [0, 1]),
+        scenario.region,
+        positions(end_s)[:2],
+        scenario.density,
+        RESOLUTION_M,
+    )
     assert summary["cells_method"] == "quadtree"
     assert summary["cell_resolution_m"] == RESOLUTION_M
     assert summary["final_cost"] == pytest.approx(final.total_cost, rel=1e-12)
     assert summary["final_cost_error"] == pytest.approx(np.sum(final.cost_error), rel=1e-12)
     assert 0 < summary["final_cost_error"] < 0.1 * summary["final_cost"]
     assert summary["final_orientations"] == pytest.approx(
-        {"0": orientations(end_s)[0], "1": orientations(end_s)[1]}, abs=1e-12)
+        {"0": orientations(end_s)[0], "1": orientations(end_s)[1]}, abs=1e-12
+    )
     assert summary["initial_orientations"] == pytest.approx(  # frame 0: the scenario's
-        {"0": 0.3, "1": -0.4, "2": 1.0}, abs=1e-12)
+        {"0": 0.3, "1": -0.4, "2": 1.0}, abs=1e-12
+    )
     assert summary["failed_robots"] == [2]
     assert json.loads((run_dir / "summary.json").read_text()) == summary
     for name in ("trajectories.png", "cost.png", "min_distance.png"):
@@ -137,14 +153,25 @@ def test_cost_uses_the_sensors_the_truth_states_at_each_frame(run_dir):
     for index, cost, error in zip(run.cost_index, run.cost, run.cost_error, strict=True):
         t = recording.truth.sim_s[index]
         alive = [0, 1] if recording.truth.log_ns[index] > ns(KILL_S + 0.01) else [0, 1, 2]
-        cells = general_partition(truth_sensors(scenario, t, alive), scenario.region,
-                                  positions(t)[alive], scenario.density, RESOLUTION_M)
+        cells = general_partition(
+            truth_sensors(scenario, t, alive),
+            scenario.region,
+            positions(t)[alive],
+            scenario.density,
+            RESOLUTION_M,
+        )
         assert cost == pytest.approx(cells.total_cost, rel=1e-12)
         assert error == pytest.approx(np.sum(cells.cost_error), rel=1e-12)
-    fixed = general_partition(list(scenario.sensors[:2]), scenario.region, positions(5.0)[:2],
-                              scenario.density, RESOLUTION_M)
-    assert abs(run.cost[-1] - fixed.total_cost) > 10 * (run.cost_error[-1]
-                                                         + np.sum(fixed.cost_error))
+    fixed = general_partition(
+        list(scenario.sensors[:2]),
+        scenario.region,
+        positions(5.0)[:2],
+        scenario.density,
+        RESOLUTION_M,
+    )
+    assert abs(run.cost[-1] - fixed.total_cost) > 10 * (
+        run.cost_error[-1] + np.sum(fixed.cost_error)
+    )
 
 
 def test_a_lone_robot_costs_its_closed_form_with_its_turned_sensor(tmp_path):
@@ -175,8 +202,11 @@ cell_resolution_m = 0.05
         px, py = positions(t)[0]
         # int_0^2 (x - p)^2 dx = ((2 - p)^3 + p^3) / 3; int_0^2 (x - p) dx = 2 (1 - p)
         xx, yy = ((2 - px) ** 3 + px**3) / 3, ((2 - py) ** 3 + py**3) / 3
-        expected = (metric[0, 0] * xx * 2 + metric[1, 1] * yy * 2
-                    + 2 * metric[0, 1] * 2 * (1 - px) * 2 * (1 - py))
+        expected = (
+            metric[0, 0] * xx * 2
+            + metric[1, 1] * yy * 2
+            + 2 * metric[0, 1] * 2 * (1 - px) * 2 * (1 - py)
+        )
         assert cost == pytest.approx(expected, rel=1e-10)
 
 
@@ -222,8 +252,16 @@ gain_omega_1_s = 0.5
 def _one_frame(tmp_path, source: str, sensor, heading=(0.0, 0.0, 0.0)):
     path = tmp_path / "one.mcap"
     log = McapLog(path, {"swarm": SWARM}, source)
-    frame = TruthFrame(stamp_s=0.0, seq=0, radius_m=0.05, ids=[0, 1, 2], x_m=START[:, 0],
-                       y_m=START[:, 1], theta_rad=list(heading), sensor_theta_rad=sensor)
+    frame = TruthFrame(
+        stamp_s=0.0,
+        seq=0,
+        radius_m=0.05,
+        ids=[0, 1, 2],
+        x_m=START[:, 0],
+        y_m=START[:, 1],
+        theta_rad=list(heading),
+        sensor_theta_rad=sensor,
+    )
     log.write(Received(f"anicov/{SWARM}/truth", frame.encode(), ns(0.0)))
     log.close()
     return path

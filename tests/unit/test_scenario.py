@@ -52,8 +52,9 @@ def test_the_shipped_scenarios_are_the_paper_set_ups():
 
 
 def test_random_starts_are_seeded_separated_and_inside_the_box():
-    text = with_lines("").replace("poses = [[1.0, 1.0], [3.0, 2.0, 0.5]]",
-                                  "n = 20\nseed = 7\nbox_m = [[1, 1], [3, 2]]")
+    text = with_lines("").replace(
+        "poses = [[1.0, 1.0], [3.0, 2.0, 0.5]]", "n = 20\nseed = 7\nbox_m = [[1, 1], [3, 2]]"
+    )
     first, again = parse_scenario(text), parse_scenario(text)
     assert first.robots.poses == again.robots.poses
     other = parse_scenario(text.replace("seed = 7", "seed = 8"))
@@ -64,44 +65,97 @@ def test_random_starts_are_seeded_separated_and_inside_the_box():
     assert gaps.min() >= 2 * first.dynamics.radius_m
 
 
-@pytest.mark.parametrize(("text", "message"), [
-    ("colour = 'red'\n" + MINIMAL, "colour: unknown field"),
-    (with_lines("[agent]", "gain_1_s = 1.0", "gain = 2"), "toml"),
-    (MINIMAL.replace("gain_1_s = 1.0", "gain_1_s = -1.0"),
-     "agent.gain_1_s: expected a finite number > 0, got -1.0"),
-    (MINIMAL.replace("gain_1_s = 1.0", "gain_1_s = 'fast'"), "agent.gain_1_s: expected"),
-    (MINIMAL.replace("gain_1_s = 1.0", ""), "agent.gain_1_s: required field is missing"),
-    (MINIMAL.replace("gain_1_s = 1.0", "gain_1_s = 1.0\ngain_v_1_s = 1.0"),
-     "agent.gain_v_1_s: only for law 'unicycle'"),
-    (MINIMAL.replace("gain_1_s", "law = 'single_integrator'\ngain_1_s")
-     + "[dynamics]\nmodel = 'unicycle'\n", "agent.law: expected 'unicycle'"),
-    (with_lines("[dynamics]", "model = 'hovercraft'"), "dynamics.model: expected one of"),
-    (MINIMAL.replace("[3.0, 2.0, 0.5]", "[5.0, 2.0]"), "robots.poses[1]: [5.0, 2.0] is outside"),
-    (MINIMAL.replace("[3.0, 2.0, 0.5]", "[1.05, 1.0]"), "robots 0 and 1 start"),
-    (MINIMAL.replace("[3.0, 2.0, 0.5]", "[3.0]"), "robots.poses[1]: expected"),
-    (MINIMAL.replace("sensor = { a = 2.0, b = 1.0 }", "sensor = { a = 2.0 }"), "sensor.b"),
-    (MINIMAL.replace("[[0, 0], [4, 0], [4, 3], [0, 3]]", "[[0, 0], [4, 0]]"), "region"),
-    (with_lines("[tracker]", "miss_probability = 1.5"), "tracker.miss_probability"),
-    (with_lines("[run]", "time_scale = 0"), "run.time_scale: expected a finite number > 0"),
-    (with_lines("[[events]]", "action = 'kill'", "robot = 0"), "give exactly one of at_s"),
-    (with_lines("[[events]]", "at_s = 1.0", "at = 'converged'", "action = 'kill'", "robot = 0"),
-     "give exactly one of at_s"),
-    (with_lines("[[events]]", "at_s = 1.0", "action = 'explode'"), "events[0].action"),
-    (with_lines("[[events]]", "at_s = 1.0", "action = 'kill'", "robot = 2"),
-     "events[0].robot: expected an integer >= 0 and <= 1, got 2"),
-    (with_lines("[[events]]", "at_s = 1.0", "action = 'kill'", "robot = 'middle'"),
-     "events[0].robot"),
-    (with_lines("[[events]]", "at_s = 1.0", "action = 'restart'", "robot = 'bottom'"),
-     "events[0].robot"),
-    (with_lines("[[events]]", "at_s = 1.0", "action = 'stop_tracker'", "robot = 0"),
-     "events[0].robot: not used by action 'stop_tracker'"),
-    (with_lines("[[events]]", "at_s = 1.0", "action = 'restart'", "robot = 0",
-                "duration_s = 2.0"), "events[0].duration_s: only for"),
-    (with_lines("[[events]]", "at = 'soon'", "action = 'start_tracker'"), "events[0].at"),
-    ("swarm = 'a/b'\n" + MINIMAL, "swarm: expected"),
-    ("sensors = [{ a = 1.0, b = 1.0 }]\n" + MINIMAL, "sensors: give sensor"),
-    ("region = [[0, 0], [1, 0], [1, 1]\n", "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("colour = 'red'\n" + MINIMAL, "colour: unknown field"),
+        (with_lines("[agent]", "gain_1_s = 1.0", "gain = 2"), "toml"),
+        (
+            MINIMAL.replace("gain_1_s = 1.0", "gain_1_s = -1.0"),
+            "agent.gain_1_s: expected a finite number > 0, got -1.0",
+        ),
+        (MINIMAL.replace("gain_1_s = 1.0", "gain_1_s = 'fast'"), "agent.gain_1_s: expected"),
+        (MINIMAL.replace("gain_1_s = 1.0", ""), "agent.gain_1_s: required field is missing"),
+        (
+            MINIMAL.replace("gain_1_s = 1.0", "gain_1_s = 1.0\ngain_v_1_s = 1.0"),
+            "agent.gain_v_1_s: only for law 'unicycle'",
+        ),
+        (
+            MINIMAL.replace("gain_1_s", "law = 'single_integrator'\ngain_1_s")
+            + "[dynamics]\nmodel = 'unicycle'\n",
+            "agent.law: expected 'unicycle'",
+        ),
+        (with_lines("[dynamics]", "model = 'hovercraft'"), "dynamics.model: expected one of"),
+        (
+            MINIMAL.replace("[3.0, 2.0, 0.5]", "[5.0, 2.0]"),
+            "robots.poses[1]: [5.0, 2.0] is outside",
+        ),
+        (MINIMAL.replace("[3.0, 2.0, 0.5]", "[1.05, 1.0]"), "robots 0 and 1 start"),
+        (MINIMAL.replace("[3.0, 2.0, 0.5]", "[3.0]"), "robots.poses[1]: expected"),
+        (MINIMAL.replace("sensor = { a = 2.0, b = 1.0 }", "sensor = { a = 2.0 }"), "sensor.b"),
+        (MINIMAL.replace("[[0, 0], [4, 0], [4, 3], [0, 3]]", "[[0, 0], [4, 0]]"), "region"),
+        (with_lines("[tracker]", "miss_probability = 1.5"), "tracker.miss_probability"),
+        (with_lines("[run]", "time_scale = 0"), "run.time_scale: expected a finite number > 0"),
+        (with_lines("[[events]]", "action = 'kill'", "robot = 0"), "give exactly one of at_s"),
+        (
+            with_lines(
+                "[[events]]", "at_s = 1.0", "at = 'converged'", "action = 'kill'", "robot = 0"
+            ),
+            "give exactly one of at_s",
+        ),
+        (with_lines("[[events]]", "at_s = 1.0", "action = 'explode'"), "events[0].action"),
+        (
+            with_lines("[[events]]", "at_s = 1.0", "action = 'kill'", "robot = 2"),
+            "events[0].robot: expected an integer >= 0 and <= 1, got 2",
+        ),
+        (
+            with_lines("[[events]]", "at_s = 1.0", "action = 'kill'", "robot = 'middle'"),
+            "events[0].robot",
+        ),
+        (
+            with_lines("[[events]]", "at_s = 1.0", "action = 'restart'", "robot = 'bottom'"),
+            "events[0].robot",
+        ),
+        (
+            with_lines("[[events]]", "at_s = 1.0", "action = 'stop_tracker'", "robot = 0"),
+            "events[0].robot: not used by action 'stop_tracker'",
+        ),
+        (
+            with_lines(
+                "[[events]]", "at_s = 1.0", "action = 'restart'", "robot = 0", "duration_s = 2.0"
+            ),
+            "events[0].duration_s: only for",
+        ),
+        (with_lines("[[events]]", "at = 'soon'", "action = 'start_tracker'"), "events[0].at"),
+        (with_lines("[[events]]", "at_s = 1.0", "action = 'hang'"), "events[0].robot: required"),
+        (
+            with_lines(
+                "[[events]]", "at_s = 1.0", "action = 'resume'", "robot = 0", "duration_s = 2.0"
+            ),
+            "events[0].duration_s: only for",
+        ),
+        (with_lines("[chaos]", "seed = 1"), "chaos.period_s: required"),
+        (
+            with_lines("[chaos]", "period_s = 10.0", "down_s = 10.0"),
+            "chaos.down_s: expected a number < period_s",
+        ),
+        (
+            with_lines("[chaos]", "period_s = 10.0", "faults = ['kill', 'explode']"),
+            "chaos.faults: expected a non-empty list of distinct names",
+        ),
+        (with_lines("[chaos]", "period_s = 10.0", "faults = []"), "chaos.faults"),
+        (
+            with_lines(
+                "[chaos]", "period_s = 10.0", "tracker_restarts = 1", "tracker_down_s = 6.0"
+            ),
+            "chaos.tracker_down_s: expected a number < period_s / 2",
+        ),
+        (with_lines("[chaos]", "period_s = 10.0", "every = 3"), "chaos.every: unknown field"),
+        ("swarm = 'a/b'\n" + MINIMAL, "swarm: expected"),
+        ("sensors = [{ a = 1.0, b = 1.0 }]\n" + MINIMAL, "sensors: give sensor"),
+        ("region = [[0, 0], [1, 0], [1, 1]\n", "not valid TOML"),
+    ],
+)
 def test_a_bad_field_is_an_error_that_names_it(text, message):
     with pytest.raises(InputError) as error:
         parse_scenario(text)
@@ -109,8 +163,10 @@ def test_a_bad_field_is_an_error_that_names_it(text, message):
 
 
 def test_per_robot_sensors_need_one_per_robot():
-    text = MINIMAL.replace("sensor = { a = 2.0, b = 1.0 }",
-                           "sensors = [{ a = 2.0, b = 1.0 }, { a = 2.0, b = 1.0, theta = 1.0 }]")
+    text = MINIMAL.replace(
+        "sensor = { a = 2.0, b = 1.0 }",
+        "sensors = [{ a = 2.0, b = 1.0 }, { a = 2.0, b = 1.0, theta = 1.0 }]",
+    )
     scenario = parse_scenario(text)
     assert scenario.shared_sensor is None and scenario.sensors[1].theta == 1.0
     with pytest.raises(InputError, match="sensors: expected a list of 2 sensor tables"):

@@ -23,8 +23,17 @@ from deploy.topology import chain, mesh
 
 SWARM = "s1"
 ROBOTS = (0, 2, 3)
-ALL_MESSAGES = {"put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
-                "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"}
+ALL_MESSAGES = {
+    "put",
+    "delete",
+    "declare_subscriber",
+    "query",
+    "reply",
+    "declare_queryable",
+    "liveliness_token",
+    "declare_liveliness_subscriber",
+    "liveliness_query",
+}
 
 
 def allowed(acl: dict, user: str, flow: str, message: str, key: str) -> bool:
@@ -35,7 +44,8 @@ def allowed(acl: dict, user: str, flow: str, message: str, key: str) -> bool:
     policy = next(p for p in acl["policies"] if user in p["subjects"])
     rules = {rule["id"]: rule for rule in acl["rules"]}
     return any(
-        flow in rule["flows"] and message in rule["messages"]
+        flow in rule["flows"]
+        and message in rule["messages"]
         and any(zenoh.KeyExpr(k).includes(key) for k in rule["key_exprs"])
         for rule in map(rules.__getitem__, policy["rules"])
     )
@@ -54,8 +64,16 @@ def key(suffix: str) -> str:
 
 
 def test_one_user_per_process():
-    assert list(grants(SWARM, ROBOTS)) == ["world", "tracker", "launcher", "recorder", "view",
-                                           "agent-0", "agent-2", "agent-3"]
+    assert list(grants(SWARM, ROBOTS)) == [
+        "world",
+        "tracker",
+        "launcher",
+        "recorder",
+        "view",
+        "agent-0",
+        "agent-2",
+        "agent-3",
+    ]
 
 
 def test_the_view_reads_everything_and_may_publish_or_ask_nothing(acl):
@@ -72,53 +90,59 @@ def test_the_view_reads_everything_and_may_publish_or_ask_nothing(acl):
         assert not allowed(acl, "view", "ingress", message, key("alive/2"))
 
 
-@pytest.mark.parametrize("user, suffix, expected", [
-    ("world", "truth", True),
-    ("world", "world/status", True),
-    ("world", "cmd/2", False),
-    ("tracker", "poses/3/4", True),
-    ("tracker", "truth", False),
-    ("agent-2", "cmd/2", True),
-    ("agent-2", "status/2", True),
-    ("agent-2", "cmd/3", False),
-    ("agent-2", "status/3", False),
-    ("agent-2", "poses/0/0", False),
-    ("agent-2", "truth", False),
-    ("agent-2", "event", False),
-    ("agent-2", "sensor/1/1/2", True),
-    ("agent-2", "sensor/0/4/2", True),
-    ("agent-2", "sensor/1/1/3", False),
-    ("agent-2", "sensor/1/1/*", False),
-    ("world", "sensor/1/1/2", False),
-    ("tracker", "sensor/1/1/2", False),
-    ("launcher", "event", True),
-    ("launcher", "cmd/2", False),
-    ("recorder", "event", False),
-    ("view", "event", False),
-    ("view", "cmd/2", False),
-])
+@pytest.mark.parametrize(
+    "user, suffix, expected",
+    [
+        ("world", "truth", True),
+        ("world", "world/status", True),
+        ("world", "cmd/2", False),
+        ("tracker", "poses/3/4", True),
+        ("tracker", "truth", False),
+        ("agent-2", "cmd/2", True),
+        ("agent-2", "status/2", True),
+        ("agent-2", "cmd/3", False),
+        ("agent-2", "status/3", False),
+        ("agent-2", "poses/0/0", False),
+        ("agent-2", "truth", False),
+        ("agent-2", "event", False),
+        ("agent-2", "sensor/1/1/2", True),
+        ("agent-2", "sensor/0/4/2", True),
+        ("agent-2", "sensor/1/1/3", False),
+        ("agent-2", "sensor/1/1/*", False),
+        ("world", "sensor/1/1/2", False),
+        ("tracker", "sensor/1/1/2", False),
+        ("launcher", "event", True),
+        ("launcher", "cmd/2", False),
+        ("recorder", "event", False),
+        ("view", "event", False),
+        ("view", "cmd/2", False),
+    ],
+)
 def test_who_may_publish_what(acl, user, suffix, expected):
     assert allowed(acl, user, "ingress", "put", key(suffix)) is expected
 
 
-@pytest.mark.parametrize("user, key_expr, expected", [
-    ("world", "cmd/*", True),
-    ("world", "truth", False),
-    ("tracker", "truth", True),
-    ("tracker", "cmd/*", False),
-    ("agent-2", "poses/*/*", True),
-    ("agent-2", "poses/1/2", True),
-    ("agent-2", "truth", False),
-    ("agent-2", "cmd/*", False),
-    ("agent-2", "**", False),
-    ("agent-2", "sensor/1/1/*", True),
-    ("agent-2", "sensor/*/*/*", True),
-    ("agent-2", "sensor/**", False),
-    ("world", "sensor/*/*/*", False),
-    ("tracker", "sensor/*/*/*", False),
-    ("launcher", "**", True),
-    ("recorder", "status/*", True),
-])
+@pytest.mark.parametrize(
+    "user, key_expr, expected",
+    [
+        ("world", "cmd/*", True),
+        ("world", "truth", False),
+        ("tracker", "truth", True),
+        ("tracker", "cmd/*", False),
+        ("agent-2", "poses/*/*", True),
+        ("agent-2", "poses/1/2", True),
+        ("agent-2", "truth", False),
+        ("agent-2", "cmd/*", False),
+        ("agent-2", "**", False),
+        ("agent-2", "sensor/1/1/*", True),
+        ("agent-2", "sensor/*/*/*", True),
+        ("agent-2", "sensor/**", False),
+        ("world", "sensor/*/*/*", False),
+        ("tracker", "sensor/*/*/*", False),
+        ("launcher", "**", True),
+        ("recorder", "status/*", True),
+    ],
+)
 def test_who_may_subscribe_to_what(acl, user, key_expr, expected):
     declared = allowed(acl, user, "ingress", "declare_subscriber", key(key_expr))
     assert declared is expected
@@ -134,15 +158,18 @@ def test_a_subscription_receives_the_samples_it_covers(acl):
         assert allowed(acl, user, "egress", "put", key("sensor/1/1/3"))
 
 
-@pytest.mark.parametrize("suffix, expected", [
-    ("sensor/1/1/2", True),
-    ("sensor/0/4/2", True),
-    ("sensor/1/1/3", False),
-    ("sensor/1/1/*", False),
-    ("sensor/*/*/*", False),
-    ("status/2", False),
-    ("alive/2", False),
-])
+@pytest.mark.parametrize(
+    "suffix, expected",
+    [
+        ("sensor/1/1/2", True),
+        ("sensor/0/4/2", True),
+        ("sensor/1/1/3", False),
+        ("sensor/1/1/*", False),
+        ("sensor/*/*/*", False),
+        ("status/2", False),
+        ("alive/2", False),
+    ],
+)
 def test_agents_answer_queries_for_their_own_sensor_keys_only(acl, suffix, expected):
     assert allowed(acl, "agent-2", "ingress", "declare_queryable", key(suffix)) is expected
     assert allowed(acl, "agent-2", "ingress", "reply", key(suffix)) is expected
@@ -237,12 +264,15 @@ def test_an_empty_grant_allows_nothing():
     assert Grant().entries(SWARM) == {}
 
 
-@pytest.mark.parametrize("robots, field", [
-    ([1, 1], "unique"),
-    ([-1], "integers"),
-    ([True], "integers"),
-    (["2"], "integers"),
-])
+@pytest.mark.parametrize(
+    "robots, field",
+    [
+        ([1, 1], "unique"),
+        ([-1], "integers"),
+        ([True], "integers"),
+        (["2"], "integers"),
+    ],
+)
 def test_bad_robot_ids_are_named(robots, field):
     with pytest.raises(ValueError, match=f"robots: expected .*{field}"):
         grants(SWARM, robots)
@@ -263,7 +293,13 @@ def _mode(path) -> int:
 def test_files_are_private_and_consistent(tmp_path):
     files = generate(tmp_path / "sec", SWARM, ROBOTS)
     assert _mode(files.folder) == 0o700
-    written = [files.router, files.dictionary, *files.clients.values()]
+    written = [
+        files.router,
+        files.dictionary,
+        *files.clients.values(),
+        files.ca,
+        *(path for name in ["router", *files.clients] for path in files.tls_files(name)),
+    ]
     assert sorted(p.name for p in files.folder.iterdir()) == sorted(p.name for p in written)
     assert all(_mode(path) == 0o600 for path in written)
     dictionary = dict(line.split(":") for line in files.dictionary.read_text().splitlines())
@@ -336,15 +372,27 @@ def test_each_router_admits_only_its_own_hosts_users_and_the_routers_that_dial_i
     files = security.generate_routers(tmp_path, SWARM, range(4), topology)
     assert _mode(files.folder) == 0o700
     assert all(_mode(p) == 0o600 for p in files.folder.iterdir())
-    assert [p.name for p in files.routers] == ["router-0.json5", "router-1.json5",
-                                               "router-2.json5"]
+    assert [p.name for p in files.routers] == ["router-0.json5", "router-1.json5", "router-2.json5"]
     assert (files.router, files.dictionary) == (files.routers[0], files.dictionaries[0])
-    users = [[line.partition(":")[0] for line in path.read_text().splitlines()]
-             for path in files.dictionaries]
-    assert users == [["world", "tracker", "launcher", "recorder", "view", "agent-0", "agent-1",
-                      "router-1", "router-2"],
-                     ["agent-2", "router-2"],
-                     ["agent-3"]]
+    users = [
+        [line.partition(":")[0] for line in path.read_text().splitlines()]
+        for path in files.dictionaries
+    ]
+    assert users == [
+        [
+            "world",
+            "tracker",
+            "launcher",
+            "recorder",
+            "view",
+            "agent-0",
+            "agent-1",
+            "router-1",
+            "router-2",
+        ],
+        ["agent-2", "router-2"],
+        ["agent-3"],
+    ]
     passwords = {}
     for path in files.dictionaries:
         for line in path.read_text().splitlines():
@@ -365,11 +413,14 @@ def test_each_router_admits_only_its_own_hosts_users_and_the_routers_that_dial_i
 
 
 def test_a_peer_router_is_known_by_user_and_id_where_it_dials_and_by_id_where_it_is_dialled(
-        tmp_path):
+    tmp_path,
+):
     files = security.generate_routers(tmp_path, SWARM, range(4), mesh(3, 4))
     acls = [json.loads(path.read_text())["access_control"] for path in files.routers]
-    subjects = [{s["id"]: {k: v for k, v in s.items() if k != "id"} for s in acl["subjects"]}
-                for acl in acls]
+    subjects = [
+        {s["id"]: {k: v for k, v in s.items() if k != "id"} for s in acl["subjects"]}
+        for acl in acls
+    ]
     zid = files.zids
     assert subjects[0]["router-1"] == {"usernames": ["router-1"], "zids": [zid[1]]}
     assert subjects[0]["router-2"] == {"usernames": ["router-2"], "zids": [zid[2]]}

@@ -45,9 +45,22 @@ seed = 5
 start_box = [[1.0, 1.0], [2.0, 2.0]]
 """
 
-RUN_KEYS = {"n", "seed", "law", "gain", "dt_s", "final_positions", "final_cost",
-            "settling_step", "min_distance", "steps", "converged", "costs",
-            "final_centroid_gap", "initial_cost"}
+RUN_KEYS = {
+    "n",
+    "seed",
+    "law",
+    "gain",
+    "dt_s",
+    "final_positions",
+    "final_cost",
+    "settling_step",
+    "min_distance",
+    "steps",
+    "converged",
+    "costs",
+    "final_centroid_gap",
+    "initial_cost",
+}
 
 
 def _run(study, out, *extra) -> int:
@@ -88,8 +101,13 @@ def test_single_run_with_isotropic_comparison(tmp_path, capsys):
     # same start, different metric: a different final configuration
     assert iso["final_positions"] != aniso["final_positions"]
     assert iso["final_positions"] != iso["initial_positions"]
-    for name in ("fig6a_solution_space", "fig6b_physical_space", "fig6c_isotropic",
-                 "fig7_pairwise_distances", "fig8_cost"):
+    for name in (
+        "fig6a_solution_space",
+        "fig6b_physical_space",
+        "fig6c_isotropic",
+        "fig7_pairwise_distances",
+        "fig8_cost",
+    ):
         _assert_png(out / f"{name}.png")
     printed = capsys.readouterr()
     assert str(out / "results.json") in printed.out
@@ -129,12 +147,19 @@ def test_bad_study_exits_2_naming_the_field(tmp_path, capsys):
     assert not (tmp_path / "never").exists()
 
 
-@pytest.mark.parametrize(("name", "message"), [
-    ("paper-0.0", "anicov study: study: expected a built-in study (paper-5.1, paper-5.2"),
-])
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [
+        ("paper-0.0", "anicov study: study: expected a built-in study (paper-5.1, paper-5.2"),
+    ],
+)
 def test_console_script_unknown_study(name, message):
-    done = subprocess.run([sys.executable, "-m", "deploy.cli", "study", name],
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "deploy.cli", "study", name],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 2
     assert done.stderr.startswith(message), done.stderr
     assert "Traceback" not in done.stderr

@@ -83,10 +83,10 @@ def test_euler_with_orientation_optimised_decreases_h():
     cells = partition(sensor, BOX, START, UniformDensity())
     second = UniformDensity().moments(cells.soup, origins=START).second
     gradient = [orientation_gradient(sensor, m) for m in second]
-    np.testing.assert_allclose(run.orientations[1], -0.2 * 0.3 * np.array(gradient),
-                               atol=1e-14)
-    np.testing.assert_allclose(run.positions[1], START - 0.2 * (START - cells.centroids),
-                               atol=1e-14)
+    np.testing.assert_allclose(run.orientations[1], -0.2 * 0.3 * np.array(gradient), atol=1e-14)
+    np.testing.assert_allclose(
+        run.positions[1], START - 0.2 * (START - cells.centroids), atol=1e-14
+    )
     assert run.costs[0] == cells.total_cost
     assert run.methods == ("exact", "quadtree")  # the orientations diverge after step 0
     assert np.all(np.diff(run.costs) < 0)
@@ -133,8 +133,7 @@ def test_comparison_runs_fixed_optimised_and_common_orientations(comparison):
     labels = [r.label for r in result.runs]
     assert labels == ["fixed", "optimised", "common", "common", "common"]
     fixed, optimised, *common = result.runs
-    assert [r.common_theta for r in common] == pytest.approx([0.0, math.pi / 3,
-                                                              2 * math.pi / 3])
+    assert [r.common_theta for r in common] == pytest.approx([0.0, math.pi / 3, 2 * math.pi / 3])
     assert common[0].run is fixed.run  # theta = 0 is the fixed run: not simulated twice
     assert all(r.run.method == "exact" for r in [fixed, *common])
     assert optimised.run.method == "quadtree"
@@ -147,19 +146,28 @@ def test_comparison_runs_fixed_optimised_and_common_orientations(comparison):
     assert verdict["optimised"]["final_cost"] == optimised.run.final_cost
     assert [c["theta"] for c in verdict["common"]] == [r.common_theta for r in common]
     assert verdict["best_common"]["theta"] == result.best_common.common_theta
-    finals = {"fixed": fixed.run.final_cost, "optimised": optimised.run.final_cost,
-              "best_common": result.best_common.run.final_cost}
+    finals = {
+        "fixed": fixed.run.final_cost,
+        "optimised": optimised.run.final_cost,
+        "best_common": result.best_common.run.final_cost,
+    }
     assert verdict["best"] == min(finals, key=finals.get)
     assert isinstance(verdict["best_is_certain"], bool)
 
 
 def test_hetero_comparison_has_no_common_runs():
-    raw = {"name": "h", "region": [[0, 0], [2, 0], [2, 1.5], [0, 1.5]],
-           "density": {"kind": "uniform"},
-           "sensors": [{"a": s.a, "b": s.b, "theta": s.theta} for s in HETERO],
-           "resolution": COARSE, "law": "lloyd", "tolerance": 1e-3, "max_steps": 5,
-           "orientation_comparison": True,
-           "agents": {"initial_positions": START.tolist()}}
+    raw = {
+        "name": "h",
+        "region": [[0, 0], [2, 0], [2, 1.5], [0, 1.5]],
+        "density": {"kind": "uniform"},
+        "sensors": [{"a": s.a, "b": s.b, "theta": s.theta} for s in HETERO],
+        "resolution": COARSE,
+        "law": "lloyd",
+        "tolerance": 1e-3,
+        "max_steps": 5,
+        "orientation_comparison": True,
+        "agents": {"initial_positions": START.tolist()},
+    }
     result = run_study(parse_study(raw))
     assert [r.label for r in result.runs] == ["fixed", "optimised"]
     assert "common" not in results_document(result)["orientation_comparison"]
@@ -167,13 +175,14 @@ def test_hetero_comparison_has_no_common_runs():
 
 def test_results_json_records_method_orientations_and_bounds(tmp_path):
     study = tmp_path / "o.toml"
-    study.write_text(COMPARISON_TOML.replace("common_orientations = 3",
-                                             "common_orientations = 2"))
+    study.write_text(COMPARISON_TOML.replace("common_orientations = 3", "common_orientations = 2"))
     parser = argparse.ArgumentParser()
     cli.add_arguments(parser)
     out = tmp_path / "out"
-    assert cli.run(parser.parse_args([str(study), "--out", str(out), "--no-progress",
-                                      "--no-figures"])) == 0
+    assert (
+        cli.run(parser.parse_args([str(study), "--out", str(out), "--no-progress", "--no-figures"]))
+        == 0
+    )
     doc = json.loads((out / "results.json").read_text())
     assert doc["study"]["orientation_comparison"] is True
     assert doc["study"]["common_orientations"] == 2
@@ -197,9 +206,11 @@ def test_orientation_figures_are_written(comparison, tmp_path, monkeypatch):
 
     monkeypatch.setattr(figures, "DPI", 60)  # the same drawing, a smaller raster: faster
     monkeypatch.setattr(figures, "PLOT_PIXELS", 120)
-    for plot, name in ((figures.plot_orientation_cost, "orientation_cost"),
-                       (figures.plot_orientation_partitions, "orientation_partitions"),
-                       (figures.plot_common_orientations, "orientation_common")):
+    for plot, name in (
+        (figures.plot_orientation_cost, "orientation_cost"),
+        (figures.plot_orientation_partitions, "orientation_partitions"),
+        (figures.plot_common_orientations, "orientation_common"),
+    ):
         data = plot(comparison, tmp_path / f"{name}.png").read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
 
@@ -215,18 +226,29 @@ def test_paper_results_are_unchanged():
     run = _steps("paper-5.1", 4, 60)
     assert run.method == "exact" and run.cost_bounds is None and run.orientations is None
     assert run.costs[[0, 10, 60]].tolist() == pytest.approx(
-        [87.41536713754351, 24.935303952638677, 7.3736590022300135], rel=1e-13)
-    np.testing.assert_allclose(run.final_positions, [
-        [0.6594195507022895, 0.9184351666347146], [3.939774491234831, 1.9967517458613202],
-        [0.6583167729746893, 2.9581464918284825], [2.1006919395801633, 1.9987904709968467]],
-        rtol=1e-13)
+        [87.41536713754351, 24.935303952638677, 7.3736590022300135], rel=1e-13
+    )
+    np.testing.assert_allclose(
+        run.final_positions,
+        [
+            [0.6594195507022895, 0.9184351666347146],
+            [3.939774491234831, 1.9967517458613202],
+            [0.6583167729746893, 2.9581464918284825],
+            [2.1006919395801633, 1.9987904709968467],
+        ],
+        rtol=1e-13,
+    )
     run = _steps("paper-5.2", 5, 3000)
     assert run.steps == 52 and run.final_cost == pytest.approx(183.01221325145985, rel=1e-13)
-    np.testing.assert_allclose(run.final_positions[:2], [
-        [2.2001128145891014, 2.176781988878561], [7.184608358029391, 8.43164058214453]],
-        rtol=1e-13)
+    np.testing.assert_allclose(
+        run.final_positions[:2],
+        [[2.2001128145891014, 2.176781988878561], [7.184608358029391, 8.43164058214453]],
+        rtol=1e-13,
+    )
     run = _steps("paper-5.2", 60, 15)
     assert run.final_cost == pytest.approx(17.587455699362696, rel=1e-13)
-    np.testing.assert_allclose(run.final_positions[:2], [
-        [0.6001512412262925, 6.3605735424138015], [7.183152467301147, 1.4496488845062594]],
-        rtol=1e-13)
+    np.testing.assert_allclose(
+        run.final_positions[:2],
+        [[0.6001512412262925, 6.3605735424138015], [7.183152467301147, 1.4496488845062594]],
+        rtol=1e-13,
+    )

@@ -74,8 +74,14 @@ def test_stops_at_max_steps_without_converging():
 def test_progress_callback_sees_every_step():
     seen = []
     problem = Problem(STRIP, UniformDensity(), sensor=ROUND)
-    run = simulate(problem, [[0.5, 0.5], [1.0, 0.5]], Law("lloyd"), 1e-6, 200,
-                   on_step=lambda step, cost: seen.append((step, cost)))
+    run = simulate(
+        problem,
+        [[0.5, 0.5], [1.0, 0.5]],
+        Law("lloyd"),
+        1e-6,
+        200,
+        on_step=lambda step, cost: seen.append((step, cost)),
+    )
     assert [s for s, _ in seen] == list(range(1, run.steps + 1))
     assert [c for _, c in seen] == pytest.approx(run.costs[:-1].tolist())
 

@@ -30,14 +30,15 @@ def exec_done(pid: int, command: str, timeout_s: float = 10.0) -> bool:
 def nice_of(pid: int) -> int:
     """Field 19 of ``/proc/PID/stat``, counted after the parenthesised command name."""
     text = Path(f"/proc/{pid}/stat").read_text()
-    return int(text[text.rindex(")") + 2:].split()[16])
+    return int(text[text.rindex(")") + 2 :].split()[16])
 
 
 @pytest.mark.parametrize("nice", [0, 7])
 def test_a_child_runs_at_its_nice_value_and_so_does_its_autogroup(tmp_path, nice):
     command = "import time; time.sleep(60)"
-    spec = ProcessSpec("sleeper", (sys.executable, "-c", command),
-                       tmp_path / "sleeper.log", nice=nice)
+    spec = ProcessSpec(
+        "sleeper", (sys.executable, "-c", command), tmp_path / "sleeper.log", nice=nice
+    )
     child = Child(spec)
     try:
         assert exec_done(child.pid, command)

@@ -36,8 +36,11 @@ def test_chain_and_mesh_links():
 
 @pytest.mark.parametrize("routers", [0, 5, -1])
 def test_the_number_of_routers_is_checked_against_the_robots(routers):
-    with pytest.raises(InputError, match=r"--routers: expected an integer from 1 to the "
-                                         r"number of robots \(4\), got"):
+    with pytest.raises(
+        InputError,
+        match=r"--routers: expected an integer from 1 to the "
+        r"number of robots \(4\), got",
+    ):
         chain(routers, 4)
 
 

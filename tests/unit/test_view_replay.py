@@ -1,5 +1,6 @@
 """viewer.replay: a recorded run.mcap (made here with the recorder's writer) becomes a
-foxglove.mcap that mcap-protobuf-support reads back, with Foxglove's schema names."""
+foxglove.mcap that mcap-protobuf-support reads back, with Foxglove's schema names, a
+keyframe every second and deltas between them (a seek is complete within a second)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from anicov.wire import Event, PoseFrame, Status, TruthFrame
 from deploy import process_configs
 from deploy.recorder import McapLog, Received, liveliness_payload
 from deploy.scenario import load_scenario, scenario_path
+from tests.foxglove_scene import ALL, ClientScene
 from viewer import replay
 
 SWARM = "replay-test"
@@ -35,34 +37,80 @@ def xy_at(step: int) -> np.ndarray:
 def run_mcap(tmp_path_factory):
     """A run.mcap of paper-5.1 over 3 s: truth, camera, statuses, a kill of robot 3."""
     path = tmp_path_factory.mktemp("replay") / "run.mcap"
-    recording = McapLog(path, {"swarm": SWARM, "wire_version": "2"},
-                        scenario_path("paper-5.1").read_text())
+    recording = McapLog(
+        path, {"swarm": SWARM, "wire_version": "2"}, scenario_path("paper-5.1").read_text()
+    )
 
     def put(key: str, payload: bytes, step: int, offset_ns: int = 0) -> None:
-        recording.write(Received(f"anicov/{SWARM}/{key}", payload,
-                                 T0_NS + step * TRUTH_PERIOD_NS + offset_ns))
+        recording.write(
+            Received(f"anicov/{SWARM}/{key}", payload, T0_NS + step * TRUTH_PERIOD_NS + offset_ns)
+        )
 
     for robot in range(4):
         put(f"alive/{robot}", liveliness_payload(True), 0)
     for step in range(STEPS):
         xy = xy_at(step)
         ids = list(range(4))  # the world keeps a killed robot's body (halted)
-        put("truth", TruthFrame(stamp_s=step / 100, seq=step, radius_m=0.05, ids=ids,
-                                x_m=xy[:, 0], y_m=xy[:, 1], theta_rad=[0.0] * 4).encode(), step)
+        put(
+            "truth",
+            TruthFrame(
+                stamp_s=step / 100,
+                seq=step,
+                radius_m=0.05,
+                ids=ids,
+                x_m=xy[:, 0],
+                y_m=xy[:, 1],
+                theta_rad=[0.0] * 4,
+            ).encode(),
+            step,
+        )
         if step % 3 == 0:
-            put("poses/0/0", PoseFrame(stamp_s=step / 100, seq=step // 3, tile=(0, 0),
-                                       ids=ids, x_m=xy[:, 0], y_m=xy[:, 1],
-                                       theta_rad=[0.0] * 4).encode(), step, 1000)
+            put(
+                "poses/0/0",
+                PoseFrame(
+                    stamp_s=step / 100,
+                    seq=step // 3,
+                    tile=(0, 0),
+                    ids=ids,
+                    x_m=xy[:, 0],
+                    y_m=xy[:, 1],
+                    theta_rad=[0.0] * 4,
+                ).encode(),
+                step,
+                1000,
+            )
         if step % 20 == 0:
             for robot in range(4 if step < KILL_STEP else 3):
-                put(f"status/{robot}", Status(
-                    robot=robot, seq=step, stamp_s=step / 100, position=xy[robot],
-                    centroid=xy[robot] + 0.01, mass=5.0, cost=1.4, cell=[[0, 0], [1, 0], [1, 4]],
-                    neighbours=[], certified=True, converged=False, stale=False, drops={},
-                    rate_hz=20.0).encode(), step, 2000)
+                put(
+                    f"status/{robot}",
+                    Status(
+                        robot=robot,
+                        seq=step,
+                        stamp_s=step / 100,
+                        position=xy[robot],
+                        centroid=xy[robot] + 0.01,
+                        mass=5.0,
+                        cost=1.4,
+                        cell=[[0, 0], [1, 0], [1, 4]],
+                        neighbours=[],
+                        certified=True,
+                        converged=False,
+                        stale=False,
+                        drops={},
+                        rate_hz=20.0,
+                    ).encode(),
+                    step,
+                    2000,
+                )
         if step == KILL_STEP:
-            put("event", Event(stamp_s=2.0, name="kill", robot=3,
-                               detail=json.dumps({"trigger": "at_s=2"})).encode(), step, 3000)
+            put(
+                "event",
+                Event(
+                    stamp_s=2.0, name="kill", robot=3, detail=json.dumps({"trigger": "at_s=2"})
+                ).encode(),
+                step,
+                3000,
+            )
             put("alive/3", liveliness_payload(False), step, 4000)
         if step == 50:  # recorded as they came
             put("status/0", b"\xc1 not msgpack", step, 5000)
@@ -85,8 +133,10 @@ def read_back(path) -> tuple[dict, dict]:
     with path.open("rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
-        schemas = {c.topic: (summary.schemas[c.schema_id].name, c.message_encoding)
-                   for c in summary.channels.values()}
+        schemas = {
+            c.topic: (summary.schemas[c.schema_id].name, c.message_encoding)
+            for c in summary.channels.values()
+        }
         protobuf = [t for t, (_, encoding) in schemas.items() if encoding == "protobuf"]
         for _, channel, message, decoded in reader.iter_decoded_messages(topics=protobuf):
             messages.setdefault(channel.topic, []).append((message.log_time, decoded))
@@ -108,29 +158,64 @@ def test_the_replay_has_the_live_topics_with_foxgloves_schema_names(run_mcap, tm
     scenes = messages["/scene"]
     # a frame every 100 ms of receive time from the first truth frame, and one at the end
     assert len(scenes) == result["frames"] == STEPS // 10 + 1
-    assert all(b - a == 100_000_000 for (a, _), (b, _) in zip(scenes[:-2], scenes[1:-1],
-                                                                    strict=True))
+    assert all(
+        b - a == 100_000_000 for (a, _), (b, _) in zip(scenes[:-2], scenes[1:-1], strict=True)
+    )
+
+
+def folded(messages: dict, start: int = 0) -> ClientScene:
+    """What a client shows after the frames from ``start`` on (scene and transforms)."""
+    client = ClientScene()
+    for (_, scene), (_, transforms) in zip(
+        messages["/scene"][start:], messages["/tf"][start:], strict=True
+    ):
+        client.apply_scene(scene)
+        client.apply_transforms(transforms)
+    return client
 
 
 def test_the_replayed_scene_is_the_recorded_truth_and_the_kill_is_logged(run_mcap, tmp_path):
     out, _ = converted(run_mcap, tmp_path)
     _, messages = read_back(out)
-    log_ns, last = messages["/scene"][-1]
-    robots = {e.id: e for e in last.entities}
+    log_ns, _ = messages["/scene"][-1]
+    client = folded(messages)
     final = xy_at(STEPS - 1)
+    robots = client.robots()
     for robot in range(4):
-        body = robots[f"robot/{robot}"].cylinders[0].pose.position
-        assert (body.x, body.y) == pytest.approx(tuple(final[robot]), abs=1e-12)
-    alive = {e.id: {p.key: p.value for p in e.metadata}["alive"]
-             for e in last.entities if e.id.startswith("robot/")}
-    assert alive == {"robot/0": "true", "robot/1": "true", "robot/2": "true",
-                     "robot/3": "false"}
+        body = robots[robot][1]
+        drawn = client.to_world(body, body.cylinders[0].pose.position)
+        assert tuple(drawn[:2]) == pytest.approx(tuple(final[robot]), abs=1e-12)
+    assert {r: m["alive"] for r, (m, _) in robots.items()} == {
+        0: "true",
+        1: "true",
+        2: "true",
+        3: "false",
+    }
     kill = [(t, m) for t, m in messages["/events"] if m.message.startswith("kill robot 3")]
     assert len(kill) == 1
     assert kill[0][0] == T0_NS + KILL_STEP * TRUTH_PERIOD_NS + 3000
     assert math.isclose(log_ns, T0_NS + (STEPS - 1) * TRUTH_PERIOD_NS + 2000, abs_tol=5000)
     detections = messages["/detections"][-1][1]
     assert len(detections.poses) == 4
+
+
+def test_a_keyframe_every_second_makes_a_seek_complete(run_mcap, tmp_path):
+    out, _ = converted(run_mcap, tmp_path)
+    _, messages = read_back(out)
+    scenes = messages["/scene"]
+    keyframes = [
+        i for i, (_, scene) in enumerate(scenes) if [d.type for d in scene.deletions] == [ALL]
+    ]
+    # every 10th frame of 100 ms (the last, at the recording's end, is 0.99 s after one)
+    assert keyframes == list(range(0, len(scenes) - 1, 10))
+    assert {e.id for e in scenes[0][1].entities} >= {f"robot/{r}" for r in range(4)}
+    deltas = [len(scene.entities) for i, (_, scene) in enumerate(scenes) if i not in keyframes]
+    assert max(deltas) < len(scenes[keyframes[-1]][1].entities)  # deltas are smaller
+    everything = folded(messages)
+    for start in keyframes[1:]:  # from any keyframe on, the same scene as from the start
+        late = folded(messages, start)
+        assert late.snapshot() == everything.snapshot()
+        assert late.transforms.keys() == everything.transforms.keys()
 
 
 def test_a_recording_cut_short_converts_up_to_its_last_chunk(run_mcap, tmp_path):

@@ -1,5 +1,6 @@
 """viewer.scene, viewer.config, viewer.layout: wire messages -> Foxglove messages, pure
-(no Zenoh, no sockets, no clock: every time is an argument)."""
+(no Zenoh, no sockets, no clock: every time is an argument). What a client shows is what
+it folded in from the deltas and keyframes (:class:`tests.foxglove_scene.ClientScene`)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from foxglove.messages import LinePrimitiveLineType, LogLevel, SceneUpdate
+from foxglove.messages import LinePrimitiveLineType, LogLevel
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms as FrameTransformsPb
 from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive as LinePrimitivePb
 from foxglove_schemas_protobuf.Log_pb2 import Log as LogPb
@@ -26,12 +27,15 @@ from anicov.geometry import ConvexRegion, Sensor, UniformDensity
 from anicov.wire import Event, PoseFrame, SensorState, Status, TruthFrame
 from deploy import process_configs
 from deploy.scenario import load_scenario, scenario_names
+from tests.foxglove_scene import ALL, ClientScene, yaw_of
 from viewer import layout, outlet
 from viewer.config import ViewConfig, view_config_from_dict
 from viewer.node import add_arguments
 from viewer.scene import (
     ELLIPSE_BINS,
+    KEYFRAME_PERIOD_NS,
     TRUTH_HOLD_NS,
+    Frame,
     SwarmScene,
     ellipse_level,
     label_image,
@@ -43,32 +47,50 @@ SENSOR = Sensor(3.0, 1.0, 1.0, -math.pi / 2)
 REGION = [[0.0, 0.0], [5.0, 0.0], [5.0, 4.0], [0.0, 4.0]]
 CONFIG = ViewConfig(ConvexRegion(np.array(REGION)), UniformDensity(1.0), (SENSOR,) * 4)
 XY = [(0.6, 2.0), (1.9, 2.0), (3.1, 2.0), (4.4, 2.0)]
-CELLS = [[[0, 0], [1.25, 0], [1.25, 4], [0, 4]], [[1.25, 0], [2.5, 0], [2.5, 4], [1.25, 4]],
-         [[2.5, 0], [3.75, 0], [3.75, 4], [2.5, 4]], [[3.75, 0], [5, 0], [5, 4], [3.75, 4]]]
+CELLS = [
+    [[0, 0], [1.25, 0], [1.25, 4], [0, 4]],
+    [[1.25, 0], [2.5, 0], [2.5, 4], [1.25, 4]],
+    [[2.5, 0], [3.75, 0], [3.75, 4], [2.5, 4]],
+    [[3.75, 0], [5, 0], [5, 4], [3.75, 4]],
+]
+PARTS = ("", "/sensor", "/cell", "/centroid")  # a robot's entities before it has a trail
 
 
 def truth(stamp_s: float = 1.0, xy=XY, heading: float = 0.3) -> TruthFrame:
-    return TruthFrame(stamp_s=stamp_s, seq=int(stamp_s * 100), radius_m=0.05,
-                      ids=list(range(len(xy))), x_m=[p[0] for p in xy], y_m=[p[1] for p in xy],
-                      theta_rad=[heading] * len(xy))
+    return TruthFrame(
+        stamp_s=stamp_s,
+        seq=int(stamp_s * 100),
+        radius_m=0.05,
+        ids=list(range(len(xy))),
+        x_m=[p[0] for p in xy],
+        y_m=[p[1] for p in xy],
+        theta_rad=[heading] * len(xy),
+    )
 
 
-def status(robot: int, seq: int = 0, converged: bool = False, neighbours=None,
-           cell=None) -> Status:
+def status(
+    robot: int, seq: int = 0, converged: bool = False, neighbours=None, cell=None, position=None
+) -> Status:
     cell = CELLS[robot] if cell is None else cell
     centroid = np.mean(np.array(cell, dtype=float), axis=0) if len(cell) else XY[robot]
-    return Status(robot=robot, seq=seq, stamp_s=1.0, position=XY[robot], centroid=centroid,
-                  mass=polygon_area(np.array(cell, dtype=float)), cost=1.5, cell=cell,
-                  neighbours=[n for n in (robot - 1, robot + 1) if 0 <= n < 4]
-                  if neighbours is None else neighbours,
-                  certified=True, converged=converged, stale=False, drops={"bad_type": 2},
-                  rate_hz=20.0)
-
-
-def decoded(scene_update: SceneUpdate) -> SceneUpdatePb:
-    message = SceneUpdatePb()
-    message.ParseFromString(scene_update.encode())
-    return message
+    return Status(
+        robot=robot,
+        seq=seq,
+        stamp_s=1.0,
+        position=XY[robot] if position is None else position,
+        centroid=centroid,
+        mass=polygon_area(np.array(cell, dtype=float)),
+        cost=1.5,
+        cell=cell,
+        neighbours=[n for n in (robot - 1, robot + 1) if 0 <= n < 4]
+        if neighbours is None
+        else neighbours,
+        certified=True,
+        converged=converged,
+        stale=False,
+        drops={"bad_type": 2},
+        rate_hz=20.0,
+    )
 
 
 def parsed(message, pb_class):
@@ -83,12 +105,31 @@ def logs(scene: SwarmScene) -> list:
     return [parsed(log, LogPb) for _, log in scene.take_logs()]
 
 
-def entities(scene_update: SceneUpdate) -> dict:
-    return {e.id: e for e in decoded(scene_update).entities}
+def shown(frame: Frame, client: ClientScene | None = None) -> ClientScene:
+    """``client`` (a new one by default) with ``frame``'s scene and transforms folded in."""
+    client = ClientScene() if client is None else client
+    client.apply_scene(parsed(frame.scene, SceneUpdatePb))
+    client.apply_transforms(parsed(frame.transforms, FrameTransformsPb))
+    return client
+
+
+def sent(frame: Frame) -> tuple[set, set, list]:
+    """The entity ids, transform frames and deletions (type, id) of one frame."""
+    scene = parsed(frame.scene, SceneUpdatePb)
+    transforms = parsed(frame.transforms, FrameTransformsPb)
+    return (
+        {e.id for e in scene.entities},
+        {t.child_frame_id for t in transforms.transforms},
+        [(d.type, d.id) for d in scene.deletions],
+    )
 
 
 def metadata(entity) -> dict:
     return {pair.key: pair.value for pair in entity.metadata}
+
+
+def loops(entity) -> list:
+    return [line for line in entity.lines if line.type == LinePrimitiveLineType.LineLoop.value]
 
 
 def fed(config: ViewConfig = CONFIG) -> SwarmScene:
@@ -100,41 +141,56 @@ def fed(config: ViewConfig = CONFIG) -> SwarmScene:
     return scene
 
 
+def every_entity(robots=range(4), parts=PARTS) -> set:
+    return {f"robot/{r}{part}" for r in robots for part in parts} | {"region"}
+
+
 def test_robot_entities_stand_where_the_truth_puts_them_with_their_metadata():
     frame = fed().frame(1 * S)
-    drawn = entities(frame.scene)
-    assert set(drawn) == {"robot/0", "robot/1", "robot/2", "robot/3", "region"}
+    assert frame.keyframe  # the first frame
+    client = shown(frame)
+    assert set(client.entities) == every_entity()
     for robot, (x, y) in enumerate(XY):
-        entity = drawn[f"robot/{robot}"]
-        assert entity.frame_id == "world"
-        assert metadata(entity) == {"robot": str(robot), "stamp_s": "1.0", "source": "truth",
-                                    "alive": "true"}
-        body = entity.cylinders[0].pose
-        assert (body.position.x, body.position.y) == (x, y)
-        assert body.orientation.z == pytest.approx(math.sin(0.15))
-        assert body.orientation.w == pytest.approx(math.cos(0.15))
-        (sphere,) = entity.spheres
+        body = client.entities[f"robot/{robot}"]
+        assert body.frame_id == f"robot/{robot}" and body.frame_locked
+        assert metadata(body) == {"robot": str(robot), "source": "truth", "alive": "true"}
+        assert client.to_world(body, body.cylinders[0].pose.position)[:2].tolist() == [x, y]
+        heading = client.transforms[f"robot/{robot}"].rotation
+        assert (heading.z, heading.w) == pytest.approx((math.sin(0.15), math.cos(0.15)))
+        assert body.arrows and not body.lines
+        centroid = client.entities[f"robot/{robot}/centroid"]
+        assert centroid.frame_id == "world"
+        (sphere,) = centroid.spheres
         assert (sphere.pose.position.x, sphere.pose.position.y) == pytest.approx(
-            np.mean(CELLS[robot], axis=0))
-        assert entity.arrows and entity.texts[0].text == str(robot)
-    region = drawn["region"].lines[0]
+            np.mean(CELLS[robot], axis=0)
+        )
+        (link,) = centroid.lines  # from the status's position to its centroid
+        assert np.array([[p.x, p.y] for p in link.points]) == pytest.approx(
+            np.array([XY[robot], np.mean(CELLS[robot], axis=0)])
+        )
+        label = client.entities[f"robot/{robot}/sensor"].texts[0]
+        assert label.text == str(robot)
+        above = client.to_world(client.entities[f"robot/{robot}/sensor"], label.pose.position)
+        assert above[:2] == pytest.approx([x, y + 1.8 * 0.05], abs=0.05 * math.radians(5))
+    region = client.entities["region"].lines[0]
     assert region.type == LinePrimitiveLineType.LineLoop.value
     assert [(p.x, p.y) for p in region.points] == [tuple(v) for v in CONFIG.region.vertices]
 
 
 def test_the_cell_is_the_status_polygon_and_the_ellipse_has_its_area():
-    entity = entities(fed().frame(1 * S).scene)["robot/1"]
-    loops = [line for line in entity.lines if line.type == LinePrimitiveLineType.LineLoop.value]
-    cell, ellipse = loops
+    client = shown(fed().frame(1 * S))
+    (cell,) = loops(client.entities["robot/1/cell"])
     assert [(p.x, p.y) for p in cell.points] == [tuple(v) for v in CELLS[1]]
-    (fill,) = entity.triangles
+    (fill,) = client.entities["robot/1/cell"].triangles
     assert len(fill.points) == 6  # a fan of two triangles
-    centre = np.array([ellipse.pose.position.x, ellipse.pose.position.y])
-    assert centre.tolist() == list(XY[1])
-    points = np.array([[p.x, p.y] for p in ellipse.points])
+    sensor = client.entities["robot/1/sensor"]
+    assert sensor.frame_id == "robot/1/sensor" and sensor.frame_locked
+    (ellipse,) = loops(sensor)
+    points = client.to_world(sensor, ellipse.points)[:, :2]  # through the sensor's frame
+    centre = np.array(XY[1])
     level = ellipse_level(SENSOR, 5.0)
-    assert np.allclose(np.sqrt(SENSOR.distance_sq(points + centre, centre)), level)
-    area = math.pi * level ** 2 * SENSOR.a * SENSOR.b / SENSOR.c ** 2
+    assert np.allclose(np.sqrt(SENSOR.distance_sq(points, centre)), level)
+    area = math.pi * level**2 * SENSOR.a * SENSOR.b / SENSOR.c**2
     assert abs(math.log(area / 5.0)) <= 1 / ELLIPSE_BINS  # the cell's area, to a 2 % bin
     assert np.ptp(points[:, 1]) > np.ptp(points[:, 0])  # theta = -pi/2: the long axis is y
 
@@ -142,52 +198,151 @@ def test_the_cell_is_the_status_polygon_and_the_ellipse_has_its_area():
 def test_transforms_and_detections():
     scene = fed()
     frame = scene.frame(1 * S)
-    transforms = FrameTransformsPb()
-    transforms.ParseFromString(frame.transforms.encode())
-    assert [t.child_frame_id for t in transforms.transforms] == [f"robot/{r}" for r in range(4)]
-    assert all(t.parent_frame_id == "world" for t in transforms.transforms)
-    assert transforms.transforms[2].translation.x == XY[2][0]
+    transforms = parsed(frame.transforms, FrameTransformsPb)
+    assert [t.child_frame_id for t in transforms.transforms] == [
+        f"robot/{r}{part}" for r in range(4) for part in ("", "/sensor")
+    ]
+    body, sensor = transforms.transforms[4:6]  # robot 2's
+    assert body.parent_frame_id == "world" and sensor.parent_frame_id == "robot/2"
+    assert (body.translation.x, body.translation.y) == XY[2]
+    assert (sensor.translation.x, sensor.translation.y, sensor.translation.z) == (0, 0, 0)
+    assert yaw_of(body.rotation) == pytest.approx(0.3)
+    assert yaw_of(sensor.rotation) == pytest.approx(SENSOR.theta - 0.3)  # less the heading
     assert frame.detections is None  # no camera frame yet
     for tile, seq in (((0, 0), 7), ((1, 0), 7), ((0, 0), 6)):  # a late older frame is ignored
-        scene.on_poses(PoseFrame(stamp_s=seq / 30, seq=seq, tile=tile, ids=[tile[0]],
-                                 x_m=[1.0 + tile[0]], y_m=[2.0], theta_rad=[0.0]), 1 * S)
-    detections = PosesInFramePb()
-    detections.ParseFromString(scene.frame(1 * S).detections.encode())
+        scene.on_poses(
+            PoseFrame(
+                stamp_s=seq / 30,
+                seq=seq,
+                tile=tile,
+                ids=[tile[0]],
+                x_m=[1.0 + tile[0]],
+                y_m=[2.0],
+                theta_rad=[0.0],
+            ),
+            1 * S,
+        )
+    detections = parsed(scene.frame(1 * S).detections, PosesInFramePb)
     assert detections.frame_id == "world"
     assert sorted(p.position.x for p in detections.poses) == [1.0, 2.0]
     assert scene.frame(1 * S).detections is None  # nothing new
 
 
+def test_a_robot_that_did_not_change_is_not_resent():
+    scene = fed()
+    shown(scene.frame(1 * S))
+    assert sent(scene.frame(int(1.1 * S))) == (set(), set(), [])  # nothing changed
+    moved = list(XY)
+    moved[0] = (0.61, 2.0)  # within a trail step: only robot 0's transform
+    scene.on_truth(truth(1.2, moved), int(1.2 * S))
+    assert sent(scene.frame(int(1.2 * S))) == (set(), {"robot/0"}, [])
+    scene.on_truth(truth(1.3, moved, heading=0.5), int(1.3 * S))  # every robot turns
+    assert sent(scene.frame(int(1.3 * S))) == (
+        set(),
+        {f"robot/{r}{p}" for r in range(4) for p in ("", "/sensor")},
+        [],
+    )
+    # a new status of robot 1 at another position: its centroid's link; a new cell: the
+    # cell, and the ellipse once the area changed by more than its 2 % bin
+    scene.on_status(status(1, seq=1, position=(1.95, 2.0)), int(1.4 * S))
+    assert sent(scene.frame(int(1.4 * S)))[0] == {"robot/1/centroid"}
+    scene.on_status(status(1, seq=2, cell=[[1.25, 0], [2.5, 0], [2.5, 4], [1.3, 4]]), int(1.5 * S))
+    assert sent(scene.frame(int(1.5 * S)))[0] == {"robot/1/cell", "robot/1/centroid"}
+    scene.on_status(status(1, seq=3, cell=[[1.25, 0], [2.5, 0], [2.5, 2], [1.25, 2]]), int(1.6 * S))
+    frame = scene.frame(int(1.6 * S))
+    assert sent(frame)[0] == {"robot/1/cell", "robot/1/centroid", "robot/1/sensor"}
+    assert not frame.keyframe
+    keyframe = scene.frame(int(1.7 * S), keyframe=True)  # asked for: a client joined
+    assert keyframe.keyframe and sent(keyframe)[0] == every_entity()
+
+
+def test_a_keyframe_holds_every_entity_and_shows_what_the_deltas_built():
+    scene = fed()
+    frames = [scene.frame(1 * S)]
+    watching = shown(frames[0])
+    t_ns = 1 * S
+    for step in range(1, 30):  # 3 s at 10 Hz: the robots drift, statuses come and go
+        t_ns += S // 10
+        xy = [(x + 0.02 * step, y + 0.01 * step * robot) for robot, (x, y) in enumerate(XY)]
+        scene.on_truth(truth(1 + step / 10, xy, heading=0.1 * step), t_ns)
+        scene.on_status(status(step % 4, seq=step, position=xy[step % 4]), t_ns)
+        if step == 15:
+            scene.on_liveliness(2, False, t_ns)
+        frame = scene.frame(t_ns)
+        frames.append(frame)
+        assert frame.keyframe == (step % 10 == 0)  # one every KEYFRAME_PERIOD_NS
+        shown(frame, watching)
+        if frame.keyframe:
+            scene_pb = parsed(frame.scene, SceneUpdatePb)
+            assert [(d.type, d.id) for d in scene_pb.deletions] == [(ALL, "")]
+            dead = {"robot/2/cell", "robot/2/centroid"} if step > 15 else set()
+            assert {e.id for e in scene_pb.entities} == every_entity(
+                parts=(*PARTS, "/trail")
+            ) - dead
+            assert sent(frame)[1] == {f"robot/{r}{p}" for r in range(4) for p in ("", "/sensor")}
+    assert KEYFRAME_PERIOD_NS == S
+
+    def same(client: ClientScene) -> bool:
+        return client.snapshot() == watching.snapshot() and {
+            k: v.SerializeToString() for k, v in client.transforms.items()
+        } == {k: v.SerializeToString() for k, v in watching.transforms.items()}
+
+    # a client that starts at any keyframe (a late joiner, a seek in the replay) and
+    # folds the deltas after it sees what the one watching from the start sees ...
+    for start in (10, 20):
+        late = ClientScene()
+        for frame in frames[start:]:
+            shown(frame, late)
+        assert same(late)
+    # ... and so does one that joins now, with the keyframe it asks for
+    assert same(shown(scene.frame(t_ns, keyframe=True)))
+
+
 def test_without_truth_the_camera_places_the_robots():
     scene = SwarmScene(CONFIG)
-    scene.on_poses(PoseFrame(stamp_s=0.5, seq=15, tile=(0, 0), ids=[2], x_m=[1.0], y_m=[1.5],
-                             theta_rad=[0.0]), 1 * S)
-    entity = entities(scene.frame(1 * S).scene)["robot/2"]
-    assert metadata(entity)["source"] == "camera"
+    scene.on_poses(
+        PoseFrame(stamp_s=0.5, seq=15, tile=(0, 0), ids=[2], x_m=[1.0], y_m=[1.5], theta_rad=[0.0]),
+        1 * S,
+    )
+    client = shown(scene.frame(1 * S))
+    assert client.robots()[2][0]["source"] == "camera"
+    assert scene.frame(1 * S).swarm["t_s"] == 0.5
     scene.on_truth(truth(2.0), 2 * S)
-    assert metadata(entities(scene.frame(2 * S).scene)["robot/2"])["source"] == "truth"
-    # the truth falls silent: the camera again
+    assert shown(scene.frame(2 * S), client).robots()[2][0]["source"] == "truth"
+    # the truth falls silent: the camera again (the body is resent with its new source)
     later = 2 * S + TRUTH_HOLD_NS + 1
-    assert metadata(entities(scene.frame(later).scene)["robot/2"])["source"] == "camera"
+    assert shown(scene.frame(later), client).robots()[2][0]["source"] == "camera"
+    body = client.robots()[2][1]
+    assert client.to_world(body, body.cylinders[0].pose.position)[:2].tolist() == [1.0, 1.5]
 
 
 def test_a_lost_robot_is_marked_where_it_stopped_and_its_detection_logged():
     scene = fed()
+    client = shown(scene.frame(1 * S))
     scene.take_logs()
-    scene.on_event(Event(stamp_s=6.0, name="kill", robot=3, detail='{"trigger": "at_s=6"}'),
-                   6 * S)
+    scene.on_event(Event(stamp_s=6.0, name="kill", robot=3, detail='{"trigger": "at_s=6"}'), 6 * S)
     scene.on_liveliness(3, False, 6 * S)
     (kill, lost) = logs(scene)
-    assert kill.level == LogLevel.Warning.value and kill.message == "kill robot 3 at t = 6.00 s: " \
-        "trigger at_s=6"
+    assert (
+        kill.level == LogLevel.Warning.value
+        and kill.message == "kill robot 3 at t = 6.00 s: trigger at_s=6"
+    )
     assert lost.level == LogLevel.Warning.value and lost.message.startswith("robot 3 lost")
-    entity = entities(scene.frame(6 * S).scene)["robot/3"]
-    assert metadata(entity)["alive"] == "false"
-    assert not entity.spheres and not entity.arrows and not entity.triangles
-    cross = [line for line in entity.lines if line.type == LinePrimitiveLineType.LineList.value]
-    assert len(cross) == 1 and len(cross[0].points) == 4
-    assert entity.texts[0].text == "3 (lost)"
-    assert (entity.cylinders[0].pose.position.x, entity.cylinders[0].pose.position.y) == XY[3]
+    frame = scene.frame(int(1.5 * S))
+    names, _, deletions = sent(frame)
+    assert {"robot/3", "robot/3/sensor"} <= names
+    assert sorted(deletions) == [(0, "robot/3/cell"), (0, "robot/3/centroid")]
+    shown(frame, client)
+    for later in (int(1.6 * S), int(2.0 * S)):  # a delta, then a keyframe: it stays
+        shown(scene.frame(later), client)
+        body = client.entities["robot/3"]
+        assert metadata(body)["alive"] == "false"
+        assert not body.arrows and "robot/3/cell" not in client.entities
+        cross = [line for line in body.lines if line.type == LinePrimitiveLineType.LineList.value]
+        assert len(cross) == 1 and len(cross[0].points) == 4
+        assert client.entities["robot/3/sensor"].texts[0].text == "3 (lost)"
+        assert not loops(client.entities["robot/3/sensor"])  # no ellipse
+        assert client.to_world(body, body.cylinders[0].pose.position)[:2].tolist() == list(XY[3])
     # robot 2 still lists 3: not detected yet; then every survivor has dropped it
     scene.on_status(status(2, seq=1), int(6.05 * S))
     scene.on_status(status(0, seq=1), int(6.06 * S))
@@ -195,8 +350,10 @@ def test_a_lost_robot_is_marked_where_it_stopped_and_its_detection_logged():
     assert scene.take_logs() == []
     scene.on_status(status(2, seq=2, neighbours=[1]), int(6.09 * S))
     (detected,) = [log.message for log in logs(scene)]
-    assert detected == "robot 3's failure detected: every survivor (3) dropped it within " \
+    assert (
+        detected == "robot 3's failure detected: every survivor (3) dropped it within "
         "0.090 s (wall)"
+    )
 
 
 def test_convergence_is_logged_once_and_the_stop_is_no_failure():
@@ -212,63 +369,121 @@ def test_convergence_is_logged_once_and_the_stop_is_no_failure():
     scene.on_liveliness(1, False, 9 * S)
     stop, gone = logs(scene)
     assert stop.level == LogLevel.Info.value and gone.message.startswith("robot 1 stopped")
-    assert metadata(entities(scene.frame(9 * S).scene)["robot/1"])["alive"] == "true"
+    assert shown(scene.frame(9 * S)).robots()[1][0]["alive"] == "true"
 
 
 def test_swarm_and_robot_metrics():
     scene = fed()
     metrics = scene.on_status(status(1, seq=3), 2 * S)
-    assert metrics == {"robot": 1, "t_s": 1.0, "offset_m": pytest.approx(0.025), "rate_hz": 20.0,
-                       "drops": 2, "neighbours": 2, "cost": 1.5, "mass": 5.0,
-                       "certified": True, "converged": False, "stale": False}
+    assert metrics == {
+        "robot": 1,
+        "t_s": 1.0,
+        "offset_m": pytest.approx(0.025),
+        "rate_hz": 20.0,
+        "drops": 2,
+        "neighbours": 2,
+        "cost": 1.5,
+        "mass": 5.0,
+        "certified": True,
+        "converged": False,
+        "stale": False,
+    }
     swarm = scene.frame(2 * S).swarm
-    assert swarm == {"t_s": 1.0, "cost": 6.0, "alive": 4, "robots": 4,
-                     "max_offset_m": pytest.approx(0.025), "min_rate_hz": 20.0, "drops": 8,
-                     "mean_neighbours": 1.5, "converged": False}
+    assert swarm == {
+        "t_s": 1.0,
+        "cost": 6.0,
+        "alive": 4,
+        "robots": 4,
+        "max_offset_m": pytest.approx(0.025),
+        "min_rate_hz": 20.0,
+        "drops": 8,
+        "mean_neighbours": 1.5,
+        "converged": False,
+    }
     json.dumps(swarm)  # JSON as it is logged
 
 
 def test_without_a_config_the_region_is_the_hull_of_the_cells_and_no_ellipse_is_drawn():
     scene = fed(ViewConfig())
-    drawn = entities(scene.frame(1 * S).scene)
-    corners = {(p.x, p.y) for p in drawn["region"].lines[0].points}
+    client = shown(scene.frame(1 * S))
+    corners = {(p.x, p.y) for p in client.entities["region"].lines[0].points}
     assert corners == {tuple(v) for v in REGION}
-    loops = [line for line in drawn["robot/0"].lines
-             if line.type == LinePrimitiveLineType.LineLoop.value]
-    assert len(loops) == 1  # the cell; no sensor known, so no ellipse
+    assert not loops(client.entities["robot/0/sensor"])  # no sensor known, so no ellipse
+    assert len(loops(client.entities["robot/0/cell"])) == 1
+    assert yaw_of(client.transforms["robot/0/sensor"].rotation) == pytest.approx(-0.3)
+    # (the world's axes: the robot's frame turned back by its heading)
+    label = client.entities["robot/0/sensor"].texts[0]
+    assert client.to_world(client.entities["robot/0/sensor"], label.pose.position)[
+        :2
+    ] == pytest.approx([XY[0][0], XY[0][1] + 1.8 * 0.05])
+    # the hull, redone a second later, is the same: the region is not resent
+    assert scene.frame(int(1.5 * S), keyframe=True).keyframe  # (keyframes now at 1.5, 2.5)
+    assert "region" not in sent(scene.frame(2 * S))[0]
 
 
 def test_a_sensor_state_gives_the_ellipse_and_the_truth_its_orientation():
     scene = fed(ViewConfig())
-    scene.on_sensor(SensorState(robot=0, seq=1, stamp_s=1.0, a=2.0, b=1.0, c=1.0,
-                                theta_rad=0.0, mount="turret"))
+    scene.on_sensor(
+        SensorState(robot=0, seq=1, stamp_s=1.0, a=2.0, b=1.0, c=1.0, theta_rad=0.0, mount="turret")
+    )
+    client = shown(scene.frame(1 * S))
+    sensor = client.entities["robot/0/sensor"]
+    points = client.to_world(sensor, loops(sensor)[0].points)
+    assert np.ptp(points[:, 0]) == pytest.approx(2 * np.ptp(points[:, 1]))  # along x
     frame = truth()
-    turned = TruthFrame(stamp_s=1.0, seq=1, radius_m=0.05, ids=frame.ids, x_m=frame.x_m,
-                        y_m=frame.y_m, theta_rad=frame.theta_rad,
-                        sensor_theta_rad=[math.pi / 2] * 4)
-    scene.on_truth(turned, 1 * S)
-    loops = [line for line in entities(scene.frame(1 * S).scene)["robot/0"].lines
-             if line.type == LinePrimitiveLineType.LineLoop.value]
-    points = np.array([[p.x, p.y] for p in loops[1].points])
+    turned = TruthFrame(
+        stamp_s=1.0,
+        seq=1,
+        radius_m=0.05,
+        ids=frame.ids,
+        x_m=frame.x_m,
+        y_m=frame.y_m,
+        theta_rad=frame.theta_rad,
+        sensor_theta_rad=[math.pi / 2] * 4,
+    )
+    scene.on_truth(turned, int(1.1 * S))
+    delta = scene.frame(int(1.1 * S))
+    # the turret turned: its frame's transform, and the label (kept above the robot)
+    assert sent(delta)[:2] == ({"robot/0/sensor"}, {"robot/0/sensor"})
+    shown(delta, client)
+    sensor = client.entities["robot/0/sensor"]
+    points = client.to_world(sensor, loops(sensor)[0].points)
     assert np.ptp(points[:, 1]) == pytest.approx(2 * np.ptp(points[:, 0]))  # turned upright
+    label = client.to_world(sensor, sensor.texts[0].pose.position)
+    assert label[:2] == pytest.approx([XY[0][0], XY[0][1] + 1.8 * 0.05])
 
 
 def test_general_cells_are_a_label_image_covering_the_region():
-    sensors = (Sensor(2.0, 1.0, 1.0, 0.0), Sensor(1.0, 1.0), Sensor(2.0, 1.0, 1.0, 1.0),
-               Sensor(1.5, 0.5, 1.0, -0.5))
+    sensors = (
+        Sensor(2.0, 1.0, 1.0, 0.0),
+        Sensor(1.0, 1.0),
+        Sensor(2.0, 1.0, 1.0, 1.0),
+        Sensor(1.5, 0.5, 1.0, -0.5),
+    )
     config = ViewConfig(CONFIG.region, CONFIG.density, sensors, "general")
     scene = SwarmScene(config)
     scene.on_truth(truth(), 1 * S)
     for robot in range(4):
         scene.on_status(status(robot, cell=[]), 1 * S)  # general cells: no polygon
-    drawn = entities(scene.frame(1 * S).scene)
+    client = shown(scene.frame(1 * S))
     area = 0.0
     for robot in range(4):
-        (fill,) = drawn[f"robot/{robot}"].triangles
+        (fill,) = client.entities[f"robot/{robot}/cell"].triangles
         points = np.array([[p.x, p.y] for p in fill.points]).reshape(-1, 3, 2)
         d1, d2 = points[:, 1] - points[:, 0], points[:, 2] - points[:, 0]
         area += float(np.sum(np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]))) / 2
     assert area == pytest.approx(20.0, rel=1e-9)  # the pixels of a 5 x 4 box tile it
+    # redone a second later on the same poses: the same pixels, nothing resent
+    assert scene.frame(int(1.5 * S), keyframe=True).keyframe  # (keyframes now at 1.5, 2.5)
+    assert sent(scene.frame(2 * S))[0] == set()
+    moved = list(XY)
+    moved[0] = (0.9, 2.0)
+    scene.on_truth(truth(2.0, moved), int(2.9 * S))
+    assert scene.frame(int(2.9 * S)).keyframe
+    scene.on_truth(truth(2.0, moved), int(3 * S))
+    changed = sent(scene.frame(int(3 * S)))[0]
+    assert {"robot/0/cell", "robot/1/cell"} <= changed  # robot 0 and its neighbour
+    assert not changed & {"robot/3/cell", "robot/0", "robot/1"}
 
 
 def test_label_image_fills_the_pixels_and_outlines_their_boundary():
@@ -279,7 +494,8 @@ def test_label_image_fills_the_pixels_and_outlines_their_boundary():
     assert len(corners) == 3  # one rectangle per row run
     ends = np.array([[p.x, p.y] for p in outline.points]).reshape(-1, 2, 2)
     assert np.sum(np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)) == pytest.approx(
-        0.5 * 14)  # the perimeter, in pixel sides
+        0.5 * 14
+    )  # the perimeter, in pixel sides
     assert ends.min(axis=(0, 1)).tolist() == [10.0, 20.0]
 
 
@@ -295,11 +511,18 @@ def test_the_view_config_of_every_shipped_scenario_reads_back():
 
 
 def test_the_shipped_layout_is_the_generated_one_and_uses_the_outlets_topics():
-    assert layout.SHIPPED.read_text(encoding="utf-8") == layout.layout_text(), \
+    assert layout.SHIPPED.read_text(encoding="utf-8") == layout.layout_text(), (
         "deploy/foxglove/anicov-layout.json is out of date: python -m viewer.layout"
+    )
     text = layout.layout_text()
-    for topic in (outlet.SCENE_TOPIC, outlet.TF_TOPIC, outlet.DETECTIONS_TOPIC,
-                  outlet.SWARM_TOPIC, outlet.EVENTS_TOPIC, outlet.robot_topic(0)):
+    for topic in (
+        outlet.SCENE_TOPIC,
+        outlet.TF_TOPIC,
+        outlet.DETECTIONS_TOPIC,
+        outlet.SWARM_TOPIC,
+        outlet.EVENTS_TOPIC,
+        outlet.robot_topic(0),
+    ):
         assert f'"{topic}' in text, topic
     panels = layout.layout()["configById"]
     assert {p.split("!")[0] for p in panels} == {"3D", "Plot", "RosOut"}
@@ -308,10 +531,16 @@ def test_the_shipped_layout_is_the_generated_one_and_uses_the_outlets_topics():
 def test_the_docs_list_the_options_of_anicov_view():
     parser = argparse.ArgumentParser()
     add_arguments(parser)
-    options = {next(o for o in action.option_strings if o.startswith("--"))
-               for action in parser._actions if not isinstance(action, argparse._HelpAction)}
+    options = {
+        next(o for o in action.option_strings if o.startswith("--"))
+        for action in parser._actions
+        if not isinstance(action, argparse._HelpAction)
+    }
     text = (Path(__file__).resolve().parents[2] / "docs" / "viewer.md").read_text()
     table = text.split("<!-- options: view -->", 1)[1].split("\n\n", 1)[0]
-    documented = {name.split()[0] for row in table.splitlines()[2:]
-                  for name in re.findall(r"`(--[^`]+)`", row.split("|")[1])}
+    documented = {
+        name.split()[0]
+        for row in table.splitlines()[2:]
+        for name in re.findall(r"`(--[^`]+)`", row.split("|")[1])
+    }
     assert documented == options

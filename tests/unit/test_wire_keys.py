@@ -193,8 +193,13 @@ def test_claim_keys_carry_the_session_id_and_parse_back():
     assert key == "anicov/s/claim/3/f1c8c879bf0f6e1174b6f5ba368c0a0a"
     assert claim_wildcard("s", 3) == "anicov/s/claim/3/*"
     assert session_of_claim(key, "s", 3) == "f1c8c879bf0f6e1174b6f5ba368c0a0a"
-    for bad in ("anicov/s/claim/4/ab", "anicov/s/claim/3/AB", "anicov/s/claim/3",
-                "anicov/s/alive/3/ab", "anicov/t/claim/3/ab"):
+    for bad in (
+        "anicov/s/claim/4/ab",
+        "anicov/s/claim/3/AB",
+        "anicov/s/claim/3",
+        "anicov/s/alive/3/ab",
+        "anicov/t/claim/3/ab",
+    ):
         with pytest.raises(WireError):
             session_of_claim(bad, "s", 3)
     for session in ("", "*", "G1", "a" * 33, 17):

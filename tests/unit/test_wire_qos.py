@@ -22,18 +22,30 @@ import zenoh
 
 from anicov.wire.messages import MESSAGE_TYPES
 from anicov.wire.qos import QOS
-from anicov.wire.session import BATCH_SIZE_BYTES, LEASE_S, TCP_SNDBUF_BYTES, make_config
+from anicov.wire.session import (
+    BATCH_SIZE_BYTES,
+    LEASE_S,
+    ROUTER_WIRED_PRIORITIES,
+    ROUTER_WIRED_QUEUE_BATCHES,
+    TCP_SNDBUF_BYTES,
+    make_config,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
-ROW = re.compile(r"^\| `(?P<kind>[a-z_]+)` \| (?P<cc>[A-Z]+) \| (?P<prio>[A-Z_]+) \| "
-                 r"(?P<express>yes|no) \| (?P<rel>reliable|best effort) \|")
+ROW = re.compile(
+    r"^\| `(?P<kind>[a-z_]+)` \| (?P<cc>[A-Z]+) \| (?P<prio>[A-Z_]+) \| "
+    r"(?P<express>yes|no) \| (?P<rel>reliable|best effort) \|"
+)
 
 
 def documented() -> dict[str, tuple[str, str, bool, str]]:
     text = (ROOT / "docs" / "wire.md").read_text(encoding="utf-8")
     section = text.split("## Quality of service", 1)[1].split("\n## ", 1)[0]
-    return {m["kind"]: (m["cc"], m["prio"], m["express"] == "yes", m["rel"])
-            for line in section.splitlines() if (m := ROW.match(line))}
+    return {
+        m["kind"]: (m["cc"], m["prio"], m["express"] == "yes", m["rel"])
+        for line in section.splitlines()
+        if (m := ROW.match(line))
+    }
 
 
 def test_every_message_kind_has_its_qos():
@@ -46,14 +58,26 @@ def _name(value, enum, names: tuple[str, ...]) -> str:
 
 
 def test_the_docs_table_is_the_code_table():
-    priorities = ("REAL_TIME", "INTERACTIVE_HIGH", "INTERACTIVE_LOW", "DATA_HIGH", "DATA",
-                  "DATA_LOW", "BACKGROUND")
+    priorities = (
+        "REAL_TIME",
+        "INTERACTIVE_HIGH",
+        "INTERACTIVE_LOW",
+        "DATA_HIGH",
+        "DATA",
+        "DATA_LOW",
+        "BACKGROUND",
+    )
     expected = {
-        kind: (_name(q.congestion_control, zenoh.CongestionControl, ("DROP", "BLOCK")),
-               _name(q.priority, zenoh.Priority, priorities), q.express,
-               _name(q.reliability, zenoh.Reliability, ("RELIABLE", "BEST_EFFORT"))
-               .lower().replace("_", " "))
-        for kind, q in QOS.items()}
+        kind: (
+            _name(q.congestion_control, zenoh.CongestionControl, ("DROP", "BLOCK")),
+            _name(q.priority, zenoh.Priority, priorities),
+            q.express,
+            _name(q.reliability, zenoh.Reliability, ("RELIABLE", "BEST_EFFORT"))
+            .lower()
+            .replace("_", " "),
+        )
+        for kind, q in QOS.items()
+    }
     assert documented() == expected
 
 
@@ -71,18 +95,24 @@ def _publishing_calls(path: Path) -> list[tuple[int, ast.Call]]:
 def _uses_qos(call: ast.Call) -> bool:
     for keyword in call.keywords:
         value = keyword.value
-        if keyword.arg is None and isinstance(value, ast.Call) \
-                and isinstance(value.func, ast.Attribute) \
-                and isinstance(value.func.value, ast.Subscript) \
-                and isinstance(value.func.value.value, ast.Name) \
-                and value.func.value.value.id == "QOS":
+        if (
+            keyword.arg is None
+            and isinstance(value, ast.Call)
+            and isinstance(value.func, ast.Attribute)
+            and isinstance(value.func.value, ast.Subscript)
+            and isinstance(value.func.value.value, ast.Name)
+            and value.func.value.value.id == "QOS"
+        ):
             return True
     return False
 
 
 def test_every_publisher_of_the_processes_is_declared_with_its_qos():
-    files = [p for package in ("agents", "tracker", "sim_world", "deploy", "viewer")
-             for p in sorted((ROOT / package).rglob("*.py"))]
+    files = [
+        p
+        for package in ("agents", "tracker", "sim_world", "deploy", "viewer")
+        for p in sorted((ROOT / package).rglob("*.py"))
+    ]
     found, missing = 0, []
     for path in files:
         for lineno, call in _publishing_calls(path):
@@ -100,7 +130,13 @@ def test_the_session_config_carries_batch_size_socket_buffer_and_lease(tmp_path)
         assert json.loads(config.get_json("transport/link/tx/batch_size")) == BATCH_SIZE_BYTES
         assert json.loads(config.get_json("transport/link/tx/lease")) == int(LEASE_S * 1000)
         assert json.loads(config.get_json("transport/link/tcp/so_sndbuf")) == TCP_SNDBUF_BYTES
+    queues = json.loads(router.get_json("transport/link/tx/queue/size"))
+    assert {p: queues[p] for p in ROUTER_WIRED_PRIORITIES} == dict.fromkeys(
+        ROUTER_WIRED_PRIORITIES, ROUTER_WIRED_QUEUE_BATCHES
+    )
+    assert queues["data"] == queues["data_high"] == 2  # poses and sensors reach the robots
+    assert json.loads(client.get_json("transport/link/tx/queue/size"))["interactive_high"] == 2
     own = tmp_path / "own.json5"
-    own.write_text('{transport: {link: {tcp: {so_sndbuf: 262144}}}}')
+    own.write_text("{transport: {link: {tcp: {so_sndbuf: 262144}}}}")
     config = make_config("router", listen=["tcp/127.0.0.1:7447"], config_file=own)
     assert json.loads(config.get_json("transport/link/tcp/so_sndbuf")) == 262144

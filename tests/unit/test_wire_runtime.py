@@ -62,9 +62,14 @@ def test_a_bug_in_a_guarded_handler_is_logged_with_its_traceback_rate_limited(ca
     assert drops.snapshot() == {HANDLER_ERROR: 6}
     logged = [r for r in caplog.records if r.getMessage().startswith(HANDLER_ERROR_LOG)]
     # At 0.0, then 1.0 (two untold since), then 2.5 (one untold: 1.2).
-    assert [r.getMessage().endswith(tail) for r, tail in zip(logged, (
-        "buggy", "(2 more since the last traceback)", "(1 more since the last traceback)"),
-        strict=True)] == [True, True, True]
+    assert [
+        r.getMessage().endswith(tail)
+        for r, tail in zip(
+            logged,
+            ("buggy", "(2 more since the last traceback)", "(1 more since the last traceback)"),
+            strict=True,
+        )
+    ] == [True, True, True]
     assert all(r.exc_info and r.exc_info[0] is KeyError for r in logged)
 
 
@@ -200,6 +205,7 @@ with stop_on_signals() as stop:
 def test_a_signal_while_the_main_thread_holds_the_events_lock_still_stops():
     """A handler calling ``stop.set()`` itself deadlocked here: agents that ignored SIGINT
     and SIGTERM at the end of a run and had to be SIGKILLed."""
-    result = subprocess.run([sys.executable, "-c", STOP_WHILE_WAITING], capture_output=True,
-                            text=True, timeout=60)
+    result = subprocess.run(
+        [sys.executable, "-c", STOP_WHILE_WAITING], capture_output=True, text=True, timeout=60
+    )
     assert (result.returncode, result.stdout.strip()) == (0, "stopped"), result.stderr

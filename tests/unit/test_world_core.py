@@ -36,7 +36,8 @@ def test_truth_every_few_steps_and_status_every_period_in_simulated_time():
     assert [seq for seq, _ in truths] == list(range(1, 13))  # every 4 steps
     assert truths[0][1] == pytest.approx(0.04)
     assert [(seq, round(t, 9)) for seq, t, _ in statuses] == [
-        (k, round(0.1 * (k + 1), 9)) for k in range(5)]
+        (k, round(0.1 * (k + 1), 9)) for k in range(5)
+    ]
     assert statuses[-1][2] == {"steps": 50, "commands": 0, "truth_frames": 13}
 
 

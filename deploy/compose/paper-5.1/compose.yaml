@@ -10,63 +10,63 @@ services:
   router:
     image: "${ANICOV_IMAGE:-anicov:latest}"
     init: true
-    command: ["router", "--listen", "tcp/0.0.0.0:7447", "--config", "/security/router.json5"]
+    command: ["router", "--listen", "tls/0.0.0.0:7447", "--config", "/security/router.json5"]
     networks: ["swarm"]
-    volumes: ["./security/router.json5:/security/router.json5:ro", "./security/users.txt:/security/users.txt:ro"]
+    volumes: ["./security/router.json5:/security/router.json5:ro", "./security/users.txt:/security/users.txt:ro", "./security/ca.pem:/security/ca.pem:ro", "./security/router.pem:/security/router.pem:ro", "./security/router.key:/security/router.key:ro"]
   recorder:
     image: "${ANICOV_IMAGE:-anicov:latest}"
     init: true
-    command: ["recorder", "--out", "/results/run.mcap", "--scenario", "/config/scenario.toml", "--mode", "client", "--connect", "tcp/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/recorder.json5"]
-    volumes: ["./config:/config:ro", "./security/recorder.json5:/run/anicov/recorder.json5:ro", "results:/results"]
+    command: ["recorder", "--out", "/results/run.mcap", "--scenario", "/config/scenario.toml", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/recorder.json5"]
+    volumes: ["./config:/config:ro", "./security/recorder.json5:/run/anicov/recorder.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/recorder.pem:/run/anicov/recorder.pem:ro", "./security/recorder.key:/run/anicov/recorder.key:ro", "results:/results"]
     networks: ["swarm"]
     depends_on: ["router"]
   agent-0:
     image: "${ANICOV_IMAGE:-anicov:latest}"
     init: true
-    command: ["agent", "--id", "0", "--agent-config", "/config/agent-0.json", "--mode", "client", "--connect", "tcp/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/agent-0.json5"]
-    volumes: ["./config:/config:ro", "./security/agent-0.json5:/run/anicov/agent-0.json5:ro"]
+    command: ["agent", "--id", "0", "--agent-config", "/config/agent-0.json", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/agent-0.json5"]
+    volumes: ["./config:/config:ro", "./security/agent-0.json5:/run/anicov/agent-0.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/agent-0.pem:/run/anicov/agent-0.pem:ro", "./security/agent-0.key:/run/anicov/agent-0.key:ro"]
     networks: ["swarm"]
     depends_on: ["recorder"]
   agent-1:
     image: "${ANICOV_IMAGE:-anicov:latest}"
     init: true
-    command: ["agent", "--id", "1", "--agent-config", "/config/agent-1.json", "--mode", "client", "--connect", "tcp/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/agent-1.json5"]
-    volumes: ["./config:/config:ro", "./security/agent-1.json5:/run/anicov/agent-1.json5:ro"]
+    command: ["agent", "--id", "1", "--agent-config", "/config/agent-1.json", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/agent-1.json5"]
+    volumes: ["./config:/config:ro", "./security/agent-1.json5:/run/anicov/agent-1.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/agent-1.pem:/run/anicov/agent-1.pem:ro", "./security/agent-1.key:/run/anicov/agent-1.key:ro"]
     networks: ["swarm"]
     depends_on: ["recorder"]
   agent-2:
     image: "${ANICOV_IMAGE:-anicov:latest}"
     init: true
-    command: ["agent", "--id", "2", "--agent-config", "/config/agent-2.json", "--mode", "client", "--connect", "tcp/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/agent-2.json5"]
-    volumes: ["./config:/config:ro", "./security/agent-2.json5:/run/anicov/agent-2.json5:ro"]
+    command: ["agent", "--id", "2", "--agent-config", "/config/agent-2.json", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/agent-2.json5"]
+    volumes: ["./config:/config:ro", "./security/agent-2.json5:/run/anicov/agent-2.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/agent-2.pem:/run/anicov/agent-2.pem:ro", "./security/agent-2.key:/run/anicov/agent-2.key:ro"]
     networks: ["swarm"]
     depends_on: ["recorder"]
   agent-3:
     image: "${ANICOV_IMAGE:-anicov:latest}"
     init: true
-    command: ["agent", "--id", "3", "--agent-config", "/config/agent-3.json", "--mode", "client", "--connect", "tcp/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/agent-3.json5"]
-    volumes: ["./config:/config:ro", "./security/agent-3.json5:/run/anicov/agent-3.json5:ro"]
+    command: ["agent", "--id", "3", "--agent-config", "/config/agent-3.json", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/agent-3.json5"]
+    volumes: ["./config:/config:ro", "./security/agent-3.json5:/run/anicov/agent-3.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/agent-3.pem:/run/anicov/agent-3.pem:ro", "./security/agent-3.key:/run/anicov/agent-3.key:ro"]
     networks: ["swarm"]
     depends_on: ["recorder"]
   tracker:
     image: "${ANICOV_IMAGE:-anicov:latest}"
     init: true
-    command: ["tracker", "--tracker-config", "/config/tracker.json", "--mode", "client", "--connect", "tcp/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/tracker.json5"]
-    volumes: ["./config:/config:ro", "./security/tracker.json5:/run/anicov/tracker.json5:ro"]
+    command: ["tracker", "--tracker-config", "/config/tracker.json", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/tracker.json5"]
+    volumes: ["./config:/config:ro", "./security/tracker.json5:/run/anicov/tracker.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/tracker.pem:/run/anicov/tracker.pem:ro", "./security/tracker.key:/run/anicov/tracker.key:ro"]
     networks: ["swarm"]
     depends_on: ["agent-0", "agent-1", "agent-2", "agent-3"]
   world:
     image: "${ANICOV_IMAGE:-anicov:latest}"
     init: true
-    command: ["world", "--world-config", "/config/world.json", "--mode", "client", "--connect", "tcp/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/world.json5"]
-    volumes: ["./config:/config:ro", "./security/world.json5:/run/anicov/world.json5:ro"]
+    command: ["world", "--world-config", "/config/world.json", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/world.json5"]
+    volumes: ["./config:/config:ro", "./security/world.json5:/run/anicov/world.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/world.pem:/run/anicov/world.pem:ro", "./security/world.key:/run/anicov/world.key:ro"]
     networks: ["swarm"]
     depends_on: ["tracker"]
   view:
     image: "${ANICOV_IMAGE:-anicov:latest}"
     init: true
-    command: ["view", "--host", "0.0.0.0", "--port", "8765", "--view-config", "/config/view.json", "--join-timeout", "0", "--mode", "client", "--connect", "tcp/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/view.json5"]
-    volumes: ["./config:/config:ro", "./security/view.json5:/run/anicov/view.json5:ro"]
+    command: ["view", "--host", "0.0.0.0", "--port", "8765", "--view-config", "/config/view.json", "--join-timeout", "0", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/view.json5"]
+    volumes: ["./config:/config:ro", "./security/view.json5:/run/anicov/view.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/view.pem:/run/anicov/view.pem:ro", "./security/view.key:/run/anicov/view.key:ro"]
     networks: ["swarm"]
     depends_on: ["router"]
     profiles: ["view"]
