@@ -89,7 +89,13 @@ def markdown(result: dict, meta: dict, ok: dict, recovery_limit_s: float) -> str
         f"`{meta['command']}`",
         "",
         f"Date (UTC): {meta['date']}; commit {meta['git']['commit']}; uncommitted: "
-        f"{', '.join(meta['git']['uncommitted']) or 'none'}  ",
+        f"{', '.join(meta['git']['uncommitted']) or 'none'}"
+        + (
+            f"; the recording analysed again {meta['reanalysed']} (`--reanalyse`)"
+            if meta.get("reanalysed")
+            else ""
+        )
+        + "  ",
         f"Machine: {meta['machine']['cpu']}, {meta['machine']['usable_cpus']} usable cores, "
         f"{meta['machine']['platform']}, Python {meta['machine']['python']}, eclipse-zenoh "
         f"{meta['machine']['versions']['eclipse-zenoh']}  ",
@@ -117,10 +123,12 @@ def markdown(result: dict, meta: dict, ok: dict, recovery_limit_s: float) -> str
         f"| the recorder lost nothing | truth frames {totals['truth_lost']}, world statuses "
         f"{totals['world_status_lost']}, agent statuses {totals['status_lost']}, events "
         f"{totals['events_lost']} missing, {totals['duplicates']} duplicates; command gaps "
-        f"{witness.get('recorder_gaps')} in the recording, {witness.get('world_commands_lost')}"
-        f" seen by the world itself ({totals['cmd_lost']} of {totals['cmd_published']} "
-        f"commands never left their starved agent); {totals['disconnected']} published by "
-        f"an agent without a session (hung, or its link closed) | "
+        f"{witness.get('recorder_gaps')} in the recording against "
+        f"{witness.get('world_commands_lost')} the world counted itself ("
+        f"{totals['cmd_lost'] + totals['disconnected']} of {totals['cmd_published']} "
+        f"commands missing, {totals['disconnected']} of them published by an agent without a "
+        f"session: hung, or its link closed; what the world missed too never left its agent, "
+        f"starved of CPU at nice 19) | "
         f"{'yes' if ok['recorder_lost_nothing'] else 'NO'} |",
         f"| (pose frames) | {totals['tracker_lost']} of {totals['poses_published']} "
         f"({totals['tracker_lost'] / max(1, totals['poses_published']):.1%}) dropped by the "
@@ -245,6 +253,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--probe-minutes", type=float, default=2.0)
     parser.add_argument("--results", default="chaos")
     parser.add_argument(
+        "--reanalyse",
+        type=Path,
+        metavar="RUN_DIR",
+        help="analyse the kept run folder of the results file again (its /proc samples are "
+        "kept), e.g. after a fix of the analysis",
+    )
+    parser.add_argument(
         "--keep",
         type=Path,
         metavar="DIR",
@@ -252,6 +267,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     recovery_limit_s = args.recovery_limit or (args.period - args.down)
+    if args.reanalyse:
+        stored = json.loads((RESULTS / f"{args.results}.json").read_text())
+        meta, result = stored["meta"], stored["result"]
+        result.update(chaos.analyse_recording(args.reanalyse))
+        meta["reanalysed"] = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+        return write(args, meta, result, meta["recovery_limit_s"])
     machine = machine_info()
     with tempfile.TemporaryDirectory(prefix="bench-chaos-") as tmp:
         work = args.keep or Path(tmp)
@@ -291,7 +312,6 @@ def main(argv: list[str] | None = None) -> int:
         record = chaos.run_sampled(scenario, work / "run", timeout_s)
         load_after = os.getloadavg()
         result = chaos.analyse(record)
-    ok = chaos.checks(result, recovery_limit_s)
     meta = {
         "command": " ".join(
             [
@@ -315,6 +335,12 @@ def main(argv: list[str] | None = None) -> int:
         "recovery_limit_s": recovery_limit_s,
         "pids": sorted(record.sampler.samples),
     }
+    return write(args, meta, result, recovery_limit_s)
+
+
+def write(args: argparse.Namespace, meta: dict, result: dict, recovery_limit_s: float) -> int:
+    """Write ``chaos.{json,md}`` and the figure; 0 if every must-show held, else 1."""
+    ok = chaos.checks(result, recovery_limit_s)
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / f"{args.results}.json").write_text(
         json.dumps(chaos.as_jsonable({"meta": meta, "checks": ok, "result": result}), indent=1)
@@ -324,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     chaos.figure(
         result,
         RESULTS / f"{args.results}-cost.png",
-        f"{args.n} robots, a fault every {args.period:g} s (seed {args.seed}): H(t)",
+        f"{meta['n']} robots, a fault every {meta['period_s']:g} s (seed {meta['seed']}): H(t)",
     )
     print((RESULTS / f"{args.results}.md").read_text())
     return 0 if all(ok.values()) else 1

@@ -420,8 +420,9 @@ def check_stream(
     ``published``: the count it logged (None: it left none, SIGKILLed). Missing seqs are
     those of ``0 .. max(published - 1, last seq)`` never recorded; each counts as
     ``disconnected`` when the recorded messages around it bracket one of ``windows``
-    (:func:`_windows`: the publisher had no session), else as ``lost``. ``gaps_ns`` has
-    the receive time of the message recorded before each missing one.
+    (:func:`_windows`: the publisher had no session), else as ``lost``. ``gaps_ns`` has,
+    for each missing one, the receive time of the next message recorded: when another
+    subscriber counting the gaps in ``seq`` (the world) would have counted it.
     """
     seqs = [s for _, s in recorded]
     top = max(seqs) if seqs else -1
@@ -436,7 +437,7 @@ def check_stream(
         k = bisect.bisect_left(ordered, s)
         t_before = by_seq[ordered[k - 1]] if k > 0 else 0
         t_after = by_seq[ordered[k]] if k < len(ordered) else 1 << 62
-        gaps_ns.append(t_before)
+        gaps_ns.append(t_after)
         if any(t_before <= end and start <= t_after for start, end in windows):
             disconnected += 1
         else:
@@ -544,7 +545,8 @@ def count_checks(run_dir: Path, seen: Recorded) -> dict:
     totals["tracker_lost"] = sum(r["lost"] or 0 for r in result["tracker"])
     totals["poses_published"] = sum(r["published"] or 0 for r in result["tracker"])
     # the world is a second subscriber of every command: the gaps it counted itself
-    # (world_status.counters.commands_lost) against the recording's, up to its last status
+    # (world_status.counters.commands_lost) against the recording's, each counted when the
+    # command after it arrived, up to the world's last status
     if seen.world_counters is not None:
         until_ns, counters = seen.world_counters
         recorder_gaps = sum(
@@ -646,14 +648,16 @@ def spurious_token_losses(seen: Recorded) -> list[dict]:
 def cost_series(recording, step_s: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """True ``H`` of the robots in the swarm every ``step_s`` simulated seconds.
 
-    ``(sim_s, H)``; the swarm is :meth:`Recording.alive_mask`.
+    ``(sim_s, H)``; the swarm is :meth:`Recording.alive_mask`; until the launcher's
+    ``run_stop`` (then the agents are stopped, and their tokens go).
     """
-    from deploy.report import coverage_cost
+    from deploy.report import coverage_cost, end_ns
 
     truth = recording.truth
     alive = recording.alive_mask()
+    frames = max(1, int(np.searchsorted(truth.log_ns, end_ns(recording), side="right")))
     picks = np.unique(np.searchsorted(truth.sim_s, np.arange(0.0, truth.sim_s[-1], step_s)))
-    picks = picks[picks < len(truth.sim_s)]
+    picks = picks[picks < frames]
     cost = np.array([coverage_cost(recording, truth.xy_m[i], alive[i]) for i in picks])
     return truth.sim_s[picks], cost
 
@@ -824,9 +828,19 @@ def achieved_scale(recording, window_s: float = 60.0) -> dict:
 
 def analyse(record: RunRecord) -> dict:
     """Everything :mod:`bench.chaos` measures of a finished run (module docstring)."""
+    return {
+        "exit_code": record.exit_code,
+        "wall_s": record.wall_s,
+        "leaks": leaks(record),
+        "rss": rss_growth(record),
+        **analyse_recording(record.run_dir),
+    }
+
+
+def analyse_recording(run_dir: Path) -> dict:
+    """What a run folder says on its own: counts, rejoins, recovery, ``H(t)``, events."""
     from deploy.recording import read_recording
 
-    run_dir = record.run_dir
     summary_path = run_dir / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     recording = read_recording(run_dir / "run.mcap")
@@ -839,15 +853,11 @@ def analyse(record: RunRecord) -> dict:
         else ""
     )
     return {
-        "exit_code": record.exit_code,
-        "wall_s": record.wall_s,
         "stop_reason": summary.get("stop_reason"),
         "final_time_s": summary.get("final_time_s"),
         "collisions": summary.get("collisions"),
         "min_distance_m": summary.get("min_distance_m"),
         "time_scale": achieved_scale(recording),
-        "leaks": leaks(record),
-        "rss": rss_growth(record),
         "counts": count_checks(run_dir, seen),
         "recorder_possibly_lossy": len(re.findall("possibly lossy", recorder_log)),
         "rejoins": rejoins(seen, recording.to_sim_s),

@@ -14,8 +14,8 @@ Every test checks, from the run itself:
   subscriber on a busy machine, by design (``docs/wire.md#session``);
 - every restarted or resumed robot rejoins: its liveliness token and a status are back
   at the recorder before its next fault (:func:`bench.chaos.rejoined`; how fast is the
-  machine's, an agent process starting at nice 19: median 1.5 s, up to 48 s on a loaded
-  machine);
+  machine's, an agent process starting at nice 19: median 1.5-2.9 s, up to 48 s on a
+  loaded machine);
 - after every fault whose robot was back before the next one, ``H`` comes back within
   :data:`bench.chaos.RECOVERY_TOLERANCE` of its value before the fault, at most
   ``period - down`` simulated seconds after the robot's return, and no bodies collide.
