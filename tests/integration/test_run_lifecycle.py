@@ -75,7 +75,9 @@ duration_s = 2.0   # started again at 10 s
     actions = [(e["action"], e["robot"]) for e in summary["events"]]
     assert actions == [("kill", 3), ("restart", 3), ("stop_tracker", None), ("start_tracker", None)]
     times = [e["t_s"] for e in summary["events"]]
-    assert times == pytest.approx([3.0, 6.0, 8.0, 10.0], abs=0.5)
+    # 1 simulated s is 0.25 s of wall at time scale 4: the launcher's loop, at nice 0 beside
+    # the agents, was seen 0.16 s late on this 2-core machine (0.5 s failed 1 run in 3)
+    assert times == pytest.approx([3.0, 6.0, 8.0, 10.0], abs=1.0)
     assert summary["events"][0]["detection_s"] < 1.0
     assert summary["failed_robots"] == [] and summary["converged"]
     assert summary["exit_codes"]["agent-3"] == 0  # the restarted instance, stopped cleanly
