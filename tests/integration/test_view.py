@@ -24,7 +24,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 
 import foxglove
 import numpy as np
@@ -249,10 +248,22 @@ def test_a_secured_swarm_admits_the_view_as_its_read_only_user(tmp_path, spawn):
     assert view.stop() == 0
 
 
+class _SeenSubscriptions(_Subscriptions):
+    """The viewer's listener, also recording every topic a client subscribed to."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: set[str] = set()
+
+    def on_subscribe(self, client, channel) -> None:
+        super().on_subscribe(client, channel)
+        self.seen.add(channel.topic)
+
+
 def test_a_client_subscribing_to_the_scene_asks_for_a_keyframe():
     context = foxglove.Context()
     outlet = Outlet(context)
-    subscriptions = _Subscriptions()
+    subscriptions = _SeenSubscriptions()
     server = foxglove.start_server(
         name="keyframes", host=LOOPBACK, port=0, context=context, server_listener=subscriptions
     )
@@ -260,7 +271,7 @@ def test_a_client_subscribing_to_the_scene_asks_for_a_keyframe():
         with FoxgloveClient(f"ws://{LOOPBACK}:{server.port}") as client:
             client.wait_for_channels({"/scene", "/tf", "/swarm"}, 10.0)
             client.subscribe(["/swarm"])  # no scene: no keyframe needed
-            time.sleep(0.5)
+            wait_for(lambda: "/swarm" in subscriptions.seen, 10.0, "the /swarm subscription")
             assert not subscriptions.keyframe_wanted()
             for topic in ("/scene", "/tf"):
                 client.subscribe([topic])
