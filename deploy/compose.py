@@ -8,7 +8,8 @@ committed folders under ``deploy/compose/`` are checked against this generator).
 
 Services, all from one image (``${ANICOV_IMAGE:-anicov:latest}``) and all with
 ``init: true`` (Docker's tini as PID 1 forwards SIGTERM, so ``docker-compose down`` is
-a clean stop and every process exits 0):
+a clean stop and every process exits 0), and every networked one with
+``net.ipv4.tcp_retries2`` set just past the Zenoh lease (:data:`SYSCTLS`):
 
 - ``router``: ``anicov router --listen tls/0.0.0.0:7447 --config /security/router.json5``;
   every other process is a client of ``tls/router:7447`` (multicast scouting is off in
@@ -67,6 +68,7 @@ from pathlib import Path
 from anicov.fields import PROSE as check
 from anicov.fields import InputError
 from anicov.wire.keys import validate_swarm
+from anicov.wire.session import TCP_RETRIES2
 from deploy import process_configs, security
 from deploy.run_folder import agent_name
 from deploy.scenario import Scenario, load_scenario
@@ -86,6 +88,11 @@ RESULTS_VOLUME = "results"
 RESULTS_DIR = "/results"
 MOUNTED_CONFIG_DIR = "/config"
 REPORT_PROFILE = "report"
+#: Kernel settings of every networked service's own network namespace: a TCP connection to
+#: a peer that is gone fails just past the Zenoh lease instead of after 15 minutes, so a
+#: cut-off agent's link closes and its router drops its liveliness token
+#: (:func:`anicov.wire.session.tcp_retries_beyond`).
+SYSCTLS = {"net.ipv4.tcp_retries2": str(TCP_RETRIES2)}
 VIEW_PROFILE = "view"
 VIEW_PORT = 8765
 VIEW_PUBLISHED = f"127.0.0.1:{VIEW_PORT}:{VIEW_PORT}"
@@ -164,6 +171,7 @@ def _service(
         "command": command,
         "volumes": [f"./{CONFIG_DIR}:{MOUNTED_CONFIG_DIR}:ro", *mounts],
         "networks": list(networks),
+        "sysctls": dict(SYSCTLS),
         **({"depends_on": depends_on} if depends_on else {}),
     }
 
@@ -189,7 +197,13 @@ def _router_service(
     command = ["router", "--listen", f"{scheme}/0.0.0.0:{ROUTER_PORT}"]
     for endpoint in connect:
         command += ["--connect", endpoint]
-    router = {"image": IMAGE, "init": True, "command": command, "networks": list(networks)}
+    router = {
+        "image": IMAGE,
+        "init": True,
+        "command": command,
+        "networks": list(networks),
+        "sysctls": dict(SYSCTLS),
+    }
     if environment:
         router["environment"] = environment
     if depends_on:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -38,6 +39,44 @@ BATCH_SIZE_BYTES = 4096
 #: it nor put a command before a status: the router's poses toward a robot arrived seconds
 #: old, and a robot whose uplink was saturated lost its liveliness (bench/faults.md).
 TCP_SNDBUF_BYTES: int | None = 4096
+#: Linux's first retransmission timeout and the ceiling of its backoff, seconds (TCP_RTO_MIN,
+#: TCP_RTO_MAX), from which ``net.ipv4.tcp_retries2`` becomes a time bound.
+TCP_RTO_MIN_S, TCP_RTO_MAX_S = 0.2, 120.0
+
+
+def tcp_retries_bound_s(retries: int) -> float:
+    """How long Linux retransmits before it gives up, seconds, at ``tcp_retries2 = retries``.
+
+    The kernel's ``tcp_model_timeout``: the time the oldest unacknowledged segment may
+    wait, as if each timeout doubled from :data:`TCP_RTO_MIN_S` up to
+    :data:`TCP_RTO_MAX_S`. At the default, 15, about 924.6 s.
+    """
+    doublings = int(math.log2(TCP_RTO_MAX_S / TCP_RTO_MIN_S))
+    if retries <= doublings:
+        return ((2 << retries) - 1) * TCP_RTO_MIN_S
+    return ((2 << doublings) - 1) * TCP_RTO_MIN_S + (retries - doublings) * TCP_RTO_MAX_S
+
+
+def tcp_retries_beyond(seconds: float) -> int:
+    """The smallest ``net.ipv4.tcp_retries2`` whose time bound exceeds ``seconds``.
+
+    Zenoh closes a link whose lease expired by flushing it, and over TLS that flush
+    waits on a socket to a peer that is gone (a robot out of radio range, a container cut
+    off by ``docker network disconnect``) until the kernel gives up
+    (:func:`tcp_retries_bound_s`): until then the router keeps the peer's liveliness
+    token, and the survivors keep it as a neighbour. Bounded just past :data:`LEASE_S`,
+    a socket fails only once Zenoh's lease would have dropped the session anyway
+    (docs/wire.md#session).
+    """
+    retries = 0
+    while tcp_retries_bound_s(retries) <= seconds:
+        retries += 1
+    return retries
+
+
+#: ``net.ipv4.tcp_retries2`` of every network namespace a deployment makes (compose), and
+#: the value docs/routers.md asks of hosts: 4, a bound of 6.2 s, just past the lease.
+TCP_RETRIES2 = tcp_retries_beyond(LEASE_S)
 #: Batches a router queues per link at the priorities it forwards to the wired side only
 #: (:data:`ROUTER_WIRED_PRIORITIES`: commands to the world, statuses and world statuses
 #: to the launcher and the recorder; none of them goes to a robot), instead of Zenoh's 2.

@@ -319,12 +319,6 @@ def test_compose_kill_of_one_agent_the_survivors_redeploy(bring_up) -> None:
     assert project.exit_codes() == {f"agent-{dead}": 137}  # SIGKILL; the others still run
 
 
-@pytest.mark.xfail(
-    reason="regression found 2026-12-23, not fixed: after `docker network disconnect` the "
-    "router keeps the cut agent's liveliness token (alive [0, 1, 2] after 30 s), with TLS "
-    "and without it, and with the router's queues as before; passed at the last stop",
-    strict=False,
-)
 def test_network_partition_of_one_agent_and_its_return(bring_up, docker_scope: DockerScope) -> None:
     project, probe = bring_up("experiment-6.2", 2.0)
     scenario = project.scenario

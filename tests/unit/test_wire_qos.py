@@ -8,7 +8,9 @@ and every publisher of the process packages declared with it.
   ``tracker``, ``sim_world`` and ``deploy`` passes ``**QOS[kind].publisher()`` (or
   ``.put()``), so no publisher falls back to Zenoh's defaults unnoticed;
 - the session config carries the batch size, socket buffer and lease of
-  :mod:`anicov.wire.session`, and a config file's own socket buffer wins.
+  :mod:`anicov.wire.session`, and a config file's own socket buffer wins;
+- ``tcp_retries_beyond`` is Linux's time bound of ``net.ipv4.tcp_retries2`` (the
+  kernel's default, 15, about 924.6 s), and compose sets the one just past the lease.
 """
 
 from __future__ import annotations
@@ -18,7 +20,10 @@ import json
 import re
 from pathlib import Path
 
+import pytest
 import zenoh
+from hypothesis import given
+from hypothesis import strategies as st
 
 from anicov.wire.messages import MESSAGE_TYPES
 from anicov.wire.qos import QOS
@@ -27,8 +32,11 @@ from anicov.wire.session import (
     LEASE_S,
     ROUTER_WIRED_PRIORITIES,
     ROUTER_WIRED_QUEUE_BATCHES,
+    TCP_RETRIES2,
     TCP_SNDBUF_BYTES,
     make_config,
+    tcp_retries_beyond,
+    tcp_retries_bound_s,
 )
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -140,3 +148,27 @@ def test_the_session_config_carries_batch_size_socket_buffer_and_lease(tmp_path)
     own.write_text("{transport: {link: {tcp: {so_sndbuf: 262144}}}}")
     config = make_config("router", listen=["tcp/127.0.0.1:7447"], config_file=own)
     assert json.loads(config.get_json("transport/link/tcp/so_sndbuf")) == 262144
+
+
+#: Linux's tcp_model_timeout (net/ipv4/tcp_timer.c) at tcp_retries2 = n, seconds.
+KERNEL_BOUNDS_S = {0: 0.2, 1: 0.6, 4: 6.2, 9: 204.6, 10: 324.6, 15: 924.6}
+
+
+@pytest.mark.parametrize(("retries", "bound_s"), KERNEL_BOUNDS_S.items())
+def test_the_retries_bound_is_the_kernels(retries, bound_s):
+    assert tcp_retries_bound_s(retries) == pytest.approx(bound_s)
+    assert tcp_retries_beyond(bound_s - 1e-6) == retries
+
+
+@given(st.floats(0.0, 3000.0))
+def test_the_retries_are_the_fewest_whose_bound_exceeds_the_time(seconds):
+    retries = tcp_retries_beyond(seconds)
+    assert tcp_retries_bound_s(retries) > seconds
+    assert retries == 0 or tcp_retries_bound_s(retries - 1) <= seconds
+
+
+def test_compose_bounds_tcp_just_past_the_lease():
+    from deploy import compose
+
+    assert TCP_RETRIES2 == 4  # 6.2 s, past the 4 s lease; 3 would be 3.0 s
+    assert compose.SYSCTLS == {"net.ipv4.tcp_retries2": str(TCP_RETRIES2)}

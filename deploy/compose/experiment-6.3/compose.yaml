@@ -12,6 +12,8 @@ services:
     init: true
     command: ["router", "--listen", "tls/0.0.0.0:7447", "--config", "/security/router.json5"]
     networks: ["swarm"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     volumes: ["./security/router.json5:/security/router.json5:ro", "./security/users.txt:/security/users.txt:ro", "./security/ca.pem:/security/ca.pem:ro", "./security/router.pem:/security/router.pem:ro", "./security/router.key:/security/router.key:ro"]
   recorder:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -19,6 +21,8 @@ services:
     command: ["recorder", "--out", "/results/run.mcap", "--scenario", "/config/scenario.toml", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "experiment-6.3", "--config", "/run/anicov/recorder.json5"]
     volumes: ["./config:/config:ro", "./security/recorder.json5:/run/anicov/recorder.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/recorder.pem:/run/anicov/recorder.pem:ro", "./security/recorder.key:/run/anicov/recorder.key:ro", "results:/results"]
     networks: ["swarm"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["router"]
   agent-0:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -26,6 +30,8 @@ services:
     command: ["agent", "--id", "0", "--agent-config", "/config/agent-0.json", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "experiment-6.3", "--config", "/run/anicov/agent-0.json5"]
     volumes: ["./config:/config:ro", "./security/agent-0.json5:/run/anicov/agent-0.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/agent-0.pem:/run/anicov/agent-0.pem:ro", "./security/agent-0.key:/run/anicov/agent-0.key:ro"]
     networks: ["swarm"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["recorder"]
   agent-1:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -33,6 +39,8 @@ services:
     command: ["agent", "--id", "1", "--agent-config", "/config/agent-1.json", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "experiment-6.3", "--config", "/run/anicov/agent-1.json5"]
     volumes: ["./config:/config:ro", "./security/agent-1.json5:/run/anicov/agent-1.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/agent-1.pem:/run/anicov/agent-1.pem:ro", "./security/agent-1.key:/run/anicov/agent-1.key:ro"]
     networks: ["swarm"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["recorder"]
   agent-2:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -40,6 +48,8 @@ services:
     command: ["agent", "--id", "2", "--agent-config", "/config/agent-2.json", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "experiment-6.3", "--config", "/run/anicov/agent-2.json5"]
     volumes: ["./config:/config:ro", "./security/agent-2.json5:/run/anicov/agent-2.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/agent-2.pem:/run/anicov/agent-2.pem:ro", "./security/agent-2.key:/run/anicov/agent-2.key:ro"]
     networks: ["swarm"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["recorder"]
   tracker:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -47,6 +57,8 @@ services:
     command: ["tracker", "--tracker-config", "/config/tracker.json", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "experiment-6.3", "--config", "/run/anicov/tracker.json5"]
     volumes: ["./config:/config:ro", "./security/tracker.json5:/run/anicov/tracker.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/tracker.pem:/run/anicov/tracker.pem:ro", "./security/tracker.key:/run/anicov/tracker.key:ro"]
     networks: ["swarm"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["agent-0", "agent-1", "agent-2"]
   world:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -54,6 +66,8 @@ services:
     command: ["world", "--world-config", "/config/world.json", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "experiment-6.3", "--config", "/run/anicov/world.json5"]
     volumes: ["./config:/config:ro", "./security/world.json5:/run/anicov/world.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/world.pem:/run/anicov/world.pem:ro", "./security/world.key:/run/anicov/world.key:ro"]
     networks: ["swarm"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["tracker"]
   view:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -61,6 +75,8 @@ services:
     command: ["view", "--host", "0.0.0.0", "--port", "8765", "--view-config", "/config/view.json", "--join-timeout", "0", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "experiment-6.3", "--config", "/run/anicov/view.json5"]
     volumes: ["./config:/config:ro", "./security/view.json5:/run/anicov/view.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/view.pem:/run/anicov/view.pem:ro", "./security/view.key:/run/anicov/view.key:ro"]
     networks: ["swarm"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["router"]
     profiles: ["view"]
     ports: ["127.0.0.1:8765:8765"]

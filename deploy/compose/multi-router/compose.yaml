@@ -17,6 +17,8 @@ services:
     init: true
     command: ["router", "--listen", "tls/0.0.0.0:7447", "--config", "/security/router.json5"]
     networks: ["host-0", "backbone"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     environment:
       RUST_LOG: "${ANICOV_ROUTER_LOG:-error}"
     volumes: ["./security/router-0.json5:/security/router.json5:ro", "./security/users-0.txt:/security/users.txt:ro", "./security/ca.pem:/security/ca.pem:ro", "./security/router-0.pem:/security/router-0.pem:ro", "./security/router-0.key:/security/router-0.key:ro"]
@@ -25,6 +27,8 @@ services:
     init: true
     command: ["router", "--listen", "tls/0.0.0.0:7447", "--connect", "tls/router-0:7447", "--config", "/security/router.json5"]
     networks: ["host-1", "backbone"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     environment:
       RUST_LOG: "${ANICOV_ROUTER_LOG:-error}"
     depends_on: ["router-0"]
@@ -34,6 +38,8 @@ services:
     init: true
     command: ["router", "--listen", "tls/0.0.0.0:7447", "--connect", "tls/router-0:7447", "--connect", "tls/router-1:7447", "--config", "/security/router.json5"]
     networks: ["host-2", "backbone"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     environment:
       RUST_LOG: "${ANICOV_ROUTER_LOG:-error}"
     depends_on: ["router-0", "router-1"]
@@ -44,6 +50,8 @@ services:
     command: ["recorder", "--out", "/results/run.mcap", "--scenario", "/config/scenario.toml", "--mode", "client", "--connect", "tls/router-0:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/recorder.json5"]
     volumes: ["./config:/config:ro", "./security/recorder.json5:/run/anicov/recorder.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/recorder.pem:/run/anicov/recorder.pem:ro", "./security/recorder.key:/run/anicov/recorder.key:ro", "results:/results"]
     networks: ["host-0"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["router-0", "router-1", "router-2"]
   agent-0:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -51,6 +59,8 @@ services:
     command: ["agent", "--id", "0", "--agent-config", "/config/agent-0.json", "--mode", "client", "--connect", "tls/router-0:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/agent-0.json5"]
     volumes: ["./config:/config:ro", "./security/agent-0.json5:/run/anicov/agent-0.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/agent-0.pem:/run/anicov/agent-0.pem:ro", "./security/agent-0.key:/run/anicov/agent-0.key:ro"]
     networks: ["host-0"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["recorder"]
   agent-1:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -58,6 +68,8 @@ services:
     command: ["agent", "--id", "1", "--agent-config", "/config/agent-1.json", "--mode", "client", "--connect", "tls/router-0:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/agent-1.json5"]
     volumes: ["./config:/config:ro", "./security/agent-1.json5:/run/anicov/agent-1.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/agent-1.pem:/run/anicov/agent-1.pem:ro", "./security/agent-1.key:/run/anicov/agent-1.key:ro"]
     networks: ["host-0"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["recorder"]
   agent-2:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -65,6 +77,8 @@ services:
     command: ["agent", "--id", "2", "--agent-config", "/config/agent-2.json", "--mode", "client", "--connect", "tls/router-1:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/agent-2.json5"]
     volumes: ["./config:/config:ro", "./security/agent-2.json5:/run/anicov/agent-2.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/agent-2.pem:/run/anicov/agent-2.pem:ro", "./security/agent-2.key:/run/anicov/agent-2.key:ro"]
     networks: ["host-1"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["recorder"]
   agent-3:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -72,6 +86,8 @@ services:
     command: ["agent", "--id", "3", "--agent-config", "/config/agent-3.json", "--mode", "client", "--connect", "tls/router-2:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/agent-3.json5"]
     volumes: ["./config:/config:ro", "./security/agent-3.json5:/run/anicov/agent-3.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/agent-3.pem:/run/anicov/agent-3.pem:ro", "./security/agent-3.key:/run/anicov/agent-3.key:ro"]
     networks: ["host-2"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["recorder"]
   tracker:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -79,6 +95,8 @@ services:
     command: ["tracker", "--tracker-config", "/config/tracker.json", "--mode", "client", "--connect", "tls/router-0:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/tracker.json5"]
     volumes: ["./config:/config:ro", "./security/tracker.json5:/run/anicov/tracker.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/tracker.pem:/run/anicov/tracker.pem:ro", "./security/tracker.key:/run/anicov/tracker.key:ro"]
     networks: ["host-0"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["agent-0", "agent-1", "agent-2", "agent-3"]
   world:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -86,6 +104,8 @@ services:
     command: ["world", "--world-config", "/config/world.json", "--mode", "client", "--connect", "tls/router-0:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/world.json5"]
     volumes: ["./config:/config:ro", "./security/world.json5:/run/anicov/world.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/world.pem:/run/anicov/world.pem:ro", "./security/world.key:/run/anicov/world.key:ro"]
     networks: ["host-0"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["tracker"]
   view:
     image: "${ANICOV_IMAGE:-anicov:latest}"
@@ -93,6 +113,8 @@ services:
     command: ["view", "--host", "0.0.0.0", "--port", "8765", "--view-config", "/config/view.json", "--join-timeout", "0", "--mode", "client", "--connect", "tls/router-0:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/view.json5"]
     volumes: ["./config:/config:ro", "./security/view.json5:/run/anicov/view.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/view.pem:/run/anicov/view.pem:ro", "./security/view.key:/run/anicov/view.key:ro"]
     networks: ["host-0"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
     depends_on: ["router-0"]
     profiles: ["view"]
     ports: ["127.0.0.1:8765:8765"]
