@@ -40,12 +40,26 @@ KILL_AFTER_SIM_S = 4.0
 START_TIMEOUT_S = 120.0
 DETECTION_LIMIT_S = 2.0
 FLIGHT_NS = 100e6  # a command already on its way when the router died
+#: The world's command timeout in the router-kill test, simulated s (paper-5.1's is 0.5).
+#: On a quiet machine the launcher respawns the router and robot 3 is back within 0.4 s
+#: of wall time: with 0.5 s (0.25 s of wall at time scale 2) plus the flight, 8 truth
+#: frames showed it halted; 0.2 s leaves the outage room to show it.
+OUTAGE_COMMAND_TIMEOUT_S = 0.2
 
 
-def secured_scenario(tmp_path):
-    """paper-5.1 with ``[security] enabled = true`` (the routers' ACL counts the traffic)."""
+def secured_scenario(tmp_path, command_timeout_s: float | None = None):
+    """paper-5.1 with ``[security] enabled = true`` (the routers' ACL counts the traffic).
+
+    ``command_timeout_s`` replaces the world's (simulated seconds).
+    """
+    text = PAPER_5_1.read_text()
+    if command_timeout_s is not None:
+        text, replaced = re.subn(
+            r"(?m)^command_timeout_s = .*$", f"command_timeout_s = {command_timeout_s}", text
+        )
+        assert replaced == 1
     path = tmp_path / "paper-5.1-secured.toml"
-    path.write_text(f"{PAPER_5_1.read_text()}\n[security]\nenabled = true\n")
+    path.write_text(f"{text}\n[security]\nenabled = true\n")
     return path
 
 
@@ -114,9 +128,8 @@ def test_three_routers_converge_and_only_what_is_subscribed_crosses_a_link(tmp_p
 
 def test_a_killed_router_is_restarted_and_its_robot_rejoins(tmp_path):
     out = tmp_path / "run"
-    run = launch(
-        secured_scenario(tmp_path), out, "--routers", str(ROUTERS), "--time-scale", TIME_SCALE
-    )
+    scenario = secured_scenario(tmp_path, OUTAGE_COMMAND_TIMEOUT_S)
+    run = launch(scenario, out, "--routers", str(ROUTERS), "--time-scale", TIME_SCALE)
     launcher_log = out / "logs" / "launcher.log"
 
     def moving() -> bool:
@@ -151,7 +164,9 @@ def test_a_killed_router_is_restarted_and_its_robot_rejoins(tmp_path):
     truth = recording.truth
     timeout_ns = recording.scenario.world.command_timeout_s / float(TIME_SCALE) * 1e9
     cut = (truth.log_ns > downs[0] + timeout_ns + FLIGHT_NS) & (truth.log_ns < ups[-1])
-    assert np.count_nonzero(cut) > 10, (downs[0], ups[-1])
+    gone_ms, frames = (ups[-1] - downs[0]) / 1e6, np.count_nonzero(cut)
+    print(f"robot 3 gone {gone_ms:.0f} ms, at rest in {frames} truth frames")
+    assert frames > 10, (downs[0], ups[-1])
     resting = truth.xy_m[cut, int(np.flatnonzero(truth.ids == 3)[0])]
     assert np.ptp(resting, axis=0).max() < 1e-9, resting
     # ... and the survivors dropped it within the lease
