@@ -28,8 +28,9 @@
    start the tracker), each announced on ``anicov/{swarm}/event`` so it is recorded; a
    process that exits by itself is respawned if its table says ``respawn = true`` (the
    ros2-launch habit, at most :data:`MAX_RESPAWNS` times); stop at ``run.max_time_s``, at
-   convergence (``run.stop_when_converged``), on Ctrl-C, or when the world, tracker or
-   recorder dies.
+   convergence (``run.stop_when_converged``: every event fired, every running agent
+   that is not hung back in the swarm, and the swarm converged), on Ctrl-C, or when the
+   world, tracker or recorder dies.
 5. Stop (:mod:`deploy.supervisor`): agents, then tracker, world and view, each SIGINT ->
    SIGTERM -> SIGKILL; the ``run_end`` event carries the exit codes and tells the
    recorder to close ``run.mcap``; then the report is built from it (:mod:`deploy.report`).
@@ -387,7 +388,12 @@ class Launcher:
             detail["pid"] = child.pid
             self._killed.add(name)
             self.view.on_liveliness(robot, False)
-            detail["exit_code"] = self.supervisor.kill(name)
+            self.supervisor.kill(name)
+            # announced when the signal goes: a busy agent at nice 19 can take a third of a
+            # second to be scheduled, die and be reaped, and the report times the kill (and
+            # the survivors' detection) from this event
+            self.feed.publish(action.action, robot, **detail)
+            self.supervisor.reap(name)
         elif action.action == "restart":
             if running:  # a restart of a running agent: a graceful stop first
                 if name in self._hung:
@@ -418,7 +424,7 @@ class Launcher:
         else:
             self._stopped.discard("tracker")
             detail["pid"] = self.supervisor.start(self.spec("tracker")).pid
-        if action.action != "stop_tracker":
+        if action.action not in ("kill", "stop_tracker"):  # those two announce themselves
             self.feed.publish(action.action, robot, **detail)
         self.schedule.undo_later(action, robot, sim_s)
         self.view.mark(time.monotonic())
@@ -439,6 +445,22 @@ class Launcher:
             else name.startswith("agent-") and self.scenario.agent.respawn
         )
         return declared and self.supervisor.starts[name] <= MAX_RESPAWNS
+
+    def _joining(self) -> list[int]:
+        """Robots whose agent runs, not hung, but whose token the swarm has not shown yet.
+
+        A restarted or respawned agent at nice 19 on a busy machine can take seconds to
+        import and claim its robot: until it is back, the swarm of the others converging
+        is not the run converging.
+        """
+        return [
+            robot
+            for robot in range(self.scenario.n)
+            if (name := agent_name(robot)) not in self._hung
+            and (child := self.supervisor.children.get(name)) is not None
+            and child.exit_code is None
+            and robot not in self.view.alive
+        ]
 
     def _unexpected_exit(self) -> str | None:
         """Respawn or report what exited by itself; a stop reason if it was essential."""
@@ -476,7 +498,9 @@ class Launcher:
             self.feed.drain()
             sim_s = self.clock.now(time.monotonic())
             held_s = self.hold.update(self.view.converged, sim_s)
-            settled = self.view.converged and held_s >= run.converged_for_s
+            settled = (
+                self.view.converged and held_s >= run.converged_for_s and not self._joining()
+            )
             for action in self.schedule.due(sim_s, settled):
                 self.apply(action)
                 settled = False

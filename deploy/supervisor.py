@@ -174,11 +174,13 @@ class Supervisor:
         log.info("started %s (pid %d), log %s", spec.name, child.pid, spec.log_path)
         return child
 
-    def kill(self, name: str) -> int:
-        """SIGKILL the process group of ``name`` and reap it; returns the exit code."""
-        child = self.children[name]
-        child.signal_group(signal.SIGKILL)
-        return child.popen.wait()
+    def kill(self, name: str) -> None:
+        """SIGKILL the process group of ``name``; :meth:`reap` waits for it."""
+        self.children[name].signal_group(signal.SIGKILL)
+
+    def reap(self, name: str) -> int:
+        """Wait for ``name`` to exit; returns its exit code."""
+        return self.children[name].popen.wait()
 
     def stop(self, names: Sequence[str]) -> dict[str, int]:
         """Stop ``names`` gracefully, all at once (signals sent together); exit codes."""

@@ -22,6 +22,8 @@ from .launch import assert_no_orphans, launch, processes_mentioning
 pytestmark = pytest.mark.integration
 
 STARTUP_S = 120.0
+TIME_SCALE = 4
+COMMAND_FLIGHT_NS = 50e6  # an agent's last command, sent before its status said stale
 
 
 def test_ctrl_c_stops_a_run_on_an_existing_router(tmp_path, spawn):
@@ -50,11 +52,6 @@ def test_a_sigkilled_launcher_takes_its_children_along(tmp_path):
     assert_no_orphans(out)  # PR_SET_PDEATHSIG, set by the exec stub of every child
 
 
-@pytest.mark.xfail(
-    reason="failed 2 of 3 quiet fresh-clone runs on 2026-12-23 (once a kill 0.63 simulated s "
-    "late; once not yet read); a known flake until understood",
-    strict=False,
-)
 def test_scheduled_kill_restart_and_silent_tracker(tmp_path):
     scenario = tmp_path / "events.toml"
     scenario.write_text(
@@ -73,7 +70,7 @@ duration_s = 2.0   # started again at 10 s
 """
     )
     out = tmp_path / "run"
-    run = launch(scenario, out, "--time-scale", "4")
+    run = launch(scenario, out, "--time-scale", str(TIME_SCALE))
     assert run.wait() == 0, run.output()[-4000:]
     assert_no_orphans(out)
     summary = json.loads((out / "summary.json").read_text())
@@ -83,15 +80,31 @@ duration_s = 2.0   # started again at 10 s
     # 1 simulated s is 0.25 s of wall at time scale 4: the launcher's loop, at nice 0 beside
     # the agents, was seen 0.16 s late on this 2-core machine (0.5 s failed 1 run in 3)
     assert times == pytest.approx([3.0, 6.0, 8.0, 10.0], abs=1.0)
-    assert summary["events"][0]["detection_s"] < 1.0
+    detection_s = summary["events"][0]["detection_s"]
+    assert detection_s is not None and detection_s < 1.0, summary["events"]
     assert summary["failed_robots"] == [] and summary["converged"]
     assert summary["exit_codes"]["agent-3"] == 0  # the restarted instance, stopped cleanly
 
-    # without camera frames the agents' poses go stale and every robot holds still
+    # without camera frames every agent's pose goes stale, and from the moment the last
+    # of them says so (its status, published on the change) every robot holds still; the
+    # moment, not a fixed delay after the event: a starved agent at nice 19 notices late.
+    # A restarted agent still starting up commands nothing: the world's command timeout
+    # holds its robot.
     recording = read_recording(out / "run.mcap")
-    stale_s = times[2] + recording.scenario.agent.pose_timeout_s + 0.2
-    quiet = (recording.truth.sim_s > stale_s) & (recording.truth.sim_s < times[3])
-    assert np.count_nonzero(quiet) > 10
+    dark_ns, back_ns = (
+        t for t, e in recording.events if e.name in ("stop_tracker", "start_tracker")
+    )
+    reporting, went_stale = set(), {}
+    for log_ns, status in recording.statuses:
+        if dark_ns < log_ns < back_ns:
+            reporting.add(status.robot)
+            if status.stale:
+                went_stale.setdefault(status.robot, log_ns)
+    assert {0, 1, 2} <= reporting and set(went_stale) == reporting, (reporting, went_stale)
+    timeout_ns = recording.scenario.world.command_timeout_s / TIME_SCALE * 1e9
+    still_ns = max(max(went_stale.values()), dark_ns + timeout_ns) + COMMAND_FLIGHT_NS
+    quiet = (recording.truth.log_ns > still_ns) & (recording.truth.log_ns < back_ns)
+    assert np.count_nonzero(quiet) > 10, (still_ns, times)
     assert np.ptp(recording.truth.xy_m[quiet], axis=0).max() < 1e-9
 
 
