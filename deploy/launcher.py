@@ -498,9 +498,7 @@ class Launcher:
             self.feed.drain()
             sim_s = self.clock.now(time.monotonic())
             held_s = self.hold.update(self.view.converged, sim_s)
-            settled = (
-                self.view.converged and held_s >= run.converged_for_s and not self._joining()
-            )
+            settled = self.view.converged and held_s >= run.converged_for_s and not self._joining()
             for action in self.schedule.due(sim_s, settled):
                 self.apply(action)
                 settled = False
