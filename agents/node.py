@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import threading
 import time
 from collections import deque
@@ -101,6 +102,16 @@ SUMMARY_PERIOD_S = 10.0
 SENSOR_RING_SAMPLES = 64
 #: How long a query for a robot's sensor state waits for its reply, seconds.
 SENSOR_QUERY_TIMEOUT_S = 1.0
+#: Zenoh's runtime pools in an agent process (``ZENOH_RUNTIME``, RON): every pool handed
+#: over to one ``app`` worker. Zenoh's defaults start five runtime threads in an agent
+#: (app, net, tx and two rx), this one: 4 threads in all instead of 8. An agent's traffic
+#: is a few hundred small samples a second; on one worker it spends less CPU on Zenoh and,
+#: on a loaded machine, ticks more often (bench/README.md, "Zenoh's runtime pools";
+#: docs/wire.md#session).
+AGENT_ZENOH_RUNTIME = (
+    "(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), "
+    "acc: (handover: app), net: (handover: app))"
+)
 
 
 class InboundCounter:
@@ -707,11 +718,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_logging_argument(parser)
 
 
+def use_agent_runtime(environ=os.environ) -> str:
+    """Give this process an agent's Zenoh runtime pools unless ``ZENOH_RUNTIME`` is set.
+
+    Sets ``ZENOH_RUNTIME`` to :data:`AGENT_ZENOH_RUNTIME` in ``environ`` if absent and
+    returns the spec in force. Zenoh reads the variable once, when the process's first
+    session opens: call it before.
+    """
+    return environ.setdefault("ZENOH_RUNTIME", AGENT_ZENOH_RUNTIME)
+
+
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``anicov agent``: runs until SIGINT/SIGTERM (:func:`run_node`).
 
-    Exit code 0, 1 (a Zenoh failure) or 2 (bad input, or the robot id is taken).
+    Exit code 0, 1 (a Zenoh failure) or 2 (bad input, or the robot id is taken). The
+    process's Zenoh runtime pools are :data:`AGENT_ZENOH_RUNTIME` (:func:`use_agent_runtime`).
     """
+    use_agent_runtime()
     return run_node(
         args,
         lambda: load_agent_config(args.agent_config, robot=args.id, swarm=args.swarm),

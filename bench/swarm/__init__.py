@@ -18,11 +18,11 @@ per tile per tick), decodes it into the pose book and counts the frames the ring
 overwrote unseen as superseded.
 
 The benchmark process hosts the Zenoh router and runs the launcher in a child process
-pointed at it (:mod:`.run`), so the measuring process holds nothing but the router and
-three subscribers (:mod:`.capture`). A few agents per run (``--listen-all``, robots 0, 1,
-...) get ``listen_all_tiles = true`` in their config: they subscribe to every pose tile,
-the unscoped alternative, side by side with the scoped agents of the same run. They are
-reported apart.
+pointed at it (:mod:`.run`), so the measuring process holds nothing but the router,
+three subscribers and a liveliness one (:mod:`.capture`). A few agents per run
+(``--listen-all``, robots 0, 1, ...) get ``listen_all_tiles = true`` in their config:
+they subscribe to every pose tile, the unscoped alternative, side by side with the
+scoped agents of the same run. They are reported apart.
 
 What is measured, over a fixed window of wall time after a warm-up (both counted from the
 first pose frame the benchmark receives, i.e. from the world's start):

@@ -611,8 +611,8 @@ def _median(values) -> float:
 def _runtime_table(report: Report) -> list[str]:
     """``--what-if-zenoh-runtime``: the what-if and as-is scoped agents side by side.
 
-    The even (what-if) and odd (as is) scoped agents of each run side by side, and the
-    median difference.
+    The scoped agents of each run's what-if half (:func:`~.scenario.what_if_robots`) beside
+    the others, and the difference of their medians.
     """
     spec = report.settings.zenoh_runtime
     runs = [r for r in measured(report.runs).values() if "runtime_what_if" in r.groups]
@@ -624,14 +624,15 @@ def _runtime_table(report: Report) -> list[str]:
         "the scoped agents) beside the others as they are, in the same run: medians "
         "over the agents of "
         "each half (rate also min; latency p50 / p99 over all their commands); CPU "
-        "per tick is an agent's CPU over its control rate; threads at the window's "
-        "end; rx: every sample Zenoh delivered to it; tokens lost: liveliness tokens "
-        "that vanished before the window's end:",
+        "per tick is an agent's CPU over its control rate; Zenoh threads: its CPU "
+        "outside the main thread; threads at the window's end; rx: every sample Zenoh "
+        "delivered to it; tokens lost: liveliness tokens that vanished before the "
+        "window's end:",
         "",
         "| N | half | agents | rate Hz med / min | latency ms p50 / p99 "
-        "| CPU % | CPU ms per tick | CPU % by thread | RSS MB | PSS MB | threads "
-        "| rx msg/s | tokens lost |",
-        "|---:|---|---:|---|---|---:|---:|---|---:|---:|---:|---:|---:|",
+        "| CPU % | CPU ms per tick | CPU % by thread | Zenoh threads CPU % | RSS MB "
+        "| PSS MB | threads | rx msg/s | tokens lost |",
+        "|---:|---|---:|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|",
     ]
     for run in runs:
         medians = {}
@@ -645,6 +646,7 @@ def _runtime_table(report: Report) -> list[str]:
             m = medians[label] = {
                 "cpu": g.cpu_pct.median,
                 "tick": _median([10 * a.cpu_pct / a.rate_hz for a in members if a.rate_hz > 0]),
+                "zenoh": _median([a.cpu_pct - a.threads_pct.get("main", 0.0) for a in members]),
                 "rss": g.rss_mb.median,
                 "pss": g.pss_mb.median,
                 "threads": _median([float(a.threads) for a in members if a.threads]),
@@ -653,13 +655,14 @@ def _runtime_table(report: Report) -> list[str]:
                 f"| {run.n} | {name} | {g.agents} | {_f(g.rate_hz.median, 2)} / "
                 f"{_f(g.rate_hz.min, 2)} | {_f(g.latency_ms.p50)} / {_f(g.latency_ms.p99)} "
                 f"| {_f(m['cpu'], 2)} | {_f(m['tick'], 3)} | {_threads(g.threads_pct)} "
-                f"| {_f(m['rss'])} | {_f(m['pss'])} | {_f(m['threads'], 0)} "
+                f"| {_f(m['zenoh'], 2)} | {_f(m['rss'])} | {_f(m['pss'])} | {_f(m['threads'], 0)} "
                 f"| {_f(g.rx_msgs_per_s.median, 0)} | {sum(a.tokens_lost for a in members)} |"
             )
         a, b = medians["runtime_what_if"], medians["runtime_as_is"]
         lines.append(
             f"| {run.n} | difference | | | | {a['cpu'] - b['cpu']:+.2f} "
-            f"| {a['tick'] - b['tick']:+.3f} | | {a['rss'] - b['rss']:+.1f} "
+            f"| {a['tick'] - b['tick']:+.3f} | | {a['zenoh'] - b['zenoh']:+.2f} "
+            f"| {a['rss'] - b['rss']:+.1f} "
             f"| {a['pss'] - b['pss']:+.1f} | {a['threads'] - b['threads']:+.0f} "
             "| | |"
         )

@@ -5,8 +5,8 @@ loopback port, as the launcher would; or ``anicov router`` in a process of its o
 runs the launcher in a child process pointed at it (``connect``): exactly ``anicov run``
 (:class:`deploy.launcher.Launcher`: recorder, N agents, tracker, world, each its own OS
 process), except that a few agents listen to every tile and the report is not built unless
-asked. The measuring process holds nothing but the router and the three subscribers of
-its :class:`~bench.swarm.capture.Capture`.
+asked. The measuring process holds nothing but the router and the subscribers of its
+:class:`~bench.swarm.capture.Capture`.
 """
 
 from __future__ import annotations

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,6 +28,7 @@ from anicov.wire import (
 )
 from tests.fake_session import FakeSession, FakeSubscriber
 
+ROOT = Path(__file__).resolve().parents[2]
 LOG = logging.getLogger("test-agent-node")
 SWARM = "fake"
 REGION = [[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0]]
@@ -147,3 +152,56 @@ def test_a_vanished_token_drops_the_robot_from_the_cell():
         ).mass[0],
         rel_tol=1e-12,
     )
+
+
+def test_the_agent_process_gets_its_zenoh_runtime_before_its_session(monkeypatch):
+    import argparse
+
+    from agents import node as agent_node
+
+    monkeypatch.setenv("ZENOH_RUNTIME", "unset below; restored after the test")
+    monkeypatch.delenv("ZENOH_RUNTIME")
+    seen = []
+    monkeypatch.setattr(
+        agent_node, "run_node", lambda *_: seen.append(os.environ.get("ZENOH_RUNTIME")) or 0
+    )
+    assert agent_node.run(argparse.Namespace(agent_config="a.json", id=0, swarm=None)) == 0
+    assert seen == [agent_node.AGENT_ZENOH_RUNTIME]
+    # an operator's own ZENOH_RUNTIME wins
+    assert agent_node.use_agent_runtime({"ZENOH_RUNTIME": "()"}) == "()"
+
+
+AGENT_THREADS = """
+import os
+import time
+import zenoh
+from agents.node import use_agent_runtime
+from anicov.wire.session import make_config
+
+use_agent_runtime()
+def names():
+    tasks = os.listdir("/proc/self/task")
+    return [open(f"/proc/self/task/{t}/comm").read().strip() for t in tasks]
+
+with zenoh.open(make_config("peer", listen=["tcp/127.0.0.1:0"])):
+    deadline = time.monotonic() + 10.0  # the worker starts after open() returns, at times
+    while not any(n.startswith("app-") for n in names()) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    print(" ".join(names()))
+"""
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux /proc")
+def test_an_agent_session_runs_every_zenoh_pool_on_one_app_worker():
+    env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
+    out = subprocess.run(
+        [sys.executable, "-c", AGENT_THREADS],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+        cwd=ROOT,
+        check=True,
+    ).stdout.split()
+    pools = {name.rsplit("-", 1)[0] for name in out if name[-1].isdigit() and "-" in name}
+    assert pools == {"app"}, out  # no rx-*, tx-*, net-*, acc-* threads

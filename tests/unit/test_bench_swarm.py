@@ -660,14 +660,15 @@ def test_the_zenoh_runtime_what_if_compares_the_two_halves():
     report.settings = replace(report.settings, zenoh_runtime="(rx: (handover: app))")
     text = format_report(report)
     assert "the even-numbered agents run with `ZENOH_RUNTIME=(rx: (handover: app))`" in text
-    # 1.5 % of a core at 12 Hz is 1.25 ms per tick; the odd agents 2 % and 1.667 ms
+    # 1.5 % of a core at 12 Hz is 1.25 ms per tick, all in the main thread; the odd
+    # agents 2 % and 1.667 ms, 0.5 % outside the main thread
     assert (
         "| 60 | what-if | 2 | 12.00 / 12.00 | 20.0 / 20.0 | 1.50 | 1.250 | main 1.5 "
-        "| 46.0 | 20.0 | 4 | 180 | 0 |" in text
+        "| 0.00 | 46.0 | 20.0 | 4 | 180 | 0 |" in text
     )
     assert "| 60 | as is | 2 | 12.00 / 12.00 | 20.0 / 20.0 | 2.00 | 1.667 |" in text
-    assert "| 8 | 180 | 1 |" in text  # robot 3 lost its token once
-    assert "| 60 | difference | | | | -0.50 | -0.417 | | +0.0 | +0.0 | -4 | | |" in text
+    assert "| 0.50 | 46.0 | 20.0 | 8 | 180 | 1 |" in text  # robot 3 lost its token once
+    assert "| 60 | difference | | | | -0.50 | -0.417 | | -0.50 | +0.0 | +0.0 | -4 | | |" in text
     assert "What-if `ZENOH_RUNTIME" not in format_report(make_report([run_result()], {}))
 
 
