@@ -24,7 +24,6 @@ import datetime
 import json
 import math
 import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -33,7 +32,10 @@ from pathlib import Path
 import numpy as np
 from common import git_state, machine_info
 
+from deploy.run_child import start_run
+
 ROOT = Path(__file__).resolve().parent.parent
+RUN_TIMEOUT_S = 900.0  # wall seconds one run may take
 DENSITY_PER_M2 = 0.6
 THRESHOLDS_RAD = (0.1, 0.01)
 MAX_TIME_S = 40.0
@@ -107,25 +109,11 @@ def run_once(n: int, seed: int, folder: Path) -> dict:
     scenario.write_text(scenario_toml(n, seed), encoding="utf-8")
     out = folder / f"run-{n}"
     started = time.monotonic()
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "deploy.cli",
-            "run",
-            str(scenario),
-            "--out",
-            str(out),
-            "--no-progress",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
+    run = start_run(scenario, out)
+    code = run.wait(RUN_TIMEOUT_S)
     wall_s = time.monotonic() - started
-    if result.returncode != 0:
-        return {"n": n, "error": result.stderr[-2000:], "wall_s": wall_s}
+    if code != 0:
+        return {"n": n, "error": f"exit code {code}: {run.output()[-2000:]}", "wall_s": wall_s}
     truth = read_recording(out / "run.mcap").truth
     moving = np.isfinite(truth.sensor_theta_rad).all(axis=1)
     sim_s, theta = truth.sim_s[moving], truth.sensor_theta_rad[moving]

@@ -33,7 +33,6 @@ import json
 import os
 import re
 import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -44,13 +43,15 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from common import machine_info, wait_for
+from common import machine_info
 
 from anicov.study.simulate import Law, Problem, simulate
 from deploy import report, traffic
 from deploy.recording import read_recording
+from deploy.run_child import RunChild, start_run
 from deploy.scenario import load_scenario, scenario_path
 from deploy.topology import chain
+from deploy.waiting import WaitTimeout, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_TIMEOUT_S = 600.0
@@ -67,37 +68,24 @@ def secured(name: str, folder: Path) -> Path:
     return path
 
 
-def launch(scenario: Path, out: Path, routers: int, time_scale: float) -> subprocess.Popen:
-    """``anicov run`` with the routers' trace on, output in ``out.parent/<name>.txt``."""
-    argv = [
-        sys.executable,
-        "-m",
-        "deploy.cli",
-        "run",
-        str(scenario),
-        "--out",
-        str(out),
+def launch(scenario: Path, out: Path, routers: int, time_scale: float) -> RunChild:
+    """``anicov run`` with the routers' trace on, output in ``out.parent/<name>.launcher.txt``."""
+    return start_run(
+        scenario,
+        out,
         "--routers",
         str(routers),
         "--time-scale",
         f"{time_scale:g}",
-        "--no-progress",
-    ]
-    log = (out.parent / f"{out.name}.txt").open("wb")
-    return subprocess.Popen(
-        argv,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        cwd=ROOT,
-        env={**os.environ, **traffic.TRACE_ENV, "PYTHONUNBUFFERED": "1"},
+        env=traffic.TRACE_ENV,
     )
 
 
-def finish(popen: subprocess.Popen, out: Path) -> dict:
+def finish(run: RunChild, out: Path) -> dict:
     """Wait for the run; its summary (fails loudly if it did not end cleanly)."""
-    code = popen.wait(timeout=RUN_TIMEOUT_S)
+    code = run.wait(RUN_TIMEOUT_S)
     if code != 0:
-        raise SystemExit(f"anicov run exited {code}; see {out.parent / (out.name + '.txt')}")
+        raise SystemExit(f"anicov run exited {code}; see {run.log_path}")
     return json.loads((out / "summary.json").read_text())
 
 
@@ -311,11 +299,10 @@ def main(argv: list[str] | None = None) -> int:
 
     killed = args.routers - 1
     out_kill = work / "kill"
-    popen = launch(path, out_kill, args.routers, args.time_scale)
-    log = out_kill.parent / f"{out_kill.name}.txt"
+    run_kill = launch(path, out_kill, args.routers, args.time_scale)
 
     def reached() -> bool:
-        times = re.findall(r"\bt\s+([0-9.]+) s \|", log.read_text(errors="replace"))
+        times = re.findall(r"\bt\s+([0-9.]+) s \|", run_kill.output())
         return bool(times) and float(times[-1]) >= args.kill_at_s
 
     try:
@@ -323,10 +310,12 @@ def main(argv: list[str] | None = None) -> int:
             reached,
             RUN_TIMEOUT_S,
             f"simulated {args.kill_at_s} s",
-            abort=lambda: popen.poll() is not None and "the run ended",
+            abort=lambda: run_kill.popen.poll() is not None and "the run ended",
         )
-    except RuntimeError:
-        raise SystemExit(f"the kill run ended before {args.kill_at_s} s; see {log}") from None
+    except WaitTimeout:
+        raise SystemExit(
+            f"the kill run ended before {args.kill_at_s} s; see {run_kill.log_path}"
+        ) from None
     pid = int(
         re.search(
             rf"started router-{killed} \(pid (\d+)\)",
@@ -335,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     kill_ns = time.time_ns()
     os.killpg(pid, signal.SIGKILL)
-    summary_kill = finish(popen, out_kill)
+    summary_kill = finish(run_kill, out_kill)
     kill_rows = traffic_rows(counted(out_kill, args.routers, summary_kill["swarm"]))
 
     t_s, cost, _ = cost_curve(out)

@@ -42,7 +42,7 @@ import time
 from pathlib import Path
 
 import zenoh
-from common import machine_info, wait_for
+from common import machine_info
 
 from anicov.wire.session import make_config
 from deploy.router import free_loopback_endpoint
@@ -54,6 +54,7 @@ from deploy.security import (
     router_tls_config,
     secured_router_config,
 )
+from deploy.waiting import WaitTimeout, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 READY_TIMEOUT_S = 60.0
@@ -106,7 +107,7 @@ def start_router(
             "the router to listen",
             abort=lambda: router.poll() is not None and "it exited",
         )
-    except RuntimeError as exc:
+    except WaitTimeout as exc:
         router.kill()
         raise RuntimeError(f"the router did not start ({exc}):\n{log.read_text()}") from None
     return router, endpoint

@@ -57,7 +57,9 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
-from bench.common import free_port, machine_info, wait_for  # noqa: E402
+from bench.common import machine_info  # noqa: E402
+from deploy.router import free_loopback_port  # noqa: E402
+from deploy.waiting import wait_for  # noqa: E402
 
 SWARM = "bench-view"
 DENSITY_PER_M2 = 0.6  # bench_swarm's
@@ -388,7 +390,7 @@ def viewer_alone(n: int, rate_hz: float, warmup_s: float, window_s: float, log) 
 
     side, _, _ = layout(n)
     session, (endpoint,) = open_router()
-    port = free_port()
+    port = free_loopback_port()
     with (
         tempfile.TemporaryDirectory(prefix="bench-view-") as scratch,
         session,

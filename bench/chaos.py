@@ -45,9 +45,7 @@ import json
 import math
 import os
 import re
-import signal
 import subprocess
-import sys
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -56,11 +54,13 @@ from pathlib import Path
 import numpy as np
 
 from anicov.wire.session import LEASE_S
+from deploy.run_child import start_run
 
 ROOT = Path(__file__).resolve().parents[1]
 DENSITY_PER_M2 = 0.6
 TILE_SIZE_M = 2.5
 SAMPLE_PERIOD_S = 2.0
+STOP_GRACE_S = 120.0  # wall seconds a run past its deadline may take to stop, once interrupted
 RSS_FROM_S = 120.0  # wall seconds after a process's start (the world's for the first ones)
 RSS_MIN_SPAN_S = 120.0
 #: ``H`` counts as recovered once within this fraction of its value before the fault.
@@ -248,30 +248,12 @@ def run_sampled(
 ) -> RunRecord:
     """Run ``anicov run SCENARIO --out RUN_DIR --no-progress``, its processes sampled.
 
-    Until it returns; after ``timeout_s`` wall, SIGINT, then SIGKILL of its group.
+    Until it returns; after ``timeout_s`` wall, SIGINT, then SIGKILL of its group
+    :data:`STOP_GRACE_S` later.
     """
-    log_path = run_dir.parent / f"{run_dir.name}.launcher.txt"
-    argv = [
-        sys.executable,
-        "-m",
-        "deploy.cli",
-        "run",
-        str(scenario),
-        "--out",
-        str(run_dir),
-        "--no-progress",
-    ]
     started = time.monotonic()
-    with log_path.open("wb") as log:
-        popen = subprocess.Popen(
-            argv,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            cwd=ROOT,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
-            start_new_session=True,
-        )
+    run = start_run(scenario, run_dir)
+    popen = run.popen
     sampler = Sampler(run_dir, popen.pid)
     launcher_log = run_dir / "logs" / "launcher.log"
     stop_s = world_s = None
@@ -287,12 +269,7 @@ def run_sampled(
         ):
             stop_s = time.monotonic() - sampler.t0
         if time.monotonic() > deadline:
-            popen.send_signal(signal.SIGINT)
-            try:
-                popen.wait(timeout=120)
-            except subprocess.TimeoutExpired:
-                os.killpg(popen.pid, signal.SIGKILL)
-                popen.wait()
+            run.stop(STOP_GRACE_S)
             break
         try:
             popen.wait(timeout=period_s)
@@ -305,7 +282,7 @@ def run_sampled(
         sampler,
         stop_s,
         world_s,
-        log_path.read_text(errors="replace"),
+        run.output(),
     )
 
 

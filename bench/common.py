@@ -3,9 +3,10 @@
 - :func:`machine_info`: the machine a benchmark ran on (CPU, cores, memory, platform,
   Python, load, library versions), in every report;
 - :func:`git_state`: HEAD and the uncommitted changes of the measured code;
-- :func:`wait_for`: poll a condition until a deadline (never a fixed sleep);
-- :func:`free_port`: a loopback TCP port free right now;
 - :func:`module_at`: a module as it was at an earlier git revision.
+
+They poll with :func:`deploy.waiting.wait_for` and take ports from
+:func:`deploy.router.free_loopback_port`, as the launcher and the tests do.
 
 The benchmarks run as scripts from ``bench/`` (``from common import ...``); the
 ``bench.swarm`` package imports this module as ``bench.common``.
@@ -21,10 +22,8 @@ import re
 import subprocess
 import sys
 import tempfile
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # the benchmarks run as scripts from anywhere
@@ -96,45 +95,6 @@ def git_state(paths: Sequence[str] = MEASURED) -> dict:
         "commit": commit.strip() if commit else None,
         "uncommitted": [line[3:] for line in status.splitlines()],
     }
-
-
-class WaitTimeout(RuntimeError):
-    """:func:`wait_for` gave up: the deadline passed, or its ``abort`` said why."""
-
-
-def wait_for(
-    predicate: Callable[[], Any],
-    timeout_s: float,
-    what: str = "a condition",
-    interval_s: float = 0.05,
-    abort: Callable[[], Any] | None = None,
-) -> Any:
-    """Poll ``predicate`` until it returns a truthy value (returned) or ``timeout_s`` passes.
-
-    ``abort`` (checked after each miss) returns a reason to give up early, e.g. that a
-    child exited, or a falsy value. Raises :class:`WaitTimeout` naming ``what``.
-    """
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = predicate()
-        if value:
-            return value
-        reason = abort() if abort is not None else None
-        if reason:
-            raise WaitTimeout(f"gave up waiting for {what}: {reason}")
-        if time.monotonic() >= deadline:
-            raise WaitTimeout(f"timed out after {timeout_s:g} s waiting for {what}")
-        time.sleep(interval_s)  # ok: poll interval inside a deadline loop
-
-
-def free_port() -> int:
-    """A TCP port on the loopback interface that the kernel just reported free.
-
-    The launcher's own probe, :func:`deploy.router.free_loopback_endpoint`.
-    """
-    from deploy.router import free_loopback_endpoint
-
-    return int(free_loopback_endpoint().rsplit(":", 1)[1])
 
 
 def module_at(rev: str, path: str):

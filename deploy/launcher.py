@@ -62,8 +62,9 @@ from deploy.router import OPEN_ATTEMPTS, free_loopback_endpoint, open_router
 from deploy.run_folder import RunFolder, agent_name, default_out
 from deploy.scenario import Scenario, load_scenario
 from deploy.schedule import Action, Schedule, chaos_actions
-from deploy.supervisor import ProcessSpec, Supervisor, wait_until
+from deploy.supervisor import ProcessSpec, Supervisor
 from deploy.topology import Topology, chain, is_router
+from deploy.waiting import WaitTimeout, wait_for
 
 log = logging.getLogger("anicov.run")
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -166,16 +167,16 @@ class Launcher:
                     )
 
                 try:
-                    ready = wait_until(child.is_ready, timeout_s, gone)
-                except RuntimeError as exc:  # e.g. its port was taken meanwhile
-                    self._router_endpoints.pop()
+                    wait_for(child.is_ready, timeout_s, f"{name} ready", abort=gone)
+                except WaitTimeout as exc:
+                    if exc.abort_reason is None:
+                        raise StartupError(
+                            f"{name} not ready within {timeout_s:g} s (see {self.folder.log(name)})"
+                        ) from None
+                    self._router_endpoints.pop()  # e.g. its port was taken meanwhile
                     if attempt == OPEN_ATTEMPTS:
-                        raise StartupError(str(exc)) from None
+                        raise StartupError(exc.abort_reason) from None
                     continue
-                if not ready:
-                    raise StartupError(
-                        f"{name} not ready within {timeout_s:g} s (see {self.folder.log(name)})"
-                    )
                 break
         self._endpoints = list(self._router_endpoints)
 
@@ -313,14 +314,13 @@ class Launcher:
             return predicate()
 
         try:
-            ok = wait_until(ready, self.scenario.run.startup_timeout_s, give_up)
-        except RuntimeError as exc:
-            raise StartupError(str(exc)) from None
-        if not ok:
+            wait_for(ready, self.scenario.run.startup_timeout_s, what, abort=give_up)
+        except WaitTimeout as exc:
             raise StartupError(
-                f"{what} not ready within {self.scenario.run.startup_timeout_s:g}"
+                exc.abort_reason
+                or f"{what} not ready within {self.scenario.run.startup_timeout_s:g}"
                 f" s (see the logs in {self.folder.root / 'logs'})"
-            )
+            ) from None
 
     def start_all(self, interrupt) -> None:
         """Recorder, view, agents, tracker, world, each waited for.
@@ -528,17 +528,18 @@ class Launcher:
         self.feed.drain()
         self.feed.publish("run_stop", reason=reason, alive=sorted(self.view.alive))
         recorder = self.supervisor.children.get("recorder")
-        if (
-            recorder is not None
-            and recorder.exit_code is None
-            and not wait_until(
-                lambda: "recorded event run_stop" in recorder.output(),
-                self.scenario.run.stop_timeout_s,
-            )
-        ):
-            log.warning(
-                "the recorder did not confirm run_stop; the report may see the shutdown as failures"
-            )
+        if recorder is not None and recorder.exit_code is None:
+            try:
+                wait_for(
+                    lambda: "recorded event run_stop" in recorder.output(),
+                    self.scenario.run.stop_timeout_s,
+                    "the recorder to confirm run_stop",
+                )
+            except WaitTimeout:
+                log.warning(
+                    "the recorder did not confirm run_stop;"
+                    " the report may see the shutdown as failures"
+                )
         for name in sorted(self._hung):  # a stopped process cannot stop gracefully
             self.supervisor.children[name].signal_group(signal.SIGCONT)
         self._hung.clear()

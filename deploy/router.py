@@ -36,14 +36,19 @@ OPEN_ATTEMPTS = 5
 WAKE_S = 0.2  # how often the main thread wakes to run a pending signal handler
 
 
+def free_loopback_port() -> int:
+    """A TCP port on the loopback interface that the kernel just reported free."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind((LOOPBACK, 0))
+        return probe.getsockname()[1]
+
+
 def free_loopback_endpoint(scheme: str = "tcp") -> str:
     """``<scheme>/127.0.0.1:PORT`` (``tcp`` or ``tls``), a loopback endpoint to listen on.
 
-    PORT is a port the kernel just reported free.
+    PORT is :func:`free_loopback_port`.
     """
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind((LOOPBACK, 0))
-        return f"{scheme}/{LOOPBACK}:{probe.getsockname()[1]}"
+    return f"{scheme}/{LOOPBACK}:{free_loopback_port()}"
 
 
 def config_scheme(config_file: str | Path | None) -> str:

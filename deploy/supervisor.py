@@ -31,7 +31,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -57,7 +57,6 @@ _EXEC_STUB = (
     "        pass  # no autogroups: the process's nice value is all there is\n"
     "os.execvp(sys.argv[3], sys.argv[3:])\n"
 )
-POLL_PERIOD_S = 0.02
 
 
 @dataclass(frozen=True)
@@ -215,25 +214,3 @@ class Supervisor:
     def running(self) -> list[str]:
         """Names of the children still running."""
         return [name for name, child in self.children.items() if child.exit_code is None]
-
-
-def wait_until(
-    predicate: Callable[[], bool],
-    timeout_s: float,
-    give_up: Callable[[], str | None] = lambda: None,
-) -> bool:
-    """Poll ``predicate`` until it holds (True) or ``timeout_s`` passes (False).
-
-    ``give_up`` returns a reason to stop waiting early (e.g. a child died), raised as
-    ``RuntimeError``.
-    """
-    deadline = time.monotonic() + timeout_s
-    while True:
-        if predicate():
-            return True
-        reason = give_up()
-        if reason:
-            raise RuntimeError(reason)
-        if time.monotonic() >= deadline:
-            return False
-        time.sleep(POLL_PERIOD_S)

@@ -22,7 +22,10 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
-from ..common import ROOT, free_port, wait_for
+from deploy.router import free_loopback_port
+from deploy.waiting import wait_for
+
+from ..common import ROOT
 from . import procfs
 from .capture import Capture, agent_figures, tracker_figures
 from .model import model_of
@@ -197,7 +200,7 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> RunResult:
         if settings.view:  # the live view, watched by a Foxglove client of every channel
             from bench.bench_view import ViewClient
 
-            view_port = free_port()
+            view_port = free_loopback_port()
             view_flags = ["--child-view-port", str(view_port)]
             stack.callback(ViewClient(f"ws://127.0.0.1:{view_port}").stop)
         env = None

@@ -1,4 +1,4 @@
-"""Helpers for tests on a real Docker engine: the ``docker`` CLI, deadlines, and a
+"""Helpers for tests on a real Docker engine: the ``docker`` CLI, and a
 :class:`DockerScope` that names, labels and removes everything one test creates.
 
 The fixtures built on these live in ``conftest.py`` beside this module.
@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import re
 import subprocess
-import time
 import uuid
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import pytest
+
+from deploy.waiting import wait_for
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 BUILD_SCRIPT = REPO_ROOT / "deploy" / "docker" / "build-image.sh"
@@ -25,6 +25,7 @@ BUILD_TIMEOUT_S = 1500.0
 DOCKER_TEST_TIMEOUT_S = BUILD_TIMEOUT_S + 300.0
 LABEL = "anicov.test"
 CLI_TIMEOUT_S = 60.0
+POLL_S = 0.1  # a docker CLI call per poll: poll less often than the default
 
 
 def docker(
@@ -48,28 +49,6 @@ def docker(
             f"stdout:\n{done.stdout}\nstderr:\n{done.stderr}"
         )
     return done
-
-
-def wait_until(
-    predicate: Callable[[], Any],
-    timeout_s: float,
-    what: str,
-    interval_s: float = 0.1,
-    details: Callable[[], str] | None = None,
-) -> Any:
-    """Poll ``predicate`` until it returns a truthy value (returned) or the deadline passes.
-
-    ``details`` (e.g. a container's logs) is appended to the failure message.
-    """
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() >= deadline:
-            extra = f"\n{details()}" if details is not None else ""
-            pytest.fail(f"timed out after {timeout_s:.0f} s waiting for {what}{extra}")
-        time.sleep(interval_s)  # ok: poll interval inside a deadline loop
 
 
 class DockerScope:
@@ -182,10 +161,11 @@ class DockerScope:
                     )
             return found
 
-        return wait_until(
+        return wait_for(
             matched,
             timeout_s,
             f"{pattern!r} in the output of {container}",
+            interval_s=POLL_S,
             details=lambda: f"{container} output:\n{self.logs(container)}",
         )
 

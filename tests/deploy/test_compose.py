@@ -38,7 +38,8 @@ from anicov.geometry import partition
 from anicov.study.simulate import Law, Problem, simulate
 from deploy import compose
 from deploy.scenario import Scenario, load_scenario
-from tests.deploy.dockerkit import DOCKER_TEST_TIMEOUT_S, DockerScope, docker, wait_until
+from deploy.waiting import wait_for
+from tests.deploy.dockerkit import DOCKER_TEST_TIMEOUT_S, POLL_S, DockerScope, docker
 
 pytestmark = [pytest.mark.docker, pytest.mark.timeout(DOCKER_TEST_TIMEOUT_S)]
 
@@ -199,7 +200,7 @@ class Probe:
             state = self.state()
             return state if state is not None and predicate(state) else None
 
-        return wait_until(
+        return wait_for(
             holds, timeout_s, what, interval_s=0.25, details=lambda: f"probe: {self.state()}"
         )
 
@@ -340,10 +341,11 @@ def test_network_partition_of_one_agent_and_its_return(bring_up, docker_scope: D
         DETECT_TIMEOUT_S,
     )
     # cut off, its own pose goes stale, so it commands zero (its periodic log says so)
-    wait_until(
+    wait_for(
         lambda: "stale True" in docker_scope.logs(agent)[logged:],
         STALE_LOG_TIMEOUT_S,
         f"agent {cut} logging that its pose is stale",
+        interval_s=POLL_S,
         details=lambda: docker_scope.logs(agent)[logged:],
     )
     probe.converged(others)
@@ -382,10 +384,11 @@ def test_a_rogue_without_credentials_cannot_steer_a_robot_while_the_swarm_conver
     converged = probe.converged(robots)
     # the rogue keeps trying on the converged swarm: wait for more of its attempts
     tried = docker_scope.logs(rogue).count("rogue refused")
-    wait_until(
+    wait_for(
         lambda: docker_scope.logs(rogue).count("rogue refused") >= tried + ATTACKS,
         DETECT_TIMEOUT_S,
         f"{ATTACKS} more refused rogue attempts after convergence",
+        interval_s=POLL_S,
         details=lambda: docker_scope.logs(rogue),
     )
     after = probe.wait("a state after the attack", lambda s: s["converged"], DETECT_TIMEOUT_S)

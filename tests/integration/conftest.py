@@ -11,19 +11,17 @@
   if any process of their groups is left behind (no orphans).
 - ``inbox``: ``inbox(key_expr)`` subscribes on the router session and collects decoded
   messages (an :class:`Inbox`).
-- :func:`wait_for` (also as the ``wait_for`` fixture): poll a condition until a deadline;
-  tests never sleep a fixed time.
+Tests poll with :func:`deploy.waiting.wait_for` (never a fixed sleep) and take ports from
+:func:`deploy.router.free_loopback_port`, as the launcher does.
 """
 
 from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
-import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,62 +33,13 @@ import zenoh
 
 from anicov.wire import WireError, decode_message
 from anicov.wire.session import router_config
+from deploy.router import free_loopback_endpoint
+from deploy.waiting import wait_for
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 LOOPBACK = "127.0.0.1"
 INTERRUPT_GRACE_S = 10.0
 TERMINATE_GRACE_S = 5.0
-
-
-def wait_for(
-    predicate: Callable[[], Any],
-    timeout_s: float = 10.0,
-    what: str = "condition",
-    interval_s: float = 0.02,
-    abort: Callable[[], str | None] | None = None,
-) -> Any:
-    """Poll ``predicate`` until it returns a truthy value (returned) or ``timeout_s`` passes.
-
-    Parameters
-    ----------
-    predicate : callable
-        Checked every ``interval_s`` seconds; exceptions propagate.
-    timeout_s : float
-        Deadline, seconds from the call.
-    what : str
-        Description for the failure message.
-    abort : callable, optional
-        Returns a reason to give up early (e.g. ``spawn.died``: a child exited), or None.
-
-    Raises
-    ------
-    AssertionError
-        On timeout or abort, naming ``what`` (and the abort reason).
-    """
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = predicate()
-        if value:
-            return value
-        reason = abort() if abort else None
-        if reason:
-            raise AssertionError(f"gave up waiting for {what}: {reason}")
-        if time.monotonic() >= deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(interval_s)  # ok: poll interval inside a deadline loop
-
-
-@pytest.fixture(name="wait_for")
-def wait_for_fixture() -> Callable[..., Any]:
-    """:func:`wait_for`, for tests that prefer fixtures to imports."""
-    return wait_for
-
-
-def free_port() -> int:
-    """A TCP port on the loopback interface that is free right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind((LOOPBACK, 0))
-        return probe.getsockname()[1]
 
 
 @dataclass
@@ -110,7 +59,7 @@ class Router:
 def zenoh_router():
     """A router on ``tcp/127.0.0.1:<free port>``, closed at teardown."""
     for attempt in range(3):
-        endpoint = f"tcp/{LOOPBACK}:{free_port()}"
+        endpoint = free_loopback_endpoint()
         try:
             session = zenoh.open(router_config([endpoint]))
             break

@@ -402,9 +402,9 @@ class Network:
                 "addr", "add", f"{root_ip}/32", "peer", f"{agent_ip}/32", "dev", self.device(i, "r")
             )
             _ip("link", "set", self.device(i, "r"), "up")
-        from deploy.router import free_loopback_endpoint
+        from deploy.router import free_loopback_port
 
-        port = free_loopback_endpoint().rsplit(":", 1)[1]
+        port = free_loopback_port()
         self.router_local, self.router_remote = f"tcp/127.0.0.1:{port}", f"tcp/{root_ip}:{port}"
         config = ["--config", str(self.router_config)] if self.router_config else []
         remote = (

@@ -52,9 +52,11 @@ from anicov.wire import (
     world_status_key,
 )
 from anicov.wire.session import make_config
+from deploy.router import free_loopback_port
 from deploy.security import SecurityFiles, agent_user, generate, swarm_wildcard
+from deploy.waiting import wait_for
 
-from .conftest import LOOPBACK, Inbox, free_port, wait_for
+from .conftest import LOOPBACK, Inbox
 
 pytestmark = pytest.mark.integration
 
@@ -129,7 +131,7 @@ def net(tmp_path, swarm, spawn):
     """Credentials for robots 2 and 3 and a router process enforcing them."""
     files = generate(tmp_path / "security", swarm, ROBOTS)
     for _ in range(ROUTER_ATTEMPTS):  # the free port may be taken before the router binds it
-        endpoint = f"{files.scheme}/{LOOPBACK}:{free_port()}"
+        endpoint = f"{files.scheme}/{LOOPBACK}:{free_loopback_port()}"
         router = spawn(
             "tests.integration.secure_router",
             "--config",

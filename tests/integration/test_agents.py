@@ -30,8 +30,7 @@ from anicov.wire import (
     pose_key,
     status_wildcard,
 )
-
-from .conftest import wait_for
+from deploy.waiting import wait_for
 
 pytestmark = pytest.mark.integration
 

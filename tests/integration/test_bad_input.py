@@ -47,10 +47,11 @@ from anicov.wire import (
     world_status_key,
 )
 from deploy import process_configs
+from deploy.run_child import start_run
 from deploy.scenario import load_scenario, scenario_path
+from deploy.waiting import wait_for
 
-from .conftest import wait_for
-from .launch import assert_no_orphans, launch
+from .launch import RUN_TIMEOUT_S, assert_no_orphans
 from .test_run import CENTRAL_DT_S, centralized_final_cost
 
 pytestmark = pytest.mark.integration
@@ -289,7 +290,7 @@ def test_thousands_of_malformed_payloads_are_counted_and_the_swarm_still_converg
 
     poses_sub = zenoh_router.session.declare_subscriber(pose_wildcard(swarm), on_pose)
     out = tmp_path / "run"
-    run = launch(scenario_file, out, "--connect", zenoh_router.endpoint)
+    run = start_run(scenario_file, out, "--connect", zenoh_router.endpoint)
     try:
 
         def running() -> bool:
@@ -360,7 +361,7 @@ def test_thousands_of_malformed_payloads_are_counted_and_the_swarm_still_converg
             assert union[kind] > 0, (kind, dict(union))
         assert "handler_error" not in world.latest().drops
 
-        code = run.wait()
+        code = run.wait(RUN_TIMEOUT_S)
         assert code == 0, run.output()[-4000:]
     finally:
         poses_sub.undeclare()

@@ -21,9 +21,10 @@ import numpy as np
 import pytest
 
 from deploy.recording import read_recording
+from deploy.run_child import start_run
 from deploy.scenario import load_scenario, scenario_path
 
-from .launch import assert_no_orphans, launch
+from .launch import RUN_TIMEOUT_S, assert_no_orphans
 
 pytestmark = pytest.mark.integration
 
@@ -42,8 +43,8 @@ def _ran(tmp_path, text: str, max_time_s: float) -> tuple[dict, object]:
     # 30 agents at nice 19 on 2 cores: give a busy machine time for the graceful stop.
     scenario.write_text(text.replace("[run]\n", f"[run]\nstop_timeout_s = {STOP_TIMEOUT_S}\n", 1))
     out = tmp_path / "run"
-    run = launch(scenario, out, "--max-time", str(max_time_s))
-    assert run.wait() == 0, run.output()[-4000:]
+    run = start_run(scenario, out, "--max-time", str(max_time_s))
+    assert run.wait(RUN_TIMEOUT_S) == 0, run.output()[-4000:]
     assert_no_orphans(out)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["recording_complete"] and summary["stop_reason"] == "max_time", summary

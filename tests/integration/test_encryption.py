@@ -34,10 +34,12 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from anicov.wire import Status, alive_key, alive_wildcard, pose_key, pose_wildcard, status_key
 from anicov.wire.session import make_config
 from deploy import tls
+from deploy.router import free_loopback_port
 from deploy.security import SecurityFiles, agent_user, generate, swarm_wildcard
+from deploy.waiting import wait_for
 
 from .capture import LoopbackCapture
-from .conftest import LOOPBACK, Inbox, free_port, wait_for
+from .conftest import LOOPBACK, Inbox
 
 pytestmark = pytest.mark.integration
 
@@ -62,7 +64,7 @@ def start_router(
     ``before(port)`` runs before the router starts (e.g. a capture of its port).
     """
     for _ in range(ROUTER_ATTEMPTS):  # the free port may be taken before the router binds it
-        port = free_port()
+        port = free_loopback_port()
         before(port)
         endpoint = f"{scheme}/{LOOPBACK}:{port}"
         router = spawn(
@@ -260,7 +262,7 @@ def test_a_process_refuses_a_router_another_ca_vouches_for(tmp_path, swarm, sess
         "fake-router",
         tls.issue(tls.new_ca("another CA"), "router", tls.LOOPBACK_NAMES, server=True),
     )
-    endpoint = f"tls/{LOOPBACK}:{free_port()}"
+    endpoint = f"tls/{LOOPBACK}:{free_loopback_port()}"
     fake = tmp_path / "fake-router.json5"
     fake.write_text(
         json.dumps(

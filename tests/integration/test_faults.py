@@ -34,11 +34,13 @@ from anicov.study.simulate import Law
 from anicov.wire import Status, status_wildcard
 from anicov.wire.session import LEASE_S, make_config
 from deploy.recording import read_recording
+from deploy.router import free_loopback_port
+from deploy.run_child import start_run
 from deploy.run_folder import RunFolder
 from deploy.scenario import load_scenario, scenario_path
+from deploy.waiting import wait_for
 
-from .conftest import free_port, wait_for
-from .launch import assert_no_orphans, launch, processes_mentioning
+from .launch import RUN_TIMEOUT_S, assert_no_orphans, processes_mentioning
 from .test_run import CENTRAL_DT_S, centralized_final_cost
 
 pytestmark = pytest.mark.integration
@@ -269,7 +271,7 @@ def test_a_hung_agent_is_dropped_within_the_lease_and_rejoins_after_sigcont(spaw
 
 
 def test_router_killed_and_restarted_the_run_reconnects_and_finishes(tmp_path, spawn, swarm):
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
 
     def start_router():
         router = spawn("deploy.cli", "router", "--listen", endpoint, name="router")
@@ -285,7 +287,7 @@ def test_router_killed_and_restarted_the_run_reconnects_and_finishes(tmp_path, s
     with zenoh.open(make_config("client", connect=[endpoint])) as observer:
         observer.declare_subscriber(status_wildcard(swarm), statuses.on_sample)
         out = tmp_path / "run"
-        run = launch(scenario_file, out, "--connect", endpoint, "--max-time", "120")
+        run = start_run(scenario_file, out, "--connect", endpoint, "--max-time", "120")
         wait_for(lambda: "alive 3/3" in run.output(), STARTUP_S, "three agents alive")
         t0 = time.monotonic()
         wait_for(
@@ -308,7 +310,7 @@ def test_router_killed_and_restarted_the_run_reconnects_and_finishes(tmp_path, s
         recovery_s = max(
             statuses.first_time(up_s, r, lambda s: not s.stale) - up_s for r in range(N)
         )
-        code = run.wait()
+        code = run.wait(RUN_TIMEOUT_S)
     print(
         f"\nrouter SIGKILL: down {up_s - down_s:.2f} s; restarted router -> fresh status "
         f"from every agent in {recovery_s * 1000:.0f} ms"
@@ -351,7 +353,7 @@ def test_five_agents_sigkilled_at_once_each_get_a_detection_figure(tmp_path):
     )  # cores: room before SIGTERM (which would fail the run)
     out = tmp_path / "run"
     started = time.monotonic()
-    run = launch(scenario, out, "--time-scale", "0.5", "--max-time", "4")
+    run = start_run(scenario, out, "--time-scale", "0.5", "--max-time", "4")
 
     def going() -> bool:  # every agent alive, with a cost term, 1 s into the run
         found = PROGRESS.findall(run.output())
@@ -370,7 +372,7 @@ def test_five_agents_sigkilled_at_once_each_get_a_detection_figure(tmp_path):
     assert all(len(p) == 1 for p in pids.values()), pids
     for (pid,) in pids.values():  # as fast as a shell's kill -9 PID PID ...
         os.kill(pid, signal.SIGKILL)
-    code = run.wait()
+    code = run.wait(RUN_TIMEOUT_S)
     wall_s = time.monotonic() - started
     output = run.output()
     assert code == 3, output[-4000:]

@@ -20,9 +20,10 @@ import pytest
 from anicov.geometry import Sensor
 from anicov.study.simulate import Law, Problem, simulate
 from deploy.recording import read_recording
+from deploy.run_child import start_run
 from deploy.scenario import load_scenario
 
-from .launch import assert_no_orphans, launch
+from .launch import RUN_TIMEOUT_S, assert_no_orphans
 
 pytestmark = pytest.mark.integration
 
@@ -32,7 +33,7 @@ CENTRAL_TOLERANCE_M = 1e-6
 
 def finished(run, out_dir) -> dict:
     """Wait for the launcher, check a clean, converged stop; the summary."""
-    code = run.wait()
+    code = run.wait(RUN_TIMEOUT_S)
     assert code == 0, run.output()[-4000:]
     assert_no_orphans(out_dir)
     summary = json.loads((out_dir / "summary.json").read_text())
@@ -43,7 +44,7 @@ def finished(run, out_dir) -> dict:
 
 def test_hetero_6_ends_where_the_centralized_descent_ends(tmp_path):
     out = tmp_path / "hetero-6"
-    summary = finished(launch("hetero-6", out), out)
+    summary = finished(start_run("hetero-6", out), out)
     scenario = load_scenario("hetero-6")
     resolution_m = summary["cell_resolution_m"]
     problem = Problem(
@@ -68,7 +69,7 @@ def test_hetero_6_ends_where_the_centralized_descent_ends(tmp_path):
 
 def test_remark_4_turrets_end_below_the_best_common_fixed_orientation(tmp_path):
     out = tmp_path / "remark-4"
-    summary = finished(launch("remark-4", out), out)
+    summary = finished(start_run("remark-4", out), out)
     scenario = load_scenario("remark-4")
     start = scenario.sensors[0]
     best_common = Sensor(start.a, start.b, start.c, -np.pi / 2)

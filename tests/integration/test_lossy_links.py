@@ -47,7 +47,7 @@ from .launch import assert_no_orphans
 
 pytestmark = [pytest.mark.integration, pytest.mark.netns]
 
-RUN_TIMEOUT_S = 420.0  # the runs take 40-120 s; two cores shared with other jobs
+RUN_TIMEOUT_S = 180.0  # the runs take 40-70 s on a quiet machine; below pytest's timeout
 TOLERANCE = 0.02
 #: Beyond the lease: Zenoh's lease timer firing, the router undeclaring the token, the
 #: recorder's 10 ms poll, on a loaded machine.
@@ -87,16 +87,7 @@ def figures(o: dict, links: dict) -> str:
     )
 
 
-#: The three impairments at once failed a quiet fresh-clone run on 2026-12-23 (it passed
-#: the engineer's runs, 118 s; healthy robots are sometimes dropped there, see below), so
-#: it is a known flake until understood: xfail, not strict, its figures still printed.
-COMBINED = pytest.param(
-    "combined",
-    marks=pytest.mark.xfail(reason="failed a quiet fresh-clone run on 2026-12-23", strict=False),
-)
-
-
-@pytest.mark.parametrize("profile", ["loss", "delay", "rate", COMBINED])
+@pytest.mark.parametrize("profile", ["loss", "delay", "rate", "combined"])
 def test_over_impaired_links_the_swarm_converges_detects_a_kill_and_redeploys(
     profile, tmp_path, links_available
 ):

@@ -26,10 +26,12 @@ import pytest
 from anicov.study.simulate import Law, Problem, simulate
 from deploy import report, traffic
 from deploy.recording import read_recording
+from deploy.run_child import start_run
 from deploy.scenario import load_scenario
+from deploy.waiting import wait_for
 
-from .conftest import REPO_ROOT, wait_for
-from .launch import assert_no_orphans, launch
+from .conftest import REPO_ROOT
+from .launch import RUN_TIMEOUT_S, assert_no_orphans
 
 pytestmark = pytest.mark.integration
 
@@ -64,7 +66,7 @@ def secured_scenario(tmp_path, command_timeout_s: float | None = None):
 
 
 def finished(run, out) -> dict:
-    code = run.wait()
+    code = run.wait(RUN_TIMEOUT_S)
     assert code == 0, run.output()[-4000:]
     assert_no_orphans(out)
     summary = json.loads((out / "summary.json").read_text())
@@ -77,7 +79,7 @@ def test_three_routers_converge_and_only_what_is_subscribed_crosses_a_link(tmp_p
     monkeypatch.setenv(*next(iter(traffic.TRACE_ENV.items())))
     out = tmp_path / "run"
     summary = finished(
-        launch(
+        start_run(
             secured_scenario(tmp_path), out, "--routers", str(ROUTERS), "--time-scale", TIME_SCALE
         ),
         out,
@@ -129,7 +131,7 @@ def test_three_routers_converge_and_only_what_is_subscribed_crosses_a_link(tmp_p
 def test_a_killed_router_is_restarted_and_its_robot_rejoins(tmp_path):
     out = tmp_path / "run"
     scenario = secured_scenario(tmp_path, OUTAGE_COMMAND_TIMEOUT_S)
-    run = launch(scenario, out, "--routers", str(ROUTERS), "--time-scale", TIME_SCALE)
+    run = start_run(scenario, out, "--routers", str(ROUTERS), "--time-scale", TIME_SCALE)
     launcher_log = out / "logs" / "launcher.log"
 
     def moving() -> bool:

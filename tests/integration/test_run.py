@@ -23,10 +23,11 @@ from mcap.reader import make_reader
 
 from anicov.study.simulate import Law, Problem, simulate
 from deploy.recording import read_recording
+from deploy.run_child import start_run
 from deploy.scenario import load_scenario
 
 from .conftest import REPO_ROOT
-from .launch import assert_no_orphans, launch
+from .launch import RUN_TIMEOUT_S, assert_no_orphans
 
 pytestmark = pytest.mark.integration
 
@@ -45,7 +46,7 @@ def centralized_final_cost(scenario, positions, law: Law) -> float:
 
 def finished(run, out_dir) -> dict:
     """Wait for the launcher, check it stopped cleanly and converged; the summary."""
-    code = run.wait()
+    code = run.wait(RUN_TIMEOUT_S)
     assert code == 0, run.output()[-4000:]
     assert_no_orphans(out_dir)
     summary = json.loads((out_dir / "summary.json").read_text())
@@ -58,7 +59,7 @@ def finished(run, out_dir) -> dict:
 
 def test_paper_5_1_reaches_the_centralized_configuration(tmp_path):
     out = tmp_path / "paper-5.1"
-    summary = finished(launch("paper-5.1", out, "--time-scale", "4"), out)
+    summary = finished(start_run("paper-5.1", out, "--time-scale", "4"), out)
     scenario = load_scenario("paper-5.1")
     # the continuous descent of eq. 20 (Euler, k dt = 0.02), as the agents run it
     reference = centralized_final_cost(
@@ -78,7 +79,7 @@ def test_paper_5_1_reaches_the_centralized_configuration(tmp_path):
 def failure_run(tmp_path_factory):
     """experiment-6.3 run once (time scale 2) for the tests below; its folder."""
     out = tmp_path_factory.mktemp("experiment-6.3") / "run"
-    summary = finished(launch("experiment-6.3", out, "--time-scale", "2"), out)
+    summary = finished(start_run("experiment-6.3", out, "--time-scale", "2"), out)
     return out, summary
 
 

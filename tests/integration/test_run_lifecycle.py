@@ -14,10 +14,12 @@ import numpy as np
 import pytest
 
 from deploy.recording import read_recording
+from deploy.router import free_loopback_port
+from deploy.run_child import start_run
 from deploy.scenario import scenario_path
+from deploy.waiting import wait_for
 
-from .conftest import free_port, wait_for
-from .launch import assert_no_orphans, launch, processes_mentioning
+from .launch import RUN_TIMEOUT_S, assert_no_orphans, processes_mentioning
 
 pytestmark = pytest.mark.integration
 
@@ -27,11 +29,11 @@ COMMAND_FLIGHT_NS = 50e6  # an agent's last command, sent before its status said
 
 
 def test_ctrl_c_stops_a_run_on_an_existing_router(tmp_path, spawn):
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     router = spawn("deploy.cli", "router", "--listen", endpoint, name="router")
     wait_for(lambda: "router listening on" in router.stdout(), 30, "the router", abort=spawn.died)
     out = tmp_path / "run"
-    run = launch("paper-5.1", out, "--connect", endpoint, "--max-time", "600")
+    run = start_run("paper-5.1", out, "--connect", endpoint, "--max-time", "600")
     wait_for(lambda: "alive 4/4" in run.output(), STARTUP_S, "all four agents alive")
     run.signal(signal.SIGINT)
     assert run.wait(120) == 130, run.output()[-3000:]
@@ -45,7 +47,7 @@ def test_ctrl_c_stops_a_run_on_an_existing_router(tmp_path, spawn):
 
 def test_a_sigkilled_launcher_takes_its_children_along(tmp_path):
     out = tmp_path / "run"
-    run = launch("paper-5.1", out, "--max-time", "600")
+    run = start_run("paper-5.1", out, "--max-time", "600")
     wait_for(lambda: "alive 4/4" in run.output(), STARTUP_S, "all four agents alive")
     run.signal(signal.SIGKILL)
     run.wait(30)
@@ -70,8 +72,8 @@ duration_s = 2.0   # started again at 10 s
 """
     )
     out = tmp_path / "run"
-    run = launch(scenario, out, "--time-scale", str(TIME_SCALE))
-    assert run.wait() == 0, run.output()[-4000:]
+    run = start_run(scenario, out, "--time-scale", str(TIME_SCALE))
+    assert run.wait(RUN_TIMEOUT_S) == 0, run.output()[-4000:]
     assert_no_orphans(out)
     summary = json.loads((out / "summary.json").read_text())
     actions = [(e["action"], e["robot"]) for e in summary["events"]]
@@ -114,12 +116,12 @@ def test_an_agent_that_exits_by_itself_is_respawned_when_declared(tmp_path):
         scenario_path("paper-5.1").read_text().replace("[agent]\n", "[agent]\nrespawn = true\n")
     )
     out = tmp_path / "run"
-    run = launch(scenario, out, "--time-scale", "4", "--max-time", "600")
+    run = start_run(scenario, out, "--time-scale", "4", "--max-time", "600")
     wait_for(lambda: "alive 4/4" in run.output(), STARTUP_S, "all four agents alive")
     (agent,) = processes_mentioning(str(out / "config" / "agent-1.json"))
     os.kill(agent, signal.SIGTERM)  # from outside the launcher: a clean exit it did not ask for
     wait_for(lambda: "agent-1 exited with code 0; respawned" in run.output(), 60, "the respawn")
-    assert run.wait() == 0, run.output()[-4000:]  # and the run still converges
+    assert run.wait(RUN_TIMEOUT_S) == 0, run.output()[-4000:]  # and the run still converges
     assert_no_orphans(out)
     summary = json.loads((out / "summary.json").read_text())
     assert [(e["action"], e["robot"]) for e in summary["events"]] == [("respawn", 1)]

@@ -18,8 +18,12 @@ import sys
 
 import pytest
 
-from .conftest import LOOPBACK, REPO_ROOT, free_port, wait_for
-from .launch import assert_no_orphans, launch
+from deploy.router import free_loopback_port
+from deploy.run_child import start_run
+from deploy.waiting import wait_for
+
+from .conftest import LOOPBACK, REPO_ROOT
+from .launch import RUN_TIMEOUT_S, assert_no_orphans
 
 pytestmark = pytest.mark.integration
 
@@ -38,7 +42,7 @@ def secured_scenario(tmp_path):
 
 
 def converged(run, out_dir) -> dict:
-    code = run.wait()
+    code = run.wait(RUN_TIMEOUT_S)
     assert code == 0, run.output()[-4000:]
     assert_no_orphans(out_dir)
     summary = json.loads((out_dir / "summary.json").read_text())
@@ -49,7 +53,7 @@ def converged(run, out_dir) -> dict:
 
 def test_a_secured_run_on_the_hosted_router_converges(tmp_path):
     out = tmp_path / "run"
-    converged(launch(secured_scenario(tmp_path), out, "--time-scale", "4"), out)
+    converged(start_run(secured_scenario(tmp_path), out, "--time-scale", "4"), out)
     files = sorted((out / "security").iterdir())
     processes = ["world", "tracker", "recorder", "launcher", *(f"agent-{i}" for i in range(4))]
     assert {f.name for f in files} == {
@@ -73,7 +77,7 @@ def test_a_secured_run_on_the_hosted_router_converges(tmp_path):
 
 
 def test_a_secured_run_on_an_existing_router_needs_its_credentials(tmp_path):
-    port = free_port()
+    port = free_loopback_port()
     endpoint = f"tls/{LOOPBACK}:{port}"
     credentials = tmp_path / "credentials"
     subprocess.run(
@@ -115,10 +119,10 @@ def test_a_secured_run_on_an_existing_router_needs_its_credentials(tmp_path):
             "the secured router",
         )
         scenario = secured_scenario(tmp_path)
-        refused = launch(scenario, tmp_path / "refused", "--connect", endpoint)
-        assert refused.wait() == 2
+        refused = start_run(scenario, tmp_path / "refused", "--connect", endpoint)
+        assert refused.wait(RUN_TIMEOUT_S) == 2
         assert "--credentials" in refused.output()
-        plain = launch(
+        plain = start_run(
             scenario,
             tmp_path / "plain",
             "--connect",
@@ -126,11 +130,11 @@ def test_a_secured_run_on_an_existing_router_needs_its_credentials(tmp_path):
             "--credentials",
             str(credentials),
         )
-        assert plain.wait() == 2
+        assert plain.wait(RUN_TIMEOUT_S) == 2
         assert "--connect: expected tls/ endpoints" in plain.output(), plain.output()
         out = tmp_path / "run"
         converged(
-            launch(
+            start_run(
                 scenario,
                 out,
                 "--connect",

@@ -32,14 +32,17 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 from anicov.wire import TruthFrame, truth_key
+from deploy.router import free_loopback_port
+from deploy.run_child import start_run
 from deploy.scenario import scenario_path
+from deploy.waiting import wait_for
 from tests.foxglove_scene import ClientScene
 from viewer.node import _Subscriptions
 from viewer.outlet import Outlet
 
-from .conftest import LOOPBACK, REPO_ROOT, free_port, wait_for
+from .conftest import LOOPBACK, REPO_ROOT
 from .foxglove_client import FoxgloveClient
-from .launch import assert_no_orphans, launch
+from .launch import RUN_TIMEOUT_S, assert_no_orphans
 
 pytestmark = pytest.mark.integration
 
@@ -102,12 +105,12 @@ def test_a_foxglove_client_watches_a_4_robot_swarm_and_its_kill(
     tmp_path, zenoh_router, swarm, inbox
 ):
     truths = inbox(truth_key(swarm), TruthFrame.decode)
-    port = free_port()
+    port = free_loopback_port()
     out = tmp_path / "run"
     scenario = scenario_file(
         tmp_path, swarm, f'\n[[events]]\naction = "kill"\nrobot = {KILLED}\nat_s = {KILL_AT_S}\n'
     )
-    run = launch(
+    run = start_run(
         scenario,
         out,
         "--connect",
@@ -149,7 +152,7 @@ def test_a_foxglove_client_watches_a_4_robot_swarm_and_its_kill(
                 if matched and kill_logged and lost_drawn:
                     break
     finally:
-        code = run.wait()
+        code = run.wait(RUN_TIMEOUT_S)
     assert code == 0, run.output()[-4000:]
     assert_no_orphans(out)
     summary = json.loads((out / "summary.json").read_text())
@@ -174,7 +177,7 @@ def test_a_foxglove_client_watches_a_4_robot_swarm_and_its_kill(
 
 def test_a_secured_swarm_admits_the_view_as_its_read_only_user(tmp_path, spawn):
     swarm = "secured-view"
-    endpoint = f"tls/{LOOPBACK}:{free_port()}"  # deploy.security's configs: mutual TLS
+    endpoint = f"tls/{LOOPBACK}:{free_loopback_port()}"  # deploy.security's configs: mutual TLS
     credentials = tmp_path / "credentials"
     subprocess.run(
         [
@@ -205,7 +208,7 @@ def test_a_secured_swarm_admits_the_view_as_its_read_only_user(tmp_path, spawn):
         lambda: "router listening" in router.stdout(), 30.0, "the secured router", abort=spawn.died
     )
     out = tmp_path / "run"
-    run = launch(
+    run = start_run(
         scenario_file(tmp_path, swarm, "\n[security]\nenabled = true\n"),
         out,
         "--connect",
@@ -216,7 +219,7 @@ def test_a_secured_swarm_admits_the_view_as_its_read_only_user(tmp_path, spawn):
         "1",
     )
     try:
-        port = free_port()
+        port = free_loopback_port()
         view = spawn(
             "viewer",
             "--connect",
@@ -243,7 +246,7 @@ def test_a_secured_swarm_admits_the_view_as_its_read_only_user(tmp_path, spawn):
                     break
     finally:
         run.signal(signal.SIGINT)  # Ctrl-C: the run stops cleanly
-        run.wait()
+        run.wait(RUN_TIMEOUT_S)
     assert_no_orphans(out)
     assert view.stop() == 0
 
@@ -297,7 +300,7 @@ def test_a_wrong_swarm_is_bad_input(zenoh_router, spawn):
         "--swarm",
         "nobody-here",
         "--port",
-        free_port(),
+        free_loopback_port(),
         "--join-timeout",
         "2",
     )
@@ -307,8 +310,8 @@ def test_a_wrong_swarm_is_bad_input(zenoh_router, spawn):
 
 
 def test_an_unreachable_router_fails(spawn):
-    endpoint = f"tcp/{LOOPBACK}:{free_port()}"
-    view = spawn("viewer", "--connect", endpoint, "--port", free_port())
+    endpoint = f"tcp/{LOOPBACK}:{free_loopback_port()}"
+    view = spawn("viewer", "--connect", endpoint, "--port", free_loopback_port())
     code, line = one_line_failure(view, 60.0)
     assert code == 1
     assert line.startswith(f"anicov view: cannot reach the Zenoh network at {endpoint}"), line

@@ -15,8 +15,7 @@ import pytest
 
 from anicov import wire
 from anicov.wire import Command, PoseFrame, TileGrid, TruthFrame, WorldStatus
-
-from .conftest import wait_for
+from deploy.waiting import wait_for
 
 pytestmark = pytest.mark.integration
 

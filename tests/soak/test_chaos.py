@@ -45,6 +45,13 @@ N = 30
 PERIOD_S, DOWN_S = 20.0, 8.0
 #: The time scale the machine keeps up with at N = 30 (bench/results/chaos.md).
 TIME_SCALE = 1.5
+#: Wall seconds the analysis of a run's recording and the orphan check may take.
+ANALYSIS_S = 300.0
+
+
+def run_timeout_s(minutes: float) -> float:
+    """Wall seconds a run of ``minutes`` simulated minutes may take (start-up, then 1.5x)."""
+    return 600.0 + 1.5 * minutes * 60.0 / TIME_SCALE
 
 
 def _soak(tmp_path, minutes: float, tracker_restarts: int) -> dict:
@@ -61,9 +68,7 @@ def _soak(tmp_path, minutes: float, tracker_restarts: int) -> dict:
         )
     )
     run_dir = tmp_path / "run"
-    record = chaos.run_sampled(
-        scenario, run_dir, timeout_s=600.0 + 1.5 * minutes * 60.0 / TIME_SCALE
-    )
+    record = chaos.run_sampled(scenario, run_dir, timeout_s=run_timeout_s(minutes))
     try:
         return chaos.analyse(record)
     finally:
@@ -101,6 +106,7 @@ def _check(result: dict) -> None:
     reason="the 2-minute chaos run: set ANICOV_SOAK=short (or 1); not yet robust enough "
     "for every CI run (docs/testing.md)",
 )
+@pytest.mark.timeout(run_timeout_s(2.0) + ANALYSIS_S)
 def test_a_two_minute_chaos_run_leaks_nothing_loses_nothing_and_recovers(tmp_path):
     result = _soak(tmp_path, minutes=2.0, tracker_restarts=1)
     _check(result)
@@ -111,6 +117,7 @@ def test_a_two_minute_chaos_run_leaks_nothing_loses_nothing_and_recovers(tmp_pat
     os.environ.get("ANICOV_SOAK") != "1",
     reason="the 20-minute soak: set ANICOV_SOAK=1 (bench/bench_chaos.py)",
 )
+@pytest.mark.timeout(run_timeout_s(20.0) + ANALYSIS_S)
 def test_the_20_minute_soak_also_keeps_every_process_rss_flat(tmp_path):
     result = _soak(tmp_path, minutes=20.0, tracker_restarts=2)
     _check(result)
