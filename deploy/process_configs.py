@@ -78,6 +78,7 @@ def tracker_config(scenario: Scenario) -> dict:
         "region": scenario.region.to_list(),
         "tile_size_m": tile_size_m(scenario),
         "seed": camera.seed,
+        "express_poses": camera.express_poses,
         "camera": {
             "width_px": camera.width_px,
             "height_px": camera.height_px,

@@ -136,7 +136,8 @@ class Camera:
     noise (``pixel_noise_px``, ``heading_noise_rad``: standard deviations) on or off.
     ``tile_size_m`` is the side of the pose tiles (``anicov/{swarm}/poses/{tx}/{ty}``) the
     tracker publishes and the agents subscribe to; ``None`` lets the launcher choose.
-    ``respawn``: restart the tracker process if it exits by itself.
+    ``respawn``: restart the tracker process if it exits by itself. ``express_poses``:
+    publish each pose tile at once, never batched, for radio links (``anicov.wire.qos``).
     """
 
     width_px: int
@@ -151,6 +152,7 @@ class Camera:
     seed: int
     tile_size_m: float | None
     respawn: bool
+    express_poses: bool = False
 
 
 @dataclass(frozen=True)
@@ -610,6 +612,7 @@ def _camera(table: Table) -> Camera:
         seed=table.integer("seed", 0, minimum=0),
         tile_size_m=table.number("tile_size_m", None, positive=True),
         respawn=table.boolean("respawn", False),
+        express_poses=table.boolean("express_poses", False),
     )
     table.finish()
     return camera

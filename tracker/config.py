@@ -6,6 +6,7 @@ Format (``--tracker-config FILE``; fields with a default may be left out)::
       "region": [[0, 0], [5, 0], [5, 4], [0, 4]],  // convex polygon Q, metres
       "tile_size_m": 1.0,                          // pose tile side, metres
       "seed": 0,                                   // noise seed (default 0)
+      "express_poses": false,                      // each tile at once (radio links)
       "camera": {                                  // optional; defaults shown
         "width_px": 470, "height_px": 570, "margin_m": 0.0, "frame_rate_hz": 30.0,
         "quantise": true, "pixel_noise_std_px": 0.0, "heading_noise_std_rad": 0.0,
@@ -54,18 +55,22 @@ class TrackerConfig:
     camera : Camera
     seed : int
         Seed of the camera noise generator.
+    express_poses : bool
+        Publish every pose tile at once, never batched (``anicov.wire.qos``): for radio
+        links, where a queue of batches would hold stale frames.
     """
 
     region: ConvexRegion
     grid: TileGrid
     camera: Camera
     seed: int
+    express_poses: bool = False
 
 
 def tracker_config_from_dict(data: Any, name: str = "tracker-config") -> TrackerConfig:
     """Validate a parsed tracker config; raises :class:`~anicov.fields.InputError`."""
     data = f.mapping(data, name)
-    f.keys(data, name, optional=("region", "tile_size_m", "seed", "camera"))
+    f.keys(data, name, optional=("region", "tile_size_m", "seed", "camera", "express_poses"))
     region = f.region(f.require(data, "region", name), f"{name}.region")
     tile_size_m = f.number(
         f.require(data, "tile_size_m", name),
@@ -81,6 +86,7 @@ def tracker_config_from_dict(data: Any, name: str = "tracker-config") -> Tracker
         grid=grid,
         camera=_camera(data.get("camera", {}), f"{name}.camera", region),
         seed=f.integer(data.get("seed", 0), f"{name}.seed"),
+        express_poses=f.boolean(data.get("express_poses", False), f"{name}.express_poses"),
     )
 
 

@@ -89,9 +89,12 @@ def main(
     frames = published = 0
     with zenoh.open(zenoh_config) as session:
         publishers = {
-            # Wire QoS (anicov.wire.qos): a stale pose is worth nothing, so DROP, express
-            # (never batched) and best effort: a slow robot loses frames, not freshness.
-            tile: session.declare_publisher(wire.pose_key(swarm, *tile), **QOS["poses"].publisher())
+            # Wire QoS (anicov.wire.qos): a stale pose is worth nothing, so DROP and best
+            # effort; express over radio links, so a slow robot loses frames, not freshness.
+            tile: session.declare_publisher(
+                wire.pose_key(swarm, *tile),
+                **QOS["poses"].publisher(express=config.express_poses or None),
+            )
             for tile in config.grid.all_tiles()
         }
         subscriber = session.declare_subscriber(truth_key, drops.guarded(on_truth))

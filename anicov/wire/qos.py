@@ -12,10 +12,12 @@ states) is never worth waiting for, so its publisher never blocks (``DROP``): a 
 queue toward one slow robot drops that robot's copy, instead of stalling the publisher
 and every other robot behind it. A message that nothing supersedes and whose loss breaks
 a reader (launcher events: ``run_end`` stops the recorder; world statuses: the
-collisions of the report) is ``BLOCK``. Poses are ``express`` (never batched, so the few
-frames a congested queue holds are each a whole, fresh frame) and best effort (a pose is
-never worth a retransmission; over the TCP links of today's sessions Zenoh still delivers
-them reliably, see the docs). Commands are express at a higher priority than the rest,
+collisions of the report) is ``BLOCK``. Poses are best effort (a pose is never worth a
+retransmission; over the TCP links of today's sessions Zenoh still delivers them
+reliably, see the docs) and batched, except over radio links (``[tracker]
+express_poses``): there each tile goes at once, so the few frames a congested queue holds
+are each a whole, fresh frame; on wired links batching halves a router's CPU. Commands
+are express at a higher priority than the rest,
 so a robot's command never waits behind its own status.
 
 Truth crosses no radio: it travels at INTERACTIVE_LOW, a priority no robot's link carries,
@@ -56,16 +58,16 @@ class KeyQos:
     express: bool
     reliability: zenoh.Reliability
 
-    def publisher(self) -> dict:
-        """Keyword arguments of ``session.declare_publisher``."""
-        return {**self.put(), "reliability": self.reliability}
+    def publisher(self, express: bool | None = None) -> dict:
+        """Keyword arguments of ``session.declare_publisher``; ``express`` overrides."""
+        return {**self.put(express), "reliability": self.reliability}
 
-    def put(self) -> dict:
+    def put(self, express: bool | None = None) -> dict:
         """Keyword arguments of ``session.put`` (which takes no reliability)."""
         return {
             "congestion_control": self.congestion_control,
             "priority": self.priority,
-            "express": self.express,
+            "express": self.express if express is None else express,
         }
 
 
@@ -76,7 +78,7 @@ _RELIABLE, _BEST_EFFORT = zenoh.Reliability.RELIABLE, zenoh.Reliability.BEST_EFF
 #: The options of every published message kind (the ``kind`` of its payload).
 QOS: dict[str, KeyQos] = {
     "truth": KeyQos(_DROP, _P.INTERACTIVE_LOW, False, _RELIABLE),
-    "poses": KeyQos(_DROP, _P.DATA, True, _BEST_EFFORT),
+    "poses": KeyQos(_DROP, _P.DATA, False, _BEST_EFFORT),
     "sensor": KeyQos(_DROP, _P.DATA_HIGH, False, _RELIABLE),
     "cmd": KeyQos(_DROP, _P.INTERACTIVE_HIGH, True, _RELIABLE),
     "status": KeyQos(_DROP, _P.DATA_LOW, False, _RELIABLE),

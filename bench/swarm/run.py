@@ -266,7 +266,10 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> RunResult:
             memory = procfs.memory_snapshot(pids)
             load_window = list(os.getloadavg())
             try:  # the run ends 2 simulated seconds later, unless the world fell behind
-                code = child.wait(timeout=STOP_GRACE_S)
+                # (then its report, which takes minutes at N = 100, must not be interrupted)
+                code = child.wait(
+                    timeout=settings.startup_timeout_s if settings.report else STOP_GRACE_S
+                )
             except subprocess.TimeoutExpired:
                 child.send_signal(signal.SIGINT)  # the launcher's Ctrl-C: a graceful stop
                 code = child.wait(timeout=settings.startup_timeout_s)

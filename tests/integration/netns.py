@@ -164,6 +164,7 @@ converge_threshold_m = 0.02
 frame_rate_hz = 30.0
 noise = false
 tile_size_m = 4.0
+express_poses = true
 
 [world]
 physics_rate_hz = 100.0
@@ -760,6 +761,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--time-scale", type=float)
     parser.add_argument("--max-time", type=float)
+    parser.add_argument(
+        "--batched-poses",
+        action="store_true",
+        help="with the default scenario: the tracker batches its poses (express_poses = false)",
+    )
     args = parser.parse_args(argv)
     reason = unavailable()
     if reason:
@@ -769,7 +775,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.scenario is None:
         args.out.mkdir(parents=True, exist_ok=True)
         args.scenario = args.out.parent / f"{args.out.name}.toml"
-        args.scenario.write_text(SCENARIO + (KILL_AT_CONVERGENCE if args.kill else ""))
+        text = SCENARIO
+        if args.batched_poses:
+            text = text.replace("express_poses = true", "express_poses = false")
+        args.scenario.write_text(text + (KILL_AT_CONVERGENCE if args.kill else ""))
     code, summary, counts = run_scenario(
         args.scenario,
         args.out,
