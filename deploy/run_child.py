@@ -73,9 +73,9 @@ def start_run(
 
     ``env`` adds to (or overrides) this process's environment for the child.
     """
-    out_dir = Path(out_dir).resolve()
+    out_dir = Path(out_dir).absolute()
     if Path(scenario).exists():  # a file, not a shipped scenario's name: the child's cwd differs
-        scenario = Path(scenario).resolve()
+        scenario = Path(scenario).absolute()
     log_path = out_dir.parent / f"{out_dir.name}.launcher.txt"
     argv = [
         sys.executable,

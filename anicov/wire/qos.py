@@ -17,8 +17,8 @@ retransmission; over the TCP links of today's sessions Zenoh still delivers them
 reliably, see the docs) and batched, except over radio links (``[tracker]
 express_poses``): there each tile goes at once, so the few frames a congested queue holds
 are each a whole, fresh frame; on wired links batching halves a router's CPU. Commands
-are express at a higher priority than the rest,
-so a robot's command never waits behind its own status.
+are express at a higher priority than the rest, so a robot's command never waits behind
+its own status.
 
 Truth crosses no radio: it travels at INTERACTIVE_LOW, a priority no robot's link carries,
 which a router queues deeper (``anicov.wire.session.ROUTER_WIRED_QUEUE_BATCHES``).

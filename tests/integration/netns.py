@@ -52,6 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
+from deploy.waiting import wait_for
 from tests.integration.linkem import READY_LINE, Direction
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -263,17 +264,13 @@ def _spawn(args: list[str], log_path: Path):
 
 
 def _wait_for_line(child, line: str, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while line not in child.output():
-        if child.exit_code is not None:
-            raise RuntimeError(
-                f"{child.spec.name} exited with {child.exit_code}:\n{child.output()[-2000:]}"
-            )
-        if time.monotonic() > deadline:
-            raise RuntimeError(
-                f"{child.spec.name} not ready in {timeout_s:g} s:\n{child.output()[-2000:]}"
-            )
-        time.sleep(0.02)  # ok: poll interval inside a deadline loop
+    wait_for(
+        lambda: line in child.output(),
+        timeout_s,
+        f"{child.spec.name} to print {line!r}",
+        abort=lambda: child.exit_code is not None and f"it exited with {child.exit_code}",
+        details=lambda: child.output()[-2000:],
+    )
 
 
 class Network:

@@ -173,10 +173,10 @@ def test_the_agent_process_gets_its_zenoh_runtime_before_its_session(monkeypatch
 
 AGENT_THREADS = """
 import os
-import time
 import zenoh
 from agents.node import use_agent_runtime
 from anicov.wire.session import make_config
+from deploy.waiting import WaitTimeout, wait_for
 
 use_agent_runtime()
 def names():
@@ -184,9 +184,10 @@ def names():
     return [open(f"/proc/self/task/{t}/comm").read().strip() for t in tasks]
 
 with zenoh.open(make_config("peer", listen=["tcp/127.0.0.1:0"])):
-    deadline = time.monotonic() + 10.0  # the worker starts after open() returns, at times
-    while not any(n.startswith("app-") for n in names()) and time.monotonic() < deadline:
-        time.sleep(0.01)
+    try:  # the worker starts after open() returns, at times
+        wait_for(lambda: any(n.startswith("app-") for n in names()), 10.0, "an app- thread")
+    except WaitTimeout:
+        pass  # the names say what is missing
     print(" ".join(names()))
 """
 

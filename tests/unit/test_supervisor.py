@@ -5,12 +5,12 @@ from __future__ import annotations
 import os
 import signal
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from deploy.supervisor import Child, ProcessSpec
+from deploy.waiting import WaitTimeout, wait_for
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 
@@ -18,13 +18,15 @@ pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="ne
 def exec_done(pid: int, command: str, timeout_s: float = 10.0) -> bool:
     """Whether the child became the real ``command``: its command line holds it, and not
     the stub's (which names ``prctl``; before the first exec it is still the parent's)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+
+    def became() -> bool:
         line = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
-        if command in line and "prctl" not in line:
-            return True
-        time.sleep(0.01)
-    return False
+        return command in line and "prctl" not in line
+
+    try:
+        return wait_for(became, timeout_s, f"pid {pid} to exec {command!r}", interval_s=0.01)
+    except WaitTimeout:
+        return False
 
 
 def nice_of(pid: int) -> int:
