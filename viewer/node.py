@@ -85,11 +85,13 @@ class ViewError(Exception):
         self.code = code
 
 
-class _Subscriptions:
+class _Subscriptions(foxglove.websocket.ServerListener):
     """The WebSocket server's listener: flags a keyframe when a client subscribes.
 
     A subscription to the scene or the transforms sets the flag (called on the server's
-    thread; the loop takes the flag).
+    thread; the loop takes the flag). The SDK calls every callback of its
+    ``ServerListener`` protocol; the base class answers the others (unsubscribes,
+    parameters, ...) by doing nothing.
     """
 
     def __init__(self) -> None:

@@ -158,6 +158,8 @@ def test_a_foxglove_client_watches_a_4_robot_swarm_and_its_kill(
     summary = json.loads((out / "summary.json").read_text())
     assert summary["exit_codes"]["view"] == 0
     assert summary["failed_robots"] == [KILLED]
+    view_log = (out / "logs" / "view.log").read_text()
+    assert " ERROR " not in view_log, view_log[-4000:]  # e.g. a server callback that failed
 
     with (out / "foxglove.mcap").open("rb") as stream:  # the replay, written by the report
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
