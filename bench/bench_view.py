@@ -58,6 +58,7 @@ if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
 from bench.common import machine_info  # noqa: E402
+from bench.swarm import procfs  # noqa: E402
 from deploy.router import free_loopback_port  # noqa: E402
 from deploy.waiting import wait_for  # noqa: E402
 
@@ -66,7 +67,6 @@ DENSITY_PER_M2 = 0.6  # bench_swarm's
 SENSOR = {"a": 2.0, "b": 1.0, "c": 1.0, "theta": -math.pi / 6}
 TRUTH_HZ, CAMERA_HZ, STATUS_HZ = 100.0, 30.0, 5.0
 ORBIT_M, ORBIT_PERIOD_S = 0.2, 20.0
-CLOCK_TICKS_PER_S = os.sysconf("SC_CLK_TCK")
 SUBPROTOCOL = "foxglove.sdk.v1"
 LAYOUT_TOPICS = frozenset(
     {"/scene", "/tf", "/detections", "/swarm", "/events", *(f"/robot/{r}" for r in range(4))}
@@ -356,31 +356,23 @@ class ViewClient:
 # -- measuring ----------------------------------------------------------------------------------
 
 
-def cpu_s(pid: int) -> float:
-    """CPU time (utime + stime) of process ``pid`` (all its threads), seconds."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS_PER_S
-
-
-def machine_busy() -> tuple[float, float]:
-    """(busy CPU seconds, time) of the whole machine, from ``/proc/stat``."""
-    ticks = [int(x) for x in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
-    return (sum(ticks[:8]) - ticks[3] - ticks[4]) / CLOCK_TICKS_PER_S, time.monotonic()
-
-
 def window(pids: dict[str, int], seconds: float) -> dict:
     """CPU % of one core of each of ``pids`` over ``seconds``, and the machine's."""
-    before = {name: cpu_s(pid) for name, pid in pids.items()}
-    busy0, t0 = machine_busy()
+    machine_before = procfs.machine_cpu()
+    before = procfs.cpu_snapshot(pids)
     time.sleep(seconds)  # the measurement window itself
-    busy1, t1 = machine_busy()
-    cpu = {name: 100 * (cpu_s(pid) - before[name]) / (t1 - t0) for name, pid in pids.items()}
+    after = procfs.cpu_snapshot(pids)
+    machine_after = procfs.machine_cpu()
+    use = procfs.cpu_percent(before, after)
+    cpu = {name: process.cpu_pct for name, process in use.items()}
+    busy = procfs.busy_pct(machine_before, machine_after)
     return {
         "cpu_pct": cpu,
-        "machine_busy_pct": 100 * (busy1 - busy0) / (t1 - t0),
-        "foreign_cpu_pct": 100 * (busy1 - busy0) / (t1 - t0) - sum(cpu.values()),
+        "viewer_threads_pct": use["viewer"].threads_pct if "viewer" in use else {},
+        "machine_busy_pct": busy,
+        "foreign_cpu_pct": busy - sum(cpu.values()),
         "load_average": list(os.getloadavg()),
-        "seconds": t1 - t0,
+        "seconds": machine_after[0] - machine_before[0],
     }
 
 
@@ -524,11 +516,12 @@ def format_report(report: dict) -> str:
         f"Synthetic traffic from one publisher process (truth {TRUTH_HZ:g} Hz, camera "
         f"{CAMERA_HZ:g} frames/s, statuses {STATUS_HZ:g} Hz per robot, every robot moving), "
         f"region {alone['region_side_m']:.1f} m square. CPU in % of one core (goal: the "
-        "viewer <= 10 %).",
+        "viewer <= 10 %); the machine's busy CPU is the scheduler's count of every task "
+        "(`bench.swarm.procfs.machine_cpu`), other CPU what the three processes did not use.",
         "",
-        "| window | viewer CPU % | publisher CPU % | client received | machine busy % "
-        "| other CPU % | load average (1, 5, 15 min) |",
-        "|---|---:|---:|---|---:|---:|---|",
+        "| window | viewer CPU % | viewer by thread % | publisher CPU % | client received "
+        "| machine busy % | other CPU % | load average (1, 5, 15 min) |",
+        "|---|---:|---|---:|---|---:|---:|---|",
     ]
     for label, key in (
         ("client subscribed to the layout's topics", "layout"),
@@ -541,8 +534,14 @@ def format_report(report: dict) -> str:
             if "client_messages_per_s" in w
             else "-"
         )
+        threads = ", ".join(
+            f"{group} {pct:.1f}"
+            for group, pct in sorted(w.get("viewer_threads_pct", {}).items(), key=lambda g: -g[1])
+            if pct >= 0.05
+        )
         lines.append(
-            f"| {label} | {w['cpu_pct']['viewer']:.1f} | {w['cpu_pct']['publisher']:.1f}"
+            f"| {label} | {w['cpu_pct']['viewer']:.1f} | {threads or '-'}"
+            f" | {w['cpu_pct']['publisher']:.1f}"
             f" | {received} | {w['machine_busy_pct']:.0f} | {w['foreign_cpu_pct']:.0f} "
             f"| {', '.join(f'{x:.1f}' for x in w['load_average'])} |"
         )

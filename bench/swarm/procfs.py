@@ -5,6 +5,13 @@ utime + stime, seconds (``/proc/PID/stat``, and ``/proc/PID/task/TID/stat`` per 
 memory is ``VmRSS`` / ``VmHWM`` / ``RssAnon`` of ``/proc/PID/status`` and the PSS of
 ``/proc/PID/smaps_rollup`` (which shares the library pages among the processes that map
 them), MB of 1e6 bytes.
+
+The machine's CPU use comes from the root cgroup's ``cpuacct.usage`` (cgroup v1) or
+``cpu.stat`` ``usage_usec`` (v2): the scheduler's own runtime of every task, the same
+clock as a process's utime + stime. The tick counts of ``/proc/stat`` are only the
+fallback: with a tickless idle kernel (``NO_HZ_IDLE``, this machine's) a CPU that wakes
+for bursts shorter than a tick is counted idle, and a viewer, a publisher and a router
+using 13 % of a core between them read as 1 % there.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from pathlib import Path
 
 CLOCK_TICKS_PER_S = os.sysconf("SC_CLK_TCK")
 PROC = Path("/proc")
+CGROUP = Path("/sys/fs/cgroup")
 
 
 @dataclass(frozen=True)
@@ -90,14 +98,28 @@ def parse_smaps_rollup(text: str) -> float:
     return int(match[1]) * 1024 / 1e6 if match else math.nan
 
 
-def parse_cpu_line(text: str) -> tuple[float, float]:
-    """``(busy, total)`` CPU seconds of all CPUs from ``/proc/stat`` (busy = not idle/iowait)."""
+def parse_cpu_line(text: str) -> float:
+    """Busy CPU seconds of all CPUs (not idle or iowait) from ``/proc/stat``'s tick counts."""
     for line in text.splitlines():
         if line.startswith("cpu "):
             ticks = [int(x) for x in line.split()[1:]]
             total = sum(ticks[:8])  # guest times are already in user / nice
-            return (total - ticks[3] - ticks[4]) / CLOCK_TICKS_PER_S, total / CLOCK_TICKS_PER_S
+            return (total - ticks[3] - ticks[4]) / CLOCK_TICKS_PER_S
     raise ValueError("no 'cpu' line in /proc/stat")
+
+
+def cgroup_busy_s(cgroup: Path = CGROUP) -> float | None:
+    """CPU seconds of every task of the root cgroup (v1 ``cpuacct``, or v2); None if unread."""
+    try:
+        return int((cgroup / "cpuacct" / "cpuacct.usage").read_text()) / 1e9
+    except (OSError, ValueError):
+        pass
+    try:
+        text = (cgroup / "cpu.stat").read_text()
+    except OSError:
+        return None
+    match = re.search(r"^usage_usec (\d+)$", text, re.MULTILINE)
+    return int(match[1]) / 1e6 if match else None
 
 
 def classify(argv: list[str], folder: str) -> str | None:
@@ -215,18 +237,29 @@ def cpu_percent(before: dict[str, CpuSample], after: dict[str, CpuSample]) -> di
     return out
 
 
-def machine_cpu(proc: Path = PROC) -> tuple[float, float, float]:
-    """``(t, busy, total)``: now (``time.monotonic()``) and the CPU seconds of all CPUs."""
-    return (time.monotonic(), *parse_cpu_line((proc / "stat").read_text()))
+def machine_cpu(proc: Path = PROC, cgroup: Path = CGROUP) -> tuple[float, float]:
+    """``(t, busy)``: now (``time.monotonic()``) and the busy CPU seconds of all CPUs.
+
+    From :func:`cgroup_busy_s` where the cgroup file is readable, else ``/proc/stat``
+    (see the module docstring for why).
+    """
+    busy = cgroup_busy_s(cgroup)
+    if busy is None:
+        busy = parse_cpu_line((proc / "stat").read_text())
+    return time.monotonic(), busy
 
 
-def busy_pct(before: tuple[float, float, float], after: tuple[float, float, float]) -> float:
+def busy_pct(before: tuple[float, float], after: tuple[float, float]) -> float:
     """The machine's CPU use between two :func:`machine_cpu` readings, % of one core."""
     return 100 * (after[1] - before[1]) / (after[0] - before[0])
 
 
 def wait_for_quiet(
-    max_busy_pct: float, timeout_s: float, sample_s: float = 3.0, proc: Path = PROC
+    max_busy_pct: float,
+    timeout_s: float,
+    sample_s: float = 3.0,
+    proc: Path = PROC,
+    cgroup: Path = CGROUP,
 ) -> float:
     """Wait until the machine's CPU use is below ``max_busy_pct``; return the last sample.
 
@@ -234,8 +267,8 @@ def wait_for_quiet(
     """
     deadline = time.monotonic() + timeout_s
     while True:
-        first = machine_cpu(proc)
+        first = machine_cpu(proc, cgroup)
         time.sleep(sample_s)  # the sample itself
-        busy = busy_pct(first, machine_cpu(proc))
+        busy = busy_pct(first, machine_cpu(proc, cgroup))
         if busy < max_busy_pct or time.monotonic() >= deadline:
             return busy

@@ -200,8 +200,8 @@ def test_proc_parsing_of_text():
         40000 * 1024 / 1e6
     )
     assert math.isnan(procfs.parse_smaps_rollup("Rss: 1 kB\n"))
-    busy, total = procfs.parse_cpu_line("cpu  100 5 50 800 20 1 4 0 0 0\n")
-    assert (busy, total) == (160 / procfs.CLOCK_TICKS_PER_S, 980 / procfs.CLOCK_TICKS_PER_S)
+    busy = procfs.parse_cpu_line("cpu  100 5 50 800 20 1 4 0 0 0\n")
+    assert busy == 160 / procfs.CLOCK_TICKS_PER_S
     with pytest.raises(ValueError):
         procfs.parse_cpu_line("intr 1 2 3\n")
 
@@ -257,9 +257,23 @@ def test_processes_cpu_and_memory_from_a_fixture_proc(tmp_path):
         80000 * 1.024e-3, 81000 * 1.024e-3, 39000 * 1.024e-3, 40000 * 1.024e-3, 3
     )
     assert memory["world"].rss_mb == pytest.approx(51.2) and math.isnan(memory["world"].pss_mb)
-    t, busy, total = procfs.machine_cpu(proc)
-    assert (busy, total) == (160 * tick, 980 * tick)
-    assert procfs.busy_pct((0.0, 1.0, 5.0), (2.0, 2.0, 9.0)) == pytest.approx(50.0)
+    no_cgroup = tmp_path / "no-cgroup"
+    assert procfs.machine_cpu(proc, no_cgroup)[1] == 160 * tick  # /proc/stat's ticks
+    assert procfs.busy_pct((0.0, 1.0), (2.0, 2.0)) == pytest.approx(50.0)
+
+
+def test_the_machine_cpu_is_the_cgroup_s_precise_count_where_readable(tmp_path):
+    proc = fake_proc(tmp_path / "proc", utime=100)  # /proc/stat: 160 ticks busy
+    v1 = tmp_path / "v1"
+    (v1 / "cpuacct").mkdir(parents=True)
+    (v1 / "cpuacct" / "cpuacct.usage").write_text("2500000000\n")
+    assert procfs.machine_cpu(proc, v1)[1] == 2.5
+    v2 = tmp_path / "v2"
+    v2.mkdir()
+    (v2 / "cpu.stat").write_text("usage_usec 1500000\nuser_usec 1000000\n")
+    assert procfs.machine_cpu(proc, v2)[1] == 1.5
+    (v2 / "cpu.stat").write_text("nr_periods 0\n")  # no usage line: the ticks
+    assert procfs.machine_cpu(proc, v2)[1] == 160 / procfs.CLOCK_TICKS_PER_S
 
 
 # -- capture ------------------------------------------------------------------------------------
