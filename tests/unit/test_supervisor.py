@@ -37,7 +37,7 @@ def nice_of(pid: int) -> int:
 
 @pytest.mark.parametrize("nice", [0, 7])
 def test_a_child_runs_at_its_nice_value_and_so_does_its_autogroup(tmp_path, nice):
-    command = "import time; time.sleep(60)"
+    command = "import signal; signal.pause()"  # lives until the SIGKILL below
     spec = ProcessSpec(
         "sleeper", (sys.executable, "-c", command), tmp_path / "sleeper.log", nice=nice
     )
