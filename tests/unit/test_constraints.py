@@ -25,7 +25,8 @@ def pins() -> dict[str, str]:
 
 def test_every_declared_dependency_is_pinned_within_its_range():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    declared = [*project["dependencies"], *project["optional-dependencies"]["test"]]
+    extras = project["optional-dependencies"]
+    declared = [*project["dependencies"], *extras["test"], *extras["ros2"]]
     pinned = pins()
     for text in declared:
         requirement = Requirement(text)
