@@ -35,9 +35,20 @@ from typing import Any
 import numpy as np
 
 from anicov.geometry import ConvexRegion, GaussianBump, GaussianMixture, Sensor, UniformDensity
+from anicov.geometry.motion import (
+    Circle,
+    Linear,
+    MovingBump,
+    MovingMixture,
+    Pulse,
+    Stationary,
+    Waypoints,
+)
 
 INT64_MAX = 2**63 - 1
 DENSITY_KINDS = ("uniform", "gaussian_mixture")
+MOTION_KINDS = ("linear", "circle", "waypoints")
+MODULATION_KINDS = ("pulse",)
 PEM_LABELS = {
     "certificate": ("CERTIFICATE",),
     "private key": ("PRIVATE KEY", "EC PRIVATE KEY", "RSA PRIVATE KEY"),
@@ -93,9 +104,15 @@ def sensor_to_dict(s: Sensor) -> dict:
 
 
 def density_to_dict(d) -> dict:
-    """A density as the table :meth:`Checks.density` reads."""
+    """A density as the table :meth:`Checks.density` reads (moving mixtures included)."""
     if isinstance(d, UniformDensity):
         return {"kind": "uniform", "value": d.value}
+    if isinstance(d, MovingMixture):
+        return {
+            "kind": "gaussian_mixture",
+            "base": d.base,
+            "components": [_moving_bump_to_dict(b) for b in d.bumps],
+        }
     return {
         "kind": "gaussian_mixture",
         "base": d.base,
@@ -104,6 +121,41 @@ def density_to_dict(d) -> dict:
             for b in d.bumps
         ],
     }
+
+
+def _moving_bump_to_dict(b: MovingBump) -> dict:
+    out: dict[str, Any] = {"weight": b.weight, "cov": [list(r) for r in b.cov]}
+    path = b.path
+    if isinstance(path, Stationary):
+        out["mean"] = list(path.point)
+    elif isinstance(path, Linear):
+        out["mean"] = list(path.start)
+        out["motion"] = {"kind": "linear", "velocity_m_s": list(path.velocity_m_s)}
+    elif isinstance(path, Circle):
+        out["motion"] = {
+            "kind": "circle",
+            "center": list(path.center),
+            "radius_m": path.radius_m,
+            "omega_rad_s": path.omega_rad_s,
+            "phase_rad": path.phase_rad,
+        }
+    else:
+        out["motion"] = {
+            "kind": "waypoints",
+            "points": [list(p) for p in path.points],
+            "speed_m_s": path.speed_m_s,
+            "loop": path.loop,
+        }
+    if b.modulation is not None:
+        m = b.modulation
+        out["modulation"] = {
+            "kind": "pulse",
+            "period_s": m.period_s,
+            "width_s": m.width_s,
+            "start_s": m.start_s,
+            "floor": m.floor,
+        }
+    return out
 
 
 def _truncated(text: str, limit: int) -> str:
@@ -451,11 +503,20 @@ class Checks:
         theta = self.number(source.get("theta", 0.0), child(name, "theta"))
         return Sensor(a, b, c, theta)
 
-    def density(self, value: Any, name: str = "density"):
-        """A :class:`UniformDensity` or :class:`GaussianMixture`, checked from its map.
+    def density(self, value: Any, name: str = "density", *, moving: bool = False):
+        """A density checked from its map; with ``moving`` it may be a moving mixture.
+
+        It is a :class:`UniformDensity`, a :class:`GaussianMixture` or (``moving``) a
+        :class:`~anicov.geometry.motion.MovingMixture`.
 
         The map is ``{kind = "uniform", value = 1}`` or
-        ``{kind = "gaussian_mixture", base, components = [{weight, mean, cov}, ...]}``.
+        ``{kind = "gaussian_mixture", base, components = [{weight, mean, cov}, ...]}``;
+        with ``moving`` a component may also have a ``motion`` (``linear``: with
+        ``mean`` and ``velocity_m_s``; ``circle``: ``center``, ``radius_m``,
+        ``omega_rad_s``, ``phase_rad = 0``, no ``mean``; ``waypoints``: ``points``,
+        ``speed_m_s``, ``loop = false``, no ``mean``) and a ``modulation`` (``pulse``:
+        ``period_s``, ``width_s``, ``start_s = 0``, ``floor = 0``). A mixture with neither
+        is a static :class:`GaussianMixture`; without ``moving`` both are refused.
         """
         source = self.mapping(value, name)
         if "kind" not in source:
@@ -475,20 +536,115 @@ class Checks:
         components = child(name, "components")
         bumps = []
         for i, raw in enumerate(self.sequence(source["components"], components)):
-            where = child(components, i)
-            bump = self.mapping(raw, where)
-            self.keys(bump, where, required=("weight", "mean", "cov"))
-            weight = self.number(bump["weight"], child(where, "weight"), minimum=0.0)
-            mean = self.point(bump["mean"], child(where, "mean"))
-            cov = self.matrix2(bump["cov"], child(where, "cov"))
-            try:
-                bumps.append(GaussianBump(weight, tuple(mean), tuple(map(tuple, cov))))
-            except ValueError as exc:
-                raise InputError(f"{where}.{exc}") from None
+            bumps.append(self._component(raw, child(components, i), moving))
         try:
+            if any(isinstance(b, MovingBump) for b in bumps):
+                return MovingMixture(base, tuple(self._as_moving(b) for b in bumps))
             return GaussianMixture(base, tuple(bumps))
         except ValueError as exc:
             raise InputError(_reprefix(str(exc), "density", name)) from None
+
+    def _component(self, raw: Any, where: str, moving: bool):
+        """One mixture component: a :class:`GaussianBump`, or a :class:`MovingBump`."""
+        bump = self.mapping(raw, where)
+        dynamic = [key for key in ("motion", "modulation") if key in bump]
+        if dynamic and not moving:
+            raise InputError(
+                f"{child(where, dynamic[0])}: a moving density is not accepted here "
+                "(only in study files)"
+            )
+        motion = None
+        if "motion" in bump:
+            motion = self.mapping(bump["motion"], child(where, "motion"))
+            if "kind" not in motion:
+                raise InputError(
+                    f"{child(where, 'motion.kind')}: required field is missing; expected "
+                    f"{self.one_of(MOTION_KINDS)}",
+                    kind="missing_field",
+                )
+            self.text(motion["kind"], child(where, "motion.kind"), choices=MOTION_KINDS)
+        has_mean = motion is None or motion["kind"] == "linear"
+        if not has_mean and "mean" in bump:
+            raise InputError(
+                f"{child(where, 'mean')}: not used with motion kind {motion['kind']!r} "
+                "(the motion gives the mean); remove it"
+            )
+        required = ("weight", "mean", "cov") if has_mean else ("weight", "cov")
+        self.keys(
+            bump, where, required=required, optional=("motion", "modulation") if moving else ()
+        )
+        weight = self.number(bump["weight"], child(where, "weight"), minimum=0.0)
+        cov = tuple(map(tuple, self.matrix2(bump["cov"], child(where, "cov"))))
+        mean = tuple(self.point(bump["mean"], child(where, "mean"))) if has_mean else None
+        try:
+            if not dynamic:
+                return GaussianBump(weight, mean, cov)
+            path = self._path(motion, child(where, "motion"), mean)
+            modulation = None
+            if "modulation" in bump:
+                modulation = self._modulation(bump["modulation"], child(where, "modulation"))
+            return MovingBump(weight, cov, path, modulation)
+        except InputError:
+            raise
+        except ValueError as exc:
+            raise InputError(f"{where}.{exc}") from None
+
+    def _path(self, motion: Mapping | None, name: str, mean):
+        """The path of a component's mean: its ``motion`` table, or its fixed ``mean``."""
+        if motion is None:
+            return Stationary(mean)
+        kind = motion["kind"]
+        if kind == "linear":
+            self.keys(motion, name, required=("kind", "velocity_m_s"))
+            return Linear(
+                mean, tuple(self.point(motion["velocity_m_s"], child(name, "velocity_m_s")))
+            )
+        if kind == "circle":
+            self.keys(
+                motion,
+                name,
+                required=("kind", "center", "radius_m", "omega_rad_s"),
+                optional=("phase_rad",),
+            )
+            return Circle(
+                tuple(self.point(motion["center"], child(name, "center"))),
+                self.number(motion["radius_m"], child(name, "radius_m"), positive=True),
+                self.number(motion["omega_rad_s"], child(name, "omega_rad_s")),
+                self.number(motion.get("phase_rad", 0.0), child(name, "phase_rad")),
+            )
+        self.keys(motion, name, required=("kind", "points", "speed_m_s"), optional=("loop",))
+        points = self.points(motion["points"], child(name, "points"), min_length=2)
+        return Waypoints(
+            tuple(map(tuple, points.tolist())),
+            self.number(motion["speed_m_s"], child(name, "speed_m_s"), positive=True),
+            self.boolean(motion.get("loop", False), child(name, "loop")),
+        )
+
+    def _modulation(self, value: Any, name: str) -> Pulse:
+        """A component's weight modulation (a :class:`Pulse`)."""
+        source = self.mapping(value, name)
+        if "kind" not in source:
+            raise InputError(
+                f"{child(name, 'kind')}: required field is missing; expected "
+                f"{self.one_of(MODULATION_KINDS)}",
+                kind="missing_field",
+            )
+        self.text(source["kind"], child(name, "kind"), choices=MODULATION_KINDS)
+        self.keys(
+            source, name, required=("kind", "period_s", "width_s"), optional=("start_s", "floor")
+        )
+        return Pulse(
+            self.number(source["period_s"], child(name, "period_s"), positive=True),
+            self.number(source["width_s"], child(name, "width_s"), positive=True),
+            self.number(source.get("start_s", 0.0), child(name, "start_s")),
+            self.number(source.get("floor", 0.0), child(name, "floor"), minimum=0.0),
+        )
+
+    @staticmethod
+    def _as_moving(bump) -> MovingBump:
+        if isinstance(bump, MovingBump):
+            return bump
+        return MovingBump(bump.weight, bump.cov, Stationary(bump.mean))
 
     def positions(self, value: Any, name: str, where: ConvexRegion) -> np.ndarray:
         """Distinct ``[x, y]`` positions inside the region ``where`` -> shape (n, 2)."""

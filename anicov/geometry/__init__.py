@@ -3,6 +3,9 @@
 - :class:`Sensor`: ``F``, ``L`` of eq. 2.
 - :class:`ConvexRegion`: Q.
 - :class:`UniformDensity`, :class:`GaussianMixture`: phi, with exact polygon moments.
+- :mod:`motion <anicov.geometry.motion>`: densities that move (:class:`MovingMixture`);
+  at any t a :class:`DensityState` (the mixture with its rates), which gives
+  ``d phi / d t`` and each cell's exact centroid rate ``dC/dt``.
 - :func:`partition`: the exact equal-orientation partition (all agents, Qhull).
 - :func:`local_cell`: one agent's cell from its neighbours, with a certificate.
 - :func:`general_cell`: one agent's general (unequal metrics) cell, certified, by an
@@ -17,30 +20,39 @@
 """
 
 from .control import euler_step, lloyd_step, single_integrator, unicycle
-from .density import Density, GaussianBump, GaussianMixture, UniformDensity
+from .density import Density, DensityState, GaussianBump, GaussianMixture, UniformDensity
 from .general import GeneralCell, GeneralPartition, general_cell, general_partition, metric_floor
 from .grid import GridPartition, grid_partition
 from .local import LocalCell, local_cell
 from .metrics import min_pairwise_distance, pairwise_distances, settling_step
 from .moments import Moments, PolygonSoup
+from .motion import Circle, Linear, MovingBump, MovingMixture, Pulse, Stationary, Waypoints
 from .partition import Partition, partition
 from .region import ConvexRegion
 from .sensor import Sensor
 
 __all__ = [
+    "Circle",
     "ConvexRegion",
     "Density",
+    "DensityState",
     "GaussianBump",
     "GaussianMixture",
     "GeneralCell",
     "GeneralPartition",
     "GridPartition",
+    "Linear",
     "LocalCell",
     "Moments",
+    "MovingBump",
+    "MovingMixture",
     "Partition",
     "PolygonSoup",
+    "Pulse",
     "Sensor",
+    "Stationary",
     "UniformDensity",
+    "Waypoints",
     "euler_step",
     "general_cell",
     "general_partition",

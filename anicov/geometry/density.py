@@ -21,7 +21,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .moments import Moments, PolygonSoup, uniform_moments
+from .moments import Moments, PolygonSoup, cell_centroids, uniform_moments
 
 _SQRT_HALF_PI = math.sqrt(math.pi / 2)
 _TWO_PI = 2 * math.pi
@@ -144,22 +144,218 @@ class GaussianMixture:
         return sum(b.weight / float(np.linalg.eigvalsh(np.array(b.cov))[0]) for b in self.bumps)
 
 
-Density = UniformDensity | GaussianMixture
+@dataclass(frozen=True, eq=False)
+class DensityState:
+    """A Gaussian mixture at one instant, with the rates of its parameters there.
+
+    What a moving density is at ``time_s`` to first order, and what an agent needs to
+    extrapolate it to a later ``t`` (:meth:`extrapolated`) and to compute ``d phi / d t``
+    (:meth:`rate`) and a cell's centroid rate ``dC/dt`` (:meth:`moments_and_centroid_rates`).
+    It is a density like :class:`GaussianMixture` (``moments``, ``__call__``,
+    ``max_value``, ``curvature_bound`` are those of :attr:`mixture`), so every partition
+    and cell function takes it as it is. The covariances and the base are constant.
+
+    Parameters
+    ----------
+    mixture : GaussianMixture
+        ``phi(., time_s)``, K components.
+    velocities_m_s : array_like, shape (K, 2)
+        ``d mu_k / dt``, m/s.
+    weight_rates_per_s : array_like, shape (K,)
+        ``d w_k / dt``, density units per second.
+    time_s : float
+        The reference time the parameters hold at, seconds.
+    """
+
+    mixture: GaussianMixture
+    velocities_m_s: np.ndarray
+    weight_rates_per_s: np.ndarray
+    time_s: float
+
+    def __post_init__(self) -> None:
+        count = len(self.mixture.bumps)
+        velocities = _finite_array(
+            np.reshape(self.velocities_m_s, (-1, 2)) if count else np.zeros((0, 2)),
+            (count, 2),
+            "velocities_m_s",
+        )
+        rates = _finite_array(self.weight_rates_per_s, (count,), "weight_rates_per_s")
+        if not (isinstance(self.time_s, int | float) and math.isfinite(self.time_s)):
+            raise ValueError(f"time_s: expected a finite number, got {self.time_s!r}")
+        velocities.setflags(write=False)
+        rates.setflags(write=False)
+        object.__setattr__(self, "velocities_m_s", velocities)
+        object.__setattr__(self, "weight_rates_per_s", rates)
+        object.__setattr__(self, "time_s", float(self.time_s))
+
+    @classmethod
+    def still(cls, mixture: GaussianMixture, time_s: float = 0.0) -> DensityState:
+        """A mixture that does not change: every rate 0."""
+        count = len(mixture.bumps)
+        return cls(mixture, np.zeros((count, 2)), np.zeros(count), time_s)
+
+    @property
+    def moving(self) -> bool:
+        """Whether any mean or weight changes (some rate is not 0)."""
+        return bool(np.any(self.velocities_m_s) or np.any(self.weight_rates_per_s))
+
+    def __call__(self, points) -> np.ndarray:
+        """``phi(q, time_s)`` at ``points`` (..., 2), shape (...)."""
+        return self.mixture(points)
+
+    def moments(self, soup: PolygonSoup, origins: np.ndarray | None = None) -> Moments:
+        """Moments of ``phi(., time_s)`` over each polygon (see :meth:`GaussianMixture.moments`)."""
+        return self.mixture.moments(soup, origins)
+
+    @property
+    def max_value(self) -> float:
+        """An upper bound on ``phi(., time_s)``."""
+        return self.mixture.max_value
+
+    @property
+    def curvature_bound(self) -> float:
+        """Bound on the Hessian's spectral norm of ``phi(., time_s)``."""
+        return self.mixture.curvature_bound
+
+    def rate(self, points) -> np.ndarray:
+        """``d phi / d t`` at ``points`` (..., 2) and ``time_s``, shape (...), per second.
+
+        ``sum_k g_k(q) (w_k (q - mu_k)^T S_k^-1 mu_dot_k + w_dot_k)`` with ``g_k`` the
+        unit-height bump ``exp(-1/2 (q - mu_k)^T S_k^-1 (q - mu_k))``.
+        """
+        points = np.asarray(points, dtype=float)
+        value = np.zeros(points.shape[:-1])
+        for bump, velocity, weight_rate in zip(
+            self.mixture.bumps, self.velocities_m_s, self.weight_rates_per_s, strict=True
+        ):
+            d = points - np.array(bump.mean)
+            precision = np.linalg.inv(np.array(bump.cov))
+            g = np.exp(-0.5 * np.einsum("...i,ij,...j->...", d, precision, d))
+            value = value + g * (bump.weight * (d @ (precision @ velocity)) + weight_rate)
+        return value
+
+    def extrapolated(self, t_s: float) -> DensityState:
+        """The state at ``t_s`` to first order from this one (constant rates).
+
+        ``mu_k + mu_dot_k (t - time_s)`` and ``w_k + w_dot_k (t - time_s)``; a weight
+        that would fall below 0 is 0 with rate 0. If that leaves ``phi`` 0 everywhere
+        (base 0, every weight 0), the weights are held at this state's instead: a stale
+        density stays a density. Velocities are kept. ``t_s`` may be before ``time_s``.
+        """
+        dt = float(t_s) - self.time_s
+        bumps = self.mixture.bumps
+        weights = np.array([b.weight for b in bumps]) + dt * self.weight_rates_per_s
+        rates = np.where(weights > 0, self.weight_rates_per_s, 0.0)
+        weights = np.maximum(weights, 0.0)
+        if self.mixture.base == 0 and not np.any(weights > 0):
+            weights = np.array([b.weight for b in bumps])
+            rates = np.zeros(len(bumps))
+        moved = tuple(
+            GaussianBump(float(w), tuple(np.array(b.mean) + dt * v), b.cov)
+            for b, w, v in zip(bumps, weights, self.velocities_m_s, strict=True)
+        )
+        return DensityState(
+            GaussianMixture(self.mixture.base, moved), self.velocities_m_s, rates, float(t_s)
+        )
+
+    def moments_and_centroid_rates(
+        self, soup: PolygonSoup, origins: np.ndarray | None = None
+    ) -> tuple[Moments, np.ndarray]:
+        """The moments of ``phi(., time_s)`` and each cell's centroid rate, in one pass.
+
+        For a cell V held fixed, ``dC/dt = (1/m) int_V (q - C) d phi/dt dq`` with
+        ``m = int_V phi``. With ``d_k = mu_k - C`` and the bump's own moments about its
+        mean, ``M0 = int g_k``, ``M1 = int (q - mu_k) g_k``, ``M2 = int (q - mu_k)(q -
+        mu_k)^T g_k``, this is ``(1/m) sum_k [w_k (M2 + d_k M1^T) S_k^-1 mu_dot_k +
+        w_dot_k (M1 + d_k M0)]``: the same closed forms (Owen's T, erf) as the moments,
+        so it is exact to the same few ulp of the bumps' masses.
+
+        Parameters
+        ----------
+        soup : PolygonSoup
+            The n cells (counter-clockwise), metres.
+        origins : ndarray, shape (n, 2), optional
+            The moments are about these points (as in :meth:`GaussianMixture.moments`).
+
+        Returns
+        -------
+        moments : Moments
+            Exactly :meth:`moments` ``(soup, origins)`` up to round-off.
+        centroid_rates : ndarray, shape (n, 2)
+            ``dC_i/dt``, m/s. 0 for a cell whose mass is negligible (its centroid falls
+            back to the area centroid, see
+            :func:`~anicov.geometry.moments.cell_centroids`) or which is empty.
+        """
+        bumps = self.mixture.bumps
+        active = [k for k, b in enumerate(bumps) if b.weight > 0 or self.weight_rates_per_s[k] != 0]
+        total = uniform_moments(soup, origins).scaled(self.mixture.base)
+        rates = np.zeros((soup.count, 2))
+        if not active or not soup.count:
+            return total, rates
+        chosen = [bumps[k] for k in active]
+        chol, means, m0, m1, m2 = _whitened_moments(chosen, soup)
+        det = chol[:, 0, 0] * chol[:, 1, 1]
+        weights = np.array([b.weight for b in chosen])
+        total = total + _combined(weights * det, chol, means, m0, m1, m2, soup, origins)
+        offsets = cell_centroids(total, soup, self.max_value, origins)  # C - origins
+        negligible = total.mass <= 1e-13 * self.max_value * soup.signed_areas()
+        about = 0.0 if origins is None else origins[None]
+        d = means[:, None, :] - about - offsets[None]  # mu_k - C, (K, n, 2)
+        inverse = np.stack([b.chol_inv for b in chosen])
+        whitened_velocity = np.einsum("kij,kj->ki", inverse, self.velocities_m_s[active])
+        moving = np.einsum("knij,kj->kni", m2, whitened_velocity)  # m2 v_u
+        along = np.einsum("kni,ki->kn", m1, whitened_velocity)  # m1 . v_u
+        first_u = np.einsum("kij,knj->kni", chol, m1)  # A m1
+        terms = weights[:, None, None] * (
+            np.einsum("kij,knj->kni", chol, moving) + d * along[..., None]
+        ) + self.weight_rates_per_s[active][:, None, None] * (first_u + d * m0[..., None])
+        flow = np.einsum("k,kni->ni", det, terms)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rates = flow / total.mass[:, None]
+        rates[negligible] = 0.0
+        return total, rates
+
+    def centroid_rates(self, soup: PolygonSoup) -> np.ndarray:
+        """``dC_i/dt`` of each fixed cell, shape (n, 2), m/s.
+
+        :meth:`moments_and_centroid_rates` about each cell's vertex mean.
+        """
+        about = np.array([p.mean(axis=0) if len(p) else np.zeros(2) for p in soup.polygons()])
+        return self.moments_and_centroid_rates(soup, about.reshape(-1, 2))[1]
+
+
+Density = UniformDensity | GaussianMixture | DensityState
+
+
+def _whitened_moments(bumps, soup: PolygonSoup):
+    """Per-bump pieces of the closed form, shared by the moments and the centroid rates.
+
+    ``chol`` (K, 2, 2), ``means`` (K, 2) and the whitened moments ``m0`` (K, n), ``m1``
+    (K, n, 2), ``m2`` (K, n, 2, 2) of :func:`standard_normal_moments` (times
+    ``w_k |det A_k|`` they are the bump's own).
+    """
+    chol = np.stack([b.chol for b in bumps])  # (K, 2, 2), A_k
+    means = np.array([b.mean for b in bumps])  # (K, 2)
+    inverse = np.stack([b.chol_inv for b in bumps])
+    whitened_start = np.einsum("kij,kvj->kvi", inverse, soup.start[None] - means[:, None])
+    whitened_end = np.einsum("kij,kvj->kvi", inverse, soup.end[None] - means[:, None])
+    m0, m1, m2 = standard_normal_moments(soup, whitened_start, whitened_end)
+    return chol, means, m0, m1, m2
 
 
 def _bump_moments(
     bumps: list[GaussianBump], soup: PolygonSoup, origins: np.ndarray | None
 ) -> Moments:
     """Sum over bumps, all in one vectorised pass over a leading bump axis K."""
-    chol = np.stack([b.chol for b in bumps])  # (K, 2, 2), A_k
-    means = np.array([b.mean for b in bumps])  # (K, 2)
+    chol, means, m0, m1, m2 = _whitened_moments(bumps, soup)
     scale = np.array([b.weight for b in bumps]) * chol[:, 0, 0] * chol[:, 1, 1]  # w |det A|
-    inverse = np.stack([b.chol_inv for b in bumps])
-    whitened_start = np.einsum("kij,kvj->kvi", inverse, soup.start[None] - means[:, None])
-    whitened_end = np.einsum("kij,kvj->kvi", inverse, soup.end[None] - means[:, None])
-    m0, m1, m2 = standard_normal_moments(soup, whitened_start, whitened_end)
+    return _combined(scale, chol, means, m0, m1, m2, soup, origins)
+
+
+def _combined(scale, chol, means, m0, m1, m2, soup: PolygonSoup, origins) -> Moments:
+    """The weighted sum over bumps (``scale`` = ``w_k |det A_k|``, (K,)) about ``origins``."""
     offset = means[:, None, :] - (0.0 if origins is None else origins[None])  # (K, n, 2)
-    offset = np.broadcast_to(offset, (len(bumps), soup.count, 2))
+    offset = np.broadcast_to(offset, (len(means), soup.count, 2))
     first_u = np.einsum("kij,knj->kni", chol, m1)  # A M1
     second = (
         m0[..., None, None] * np.einsum("kni,knj->knij", offset, offset)
