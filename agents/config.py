@@ -39,7 +39,17 @@ agent's monotonic clock) converts them to the agent's clock. Format (units in th
      "radius_shrink_factor": 2.0,                 # shrink once radius > factor * that
      "listen_all_tiles": false,                   # listen to every tile, never scope
      "region_tolerance_m": 0.05,                  # poses farther out of Q are dropped
-     "max_frame_lag": 2}                          # tile frames this much older still count
+     "max_frame_lag": 2,                          # tile frames this much older still count
+     "actuator": "anicov",                        # or "ros2": a Twist on the robot's cmd_vel
+     "ros2": {"transport": "rclpy", "domain_id": 0,   # ros2: anicov.ros2.face.Ros2Face
+              "namespace": "robot_{id}", "cmd_topic": "cmd_vel",
+              "pose_type": "pose_stamped", "pose_topic": "pose",
+              "frame_id": "map", "child_frame_id": "base_link"}}
+
+Actuator (:mod:`agents.actuator`). ``"anicov"`` sends each command to the world on
+``anicov/{swarm}/cmd/{robot}``; ``"ros2"`` sends it to a ROS 2 robot as a
+``geometry_msgs/msg/Twist`` in its body frame on the ``cmd_vel`` the ``"ros2"`` table
+names, through its transport (``rclpy`` or ``rmw_zenoh``).
 
 The status goes out ``status_rate_hz`` times a second and, besides, on the tick where
 the agent's neighbours, ``certified``, ``converged`` or ``stale`` change, so a failure
@@ -106,6 +116,7 @@ from anicov.fields import PROSE as check
 from anicov.fields import InputError
 from anicov.geometry import ConvexRegion, Sensor
 from anicov.geometry.density import Density
+from anicov.ros2.face import Ros2Face
 from anicov.wire import LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE, MAX_ROBOT_ID, MOUNTS, validate_swarm
 
 _REQUIRED = ("region", "density", "sensor", "law", "tile_size_m")
@@ -139,7 +150,10 @@ _OPTIONAL = (
     "buffered",
     "buffer_margin_m",
     "buffer_horizon_s",
+    "actuator",
+    "ros2",
 )
+ACTUATORS = ("anicov", "ros2")
 #: Default general-cell finest box side: this fraction of Q's longest bounding-box side.
 CELL_RESOLUTION_FRACTION = 1 / 128
 CELLS = ("exact", "general")
@@ -256,6 +270,10 @@ class AgentConfig:
         Clearance added to ``radius_m`` for the buffer, metres.
     buffer_horizon_s : float
         Simulated seconds a command keeps the robot in its buffered cell.
+    actuator : str
+        ``"anicov"`` or ``"ros2"`` (see the module docstring).
+    ros2 : Ros2Face or None
+        The robot's ROS 2 names and transport (actuator ``"ros2"`` only).
     """
 
     robot: int
@@ -290,6 +308,8 @@ class AgentConfig:
     buffered: bool = True
     buffer_margin_m: float = 0.0
     buffer_horizon_s: float = 0.5
+    actuator: str = "anicov"
+    ros2: Ros2Face | None = None
 
     @property
     def buffer_m(self) -> float:
@@ -399,7 +419,21 @@ def parse_agent_config(
             source.get("buffer_margin_m", 0.0), "buffer_margin_m", minimum=0.0
         ),
         buffer_horizon_s=_positive(source, "buffer_horizon_s", 0.5),
+        **_actuator(source),
     )
+
+
+def _actuator(source: Mapping) -> dict[str, Any]:
+    """``actuator`` and, for ``"ros2"``, the ``ros2`` table it needs."""
+    actuator = check.text(source.get("actuator", "anicov"), "actuator", choices=ACTUATORS)
+    if actuator == "anicov":
+        if "ros2" in source:
+            raise InputError('ros2: only with actuator "ros2"')
+        return {}
+    return {
+        "actuator": actuator,
+        "ros2": Ros2Face.from_dict(check.require(source, "ros2", ""), "ros2"),
+    }
 
 
 def _robot(source: Mapping, robot: int | None) -> int:

@@ -56,15 +56,15 @@ import numpy as np
 import zenoh
 from zenoh.handlers import Callback, FifoChannel, RingChannel
 
+from agents.actuator import Ros2Actuator, WireActuator
 from agents.config import AgentConfig, load_agent_config
 from agents.core import AgentCore, Decision
 from agents.policy import FrameGaps, SensorSchedule, StatusSchedule
 from agents.poses import PoseBook, Tile
 from agents.sensors import SensorBook
+from anicov.ros2.transport import Ros2Unavailable, open_transport
 from anicov.runtime import Ticker, add_logging_argument, run_node
 from anicov.wire import (
-    LAW_SINGLE_INTEGRATOR,
-    Command,
     DropCounter,
     PoseFrame,
     SensorState,
@@ -144,6 +144,9 @@ class AgentNode:
     logger : logging.Logger
     clock : callable
         Monotonic clock, seconds (the same one the caller passes to :meth:`tick`).
+    actuator : WireActuator or Ros2Actuator, optional
+        Where the commands go (:mod:`agents.actuator`); default: ``cmd/{robot}`` on
+        ``session``, to the world.
     """
 
     def __init__(
@@ -152,6 +155,7 @@ class AgentNode:
         config: AgentConfig,
         logger: logging.Logger,
         clock: Callable[[], float] = time.monotonic,
+        actuator: WireActuator | Ros2Actuator | None = None,
     ) -> None:
         self._session = session
         self._config = config
@@ -185,8 +189,13 @@ class AgentNode:
         self._sensor_queryable: zenoh.Queryable | None = None
         # Wire QoS (anicov.wire.qos): a command is superseded at the next tick, so DROP,
         # express, above the status; a status is monitoring only, DROP, lowest priority.
-        self._cmd = session.declare_publisher(
-            cmd_key(config.swarm, config.robot), **QOS["cmd"].publisher()
+        self._actuator = actuator or WireActuator(
+            session.declare_publisher(
+                cmd_key(config.swarm, config.robot), **QOS["cmd"].publisher()
+            ).put,
+            config.robot,
+            config.law.kind,
+            sends_sensor=config.mount.kind == "turret",
         )
         self._status = session.declare_publisher(
             status_key(config.swarm, config.robot), **QOS["status"].publisher()
@@ -208,7 +217,6 @@ class AgentNode:
         self._status_schedule = StatusSchedule(
             1.0 / (config.status_rate_hz * config.time_scale), self._control_period_s, clock()
         )
-        self._cmd_seq = 0
         self._status_seq = 0
         self._last: Decision | None = None
         self._tick_times_s: deque[float] = deque(maxlen=RATE_WINDOW_TICKS)
@@ -408,9 +416,8 @@ class AgentNode:
 
     def _publish(self, decision: Decision, now_s: float) -> None:
         config = self._config
-        first, second = decision.controls
-        self._put_command(
-            first, second, decision.pose_stamp_s, decision.pose_stamp_s + decision.pose_age_s
+        self._send(
+            decision.controls, decision.heading_rad, decision.pose_stamp_s, decision.pose_age_s
         )
         cell = decision.cell
         flags = (
@@ -473,23 +480,21 @@ class AgentNode:
         self._session.put(key, payload, **QOS["sensor"].put())  # DROP: re-sent, and queried
         self._sensor_seq += 1
 
-    def _put_command(
-        self, first: float, second: float, pose_stamp_s: float, stamp_s: float
+    def _send(
+        self,
+        controls: tuple[float, float],
+        heading_rad: float,
+        pose_stamp_s: float,
+        pose_age_s: float,
     ) -> None:
-        law = self._config.law.kind
-        pair = ("vx_m_s", "vy_m_s") if law == LAW_SINGLE_INTEGRATOR else ("v_m_s", "omega_rad_s")
         turret = self._config.mount.kind == "turret"
-        command = Command(
-            robot=self._config.robot,
-            seq=self._cmd_seq,
-            stamp_s=stamp_s,
-            pose_stamp_s=pose_stamp_s,
-            law=law,
-            sensor_theta_rad=self._core.sensor.theta if turret else None,
-            **dict(zip(pair, (first, second), strict=True)),
+        self._actuator.send(
+            controls,
+            heading_rad,
+            pose_stamp_s,
+            pose_stamp_s + pose_age_s,
+            self._core.sensor.theta if turret else None,
         )
-        self._cmd.put(command.encode())
-        self._cmd_seq += 1
 
     def _log_summary(self, decision: Decision) -> None:
         cell = decision.cell
@@ -509,20 +514,26 @@ class AgentNode:
     @property
     def published(self) -> dict[str, int]:
         """Messages this node has published so far, by kind (each kind's next ``seq``)."""
-        return {"cmd": self._cmd_seq, "status": self._status_seq, "sensor": self._sensor_seq}
+        return {
+            "cmd": self._actuator.sent,
+            "status": self._status_seq,
+            "sensor": self._sensor_seq,
+        }
 
     def close(self) -> None:
         """Publish a last zero command and undeclare everything this node declared."""
         last = self._last
-        pose_stamp_s = 0.0 if last is None or last.position_m is None else last.pose_stamp_s
-        self._put_command(0.0, 0.0, pose_stamp_s, pose_stamp_s)
+        seen = last is not None and last.position_m is not None
+        self._send(
+            (0.0, 0.0), last.heading_rad if seen else 0.0, last.pose_stamp_s if seen else 0.0, 0.0
+        )
+        self._actuator.close()
         for subscriber in (*self._pose_subs.values(), *self._sensor_subs.values(), self._alive):
             subscriber.undeclare()
         self._pose_subs.clear()
         self._sensor_subs.clear()
         if self._sensor_queryable is not None:
             self._sensor_queryable.undeclare()
-        self._cmd.undeclare()
         self._status.undeclare()
 
 
@@ -674,8 +685,14 @@ def main(
                 refused,
             )
             return EXIT_BAD_INPUT
+        try:
+            actuator = _ros2_actuator(config, session)
+        except Ros2Unavailable as exc:
+            logger.error("%s", exc)
+            claim.undeclare()
+            return EXIT_BAD_INPUT
         token = session.liveliness().declare_token(token_key)
-        node = AgentNode(session, config, logger, clock)
+        node = AgentNode(session, config, logger, clock, actuator)
         logger.info(
             "started: swarm %r, law %s, %.1f Hz",
             config.swarm,
@@ -692,6 +709,17 @@ def main(
             claim.undeclare()
         logger.info("stopped; published %s", node.published)
     return EXIT_OK
+
+
+def _ros2_actuator(config: AgentConfig, session: zenoh.Session) -> Ros2Actuator | None:
+    """The robot's ROS 2 actuator with ``actuator = "ros2"``, else None (the wire's)."""
+    if config.actuator != "ros2":
+        return None
+    face = config.ros2
+    transport = open_transport(
+        face.transport, f"anicov_agent_{config.robot}", face.domain_id, session
+    )
+    return Ros2Actuator(transport, face, config.robot, config.law.kind)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -20,6 +20,9 @@ from anicov.fields import density_to_dict, sensor_to_dict
 from anicov.geometry import metric_floor
 from deploy.scenario import Scenario
 
+#: A ROS 2 robot whose newest pose is this many camera frames old leaves the frames.
+ROS2_POSE_TIMEOUT_FRAMES = 3
+
 
 def tile_size_m(scenario: Scenario) -> float:
     """Side of the pose tiles, metres: the scenario's, or about ``sqrt(n) / 2`` per side.
@@ -60,6 +63,15 @@ def world_config(scenario: Scenario) -> dict:
         "truth_rate_hz": world.truth_rate_hz,
         "command_timeout_s": world.command_timeout_s,
         "time_scale": scenario.run.time_scale,
+        **(
+            {
+                "interface": "ros2",
+                "ros2": scenario.ros2.to_dict(),
+                "pose_rate_hz": world.pose_rate_hz,
+            }
+            if world.interface == "ros2"
+            else {}
+        ),
     }
 
 
@@ -72,9 +84,26 @@ def _mount(scenario: Scenario, robot: int) -> dict:
 
 
 def tracker_config(scenario: Scenario) -> dict:
-    """The tracker's config (:mod:`tracker.config`); ``noise = false`` zeroes the noise."""
+    """The tracker's config (:mod:`tracker.config`); ``noise = false`` zeroes the noise.
+
+    A ROS 2 source stamps its frames with the robots' header stamps when the world runs
+    (its clock is the run's) and with its own clock for external robots.
+    """
     camera = scenario.camera
+    ros2 = (
+        {
+            "source": "ros2",
+            "ros2": scenario.ros2.to_dict(),
+            "robots": list(range(scenario.n)),
+            "stamps": "receipt" if scenario.world.external else "header",
+            "pose_timeout_s": ROS2_POSE_TIMEOUT_FRAMES / camera.frame_rate_hz,
+            "time_scale": scenario.run.time_scale,
+        }
+        if camera.source == "ros2"
+        else {}
+    )
     return {
+        **ros2,
         "region": scenario.region.to_list(),
         "tile_size_m": tile_size_m(scenario),
         "seed": camera.seed,
@@ -119,6 +148,8 @@ def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
         "buffer_margin_m": agent.buffer_margin_m,
         "buffer_horizon_s": scenario.buffer_horizon_s,
     }
+    if agent.actuator == "ros2":
+        config.update(actuator="ros2", ros2=scenario.ros2.to_dict())
     if scenario.general_cells:
         config.update(
             cells="general",

@@ -23,6 +23,7 @@ from anicov.fields import InputError
 from anicov.geometry import ConvexRegion, Sensor
 from anicov.geometry.density import Density
 from anicov.geometry.metrics import pairwise_distances
+from anicov.ros2.face import Ros2Face
 from anicov.wire import MOUNTS
 from anicov.wire.keys import validate_swarm
 from deploy.scenario_fields import REQUIRED, Table
@@ -34,6 +35,9 @@ ACTIONS = ("kill", "restart", "hang", "resume", "stop_tracker", "start_tracker")
 #: (SIGCONT ``down_s`` later), restart it (stopped gracefully and started again at once).
 CHAOS_FAULTS = ("kill", "hang", "restart")
 SELECTORS = ("bottom", "top", "left", "right")
+ACTUATORS = ("anicov", "ros2")
+POSE_SOURCES = ("camera", "ros2")
+WORLD_INTERFACES = ("anicov", "ros2")
 ORIENTATIONS = ("fixed", "optimise", "consensus")
 ORIENTATION_LAWS = ("discrete", "gradient")
 #: Default general-cell resolution: this fraction of a typical cell's side.
@@ -92,6 +96,8 @@ class AgentLaw:
     ``buffered``: keep out of the other robots' bodies (buffered cells of radius
     ``dynamics.radius_m + buffer_margin_m``); ``buffer_horizon_s``: how long (sim s) a
     command keeps its robot in its buffered cell (None: ``world.command_timeout_s``).
+    ``actuator``: ``"anicov"`` (commands to the world on anicov's wire) or ``"ros2"`` (a
+    Twist on each robot's ``cmd_vel``, :mod:`agents.actuator`).
     """
 
     law: str
@@ -112,6 +118,7 @@ class AgentLaw:
     buffered: bool = True
     buffer_margin_m: float = 0.0
     buffer_horizon_s: float | None = None
+    actuator: str = "anicov"
 
 
 @dataclass(frozen=True)
@@ -138,6 +145,8 @@ class Camera:
     tracker publishes and the agents subscribe to; ``None`` lets the launcher choose.
     ``respawn``: restart the tracker process if it exits by itself. ``express_poses``:
     publish each pose tile at once, never batched, for radio links (``anicov.wire.qos``).
+    ``source``: ``"camera"`` (film the world's truth) or ``"ros2"`` (bridge each robot's
+    own ROS 2 pose into the pose tiles, at ``frame_rate_hz``: :mod:`tracker.bridge`).
     """
 
     width_px: int
@@ -153,15 +162,25 @@ class Camera:
     tile_size_m: float | None
     respawn: bool
     express_poses: bool = False
+    source: str = "camera"
 
 
 @dataclass(frozen=True)
 class World:
-    """The world simulator: physics and truth rates (sim Hz), command timeout (sim s)."""
+    """The world simulator: physics and truth rates (sim Hz), command timeout (sim s).
+
+    ``interface``: ``"anicov"`` (commands on anicov's wire) or ``"ros2"`` (each robot a
+    ROS 2 robot: ``cmd_vel`` in, its pose out at ``pose_rate_hz``, sim Hz).
+    ``external``: the robots are outside (real ROS 2 robots, or any node speaking the
+    face of ``[ros2]``): no simulator is started.
+    """
 
     physics_rate_hz: float
     truth_rate_hz: float
     command_timeout_s: float
+    interface: str = "anicov"
+    external: bool = False
+    pose_rate_hz: float = 50.0
 
 
 @dataclass(frozen=True)
@@ -279,6 +298,7 @@ class Scenario:
     security: Security
     source: str
     chaos: Chaos = Chaos()
+    ros2: Ros2Face | None = None
 
     @property
     def n(self) -> int:
@@ -380,25 +400,27 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
     events = tuple(_event(t, robots.n) for t in top.tables("events"))
     security = _security(top.table("security"))
     chaos = _chaos(top.table("chaos"), run) if top.has("chaos") else Chaos()
+    ros2 = _ros2(top, agent, camera, world)
     top.finish()
     return Scenario(
-        name,
-        description,
-        swarm,
-        region,
-        density,
-        sensors,
-        robots,
-        dynamics,
-        mount,
-        agent,
-        camera,
-        world,
-        run,
-        events,
-        security,
-        text,
-        chaos,
+        name=name,
+        description=description,
+        swarm=swarm,
+        region=region,
+        density=density,
+        sensors=sensors,
+        robots=robots,
+        dynamics=dynamics,
+        mount=mount,
+        agent=agent,
+        camera=camera,
+        world=world,
+        run=run,
+        events=events,
+        security=security,
+        source=text,
+        chaos=chaos,
+        ros2=ros2,
     )
 
 
@@ -575,26 +597,28 @@ def _agent(table: Table, model: str, mount: Mount) -> AgentLaw:
     buffered = table.boolean("buffered", True)
     margin = table.number("buffer_margin_m", 0.0, minimum=0.0)
     horizon = table.number("buffer_horizon_s", None, positive=True)
+    actuator = table.text("actuator", "anicov", choices=ACTUATORS)
     table.finish()
     return AgentLaw(
-        law,
-        values["gain_1_s"],
-        values["gain_v_1_s"],
-        values["gain_omega_1_s"],
-        control_rate,
-        status_rate,
-        queue,
-        pose_timeout,
-        threshold,
-        respawn,
-        orientation,
-        orientation_law,
-        gain_theta,
-        resolution,
-        sensor_period,
-        buffered,
-        margin,
-        horizon,
+        law=law,
+        gain_1_s=values["gain_1_s"],
+        gain_v_1_s=values["gain_v_1_s"],
+        gain_omega_1_s=values["gain_omega_1_s"],
+        control_rate_hz=control_rate,
+        status_rate_hz=status_rate,
+        pose_queue_frames=queue,
+        pose_timeout_s=pose_timeout,
+        converge_threshold_m=threshold,
+        respawn=respawn,
+        orientation=orientation,
+        orientation_law=orientation_law,
+        gain_theta_1_s=gain_theta,
+        cell_resolution_m=resolution,
+        sensor_period_s=sensor_period,
+        buffered=buffered,
+        buffer_margin_m=margin,
+        buffer_horizon_s=horizon,
+        actuator=actuator,
     )
 
 
@@ -613,6 +637,7 @@ def _camera(table: Table) -> Camera:
         tile_size_m=table.number("tile_size_m", None, positive=True),
         respawn=table.boolean("respawn", False),
         express_poses=table.boolean("express_poses", False),
+        source=table.text("source", "camera", choices=POSE_SOURCES),
     )
     table.finish()
     return camera
@@ -621,9 +646,54 @@ def _camera(table: Table) -> Camera:
 def _world(table: Table) -> World:
     physics = table.number("physics_rate_hz", 100.0, positive=True)
     truth = table.number("truth_rate_hz", physics, positive=True, maximum=physics)
-    world = World(physics, truth, table.number("command_timeout_s", 0.5, positive=True))
+    world = World(
+        physics_rate_hz=physics,
+        truth_rate_hz=truth,
+        command_timeout_s=table.number("command_timeout_s", 0.5, positive=True),
+        interface=table.text("interface", "anicov", choices=WORLD_INTERFACES),
+        external=table.boolean("external", False),
+        pose_rate_hz=table.number("pose_rate_hz", 50.0, positive=True),
+    )
     table.finish()
     return world
+
+
+def _ros2(top: Table, agent: AgentLaw, camera: Camera, world: World) -> Ros2Face | None:
+    """The ``[ros2]`` face if any process speaks ROS 2 (its defaults if absent), else None.
+
+    The ROS 2 roles must meet: Twists need a robot (the world's ROS 2 face or external
+    robots), the tracker's ROS 2 source needs robots that publish poses, and so on.
+    """
+    users = {
+        "agent.actuator": agent.actuator == "ros2",
+        "tracker.source": camera.source == "ros2",
+        "world.interface": world.interface == "ros2",
+    }
+    robots = "world.external = true" if world.external else 'world.interface = "ros2"'
+    outside = world.external or world.interface == "ros2"
+    if world.external and world.interface == "ros2":
+        raise InputError(
+            'world.interface: expected "anicov" with world.external = true (no world runs)'
+        )
+    if outside and agent.actuator != "ros2":
+        raise InputError(f'agent.actuator: expected "ros2" with {robots} (the robots take Twists)')
+    if world.external and camera.source != "ros2":
+        raise InputError(
+            'tracker.source: expected "ros2" with world.external = true (no world to film)'
+        )
+    if not outside and (agent.actuator == "ros2" or camera.source == "ros2"):
+        field = "agent.actuator" if agent.actuator == "ros2" else "tracker.source"
+        raise InputError(
+            f'{field}: "ros2" needs ROS 2 robots: world.interface = "ros2" or world.external = true'
+        )
+    if not any(users.values()):
+        if top.has("ros2"):
+            raise InputError(
+                "ros2: no process speaks ROS 2 (set agent.actuator, tracker.source or "
+                'world.interface to "ros2", or world.external = true)'
+            )
+        return None
+    return Ros2Face.from_dict(top.raw("ros2", {}), "ros2")
 
 
 def _run(table: Table) -> RunControl:

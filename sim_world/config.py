@@ -15,8 +15,19 @@ Format (``--world-config FILE``; fields with a default may be left out)::
       "truth_rate_hz": 100.0,        // truth publish rate, sim Hz, <= physics (default 100)
       "command_timeout_s": 0.5,      // halt a robot whose command is older, sim s
       "time_scale": 1.0,             // sim seconds per wall second (default 1)
-      "status_period_s": 0.5         // WorldStatus period, sim s (default 0.5)
+      "status_period_s": 0.5,        // WorldStatus period, sim s (default 0.5)
+      "interface": "anicov",         // or "ros2": each robot a ROS 2 robot (below)
+      "ros2": {"transport": "rclpy", "domain_id": 0,  // ROS 2 names: Ros2Face
+               "namespace": "robot_{id}", "cmd_topic": "cmd_vel",
+               "pose_type": "pose_stamped", "pose_topic": "pose",
+               "frame_id": "map", "child_frame_id": "base_link"},
+      "pose_rate_hz": 50.0           // ros2: poses per robot per sim second (default 50)
     }
+
+``"interface": "anicov"`` takes the commands on ``anicov/{swarm}/cmd/*``; ``"ros2"``
+makes every robot a ROS 2 robot (:mod:`sim_world.ros2_robots`): ``cmd_vel`` Twists in,
+poses or odometry out, through the ``"ros2"`` table's transport. The truth goes out on
+anicov's wire either way.
 
 Robot ids are unique integers in ``[0, 2**31 - 1]``; initial positions must lie in Q.
 A robot's optional ``"mount"`` says how its sensor is mounted (the dynamics are in
@@ -44,6 +55,7 @@ from typing import Any
 from anicov.fields import LITERAL as f
 from anicov.fields import InputError
 from anicov.geometry.region import ConvexRegion
+from anicov.ros2.face import Ros2Face
 from anicov.wire import MAX_ROBOT_ID, MOUNT_BODY, MOUNT_TURRET, MOUNT_WORLD, MOUNTS
 from sim_world.dynamics import MODELS, Limits, SensorMounts, WorldState, wrap_angle
 
@@ -57,7 +69,9 @@ _DEFAULTS = {
     "command_timeout_s": 0.5,
     "time_scale": 1.0,
     "status_period_s": 0.5,
+    "pose_rate_hz": 50.0,
 }
+INTERFACES = ("anicov", "ros2")
 _REQUIRED = ("region", "model", "robots")
 _ROBOT_FIELDS = ("id", "x_m", "y_m", "theta_rad", "mount")
 _MOUNT_FIELDS = {  # the fields of a "mount" map, by kind
@@ -84,6 +98,12 @@ class WorldConfig:
         Including ``max_sensor_rate_rad_s``.
     physics_rate_hz, truth_rate_hz : float
     command_timeout_s, time_scale, status_period_s : float
+    interface : str
+        ``"anicov"`` or ``"ros2"``.
+    ros2 : Ros2Face or None
+        The robots' ROS 2 names and transport (``interface = "ros2"`` only).
+    pose_rate_hz : float
+        ROS 2 poses per robot per simulated second.
     """
 
     region: ConvexRegion
@@ -97,6 +117,9 @@ class WorldConfig:
     command_timeout_s: float
     time_scale: float
     status_period_s: float
+    interface: str = "anicov"
+    ros2: Ros2Face | None = None
+    pose_rate_hz: float = 50.0
 
     @property
     def dt_s(self) -> float:
@@ -112,7 +135,7 @@ class WorldConfig:
 def world_config_from_dict(data: Any, name: str = "world-config") -> WorldConfig:
     """Validate a parsed world config; raises :class:`~anicov.fields.InputError`."""
     data = f.mapping(data, name)
-    f.keys(data, name, required=_REQUIRED, optional=_DEFAULTS)
+    f.keys(data, name, required=_REQUIRED, optional=(*_DEFAULTS, "interface", "ros2"))
     values = {key: data.get(key, default) for key, default in _DEFAULTS.items()}
     region = f.region(data["region"], f"{name}.region")
     model = f.text(data["model"], f"{name}.model", choices=MODELS)
@@ -122,6 +145,13 @@ def world_config_from_dict(data: Any, name: str = "world-config") -> WorldConfig
             f"{name}.truth_rate_hz: must not exceed physics_rate_hz ({numbers['physics_rate_hz']})"
         )
     initial, mounts = _robots(data["robots"], f"{name}.robots", region)
+    interface = f.text(data.get("interface", "anicov"), f"{name}.interface", choices=INTERFACES)
+    if interface == "ros2":
+        ros2 = Ros2Face.from_dict(f.require(data, "ros2", name), f"{name}.ros2")
+    elif "ros2" in data:
+        raise InputError(f'{name}.ros2: only with interface "ros2"')
+    else:
+        ros2 = None
     return WorldConfig(
         region=region,
         model=model,
@@ -138,6 +168,9 @@ def world_config_from_dict(data: Any, name: str = "world-config") -> WorldConfig
         command_timeout_s=numbers["command_timeout_s"],
         time_scale=numbers["time_scale"],
         status_period_s=numbers["status_period_s"],
+        interface=interface,
+        ros2=ros2,
+        pose_rate_hz=numbers["pose_rate_hz"],
     )
 
 

@@ -29,18 +29,22 @@ The status counters are ``steps``, ``commands`` (accepted), ``commands_lost``
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import threading
+from collections.abc import Iterator
 
 import numpy as np
 import zenoh
 
 from anicov import wire
+from anicov.ros2.transport import open_transport
 from anicov.runtime import Ticker, add_node_arguments, run_node
 from anicov.wire import Command, DropCounter, WireError
 from anicov.wire.qos import QOS
 from sim_world.commands import CommandTable
 from sim_world.config import WorldConfig, load_world_config
+from sim_world.ros2_robots import Ros2Robots
 from sim_world.world import World
 
 log = logging.getLogger("sim_world")
@@ -99,6 +103,10 @@ class _Inbox:
         if command.robot != key_robot:
             self._drops.drop("key_mismatch", f"{key}: carries a command for robot {command.robot}")
             return
+        self.accept(command, key, now_s)
+
+    def accept(self, command: Command, key: str, now_s: float) -> None:
+        """Offer a decoded ``command`` from ``key`` to the table, counting the outcome."""
         refused = self._table.offer(command, now_s)
         if refused:
             self._drops.drop(refused, f"{key}: seq {command.seq}, law {command.law!r}")
@@ -112,11 +120,14 @@ class _Inbox:
                 "no_turret", f"{key}: a sensor set point for robot {command.robot}, no turret"
             )
 
-    def controls(self, commands: zenoh.Subscriber, now_s: float) -> tuple[np.ndarray, np.ndarray]:
+    def controls(
+        self, commands: zenoh.Subscriber | None, now_s: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Take the commands queued in ``commands``' channel, then the controls at ``now_s``.
 
         Takes at most :data:`COMMAND_RING` samples, so the drain ends even while commands
-        arrive faster than they are taken (the rest waits for the next step).
+        arrive faster than they are taken (the rest waits for the next step). ``None``:
+        the commands came by :meth:`accept` (ROS 2 robots).
 
         Returns
         -------
@@ -124,13 +135,13 @@ class _Inbox:
         halted : ndarray of bool, shape (n,)
             As :meth:`~sim_world.commands.CommandTable.controls`.
         """
-        for _ in range(COMMAND_RING):
+        for _ in range(COMMAND_RING if commands is not None else 0):
             sample = commands.try_recv()
             if sample is None:
                 break
             self._take(sample, now_s)
         else:
-            self.ring_full += 1
+            self.ring_full += commands is not None
         return self._table.controls(now_s)
 
     def set_points(self) -> np.ndarray:
@@ -163,34 +174,47 @@ def main(
     drops = DropCounter(log)
     inbox = _Inbox(config, swarm, drops)
     world = World(config)
-    with zenoh.open(zenoh_config) as session:
+    with zenoh.open(zenoh_config) as session, _ros2_robots(config, session, drops) as robots:
         # Wire QoS (anicov.wire.qos): truth is superseded every frame (DROP); a world
         # status carries the collisions since the last one, so it must arrive (BLOCK).
         truth_pub = session.declare_publisher(wire.truth_key(swarm), **QOS["truth"].publisher())
         status_pub = session.declare_publisher(
             wire.world_status_key(swarm), **QOS["world_status"].publisher()
         )
-        commands = session.declare_subscriber(
-            wire.cmd_wildcard(swarm), zenoh.handlers.RingChannel(COMMAND_RING)
+        commands = (
+            session.declare_subscriber(
+                wire.cmd_wildcard(swarm), zenoh.handlers.RingChannel(COMMAND_RING)
+            )
+            if robots is None
+            else None
         )
         log.info(
-            "world %r: %d robots, %s, %.0f Hz physics, time scale %g",
+            "world %r: %d robots, %s, %.0f Hz physics, time scale %g, interface %s",
             swarm,
             len(world.state.ids),
             config.model,
             config.physics_rate_hz,
             config.time_scale,
+            config.interface,
         )
-        truth_pub.put(world.truth().encode())
-        published = {"truth": 1, "world_status": 0}
+        truth = world.truth()
+        truth_pub.put(truth.encode())
+        published = {"truth": 1, "world_status": 0, "ros2_poses": 0}
+        if robots is not None:
+            published["ros2_poses"] += robots.publish_poses(truth)
         ticker = Ticker(config.dt_s / config.time_scale)
         while ticker.wait(stop):
+            if robots is not None:
+                for command in robots.commands(world.state, world.now_s):
+                    inbox.accept(command, f"ros2 cmd_vel of robot {command.robot}", world.now_s)
             controls, halted = inbox.controls(commands, world.now_s)
             world.advance(controls, inbox.set_points())
             truth = world.truth()
             if truth is not None:
                 truth_pub.put(truth.encode())
                 published["truth"] += 1
+                if robots is not None:
+                    published["ros2_poses"] += robots.publish_poses(truth)
             status = world.status(
                 halted,
                 drops.snapshot(),
@@ -204,17 +228,38 @@ def main(
             if status is not None:
                 status_pub.put(status.encode())
                 published["world_status"] += 1
-        commands.undeclare()
+        if commands is not None:
+            commands.undeclare()
     log.info(
-        "world stopped at t = %.3f s after %d steps, %d truth frames and %d statuses "
-        "published; drops %s",
+        "world stopped at t = %.3f s after %d steps, %d truth frames, %d statuses and %d "
+        "ROS 2 poses published; drops %s",
         world.now_s,
         world.steps,
         published["truth"],
         published["world_status"],
+        published["ros2_poses"],
         drops.snapshot(),
     )
     return 0
+
+
+@contextlib.contextmanager
+def _ros2_robots(
+    config: WorldConfig, session: zenoh.Session, drops: DropCounter
+) -> Iterator[Ros2Robots | None]:
+    """The robots' ROS 2 faces with ``interface = "ros2"`` (closed after), else None."""
+    if config.interface != "ros2":
+        yield None
+        return
+    transport = open_transport(
+        config.ros2.transport, "anicov_world", config.ros2.domain_id, session
+    )
+    try:
+        yield Ros2Robots(
+            transport, config.ros2, config.initial.ids, config.model, config.pose_rate_hz, drops
+        )
+    finally:
+        transport.close()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

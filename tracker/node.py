@@ -10,16 +10,23 @@ format is in :mod:`tracker.config`; start with ``python -m tracker --tracker-con
 from __future__ import annotations
 
 import argparse
+import functools
 import logging
 import threading
+import time
+from collections.abc import Callable
 
 import numpy as np
 import zenoh
 
 from anicov import wire
-from anicov.runtime import add_node_arguments, run_node
+from anicov.fields import InputError
+from anicov.ros2.face import POSE_QOS, pose_from_message
+from anicov.ros2.transport import open_transport
+from anicov.runtime import Ticker, add_node_arguments, run_node
 from anicov.wire import DropCounter, TruthFrame
 from anicov.wire.qos import QOS
+from tracker.bridge import BridgedPose, PoseBridge
 from tracker.config import TrackerConfig, load_tracker_config
 from tracker.frames import FrameMaker
 
@@ -76,6 +83,8 @@ def main(
     stop : threading.Event
         Set (e.g. by SIGINT/SIGTERM) to stop cleanly.
     """
+    if config.source == "ros2":
+        return bridge_main(config, zenoh_config, swarm, stop)
     drops = DropCounter(log)
     newest = _NewestTruth()
     truth_key = wire.truth_key(swarm)
@@ -88,15 +97,7 @@ def main(
     maker = FrameMaker(config.camera, config.grid, np.random.default_rng(config.seed))
     frames = published = 0
     with zenoh.open(zenoh_config) as session:
-        publishers = {
-            # Wire QoS (anicov.wire.qos): a stale pose is worth nothing, so DROP and best
-            # effort; express over radio links, so a slow robot loses frames, not freshness.
-            tile: session.declare_publisher(
-                wire.pose_key(swarm, *tile),
-                **QOS["poses"].publisher(express=config.express_poses or None),
-            )
-            for tile in config.grid.all_tiles()
-        }
+        publishers = _pose_publishers(session, config, swarm)
         subscriber = session.declare_subscriber(truth_key, drops.guarded(on_truth))
         log.info(
             "tracker %r: %d x %d tiles of %g m, %g frames/s, latency %g s",
@@ -125,6 +126,99 @@ def main(
         maker.skipped_frames,
         newest.superseded,
         maker.restarts,
+        drops.snapshot(),
+    )
+    return 0
+
+
+def _pose_publishers(session: zenoh.Session, config: TrackerConfig, swarm: str) -> dict:
+    """One publisher per tile of the grid (the wire's pose QoS)."""
+    return {
+        # Wire QoS (anicov.wire.qos): a stale pose is worth nothing, so DROP and best
+        # effort; express over radio links, so a slow robot loses frames, not freshness.
+        tile: session.declare_publisher(
+            wire.pose_key(swarm, *tile),
+            **QOS["poses"].publisher(express=config.express_poses or None),
+        )
+        for tile in config.grid.all_tiles()
+    }
+
+
+def bridge_main(
+    config: TrackerConfig,
+    zenoh_config: zenoh.Config,
+    swarm: str,
+    stop: threading.Event,
+    clock: Callable[[], float] = time.monotonic,
+) -> int:
+    """Run the tracker as a bridge of the robots' ROS 2 poses (``source = "ros2"``).
+
+    Subscribes to each robot's pose topic (:class:`~anicov.ros2.face.Ros2Face`) and,
+    every frame period (``frame_rate_hz`` simulated), publishes the fresh poses as tiled
+    frames (:class:`tracker.bridge.PoseBridge`). A pose that is not a valid message of
+    the face's type, or is in another frame, is counted and dropped. Returns 0.
+    """
+    drops = DropCounter(log)
+    face = config.ros2
+    pose_class = face.pose_class
+    bridge = PoseBridge(
+        config.robots, config.grid, config.pose_timeout_s / config.time_scale, config.stamps
+    )
+    lock = threading.Lock()
+
+    def on_pose(robot: int, payload: bytes) -> None:
+        try:
+            x_m, y_m, yaw_rad, stamp_s = pose_from_message(
+                pose_class.from_cdr(payload), face.frame(robot)
+            )
+        except InputError as exc:
+            drops.drop(exc.kind, f"{face.pose_fqn(robot)}: {exc}")
+            return
+        with lock:
+            bridge.on_pose(robot, BridgedPose(x_m, y_m, yaw_rad, stamp_s, clock()))
+
+    frames = published = 0
+    with zenoh.open(zenoh_config) as session:
+        transport = open_transport(face.transport, "anicov_tracker", face.domain_id, session)
+        try:
+            publishers = _pose_publishers(session, config, swarm)
+            for robot in config.robots:
+                transport.subscribe(
+                    face.pose_fqn(robot),
+                    pose_class,
+                    POSE_QOS,
+                    drops.guarded(functools.partial(on_pose, robot)),
+                )
+            log.info(
+                "tracker %r: bridging the ROS 2 poses of %d robots (%s, %s) into %d x %d "
+                "tiles of %g m, %g frames/s",
+                swarm,
+                len(config.robots),
+                face.transport,
+                face.pose_type,
+                config.grid.nx,
+                config.grid.ny,
+                config.grid.tile_size_m,
+                config.camera.frame_rate_hz,
+            )
+            start_s = clock()
+            ticker = Ticker(1.0 / (config.camera.frame_rate_hz * config.time_scale), clock=clock)
+            while ticker.wait(stop):
+                now_s = clock()
+                with lock:
+                    frame = bridge.frame(now_s, (now_s - start_s) * config.time_scale)
+                if frame is None:
+                    continue
+                for pose_frame in frame:
+                    publishers[pose_frame.tile].put(pose_frame.encode())
+                    published += 1
+                frames += 1
+        finally:
+            transport.close()
+    log.info(
+        "tracker stopped after %d bridged frames, %d pose frames published; drops %s",
+        frames,
+        published,
         drops.snapshot(),
     )
     return 0

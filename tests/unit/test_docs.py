@@ -34,6 +34,7 @@ import anicov.wire.keys
 import sim_world.config
 import tracker.config
 from anicov.fields import PROSE, Checks
+from anicov.ros2.face import Ros2Face
 from anicov.study.config import builtin_studies, load_study, parse_study
 from anicov.wire.messages import _Message
 from deploy import process_configs
@@ -359,11 +360,13 @@ def test_the_scenario_tables_list_what_anicov_run_accepts(monkeypatch):
             parse_scenario(text)
     found = schemas(seen, "scenario")
     scenario = parse_scenario(MINIMAL_SCENARIO)
-    check_schema(
-        "scenario",
-        found["scenario"],
-        lambda name: _attribute(scenario, name, {"tracker": "camera"}),
-    )
+
+    def default(name: str) -> Any:  # [ros2] is None unless a process speaks ROS 2
+        if name.startswith("ros2."):
+            return _attribute(Ros2Face(), name.removeprefix("ros2."))
+        return _attribute(scenario, name, {"tracker": "camera"})
+
+    check_schema("scenario", found["scenario"], default)
 
 
 # -- the options of anicov run -----------------------------------------------------------
