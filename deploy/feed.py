@@ -5,7 +5,7 @@ tile (the tracker's heartbeat: every tile gets a frame per exposure). No Python 
 Zenoh's threads for the frequent ones: Zenoh queues them in ring channels, which never
 block (the launcher's session is usually the run's router), and :meth:`LiveFeed.drain`,
 called from the launcher's main thread, takes them and applies them to the
-:class:`~deploy.monitor.SwarmView` and the :class:`~deploy.monitor.SimClock`, so those
+:class:`~anicov.swarm.SwarmView` and the :class:`~anicov.swarm.SimClock`, so those
 are touched by one thread only. Liveliness changes are rare and must not be lost: a
 callback queues each one, in order.
 Out: :class:`~anicov.wire.Event` on ``anicov/{swarm}/event``.
@@ -20,6 +20,7 @@ import time
 
 import zenoh
 
+from anicov.swarm import SimClock, SwarmView
 from anicov.wire import (
     DropCounter,
     Event,
@@ -35,7 +36,6 @@ from anicov.wire import (
     world_status_key,
 )
 from anicov.wire.qos import QOS
-from deploy.monitor import SimClock, SwarmView
 
 log = logging.getLogger("anicov.run")
 STATUS_RING = 4096  # statuses; about 3.4 s of 60 agents at 20 Hz between two drains

@@ -52,10 +52,10 @@ import zenoh
 from anicov.fields import PROSE as check
 from anicov.fields import InputError
 from anicov.runtime import LOG_FORMAT, add_logging_argument, stop_on_signals
+from anicov.swarm import ConvergedHold, SimClock, SwarmView
 from anicov.wire.session import make_config
 from deploy import report, security
 from deploy.feed import LiveFeed
-from deploy.monitor import ConvergedHold, SimClock, SwarmView
 from deploy.progress import AnnounceHandler, Progress, Snapshot
 from deploy.recorder import RUN_END_EVENT
 from deploy.router import OPEN_ATTEMPTS, free_loopback_endpoint, open_router

@@ -4,8 +4,9 @@
 
 - Subscribes ``anicov/{swarm}/**`` and the liveliness tokens ``anicov/{swarm}/alive/*``
   (with history, so tokens that exist already are recorded as appearing).
-- One MCAP channel per key expression (and per message kind seen on it), message
-  encoding ``msgpack``, schema name = the wire message kind (``"poses"``, ``"status"``,
+- The format is :mod:`anicov.swarm.recording`'s. One MCAP channel per key expression
+  (and per message kind seen on it), message encoding ``msgpack``, schema name = the
+  wire message kind (``"poses"``, ``"status"``,
   ...; ``"invalid"`` for a payload that is not a wire message). The payload is stored
   exactly as received, unvalidated: once a key has carried a wire message, a payload
   that starts with the same head (map header, ``"v"``, ``"kind"``; see :meth:`McapLog.kind`)
@@ -58,16 +59,20 @@ import zenoh
 from mcap.writer import CompressionType, IndexType, Writer
 
 from anicov.runtime import add_logging_argument, configure_logging, stop_on_signals
+from anicov.swarm.recording import (
+    ENCODING,
+    INVALID_KIND,
+    RUN_END_EVENT,
+    RUN_METADATA,
+    SCENARIO_ATTACHMENT,
+    liveliness_payload,
+    message_kind,
+    wire_head,
+)
 from anicov.wire import WIRE_VERSION, alive_wildcard
 from anicov.wire.session import add_zenoh_arguments, config_from_args
 
 log = logging.getLogger("anicov.recorder")
-ENCODING = "msgpack"
-LIVELINESS_KIND = "liveliness"
-INVALID_KIND = "invalid"
-RUN_END_EVENT = "run_end"
-RUN_METADATA = "anicov.run"
-SCENARIO_ATTACHMENT = "scenario.toml"
 CHUNK_BYTES = 256 * 1024
 DATA_RING = 1 << 15  # samples; about 10 s of a 60-robot run (3000 messages/s)
 TOKEN_RING = 1 << 12  # liveliness changes
@@ -81,41 +86,6 @@ class Received(NamedTuple):
     key: str
     payload: bytes
     log_time_ns: int
-
-
-def message_kind(payload: bytes) -> str:
-    """The ``kind`` field of a msgpack wire message, or ``"invalid"``."""
-    try:
-        body = msgpack.unpackb(payload, raw=False)
-    except Exception:  # any corrupt payload is just "invalid"
-        return INVALID_KIND
-    kind = body.get("kind") if isinstance(body, dict) else None
-    return kind if isinstance(kind, str) and kind else INVALID_KIND
-
-
-def liveliness_payload(alive: bool) -> bytes:
-    """The recorded form of a liveliness change."""
-    return msgpack.packb({"v": WIRE_VERSION, "kind": LIVELINESS_KIND, "alive": alive})
-
-
-def wire_head(payload: bytes, kind: str) -> bytes | None:
-    """``payload``'s head up to its kind, if it starts the way the wire encoders write.
-
-    That is a msgpack map header, then ``"v": WIRE_VERSION`` and ``"kind": kind`` (as
-    :mod:`anicov.wire.messages` encodes); ``None`` for any other layout.
-    """
-    first = payload[:1]
-    header = 1 if b"\x80" <= first <= b"\x8f" else {b"\xde": 3, b"\xdf": 5}.get(first)
-    if header is None:
-        return None
-    head = (
-        payload[:header]
-        + msgpack.packb("v")
-        + msgpack.packb(WIRE_VERSION)
-        + msgpack.packb("kind")
-        + msgpack.packb(kind)
-    )
-    return head if payload.startswith(head) else None
 
 
 class McapLog:

@@ -30,11 +30,11 @@ then the survivors' next control tick), which does not scale with ``time_scale``
   time from the failure until every survivor that had the robot as a neighbour had
   dropped it for good (``null`` if one never did), each failure on its own window
   (:func:`detection_s`), so robots killed together get one figure each.
-- ``converged``: the swarm was converged (:class:`deploy.monitor.SwarmView`) when the
+- ``converged``: the swarm was converged (:class:`anicov.swarm.SwarmView`) when the
   launcher stopped the run.
 - ``frame_to_command_s``: wall-clock seconds from a camera frame to each command computed
   from it, as the recorder received both (a command's receive time minus that of its
-  frame's first pose tile; :attr:`deploy.recording.Recording.frame_to_command_ns`):
+  frame's first pose tile; :attr:`anicov.swarm.recording.Recording.frame_to_command_ns`):
   ``p50``, ``p99`` and ``max`` over the commands of the run, and how many (``commands``);
   null figures when no command's frame was recorded.
 """
@@ -57,19 +57,11 @@ from anicov.geometry import (
     pairwise_distances,
     partition,
 )
-from anicov.wire import Status
+from anicov.swarm import ACTIONS, FAILURES, SwarmModel, replay
 from deploy import figures, process_configs
-from deploy.monitor import SwarmView
 from deploy.recording import Recording, read_recording
-from viewer import replay
+from viewer import replay as foxglove_replay
 
-ACTIONS = ("kill", "restart", "hang", "resume", "stop_tracker", "start_tracker", "exit", "respawn")
-"""Events of the summary: the scheduled actions, and processes that exited by themselves
-(``exit``: an agent the survivors must do without) or were respawned."""
-FAILURES = ("kill", "hang", "exit")
-"""Events after which the survivors must drop a robot (a hung one: once its lease ends)."""
-RECOVERIES = ("restart", "resume", "respawn")
-"""Events that bring a robot back: the end of its failure's window."""
 SETTLING_BAND = 0.1
 EXACT, QUADTREE = "exact", "quadtree"
 MAX_COST_SAMPLES = 400
@@ -293,106 +285,40 @@ def settling_time_s(sim_s: np.ndarray, cost: np.ndarray, final: float) -> float:
     return float(sim_s[min(above[-1] + 1, len(sim_s) - 1)])
 
 
+def swarm_model(recording: Recording, stop_ns: int) -> SwarmModel:
+    """The recording's statuses, tokens and events up to ``stop_ns`` through the model.
+
+    :func:`anicov.swarm.replay`: convergence and failure detection by the rules the
+    launcher and the viewer use.
+    """
+    return replay(recording.statuses, recording.liveliness, recording.events, stop_ns)
+
+
 def failure_window(
     recording: Recording, event_ns: int, robot: int, stop_ns: int
-) -> tuple[int, int]:
+) -> tuple[int, int] | None:
     """The receive-time window ``(start_ns, end_ns]`` of a failure of ``robot``.
 
-    The failure is the one announced at ``event_ns``. The window starts at the failure: the
-    event, or the robot's liveliness token vanishing if the recorder saw that first (a
-    process killed from outside is announced only once the launcher notices its exit). It
-    ends when the robot is back (a ``restart`` or ``respawn`` event for it, or its token
-    again) or at ``stop_ns``; not at the next event, which may be another robot's failure
-    a few milliseconds later.
+    The failure is the one announced at ``event_ns`` (a failure event, or its token's
+    vanishing); None if there is none. The window is :mod:`anicov.swarm.detection`'s: from
+    the failure (the event, or the token vanishing if the recorder saw that first) until
+    the robot is back or ``stop_ns``.
     """
-    vanished = None
-    for log_ns, who, alive in recording.liveliness:
-        if log_ns > event_ns:
-            break
-        if who == robot:
-            vanished = None if alive else log_ns
-    start_ns = event_ns if vanished is None else min(event_ns, vanished)
-    back = [
-        t for t, e in recording.events if e.name in RECOVERIES and e.robot == robot and t > event_ns
-    ]
-    back += [t for t, who, alive in recording.liveliness if who == robot and alive and t > event_ns]
-    return start_ns, min([stop_ns, *back])
-
-
-def _downs(recording: Recording) -> dict[int, list[tuple[int, bool]]]:
-    """Each robot's known changes, in receive order: ``(log_ns, alive)``.
-
-    They come from its liveliness token and its failure events (``alive`` False).
-    """
-    changes: dict[int, list[tuple[int, bool]]] = {}
-    for log_ns, robot, alive in recording.liveliness:
-        changes.setdefault(robot, []).append((log_ns, alive))
-    for log_ns, event in recording.events:
-        if event.name in FAILURES and event.robot is not None:
-            changes.setdefault(event.robot, []).append((log_ns, False))
-    return {robot: sorted(items) for robot, items in changes.items()}
+    failure = swarm_model(recording, stop_ns).detector.find(robot, event_ns)
+    return None if failure is None else (failure.start_ns, failure.end_ns)
 
 
 def detection_s(recording: Recording, event_ns: int, robot: int, stop_ns: int) -> float | None:
     """Wall seconds from a failure of ``robot`` until every survivor had dropped it for good.
 
-    The failure is the one announced at ``event_ns``; only the survivors that had it as a
-    neighbour count. None if one never did (or none had it).
-
-    The window is :func:`failure_window`. A survivor is a robot alive at the failure; one
-    that fails itself before dropping ``robot`` is no survivor (several robots killed at
-    once do not wait for each other), one that dropped it and failed later still counts.
-    A survivor had ``robot`` as a neighbour if its last status before the failure, or one
-    in the window, lists it; it dropped it with its first status after the last one that
-    lists it.
+    The failure is the one announced at ``event_ns`` (a failure event, or its token's
+    vanishing); only the survivors that had it as a neighbour count. None if one never did
+    (or none had it, or there is no such failure). The rules are
+    :mod:`anicov.swarm.detection`'s.
     """
-    start_ns, end_ns = failure_window(recording, event_ns, robot, stop_ns)
-    changes = _downs(recording)
-    before: dict[int, Status] = {}
-    during: dict[int, list[tuple[int, Status]]] = {}
-    for log_ns, status in recording.statuses:
-        if log_ns > end_ns:
-            break
-        if status.robot == robot:
-            continue
-        if log_ns <= start_ns:
-            before[status.robot] = status
-        else:
-            during.setdefault(status.robot, []).append((log_ns, status))
-    drops: list[int | None] = []
-    for other in sorted(set(before) | set(during)):
-        history = changes.get(other, [])
-        if not _alive_at(history, start_ns):
-            continue  # down at the failure: not a survivor
-        death = next((t for t, alive in history if t > start_ns and not alive), None)
-        until = end_ns if death is None else min(death, end_ns)
-        seen = [(t, s) for t, s in during.get(other, []) if t <= until]
-        listed = [k for k, (_, s) in enumerate(seen) if robot in s.neighbours.tolist()]
-        if listed:
-            drop = seen[listed[-1] + 1][0] if listed[-1] + 1 < len(seen) else None
-        elif other in before and robot in before[other].neighbours.tolist():
-            drop = seen[0][0] if seen else None
-        else:
-            continue  # never had it as a neighbour
-        if drop is None and death is not None and death <= end_ns:
-            continue  # failed itself before it dropped the robot
-        drops.append(drop)
-    if not drops or None in drops:
-        return None
-    return (max(drops) - start_ns) * 1e-9
-
-
-def _alive_at(history: list[tuple[int, bool]], log_ns: int) -> bool:
-    """Whether the last change at or before ``log_ns`` left the robot alive.
-
-    True if there is none: every robot counts from the start.
-    """
-    state = True
-    for t, alive in history:
-        if t > log_ns:
-            break
-        state = alive
-    return state
+    model = swarm_model(recording, stop_ns)
+    failure = model.detector.find(robot, event_ns)
+    return None if failure is None else model.detector.detection_s(failure)
 
 
 def event_entries(
@@ -400,7 +326,7 @@ def event_entries(
 ) -> list[dict]:
     """The scheduled actions of the run with their times, detection and settling."""
     actions = [(t, e) for t, e in recording.events if e.name in ACTIONS]
-    stop_ns = end_ns(recording)
+    model = swarm_model(recording, end_ns(recording))
     entries = []
     for log_ns, event in actions:
         at_s = float(recording.to_sim_s(log_ns))
@@ -418,36 +344,15 @@ def event_entries(
             else None
         )
         if event.name in FAILURES:  # each failure on its own window (failure_window)
-            entry["detection_s"] = (
-                None
-                if event.robot is None
-                else detection_s(recording, log_ns, event.robot, stop_ns)
-            )
+            failure = None if event.robot is None else model.detector.find(event.robot, log_ns)
+            entry["detection_s"] = None if failure is None else model.detector.detection_s(failure)
         entries.append(entry)
     return entries
 
 
 def converged_at_stop(recording: Recording) -> bool:
-    """Replay statuses, tokens and events up to ``run_stop`` through :class:`SwarmView`."""
-    view = SwarmView()
-    stop_ns = end_ns(recording)
-    stream = (
-        [(t, 0, s) for t, s in recording.statuses]
-        + [(t, 1, (r, a)) for t, r, a in recording.liveliness]
-        + [(t, 2, e) for t, e in recording.events if e.name in ACTIONS]
-    )
-    for log_ns, kind, item in sorted(stream, key=lambda entry: (entry[0], entry[1])):
-        if log_ns > stop_ns:
-            break
-        if kind == 0:
-            view.on_status(item, log_ns)
-        elif kind == 1:
-            view.on_liveliness(*item)
-        else:
-            if item.name in FAILURES and item.robot is not None:
-                view.on_liveliness(item.robot, False)
-            view.mark(log_ns)
-    return view.converged
+    """Whether the swarm was converged at ``run_stop`` (:class:`anicov.swarm.SwarmView`)."""
+    return swarm_model(recording, end_ns(recording)).converged
 
 
 def summarize(recording: Recording, run: Series) -> dict:
@@ -527,9 +432,9 @@ def build(run_dir: Path) -> dict:
     figures.trajectories(recording, run, summary, run_dir / "trajectories.png")
     figures.cost(recording, run, summary, run_dir / "cost.png")
     figures.min_distance(recording, run, summary, run_dir / "min_distance.png")
-    replay.write(
+    foxglove_replay.write(
         run_dir / "run.mcap",
-        run_dir / replay.FOXGLOVE_MCAP,
+        run_dir / foxglove_replay.FOXGLOVE_MCAP,
         process_configs.view_config(recording.scenario),
     )
     return summary

@@ -4,7 +4,7 @@ Pure: time is an argument.
 
 Events fire in list order, each once its own trigger holds after the previous one has
 fired: ``at_s`` when simulated time reaches it, ``at = "converged"`` when the swarm has
-been converged (as :class:`deploy.monitor.SwarmView` defines it) for
+been converged (as :class:`anicov.swarm.SwarmView` defines it) for
 ``run.converged_for_s``. An action with ``duration_s`` is undone that many simulated
 seconds later (``kill`` -> ``restart``, ``hang`` -> ``resume``, ``stop_tracker`` ->
 ``start_tracker``), whatever the later events do.

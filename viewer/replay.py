@@ -21,11 +21,14 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import foxglove
-import msgpack
-from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 
+from anicov.swarm.recording import (
+    INVALID_KIND,
+    LIVELINESS_KIND,
+    RUN_METADATA,
+    RecordReader,
+    liveliness_change,
+)
 from anicov.wire import DropCounter, Event, PoseFrame, SensorState, Status, TruthFrame
 from viewer.config import view_config_from_dict
 from viewer.outlet import Outlet
@@ -34,8 +37,6 @@ from viewer.scene import SwarmScene
 log = logging.getLogger("anicov.view.replay")
 FOXGLOVE_MCAP = "foxglove.mcap"
 RATE_HZ = 10.0
-RUN_METADATA = "anicov.run"  # the recorder's metadata record, copied as it is
-INVALID_KIND = "invalid"  # the recorder's kind of a payload that is no wire message
 _LATEST = {"truth": TruthFrame, "poses": PoseFrame, "sensor": SensorState}
 
 
@@ -92,14 +93,13 @@ class _Replay:
                 self.scene.on_event(event, time_ns)
         elif kind == INVALID_KIND:
             self.drops.drop("not_a_wire_message", f"{topic}: recorded as {INVALID_KIND!r}")
-        elif kind == "liveliness":
+        elif kind == LIVELINESS_KIND:
             try:
-                alive = msgpack.unpackb(payload)["alive"]
-                robot = int(topic.rsplit("/", 1)[1])
-            except (ValueError, KeyError, TypeError, msgpack.UnpackException):
-                self.drops.drop("bad_liveliness", f"{topic}: not a recorded token change")
+                robot, alive = liveliness_change(topic, payload)
+            except ValueError as exc:
+                self.drops.drop("bad_liveliness", str(exc))
                 return
-            self.scene.on_liveliness(robot, bool(alive), time_ns)
+            self.scene.on_liveliness(robot, alive, time_ns)
         for log_ns, entry in self.scene.take_logs():
             self.outlet.log(entry, log_ns)
 
@@ -122,32 +122,34 @@ def write(run_mcap: Path, out: Path, view_config: Mapping, rate_hz: float = RATE
     Returns
     -------
     dict
-        ``frames`` written, ``messages`` read, ``drops`` by kind.
+        ``frames`` written, ``messages`` read, ``drops`` by kind; and the swarm model's
+        verdict at the end (:class:`anicov.swarm.SwarmModel`, the report's rules):
+        ``converged`` and ``detections``, each announced failure's ``robot``, ``event``,
+        ``announced_ns`` and ``detection_s``.
     """
     scene = SwarmScene(view_config_from_dict(view_config))
     context = foxglove.Context()
     drops = DropCounter(log)
-    schemas: dict[int, str] = {}
-    channels: dict[int, tuple[str, str]] = {}
     messages, last_ns = 0, None
     with foxglove.open_mcap(out, allow_overwrite=True, context=context) as writer:
         replay = _Replay(scene, Outlet(context), round(1e9 / rate_hz), drops)
         with Path(run_mcap).open("rb") as stream:
-            try:
-                for record in StreamReader(stream).records:
-                    if isinstance(record, Message):
-                        kind, topic = channels[record.channel_id]
-                        replay.message(kind, topic, record.data, record.log_time)
-                        messages += 1
-                        last_ns = record.log_time
-                    elif isinstance(record, Channel):
-                        channels[record.id] = (schemas.get(record.schema_id, ""), record.topic)
-                    elif isinstance(record, Schema):
-                        schemas[record.id] = record.name
-                    elif isinstance(record, Metadata) and record.name == RUN_METADATA:
-                        writer.write_metadata(RUN_METADATA, dict(record.metadata))
-            except McapError:
-                pass  # cut short: keep what was read
+            reader = RecordReader(stream)
+            for record in reader:
+                replay.message(record.kind, record.topic, record.payload, record.log_ns)
+                messages += 1
+                last_ns = record.log_ns
+        if reader.metadata:
+            writer.write_metadata(RUN_METADATA, reader.metadata)
         if last_ns is not None and replay.next_ns is not None:
             replay.frame(last_ns)
-    return {"frames": replay.frames, "messages": messages, "drops": drops.snapshot()}
+    return {
+        "frames": replay.frames,
+        "messages": messages,
+        "drops": drops.snapshot(),
+        "converged": scene.swarm.converged,
+        "detections": [
+            {"robot": f.robot, "event": f.name, "announced_ns": f.announced_ns, "detection_s": s}
+            for f, s in scene.swarm.detections()
+        ],
+    }

@@ -83,6 +83,7 @@ from foxglove.messages import (
 )
 
 from anicov.geometry import ConvexRegion, Sensor, grid_partition
+from anicov.swarm import RUN_STOP, SwarmModel
 from anicov.wire import Event, PoseFrame, SensorState, Status, TruthFrame
 from viewer.config import ViewConfig
 
@@ -113,7 +114,6 @@ GRID_PIXELS = 160
 HULL_PERIOD_NS = 1_000_000_000
 """Without a configured region, its outline (the hull of the cells) is redone this often."""
 CELL_ALPHA = 0.25
-STOP_EVENT = "run_stop"
 LEVELS = {"kill": LogLevel.Warning, "exit": LogLevel.Warning}
 """Log level of launcher events by name (others: Info)."""
 
@@ -414,10 +414,11 @@ class SwarmScene:
         self._camera_seq = -1
         self._sent_camera_seq = -1
         self._logs: list[tuple[int, Log]] = []
+        #: convergence and failure detection, by the rules the report uses
+        self.swarm = SwarmModel()
         self._converged = False
-        self._changed_ns: int | None = None  # latest status or token not yet judged
+        self._changed_ns: int | None = None  # latest status, token or event not yet judged
         self._stopping = False  # the launcher announced run_stop: tokens now go in order
-        self._pending: dict[int, int] = {}  # lost robot -> time_ns its token went
         self._general_ns = -GENERAL_CELLS_PERIOD_NS
         self._hull_ns = -HULL_PERIOD_NS
         self._region_entity: SceneEntity | None = None
@@ -527,11 +528,14 @@ class SwarmScene:
             state.cell_key = key
             state.cell_area_m2 = None if key is None else polygon_area(cell)
         state.centroid_key = status.position.tobytes() + status.centroid.tobytes()
+        self.swarm.on_status(status, time_ns)
         self._changed_ns = time_ns
         return robot_metrics(status, state.offset_m)
 
     def on_liveliness(self, robot: int, alive: bool, time_ns: int) -> None:
         """Robot ``robot``'s liveliness token appeared (True) or vanished (False)."""
+        self.swarm.on_liveliness(robot, alive, time_ns)
+        self._changed_ns = time_ns
         state = self._robot(robot)
         if state.alive == alive:
             return
@@ -540,16 +544,13 @@ class SwarmScene:
             return
         state.alive = alive
         if alive:
-            self._pending.pop(robot, None)
             self._log(time_ns, LogLevel.Info, f"robot {robot} joined (liveliness token up)")
         else:
-            self._pending[robot] = time_ns
             self._log(
                 time_ns,
                 LogLevel.Warning,
                 f"robot {robot} lost: liveliness token gone{self._at(state)}",
             )
-        self._changed_ns = time_ns
 
     def on_event(self, event: Event, time_ns: int) -> None:
         """A launcher event (kill, restart, run_start, ...), logged as it is.
@@ -557,7 +558,9 @@ class SwarmScene:
         After ``run_stop`` the agents leave in order: their tokens no longer count as
         losses.
         """
-        self._stopping |= event.name == STOP_EVENT
+        self._stopping |= event.name == RUN_STOP
+        self.swarm.on_event(event, time_ns)
+        self._changed_ns = time_ns
         who = "" if event.robot is None else f" robot {event.robot}"
         detail = _detail(event.detail)
         self._log(
@@ -570,8 +573,9 @@ class SwarmScene:
     def take_logs(self) -> list[tuple[int, Log]]:
         """The logs made since the last call, with their times (ns), in order.
 
-        Failure detection and convergence are judged here, once for every status and
-        token that arrived since the last call, at the time of the latest of them.
+        Failure detection and convergence (:attr:`swarm`, the report's rules) are judged
+        here, once for every status, token and event that arrived since the last call, at
+        the time of the latest of them.
         """
         if self._changed_ns is not None:
             self._check_detection(self._changed_ns)
@@ -596,21 +600,15 @@ class SwarmScene:
         return [s for s in self._robots.values() if s.alive and s.status is not None]
 
     def _check_detection(self, time_ns: int) -> None:
-        """Log each lost robot once every survivor's status after the loss has dropped it."""
-        for lost, since_ns in list(self._pending.items()):
-            survivors = [s for s in self._alive() if s.robot != lost]
-            if survivors and all(
-                s.status_ns > since_ns and lost not in s.status.neighbours.tolist()
-                for s in survivors
-            ):
-                del self._pending[lost]
-                self._log(
-                    time_ns,
-                    LogLevel.Info,
-                    f"robot {lost}'s failure detected: every survivor "
-                    f"({len(survivors)}) dropped it within "
-                    f"{(time_ns - since_ns) * 1e-9:.3f} s (wall)",
-                )
+        """Log each failure once every survivor that had the robot as a neighbour dropped it."""
+        for failure, detected_s, survivors in self.swarm.detector.take_detected():
+            what = "failure" if failure.name is None else f"failure ({failure.name})"
+            self._log(
+                time_ns,
+                LogLevel.Info,
+                f"robot {failure.robot}'s {what} detected: every survivor that had it as a "
+                f"neighbour ({survivors}) dropped it within {detected_s:.3f} s (wall)",
+            )
 
     def _check_convergence(self, time_ns: int) -> None:
         converged = self.converged
@@ -627,13 +625,8 @@ class SwarmScene:
 
     @property
     def converged(self) -> bool:
-        """Every alive agent's latest status says converged and lists no dead robot."""
-        alive = self._alive()
-        dead = {s.robot for s in self._robots.values() if not s.alive}
-        return bool(alive) and all(
-            s.status.converged and not dead.intersection(s.status.neighbours.tolist())
-            for s in alive
-        )
+        """:attr:`anicov.swarm.SwarmModel.converged`: the report's rule, frozen at the stop."""
+        return self.swarm.converged
 
     # -- output --------------------------------------------------------------------------
 

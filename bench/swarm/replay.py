@@ -2,7 +2,7 @@
 
 :func:`replay_agent` runs :class:`agents.node.AgentNode`, the agent's own node (its pose
 book, core and policies behind the Zenoh shell), on a fake session
-(:mod:`tests.fake_session`) that replays the benchmark's capture of the pose tiles:
+(:mod:`anicov.wire.fake`) that replays the benchmark's capture of the pose tiles:
 
 - each sample is delivered at its arrival time to the node's subscriptions whose key
   matches, as the router would; each subscription is a ring of the node's capacity
@@ -126,7 +126,7 @@ class NodeReplay:
             sensor_robot_wildcard,
             status_key,
         )
-        from tests.fake_session import FakeSession
+        from anicov.wire.fake import FakeSession
 
         class ReplaySession(FakeSession):
             def put(self, key: str, payload: bytes, **_options) -> None:

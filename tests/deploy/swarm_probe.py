@@ -6,7 +6,7 @@ subscribe to everything and publish nothing, is enough) that prints, every
 :data:`PERIOD_S`, one line ``probe {json}`` with what the tests decide on:
 
 - ``alive``: robots whose liveliness token is present;
-- ``converged``: :class:`deploy.monitor.SwarmView`'s test (every alive agent converged,
+- ``converged``: :class:`anicov.swarm.SwarmView`'s test (every alive agent converged,
   none counting a dead robot as a neighbour), the one ``anicov run`` stops on;
 - ``neighbours``: each alive agent's neighbours in its newest status;
 - ``halted``: robots the world halts (no fresh command), from its newest status;
@@ -24,6 +24,7 @@ import time
 
 import zenoh
 
+from anicov.swarm import SwarmView
 from anicov.wire import (
     Status,
     TruthFrame,
@@ -35,7 +36,6 @@ from anicov.wire import (
     world_status_key,
 )
 from anicov.wire.session import make_config
-from deploy.monitor import SwarmView
 
 PERIOD_S = 0.25
 

@@ -26,7 +26,7 @@ from anicov.wire import (
     pose_key,
     status_key,
 )
-from tests.fake_session import FakeSession, FakeSubscriber
+from anicov.wire.fake import FakeSession, FakeSubscriber
 
 ROOT = Path(__file__).resolve().parents[2]
 LOG = logging.getLogger("test-agent-node")

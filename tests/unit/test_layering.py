@@ -1,4 +1,9 @@
-"""Data flows one way: the import rules of the layout (see DESIGN.md, *Shape*)."""
+"""Data flows one way: the import rules of the layout (README.md, *Layout*).
+
+``anicov.geometry`` imports nothing of ours; ``anicov.wire`` may use geometry types;
+``anicov.swarm`` (the swarm model) only geometry and the wire; the process packages
+import ``anicov`` but never each other; nothing imports ``deploy``.
+"""
 
 from __future__ import annotations
 
@@ -56,6 +61,15 @@ def test_the_checkers_import_only_geometry():
 
 def test_the_wire_imports_no_study_and_no_process():
     assert offending("anicov/wire", ("anicov.study", "agents", "tracker", "sim_world")) == []
+
+
+def test_the_swarm_model_imports_only_geometry_and_the_wire():
+    assert [
+        f"{p} imports {n}"
+        for p, names in imports("anicov/swarm").items()
+        for n in sorted(names)
+        if not n.startswith(("anicov.swarm", "anicov.geometry", "anicov.wire"))
+    ] == []
 
 
 def test_nothing_imports_deploy_but_deploy():

@@ -1,12 +1,12 @@
-"""When scenario events fire (deploy.schedule), and the launcher's swarm view (deploy.monitor)."""
+"""When scenario events fire (deploy.schedule), and the launcher's swarm view (anicov.swarm)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from anicov.swarm import ConvergedHold, SimClock, SwarmView
 from anicov.wire import Status
-from deploy.monitor import ConvergedHold, SimClock, SwarmView
 from deploy.scenario import Chaos, ScheduledEvent, parse_scenario
 from deploy.schedule import Action, Schedule, chaos_actions
 

@@ -343,7 +343,8 @@ def test_a_lost_robot_is_marked_where_it_stopped_and_its_detection_logged():
         assert client.entities["robot/3/sensor"].texts[0].text == "3 (lost)"
         assert not loops(client.entities["robot/3/sensor"])  # no ellipse
         assert client.to_world(body, body.cylinders[0].pose.position)[:2].tolist() == list(XY[3])
-    # robot 2 still lists 3: not detected yet; then every survivor has dropped it
+    # robot 2 (the only one that had 3 as a neighbour) still lists it: not detected yet;
+    # then it has dropped it (the report's rule, anicov.swarm.detection)
     scene.on_status(status(2, seq=1), int(6.05 * S))
     scene.on_status(status(0, seq=1), int(6.06 * S))
     scene.on_status(status(1, seq=1), int(6.07 * S))
@@ -351,8 +352,8 @@ def test_a_lost_robot_is_marked_where_it_stopped_and_its_detection_logged():
     scene.on_status(status(2, seq=2, neighbours=[1]), int(6.09 * S))
     (detected,) = [log.message for log in logs(scene)]
     assert (
-        detected == "robot 3's failure detected: every survivor (3) dropped it within "
-        "0.090 s (wall)"
+        detected == "robot 3's failure (kill) detected: every survivor that had it as a "
+        "neighbour (1) dropped it within 0.090 s (wall)"
     )
 
 

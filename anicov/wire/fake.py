@@ -1,5 +1,8 @@
 """A stand-in for ``zenoh.Session`` that a node's loop runs against without a router.
 
+A seam of the wire, shipped with it: the unit tests and the bench's replay of an agent
+(``bench/swarm/replay.py``) run the real nodes on it.
+
 It implements what the processes use (publishers, ``put``, subscribers with a callback or
 a ring/FIFO channel, liveliness subscribers, queryables and ``get``) and nothing else:
 
@@ -33,6 +36,7 @@ class FakePayload:
     data: bytes
 
     def to_bytes(self) -> bytes:
+        """The payload bytes."""
         return self.data
 
 
@@ -92,12 +96,14 @@ class FakeSubscriber(_Declared):
         self._queue: deque[FakeSample] = deque(maxlen=capacity if ring else None)
 
     def offer(self, item: FakeSample) -> None:
+        """A delivered sample: called back, or queued (a full ring drops its oldest)."""
         if self._callback is not None:
             self._callback(item)
         else:
             self._queue.append(item)
 
     def try_recv(self) -> FakeSample | None:
+        """The oldest queued sample, or None."""
         return self._queue.popleft() if self._queue else None
 
 
@@ -105,6 +111,7 @@ class FakePublisher(_Declared):
     """A publisher: each ``put`` is recorded and delivered."""
 
     def put(self, payload: bytes, **_options) -> None:
+        """Put ``payload`` on this publisher's key (recorded in the session's ``puts``)."""
         self._session.put(self.key, payload)
 
 
@@ -124,6 +131,7 @@ class FakeQuery:
         self.replies: list[FakeReply] = []
 
     def reply(self, key: str, payload: bytes, **_options) -> None:
+        """Answer the query on ``key``."""
         self.replies.append(FakeReply(sample(key, payload)))
 
 
@@ -134,6 +142,7 @@ class FakeReplies:
         self._replies = deque(replies)
 
     def try_recv(self):
+        """The next reply, or None once every reply was taken."""
         if self._replies:
             return self._replies.popleft()
         raise zenoh.ZError("the query is complete")
@@ -186,26 +195,31 @@ class FakeSession:
     # -- what a node calls ---------------------------------------------------------------
 
     def declare_publisher(self, key: str, **_options) -> FakePublisher:
+        """A publisher on ``key``."""
         publisher = FakePublisher(self, str(key))
         self._declared.append(publisher)
         return publisher
 
     def declare_subscriber(self, key: str, handler, **_options) -> FakeSubscriber:
+        """A subscriber on ``key``: ``handler`` is a callback or a ring / FIFO channel."""
         capacity = None if self.ring_capacity is None else self.ring_capacity(str(key))
         subscriber = FakeSubscriber(self, str(key), handler, capacity)
         self._declared.append(subscriber)
         return subscriber
 
     def declare_queryable(self, key: str, handler, **_options) -> FakeQueryable:
+        """A queryable on ``key``, answering this session's own ``get``."""
         queryable = FakeQueryable(self, str(key), handler)
         self._declared.append(queryable)
         return queryable
 
     def put(self, key: str, payload: bytes, **_options) -> None:
+        """Record ``(key, payload)`` in :attr:`puts`."""
         self.puts.append((str(key), bytes(payload)))
         self.deliver(str(key), bytes(payload))
 
     def get(self, selector: str, handler=None, **_options) -> FakeReplies:
+        """Query ``selector``: the replies of the matching queryables and answers."""
         selector = str(selector)
         self.queries.append(selector)
         replies = list(self._answers.get(selector, []))
@@ -217,9 +231,11 @@ class FakeSession:
         return FakeReplies(replies)
 
     def liveliness(self) -> _Liveliness:
+        """The liveliness side: tokens and their subscribers."""
         return _Liveliness(self)
 
     def close(self) -> None:
+        """Undeclare everything."""
         self._declared.clear()
 
     # -- what a test calls ---------------------------------------------------------------

@@ -1,9 +1,11 @@
-"""What the launcher knows of a running swarm, from agent statuses and liveliness (pure).
+"""What is known of a running swarm, from agent statuses and liveliness (pure).
 
-Fed live by the launcher and replayed from the recording by the report, so "converged"
-means the same in both: every alive agent has a status newer than the last event, each
-says ``converged``, and none still counts a dead robot as a neighbour (so a survivor
-that has not yet noticed a failure is not converged).
+:class:`SwarmView` is fed live by the launcher and replayed from the recording by the
+report and the viewer (through :class:`anicov.swarm.model.SwarmModel`), so "converged"
+means the same in all of them: every alive agent has a status newer than the last event,
+each says ``converged``, and none still counts a dead robot as a neighbour (so a survivor
+that has not yet noticed a failure is not converged). :class:`SimClock` and
+:class:`ConvergedHold` time the launcher's stop at convergence.
 """
 
 from __future__ import annotations
