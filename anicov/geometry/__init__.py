@@ -15,11 +15,12 @@
   rate-limited turns and orientation consensus (Remark 4).
 - :mod:`buffered <anicov.geometry.buffered>`: buffered cells and targets, which keep
   robots of radius ``r`` at least ``2 r`` apart (finite-size robots).
-- :mod:`control <anicov.geometry.control>`: eqs. 20, 24-25, Lloyd and Euler steps.
+- :mod:`control <anicov.geometry.control>`: eqs. 20, 24-25, Lloyd and Euler steps, and
+  the time-varying-density tracking law (``tvd``) for single integrators and unicycles.
 - :mod:`metrics <anicov.geometry.metrics>`: settling step, pairwise distances.
 """
 
-from .control import euler_step, lloyd_step, single_integrator, unicycle
+from .control import euler_step, lloyd_step, single_integrator, tvd, tvd_unicycle, unicycle
 from .density import Density, DensityState, GaussianBump, GaussianMixture, UniformDensity
 from .general import GeneralCell, GeneralPartition, general_cell, general_partition, metric_floor
 from .grid import GridPartition, grid_partition
@@ -65,5 +66,7 @@ __all__ = [
     "partition",
     "settling_step",
     "single_integrator",
+    "tvd",
+    "tvd_unicycle",
     "unicycle",
 ]

@@ -21,6 +21,13 @@ displacement is below ``tolerance`` and whose largest turn is below
 ``tolerance_theta_rad`` (``converged``) or after ``max_steps``. The final configuration is
 partitioned once more, so ``costs`` has ``steps + 1`` entries and ``costs[0]`` is the cost
 at the start, as :func:`~anicov.geometry.settling_step` expects.
+
+A density that moves (:class:`~anicov.geometry.MovingMixture`), the tracking law ``tvd``
+and the ``rk4`` integrator run in :func:`track` instead: continuous time ``t_k = k dt_s``,
+the partition of ``phi(., t)`` at every evaluation, and ``p_dot = -k (p - C)`` (``euler``,
+eq. 20, Lloyd's descent) or ``p_dot = k (C - p) + dC/dt`` (``tvd``) integrated by explicit
+Euler or by classical Runge-Kutta (four partitions per step). Its run also records the
+times, the centroids and so the tracking errors ``|C_i - p_i|`` at every step.
 """
 
 from __future__ import annotations
@@ -35,6 +42,8 @@ import numpy as np
 
 from anicov.geometry import (
     ConvexRegion,
+    DensityState,
+    MovingMixture,
     Sensor,
     general_partition,
     pairwise_distances,
@@ -44,6 +53,7 @@ from anicov.geometry import (
 from anicov.geometry.orientation import optimal_orientation, orientation_gradient
 
 ORIENTATIONS = ("fixed", "optimise")
+INTEGRATORS = ("euler", "rk4")
 
 
 @dataclass(frozen=True)
@@ -178,6 +188,47 @@ class Problem:
             method,
         )
 
+    @property
+    def moving(self) -> bool:
+        """Whether the density changes in time (a :class:`~anicov.geometry.MovingMixture`)."""
+        return isinstance(self.density, MovingMixture)
+
+    def density_at(self, t_s: float):
+        """``phi(., t_s)``: the moving density's :class:`DensityState`, or the static one."""
+        return self.density.state(t_s) if self.moving else self.density
+
+    def tracking(self, positions: np.ndarray, t_s: float) -> tuple[Snapshot, np.ndarray]:
+        """The exact partition of ``phi(., t_s)`` and each cell's centroid rate.
+
+        Parameters
+        ----------
+        positions : (n, 2)
+        t_s : float
+            Seconds since the start.
+
+        Returns
+        -------
+        snapshot : Snapshot
+            As :meth:`evaluate` gives it at ``t_s``.
+        centroid_rates : (n, 2)
+            ``dC_i/dt`` of each cell held fixed, per second (0 for a static density and
+            for a cell without mass).
+        """
+        if self.sensor is None:
+            raise ValueError("sensor: tracking needs one shared sensor (exact cells)")
+        density = self.density_at(t_s)
+        cells = partition(self.sensor, self.region, positions, density)
+        centroids = cells.centroids
+        rates = np.zeros_like(centroids)
+        if isinstance(density, DensityState):
+            rates = density.moments_and_centroid_rates(cells.soup, cells.positions)[1]
+        empty = ~((cells.mass > 0) & np.all(np.isfinite(centroids), axis=1))
+        if np.any(empty):
+            centroids = np.where(empty[:, None], positions, centroids)
+            rates = np.where(empty[:, None], 0.0, rates)
+        snapshot = Snapshot(np.asarray(cells.mass), np.asarray(centroids), np.asarray(cells.cost))
+        return snapshot, rates
+
     def isotropic(self) -> Problem:
         """The same problem with circular sensors ``a = b = c = 1`` (paper Fig. 6c)."""
         return Problem(self.region, self.density, sensor=Sensor(1.0, 1.0, 1.0, 0.0))
@@ -226,17 +277,23 @@ class Law:
 
     Parameters
     ----------
-    kind : {"lloyd", "euler"}
+    kind : {"lloyd", "euler", "tvd"}
+        ``tvd``: ``p_dot = k (C - p) + dC/dt`` (:func:`~anicov.geometry.tvd`), run by
+        :func:`track`.
     gain : float
-        k of eq. 20 (1/s); euler only.
+        k of eq. 20 (1/s); euler and tvd only.
     dt_s : float
-        Time step (s); euler only. ``gain * dt_s <= 1`` keeps each agent in its cell.
+        Time step (s); euler and tvd only. ``gain * dt_s <= 1`` keeps each agent in its
+        cell.
     orientation : {"fixed", "optimise"}
         ``optimise``: lloyd turns every sensor to its cell's best orientation each step;
         euler descends ``theta_dot = -k_theta dH/dtheta``.
     gain_theta_1_s : float or None
         ``k_theta`` (euler + optimise only), rad/s per (cost/rad): ``theta_dot`` in rad/s
         per unit of ``dH/dtheta``.
+    integrator : {"euler", "rk4"}
+        How :func:`track` integrates ``p_dot`` (euler and tvd only): explicit Euler, or
+        classical Runge-Kutta.
     """
 
     kind: str
@@ -244,6 +301,7 @@ class Law:
     dt_s: float | None = None
     orientation: str = "fixed"
     gain_theta_1_s: float | None = None
+    integrator: str = "euler"
 
     def __post_init__(self) -> None:
         if self.orientation not in ORIENTATIONS:
@@ -257,12 +315,18 @@ class Law:
             raise ValueError(
                 "law: gain_theta_1_s is only used by euler with orientation 'optimise'"
             )
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"law: expected integrator 'euler' or 'rk4', got {self.integrator!r}")
         if self.kind == "lloyd":
+            if self.integrator != "euler":
+                raise ValueError("law: lloyd jumps to the centroid; it has no integrator")
             return
-        if self.kind != "euler":
-            raise ValueError(f"law: expected 'lloyd' or 'euler', got {self.kind!r}")
+        if self.kind not in ("euler", "tvd"):
+            raise ValueError(f"law: expected 'lloyd', 'euler' or 'tvd', got {self.kind!r}")
+        if self.kind == "tvd" and self.orientation != "fixed":
+            raise ValueError("law: tvd holds the orientations (orientation 'fixed')")
         if not (self.gain and self.gain > 0 and self.dt_s and self.dt_s > 0):
-            raise ValueError("law: euler needs gain > 0 and dt_s > 0")
+            raise ValueError(f"law: {self.kind} needs gain > 0 and dt_s > 0")
 
     @property
     def optimises(self) -> bool:
@@ -272,7 +336,19 @@ class Law:
     @property
     def fixed(self) -> Law:
         """The same law with the orientations held."""
-        return Law(self.kind, self.gain, self.dt_s)
+        return Law(self.kind, self.gain, self.dt_s, integrator=self.integrator)
+
+    @property
+    def tracks(self) -> bool:
+        """Whether the law runs in :func:`track` (``tvd``, or integrated by ``rk4``)."""
+        return self.kind == "tvd" or self.integrator == "rk4"
+
+    def velocity(
+        self, positions: np.ndarray, centroids: np.ndarray, centroid_rates: np.ndarray
+    ) -> np.ndarray:
+        """``p_dot`` (n, 2): ``k (C - p)``, plus ``dC/dt`` for ``tvd`` (euler and tvd only)."""
+        velocity = self.gain * (centroids - positions)
+        return velocity + centroid_rates if self.kind == "tvd" else velocity
 
     def apply(self, positions: np.ndarray, centroids: np.ndarray) -> np.ndarray:
         """Next positions (n, 2)."""
@@ -327,6 +403,10 @@ class Run:
         The agents' sensors at the end (orientations included); empty if not recorded.
     methods : tuple of str
         The partition methods the run used, in the order first used.
+    times_s : ndarray, shape (steps + 1,), or None
+        ``t_k`` of each configuration, seconds (runs of :func:`track` only).
+    centroids : ndarray, shape (steps + 1, n, 2), or None
+        ``C_i(p(t_k), t_k)`` at each configuration (runs of :func:`track` only).
     """
 
     positions: np.ndarray
@@ -337,6 +417,24 @@ class Run:
     cost_bounds: np.ndarray | None = None
     sensors: tuple[Sensor, ...] = field(default=())
     methods: tuple[str, ...] = ("exact",)
+    times_s: np.ndarray | None = None
+    centroids: np.ndarray | None = None
+
+    @property
+    def tracking_errors(self) -> np.ndarray | None:
+        """``|C_i - p_i|`` per configuration and agent, shape (steps + 1, n), or None."""
+        if self.centroids is None:
+            return None
+        gap = self.centroids - self.positions
+        return np.hypot(gap[..., 0], gap[..., 1])
+
+    @property
+    def mean_tracking_error_last_half(self) -> float | None:
+        """The mean of :attr:`tracking_errors` over agents and ``t >= t_end / 2``."""
+        errors = self.tracking_errors
+        if errors is None:
+            return None
+        return float(np.mean(errors[self.times_s >= self.times_s[-1] / 2]))
 
     @property
     def steps(self) -> int:
@@ -508,6 +606,94 @@ def simulate(
         None if exact else np.array(bounds),
         sensors,
         tuple(methods),
+    )
+
+
+def track(
+    problem: Problem,
+    initial_positions,
+    law: Law,
+    tolerance: float,
+    max_steps: int,
+    on_step: Callable[[int, float], None] | None = None,
+) -> Run:
+    """Run ``law`` (euler or tvd) in continuous time on a density that may move.
+
+    Step k goes from ``t_k = k dt_s`` to ``t_k + dt_s``; every evaluation partitions
+    ``phi(., t)`` exactly (:meth:`Problem.tracking`). Positions that an integration stage
+    would take outside Q are projected back onto it. The run stops after the first step
+    whose largest displacement is below ``tolerance`` (only a density that stops can
+    allow it) or after ``max_steps``; the final configuration is partitioned once more.
+
+    Parameters
+    ----------
+    problem : Problem
+        One shared sensor, orientations held.
+    initial_positions : (n, 2)
+    law : Law
+        ``euler`` or ``tvd``, with its ``integrator``.
+    tolerance : float
+        Length units per step.
+    max_steps : int
+    on_step : callable(step, cost), optional
+        Called after every step with the step number (1-based) and ``H`` before it.
+
+    Returns
+    -------
+    Run
+        With :attr:`Run.times_s` and :attr:`Run.centroids` filled in.
+    """
+    if law.kind not in ("euler", "tvd"):
+        raise ValueError(f"law: tracking needs 'euler' or 'tvd', got {law.kind!r}")
+    if law.optimises:
+        raise ValueError("law: tracking holds the orientations (orientation 'fixed')")
+    if not (tolerance > 0):
+        raise ValueError(f"tolerance: expected a number > 0, got {tolerance!r}")
+    if max_steps < 1:
+        raise ValueError(f"max_steps: expected an integer >= 1, got {max_steps!r}")
+    dt = law.dt_s
+    region = problem.region
+
+    def slope(positions: np.ndarray, t_s: float) -> np.ndarray:
+        snapshot, rates = problem.tracking(positions, t_s)
+        return law.velocity(positions, snapshot.centroids, rates)
+
+    current = np.array(initial_positions, dtype=float).reshape(-1, 2)
+    history, centroids, costs, times = [current], [], [], [0.0]
+    converged = False
+    for step in range(1, max_steps + 1):
+        t = (step - 1) * dt
+        snapshot, rates = problem.tracking(current, t)
+        costs.append(snapshot.total_cost)
+        centroids.append(snapshot.centroids)
+        k1 = law.velocity(current, snapshot.centroids, rates)
+        if law.integrator == "euler":
+            moved = region.project(current + dt * k1)
+        else:
+            k2 = slope(region.project(current + 0.5 * dt * k1), t + 0.5 * dt)
+            k3 = slope(region.project(current + 0.5 * dt * k2), t + 0.5 * dt)
+            k4 = slope(region.project(current + dt * k3), t + dt)
+            moved = region.project(current + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+        displacement = float(np.max(np.hypot(*(moved - current).T)))
+        current = moved
+        history.append(current)
+        times.append(step * dt)
+        if on_step is not None:
+            on_step(step, costs[-1])
+        if displacement < tolerance:
+            converged = True
+            break
+    final, _ = problem.tracking(current, times[-1])
+    costs.append(final.total_cost)
+    centroids.append(final.centroids)
+    return Run(
+        np.stack(history),
+        np.array(costs),
+        final,
+        converged,
+        sensors=problem.initial_sensors(len(current)),
+        times_s=np.array(times),
+        centroids=np.stack(centroids),
     )
 
 
