@@ -1,4 +1,4 @@
-"""The long chaos run (issue 12): a soak of N agents under a fault every period.
+"""The long chaos run: a soak of N agents under a fault every period.
 
 ``anicov run`` of :func:`bench.chaos.scenario_toml` (30 robots, 20 simulated minutes,
 ``[chaos]``: every 20 simulated seconds a robot drawn with the seed is SIGKILLed and
@@ -30,6 +30,7 @@ from pathlib import Path
 
 from common import git_state, machine_info  # puts the repository on sys.path
 
+from anicov.swarm import audit
 from bench import chaos
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -133,9 +134,9 @@ def markdown(result: dict, meta: dict, ok: dict, recovery_limit_s: float) -> str
         f"| (pose frames) | {totals['tracker_lost']} of {totals['poses_published']} "
         f"({totals['tracker_lost'] / max(1, totals['poses_published']):.1%}) dropped by the "
         f"router toward the recorder (its 2-batch DATA queue, docs/wire.md#session) | |",
-        f"| every restarted agent rejoins | {sum(map(chaos.rejoined, result['rejoins']))} of "
+        f"| every restarted agent rejoins | {sum(map(audit.rejoined, result['rejoins']))} of "
         f"{len(result['rejoins'])} back (token and a status) before their next fault; "
-        f"{sum(r <= chaos.REJOIN_LIMIT_S for r in rejoin)} within {chaos.REJOIN_LIMIT_S:g} s; "
+        f"{sum(r <= audit.REJOIN_LIMIT_S for r in rejoin)} within {audit.REJOIN_LIMIT_S:g} s; "
         + (
             f"median {statistics.median(rejoin):.2f} s, 95th percentile "
             f"{sorted(rejoin)[int(0.95 * (len(rejoin) - 1))]:.2f} s, slowest {max(rejoin):.2f} s"
@@ -144,7 +145,7 @@ def markdown(result: dict, meta: dict, ok: dict, recovery_limit_s: float) -> str
         )
         + f" | {'yes' if ok['every_restarted_agent_rejoined'] else 'NO'} |",
         f"| H recovers after each fault | {len(recovered)} of {len(measured)} faults whose robot "
-        f"was back before the next fault: H within {chaos.RECOVERY_TOLERANCE:.0%} of its value "
+        f"was back before the next fault: H within {audit.RECOVERY_TOLERANCE:.0%} of its value "
         f"before the fault at most {recovery_limit_s:g} s after the robot's return; "
         + (
             f"median {statistics.median(recovered):.1f} s, slowest {max(recovered):.1f} s"
@@ -159,7 +160,7 @@ def markdown(result: dict, meta: dict, ok: dict, recovery_limit_s: float) -> str
         f"{'yes' if ok['no_collision'] else 'NO'} |",
         "",
         "Recovery by fault (s from the robot's return until H is within "
-        f"{chaos.RECOVERY_TOLERANCE:.0%} of H before the fault; largest excursion of H "
+        f"{audit.RECOVERY_TOLERANCE:.0%} of H before the fault; largest excursion of H "
         + (f"{max(excursions):+.1%}" if excursions else "-")
         + "):",
         "",

@@ -44,13 +44,12 @@ import datetime
 import gc
 import json
 import math
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from common import machine_info, module_at
+from common import git_state, machine_info, module_at
 
 from anicov.geometry import (
     ConvexRegion,
@@ -421,28 +420,6 @@ def check_target(rows: list[dict]) -> dict:
     }
 
 
-def git_state() -> dict:
-    """The short ``commit`` of HEAD (None outside git) and the uncommitted geometry files.
-
-    ``geometry_uncommitted`` lists the paths ``git status --porcelain`` gives under
-    ``anicov/geometry`` (empty if git fails).
-    """
-
-    def git(*args: str) -> str:
-        try:
-            return subprocess.run(
-                ["git", *args], cwd=ROOT, capture_output=True, text=True, check=True
-            ).stdout
-        except (OSError, subprocess.CalledProcessError):
-            return ""
-
-    status = git("status", "--porcelain", "--", ":/anicov/geometry")
-    return {
-        "commit": git("rev-parse", "--short", "HEAD").strip() or None,
-        "geometry_uncommitted": [line[3:] for line in status.splitlines()],
-    }
-
-
 def load_average() -> list[float]:
     """The machine's load average over 1, 5 and 15 minutes, from ``/proc/loadavg``."""
     return [float(x) for x in Path("/proc/loadavg").read_text().split()[:3]]
@@ -472,7 +449,7 @@ def format_report(report: dict) -> str:
     certificate's radii and whether the target (<= 2 ms per cell, error <= 1e-3) was met.
     """
     m = report["machine"]
-    dirty = ", ".join(report["git"]["geometry_uncommitted"]) or "none"
+    dirty = ", ".join(report["git"]["uncommitted"]) or "none"
     s = report["settings"]
     lines = [
         "# General cell benchmark: one agent's certified cell per tick",
@@ -654,7 +631,7 @@ def main(argv: list[str] | None = None) -> int:
     report = {
         "command": command,
         "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "git": git_state(),
+        "git": git_state((":/anicov/geometry",)),
         "machine": {
             **machine,
             "load_start": load_start,

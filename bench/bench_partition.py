@@ -47,7 +47,6 @@ import gc
 import json
 import math
 import os
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -56,7 +55,7 @@ from pathlib import Path
 
 import numpy as np
 import shapely
-from common import machine_info, module_at
+from common import git_state, machine_info, module_at
 from scipy.integrate import cubature
 from scipy.spatial import cKDTree
 
@@ -87,7 +86,7 @@ DENSITIES = {
     ),
 }
 REFERENCE_RTOL = 1e-12
-#: One exact Lloyd step at N = 1000, uniform density, milliseconds (issue 11).
+#: One exact Lloyd step at N = 1000, uniform density, milliseconds.
 STEP_TARGET_MS = 10.0
 ASSIGNMENTS = ("kdtree", "dense")
 # Dense assignment works on blocks of this many (pixel, agent) distances: 1 MiB, which
@@ -508,32 +507,6 @@ def numerics_info() -> dict:
     }
 
 
-def git_state() -> dict:
-    """HEAD and the uncommitted changes under ``anicov/geometry`` (what was measured).
-
-    ``{"commit": str | None, "geometry_uncommitted": [paths]}``; None/[] outside git.
-    """
-
-    def git(*args: str) -> str | None:
-        try:
-            return subprocess.run(
-                ["git", *args],
-                cwd=Path(__file__).parent,
-                capture_output=True,
-                text=True,
-                check=True,
-            ).stdout
-        except (OSError, subprocess.CalledProcessError):
-            return None
-
-    commit = git("rev-parse", "HEAD")
-    status = git("status", "--porcelain", "--", ":/anicov/geometry") or ""
-    return {
-        "commit": commit.strip() if commit else None,
-        "geometry_uncommitted": [line[3:] for line in status.splitlines()],
-    }
-
-
 def fmt_load(load: list[float]) -> str:
     """Load averages as ``a / b / c``."""
     return " / ".join(f"{x:.2f}" for x in load)
@@ -542,7 +515,7 @@ def fmt_load(load: list[float]) -> str:
 def format_report(report: dict) -> str:
     """The results as Markdown: machine, timing table, accuracy table, targets."""
     m, s = report["machine"], report["settings"]
-    dirty = ", ".join(report["git"]["geometry_uncommitted"]) or "none"
+    dirty = ", ".join(report["git"]["uncommitted"]) or "none"
     lines = [
         "# Partition benchmark: one full Lloyd step, exact vs 200 x 200 grid",
         "",
@@ -680,7 +653,7 @@ def run(
     return {
         "command": command,
         "date_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "git": git_state(),
+        "git": git_state((":/anicov/geometry",)),
         "machine": {
             **numerics_info(),
             "load_average_start": load_at_start,

@@ -107,11 +107,6 @@ class Camera:
         origin = centre - scale * np.array([width_px, height_px]) / 2
         return cls((float(origin[0]), float(origin[1])), scale, width_px, height_px, **effects)
 
-    @property
-    def frame_period_s(self) -> float:
-        """Time between exposures, seconds."""
-        return 1.0 / self.frame_rate_hz
-
     def to_pixels(self, xy_m: np.ndarray) -> np.ndarray:
         """World positions (n, 2) in metres to continuous pixel coordinates (n, 2)."""
         return (np.asarray(xy_m, dtype=float) - self.origin_xy_m) / self.metres_per_px

@@ -43,15 +43,6 @@ class PolygonSoup:
         vertices = np.concatenate(parts) if parts else np.zeros((0, 2))
         return cls(vertices, sizes)
 
-    @classmethod
-    def from_flat(cls, vertices: np.ndarray, sizes: np.ndarray) -> PolygonSoup:
-        """Build from flat vertices in either orientation; clockwise polygons are reversed."""
-        soup = cls(vertices, sizes)
-        clockwise = soup.signed_areas() < 0
-        if not np.any(clockwise):
-            return soup
-        return cls(vertices[soup._reversed_index(clockwise)], sizes)
-
     @property
     def count(self) -> int:
         """The number of polygons, n."""

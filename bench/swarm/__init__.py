@@ -64,7 +64,7 @@ load to drop, and it reports the CPU used outside the run during every window. A
 tracker stream fell below 95 % of the camera rate (or whose world clock fell behind) is
 marked as behind: its figures measure an overloaded machine.
 
-Targets (issue 3, :mod:`.report`): at N = 60 every agent >= 10 Hz, p99 latency <= 100 ms,
+Targets (:mod:`.report`): at N = 60 every agent >= 10 Hz, p99 latency <= 100 ms,
 RSS <= 60 MB per agent, and inbound traffic per agent that does not grow with N at fixed
 density.
 """

@@ -122,26 +122,34 @@ def cgroup_busy_s(cgroup: Path = CGROUP) -> float | None:
     return int(match[1]) / 1e6 if match else None
 
 
-def classify(argv: list[str], folder: str) -> str | None:
-    """Process name of a run (``agent-3``, ``world``, ...) from its command line, or None.
+_MODULES = {
+    "sim_world": "world",
+    "tracker": "tracker",
+    "deploy.recorder": "recorder",
+    "viewer": "view",
+    "deploy.cli": "launcher",
+}
 
-    Only processes whose command line names ``folder`` (the run folder) count.
+
+def process_name(argv: list[str]) -> str | None:
+    """Process name (``agent-3``, ``world``, ``tracker``, ``recorder``, ``view``, ``launcher``).
+
+    From a command line: ``python -m MODULE ...`` (an agent without ``--id``: ``agent``),
+    or the benchmark's launcher child (``--child-run``); None for any other.
     """
-    if not any(folder in arg for arg in argv):
-        return None
     if "--child-run" in argv:
         return "launcher"
-    for module, name in (
-        ("sim_world", "world"),
-        ("tracker", "tracker"),
-        ("deploy.recorder", "recorder"),
-        ("viewer", "view"),
-    ):
-        if "-m" in argv and module in argv:
-            return name
-    if "agents" in argv and "--id" in argv:
-        return f"agent-{int(argv[argv.index('--id') + 1])}"
-    return None
+    modules = [b for a, b in zip(argv, argv[1:], strict=False) if a == "-m"]
+    if not modules:
+        return None
+    if modules[0] == "agents":
+        return f"agent-{int(argv[argv.index('--id') + 1])}" if "--id" in argv else "agent"
+    return _MODULES.get(modules[0])
+
+
+def classify(argv: list[str], folder: str) -> str | None:
+    """:func:`process_name` of a process whose command line names ``folder``, else None."""
+    return process_name(argv) if any(folder in arg for arg in argv) else None
 
 
 def thread_group(comm: str, pid_comm: str) -> str:

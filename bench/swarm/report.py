@@ -1,7 +1,7 @@
 """The benchmark's results: dataclasses, the targets, the demand estimate, the markdown.
 
 A :class:`Report` holds every run (:class:`RunResult`, or :class:`FailedRun`), the tile
-models (:class:`~bench.swarm.model.TileModel`), the targets of issue 3 and the demand
+models (:class:`~bench.swarm.model.TileModel`), the targets and the demand
 estimate; :meth:`Report.to_dict` is ``bench/results/NAME.json`` and
 :func:`format_report` ``bench/results/NAME.md`` (docs cite their tables: keep their
 columns).
@@ -347,7 +347,7 @@ def traffic_target(by_n: dict[int, RunResult], models: dict[int, TileModel]) -> 
 
 
 def targets(runs: list[RunResult | FailedRun], models: dict[int, TileModel]) -> list[Target]:
-    """The four targets of issue 3, each met or not with its figure."""
+    """The four targets, each met or not with its figure."""
     by_n = measured(runs)
     at = by_n.get(TARGET_N)
     if at is None:

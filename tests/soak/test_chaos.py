@@ -1,11 +1,11 @@
-"""The long chaos run (issue 12): ``anicov run`` of 30 robots under ``[chaos]`` (a robot
+"""The long chaos run: ``anicov run`` of 30 robots under ``[chaos]`` (a robot
 drawn with the seed SIGKILLed and restarted, hung and resumed, or restarted, every 20
 simulated seconds; the tracker stopped now and then), measured by :mod:`bench.chaos`.
 
 Every test checks, from the run itself:
 
 - no process of the run is left once ``anicov run`` has returned;
-- the recorder lost nothing (:func:`bench.chaos.recorder_lost_nothing`): every
+- the recorder lost nothing (:func:`anicov.swarm.audit.recorder_lost_nothing`): every
   publisher's own count (the world's truth frames and statuses, each agent instance's
   statuses, the launcher's events) is what ``run.mcap`` holds, but for what an agent
   published without a session (hung, or its link closed); the recording has exactly the
@@ -13,11 +13,11 @@ Every test checks, from the run itself:
   own queue dropped). Pose frames are not checked: the router drops a few % toward any
   subscriber on a busy machine, by design (``docs/wire.md#session``);
 - every restarted or resumed robot rejoins: its liveliness token and a status are back
-  at the recorder before its next fault (:func:`bench.chaos.rejoined`; how fast is the
+  at the recorder before its next fault (:func:`anicov.swarm.audit.rejoined`; how fast is the
   machine's, an agent process starting at nice 19: median 1.5-2.9 s, up to 48 s on a
   loaded machine);
 - after every fault whose robot was back before the next one, ``H`` comes back within
-  :data:`bench.chaos.RECOVERY_TOLERANCE` of its value before the fault, at most
+  :data:`anicov.swarm.audit.RECOVERY_TOLERANCE` of its value before the fault, at most
   ``period - down`` simulated seconds after the robot's return, and no bodies collide.
 
 ``test_a_two_minute_chaos_run...`` (2 simulated minutes, 5 faults and a tracker restart)
@@ -36,6 +36,7 @@ import statistics
 
 import pytest
 
+from anicov.swarm import audit
 from bench import chaos
 from tests.integration.launch import assert_no_orphans
 
@@ -93,8 +94,8 @@ def _check(result: dict) -> None:
     assert result["exit_code"] == 0, result["stop_reason"]
     assert result["stop_reason"] == "max_time"
     assert result["leaks"] == []
-    assert chaos.recorder_lost_nothing(result), result["counts"]
-    assert result["rejoins"] and all(map(chaos.rejoined, result["rejoins"])), result["rejoins"]
+    assert audit.recorder_lost_nothing(result), result["counts"]
+    assert result["rejoins"] and all(map(audit.rejoined, result["rejoins"])), result["rejoins"]
     assert recovered and all(r is not None and r <= PERIOD_S - DOWN_S for r in recovered), result[
         "recovery"
     ]
