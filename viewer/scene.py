@@ -468,15 +468,7 @@ class SwarmScene:
         self._truth_ns = time_ns
         self._radius_m = truth.radius_m
         sensor = truth.sensor_theta_rad
-        for column, (robot, x, y, theta) in enumerate(
-            zip(
-                truth.ids.tolist(),
-                truth.x_m.tolist(),
-                truth.y_m.tolist(),
-                truth.theta_rad.tolist(),
-                strict=True,
-            )
-        ):
+        for column, (robot, x, y, theta) in enumerate(_poses_of(truth)):
             state = self._robot(robot)
             state.truth = (x, y, theta, truth.stamp_s)
             state.truth_ns = time_ns
@@ -491,13 +483,7 @@ class SwarmScene:
         self._poses[frame.tile] = frame
         self._camera_seq = max(self._camera_seq, frame.seq)
         camera_only = self.camera_needed(time_ns)
-        for robot, x, y, theta in zip(
-            frame.ids.tolist(),
-            frame.x_m.tolist(),
-            frame.y_m.tolist(),
-            frame.theta_rad.tolist(),
-            strict=True,
-        ):
+        for robot, x, y, theta in _poses_of(frame):
             state = self._robot(robot)
             state.camera = (x, y, theta, frame.stamp_s)
             if camera_only:
@@ -1055,6 +1041,17 @@ class SwarmScene:
             else 0.0,
             "converged": self.converged,
         }
+
+
+def _poses_of(frame: TruthFrame | PoseFrame):
+    """``(robot, x_m, y_m, theta_rad)`` of each robot of a truth or camera frame."""
+    return zip(
+        frame.ids.tolist(),
+        frame.x_m.tolist(),
+        frame.y_m.tolist(),
+        frame.theta_rad.tolist(),
+        strict=True,
+    )
 
 
 def _offset_m(status: Status) -> float:

@@ -49,11 +49,17 @@ from anicov.wire import (
 )
 
 ENCODING = "msgpack"
+"""Every message's encoding: the payload as it came over the wire."""
 LIVELINESS_KIND = "liveliness"
+"""The schema name of the recorded token changes."""
 INVALID_KIND = "invalid"
+"""The schema name of a payload that is no wire message."""
 RUN_END_EVENT = "run_end"
+"""The launcher's last event: the recorder stops once it has it on file."""
 RUN_METADATA = "anicov.run"
+"""The metadata record of the run's identity (swarm, wire version, start time)."""
 SCENARIO_ATTACHMENT = "scenario.toml"
+"""The attachment holding the scenario file."""
 
 
 def message_kind(payload: bytes) -> str:

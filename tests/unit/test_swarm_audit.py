@@ -9,51 +9,33 @@ import pytest
 
 from anicov.swarm import audit
 from anicov.swarm.recording import Recording, Sequences, Truth
-from anicov.wire import Event, Status
+from anicov.wire import Event
+from tests.unit.test_view_scene import status
 
 LEASE_S = 4.0
 S = 10**9  # ns per second; the truth maps 1 s of receive time to 1 s of sim time
 
 
-def status(robot: int, seq: int) -> Status:
-    return Status(
-        robot=robot,
-        seq=seq,
-        stamp_s=0.0,
-        position=[0.0, 0.0],
-        centroid=[0.0, 0.0],
-        mass=1.0,
-        cost=0.1,
-        cell=np.zeros((0, 2)),
-        neighbours=[],
-        certified=True,
-        converged=False,
-        stale=False,
-        drops={},
-        rate_hz=10.0,
-    )
-
-
 def recording(events, tokens, statuses) -> Recording:
-    """Robot 4's story: ``events`` (name, s), ``tokens`` (s, alive), ``statuses`` (s)."""
+    """Robot 3's story: ``events`` (name, s), ``tokens`` (s, alive), ``statuses`` (s)."""
     return Recording(
         scenario_text="",
         metadata={},
         truth=Truth(
             np.array([0, 100 * S]),
             np.array([0.0, 100.0]),
-            np.array([4]),
+            np.array([3]),
             np.zeros((2, 1, 2)),
             np.zeros((2, 1)),
             np.full((2, 1), np.nan),
             np.array([0, 1]),
         ),
-        statuses=[(round(t * S), status(4, k)) for k, t in enumerate(statuses)],
-        liveliness=sorted((round(t * S), 4, alive) for t, alive in tokens),
+        statuses=[(round(t * S), status(3, seq=k)) for k, t in enumerate(statuses)],
+        liveliness=sorted((round(t * S), 3, alive) for t, alive in tokens),
         events=sorted(
             (
                 round(t * S),
-                Event(stamp_s=t, name=name, robot=4, detail=json.dumps({"trigger": "chaos"})),
+                Event(stamp_s=t, name=name, robot=3, detail=json.dumps({"trigger": "chaos"})),
             )
             for name, t in events
         ),
@@ -67,7 +49,8 @@ def recording(events, tokens, statuses) -> Recording:
 
 @pytest.mark.parametrize("token_s", [20.629, 20.63, 20.631])  # before, with, after the event
 def test_a_resumed_robot_rejoins_whether_its_token_or_the_event_is_recorded_first(token_s):
-    # hung at 12.6 s, its token gone a lease later, resumed at 20.63 s, back at once
+    # as robot 4 of the failed soak: hung at 12.6 s, its token gone a lease later,
+    # resumed at 20.63 s, back at once
     run = recording(
         events=[("hang", 12.6), ("resume", 20.63), ("kill", 40.0)],
         tokens=[(0.0, True), (17.6, False), (token_s, True)],
@@ -79,7 +62,7 @@ def test_a_resumed_robot_rejoins_whether_its_token_or_the_event_is_recorded_firs
     assert row["deadline_s"] == pytest.approx(40.0 - 20.63)
     assert audit.rejoined(row)
     ((robot, hang_s), back_s), *_ = audit.returns_of(run, LEASE_S).items()
-    assert (robot, hang_s, back_s) == (4, pytest.approx(12.6), pytest.approx(token_s, abs=1e-6))
+    assert (robot, hang_s, back_s) == (3, pytest.approx(12.6), pytest.approx(token_s, abs=1e-6))
 
 
 @pytest.mark.parametrize("token_s", [24.99, 25.01])
@@ -123,4 +106,4 @@ def test_spurious_token_losses_are_those_no_fault_explains():
         tokens=[(0.0, True), (17.6, False), (20.63, True), (50.0, False), (50.5, True)],
         statuses=[],
     )
-    assert audit.spurious_token_losses(run, LEASE_S) == [{"robot": 4, "log_ns": 50 * S}]
+    assert audit.spurious_token_losses(run, LEASE_S) == [{"robot": 3, "log_ns": 50 * S}]

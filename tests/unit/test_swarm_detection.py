@@ -2,32 +2,17 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from anicov.swarm import SwarmModel
-from anicov.wire import Event, Status
+from anicov.wire import Event
+from tests.unit.test_view_scene import status as scene_status
 
 MS = 10**6  # ns per millisecond
 
 
-def status(robot: int, neighbours, converged: bool = False) -> Status:
-    return Status(
-        robot=robot,
-        seq=0,
-        stamp_s=0.0,
-        position=[0.0, 0.0],
-        centroid=[0.0, 0.0],
-        mass=1.0,
-        cost=0.5,
-        cell=np.zeros((0, 2)),
-        neighbours=neighbours,
-        certified=True,
-        converged=converged,
-        stale=False,
-        drops={},
-        rate_hz=10.0,
-    )
+def status(robot: int, neighbours, converged: bool = False):
+    return scene_status(robot, neighbours=neighbours, converged=converged)
 
 
 def swarm(robots: int = 3) -> SwarmModel:
