@@ -1,12 +1,14 @@
 """``anicov study NAME | FILE.toml [--out DIR] [--no-progress] [--no-figures]``.
 
-Runs a centralized study in this process and writes ``results.json`` and the figures
-into ``--out`` (default ``out/<study name>``). Exit codes: 0 done, 2 bad study file.
+Runs a centralized study in this process and writes ``results.json`` (and, for runs in
+continuous time, ``tracking_error.csv``) and the figures into ``--out`` (default
+``out/<study name>``). Exit codes: 0 done, 2 bad study file.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 from contextlib import contextmanager
@@ -78,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     except InputError as exc:
         print(f"anicov study: {exc}", file=sys.stderr)
         return 2
-    from .runner import results_document, run_study
+    from .runner import results_document, run_study, tracking_rows
 
     out_dir = args.out if args.out is not None else Path("out") / config.name
     try:
@@ -94,6 +96,14 @@ def run(args: argparse.Namespace) -> int:
     results_path = out_dir / "results.json"
     results_path.write_text(json.dumps(document, allow_nan=False) + "\n", encoding="utf-8")
     written = [results_path]
+    rows = tracking_rows(result)
+    if rows:
+        tracking_path = out_dir / "tracking_error.csv"
+        with tracking_path.open("w", newline="", encoding="utf-8") as stream:
+            writer = csv.writer(stream)
+            writer.writerow(["label", "step", "t_s", "agent", "error"])
+            writer.writerows(rows)
+        written.append(tracking_path)
     if not args.no_figures:
         from .figures import write_figures
 
@@ -132,4 +142,13 @@ def summary_text(document: dict, elapsed_s: float) -> str:
         parts.append(f"optimised H = {comparison['optimised']['final_cost']:.6g}")
         certain = "" if comparison["best_is_certain"] else " (within the error bounds)"
         lines.append("orientation: " + "; ".join(parts) + f"; best: {comparison['best']}" + certain)
+    tracking = document.get("tracking_comparison")
+    if tracking is not None:
+        improvement = tracking["improvement"]
+        lines.append(
+            "tracking: mean |C - p| over the last half: single_integrator "
+            f"{tracking['single_integrator']['mean_tracking_error_last_half']:.4g}, tvd "
+            f"{tracking['tvd']['mean_tracking_error_last_half']:.4g}"
+            + ("" if improvement is None else f" ({improvement:.3g} times smaller)")
+        )
     return "\n".join(lines)

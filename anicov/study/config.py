@@ -1,10 +1,11 @@
 """Study files: TOML that sets every parameter of a centralized study, validated.
 
 A study is one run (``agents.n`` or ``agents.initial_positions``), optionally repeated
-with isotropic sensors from the same start (``isotropic_comparison``) or with the
-orientations held and optimised from the same start (``orientation_comparison``), or a
-sweep over the number of agents (``sweep``) with seeded random starts. Every field is checked and
-an unknown key is an error, so a typo never silently falls back to a default. The field
+with isotropic sensors from the same start (``isotropic_comparison``), with the
+orientations held and optimised from the same start (``orientation_comparison``), or
+with Lloyd's descent and the tracking law on a moving density (``tracking_comparison``),
+or a sweep over the number of agents (``sweep``) with seeded random starts. Every field is
+checked and an unknown key is an error, so a typo never silently falls back to a default. The field
 reference is in docs/studies.md (*Study files*), checked against this module by
 tests/unit/test_docs.py.
 """
@@ -23,10 +24,11 @@ import numpy as np
 
 from anicov.fields import PROSE as check
 from anicov.fields import InputError, density_to_dict, sensor_to_dict
-from anicov.geometry import ConvexRegion, Sensor
+from anicov.geometry import ConvexRegion, MovingMixture, Sensor
 
-LAWS = ("lloyd", "euler")
+LAWS = ("lloyd", "euler", "tvd")
 ORIENTATIONS = ("fixed", "optimise")
+INTEGRATORS = ("euler", "rk4")
 #: Default number of common orientations ``k pi / K`` an orientation comparison tries.
 DEFAULT_COMMON_ORIENTATIONS = 12
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
@@ -53,6 +55,8 @@ TOP_LEVEL_KEYS = (
     "tolerance_theta_rad",
     "orientation_comparison",
     "common_orientations",
+    "integrator",
+    "tracking_comparison",
 )
 
 
@@ -86,7 +90,7 @@ class StudyConfig:
     name : str
         Also the default output folder ``out/<name>``.
     region : ConvexRegion
-    density : UniformDensity or GaussianMixture
+    density : UniformDensity, GaussianMixture or MovingMixture
     sensor : Sensor or None
         The sensor every agent starts with (exact partition while they stay equal), or
         None when ``sensors`` is set.
@@ -98,12 +102,13 @@ class StudyConfig:
     agents : AgentsConfig
     sweep : tuple of int or None
         Numbers of agents, one run each.
-    law : {"lloyd", "euler"}
-        ``lloyd``: ``p <- C`` each step; ``euler``: ``p <- p - dt_s k (p - C)`` (eq. 20).
+    law : {"lloyd", "euler", "tvd"}
+        ``lloyd``: ``p <- C`` each step; ``euler``: ``p_dot = -k (p - C)`` (eq. 20);
+        ``tvd``: ``p_dot = k (C - p) + dC/dt``.
     gain : float or None
-        k of eq. 20 (1/s), euler only.
+        k (1/s), euler and tvd only.
     dt_s : float or None
-        Euler time step (s), euler only.
+        Time step (s), euler and tvd only.
     tolerance : float
         A run stops when the largest agent displacement of a step is below this (length).
     max_steps : int
@@ -123,6 +128,10 @@ class StudyConfig:
         sensor, every common fixed orientation of ``common_orientations``).
     common_orientations : int or None
         K: the comparison tries the common orientations ``k pi / K``, k = 0 .. K - 1.
+    integrator : {"euler", "rk4"}
+        How euler and tvd runs integrate ``p_dot`` ("euler" for lloyd, unused).
+    tracking_comparison : bool
+        Run the start with ``euler`` (Lloyd's descent, eq. 20) and ``tvd``.
     """
 
     name: str
@@ -146,6 +155,13 @@ class StudyConfig:
     tolerance_theta_rad: float | None = None
     orientation_comparison: bool = False
     common_orientations: int | None = None
+    integrator: str = "euler"
+    tracking_comparison: bool = False
+
+    @property
+    def moving(self) -> bool:
+        """Whether the density moves."""
+        return isinstance(self.density, MovingMixture)
 
     @property
     def turning(self) -> bool:
@@ -186,9 +202,12 @@ class StudyConfig:
         if self.sweep is not None:
             out["sweep"] = list(self.sweep)
         out["law"] = self.law
-        if self.law == "euler":
+        if self.law in ("euler", "tvd"):
             out["gain"] = self.gain
             out["dt_s"] = self.dt_s
+            out["integrator"] = self.integrator
+        if self.tracking_comparison:
+            out["tracking_comparison"] = True
         out.update(
             tolerance=self.tolerance,
             max_steps=self.max_steps,
@@ -266,7 +285,7 @@ def parse_study(data: Mapping) -> StudyConfig:
     description = check.text(source.get("description", ""), "description")
     region = check.region(source["region"], "region")
     region_vertices = check.points(source["region"], "region")
-    density = check.density(source["density"], "density")
+    density = check.density(source["density"], "density", moving=True)
 
     sweep = None
     if "sweep" in source:
@@ -312,10 +331,10 @@ def parse_study(data: Mapping) -> StudyConfig:
 
     law = check.text(source["law"], "law", choices=LAWS)
     gain = dt_s = None
-    if law == "euler":
+    if law in ("euler", "tvd"):
         for key in ("gain", "dt_s"):
             if key not in source:
-                raise InputError(f'{key}: required field is missing (law = "euler")')
+                raise InputError(f'{key}: required field is missing (law = "{law}")')
         gain = check.number(source["gain"], "gain", positive=True)
         dt_s = check.number(source["dt_s"], "dt_s", positive=True)
         if gain * dt_s > 1:
@@ -324,11 +343,14 @@ def parse_study(data: Mapping) -> StudyConfig:
                 f"overshoot the centroid), got {gain} * {dt_s} = {gain * dt_s}"
             )
     else:
-        for key in ("gain", "dt_s"):
+        for key in ("gain", "dt_s", "integrator"):
             if key in source:
                 raise InputError(
-                    f'{key}: only used with law = "euler" (law = "lloyd" jumps to the centroid)'
+                    f'{key}: only used with law = "euler" or "tvd" (law = "lloyd" jumps '
+                    "to the centroid)"
                 )
+    integrator = check.text(source.get("integrator", "euler"), "integrator", choices=INTEGRATORS)
+    tracking = _tracking(source, law, density, sensor, turning, comparison, sweep)
     gain_theta = _gain_theta(source, law, orientation, comparison)
     tolerance = check.number(source["tolerance"], "tolerance", positive=True)
     max_steps = check.integer(source["max_steps"], "max_steps", minimum=1)
@@ -382,7 +404,43 @@ def parse_study(data: Mapping) -> StudyConfig:
         tolerance_theta,
         comparison,
         common,
+        integrator,
+        tracking,
     )
+
+
+def _tracking(
+    source: Mapping,
+    law: str,
+    density: Any,
+    sensor: Sensor | None,
+    turning: bool,
+    comparison: bool,
+    sweep: tuple[int, ...] | None,
+) -> bool:
+    """``tracking_comparison``, after the checks a moving density or ``tvd`` needs."""
+    tracking = check.boolean(source.get("tracking_comparison", False), "tracking_comparison")
+    moving = isinstance(density, MovingMixture)
+    if tracking and law == "lloyd":
+        raise InputError(
+            'tracking_comparison: needs law = "euler" or "tvd" (it runs both, with the '
+            "same gain and dt_s)"
+        )
+    if tracking and (sweep is not None or comparison):
+        other = "sweep" if sweep is not None else "orientation_comparison"
+        raise InputError(f"tracking_comparison: cannot go with '{other}'; remove one")
+    if moving and law == "lloyd":
+        raise InputError(
+            'law: a moving density needs time: law = "euler" (eq. 20) or "tvd", with '
+            'gain and dt_s (law = "lloyd" jumps, it has no time)'
+        )
+    if (moving or law == "tvd" or tracking) and (sensor is None or turning):
+        why = "a moving density" if moving else ('law = "tvd"' if law == "tvd" else "tracking")
+        raise InputError(
+            f"sensor: {why} needs one shared 'sensor' with fixed orientations (exact "
+            "cells, whose centroid rates are exact)"
+        )
+    return tracking
 
 
 def _orientation(source: Mapping, sweep: tuple[int, ...] | None) -> tuple[str, bool]:

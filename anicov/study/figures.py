@@ -116,15 +116,24 @@ def _final_sensors(record: StudyRun) -> tuple:
     return record.run.sensors or _initial_sensors(record)
 
 
-def _partition_at(record: StudyRun, positions: np.ndarray, sensors=None):
+def _density_at(record: StudyRun, initial: bool = False):
+    """The density at the run's end (or start): the density itself unless it moves."""
+    problem = record.problem
+    if not problem.moving:
+        return problem.density
+    return problem.density_at(0.0 if initial else float(record.run.times_s[-1]))
+
+
+def _partition_at(record: StudyRun, positions: np.ndarray, sensors=None, initial: bool = False):
     """(exact cell polygons, None) for equal sensors, else (None, label image)."""
     problem = record.problem
+    density = _density_at(record, initial)
     sensors = tuple(sensors if sensors is not None else _initial_sensors(record))
     if all(s == sensors[0] for s in sensors):
-        return partition(sensors[0], problem.region, positions, problem.density).cells, None
+        return partition(sensors[0], problem.region, positions, density).cells, None
     xmin, ymin, xmax, ymax = problem.region.bounds
     pixel = max(xmax - xmin, ymax - ymin) / PLOT_PIXELS
-    grid = grid_partition(list(sensors), problem.region, positions, problem.density, pixel)
+    grid = grid_partition(list(sensors), problem.region, positions, density, pixel)
     ny, nx = grid.labels.shape
     x0, y0 = grid.origin
     h = grid.resolution
@@ -143,10 +152,14 @@ def _level_sets(record: StudyRun, positions: np.ndarray, sensors=None, fill: flo
     return out
 
 
-def _density_image(record: StudyRun, to_physical=None, samples: int = 160):
-    """The density phi over the view's bounding box (None for a uniform density)."""
+def _density_image(record: StudyRun, to_physical=None, samples: int = 160, initial=False):
+    """The density phi over the view's bounding box (None for a uniform density).
+
+    A moving density is drawn as it is at the run's end (``initial``: at its start).
+    """
     problem = record.problem
-    if isinstance(problem.density, UniformDensity):
+    density = _density_at(record, initial)
+    if isinstance(density, UniformDensity):
         return None
     region = problem.region.vertices
     if to_physical is not None:
@@ -156,7 +169,7 @@ def _density_image(record: StudyRun, to_physical=None, samples: int = 160):
     grid = np.stack(np.meshgrid(x, y), axis=-1)
     if to_physical is not None:
         grid = grid @ to_physical.T
-    return DensityImage(x, y, problem.density(grid))
+    return DensityImage(x, y, density(grid))
 
 
 def _sensor_text(record: StudyRun) -> str:
@@ -231,7 +244,7 @@ def solution_view(record: StudyRun) -> SpatialView:
 def initial_view(record: StudyRun, box: np.ndarray | None) -> SpatialView:
     """Initial positions with their partition and the start box (Fig. 9)."""
     start = record.run.initial_positions
-    cells, grid = _partition_at(record, start)
+    cells, grid = _partition_at(record, start, initial=True)
     seed = "" if record.seed is None else f", seed {record.seed}"
     return SpatialView(
         record.problem.region.vertices,
@@ -245,7 +258,7 @@ def initial_view(record: StudyRun, box: np.ndarray | None) -> SpatialView:
         f"x [{LENGTH}]",
         f"y [{LENGTH}]",
         markers="initial",
-        density=_density_image(record),
+        density=_density_image(record, initial=True),
     )
 
 
@@ -522,9 +535,11 @@ def plot_initial_and_final(initial: SpatialView, final: SpatialView, path: Path)
 
 
 def _step_axis(ax, record: StudyRun, time_axis: bool = True) -> None:
-    if record.law.kind == "euler":
+    if record.law.kind in ("euler", "tvd"):
+        how = "Euler" if record.law.integrator == "euler" else "RK4"
         ax.set_xlabel(
-            f"step k (Euler, dt = {record.law.dt_s:g} s, gain k = {record.law.gain:g} 1/s)"
+            f"step k ({record.law.kind}, {how}, dt = {record.law.dt_s:g} s, "
+            f"gain k = {record.law.gain:g} 1/s)"
         )
         if not time_axis:
             return
@@ -600,7 +615,7 @@ def plot_cost(record: StudyRun, path: Path) -> Path:
     bottom.set_ylabel("H − H_final")
     bottom.grid(True, which="both", linewidth=0.3, alpha=0.5)
     _step_axis(bottom, record, time_axis=False)
-    if record.law.kind == "euler":
+    if record.law.kind in ("euler", "tvd"):
         top.secondary_xaxis(
             "top", functions=(lambda k: k * record.law.dt_s, lambda t: t / record.law.dt_s)
         ).set_xlabel("time t [s]")
@@ -876,6 +891,75 @@ def plot_orientation_partitions(result: StudyResult, path: Path) -> Path:
     return _save(fig, path)
 
 
+TRACKING_NAMES = {
+    "single_integrator": "Lloyd, p' = −k (p − C)",
+    "tvd": "TVD, p' = k (C − p) + dC/dt",
+}
+
+
+def _tracking_name(record: StudyRun) -> str:
+    return TRACKING_NAMES.get(record.label, record.label)
+
+
+def plot_tracking_error(result: StudyResult, path: Path) -> Path:
+    """``|C_i - p_i|`` against time for every tracking run: each agent, and their mean."""
+    fig = Figure(figsize=(7.5, 4.6))
+    ax = fig.subplots()
+    colours = ("tab:blue", "tab:red", "tab:green", "tab:purple")
+    for record, colour in zip(result.tracking, colours * len(result.tracking), strict=False):
+        run = record.run
+        errors = run.tracking_errors
+        positive = np.where(errors > 0, errors, np.nan)
+        ax.semilogy(run.times_s, positive, color=colour, linewidth=0.5, alpha=0.35)
+        mean = run.mean_tracking_error_last_half
+        ax.semilogy(
+            run.times_s,
+            np.mean(errors, axis=1),
+            color=colour,
+            linewidth=1.8,
+            label=f"{_tracking_name(record)}: mean over agents (last half {mean:.3g})",
+        )
+    record = result.tracking[0]
+    ax.axvline(record.run.times_s[-1] / 2, color="0.5", linestyle=":", linewidth=1.0)
+    ax.set_xlabel(f"time t [s] (k = {record.law.gain:g} 1/s, dt = {record.law.dt_s:g} s)")
+    ax.set_ylabel(f"tracking error |C_i − p_i| [{LENGTH}]")
+    ax.set_title(
+        f"Tracking a moving density, N = {record.n}: thin lines one agent each", fontsize=10
+    )
+    ax.grid(True, which="both", linewidth=0.3, alpha=0.5)
+    ax.legend(fontsize=8, loc="lower left")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def peak_paths(record: StudyRun) -> list[np.ndarray]:
+    """The path of each moving component's mean over the run, (T, 2) each."""
+    density = record.problem.density
+    times = record.run.times_s
+    return [np.array([b.path.position(float(t)) for t in times]) for b in density.bumps]
+
+
+def plot_tracking_paths(result: StudyResult, path: Path) -> Path:
+    """Each tracking run side by side: trajectories, final cells, the peaks' paths."""
+    records = result.tracking
+    fig = Figure(figsize=(5.6 * len(records), 6.2))
+    axes = np.atleast_1d(fig.subplots(1, len(records)))
+    handles = []
+    for ax, record in zip(axes, records, strict=True):
+        view = physical_view(record, title=f"{_tracking_name(record)}, N = {record.n}")
+        handles = _draw_spatial(ax, view)
+        for k, peak in enumerate(peak_paths(record)):
+            ax.plot(peak[:, 0], peak[:, 1], color="black", linestyle="--", linewidth=1.0)
+            ax.plot(*peak[-1], marker="*", color="black", markersize=11, linestyle="none")
+            if k == 0:
+                handles.append(
+                    Line2D([], [], color="black", linestyle="--", marker="*", label="peak's path")
+                )
+    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8, frameon=False)
+    fig.subplots_adjust(bottom=0.14, wspace=0.2)
+    return _save(fig, path)
+
+
 def write_figures(result: StudyResult, out_dir: Path) -> list[Path]:
     """Every figure the study calls for, as PNGs in ``out_dir``; returns their paths.
 
@@ -883,10 +967,16 @@ def write_figures(result: StudyResult, out_dir: Path) -> list[Path]:
     throughout), 6b, 6c (with ``isotropic_comparison``), 7 and 8. An orientation
     comparison gives ``orientation_cost.png``, ``orientation_partitions.png``,
     ``orientation_common.png`` (shared sensor) and Figs. 6b, 7 and 8 of the optimised run.
+    Runs in continuous time add ``tracking_error.png``; a moving density adds
+    ``tracking_paths.png``; a tracking comparison's Figs. 6-8 are of its tvd run.
     """
     out_dir = Path(out_dir)
     written = []
     config = result.config
+    if result.tracking and config.sweep is None:
+        written.append(plot_tracking_error(result, out_dir / "tracking_error.png"))
+        if result.tracking[0].problem.moving:
+            written.append(plot_tracking_paths(result, out_dir / "tracking_paths.png"))
     if config.sweep is not None:
         summary = sweep_summary(result)
         runs = sorted(result.anisotropic, key=lambda r: r.n)

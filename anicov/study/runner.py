@@ -26,6 +26,7 @@ from .simulate import (
     evenly_spaced_orientations,
     random_start,
     simulate,
+    track,
 )
 
 #: Per-step positions are stored in results.json when ``n * (steps + 1)`` is at most this.
@@ -42,10 +43,12 @@ class StudyRun:
 
     Attributes
     ----------
-    label : {"anisotropic", "isotropic", "fixed", "optimised", "common"}
+    label : {"anisotropic", "isotropic", "fixed", "optimised", "common", \
+             "single_integrator", "tvd"}
         ``isotropic`` is the ``a = b = c = 1`` comparison from the same start; an
         orientation comparison has ``fixed`` and ``optimised`` instead of ``anisotropic``,
-        and one ``common`` run per common fixed orientation.
+        and one ``common`` run per common fixed orientation; a tracking comparison has
+        ``single_integrator`` (eq. 20, Lloyd's descent) and ``tvd``.
     seed : int or None
         The run's seed (``derive_seed(agents.seed, n)``), None for explicit starts.
     problem : Problem
@@ -95,8 +98,13 @@ class StudyResult:
 
     @property
     def main(self) -> StudyRun:
-        """The run a single-run study's figures show: ``anisotropic`` (or ``optimised``)."""
-        return (self.anisotropic or self.labelled("optimised"))[0]
+        """The run a single-run study's figures show: ``anisotropic``, ``optimised`` or ``tvd``."""
+        return (self.anisotropic or self.labelled("optimised") or self.labelled("tvd"))[0]
+
+    @property
+    def tracking(self) -> list[StudyRun]:
+        """The runs that recorded tracking errors (moving density, tvd or rk4), in order."""
+        return [r for r in self.runs if r.run.times_s is not None]
 
     @property
     def best_common(self) -> StudyRun | None:
@@ -121,11 +129,13 @@ def problem_of(config: StudyConfig) -> Problem:
     )
 
 
-def law_of(config: StudyConfig, orientation: str | None = None) -> Law:
-    """The study's law; ``orientation`` overrides the study's (comparisons)."""
+def law_of(config: StudyConfig, orientation: str | None = None, kind: str | None = None) -> Law:
+    """The study's law; ``orientation`` and ``kind`` override the study's (comparisons)."""
     orientation = orientation or config.orientation
     gain_theta = config.gain_theta_1_s if orientation == "optimise" else None
-    return Law(config.law, config.gain, config.dt_s, orientation, gain_theta)
+    return Law(
+        kind or config.law, config.gain, config.dt_s, orientation, gain_theta, config.integrator
+    )
 
 
 def initial_positions(config: StudyConfig, n: int) -> tuple[np.ndarray, int | None]:
@@ -171,6 +181,9 @@ def run_study(config: StudyConfig, progress: Progress = _silent) -> StudyResult:
                             float(theta),
                         )
                     )
+        elif config.tracking_comparison:
+            for label, kind in (("single_integrator", "euler"), ("tvd", "tvd")):
+                jobs.append((label, n, seed, problem, law_of(config, kind=kind), start, None))
         else:
             jobs.append(("anisotropic", n, seed, problem, law_of(config), start, None))
         if config.isotropic_comparison:
@@ -188,15 +201,18 @@ def run_study(config: StudyConfig, progress: Progress = _silent) -> StudyResult:
         description = f"[{index}/{len(jobs)}] {what} N={n}"
         with progress(description, config.max_steps) as callback:
             t0 = time.perf_counter()
-            run = simulate(
-                run_problem,
-                start,
-                law,
-                config.tolerance,
-                config.max_steps,
-                on_step=callback,
-                tolerance_theta_rad=config.tolerance_theta_rad,
-            )
+            if law.tracks or run_problem.moving or config.tracking_comparison:
+                run = track(run_problem, start, law, config.tolerance, config.max_steps, callback)
+            else:
+                run = simulate(
+                    run_problem,
+                    start,
+                    law,
+                    config.tolerance,
+                    config.max_steps,
+                    on_step=callback,
+                    tolerance_theta_rad=config.tolerance_theta_rad,
+                )
             elapsed = time.perf_counter() - t0
         runs.append(StudyRun(label, seed, run_problem, law, run, elapsed, theta))
     return StudyResult(config, tuple(runs), time.perf_counter() - started)
@@ -216,6 +232,7 @@ def run_document(record: StudyRun) -> dict:
         "law": record.law.kind,
         "gain": record.law.gain,
         "dt_s": record.law.dt_s,
+        "integrator": None if record.law.kind == "lloyd" else record.law.integrator,
         "orientation": record.law.orientation,
         "gain_theta_1_s": record.law.gain_theta_1_s,
         "common_theta": record.common_theta,
@@ -243,11 +260,53 @@ def run_document(record: StudyRun) -> dict:
         "costs": run.costs.tolist(),
         "cost_error_bounds": run.bounds.tolist(),
     }
+    if run.times_s is not None:
+        errors = run.tracking_errors
+        entry["times_s"] = run.times_s.tolist()
+        entry["tracking_errors"] = errors.tolist()
+        entry["mean_tracking_error_last_half"] = run.mean_tracking_error_last_half
+        entry["final_tracking_error_max"] = float(np.max(errors[-1]))
     if run.n * (run.steps + 1) <= TRAJECTORY_POINT_LIMIT:
         entry["trajectory"] = run.positions.tolist()
         if run.orientations is not None:
             entry["orientation_trajectory"] = run.orientations.tolist()
+        if run.centroids is not None:
+            entry["centroid_trajectory"] = run.centroids.tolist()
     return entry
+
+
+def tracking_document(result: StudyResult) -> dict | None:
+    """The tracking comparison's verdict (None without one).
+
+    Each law's mean tracking error ``|C_i - p_i|`` over the agents and the last half of
+    the run, and ``improvement``: Lloyd's (single integrator) divided by tvd's.
+    """
+    lloyd, tvd = result.labelled("single_integrator"), result.labelled("tvd")
+    if not lloyd or not tvd:
+        return None
+    out = {
+        label: {
+            "mean_tracking_error_last_half": record.run.mean_tracking_error_last_half,
+            "final_tracking_error_max": float(np.max(record.run.tracking_errors[-1])),
+        }
+        for label, record in (("single_integrator", lloyd[0]), ("tvd", tvd[0]))
+    }
+    tvd_error = out["tvd"]["mean_tracking_error_last_half"]
+    lloyd_error = out["single_integrator"]["mean_tracking_error_last_half"]
+    out["improvement"] = lloyd_error / tvd_error if tvd_error > 0 else None
+    return out
+
+
+def tracking_rows(result: StudyResult) -> list[tuple[str, int, float, int, float]]:
+    """``(label, step, t_s, agent, error)`` rows of every tracking run: tracking_error.csv."""
+    rows = []
+    for record in result.tracking:
+        run = record.run
+        for step, (t_s, errors) in enumerate(zip(run.times_s, run.tracking_errors, strict=True)):
+            rows += [
+                (record.label, step, float(t_s), agent, float(e)) for agent, e in enumerate(errors)
+            ]
+    return rows
 
 
 def comparison_document(result: StudyResult) -> dict | None:
@@ -302,4 +361,7 @@ def results_document(result: StudyResult) -> dict:
     comparison = comparison_document(result)
     if comparison is not None:
         document["orientation_comparison"] = comparison
+    tracking = tracking_document(result)
+    if tracking is not None:
+        document["tracking_comparison"] = tracking
     return document

@@ -289,10 +289,44 @@ def test_the_study_file_table_lists_what_anicov_study_accepts(monkeypatch):
     check_schema("study", found["study"], lambda name: _attribute(parse_study(MINIMAL_STUDY), name))
 
 
+MOVING_DENSITY = {
+    "kind": "gaussian_mixture",
+    "base": 0.0,
+    "components": [
+        {
+            "weight": 1.0,
+            "mean": [1, 1],
+            "cov": [[1, 0], [0, 1]],
+            "motion": {"kind": "linear", "velocity_m_s": [0.1, 0.0]},
+            "modulation": {
+                "kind": "pulse",
+                "period_s": 4,
+                "width_s": 2,
+                "start_s": 1,
+                "floor": 0.5,
+            },
+        },
+        {
+            "weight": 1.0,
+            "cov": [[1, 0], [0, 1]],
+            "motion": {
+                "kind": "waypoints",
+                "points": [[0, 0], [2, 0]],
+                "speed_m_s": 1,
+                "loop": True,
+            },
+        },
+    ],
+}
+
+
 def test_the_sensor_and_density_tables_list_what_every_file_accepts(monkeypatch):
     with recording(monkeypatch) as seen:
         anicov.cases.parse_case(CASE)
         parse_study(MINIMAL_STUDY)
+        for name in builtin_studies():
+            load_study(name)
+        PROSE.density(MOVING_DENSITY, "density", moving=True)
         for name in scenario_names():
             load_scenario(name)
     found = schemas(seen, "other")
