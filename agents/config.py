@@ -41,6 +41,7 @@ agent's monotonic clock) converts them to the agent's clock. Format (units in th
      "region_tolerance_m": 0.05,                  # poses farther out of Q are dropped
      "max_frame_lag": 2,                          # tile frames this much older still count
      "actuator": "anicov",                        # or "ros2": a Twist on the robot's cmd_vel
+     "leave_when_lost": false,                    # drop the token while the own pose is stale
      "ros2": {"transport": "rclpy", "domain_id": 0,   # ros2: anicov.ros2.face.Ros2Face
               "namespace": "robot_{id}", "cmd_topic": "cmd_vel",
               "pose_type": "pose_stamped", "pose_topic": "pose",
@@ -152,6 +153,7 @@ _OPTIONAL = (
     "buffer_horizon_s",
     "actuator",
     "ros2",
+    "leave_when_lost",
 )
 ACTUATORS = ("anicov", "ros2")
 #: Default general-cell finest box side: this fraction of Q's longest bounding-box side.
@@ -274,6 +276,9 @@ class AgentConfig:
         ``"anicov"`` or ``"ros2"`` (see the module docstring).
     ros2 : Ros2Face or None
         The robot's ROS 2 names and transport (actuator ``"ros2"`` only).
+    leave_when_lost : bool
+        Drop the liveliness token while the own pose is stale, once it has been seen
+        (:class:`agents.policy.Presence`): for robots that publish their own poses.
     """
 
     robot: int
@@ -310,6 +315,7 @@ class AgentConfig:
     buffer_horizon_s: float = 0.5
     actuator: str = "anicov"
     ros2: Ros2Face | None = None
+    leave_when_lost: bool = False
 
     @property
     def buffer_m(self) -> float:
@@ -419,6 +425,7 @@ def parse_agent_config(
             source.get("buffer_margin_m", 0.0), "buffer_margin_m", minimum=0.0
         ),
         buffer_horizon_s=_positive(source, "buffer_horizon_s", 0.5),
+        leave_when_lost=check.boolean(source.get("leave_when_lost", False), "leave_when_lost"),
         **_actuator(source),
     )
 

@@ -59,7 +59,7 @@ from zenoh.handlers import Callback, FifoChannel, RingChannel
 from agents.actuator import Ros2Actuator, WireActuator
 from agents.config import AgentConfig, load_agent_config
 from agents.core import AgentCore, Decision
-from agents.policy import FrameGaps, SensorSchedule, StatusSchedule
+from agents.policy import FrameGaps, Presence, SensorSchedule, StatusSchedule
 from agents.poses import PoseBook, Tile
 from agents.sensors import SensorBook
 from anicov.ros2.transport import Ros2Unavailable, open_transport
@@ -699,16 +699,40 @@ def main(
             config.law.kind,
             config.control_rate_hz,
         )
+        presence = Presence(config.leave_when_lost)
         try:
             ticker = Ticker(node.control_period_s, clock=clock)
             while ticker.wait(stop):
-                node.tick(clock())
+                decision = node.tick(clock())
+                holds = presence.holds(decision.position_m is not None, decision.stale)
+                if holds != (token is not None):
+                    token = _change_presence(session, token, token_key, logger, decision)
         finally:
             node.close()
-            token.undeclare()
+            if token is not None:
+                token.undeclare()
             claim.undeclare()
         logger.info("stopped; published %s", node.published)
     return EXIT_OK
+
+
+def _change_presence(
+    session: zenoh.Session,
+    token: zenoh.LivelinessToken | None,
+    key: str,
+    logger: logging.Logger,
+    decision: Decision,
+) -> zenoh.LivelinessToken | None:
+    """Drop the held token (the robot is lost), or declare it again (it is back)."""
+    if token is not None:
+        logger.warning(
+            "robot lost: no own pose for %.2f s; leaving the swarm until it is back",
+            decision.pose_age_s,
+        )
+        token.undeclare()
+        return None
+    logger.info("robot back: a fresh own pose; rejoining the swarm")
+    return session.liveliness().declare_token(key)
 
 
 def _ros2_actuator(config: AgentConfig, session: zenoh.Session) -> Ros2Actuator | None:

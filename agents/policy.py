@@ -119,3 +119,28 @@ class FrameGaps:
             self._newest.clear()
         else:
             self._newest.pop(tile, None)
+
+
+class Presence:
+    """Whether an agent holds its liveliness token: it leaves the swarm while its robot is lost.
+
+    With ``leave_when_lost`` (robots that publish their own poses: ``[tracker] source =
+    "ros2"``, where poses that stop mean a robot that stopped), an agent that has seen its
+    robot drops its token while the own pose is stale and declares it again once a fresh
+    pose comes: the swarm, the launcher and the report then count the robot as failed, as
+    if its agent had died. Without it (a camera: a dark camera is no lost robot) the token
+    is held for the agent's life.
+
+    Parameters
+    ----------
+    leave_when_lost : bool
+    """
+
+    def __init__(self, leave_when_lost: bool) -> None:
+        self._leave_when_lost = leave_when_lost
+        self._seen = False
+
+    def holds(self, seen: bool, stale: bool) -> bool:
+        """Whether to hold the token after a tick that has (``seen``) or lacks an own pose."""
+        self._seen |= seen
+        return not (self._leave_when_lost and self._seen and stale)

@@ -51,6 +51,7 @@ import zenoh
 
 from anicov.fields import PROSE as check
 from anicov.fields import InputError
+from anicov.ros2.transport import RCLPY_MISSING, rclpy_available
 from anicov.runtime import LOG_FORMAT, add_logging_argument, stop_on_signals
 from anicov.swarm import ConvergedHold, SimClock, SwarmView
 from anicov.wire.session import make_config
@@ -347,6 +348,14 @@ class Launcher:
         )
         tracker = self.supervisor.start(self.spec("tracker"))
         self._wait("the tracker", tracker.is_ready, ["tracker"], interrupt)
+        if self.scenario.world.external:  # the robots are outside: their first poses
+            self._wait(
+                "the first poses of the external robots",
+                lambda: self.feed.poses_seen,
+                ["tracker"],
+                interrupt,
+            )
+            return
         self.supervisor.start(self.spec("world"))
         self._wait(
             "the world and the first camera frame",
@@ -460,7 +469,18 @@ class Launcher:
             and (child := self.supervisor.children.get(name)) is not None
             and child.exit_code is None
             and robot not in self.view.alive
+            and not self._robot_lost(robot)
         ]
+
+    def _robot_lost(self, robot: int) -> bool:
+        """Whether ``robot``'s agent left the swarm because its robot's poses stopped.
+
+        With a ROS 2 pose source an agent drops its token while its own pose is stale
+        (:class:`agents.policy.Presence`), and its last status says so: it waits for its
+        robot, it is not joining.
+        """
+        status = self.view.statuses.get(robot)
+        return self.scenario.camera.source == "ros2" and status is not None and status.stale
 
     def _unexpected_exit(self) -> str | None:
         """Respawn or report what exited by itself; a stop reason if it was essential."""
@@ -897,6 +917,9 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``anicov run``: 0 done, 1 failed, 2 bad input, 130 interrupted."""
     try:
         scenario = _overridden(load_scenario(args.scenario), args)
+        if scenario.ros2 and scenario.ros2.transport == "rclpy" and not rclpy_available():
+            print(f"anicov run: {RCLPY_MISSING}", file=sys.stderr)
+            return EXIT_BAD_INPUT
         if args.view and not 1 <= args.view_port <= 65535:
             raise InputError(
                 f"--view-port: expected an integer in [1, 65535], got {args.view_port}"

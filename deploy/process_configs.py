@@ -150,6 +150,8 @@ def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
     }
     if agent.actuator == "ros2":
         config.update(actuator="ros2", ros2=scenario.ros2.to_dict())
+    if scenario.camera.source == "ros2":  # poses that stop are a robot that stopped
+        config["leave_when_lost"] = True
     if scenario.general_cells:
         config.update(
             cells="general",

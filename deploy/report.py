@@ -32,6 +32,10 @@ then the survivors' next control tick), which does not scale with ``time_scale``
   (:func:`detection_s`), so robots killed together get one figure each.
 - ``converged``: the swarm was converged (:class:`anicov.swarm.SwarmView`) when the
   launcher stopped the run.
+- ``pose_source``: ``"truth"`` (the world's ground truth), or ``"tracked"`` for a run on
+  external robots (``[world] external = true``: no world, so ``H``, the positions and the
+  figures come from the tracker's poses, and a robot whose poses stopped is a ``lost``
+  event, timed like a kill: :mod:`anicov.swarm.recording`).
 - ``frame_to_command_s``: wall-clock seconds from a camera frame to each command computed
   from it, as the recorder received both (a command's receive time minus that of its
   frame's first pose tile; :attr:`anicov.swarm.recording.Recording.frame_to_command_ns`):
@@ -399,6 +403,7 @@ def summarize(recording: Recording, run: Series) -> dict:
         "exit_codes": end_detail.get("exit_codes", {}),
         "collisions": sorted([list(pair) for pair in recording.collisions]),
         "recording_complete": recording.complete,
+        "pose_source": recording.pose_source,
         "messages": dict(sorted(recording.counts.items())),
         "frame_to_command_s": frame_to_command_s(recording.frame_to_command_ns),
     }

@@ -13,7 +13,7 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,17 +67,23 @@ class RunChild:
 
 
 def start_run(
-    scenario: str | Path, out_dir: Path, *flags: str, env: Mapping[str, str] | None = None
+    scenario: str | Path,
+    out_dir: Path,
+    *flags: str,
+    env: Mapping[str, str] | None = None,
+    prefix: Sequence[str] = (),
 ) -> RunChild:
     """Start ``anicov run SCENARIO --out OUT_DIR --no-progress FLAGS...``.
 
-    ``env`` adds to (or overrides) this process's environment for the child.
+    ``env`` adds to (or overrides) this process's environment for the child; ``prefix``
+    goes before the command (``ip netns exec NAME``: the run in a network namespace).
     """
     out_dir = Path(out_dir).absolute()
     if Path(scenario).exists():  # a file, not a shipped scenario's name: the child's cwd differs
         scenario = Path(scenario).absolute()
     log_path = out_dir.parent / f"{out_dir.name}.launcher.txt"
     argv = [
+        *prefix,
         sys.executable,
         "-m",
         "deploy.cli",

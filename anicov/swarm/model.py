@@ -22,12 +22,25 @@ from anicov.swarm.detection import Failure, FailureDetector
 from anicov.swarm.view import SwarmView
 from anicov.wire import Event, Status
 
-ACTIONS = ("kill", "restart", "hang", "resume", "stop_tracker", "start_tracker", "exit", "respawn")
+ACTIONS = (
+    "kill",
+    "restart",
+    "hang",
+    "resume",
+    "stop_tracker",
+    "start_tracker",
+    "exit",
+    "respawn",
+    "lost",
+    "found",
+)
 """The launcher's actions: the scheduled ones, and processes that exited by themselves
-(``exit``: an agent the survivors must do without) or were respawned."""
-FAILURES = ("kill", "hang", "exit")
+(``exit``: an agent the survivors must do without) or were respawned; and, in a run on
+external robots, a robot whose tracked poses stopped (``lost``) or came back (``found``,
+:func:`anicov.swarm.recording.pose_losses`)."""
+FAILURES = ("kill", "hang", "exit", "lost")
 """Events after which the survivors must drop a robot (a hung one: once its lease ends)."""
-RECOVERIES = ("restart", "resume", "respawn")
+RECOVERIES = ("restart", "resume", "respawn", "found")
 """Events that bring a robot back: the end of its failure's window."""
 RUN_STOP = "run_stop"
 """The launcher's stop: what follows is the orderly end of the run."""

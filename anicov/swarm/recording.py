@@ -20,6 +20,13 @@ reads up to its last complete chunk); :func:`read` collects what the report and 
 use into a :class:`Recording`. The clock of the report is simulated time: every message's
 receive time (log time) is mapped to sim time through the world's truth frames, which
 carry both.
+
+A run on external robots has no world and so no truth: :func:`read` then takes the
+tracked poses for it (``Recording.pose_source = "tracked"``; :func:`tracked_truth`), and a
+robot that leaves the tracked frames for :data:`LOST_AFTER_FRAMES` frames is a failure
+nobody announced: :func:`pose_losses` adds a ``lost`` event at the first frame without it
+(and ``found`` when it is back), so the report times the survivors' detection from when
+its poses stopped.
 """
 
 from __future__ import annotations
@@ -56,6 +63,10 @@ INVALID_KIND = "invalid"
 """The schema name of a payload that is no wire message."""
 RUN_END_EVENT = "run_end"
 """The launcher's last event: the recorder stops once it has it on file."""
+LOST_AFTER_FRAMES = 3
+"""Tracked frames in a row without a robot that make it lost (runs without truth)."""
+POSE_LOST, POSE_FOUND = "lost", "found"
+"""The events :func:`pose_losses` adds: a robot's tracked poses stopped, came back."""
 RUN_METADATA = "anicov.run"
 """The metadata record of the run's identity (swarm, wire version, start time)."""
 SCENARIO_ATTACHMENT = "scenario.toml"
@@ -238,6 +249,8 @@ class Recording:
         loop as the recorder sees it: tracker publish, router, the wait for the agent's
         tick, its work and publish, router again.
     sequences : Sequences
+    pose_source : str
+        ``"truth"`` (the world's) or ``"tracked"`` (the tracker's poses: no world ran).
     """
 
     scenario_text: str
@@ -251,6 +264,7 @@ class Recording:
     complete: bool
     frame_to_command_ns: np.ndarray
     sequences: Sequences
+    pose_source: str
 
     def to_sim_s(self, log_ns) -> np.ndarray:
         """Receive times (ns) to simulated seconds, interpolated along the truth frames."""
@@ -313,6 +327,8 @@ class _Collector:
     world_counters: tuple[int, dict] | None = None
     pose_ns: array = field(default_factory=lambda: array("q"))
     commands: dict[int, array] = field(default_factory=dict)
+    #: pose frames, kept only while no truth has come (a run on external robots)
+    poses: list[tuple[int, PoseFrame]] = field(default_factory=list)
 
     def add(self, record: Record) -> None:
         kind, log_ns = record.kind, record.log_ns
@@ -330,6 +346,8 @@ class _Collector:
             return
         if kind == "poses":
             self.pose_ns.append(log_ns)
+            if not self.truth:
+                self.poses.append((log_ns, value))
             first = self.first_tile_ns.get(value.stamp_s)
             if first is None or log_ns < first:
                 self.first_tile_ns[value.stamp_s] = log_ns
@@ -340,6 +358,7 @@ class _Collector:
                 self.frame_to_command_ns.append(log_ns - first)
         elif kind == "truth":
             self.truth.append((log_ns, value))
+            self.poses.clear()
         elif kind == "status":
             self.statuses.append((log_ns, value))
         elif kind == "event":
@@ -361,19 +380,25 @@ def read(path: Path) -> Recording:
             collected.add(record)
     if reader.scenario_text is None:
         raise ValueError(f"{path}: no {SCENARIO_ATTACHMENT} attachment; not an anicov run")
-    if not collected.truth:
-        raise ValueError(f"{path}: no truth frames recorded (did the world start?)")
+    if not (collected.truth or collected.poses):
+        raise ValueError(f"{path}: no truth frames and no poses recorded (did the world start?)")
 
     def by_time(items: list) -> list:
         return sorted(items, key=lambda item: item[0])
 
+    if collected.truth:
+        truth, source, events = _truth(by_time(collected.truth)), "truth", collected.events
+    else:
+        truth, seen = tracked_truth(by_time(collected.poses))
+        source, events = "tracked", collected.events + pose_losses(truth, seen)
     return Recording(
         scenario_text=reader.scenario_text,
         metadata=reader.metadata,
-        truth=_truth(by_time(collected.truth)),
+        truth=truth,
+        pose_source=source,
         statuses=by_time(collected.statuses),
         liveliness=by_time(collected.liveliness),
-        events=by_time(collected.events),
+        events=by_time(events),
         collisions=collected.collisions,
         counts=collected.counts,
         complete=reader.complete,
@@ -412,3 +437,79 @@ def _truth(frames: list[tuple[int, TruthFrame]]) -> Truth:
         sensor,
         np.array([f.seq for _, f in frames], dtype=np.int64),
     )
+
+
+def tracked_truth(tiles: list[tuple[int, PoseFrame]]) -> tuple[Truth, np.ndarray]:
+    """The tracked poses as a :class:`Truth`, and where each robot was seen, (T, n) bool.
+
+    ``tiles``: ``(log_ns, frame)`` in receive order; the tiles of one camera frame share
+    its ``seq`` (a frame's receive time is its first tile's). Robots are every id seen,
+    sorted; a robot missing from a frame stays where it was last seen (before its first
+    sighting: where it was first seen), as a lost robot's body stays where it stopped.
+    Sensor orientations are unknown (NaN: the report takes the scenario's).
+    """
+    frames: dict[int, tuple[int, float, dict[int, tuple[float, float, float]]]] = {}
+    for log_ns, tile in tiles:
+        first_ns, stamp_s, poses = frames.setdefault(tile.seq, (log_ns, tile.stamp_s, {}))
+        for robot, x, y, theta in zip(
+            tile.ids.tolist(),
+            tile.x_m.tolist(),
+            tile.y_m.tolist(),
+            tile.theta_rad.tolist(),
+            strict=True,
+        ):
+            poses[robot] = (x, y, theta)
+    order = sorted(frames, key=lambda seq: frames[seq][0])
+    ids = np.array(sorted({r for seq in order for r in frames[seq][2]}), dtype=np.int64)
+    column = {int(r): c for c, r in enumerate(ids)}
+    pose = np.full((len(order), len(ids), 3), np.nan)
+    for row, seq in enumerate(order):
+        for robot, values in frames[seq][2].items():
+            pose[row, column[robot]] = values
+    seen = ~np.isnan(pose[:, :, 0])
+    for c in range(len(ids)):  # carry the last sighting forward, the first one backward
+        rows = np.flatnonzero(seen[:, c])
+        if len(rows):
+            last = np.maximum.accumulate(np.where(seen[:, c], np.arange(len(order)), -1))
+            pose[:, c] = pose[np.where(last >= 0, last, rows[0]), c]
+    truth = Truth(
+        np.array([frames[seq][0] for seq in order], dtype=np.int64),
+        np.array([frames[seq][1] for seq in order]),
+        ids,
+        pose[:, :, :2],
+        pose[:, :, 2],
+        np.full((len(order), len(ids)), np.nan),
+        np.array(order, dtype=np.int64),
+    )
+    return truth, seen
+
+
+def pose_losses(truth: Truth, seen: np.ndarray) -> list[tuple[int, Event]]:
+    """A ``lost`` event where a robot's tracked poses stop, ``found`` where they resume.
+
+    A robot is lost at the first of :data:`LOST_AFTER_FRAMES` frames in a row without it
+    (after it was seen once), found at the next frame with it. The events carry the
+    frame's receive time and stamp, detail ``{"trigger": "poses"}``.
+    """
+    events = []
+    for c, robot in enumerate(truth.ids.tolist()):
+        lost_at = None
+        missing = 0
+        seen_once = False
+        for row, present in enumerate(seen[:, c].tolist()):
+            if present:
+                if lost_at is not None:
+                    events.append(_pose_event(POSE_FOUND, robot, truth, row))
+                    lost_at = None
+                seen_once, missing = True, 0
+            elif seen_once:
+                missing += 1
+                if missing == LOST_AFTER_FRAMES and lost_at is None:
+                    lost_at = row - LOST_AFTER_FRAMES + 1
+                    events.append(_pose_event(POSE_LOST, robot, truth, lost_at))
+    return events
+
+
+def _pose_event(name: str, robot: int, truth: Truth, row: int) -> tuple[int, Event]:
+    detail = json.dumps({"trigger": "poses"})
+    return int(truth.log_ns[row]), Event(float(truth.sim_s[row]), name, robot, detail)

@@ -55,3 +55,15 @@ def test_frame_gaps_count_the_frames_never_taken_per_tile():
     assert gaps.taken((0, 0), 30) == 0  # re-declared: starts over
     gaps.forget()
     assert gaps.taken((1, 0), 45) == 0
+
+
+def test_presence_leaves_while_a_seen_robot_is_stale_only_when_asked():
+    from agents.policy import Presence
+
+    leaving = Presence(leave_when_lost=True)
+    assert leaving.holds(seen=False, stale=True)  # not seen yet: the start, not a loss
+    assert leaving.holds(seen=True, stale=False)
+    assert not leaving.holds(seen=True, stale=True)  # its poses stopped
+    assert leaving.holds(seen=True, stale=False)  # back
+    staying = Presence(leave_when_lost=False)
+    assert staying.holds(seen=True, stale=False) and staying.holds(seen=True, stale=True)

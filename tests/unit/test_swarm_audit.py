@@ -21,6 +21,7 @@ def recording(events, tokens, statuses) -> Recording:
     return Recording(
         scenario_text="",
         metadata={},
+        pose_source="truth",
         truth=Truth(
             np.array([0, 100 * S]),
             np.array([0.0, 100.0]),
