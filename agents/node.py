@@ -62,7 +62,7 @@ from agents.core import AgentCore, Decision
 from agents.policy import FrameGaps, Presence, SensorSchedule, StatusSchedule
 from agents.poses import PoseBook, Tile
 from agents.sensors import SensorBook
-from anicov.ros2.transport import Ros2Unavailable, open_transport
+from anicov.ros2.transport import open_transport
 from anicov.runtime import Ticker, add_logging_argument, run_node
 from anicov.wire import (
     DropCounter,
@@ -685,12 +685,7 @@ def main(
                 refused,
             )
             return EXIT_BAD_INPUT
-        try:
-            actuator = _ros2_actuator(config, session)
-        except Ros2Unavailable as exc:
-            logger.error("%s", exc)
-            claim.undeclare()
-            return EXIT_BAD_INPUT
+        actuator = _ros2_actuator(config, session)  # Ros2Unavailable: exit 2 (run_node)
         token = session.liveliness().declare_token(token_key)
         node = AgentNode(session, config, logger, clock, actuator)
         logger.info(

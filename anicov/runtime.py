@@ -147,6 +147,7 @@ def run_node(
     """
     import zenoh  # here, so that the clock and signal helpers above import no Zenoh
 
+    from anicov.ros2.transport import Ros2Unavailable
     from anicov.wire.session import config_from_args
 
     configure_logging(args.log_level)
@@ -162,3 +163,6 @@ def run_node(
     except zenoh.ZError as exc:
         log.error("zenoh: %s", exc)
         return 1
+    except Ros2Unavailable as exc:  # the config asks for rclpy, which is not installed
+        log.error("%s", exc)
+        return 2
