@@ -145,6 +145,11 @@ def event_key(swarm: str) -> str:
     return _key(swarm, "event")
 
 
+def density_key(swarm: str) -> str:
+    """``anicov/{swarm}/density``: :class:`DensityFrame` from the density process."""
+    return _key(swarm, "density")
+
+
 def world_status_key(swarm: str) -> str:
     """``anicov/{swarm}/world/status``: :class:`WorldStatus` from the world."""
     return _key(swarm, "world", "status")

@@ -18,12 +18,15 @@ import numpy as np
 
 from anicov.fields import LITERAL as f
 from anicov.fields import InputError, frozen_array
+from anicov.geometry.density import DensityState, GaussianBump, GaussianMixture
 from anicov.geometry.sensor import Sensor
 
 WIRE_VERSION = 2
 MAX_PAYLOAD_BYTES = 1 << 20
 MAX_ROBOT_ID = 2**31 - 1
 MAX_TILE_INDEX = 2**31 - 1
+#: The most Gaussian components a density message may carry.
+MAX_DENSITY_COMPONENTS = 64
 
 LAW_SINGLE_INTEGRATOR = "single_integrator"
 LAW_UNICYCLE = "unicycle"
@@ -453,6 +456,14 @@ class Status(_Message):
         Inbound samples and their payload bytes received by the agent so far (cumulative),
         by channel (``"poses"``, ``"alive"``); empty (every channel 0) by default, so a
         payload without them still decodes.
+    density_stale : bool or None
+        Whether the agent's density (from ``anicov/{swarm}/density``) is stale: none
+        received yet, or none for its ``density_timeout_s``; it then keeps extrapolating
+        the newest it has. ``None`` (absent on the wire): the agent's density is static
+        (its config's), so it reads no density messages.
+    density_stamp_s : float or None
+        ``stamp_s`` of the density message the agent extrapolates from, simulation
+        seconds; ``None`` with a static density or before the first message.
     """
 
     KIND: ClassVar[str] = "status"
@@ -472,6 +483,8 @@ class Status(_Message):
     rate_hz: float
     rx_messages: dict[str, int] = dataclasses.field(default_factory=dict)
     rx_bytes: dict[str, int] = dataclasses.field(default_factory=dict)
+    density_stale: bool | None = None
+    density_stamp_s: float | None = None
 
     def __post_init__(self) -> None:
         _set(self, "robot", _robot(self.robot, "status.robot"))
@@ -489,6 +502,10 @@ class Status(_Message):
         _set(self, "rate_hz", f.number(self.rate_hz, "status.rate_hz", minimum=0.0))
         for name in ("rx_messages", "rx_bytes"):
             _set(self, name, f.counts(getattr(self, name), f"status.{name}"))
+        if self.density_stale is not None:
+            _set(self, "density_stale", f.boolean(self.density_stale, "status.density_stale"))
+        if self.density_stamp_s is not None:
+            _set(self, "density_stamp_s", f.number(self.density_stamp_s, "status.density_stamp_s"))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -560,8 +577,146 @@ class WorldStatus(_Message):
         _set(self, "counters", f.counts(self.counters, "world_status.counters"))
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class DensityFrame(_Message):
+    """The density phi at one instant with its rates: the density process's state.
+
+    A Gaussian mixture ``phi(q) = base + sum_k w_k exp(-1/2 (q - mu_k)^T S_k^-1 (q -
+    mu_k))`` at ``stamp_s`` with each mean's velocity and each weight's rate there
+    (:class:`~anicov.geometry.density.DensityState`): a reader extrapolates it to its own
+    time to first order (``state.extrapolated(t_s)``), so a late message costs accuracy,
+    not safety. Each frame is the whole state; the newest supersedes the others. Checked
+    whole on decoding: ``phi`` is a valid density (``state``).
+
+    Parameters
+    ----------
+    seq : int
+        Frame number of this density process, >= 0, increasing by one per frame; a
+        restarted process counts from 0 again (and announces it with ``jump``).
+    stamp_s : float
+        The reference time the parameters hold at, simulation seconds (the world's).
+    jump : bool
+        Whether this state does not continue the previous one (the process started, the
+        world restarted, a target appeared): a reader drops its old state at once.
+    base : float
+        Uniform floor of phi, >= 0, density units.
+    weight : array_like of float, shape (K,)
+        Peak height of each component, >= 0, density units; ``K <=
+        MAX_DENSITY_COMPONENTS`` (64). ``base > 0`` or some weight > 0.
+    mean : array_like of float, shape (K, 2)
+        Each component's mean, metres.
+    cov : array_like of float, shape (K, 3)
+        Each component's covariance as ``[s_xx, s_xy, s_yy]``, square metres, positive
+        definite (``s_xx > 0``, ``s_xx s_yy - s_xy^2 > 0``).
+    velocity_m_s : array_like of float, shape (K, 2)
+        ``d mu_k / dt``, metres per second.
+    weight_rate_per_s : array_like of float, shape (K,)
+        ``d w_k / dt``, density units per second.
+    """
+
+    KIND: ClassVar[str] = "density"
+    seq: int
+    stamp_s: float
+    jump: bool
+    base: float
+    weight: np.ndarray
+    mean: np.ndarray
+    cov: np.ndarray
+    velocity_m_s: np.ndarray
+    weight_rate_per_s: np.ndarray
+
+    def __post_init__(self) -> None:
+        _set(self, "seq", f.integer(self.seq, "density.seq"))
+        _set(self, "stamp_s", f.number(self.stamp_s, "density.stamp_s"))
+        _set(self, "jump", f.boolean(self.jump, "density.jump"))
+        _set(self, "base", f.number(self.base, "density.base", minimum=0.0))
+        size = len(self.weight) if isinstance(self.weight, (list, tuple, np.ndarray)) else 0
+        if size > MAX_DENSITY_COMPONENTS:
+            raise InputError(
+                f"density.weight: expected at most {MAX_DENSITY_COMPONENTS} components, got {size}",
+                kind="bad_shape",
+            )
+        weight = f.float_array(self.weight, "density.weight")
+        count = len(weight)
+        if weight.size and weight.min() < 0:
+            raise InputError("density.weight: expected numbers >= 0", kind="bad_value")
+        _set(self, "weight", weight)
+        for name, columns in (("mean", 2), ("cov", 3), ("velocity_m_s", 2)):
+            value = f.float_array(getattr(self, name), f"density.{name}", columns=columns)
+            if len(value) != count:
+                raise InputError(
+                    f"density.{name}: expected {count} rows (one per weight), got {len(value)}",
+                    kind="bad_shape",
+                )
+            _set(self, name, value)
+        _set(
+            self,
+            "weight_rate_per_s",
+            f.float_array(self.weight_rate_per_s, "density.weight_rate_per_s", length=count),
+        )
+        _set(self, "_state", self._checked_state())
+
+    def _checked_state(self) -> DensityState:
+        """The fields as a :class:`DensityState`; :class:`InputError` if phi is not a density."""
+        bumps = []
+        for k, (weight, mean, (sxx, sxy, syy)) in enumerate(
+            zip(self.weight.tolist(), self.mean.tolist(), self.cov.tolist(), strict=True)
+        ):
+            if not (sxx > 0 and sxx * syy - sxy * sxy > 0):
+                raise InputError(
+                    f"density.cov[{k}]: expected a positive definite [s_xx, s_xy, s_yy], got "
+                    f"{[sxx, sxy, syy]}",
+                    kind="bad_value",
+                )
+            try:
+                bumps.append(GaussianBump(weight, tuple(mean), ((sxx, sxy), (sxy, syy))))
+            except ValueError as exc:  # (a determinant that rounds to 0 differently)
+                raise InputError(f"density.cov[{k}]: {exc}", kind="bad_value") from None
+        if self.base == 0 and not any(b.weight > 0 for b in bumps):
+            raise InputError(
+                "density.weight: base is 0 and every weight is 0, so phi would be 0 everywhere",
+                kind="bad_value",
+            )
+        return DensityState(
+            GaussianMixture(self.base, tuple(bumps)),
+            self.velocity_m_s,
+            self.weight_rate_per_s,
+            self.stamp_s,
+        )
+
+    @property
+    def state(self) -> DensityState:
+        """The density at ``stamp_s`` with its rates, as geometry sees it."""
+        return self._state
+
+    @classmethod
+    def from_state(cls, state: DensityState, seq: int, jump: bool = False) -> DensityFrame:
+        """The frame of ``state`` (its ``time_s`` becomes ``stamp_s``)."""
+        bumps = state.mixture.bumps
+        return cls(
+            seq=seq,
+            stamp_s=state.time_s,
+            jump=jump,
+            base=state.mixture.base,
+            weight=[b.weight for b in bumps],
+            mean=[list(b.mean) for b in bumps],
+            cov=[[b.cov[0][0], b.cov[0][1], b.cov[1][1]] for b in bumps],
+            velocity_m_s=state.velocities_m_s,
+            weight_rate_per_s=state.weight_rates_per_s,
+        )
+
+
 MESSAGE_TYPES: dict[str, type] = {
     cls.KIND: cls
-    for cls in (TruthFrame, PoseFrame, Command, SensorState, Status, Event, WorldStatus)
+    for cls in (
+        TruthFrame,
+        PoseFrame,
+        Command,
+        SensorState,
+        Status,
+        Event,
+        WorldStatus,
+        DensityFrame,
+    )
 }
 _SCHEMAS: dict[type, _Schema] = {cls: _Schema.of(cls) for cls in MESSAGE_TYPES.values()}

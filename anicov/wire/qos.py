@@ -20,6 +20,11 @@ are each a whole, fresh frame; on wired links batching halves a router's CPU. Co
 are express at a higher priority than the rest, so a robot's command never waits behind
 its own status.
 
+A density frame is a whole state that readers extrapolate, superseded by the next one
+(a few per second), so it is ``DROP`` too; it is rare and small, and a jump (a new
+target) must reach the robots at once, so it is express, at DATA_HIGH: ahead of the
+poses, whose cells it weighs.
+
 Truth crosses no radio: it travels at INTERACTIVE_LOW, a priority no robot's link carries,
 which a router queues deeper (``anicov.wire.session.ROUTER_WIRED_QUEUE_BATCHES``).
 
@@ -84,4 +89,5 @@ QOS: dict[str, KeyQos] = {
     "status": KeyQos(_DROP, _P.DATA_LOW, False, _RELIABLE),
     "event": KeyQos(_BLOCK, _P.DATA, True, _RELIABLE),
     "world_status": KeyQos(_BLOCK, _P.DATA_LOW, False, _RELIABLE),
+    "density": KeyQos(_DROP, _P.DATA_HIGH, True, _RELIABLE),
 }

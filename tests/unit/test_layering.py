@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-OURS = ("anicov", "agents", "tracker", "sim_world", "deploy", "viewer")
+OURS = ("anicov", "agents", "tracker", "sim_world", "deploy", "viewer", "density")
 
 
 def imports(package: str) -> dict[str, set[str]]:
@@ -48,9 +48,12 @@ def test_geometry_imports_nothing_of_ours():
     ] == []
 
 
-@pytest.mark.parametrize("package", ["agents", "tracker", "sim_world", "viewer"])
+PROCESSES = ("agents", "tracker", "sim_world", "viewer", "density")
+
+
+@pytest.mark.parametrize("package", PROCESSES)
 def test_processes_import_neither_each_other_nor_the_study_nor_deploy(package):
-    others = tuple(p for p in ("agents", "tracker", "sim_world", "viewer") if p != package)
+    others = tuple(p for p in PROCESSES if p != package)
     assert offending(package, (*others, "anicov.study", "deploy")) == []
 
 
@@ -60,7 +63,7 @@ def test_the_checkers_import_only_geometry():
 
 
 def test_the_wire_imports_no_study_and_no_process():
-    assert offending("anicov/wire", ("anicov.study", "agents", "tracker", "sim_world")) == []
+    assert offending("anicov/wire", ("anicov.study", *PROCESSES)) == []
 
 
 def test_the_swarm_model_imports_only_geometry_and_the_wire():
@@ -73,5 +76,5 @@ def test_the_swarm_model_imports_only_geometry_and_the_wire():
 
 
 def test_nothing_imports_deploy_but_deploy():
-    for package in ("anicov", "agents", "tracker", "sim_world", "viewer"):
+    for package in ("anicov", *PROCESSES):
         assert offending(package, ("deploy",)) == []

@@ -14,6 +14,7 @@ from anicov.wire import (
     MESSAGE_TYPES,
     WIRE_VERSION,
     Command,
+    DensityFrame,
     PoseFrame,
     SensorState,
     Status,
@@ -129,6 +130,17 @@ _VALID = [
         vx_m_s=0.1,
         vy_m_s=0.0,
         sensor_theta_rad=0.7,
+    ),
+    DensityFrame(
+        seq=3,
+        stamp_s=1.5,
+        jump=True,
+        base=0.0,
+        weight=[1.0, 0.2],
+        mean=[[1.0, 1.0], [2.0, 0.0]],
+        cov=[[0.5, 0.0, 0.5], [0.3, 0.1, 0.2]],
+        velocity_m_s=[[0.3, -0.1], [0.0, 0.0]],
+        weight_rate_per_s=[0.0, 0.1],
     ),
 ]
 

@@ -118,7 +118,7 @@ def _uses_qos(call: ast.Call) -> bool:
 def test_every_publisher_of_the_processes_is_declared_with_its_qos():
     files = [
         p
-        for package in ("agents", "tracker", "sim_world", "deploy", "viewer")
+        for package in ("agents", "tracker", "sim_world", "deploy", "viewer", "density")
         for p in sorted((ROOT / package).rglob("*.py"))
     ]
     found, missing = 0, []
