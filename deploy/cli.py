@@ -20,6 +20,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "agent": ("agents.node", "run one robot's onboard controller"),
     "world": ("sim_world.node", "run the world simulator (the robots' dynamics)"),
     "tracker": ("tracker.node", "run the camera tracker (poses from the world's truth)"),
+    "density": ("density.node", "run the density process (a moving density, on the wire)"),
     "recorder": ("deploy.recorder", "record every message of a run to an MCAP file"),
     "view": ("viewer.node", "serve a running swarm live to Foxglove (WebSocket)"),
     "compose": ("deploy.compose", "write a scenario's docker-compose folder"),
