@@ -6,6 +6,11 @@ That is a bug, not bad input, so here it fails the test that caused it: a log re
 this process, or such a line in any file the test's processes wrote under its
 ``tmp_path`` (their logs, run folders). A test of the guard itself marks itself
 ``handler_errors_expected``.
+
+Suite-wide too: the default run (``pytest`` with no path and no ``-m``, the README's
+test command) leaves out the tests marked with one of :data:`OPT_IN_MARKERS`, the slow
+and the environment-bound suites; ``.ci/run`` runs them after it, by marker. Naming a
+path or giving ``-m`` selects what you named (docs/testing.md).
 """
 
 from __future__ import annotations
@@ -16,6 +21,10 @@ from pathlib import Path
 import pytest
 
 from anicov.wire.drops import HANDLER_ERROR_LOG
+
+#: Markers whose tests only run when asked for, by ``-m`` or by path: the slow suites,
+#: those that need a Docker engine or root, and those that need the ROS 2 extra.
+OPT_IN_MARKERS = ("slow", "docker", "netns", "soak", "ros2")
 
 #: Files under a test's tmp_path that can hold a process's log lines.
 LOG_SUFFIXES = (".log", ".stderr", ".stdout")
@@ -43,6 +52,30 @@ def _logged_in_files(root: Path) -> list[str]:
                 if HANDLER_ERROR_LOG in line:
                     found.append(f"{path}: {line.strip()}")
     return found
+
+
+def _default_run(config: pytest.Config) -> bool:
+    """Whether pytest runs its ``testpaths`` with no ``-m`` (no path on the command line)."""
+    return not config.option.markexpr and config.args_source is pytest.Config.ArgsSource.TESTPATHS
+
+
+def pytest_report_header(config: pytest.Config) -> str | None:
+    if _default_run(config):
+        return f"default run: tests marked {', '.join(OPT_IN_MARKERS)} are deselected"
+    return None
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if not _default_run(config):
+        return
+    kept: list[pytest.Item] = []
+    opt_in: list[pytest.Item] = []
+    for item in items:
+        marked = any(item.get_closest_marker(name) for name in OPT_IN_MARKERS)
+        (opt_in if marked else kept).append(item)
+    if opt_in:
+        config.hook.pytest_deselected(items=opt_in)
+        items[:] = kept
 
 
 @pytest.fixture(autouse=True)

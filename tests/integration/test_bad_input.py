@@ -54,7 +54,7 @@ from deploy.waiting import wait_for
 from .launch import RUN_TIMEOUT_S, assert_no_orphans
 from .test_run import CENTRAL_DT_S, centralized_final_cost
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 SEED = 20240605
 PAYLOADS_PER_CHANNEL = 1500

@@ -26,7 +26,7 @@ from deploy.scenario import load_scenario, scenario_path
 
 from .launch import RUN_TIMEOUT_S, assert_no_orphans
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 DEAD = 14  # the middle of the 10 x 3 grid
 STOP_TIMEOUT_S = 20.0

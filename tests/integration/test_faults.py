@@ -43,7 +43,7 @@ from deploy.waiting import wait_for
 from .launch import RUN_TIMEOUT_S, assert_no_orphans, processes_mentioning
 from .test_run import CENTRAL_DT_S, centralized_final_cost
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 N = 3
 STARTUP_S = 60.0

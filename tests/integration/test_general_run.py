@@ -25,7 +25,7 @@ from deploy.scenario import load_scenario
 
 from .launch import RUN_TIMEOUT_S, assert_no_orphans
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 CENTRAL_DT_S = 0.05
 CENTRAL_TOLERANCE_M = 1e-6

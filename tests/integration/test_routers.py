@@ -33,7 +33,7 @@ from deploy.waiting import wait_for
 from .conftest import REPO_ROOT
 from .launch import RUN_TIMEOUT_S, assert_no_orphans
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 PAPER_5_1 = REPO_ROOT / "deploy" / "scenarios" / "paper-5.1.toml"
 ROUTERS = 3

@@ -54,6 +54,7 @@ def test_a_sigkilled_launcher_takes_its_children_along(tmp_path):
     assert_no_orphans(out)  # PR_SET_PDEATHSIG, set by the exec stub of every child
 
 
+@pytest.mark.slow
 def test_scheduled_kill_restart_and_silent_tracker(tmp_path):
     scenario = tmp_path / "events.toml"
     scenario.write_text(
@@ -110,6 +111,7 @@ duration_s = 2.0   # started again at 10 s
     assert np.ptp(recording.truth.xy_m[quiet], axis=0).max() < 1e-9
 
 
+@pytest.mark.slow
 def test_an_agent_that_exits_by_itself_is_respawned_when_declared(tmp_path):
     scenario = tmp_path / "respawn.toml"
     scenario.write_text(

@@ -25,7 +25,7 @@ from deploy.waiting import wait_for
 from .conftest import LOOPBACK, REPO_ROOT
 from .launch import RUN_TIMEOUT_S, assert_no_orphans
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 SWARM = "secured-5-1"
 PAPER_5_1 = REPO_ROOT / "deploy" / "scenarios" / "paper-5.1.toml"

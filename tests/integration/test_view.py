@@ -101,6 +101,7 @@ def matches_truth(client: ClientScene, stamp_s: float, truths: list[TruthFrame])
     return False
 
 
+@pytest.mark.slow
 def test_a_foxglove_client_watches_a_4_robot_swarm_and_its_kill(
     tmp_path, zenoh_router, swarm, inbox
 ):

@@ -6,6 +6,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from tests.conftest import OPT_IN_MARKERS
+
 ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
 MAX_README_LINES = 200
@@ -29,6 +31,13 @@ def test_ci_runs_the_readme_test_command_verbatim():
     _, test = _readme_commands()
     ci_lines = (ROOT / ".ci" / "run").read_text().splitlines()
     assert test in ci_lines
+
+
+def test_ci_runs_by_marker_every_suite_the_default_run_leaves_out():
+    ci = (ROOT / ".ci" / "run").read_text()
+    expressions = re.findall(r'pytest[^\n]* -m (?:"([^"]+)"|(\w+))', ci)
+    selecting = re.sub(r"\bnot \w+", "", " ".join(" ".join(pair) for pair in expressions))
+    assert set(OPT_IN_MARKERS) <= set(re.findall(r"\w+", selecting)) - {"and", "or"}
 
 
 def test_the_quick_start_scenario_ships_with_the_package():

@@ -23,6 +23,7 @@ def test_a_relative_scenario_file_is_found_from_the_callers_folder(tmp_path, mon
     assert "region: required field is missing" in run.output(), run.output()
 
 
+@pytest.mark.slow
 def test_a_run_past_its_deadline_is_stopped_and_named(tmp_path):
     run = start_run("paper-5.1", tmp_path / "run", "--max-time", "600")
     with pytest.raises(WaitTimeout, match="anicov run took more than 0.5 s"):
