@@ -20,7 +20,11 @@ agent's monotonic clock) converts them to the agent's clock. Format (units in th
      "mount": {"kind": "world", "offset_rad": 0.0, "max_rate_rad_s": 1.0},
      "sensor_period_s": 0.5,                      # general: republish own sensor, sim s
      "law": {"kind": "single_integrator", "k": 1.0} |          # k in 1/s (eq. 20)
-            {"kind": "unicycle", "k_v": 0.5, "k_omega": 0.5},  # 1/s each (eqs. 24-25)
+            {"kind": "unicycle", "k_v": 0.5, "k_omega": 0.5} | # 1/s each (eqs. 24-25)
+            {"kind": "tvd", "model": "single_integrator", "k": 1.0} |  # tracking (below)
+            {"kind": "tvd", "model": "unicycle", "k_v": 0.5, "k_omega": 0.5},
+     "density_source": "config",                  # or "wire": anicov/{swarm}/density
+     "density_timeout_s": 1.0,                    # wire: no frame this long -> stale, sim s
      "control_rate_hz": 20,                       # command rate
      "status_rate_hz": 5,                         # default: min(5, control_rate_hz)
      "pose_queue_frames": 1,                      # frames kept per tile between ticks
@@ -46,6 +50,27 @@ agent's monotonic clock) converts them to the agent's clock. Format (units in th
               "namespace": "robot_{id}", "cmd_topic": "cmd_vel",
               "pose_type": "pose_stamped", "pose_topic": "pose",
               "frame_id": "map", "child_frame_id": "base_link"}}
+
+Moving densities. With ``"density_source": "wire"`` the agent subscribes to
+``anicov/{swarm}/density`` (the density process) and takes the newest frame at each tick
+(:mod:`agents.density_book`); its density at the tick is that state extrapolated to the
+world's time ``t`` = own pose's stamp + that pose's age (simulated), so a late frame
+costs accuracy, not safety. Until the first frame it holds still (zero command), with
+``density`` (the density at ``t = 0``) as its cell's weight for the status. No frame
+for ``density_timeout_s`` (simulated): ``density_stale`` in the status, and it keeps
+extrapolating the last one. With ``"config"`` (the default) ``density`` is static and
+the agent reads no density frames. On a moving density the converged stop does not
+zero the command (the centroid moves on).
+
+Law ``"tvd"`` (Lee, Diaz-Mercado and Egerstedt 2015): ``p_dot = k (C - p) + dC/dt``,
+``dC/dt`` the rate of the own cell's centroid with the cell held fixed
+(:meth:`~anicov.geometry.density.DensityState.moments_and_centroid_rates`, exact), for
+``"model": "single_integrator"`` (gain ``k``), or its unicycle version
+(:func:`~anicov.geometry.tvd_unicycle`, gains ``k_v``, ``k_omega``) for ``"unicycle"``;
+the command on the wire is that model's. It needs exact cells (the centroid rate of a
+curved general cell is not implemented) and no buffer (``buffered`` false or a radius of
+0: the feed-forward term is not kept inside the buffered cell). On a static density it
+is the model's law (``dC/dt = 0``).
 
 Actuator (:mod:`agents.actuator`). ``"anicov"`` sends each command to the world on
 ``anicov/{swarm}/cmd/{robot}``; ``"ros2"`` sends it to a ROS 2 robot as a
@@ -154,6 +179,8 @@ _OPTIONAL = (
     "actuator",
     "ros2",
     "leave_when_lost",
+    "density_source",
+    "density_timeout_s",
 )
 ACTUATORS = ("anicov", "ros2")
 #: Default general-cell finest box side: this fraction of Q's longest bounding-box side.
@@ -161,6 +188,9 @@ CELL_RESOLUTION_FRACTION = 1 / 128
 CELLS = ("exact", "general")
 ORIENTATIONS = ("fixed", "optimise", "consensus")
 ORIENTATION_LAWS = ("discrete", "gradient")
+LAW_TVD = "tvd"
+MODELS = (LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE)
+DENSITY_SOURCES = ("config", "wire")
 #: Default periodic status rate, simulated hertz (capped by the control rate).
 DEFAULT_STATUS_RATE_HZ = 5.0
 #: Default tolerance for poses outside Q: this fraction of Q's diameter.
@@ -173,17 +203,25 @@ class Law:
 
     Attributes
     ----------
-    kind : {"single_integrator", "unicycle"}
+    kind : {"single_integrator", "unicycle", "tvd"}
     k : float
-        Single-integrator gain of eq. 20, 1/s.
+        Single-integrator gain of eq. 20 (and of tvd on it), 1/s.
     k_v, k_omega : float
-        Unicycle gains of eqs. 24-25, 1/s each.
+        Unicycle gains of eqs. 24-25 (and of tvd on it), 1/s each.
+    model : {"single_integrator", "unicycle"}
+        The robot the law drives: ``kind`` itself, except for tvd.
     """
 
     kind: str
     k: float = 0.0
     k_v: float = 0.0
     k_omega: float = 0.0
+    model: str = LAW_SINGLE_INTEGRATOR
+
+    @property
+    def tracking(self) -> bool:
+        """Whether the law adds the centroid's rate ``dC/dt`` (tvd)."""
+        return self.kind == LAW_TVD
 
 
 @dataclass(frozen=True)
@@ -279,6 +317,11 @@ class AgentConfig:
     leave_when_lost : bool
         Drop the liveliness token while the own pose is stale, once it has been seen
         (:class:`agents.policy.Presence`): for robots that publish their own poses.
+    density_source : str
+        ``"config"`` (``density`` is static) or ``"wire"`` (the density process's).
+    density_timeout_s : float
+        Seconds of the agent's clock without a density frame after which the density
+        is stale (``"wire"`` only).
     """
 
     robot: int
@@ -316,6 +359,8 @@ class AgentConfig:
     actuator: str = "anicov"
     ros2: Ros2Face | None = None
     leave_when_lost: bool = False
+    density_source: str = "config"
+    density_timeout_s: float = 1.0
 
     @property
     def buffer_m(self) -> float:
@@ -374,7 +419,7 @@ def parse_agent_config(
     threshold_m = check.number(
         source.get("converge_threshold_m", 0.0), "converge_threshold_m", minimum=0.0
     )
-    return AgentConfig(
+    config = AgentConfig(
         robot=robot,
         swarm=swarm,
         region=region,
@@ -427,7 +472,41 @@ def parse_agent_config(
         buffer_horizon_s=_positive(source, "buffer_horizon_s", 0.5),
         leave_when_lost=check.boolean(source.get("leave_when_lost", False), "leave_when_lost"),
         **_actuator(source),
+        **_density_source(source),
     )
+    _check_tracking(config)
+    return config
+
+
+def _density_source(source: Mapping) -> dict[str, Any]:
+    """``density_source`` and, for ``"wire"``, its ``density_timeout_s``."""
+    kind = check.text(
+        source.get("density_source", "config"), "density_source", choices=DENSITY_SOURCES
+    )
+    if kind == "config":
+        if "density_timeout_s" in source:
+            raise InputError('density_timeout_s: only with density_source "wire"')
+        return {}
+    return {
+        "density_source": kind,
+        "density_timeout_s": _positive(source, "density_timeout_s", 1.0),
+    }
+
+
+def _check_tracking(config: AgentConfig) -> None:
+    """Law tvd needs exact cells and no buffer (see the module docstring)."""
+    if not config.law.tracking:
+        return
+    if config.general:
+        raise InputError(
+            "law.kind: 'tvd' needs cells = 'exact' (the centroid rate of a general cell is "
+            "not implemented)"
+        )
+    if config.buffer_m > 0:
+        raise InputError(
+            "law.kind: 'tvd' needs buffered = false or radius_m + buffer_margin_m = 0 (its "
+            "feed-forward term is not kept inside the buffered cell)"
+        )
 
 
 def _actuator(source: Mapping) -> dict[str, Any]:
@@ -521,21 +600,27 @@ def _orientation(source: Mapping, general: bool, mount: Mount) -> OrientationCon
 
 def _law(value: Any) -> Law:
     source = check.mapping(value, "law")
-    kinds = (LAW_SINGLE_INTEGRATOR, LAW_UNICYCLE)
+    kinds = (*MODELS, LAW_TVD)
     if "kind" not in source:
         raise InputError(
             f"law.kind: required field is missing; expected {check.one_of(kinds)}",
             kind="missing_field",
         )
     kind = check.text(source["kind"], "law.kind", choices=kinds)
-    if kind == LAW_SINGLE_INTEGRATOR:
-        check.keys(source, "law", required=("kind", "k"))
-        return Law(kind, k=check.number(source["k"], "law.k", positive=True))
-    check.keys(source, "law", required=("kind", "k_v", "k_omega"))
+    tvd = kind == LAW_TVD
+    model = kind
+    if tvd:
+        model = check.text(source.get("model", LAW_SINGLE_INTEGRATOR), "law.model", choices=MODELS)
+    extra = ("model",) if tvd else ()
+    if model == LAW_SINGLE_INTEGRATOR:
+        check.keys(source, "law", required=("kind", "k"), optional=extra)
+        return Law(kind, k=check.number(source["k"], "law.k", positive=True), model=model)
+    check.keys(source, "law", required=("kind", "k_v", "k_omega"), optional=extra)
     return Law(
         kind,
         k_v=check.number(source["k_v"], "law.k_v", positive=True),
         k_omega=check.number(source["k_omega"], "law.k_omega", positive=True),
+        model=model,
     )
 
 

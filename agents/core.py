@@ -51,21 +51,40 @@ status reports and the tiles the agent must listen to next.
 - Converged (Sec. 6.2): within ``converge_threshold_m`` of the target (the centroid, or
   the buffered target) the agent commands zero; it restarts once the target is more than
   ``converge_release_factor`` times the threshold away.
-- The law (eq. 20 or eqs. 24-25) is clipped to the speed and turn-rate limits.
+- Moving density (``density_source = "wire"``, :mod:`agents.density_book`): the density
+  of the tick is the newest state extrapolated to the world's time ``t`` = own pose's
+  stamp + its age (simulated); before the first state the agent holds still, weighing
+  its cell with the config's density (its value at ``t = 0``). The cell is recomputed
+  every tick while the density moves (a new density is a new input), and the converged
+  stop does not zero the command then (the centroid moves on): ``converged`` is still
+  reported.
+- The law (eq. 20, eqs. 24-25, or tvd: ``p_dot = k (C - p) + dC/dt`` with ``dC/dt`` the
+  own exact cell's centroid rate, and its unicycle version) is clipped to the speed and
+  turn-rate limits. On a static density tvd computes no rate (it is 0).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from agents.config import AgentConfig
+from agents.density_book import DensityReading
 from agents.poses import PoseView, Tile
 from agents.sensors import SensorBook
-from anicov.geometry import Sensor, general_cell, local_cell, single_integrator, unicycle
+from anicov.geometry import (
+    PolygonSoup,
+    Sensor,
+    general_cell,
+    local_cell,
+    single_integrator,
+    tvd,
+    tvd_unicycle,
+    unicycle,
+)
 from anicov.geometry.buffered import buffered_cell, buffered_target
 from anicov.geometry.orientation import (
     axis_difference,
@@ -82,6 +101,8 @@ from anicov.wire import LAW_SINGLE_INTEGRATOR, TileGrid, tiles_within
 ORIENTATION_SETTLED_RAD = 1e-3
 _NO_ROBOTS = np.zeros(0, dtype=np.int64)
 _NO_ROBOTS.setflags(write=False)
+_NO_RATE = np.zeros(2)
+_NO_RATE.setflags(write=False)
 #: The square of half side 1 around the origin, counter-clockwise (general cells' bound).
 _SQUARE = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 
@@ -171,6 +192,13 @@ class Decision:
         The own sensor after this tick: its ``theta`` is the mount's set point.
     consensus : ndarray, shape (2,), or None
         The own orientation-consensus state (None unless orientation is "consensus").
+    density_stale : bool or None
+        Whether the density in use is stale (no frame yet, or none for its timeout);
+        None with a static density.
+    density_stamp_s : float or None
+        Reference time of the density state in use, simulated s (None: static, or none).
+    centroid_rate_m_s : ndarray, shape (2,)
+        ``dC/dt`` of the own cell used by the law (0 unless tvd on a moving density).
     """
 
     controls: tuple[float, float]
@@ -186,6 +214,9 @@ class Decision:
     radius_m: float
     sensor: Sensor
     consensus: np.ndarray | None
+    density_stale: bool | None = None
+    density_stamp_s: float | None = None
+    centroid_rate_m_s: np.ndarray = field(default_factory=lambda: _NO_RATE)
 
 
 class AgentCore:
@@ -222,7 +253,7 @@ class AgentCore:
         # A listening radius this large covers every tile from anywhere in the grid.
         self._reach_all_m = grid.tile_size_m * math.hypot(grid.nx, grid.ny)
         law = config.law
-        gain = law.k if law.kind == LAW_SINGLE_INTEGRATOR else law.k_v
+        gain = law.k if law.model == LAW_SINGLE_INTEGRATOR else law.k_v
         # s of buffered_target: the command keeps the robot in its buffered cell this long.
         self._step_fraction = min(1.0, gain * config.buffer_horizon_s)
 
@@ -231,7 +262,13 @@ class AgentCore:
         """The own sensor as last decided."""
         return self._sensor
 
-    def decide(self, view: PoseView, now_s: float, sensors: SensorBook | None = None) -> Decision:
+    def decide(
+        self,
+        view: PoseView,
+        now_s: float,
+        sensors: SensorBook | None = None,
+        density: DensityReading | None = None,
+    ) -> Decision:
         """The command, status and listening tiles for ``view`` at ``now_s``.
 
         Parameters
@@ -242,10 +279,16 @@ class AgentCore:
             The agent's monotonic clock, seconds (same clock as ``OwnPose.received_s``).
         sensors : SensorBook, optional
             The neighbours' sensors (general cells; None counts as none known).
+        density : DensityReading, optional
+            The density book's reading (``density_source = "wire"``; None counts as no
+            frame yet). Unused with a static density.
         """
         own = view.own
         elapsed_s = 0.0 if self._last_tick_s is None else now_s - self._last_tick_s
         self._last_tick_s = now_s
+        wire = self._config.density_source == "wire"
+        if wire and density is None:
+            density = DensityReading(None, True, 0)
         if own is None:
             return Decision(
                 (0.0, 0.0),
@@ -261,23 +304,30 @@ class AgentCore:
                 self._radius_m,
                 self._sensor,
                 self._consensus,
+                None if density is None else density.stale,
+                _stamp(density),
             )
         if self._config.mount.kind == "body":
             self._sensor = _turned(self._sensor, own.theta_rad + self._config.mount.offset_rad)
-        cell = self._cell(view, sensors or SensorBook(self._config.robot))
         age_s = (now_s - own.received_s) * self._config.time_scale
+        phi, phi_key = self._density(density, own.stamp_s + age_s)
+        cell = self._cell(view, sensors or SensorBook(self._config.robot), phi, phi_key)
         stale = age_s > self._config.pose_timeout_s
         x_m, y_m = own.xy_m.tolist()
         cx_m, cy_m = cell.goal_m.tolist()
         trusted = cell.certified and math.isfinite(cx_m) and math.isfinite(cy_m)
         controls = (0.0, 0.0)
+        rate = _NO_RATE
         settled = True
+        moving = getattr(phi, "moving", False)
         if cell.buffered_m is not None and not len(cell.buffered_m):
             self._converged = False  # blocked: no room to move to
-        if trusted and not stale:
+        if trusted and not stale and not (wire and density.state is None):
             self._update_converged(math.hypot(cx_m - x_m, cy_m - y_m))
-            if not self._converged:
-                controls = self._law(x_m, y_m, own.theta_rad, cx_m, cy_m)
+            if self._config.law.tracking and moving:
+                rate = self._centroid_rate(phi, cell, own.xy_m)
+            if moving or not self._converged:
+                controls = self._law(x_m, y_m, own.theta_rad, cx_m, cy_m, rate)
             settled = self._steer(cell, view, sensors, elapsed_s * self._config.time_scale)
         tiles = None
         if not (stale or self._config.listen_all_tiles):
@@ -296,7 +346,30 @@ class AgentCore:
             self._radius_m,
             self._sensor,
             self._consensus,
+            None if density is None else density.stale,
+            _stamp(density),
+            rate,
         )
+
+    def _density(self, reading: DensityReading | None, t_s: float):
+        """The density of this tick at the world's time ``t_s``, and its cache key.
+
+        The config's (static) density without a reading or before its first state; the
+        reading's state extrapolated to ``t_s`` otherwise (itself if it does not move).
+        """
+        if reading is None or reading.state is None:
+            return self._config.density, None
+        state = reading.state
+        if not state.moving:
+            return state, (reading.version, None)
+        return state.extrapolated(t_s), (reading.version, t_s)
+
+    def _centroid_rate(self, phi, cell: CellEstimate, own_xy_m: np.ndarray) -> np.ndarray:
+        """``dC/dt`` of the own exact cell held fixed, shape (2,), m/s (0 if it is empty)."""
+        if not len(cell.cell_m):
+            return _NO_RATE
+        soup = PolygonSoup.from_polygons([cell.cell_m])
+        return phi.moments_and_centroid_rates(soup, own_xy_m.reshape(1, 2))[1][0]
 
     def _steer(
         self, cell: CellEstimate, view: PoseView, sensors: SensorBook | None, elapsed_s: float
@@ -360,19 +433,25 @@ class AgentCore:
         self._scoped_for = scoped_for
         return self._tiles
 
-    def _cell(self, view: PoseView, sensors: SensorBook) -> CellEstimate:
+    def _cell(
+        self, view: PoseView, sensors: SensorBook, phi, phi_key: tuple | None
+    ) -> CellEstimate:
+        """The cell of ``view`` weighed by ``phi``; ``phi_key`` identifies ``phi`` by value.
+
+        ``phi_key`` is None for the config's density.
+        """
         known_sensors = (
             [sensors.sensor(robot) for robot in view.ids.tolist()] if self._config.general else None
         )
-        inputs = _cell_inputs(view, self._sensor, known_sensors)
+        inputs = (*_cell_inputs(view, self._sensor, known_sensors), phi_key)
         if self._cache is not None and self._cache[0] == inputs:
             return self._cache[1]  # the radius already adapted to this very cell
         known_radius_m = self._known_radius(view)
         if known_sensors is None:
-            cell = self._local_cell(view, known_radius_m)
+            cell = self._local_cell(view, known_radius_m, phi)
             bound = cell.cell_m
         else:
-            cell, reach_m = self._general_cell(view, known_sensors, known_radius_m)
+            cell, reach_m = self._general_cell(view, known_sensors, known_radius_m, phi)
             bound = view.own.xy_m + reach_m * _SQUARE
         if self._config.buffer_m > 0:
             cell = self._buffered(cell, bound, view, known_radius_m)
@@ -393,10 +472,10 @@ class AgentCore:
         gap_y = np.maximum(np.maximum(y0 - y_m, y_m - y1), 0.0)
         return float(np.hypot(gap_x, gap_y).min())
 
-    def _local_cell(self, view: PoseView, known_radius_m: float) -> CellEstimate:
+    def _local_cell(self, view: PoseView, known_radius_m: float, phi) -> CellEstimate:
         config = self._config
         local = local_cell(
-            config.sensor, config.region, view.own.xy_m, view.xy_m, config.density, known_radius_m
+            config.sensor, config.region, view.own.xy_m, view.xy_m, phi, known_radius_m
         )
         return CellEstimate(
             local.cell,
@@ -441,7 +520,7 @@ class AgentCore:
         )
 
     def _general_cell(
-        self, view: PoseView, known_sensors: list[Sensor | None], known_radius_m: float
+        self, view: PoseView, known_sensors: list[Sensor | None], known_radius_m: float, phi
     ) -> tuple[CellEstimate, float]:
         """The general cell from the known robots whose sensor is known, and its reach (m).
 
@@ -456,7 +535,7 @@ class AgentCore:
             own_xy,
             view.xy_m[have],
             [s for s in known_sensors if s is not None],
-            config.density,
+            phi,
             config.metric_floor,
             config.cell_resolution_m,
             known_radius_m,
@@ -493,29 +572,47 @@ class AgentCore:
             self._converged = distance_m <= threshold_m
 
     def _law(
-        self, x_m: float, y_m: float, heading_rad: float, cx_m: float, cy_m: float
+        self,
+        x_m: float,
+        y_m: float,
+        heading_rad: float,
+        cx_m: float,
+        cy_m: float,
+        rate: np.ndarray = _NO_RATE,
     ) -> tuple[float, float]:
-        """The clipped command at position ``(x_m, y_m)`` toward the centroid ``(cx_m, cy_m)``."""
+        """The clipped command at position ``(x_m, y_m)`` toward the centroid ``(cx_m, cy_m)``.
+
+        ``rate``: the centroid's rate ``dC/dt`` (m/s) that tvd feeds forward.
+        """
         config = self._config
         law = config.law
-        if law.kind == LAW_SINGLE_INTEGRATOR:
-            vx, vy = single_integrator((x_m, y_m), (cx_m, cy_m), law.k).tolist()
+        if law.model == LAW_SINGLE_INTEGRATOR:
+            if law.tracking:
+                vx, vy = tvd((x_m, y_m), (cx_m, cy_m), rate, law.k).tolist()
+            else:
+                vx, vy = single_integrator((x_m, y_m), (cx_m, cy_m), law.k).tolist()
             speed = math.hypot(vx, vy)
             if speed > config.max_speed_m_s:
                 scale = config.max_speed_m_s / speed
                 vx, vy = vx * scale, vy * scale
             return vx, vy
-        v, omega = unicycle(
-            np.array([[x_m, y_m]]),
-            np.array([heading_rad]),
-            np.array([[cx_m, cy_m]]),
-            law.k_v,
-            law.k_omega,
-        )
+        position, heading = np.array([[x_m, y_m]]), np.array([heading_rad])
+        centroid = np.array([[cx_m, cy_m]])
+        if law.tracking:
+            v, omega = tvd_unicycle(
+                position, heading, centroid, rate.reshape(1, 2), law.k_v, law.k_omega
+            )
+        else:
+            v, omega = unicycle(position, heading, centroid, law.k_v, law.k_omega)
         return (
             _limited(float(v[0]), config.max_speed_m_s),
             _limited(float(omega[0]), config.max_turn_rate_rad_s),
         )
+
+
+def _stamp(reading: DensityReading | None) -> float | None:
+    """The reference time of the reading's state, or None."""
+    return None if reading is None or reading.state is None else reading.state.time_s
 
 
 def _limited(value: float, limit: float) -> float:

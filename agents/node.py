@@ -18,6 +18,10 @@ Inbound:
   query on ``anicov/{swarm}/sensor/*/*/{robot}``, answered by that robot's queryable
   with its newest state, at most one pending per robot. So a sensor is known a tick or
   two after its robot comes into view, whatever was lost while subscriptions changed.
+- ``anicov/{swarm}/density`` (``density_source = "wire"`` only): the density process's
+  frames, a ring of :data:`DENSITY_RING_SAMPLES` taken at the tick, oldest first, into
+  the :class:`~agents.density_book.DensityBook`; the decision extrapolates the newest.
+  An agent with a static density declares no such subscription.
 - ``anicov/{swarm}/alive/*``: liveliness with history (a callback: rare). A robot's pose
   counts only while its token is present; a vanished token drops it from the partition
   (its body stays an obstacle of the buffered cells, :mod:`agents.poses`).
@@ -59,12 +63,14 @@ from zenoh.handlers import Callback, FifoChannel, RingChannel
 from agents.actuator import Ros2Actuator, WireActuator
 from agents.config import AgentConfig, load_agent_config
 from agents.core import AgentCore, Decision
+from agents.density_book import DensityBook
 from agents.policy import FrameGaps, Presence, SensorSchedule, StatusSchedule
 from agents.poses import PoseBook, Tile
 from agents.sensors import SensorBook
 from anicov.ros2.transport import open_transport
 from anicov.runtime import Ticker, add_logging_argument, run_node
 from anicov.wire import (
+    DensityFrame,
     DropCounter,
     PoseFrame,
     SensorState,
@@ -76,6 +82,7 @@ from anicov.wire import (
     claim_key,
     claim_wildcard,
     cmd_key,
+    density_key,
     pose_key,
     pose_wildcard,
     robot_of_key,
@@ -102,6 +109,8 @@ SUMMARY_PERIOD_S = 10.0
 SENSOR_RING_SAMPLES = 64
 #: How long a query for a robot's sensor state waits for its reply, seconds.
 SENSOR_QUERY_TIMEOUT_S = 1.0
+#: Density frames kept between two ticks: a few, so a jump behind a newer frame is seen.
+DENSITY_RING_SAMPLES = 4
 #: Zenoh's runtime pools in an agent process (``ZENOH_RUNTIME``, RON): every pool handed
 #: over to one ``app`` worker. Zenoh's defaults start five runtime threads in an agent
 #: (app, net, tx and two rx), this one: 4 threads in all instead of 8. An agent's traffic
@@ -194,12 +203,23 @@ class AgentNode:
                 cmd_key(config.swarm, config.robot), **QOS["cmd"].publisher()
             ).put,
             config.robot,
-            config.law.kind,
+            config.law.model,
             sends_sensor=config.mount.kind == "turret",
         )
         self._status = session.declare_publisher(
             status_key(config.swarm, config.robot), **QOS["status"].publisher()
         )
+        # The moving density's frames (wire density only): the newest few, taken at the tick.
+        self._density_book: DensityBook | None = None
+        self._density_sub: zenoh.Subscriber | None = None
+        if config.density_source == "wire":
+            self._density_book = DensityBook(
+                config.density_timeout_s / config.time_scale, self.drops, logger
+            )
+            self._density_key = density_key(config.swarm)
+            self._density_sub = session.declare_subscriber(
+                self._density_key, RingChannel(DENSITY_RING_SAMPLES)
+            )
         self._alive = session.liveliness().declare_subscriber(
             alive_wildcard(config.swarm),
             self._counted_callback("alive", self._on_alive),
@@ -213,6 +233,7 @@ class AgentNode:
         self._scope(None)
         self._take_pose = self.drops.guarded(self._take_pose_unguarded)
         self._take_sensor = self.drops.guarded(self._take_sensor_unguarded)
+        self._take_density = self.drops.guarded(self._take_density_unguarded)
         self._control_period_s = 1.0 / (config.control_rate_hz * config.time_scale)
         self._status_schedule = StatusSchedule(
             1.0 / (config.status_rate_hz * config.time_scale), self._control_period_s, clock()
@@ -271,6 +292,18 @@ class AgentNode:
             self.inbound.count("poses_superseded", superseded * len(payload), superseded)
         with self._lock:
             self._book.add(tile, frame, now_s)
+
+    def _take_densities(self, now_s: float) -> None:
+        """Take the density frames waiting in the ring, oldest first, into the book."""
+        while (sample := self._density_sub.try_recv()) is not None:
+            self._take_density(sample, now_s)
+
+    def _take_density_unguarded(self, sample: zenoh.Sample, now_s: float) -> None:
+        payload = sample.payload.to_bytes()
+        self.inbound.count("density", len(payload))
+        frame = self.drops.decode(DensityFrame, payload, self._density_key)
+        if frame is not None:
+            self._density_book.add(frame, now_s)
 
     def _take_sensors(self, now_s: float) -> None:
         """Take every sensor state waiting in the rings and query replies into the book."""
@@ -349,11 +382,15 @@ class AgentNode:
         """Take the poses, decide, re-scope the subscriptions, publish command and status."""
         self._take_poses(now_s)
         self._take_sensors(now_s)
+        density = None
+        if self._density_book is not None:
+            self._take_densities(now_s)
+            density = self._density_book.reading(now_s)
         with self._lock:
             view = self._book.view()
         # Outside the lock, so a liveliness callback never waits for a cell: the sensor
         # book is read here by single lookups, which a concurrent forget() cannot tear.
-        decision = self._core.decide(view, now_s, self._sensors)
+        decision = self._core.decide(view, now_s, self._sensors, density)
         self._tick_times_s.append(now_s)
         self._scope(decision.tiles)
         if decision.position_m is not None:
@@ -425,6 +462,7 @@ class AgentNode:
             decision.certified,
             decision.converged,
             decision.stale,
+            decision.density_stale,
         )
         if not self._status_schedule.due(flags, now_s):
             return
@@ -447,6 +485,8 @@ class AgentNode:
             rate_hz=self.rate_hz,
             rx_messages=rx_messages,
             rx_bytes=rx_bytes,
+            density_stale=decision.density_stale,
+            density_stamp_s=decision.density_stamp_s,
         )
         self._status.put(status.encode())
         self._status_seq += 1
@@ -530,6 +570,8 @@ class AgentNode:
         self._actuator.close()
         for subscriber in (*self._pose_subs.values(), *self._sensor_subs.values(), self._alive):
             subscriber.undeclare()
+        if self._density_sub is not None:
+            self._density_sub.undeclare()
         self._pose_subs.clear()
         self._sensor_subs.clear()
         if self._sensor_queryable is not None:
@@ -738,7 +780,7 @@ def _ros2_actuator(config: AgentConfig, session: zenoh.Session) -> Ros2Actuator 
     transport = open_transport(
         face.transport, f"anicov_agent_{config.robot}", face.domain_id, session
     )
-    return Ros2Actuator(transport, face, config.robot, config.law.kind)
+    return Ros2Actuator(transport, face, config.robot, config.law.model)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
