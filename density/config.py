@@ -7,13 +7,17 @@ Format (``--density-config FILE``; fields with a default may be left out)::
                   "components": [{"weight": 1.0,            // moving components allowed
                                   "cov": [[0.3, 0.0], [0.0, 0.3]],
                                   "motion": {"kind": "circle", "center": [5, 5],
-                                             "radius_m": 3, "omega_rad_s": 0.2}}]},
+                                             "radius_m": 3, "omega_rad_s": 0.2,
+                                             "phase_rad": 0.0},
+                                  "modulation": {"kind": "pulse", "period_s": 10,
+                                                 "width_s": 4}}]},
       "publish_rate_hz": 10.0,    // frames per simulated second (default 10)
       "time_scale": 1.0,          // simulated seconds per wall-clock second (default 1)
       "truth_timeout_s": 1.0      // no truth this long (simulated): the clock is lost
     }
 
-Times are the world's simulated time: the process takes its clock from the truth stamps
+The density table is the scenario's (docs/studies.md: every ``motion`` kind and the
+``modulation``). Times are the world's simulated time: the process takes its clock from the truth stamps
 (:mod:`density.schedule`). ``publish_rate_hz`` and ``truth_timeout_s`` are simulated;
 ``time_scale`` converts them to the process's wall clock and extrapolates the world's
 time between two truth frames. A uniform or static mixture is accepted (it is published

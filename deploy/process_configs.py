@@ -8,8 +8,12 @@ clock, so their control rate is multiplied and their pose timeout divided by
 second, and a pose goes stale after ``pose_timeout_s`` of simulated time. Likewise its
 turret rate and orientation gain are multiplied and its sensor period divided.
 
+A moving density is the density process's (:func:`density_config`, clocked by the
+truth like the tracker); the agents then read it from the wire, with the density at
+``t = 0`` as the weight of their cells until its first frame.
+
 Formats: :mod:`sim_world.config`, :mod:`tracker.config`, :mod:`agents.config`,
-:mod:`viewer.config`.
+:mod:`viewer.config`, :mod:`density.config`.
 """
 
 from __future__ import annotations
@@ -124,15 +128,18 @@ def tracker_config(scenario: Scenario) -> dict:
 def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
     """Agent ``robot``'s config (:mod:`agents.config`), with its rates on the wall clock."""
     agent, dynamics, mount = scenario.agent, scenario.dynamics, scenario.mount
-    if agent.law == "single_integrator":
+    model = dynamics.model
+    if model == "single_integrator":
         law = {"kind": agent.law, "k": agent.gain_1_s}
     else:
         law = {"kind": agent.law, "k_v": agent.gain_v_1_s, "k_omega": agent.gain_omega_1_s}
+    if agent.law == "tvd":
+        law["model"] = model
     config = {
         "robot": robot,
         "swarm": swarm,
         "region": scenario.region.to_list(),
-        "density": density_to_dict(scenario.density),
+        "density": density_to_dict(_density_at_start(scenario)),
         "sensor": sensor_to_dict(scenario.sensors[robot]),
         "law": law,
         "control_rate_hz": agent.control_rate_hz * scenario.run.time_scale,
@@ -148,6 +155,11 @@ def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
         "buffer_margin_m": agent.buffer_margin_m,
         "buffer_horizon_s": scenario.buffer_horizon_s,
     }
+    if scenario.density_moves:  # the density process's, from the wire
+        config.update(
+            density_source="wire",
+            density_timeout_s=agent.density_timeout_s / scenario.run.time_scale,
+        )
     if agent.actuator == "ros2":
         config.update(actuator="ros2", ros2=scenario.ros2.to_dict())
     if scenario.camera.source == "ros2":  # poses that stop are a robot that stopped
@@ -172,11 +184,31 @@ def agent_config(scenario: Scenario, robot: int, swarm: str) -> dict:
     return config
 
 
+def density_config(scenario: Scenario) -> dict:
+    """The density process's config (:mod:`density.config`): the moving density, its rate.
+
+    Its times are simulated: it is clocked by the world's truth, like the tracker.
+    """
+    return {
+        "density": density_to_dict(scenario.density),
+        "publish_rate_hz": scenario.density_process.publish_rate_hz,
+        "time_scale": scenario.run.time_scale,
+    }
+
+
+def _density_at_start(scenario: Scenario):
+    """The scenario's density, a moving one at ``t = 0`` (a static mixture)."""
+    return scenario.density.at(0.0) if scenario.density_moves else scenario.density
+
+
 def view_config(scenario: Scenario) -> dict:
-    """The viewer's config (:mod:`viewer.config`): what the wire does not carry."""
+    """The viewer's config (:mod:`viewer.config`): what the wire does not carry.
+
+    A moving density is given at ``t = 0`` (the viewer draws a static one).
+    """
     return {
         "region": scenario.region.to_list(),
-        "density": density_to_dict(scenario.density),
+        "density": density_to_dict(_density_at_start(scenario)),
         "sensors": [sensor_to_dict(sensor) for sensor in scenario.sensors],
         "cells": "general" if scenario.general_cells else "exact",
     }

@@ -1,8 +1,8 @@
 """The scenario file of ``anicov run``: a TOML schema, validated field by field.
 
-A scenario declares the whole run: region, density, sensors, robots and their start,
-dynamics, the agents' law, the camera, the world, how long to run and what to break
-when. Every field is documented in docs/scenarios.md (*Scenario files*;
+A scenario declares the whole run: region, density (static or moving), sensors, robots
+and their start, dynamics, the agents' law, the camera, the world, how long to run and
+what to break when. Every field is documented in docs/scenarios.md (*Scenario files*;
 tests/unit/test_docs.py checks the two agree); a wrong or unknown field is a
 :class:`~anicov.fields.InputError` naming the field, the value and what was
 expected. Random starts take a seed, so a run is replayable from its scenario file.
@@ -20,7 +20,7 @@ import numpy as np
 from agents.config import DEFAULT_STATUS_RATE_HZ
 from anicov.fields import PROSE as check
 from anicov.fields import InputError
-from anicov.geometry import ConvexRegion, Sensor
+from anicov.geometry import ConvexRegion, MovingMixture, Sensor
 from anicov.geometry.density import Density
 from anicov.geometry.metrics import pairwise_distances
 from anicov.ros2.face import Ros2Face
@@ -30,6 +30,8 @@ from deploy.scenario_fields import REQUIRED, Table
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 MODELS = ("single_integrator", "unicycle")
+#: The agents' laws: each model's own, or the tracking law tvd on either model.
+LAWS = (*MODELS, "tvd")
 ACTIONS = ("kill", "restart", "hang", "resume", "stop_tracker", "start_tracker")
 #: What ``[chaos]`` may do to an agent: SIGKILL it (restarted ``down_s`` later), SIGSTOP it
 #: (SIGCONT ``down_s`` later), restart it (stopped gracefully and started again at once).
@@ -98,6 +100,9 @@ class AgentLaw:
     command keeps its robot in its buffered cell (None: ``world.command_timeout_s``).
     ``actuator``: ``"anicov"`` (commands to the world on anicov's wire) or ``"ros2"`` (a
     Twist on each robot's ``cmd_vel``, :mod:`agents.actuator`).
+    ``law = "tvd"``: the tracking law ``p_dot = k (C - p) + dC/dt`` on ``dynamics.model``
+    with that model's gains. ``density_timeout_s``: a moving density's frame older than
+    this (sim s) is stale.
     """
 
     law: str
@@ -119,6 +124,19 @@ class AgentLaw:
     buffer_margin_m: float = 0.0
     buffer_horizon_s: float | None = None
     actuator: str = "anicov"
+    density_timeout_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class DensityProcess:
+    """``[density_process]``: the process that publishes a moving density (``anicov density``).
+
+    ``publish_rate_hz``: frames per simulated second (and one at once on a jump).
+    ``respawn``: restart the process if it exits by itself.
+    """
+
+    publish_rate_hz: float = 10.0
+    respawn: bool = False
 
 
 @dataclass(frozen=True)
@@ -299,6 +317,7 @@ class Scenario:
     source: str
     chaos: Chaos = Chaos()
     ros2: Ros2Face | None = None
+    density_process: DensityProcess = DensityProcess()
 
     @property
     def n(self) -> int:
@@ -337,6 +356,11 @@ class Scenario:
         """
         horizon = self.agent.buffer_horizon_s
         return self.world.command_timeout_s if horizon is None else horizon
+
+    @property
+    def density_moves(self) -> bool:
+        """Whether the density moves: the run then has a density process (``anicov density``)."""
+        return isinstance(self.density, MovingMixture)
 
     @property
     def general_cells(self) -> bool:
@@ -388,7 +412,7 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
             raise InputError(str(exc)) from None
     description = top.text("description", "")
     region = check.region(top.raw("region"), "region")
-    density = check.density(top.raw("density", {"kind": "uniform"}), "density")
+    density = check.density(top.raw("density", {"kind": "uniform"}), "density", moving=True)
     dynamics = _dynamics(top.table("dynamics"))
     robots = _robots(top.table("robots", optional=False), region, dynamics.radius_m)
     sensors = _sensors(top, robots.n)
@@ -401,8 +425,9 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
     security = _security(top.table("security"))
     chaos = _chaos(top.table("chaos"), run) if top.has("chaos") else Chaos()
     ros2 = _ros2(top, agent, camera, world)
+    density_process = _density_process(top, density, world)
     top.finish()
-    return Scenario(
+    scenario = Scenario(
         name=name,
         description=description,
         swarm=swarm,
@@ -421,7 +446,46 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
         source=text,
         chaos=chaos,
         ros2=ros2,
+        density_process=density_process,
     )
+    _check_tracking(scenario)
+    return scenario
+
+
+def _density_process(top: Table, density: Density, world: World) -> DensityProcess:
+    """``[density_process]``, read only when the density moves."""
+    if not isinstance(density, MovingMixture):
+        if top.has("density_process"):
+            raise InputError("density_process: only with a moving density (a motion or modulation)")
+        return DensityProcess()
+    if world.external:
+        raise InputError(
+            "density: a moving density needs the world's clock (the density process takes "
+            "it from the truth), so not with world.external = true"
+        )
+    table = top.table("density_process")
+    process = DensityProcess(
+        publish_rate_hz=table.number("publish_rate_hz", 10.0, positive=True),
+        respawn=table.boolean("respawn", False),
+    )
+    table.finish()
+    return process
+
+
+def _check_tracking(scenario: Scenario) -> None:
+    """``[agent] law = "tvd"`` needs exact cells and no buffer (agents.config)."""
+    if scenario.agent.law != "tvd":
+        return
+    if scenario.general_cells:
+        raise InputError(
+            "agent.law: 'tvd' needs exact cells: one shared sensor with a fixed orientation "
+            "(the centroid rate of a general cell is not implemented)"
+        )
+    if scenario.agent.buffered:
+        raise InputError(
+            "agent.buffered: expected false with law 'tvd' (its feed-forward term is not kept "
+            "inside the buffered cell)"
+        )
 
 
 def _sensors(top: Table, n: int) -> tuple[Sensor, ...]:
@@ -554,16 +618,16 @@ def _dynamics(table: Table) -> Dynamics:
 
 
 def _agent(table: Table, model: str, mount: Mount) -> AgentLaw:
-    law = table.text("law", model, choices=MODELS)
-    if law != model:
-        raise table.error("law", f"{model!r} (the law must match dynamics.model)", law)
+    law = table.text("law", model, choices=LAWS)
+    if law not in (model, "tvd"):
+        raise table.error("law", f"{model!r} or 'tvd' (the law must match dynamics.model)", law)
     gains = {"single_integrator": ("gain_1_s",), "unicycle": ("gain_v_1_s", "gain_omega_1_s")}
     values: dict[str, float | None] = dict.fromkeys(("gain_1_s", "gain_v_1_s", "gain_omega_1_s"))
     for name in values:
-        if name in gains[law]:
+        if name in gains[model]:
             values[name] = table.number(name, positive=True)
         elif table.has(name):
-            other = "unicycle" if law == "single_integrator" else "single_integrator"
+            other = "unicycle" if model == "single_integrator" else "single_integrator"
             raise InputError(f"{table.name(name)}: only for law {other!r}")
     control_rate = table.number("control_rate_hz", 20.0, positive=True)
     status_rate = table.number(
@@ -598,6 +662,7 @@ def _agent(table: Table, model: str, mount: Mount) -> AgentLaw:
     margin = table.number("buffer_margin_m", 0.0, minimum=0.0)
     horizon = table.number("buffer_horizon_s", None, positive=True)
     actuator = table.text("actuator", "anicov", choices=ACTUATORS)
+    density_timeout = table.number("density_timeout_s", 1.0, positive=True)
     table.finish()
     return AgentLaw(
         law=law,
@@ -619,6 +684,7 @@ def _agent(table: Table, model: str, mount: Mount) -> AgentLaw:
         buffer_margin_m=margin,
         buffer_horizon_s=horizon,
         actuator=actuator,
+        density_timeout_s=density_timeout,
     )
 
 

@@ -31,6 +31,7 @@ import agents.config
 import anicov.cases
 import anicov.docs
 import anicov.wire.keys
+import density.config
 import sim_world.config
 import tracker.config
 from anicov.fields import PROSE, Checks
@@ -423,7 +424,12 @@ def test_the_run_options_table_lists_the_options_of_anicov_run():
 
 # -- process configs: documented in their modules' docstrings ---------------------------
 
-PROCESS_MODULES = {"agent": agents.config, "world": sim_world.config, "tracker": tracker.config}
+PROCESS_MODULES = {
+    "agent": agents.config,
+    "world": sim_world.config,
+    "tracker": tracker.config,
+    "density": density.config,
+}
 
 
 def _process_configs() -> Iterator[tuple[str, Callable[[], Any]]]:
@@ -435,6 +441,9 @@ def _process_configs() -> Iterator[tuple[str, Callable[[], Any]]]:
         tracker_config = process_configs.tracker_config(scenario)
         yield "world", lambda world=world: sim_world.config.world_config_from_dict(world)
         yield "tracker", lambda c=tracker_config: tracker.config.tracker_config_from_dict(c)
+        if scenario.density_moves:
+            config = process_configs.density_config(scenario)
+            yield "density", lambda c=config: density.config.density_config_from_dict(c)
         for robot in range(min(scenario.n, 2)):
             config = process_configs.agent_config(scenario, robot, "probe")
             yield "agent", lambda c=config: agents.config.parse_agent_config(c)
