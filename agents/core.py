@@ -311,6 +311,9 @@ class AgentCore:
             self._sensor = _turned(self._sensor, own.theta_rad + self._config.mount.offset_rad)
         age_s = (now_s - own.received_s) * self._config.time_scale
         phi, phi_key = self._density(density, own.stamp_s + age_s)
+        moving = getattr(phi, "moving", False)
+        if moving and self._config.law.tracking:
+            phi = _RatesInPassing(phi)  # dC/dt from the cell's one pass over the moments
         cell = self._cell(view, sensors or SensorBook(self._config.robot), phi, phi_key)
         stale = age_s > self._config.pose_timeout_s
         x_m, y_m = own.xy_m.tolist()
@@ -319,13 +322,12 @@ class AgentCore:
         controls = (0.0, 0.0)
         rate = _NO_RATE
         settled = True
-        moving = getattr(phi, "moving", False)
         if cell.buffered_m is not None and not len(cell.buffered_m):
             self._converged = False  # blocked: no room to move to
         if trusted and not stale and not (wire and density.state is None):
             self._update_converged(math.hypot(cx_m - x_m, cy_m - y_m))
-            if self._config.law.tracking and moving:
-                rate = self._centroid_rate(phi, cell, own.xy_m)
+            if isinstance(phi, _RatesInPassing):
+                rate = phi.centroid_rate(cell.cell_m, own.xy_m)
             if moving or not self._converged:
                 controls = self._law(x_m, y_m, own.theta_rad, cx_m, cy_m, rate)
             settled = self._steer(cell, view, sensors, elapsed_s * self._config.time_scale)
@@ -363,13 +365,6 @@ class AgentCore:
         if not state.moving:
             return state, (reading.version, None)
         return state.extrapolated(t_s), (reading.version, t_s)
-
-    def _centroid_rate(self, phi, cell: CellEstimate, own_xy_m: np.ndarray) -> np.ndarray:
-        """``dC/dt`` of the own exact cell held fixed, shape (2,), m/s (0 if it is empty)."""
-        if not len(cell.cell_m):
-            return _NO_RATE
-        soup = PolygonSoup.from_polygons([cell.cell_m])
-        return phi.moments_and_centroid_rates(soup, own_xy_m.reshape(1, 2))[1][0]
 
     def _steer(
         self, cell: CellEstimate, view: PoseView, sensors: SensorBook | None, elapsed_s: float
@@ -608,6 +603,54 @@ class AgentCore:
             _limited(float(v[0]), config.max_speed_m_s),
             _limited(float(omega[0]), config.max_turn_rate_rad_s),
         )
+
+
+class _RatesInPassing:
+    """A moving density for :func:`local_cell` that keeps the centroid rates of its moments.
+
+    Its :meth:`moments` are :meth:`DensityState.moments_and_centroid_rates`, so the own
+    cell's ``dC/dt`` comes out of the one pass :func:`local_cell` makes over the cell's
+    moments (the closed forms are shared) instead of a second one.
+
+    Parameters
+    ----------
+    state : DensityState
+        The tick's density.
+    """
+
+    def __init__(self, state) -> None:
+        self._state = state
+        self._seen: tuple[PolygonSoup, np.ndarray, np.ndarray] | None = None
+
+    def moments(self, soup: PolygonSoup, origins: np.ndarray | None = None):
+        moments, rates = self._state.moments_and_centroid_rates(soup, origins)
+        self._seen = (soup, origins, rates)
+        return moments
+
+    @property
+    def max_value(self) -> float:
+        return self._state.max_value
+
+    @property
+    def curvature_bound(self) -> float:
+        return self._state.curvature_bound
+
+    def __call__(self, points) -> np.ndarray:
+        return self._state(points)
+
+    def centroid_rate(self, cell_m: np.ndarray, own_xy_m: np.ndarray) -> np.ndarray:
+        """``dC/dt`` of the fixed cell ``cell_m`` (k, 2), shape (2,), m/s (0 if it is empty).
+
+        From the moments already taken over exactly that cell, else (a cell from the cache)
+        computed here.
+        """
+        if not len(cell_m):
+            return _NO_RATE
+        seen = self._seen
+        if seen is not None and seen[0].count == 1 and np.array_equal(seen[0].vertices, cell_m):
+            return seen[2][0]
+        soup = PolygonSoup.from_polygons([cell_m])
+        return self._state.moments_and_centroid_rates(soup, own_xy_m.reshape(1, 2))[1][0]
 
 
 def _stamp(reading: DensityReading | None) -> float | None:

@@ -157,6 +157,10 @@ def test_tvd_feeds_the_centroid_rate_forward_checked_by_a_central_difference():
     expected = (decision.cell.centroid_m - [2.0, 3.0]) + rate  # k = 1
     np.testing.assert_allclose(decision.controls, expected, rtol=1e-6)
     assert np.linalg.norm(rate) > 0.1  # the feed-forward term is not negligible here
+    # The same inputs again: the cell comes from the cache, its rate is computed afresh.
+    again = core.decide(view(), 100.0, density=DensityReading(state, False, 1))
+    assert again.cell is decision.cell
+    np.testing.assert_allclose(again.centroid_rate_m_s, decision.centroid_rate_m_s, rtol=1e-12)
 
 
 def test_tvd_on_a_unicycle_is_the_geometry_law():
