@@ -45,6 +45,7 @@ import zenoh
 from common import machine_info
 
 from anicov.wire.session import make_config
+from deploy.graph import minimal
 from deploy.router import free_loopback_endpoint
 from deploy.security import (
     CA_FILE,
@@ -182,9 +183,10 @@ def main() -> int:
         "rounds": args.rounds,
         "variants": {},
     }
+    users = minimal("bench", args.robots).users()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        files = generate(folder / "security", "bench", range(args.robots), tls=False)
+        files = generate(folder / "security", "bench", users, tls=False)
         usrpwd_only = folder / "usrpwd-only.json5"
         usrpwd_only.write_text(
             json.dumps(
@@ -195,7 +197,7 @@ def main() -> int:
                 }
             )
         )
-        secured = generate(folder / "secured", "bench", range(args.robots))  # with TLS
+        secured = generate(folder / "secured", "bench", users)  # with TLS
         tls_only = {}  # the same certificates, without usrpwd and ACL
         for user in ("router", "world", "agent-7"):
             path = tls_only[user] = folder / f"tls-only-{user}.json5"

@@ -69,8 +69,8 @@ from anicov.fields import PROSE as check
 from anicov.fields import InputError
 from anicov.wire.keys import validate_swarm
 from anicov.wire.session import TCP_RETRIES2
-from deploy import process_configs, security
-from deploy.run_folder import agent_name
+from deploy import security
+from deploy.graph import build
 from deploy.scenario import Scenario, load_scenario
 from deploy.topology import Topology, mesh, router_name
 
@@ -254,14 +254,11 @@ def compose_document(scenario: Scenario, secure: bool = True, routers: int | Non
     def user(name: str) -> str | None:
         return name if secure else None
 
-    def router_of(name: str) -> int:
-        return 0 if topology is None else topology.router_of(name)
+    def networks(robot: int | None) -> tuple[str, ...]:
+        return (NETWORK,) if topology is None else (host_network(topology.host(robot)),)
 
-    def networks(name: str) -> tuple[str, ...]:
-        return (NETWORK,) if topology is None else (host_network(router_of(name)),)
-
-    def flags(name: str) -> list[str]:
-        host = ROUTER if topology is None else router_name(router_of(name))
+    def flags(robot: int | None) -> list[str]:
+        host = ROUTER if topology is None else router_name(topology.host(robot))
         return ["--mode", "client", "--connect", f"{scheme}/{host}:{ROUTER_PORT}", "--swarm", swarm]
 
     if topology is None:
@@ -288,76 +285,30 @@ def compose_document(scenario: Scenario, secure: bool = True, routers: int | Non
             for k, name in enumerate(topology.names)
         }
     results = f"{RESULTS_VOLUME}:{RESULTS_DIR}"
-    agents = [agent_name(robot) for robot in range(scenario.n)]
-    services = {
-        **network_services,
-        "recorder": _service(
-            [
-                "recorder",
-                "--out",
-                f"{RESULTS_DIR}/run.mcap",
-                "--scenario",
-                f"{MOUNTED_CONFIG_DIR}/{SCENARIO_FILE}",
-                *flags("recorder"),
-            ],
-            list(network_services),
-            user(security.RECORDER),
-            results,
-            networks=networks("recorder"),
-            tls=tls,
-        ),
-    }
-    for robot, name in enumerate(agents):
-        services[name] = _service(
-            [
-                "agent",
-                "--id",
-                str(robot),
-                "--agent-config",
-                f"{MOUNTED_CONFIG_DIR}/{name}.json",
-                *flags(name),
-            ],
-            ["recorder"],
-            user(name),
-            networks=networks(name),
-            tls=tls,
-        )
-    services["tracker"] = _service(
-        ["tracker", "--tracker-config", f"{MOUNTED_CONFIG_DIR}/tracker.json", *flags("tracker")],
-        agents,
-        user(security.TRACKER),
-        networks=networks("tracker"),
-        tls=tls,
-    )
-    services["world"] = _service(
-        ["world", "--world-config", f"{MOUNTED_CONFIG_DIR}/world.json", *flags("world")],
-        ["tracker"],
-        user(security.WORLD),
-        networks=networks("world"),
-        tls=tls,
-    )
-    services["view"] = {
-        **_service(
-            [
-                "view",
-                "--host",
-                "0.0.0.0",
-                "--port",
-                str(VIEW_PORT),
-                "--view-config",
-                f"{MOUNTED_CONFIG_DIR}/view.json",
-                "--join-timeout",
-                "0",
-                *flags("view"),
-            ],
-            list(network_services)[:1],
-            user(security.VIEW),
-            networks=networks("view"),
-            tls=tls,
-        ),
-        "profiles": [VIEW_PROFILE],
-        "ports": [VIEW_PUBLISHED],
-    }
+    services = dict(network_services)
+    graph = build(scenario, swarm)
+    before: list[str] = list(network_services)  # the stage before: what a service waits for
+    for stage in graph.stages():
+        for node in stage:
+            argv = node.argv(
+                config=f"{MOUNTED_CONFIG_DIR}/{node.name}.json",
+                scenario=f"{MOUNTED_CONFIG_DIR}/{SCENARIO_FILE}",
+                results=RESULTS_DIR,
+                view_host="0.0.0.0",
+                view_port=str(VIEW_PORT),
+            )
+            services[node.name] = _service(
+                [node.command, *argv, *flags(node.robot)],
+                list(network_services)[:1] if node.optional else before,
+                user(node.name),
+                *([results] if "{results}" in " ".join(node.args) else []),
+                networks=networks(node.robot),
+                tls=tls,
+            )
+            if node.optional:  # the live view: a profile, published on the host's loopback
+                services[node.name].update(profiles=[VIEW_PROFILE], ports=[VIEW_PUBLISHED])
+        required = [node.name for node in stage if not node.optional]
+        before = required or before
     services["report"] = {
         "image": IMAGE,
         "init": True,
@@ -420,13 +371,7 @@ def project_files(
     """
     swarm = swarm_name(scenario)
     topology = topology_of(scenario, routers)
-    configs = {
-        "world": process_configs.world_config(scenario),
-        "tracker": process_configs.tracker_config(scenario),
-        "view": process_configs.view_config(scenario),
-    }
-    for robot in range(scenario.n):
-        configs[agent_name(robot)] = process_configs.agent_config(scenario, robot, swarm)
+    configs = build(scenario, swarm).configs()
     header = (
         f"# Generated by `anicov compose {command}` (deploy/compose.py): do not edit, "
         "regenerate.\n"
@@ -501,6 +446,7 @@ def write_credentials(
     """
     dictionary = f"{ROUTER_SECURITY_DIR}/{security.DICTIONARY_FILE}"
     topology = topology_of(scenario, routers)
+    graph = build(scenario, swarm_name(scenario))
     tls = {
         "tls": uses_tls(scenario, True),
         "router_dir": ROUTER_SECURITY_DIR,
@@ -509,8 +455,8 @@ def write_credentials(
     if topology is None:
         files = security.generate(
             out / SECURITY_DIR,
-            swarm_name(scenario),
-            range(scenario.n),
+            graph.swarm,
+            graph.users(),
             dictionary_path=dictionary,
             hosts=(ROUTER,),
             **tls,
@@ -518,9 +464,10 @@ def write_credentials(
     else:
         files = security.generate_routers(
             out / SECURITY_DIR,
-            swarm_name(scenario),
-            range(scenario.n),
+            graph.swarm,
+            graph.users(),
             topology,
+            graph.hosts(topology.host),
             dictionary_path=dictionary,
             **tls,
         )

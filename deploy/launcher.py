@@ -57,14 +57,15 @@ from anicov.swarm import ConvergedHold, SimClock, SwarmView
 from anicov.wire.session import make_config
 from deploy import report, security
 from deploy.feed import LiveFeed
+from deploy.graph import RunGraph, agent_name, build, robot_of
 from deploy.progress import AnnounceHandler, Progress, Snapshot
 from deploy.recorder import RUN_END_EVENT
 from deploy.router import OPEN_ATTEMPTS, free_loopback_endpoint, open_router
-from deploy.run_folder import RunFolder, agent_name, default_out
+from deploy.run_folder import RunFolder, default_out
 from deploy.scenario import Scenario, load_scenario
 from deploy.schedule import Action, Schedule, chaos_actions
 from deploy.supervisor import ProcessSpec, Supervisor
-from deploy.topology import Topology, chain, is_router
+from deploy.topology import Topology, chain, is_router, router_index
 from deploy.waiting import WaitTimeout, wait_for
 
 log = logging.getLogger("anicov.run")
@@ -75,9 +76,8 @@ OUTSIDE_SIGNALS = (signal.SIGHUP, signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
 terminal); any other signal (SIGSEGV, SIGABRT...) is a crash."""
 WATCH_PERIOD_S = 0.05
 MAX_RESPAWNS = 3  # per process, so a crash loop ends
-ESSENTIAL = ("recorder", "tracker", "world")
 VIEW = "view"  # not essential: a live view that dies is announced, the run goes on
-VIEW_NICE = 19  # an observer: the lowest CPU priority, so it never slows the swarm
+VIEW_HOST = "127.0.0.1"
 DEFAULT_VIEW_PORT = 8765
 LAYOUT = Path(__file__).resolve().parent / "foxglove" / "anicov-layout.json"
 
@@ -92,9 +92,9 @@ class Launcher:
     Parameters
     ----------
     scenario : Scenario
+    graph : RunGraph
+        The run's processes (:mod:`deploy.graph`).
     folder : RunFolder
-    swarm : str
-        Swarm name of every key of the run.
     connect : list of str
         Existing router endpoints; empty to host the router in this process.
     progress : Progress
@@ -104,28 +104,35 @@ class Launcher:
         Serve the live view (``anicov view``) on this loopback port.
     allow_kills : bool
         Agents killed from outside by a signal do not fail the run (:func:`outcome`).
+    routers : int, optional
+        ``--routers K``: K router processes in a chain (:mod:`deploy.topology`).
+    report : bool
+        Build the report from ``run.mcap`` after the stop (``--no-report``: not).
     """
 
     def __init__(
         self,
         scenario: Scenario,
+        graph: RunGraph,
         folder: RunFolder,
-        swarm: str,
         connect: list[str],
         progress: Progress,
         credentials: security.SecurityFiles | None = None,
         view_port: int | None = None,
         allow_kills: bool = False,
         routers: int | None = None,
+        report: bool = True,
     ) -> None:
         self.scenario = scenario
+        self.graph = graph
         self.folder = folder
-        self.swarm = swarm
+        self.swarm = graph.swarm
         self.connect = connect
         self.progress = progress
         self.credentials = credentials
         self.view_port = view_port
         self.allow_kills = allow_kills
+        self.report = report
         self.supervisor = Supervisor(scenario.run.stop_timeout_s)
         self.view = SwarmView()
         self.clock = SimClock(scenario.run.time_scale)
@@ -219,7 +226,7 @@ class Launcher:
     def _zenoh_flags(self, name: str) -> list[str]:
         flags = ["--mode", "client", "--swarm", self.swarm]
         endpoints = (
-            [self._router_endpoints[self.topology.router_of(name)]]
+            [self._router_endpoints[self.topology.host(robot_of(name))]]
             if self.topology is not None
             else self._endpoints
         )
@@ -230,73 +237,31 @@ class Launcher:
         return flags
 
     def spec(self, name: str) -> ProcessSpec:
-        """How to start process ``name``.
-
-        ``name``: ``recorder``, ``view``, ``world``, ``tracker``, ``agent-I``.
-        """
+        """How to start process ``name``: a router of the topology, or a node of the graph."""
         python, folder = sys.executable, self.folder
         if is_router(name):  # the same port on a respawn, so its clients find it again
-            k = self.topology.router_of(name)
+            k = router_index(name)
             argv = [python, "-m", "deploy.router", "--listen", self._router_endpoints[k]]
             for j in self.topology.dials(k):
                 argv += ["--connect", self._router_endpoints[j]]
             if self.credentials:
                 argv += ["--config", str(self.credentials.routers[k])]
             return ProcessSpec(name, tuple(argv), folder.log(name), r"router listening on ")
-        if name == "recorder":
-            argv = [
-                python,
-                "-m",
-                "deploy.recorder",
-                "--out",
-                str(folder.mcap),
-                "--scenario",
-                str(folder.scenario),
-            ]
-            ready = r"recording anicov/"
-        elif name == "world":
-            argv = [python, "-m", "sim_world", "--world-config", str(folder.config(name))]
-            ready = None
-        elif name == VIEW:  # joins before the agents, so it sees the run from its start
-            argv = [
-                python,
-                "-m",
-                "viewer",
-                "--view-config",
-                str(folder.config(name)),
-                "--port",
-                str(self.view_port),
-                "--join-timeout",
-                "0",
-            ]
-            return ProcessSpec(
-                name,
-                (*argv, *self._zenoh_flags(name)),
-                folder.log(name),
-                r"anicov view: serving ",
-                nice=VIEW_NICE,
-            )
-        elif name == "tracker":
-            argv = [python, "-m", "tracker", "--tracker-config", str(folder.config(name))]
-            ready = r"tracker '[^']+': "
-        else:
-            robot = int(name.removeprefix("agent-"))
-            argv = [
-                python,
-                "-m",
-                "agents",
-                "--id",
-                str(robot),
-                "--agent-config",
-                str(folder.config(name)),
-            ]
-            return ProcessSpec(
-                name,
-                (*argv, *self._zenoh_flags(name)),
-                folder.log(name),
-                nice=self.scenario.run.agent_nice,
-            )
-        return ProcessSpec(name, (*argv, *self._zenoh_flags(name)), folder.log(name), ready)
+        node = self.graph.node(name)
+        args = node.argv(
+            config=str(folder.config(name)),
+            scenario=str(folder.scenario),
+            results=str(folder.root),
+            view_host=VIEW_HOST,
+            view_port=str(self.view_port),
+        )
+        return ProcessSpec(
+            name,
+            (python, "-m", node.module, *args, *self._zenoh_flags(name)),
+            folder.log(name),
+            node.ready,
+            nice=node.nice,
+        )
 
     def _wait(self, what: str, predicate, names: list[str], interrupt) -> None:
         def give_up() -> str | None:
@@ -324,43 +289,39 @@ class Launcher:
             ) from None
 
     def start_all(self, interrupt) -> None:
-        """Recorder, view, agents, tracker, world, each waited for.
+        """Start the graph stage by stage, each stage waited for (the view with ``--view``).
 
-        Raises :class:`StartupError`.
+        A node with a ready line is waited for by it; the agents by their liveliness
+        tokens; the world (the last stage: the start gate) by its first status and the
+        first camera frame; without a world (external robots), the run starts with the
+        robots' first poses. Raises :class:`StartupError`.
         """
-        recorder = self.supervisor.start(self.spec("recorder"))
-        self._wait("the recorder", recorder.is_ready, ["recorder"], interrupt)
-        if self.view_port is not None:
-            view = self.supervisor.start(self.spec(VIEW))
-            self._wait("the live view", view.is_ready, [VIEW], interrupt)
-            self.progress.announce(
-                f"live view: ws://127.0.0.1:{self.view_port} (Foxglove: Open "
-                f"connection > Foxglove WebSocket; layout {LAYOUT})"
-            )
-        agents = [agent_name(r) for r in range(self.scenario.n)]
-        for name in agents:
-            self.supervisor.start(self.spec(name))
+        for stage in self.graph.stages(optional=self.view_port is not None):
+            names = [node.name for node in stage]
+            children = [self.supervisor.start(self.spec(name)) for name in names]
+            agents = [node.robot for node in stage if node.robot is not None]
+            if agents:
+                self._wait(
+                    f"{len(agents)} agents",
+                    lambda agents=agents: self.view.alive.issuperset(agents),
+                    names,
+                    interrupt,
+                )
+            for node, child in zip(stage, children, strict=True):
+                if node.ready is not None:
+                    self._wait(f"the {node.name}", child.is_ready, [node.name], interrupt)
+            if VIEW in names:
+                self.progress.announce(
+                    f"live view: ws://{VIEW_HOST}:{self.view_port} (Foxglove: Open "
+                    f"connection > Foxglove WebSocket; layout {LAYOUT})"
+                )
+        has_world = "world" in self.graph
         self._wait(
-            f"{len(agents)} agents",
-            lambda: len(self.view.alive) == self.scenario.n,
-            agents,
-            interrupt,
-        )
-        tracker = self.supervisor.start(self.spec("tracker"))
-        self._wait("the tracker", tracker.is_ready, ["tracker"], interrupt)
-        if self.scenario.world.external:  # the robots are outside: their first poses
-            self._wait(
-                "the first poses of the external robots",
-                lambda: self.feed.poses_seen,
-                ["tracker"],
-                interrupt,
-            )
-            return
-        self.supervisor.start(self.spec("world"))
-        self._wait(
-            "the world and the first camera frame",
-            lambda: self.feed.world_seen and self.feed.poses_seen,
-            ["world", "tracker"],
+            "the world and the first camera frame"
+            if has_world
+            else "the first poses of the external robots",
+            lambda: self.feed.poses_seen and (self.feed.world_seen or not has_world),
+            [n for n in ("world", "tracker") if n in self.graph],
             interrupt,
         )
 
@@ -448,12 +409,7 @@ class Launcher:
         """
         if is_router(name):  # the network: restarted on its port, its clients rejoin
             return self.supervisor.starts[name] <= MAX_RESPAWNS
-        declared = (
-            self.scenario.camera.respawn
-            if name == "tracker"
-            else name.startswith("agent-") and self.scenario.agent.respawn
-        )
-        return declared and self.supervisor.starts[name] <= MAX_RESPAWNS
+        return self.graph.node(name).respawn and self.supervisor.starts[name] <= MAX_RESPAWNS
 
     def _joining(self) -> list[int]:
         """Robots whose agent runs, not hung, but whose token the swarm has not shown yet.
@@ -463,13 +419,13 @@ class Launcher:
         is not the run converging.
         """
         return [
-            robot
-            for robot in range(self.scenario.n)
-            if (name := agent_name(robot)) not in self._hung
+            node.robot
+            for node in self.graph.role("agent")
+            if (name := node.name) not in self._hung
             and (child := self.supervisor.children.get(name)) is not None
             and child.exit_code is None
-            and robot not in self.view.alive
-            and not self._robot_lost(robot)
+            and node.robot not in self.view.alive
+            and not self._robot_lost(node.robot)
         ]
 
     def _robot_lost(self, robot: int) -> bool:
@@ -494,13 +450,13 @@ class Launcher:
                     f"{self.folder.log(name)}); the run goes on"
                 )
                 continue
-            robot = int(name.removeprefix("agent-")) if name.startswith("agent-") else None
+            robot = robot_of(name)
             if self._respawns(name):
                 pid = self.supervisor.start(self.spec(name)).pid
                 self.feed.publish("respawn", robot, process=name, exit_code=code, pid=pid)
                 self.progress.announce(f"{name} exited with code {code}; respawned")
                 continue
-            if name in ESSENTIAL:
+            if not is_router(name) and self.graph.node(name).essential:
                 return f"{name} exited with code {code} (see {self.folder.log(name)})"
             self._reported.add(name)  # once; the survivors carry on
             self.feed.publish("exit", robot, exit_code=code)
@@ -567,8 +523,9 @@ class Launcher:
         self._lost = {
             n for n in self.supervisor.exited() if n not in self._killed and n not in self._stopped
         }
-        agents = [n for n in names if n.startswith("agent-")]
-        for group in (agents, [n for n in ("tracker", "world", VIEW) if n in names]):
+        agents = [n for n in names if robot_of(n) is not None]
+        others = [n for n in names if n not in agents and n != "recorder" and not is_router(n)]
+        for group in (agents, others):  # the recorder, then the routers, last of all
             self.supervisor.stop(group)
         codes = {
             name: child.exit_code
@@ -627,7 +584,7 @@ class Launcher:
             self.feed.close()
         wall_s = time.monotonic() - started
         log.info("all processes stopped after %.1f s wall; exit codes %s", wall_s, codes)
-        if self.folder.mcap.exists():
+        if self.report and self.folder.mcap.exists():
             summary = report.build(self.folder.root)
             log.info(
                 "report: final cost %s, converged %s, in %s",
@@ -685,12 +642,12 @@ def outcome(
         (
             n
             for n in lost
-            if n.startswith("agent-") and codes.get(n, 0) < 0 and -codes[n] in OUTSIDE_SIGNALS
+            if robot_of(n) is not None and codes.get(n, 0) < 0 and -codes[n] in OUTSIDE_SIGNALS
         ),
         key=_process_order,
     )
     left = sorted(
-        (n for n in lost if n.startswith("agent-") and codes.get(n) == 0), key=_process_order
+        (n for n in lost if robot_of(n) is not None and codes.get(n) == 0), key=_process_order
     )
     failed = {
         n: c
@@ -745,9 +702,8 @@ def outcome(
 
 def _process_order(name: str) -> tuple[int, str]:
     """Agents by id, then the other processes by name."""
-    if name.startswith("agent-") and name.removeprefix("agent-").isdigit():
-        return int(name.removeprefix("agent-")), ""
-    return 1 << 30, name
+    robot = robot_of(name)
+    return (robot, "") if robot is not None else (1 << 30, name)
 
 
 def _count(names: list[str], noun: str) -> str:
@@ -813,6 +769,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "test failures) do not fail the run: exit code 0 instead of 3",
     )
     parser.add_argument(
+        "--no-report",
+        action="store_true",
+        help="do not build the report after the run (anicov report RUN_DIR builds it later)",
+    )
+    parser.add_argument(
         "--no-progress",
         action="store_true",
         help="plain progress lines instead of a live terminal line",
@@ -844,7 +805,7 @@ def _overridden(scenario: Scenario, args: argparse.Namespace) -> Scenario:
 
 
 def _credentials(
-    scenario: Scenario, swarm: str, folder: RunFolder, args: argparse.Namespace
+    scenario: Scenario, graph: RunGraph, folder: RunFolder, args: argparse.Namespace
 ) -> security.SecurityFiles | None:
     """A secured run's credentials: given (``--credentials``), or fresh in ``security/``."""
     if not scenario.security.enabled:
@@ -858,11 +819,13 @@ def _credentials(
                 "--credentials: --routers starts its own routers, with fresh "
                 "credentials in the run folder"
             )
+        topology = chain(args.routers, scenario.n)
         return security.generate_routers(
             folder.root / "security",
-            swarm,
-            range(scenario.n),
-            chain(args.routers, scenario.n),
+            graph.swarm,
+            graph.users(),
+            topology,
+            graph.hosts(topology.host),
             tls=tls,
         )
     if args.credentials is None:
@@ -870,23 +833,16 @@ def _credentials(
             raise InputError(
                 "--credentials: a secured scenario on an existing router needs "
                 "the credentials that router was started with (python -m "
-                "deploy.security --swarm NAME --robots N --out DIR, then anicov "
+                "deploy.security --swarm NAME --scenario SCENARIO --out DIR, then anicov "
                 "router --config DIR/router.json5)"
             )
-        return security.generate(folder.root / "security", swarm, range(scenario.n), tls=tls)
+        return security.generate(folder.root / "security", graph.swarm, graph.users(), tls=tls)
     if scenario.swarm is None:
         raise InputError(
             "swarm: a secured scenario with --credentials needs the swarm name "
             "the credentials were written for"
         )
-    users = [
-        "launcher",
-        "recorder",
-        "world",
-        "tracker",
-        *map(agent_name, range(scenario.n)),
-        *([VIEW] if args.view else []),
-    ]
+    users = [user for user in graph.users() if user != VIEW or args.view]
     try:
         files = security.existing(args.credentials, users)
     except ValueError as exc:
@@ -935,23 +891,25 @@ def run(args: argparse.Namespace) -> int:
         print(f"anicov run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     swarm = scenario.swarm or f"{scenario.name}-{os.getpid()}-{time.strftime('%H%M%S')}"
+    graph = build(scenario, swarm)
     try:
-        credentials = _credentials(scenario, swarm, folder, args)
+        credentials = _credentials(scenario, graph, folder, args)
     except InputError as exc:
         print(f"anicov run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    folder.write_configs(scenario, swarm)
+    folder.write_configs(scenario, graph)
     live = sys.stderr.isatty() and not args.no_progress
     progress = Progress(sys.stderr, live)
     _configure_logging(args.log_level, folder, progress, live)
     return Launcher(
         scenario,
+        graph,
         folder,
-        swarm,
         list(args.connect),
         progress,
         credentials,
         args.view_port if args.view else None,
         allow_kills=args.allow_kills,
         routers=args.routers,
+        report=not args.no_report,
     ).execute()

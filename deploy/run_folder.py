@@ -7,13 +7,8 @@ import time
 from pathlib import Path
 
 from anicov.fields import InputError
-from deploy import process_configs
+from deploy.graph import RunGraph
 from deploy.scenario import Scenario
-
-
-def agent_name(robot: int) -> str:
-    """Process name (and log and config file stem) of agent ``robot``."""
-    return f"agent-{robot}"
 
 
 class RunFolder:
@@ -52,17 +47,10 @@ class RunFolder:
         """Log file of process ``name``."""
         return self.root / "logs" / f"{name}.log"
 
-    def write_configs(self, scenario: Scenario, swarm: str) -> None:
-        """The scenario copy and every process's JSON config."""
+    def write_configs(self, scenario: Scenario, graph: RunGraph) -> None:
+        """The scenario copy and the JSON config of every node of ``graph``."""
         self.scenario.write_text(scenario.source, encoding="utf-8")
-        configs = {
-            "world": process_configs.world_config(scenario),
-            "tracker": process_configs.tracker_config(scenario),
-            "view": process_configs.view_config(scenario),
-        }
-        for robot in range(scenario.n):
-            configs[agent_name(robot)] = process_configs.agent_config(scenario, robot, swarm)
-        for name, config in configs.items():
+        for name, config in graph.configs().items():
             self.config(name).write_text(json.dumps(config, indent=1) + "\n", encoding="utf-8")
 
 

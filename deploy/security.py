@@ -1,6 +1,6 @@
 """Credentials and access control for a run whose router admits only the run's own processes.
 
-``python -m deploy.security --swarm NAME --robots N --out DIR`` writes, into ``DIR``
+``python -m deploy.security --swarm NAME --scenario SCENARIO --out DIR`` writes, into ``DIR``
 (mode 0700, every file 0600):
 
 - ``users.txt``: the router's ``transport.auth.usrpwd.dictionary_file``, one
@@ -97,6 +97,7 @@ router applies its own clients' rules, so a peer is trusted with what it relays.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import secrets
@@ -106,6 +107,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from anicov.fields import InputError
+from anicov.ros2.rmw_zenoh import ADMIN_SPACE as ROS2_ADMIN_SPACE
 from anicov.wire.keys import (
     PREFIX,
     alive_key,
@@ -147,11 +149,6 @@ ROUTER_PEER_MESSAGES = (
 """What a router lets a peer router do, both flows, on the swarm's keys (module docstring)."""
 
 
-def agent_user(robot: int) -> str:
-    """User name of agent ``robot``: ``agent-<robot>`` (the launcher's process name)."""
-    return f"agent-{robot}"
-
-
 def swarm_wildcard(swarm: str) -> str:
     """``anicov/{swarm}/**``: every key of the swarm."""
     return f"{PREFIX}/{validate_swarm(swarm)}/**"
@@ -186,6 +183,9 @@ class Grant:
     incoming_queries: tuple[str, ...] = ()
     #: Keys it may query (and receive the replies of).
     query: tuple[str, ...] = ()
+    #: Key spaces beyond the swarm's it publishes in (rmw_zenoh's ROS 2 topics): the
+    #: subscribers' declarations there reach it too.
+    spaces: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if bool(self.queryable) != bool(self.incoming_queries):
@@ -199,7 +199,11 @@ class Grant:
         """``{(flow, message): key expressions}`` this grant allows, in a stable order."""
         wanted: list[tuple[str, str, Iterable[str]]] = [
             (INGRESS, "put", self.publish),
-            (EGRESS, "declare_subscriber", (swarm_wildcard(swarm),) if self.publish else ()),
+            (
+                EGRESS,
+                "declare_subscriber",
+                (swarm_wildcard(swarm), *self.spaces) if self.publish else (),
+            ),
             (INGRESS, "declare_subscriber", self.subscribe),
             (EGRESS, "put", self.subscribe),
             (INGRESS, "liveliness_token", self.tokens),
@@ -230,45 +234,91 @@ def _robot_ids(robots: Iterable[int]) -> list[int]:
     return ids
 
 
-def grants(swarm: str, robots: Iterable[int]) -> dict[str, Grant]:
-    """Every user of a run and its :class:`Grant` (the ACL policy of the module docstring).
+@dataclass(frozen=True)
+class Ros2Keys:
+    """The key spaces rmw_zenoh uses in ROS 2 domain ``domain_id``: topics and tokens.
 
-    Parameters
-    ----------
-    swarm : str
-        Swarm (run) name; every key granted is under ``anicov/{swarm}/``.
-    robots : iterable of int
-        Robot ids, one agent user each.
+    A process that speaks ROS 2 over the swarm's Zenoh (``[ros2] transport =
+    "rmw_zenoh"``) publishes or subscribes ``<domain>/**`` and declares graph tokens on
+    ``@ros2_lv/<domain>/**`` (:mod:`anicov.ros2.rmw_zenoh`). The robots' namespaces are a
+    pattern of the scenario, so the grant covers the whole domain.
     """
-    everything = swarm_wildcard(swarm)
-    users = {
-        WORLD: Grant(
-            publish=(truth_key(swarm), world_status_key(swarm)), subscribe=(cmd_wildcard(swarm),)
-        ),
-        TRACKER: Grant(publish=(pose_keys(swarm),), subscribe=(truth_key(swarm),)),
-        LAUNCHER: Grant(
-            publish=(event_key(swarm),),
-            subscribe=(everything,),
-            watch_tokens=(alive_wildcard(swarm),),
-        ),
-        RECORDER: Grant(subscribe=(everything,), watch_tokens=(alive_wildcard(swarm),)),
-        VIEW: Grant(subscribe=(everything,), watch_tokens=(alive_wildcard(swarm),)),
-    }  # the launcher's, recorder's and view's ``everything`` includes the sensor states
+
+    domain_id: int
+
+    @property
+    def topics(self) -> str:
+        """Every topic key of the domain."""
+        return f"{self.domain_id}/**"
+
+    @property
+    def tokens(self) -> str:
+        """Every graph token of the domain."""
+        return f"{ROS2_ADMIN_SPACE}/{self.domain_id}/**"
+
+
+def _with_ros2(grant: Grant, ros2: Ros2Keys | None, publish: bool, subscribe: bool) -> Grant:
+    """``grant`` plus rmw_zenoh's topics (to publish and/or subscribe) and its tokens."""
+    if ros2 is None:
+        return grant
+    return dataclasses.replace(
+        grant,
+        publish=(*grant.publish, ros2.topics) if publish else grant.publish,
+        subscribe=(*grant.subscribe, ros2.topics) if subscribe else grant.subscribe,
+        tokens=(*grant.tokens, ros2.tokens),
+        spaces=(*grant.spaces, ros2.topics),
+    )
+
+
+def world_grant(swarm: str, ros2: Ros2Keys | None = None) -> Grant:
+    """The world: truth and status out, commands in (with ROS 2: Twists in, poses out)."""
+    grant = Grant(
+        publish=(truth_key(swarm), world_status_key(swarm)), subscribe=(cmd_wildcard(swarm),)
+    )
+    return _with_ros2(grant, ros2, publish=True, subscribe=True)
+
+
+def tracker_grant(swarm: str, ros2: Ros2Keys | None = None) -> Grant:
+    """The tracker: pose tiles out, truth in (with ROS 2: the robots' poses in)."""
+    grant = Grant(publish=(pose_keys(swarm),), subscribe=(truth_key(swarm),))
+    return _with_ros2(grant, ros2, publish=False, subscribe=True)
+
+
+def launcher_grant(swarm: str) -> Grant:
+    """The launcher: events out; everything of the swarm in, and the agents' tokens."""
+    return Grant(
+        publish=(event_key(swarm),),
+        subscribe=(swarm_wildcard(swarm),),
+        watch_tokens=(alive_wildcard(swarm),),
+    )
+
+
+def observer_grant(swarm: str) -> Grant:
+    """The recorder and the live view: everything of the swarm in (the sensor states too)."""
+    return Grant(subscribe=(swarm_wildcard(swarm),), watch_tokens=(alive_wildcard(swarm),))
+
+
+def agent_grant(swarm: str, robot: int, ros2: Ros2Keys | None = None) -> Grant:
+    """Agent ``robot``: its command, status and sensor out; poses and sensors in.
+
+    With ROS 2 it publishes its robot's Twists. Its tokens: its ``alive`` and its claims;
+    it watches the others' and queries its own id's at start-up (the duplicate-id check),
+    and answers queries for its sensor state.
+    """
+    (robot,) = _robot_ids([robot])
+    own_sensor = own_sensor_keys(swarm, robot)
     sensors = sensor_wildcard(swarm)  # every tile's: what the agents subscribe and query
-    for robot in _robot_ids(robots):
-        own_sensor = own_sensor_keys(swarm, robot)
-        users[agent_user(robot)] = Grant(
-            publish=(cmd_key(swarm, robot), status_key(swarm, robot), own_sensor),
-            subscribe=(pose_keys(swarm), sensors),
-            tokens=(alive_key(swarm, robot), claim_wildcard(swarm, robot)),
-            # The duplicate-id check at start-up: the claims on its id, and its token.
-            watch_tokens=(alive_wildcard(swarm), claim_wildcard(swarm, robot)),
-            query_tokens=(alive_key(swarm, robot), claim_wildcard(swarm, robot)),
-            queryable=(own_sensor,),  # a newcomer to a tile asks for the sensors there
-            incoming_queries=(sensors,),
-            query=(sensors,),
-        )
-    return users
+    grant = Grant(
+        publish=(cmd_key(swarm, robot), status_key(swarm, robot), own_sensor),
+        subscribe=(pose_keys(swarm), sensors),
+        tokens=(alive_key(swarm, robot), claim_wildcard(swarm, robot)),
+        watch_tokens=(alive_wildcard(swarm), claim_wildcard(swarm, robot)),
+        query_tokens=(alive_key(swarm, robot), claim_wildcard(swarm, robot)),
+        queryable=(own_sensor,),  # a newcomer to a tile asks for the sensors there
+        incoming_queries=(sensors,),
+        query=(sensors,),
+    )
+    return _with_ros2(grant, ros2, publish=True, subscribe=False)
 
 
 def access_control(
@@ -552,7 +602,7 @@ def _router_hosts(name: str | None, hosts: Iterable[str]) -> tuple[str, ...]:
 def generate(
     out: str | Path,
     swarm: str,
-    robots: Iterable[int],
+    users: Mapping[str, Grant],
     dictionary_path: str | None = None,
     *,
     tls: bool = True,
@@ -569,8 +619,8 @@ def generate(
         Folder to write into (created with mode 0700; existing files are replaced).
     swarm : str
         Swarm (run) name.
-    robots : iterable of int
-        Robot ids (one ``agent-<i>`` user each).
+    users : mapping of str to Grant
+        Every user of the run and its grant (:meth:`deploy.graph.RunGraph.users`).
     dictionary_path : str, optional
         The dictionary's path as the router will open it (e.g. where it is mounted in the
         router's container); default: its absolute path here.
@@ -597,7 +647,6 @@ def generate(
     InputError
         A host that is neither an IP address nor a DNS name.
     """
-    users = grants(swarm, robots)
     router_hosts = _router_hosts(None, hosts) if tls else ()
     folder = Path(out).resolve()
     folder.mkdir(mode=FOLDER_MODE, parents=True, exist_ok=True)
@@ -637,8 +686,9 @@ def dictionary_file(router: int) -> str:
 def generate_routers(
     out: str | Path,
     swarm: str,
-    robots: Iterable[int],
+    users: Mapping[str, Grant],
     topology: Topology,
+    hosts_of_users: Mapping[str, int],
     dictionary_path: str | None = None,
     *,
     tls: bool = True,
@@ -659,9 +709,11 @@ def generate_routers(
     out : path
         Folder to write into (mode 0700; every file 0600).
     swarm : str
-    robots : iterable of int
-        Robot ids; the agents are placed on hosts by ``topology``.
+    users : mapping of str to Grant
+        Every user of the run and its grant (:meth:`deploy.graph.RunGraph.users`).
     topology : Topology
+    hosts_of_users : mapping of str to int
+        The host (router) of every user (:meth:`deploy.graph.RunGraph.hosts`).
     dictionary_path : str, optional
         Where every router will open its dictionary (e.g. the mount point in its
         container); default: the absolute path of its ``users-<k>.txt`` here.
@@ -669,7 +721,6 @@ def generate_routers(
         As for :func:`generate`; router ``k``'s certificate (``router-<k>.pem``) also names
         ``router-<k>`` (its compose service), and it dials the other routers with it.
     """
-    users = grants(swarm, robots)
     for name in topology.names:
         _router_hosts(name, hosts)
     folder = Path(out).resolve()
@@ -680,7 +731,7 @@ def generate_routers(
     zids = tuple(new_zid() for _ in range(topology.routers))
     routers, dictionaries = [], []
     for k, name in enumerate(topology.names):
-        local = topology.processes(k, list(users))
+        local = [user for user in users if hosts_of_users[user] == k]
         dictionary = folder / dictionary_file(k)
         _write_private(
             dictionary,
@@ -777,11 +828,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="swarm (run) name the ACL is written for",
     )
     parser.add_argument(
-        "--robots",
+        "--scenario",
         required=True,
-        type=int,
-        metavar="N",
-        help="number of robots; agent users get ids 0 .. N-1",
+        metavar="SCENARIO",
+        help="the scenario (a shipped name or a file): one user per process of its run",
     )
     parser.add_argument(
         "--out",
@@ -820,10 +870,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Generate the files; exit code 0, or 2 on bad input."""
-    if args.robots < 0:
-        print(f"--robots: expected a number >= 0, got {args.robots}", file=sys.stderr)
-        return 2
+    # here: the run graph knows the users, and it renders its grants from this module
+    from deploy.graph import build
+    from deploy.scenario import load_scenario
+
     try:
+        users = build(load_scenario(args.scenario), args.swarm).users()
         if (args.ca_cert is None) != (args.ca_key is None):
             raise InputError("--ca-key: expected --ca-cert and --ca-key together, or neither")
         if args.no_tls and (args.ca_cert or args.host):
@@ -831,9 +883,7 @@ def run(args: argparse.Namespace) -> int:
         for host in args.host:
             certs.subject_name(host, "--host")
         ca = certs.load_ca(args.ca_cert, args.ca_key) if args.ca_cert else None
-        files = generate(
-            args.out, args.swarm, range(args.robots), tls=not args.no_tls, hosts=args.host, ca=ca
-        )
+        files = generate(args.out, args.swarm, users, tls=not args.no_tls, hosts=args.host, ca=ca)
     except InputError as exc:
         print(f"python -m deploy.security: {exc}", file=sys.stderr)
         return 2

@@ -3,8 +3,9 @@
 A swarm spread over ``K`` hosts has one Zenoh router per host, ``router-0`` ..
 ``router-{K-1}``, and every process is a client of its own host's router only:
 
-- host 0 holds the world, the tracker, the recorder, the launcher and the live view
-  (:data:`HOST_0`): the simulator and the camera stand where the arena is;
+- host 0 holds every process but the agents (the world, the tracker, the recorder, the
+  launcher, the live view: :meth:`deploy.graph.RunGraph.hosts`): the simulator and the
+  camera stand where the arena is;
 - the agents are split into ``K`` contiguous blocks, agent ``i`` of ``n`` on host
   ``i * K // n`` (4 robots on 3 hosts: 0, 0, 1, 2), so every host has at least one robot
   (``K <= n``).
@@ -30,9 +31,6 @@ from dataclasses import dataclass
 from anicov.fields import InputError
 
 ROUTER_PREFIX = "router-"
-HOST_0 = ("world", "tracker", "recorder", "launcher", "view")
-"""Processes on host 0, beside the first block of agents."""
-AGENT_PREFIX = "agent-"
 
 
 def router_name(router: int) -> str:
@@ -43,6 +41,13 @@ def router_name(router: int) -> str:
 def is_router(name: str) -> bool:
     """Whether process ``name`` is one of a topology's routers."""
     return name.startswith(ROUTER_PREFIX) and name.removeprefix(ROUTER_PREFIX).isdigit()
+
+
+def router_index(name: str) -> int:
+    """The index ``k`` of router ``router-<k>``."""
+    if not is_router(name):
+        raise ValueError(f"name: expected router-<k>, got {name!r}")
+    return int(name.removeprefix(ROUTER_PREFIX))
 
 
 @dataclass(frozen=True)
@@ -89,22 +94,9 @@ class Topology:
             raise ValueError(f"robot: expected an id in [0, {self.robots}), got {robot}")
         return robot * self.routers // self.robots
 
-    def router_of(self, process: str) -> int:
-        """The router that process ``process`` (``world``, ``agent-3``, ...) is a client of.
-
-        A router is its own host's.
-        """
-        if is_router(process):
-            return int(process.removeprefix(ROUTER_PREFIX))
-        if process in HOST_0:
-            return 0
-        if process.startswith(AGENT_PREFIX) and process.removeprefix(AGENT_PREFIX).isdigit():
-            return self.host_of_robot(int(process.removeprefix(AGENT_PREFIX)))
-        raise ValueError(f"process: expected one of {list(HOST_0)} or agent-<id>, got {process!r}")
-
-    def processes(self, router: int, names: list[str]) -> list[str]:
-        """Those of ``names`` that are clients of ``router``, in their order."""
-        return [name for name in names if self.router_of(name) == router]
+    def host(self, robot: int | None) -> int:
+        """The host (router index) of agent ``robot``, or host 0 for any other process."""
+        return 0 if robot is None else self.host_of_robot(robot)
 
     def robots_of(self, router: int) -> list[int]:
         """Robot ids whose agents are clients of ``router``."""

@@ -24,6 +24,8 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from deploy.graph import agent_name
+
 CLOCK_TICKS_PER_S = os.sysconf("SC_CLK_TCK")
 PROC = Path("/proc")
 CGROUP = Path("/sys/fs/cgroup")
@@ -143,7 +145,7 @@ def process_name(argv: list[str]) -> str | None:
     if not modules:
         return None
     if modules[0] == "agents":
-        return f"agent-{int(argv[argv.index('--id') + 1])}" if "--id" in argv else "agent"
+        return agent_name(int(argv[argv.index("--id") + 1])) if "--id" in argv else "agent"
     return _MODULES.get(modules[0])
 
 

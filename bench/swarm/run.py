@@ -12,7 +12,6 @@ asked. The measuring process holds nothing but the router and the subscribers of
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import os
 import signal
@@ -20,8 +19,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
+from deploy.graph import agent_name, robot_of
 from deploy.router import free_loopback_port
 from deploy.waiting import wait_for
 
@@ -77,10 +76,10 @@ def launch_child(
     import logging
 
     from anicov.runtime import LOG_FORMAT
-    from deploy import launcher as launcher_module
+    from deploy.graph import build
     from deploy.launcher import Launcher
     from deploy.progress import Progress
-    from deploy.run_folder import RunFolder, agent_name
+    from deploy.run_folder import RunFolder
     from deploy.scenario import load_scenario
 
     try:  # die with the benchmark: SIGINT, so the launcher still stops its children
@@ -91,20 +90,22 @@ def launch_child(
         pass
     scenario = load_scenario(folder / "bench-scenario.toml")
     run = RunFolder(folder)
-    run.write_configs(scenario, scenario.swarm)
-    for robot in listen_all:
-        path = run.config(agent_name(robot))
-        config = json.loads(path.read_text(encoding="utf-8"))
-        config["listen_all_tiles"] = True
-        path.write_text(json.dumps(config, indent=1) + "\n", encoding="utf-8")
+    graph = build(
+        scenario,
+        scenario.swarm,
+        {agent_name(robot): {"listen_all_tiles": True} for robot in listen_all},
+    )
+    run.write_configs(scenario, graph)
     logging.basicConfig(level="INFO", format=LOG_FORMAT, filename=str(run.log("launcher")))
-    if not with_report:
-        launcher_module.report = SimpleNamespace(
-            build=lambda root: {"final_cost": math.nan, "converged": None}
-        )
     with run.log("progress").open("w", encoding="utf-8") as stream:
         return Launcher(
-            scenario, run, scenario.swarm, [endpoint], Progress(stream, False), view_port=view_port
+            scenario,
+            graph,
+            run,
+            [endpoint],
+            Progress(stream, False),
+            view_port=view_port,
+            report=with_report,
         ).execute()
 
 
@@ -291,8 +292,8 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> RunResult:
             robot,
             robot in listen_all,
             seen.get(robot),
-            cpu.get(f"agent-{robot}"),
-            memory.get(f"agent-{robot}"),
+            cpu.get(agent_name(robot)),
+            memory.get(agent_name(robot)),
         )
         for robot in range(n)
     ]
@@ -331,7 +332,7 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> RunResult:
         machine_busy_pct=busy_pct,
         run_cpu_pct=ours_pct,
         foreign_cpu_pct=busy_pct - ours_pct,
-        agents_found=sum(name.startswith("agent-") for name in pids),
+        agents_found=sum(robot_of(name) is not None for name in pids),
         agent_cpu_total_pct=sum(a.cpu_pct for a in per_agent if not math.isnan(a.cpu_pct)),
         tracker_stream=stream,
         unmatched_commands=sum(a.unmatched_commands for a in per_agent),
@@ -405,7 +406,7 @@ def replay_of(
     if not scoped or not window:
         return None
     robot = scoped[len(scoped) // 2][1]
-    config = folder / "config" / f"agent-{robot}.json"
+    config = folder / "config" / f"{agent_name(robot)}.json"
     sensors = parse_scenario((folder / "bench-scenario.toml").read_text()).sensors
     return replace(
         replay_agent(config, window, n, sensors),

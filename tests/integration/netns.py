@@ -460,6 +460,7 @@ def run_scenario(
         The launcher's exit code, ``summary.json`` (None if there is none) and the
         emulator's packet counts (also in ``OUT/links/``).
     """
+    from deploy.graph import build, robot_of
     from deploy.launcher import Launcher
     from deploy.progress import Progress
     from deploy.run_folder import RunFolder
@@ -475,7 +476,8 @@ def run_scenario(
         scenario = dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, **changes))
     folder = RunFolder(Path(out))
     swarm = scenario.swarm or f"{scenario.name}-{os.getpid()}-{time.strftime('%H%M%S')}"
-    folder.write_configs(scenario, swarm)
+    graph = build(scenario, swarm)
+    folder.write_configs(scenario, graph)
     handler = logging.FileHandler(folder.log("launcher"))
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
     logging.getLogger().addHandler(handler)
@@ -486,9 +488,9 @@ def run_scenario(
             class ImpairedLauncher(Launcher):
                 def spec(self, name):
                     spec = super().spec(name)
-                    if not name.startswith("agent-"):
+                    robot = robot_of(name)
+                    if robot is None:
                         return spec
-                    robot = int(name.removeprefix("agent-"))
                     argv = [
                         network.router_remote if arg == network.router_local else arg
                         for arg in spec.argv
@@ -496,7 +498,7 @@ def run_scenario(
                     return dataclasses.replace(spec, argv=(*network.prefix(robot), *argv))
 
             code = ImpairedLauncher(
-                scenario, folder, swarm, [network.router_local], Progress(sys.stderr, False)
+                scenario, graph, folder, [network.router_local], Progress(sys.stderr, False)
             ).execute()
     finally:
         logging.getLogger().removeHandler(handler)

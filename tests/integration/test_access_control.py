@@ -52,8 +52,9 @@ from anicov.wire import (
     world_status_key,
 )
 from anicov.wire.session import make_config
+from deploy.graph import agent_name, minimal
 from deploy.router import free_loopback_port
-from deploy.security import SecurityFiles, agent_user, generate, swarm_wildcard
+from deploy.security import SecurityFiles, generate, swarm_wildcard
 from deploy.waiting import wait_for
 
 from .conftest import LOOPBACK, Inbox
@@ -129,7 +130,7 @@ class SecureNet:
 @pytest.fixture
 def net(tmp_path, swarm, spawn):
     """Credentials for robots 2 and 3 and a router process enforcing them."""
-    files = generate(tmp_path / "security", swarm, ROBOTS)
+    files = generate(tmp_path / "security", swarm, minimal(swarm, max(ROBOTS) + 1).users())
     for _ in range(ROUTER_ATTEMPTS):  # the free port may be taken before the router binds it
         endpoint = f"{files.scheme}/{LOOPBACK}:{free_loopback_port()}"
         router = spawn(
@@ -672,8 +673,8 @@ def test_the_swarm_runs_under_the_acl_while_agent_2s_credentials_attack(net, spa
                     robot,
                     "--agent-config",
                     paths["agent"],
-                    *flags(agent_user(robot)),
-                    name=agent_user(robot),
+                    *flags(agent_name(robot)),
+                    name=agent_name(robot),
                 )
                 for robot in ROBOTS
             ),

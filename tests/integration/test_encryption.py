@@ -34,8 +34,9 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from anicov.wire import Status, alive_key, alive_wildcard, pose_key, pose_wildcard, status_key
 from anicov.wire.session import make_config
 from deploy import tls
+from deploy.graph import agent_name, minimal
 from deploy.router import free_loopback_port
-from deploy.security import SecurityFiles, agent_user, generate, swarm_wildcard
+from deploy.security import SecurityFiles, generate, swarm_wildcard
 from deploy.waiting import wait_for
 
 from .capture import LoopbackCapture
@@ -180,7 +181,7 @@ def secured(tmp_path, swarm, spawn):
     """Credentials with mutual TLS for robots 2 and 3, and a router enforcing them, stopped
     with SIGINT at teardown (exit code 0); a test asks for it before ``sessions``, so its
     sessions are closed first."""
-    files = generate(tmp_path / "security", swarm, ROBOTS)
+    files = generate(tmp_path / "security", swarm, minimal(swarm, max(ROBOTS) + 1).users())
     endpoint = start_router(spawn, files, "tls")
     yield files, endpoint
     router = spawn.children[-1]
@@ -256,7 +257,7 @@ def test_a_peer_with_a_self_signed_certificate_reads_nothing_of_the_swarm(
 
 def test_a_process_refuses_a_router_another_ca_vouches_for(tmp_path, swarm, sessions):
     """A man in the middle with a certificate for 127.0.0.1 from another CA gets nobody."""
-    files = generate(tmp_path / "security", swarm, ROBOTS)
+    files = generate(tmp_path / "security", swarm, minimal(swarm, max(ROBOTS) + 1).users())
     pair = write_pair(
         tmp_path,
         "fake-router",
@@ -326,7 +327,9 @@ def swarm_configs(tmp_path: Path, swarm: str) -> dict[str, Path]:
 def test_a_capture_of_the_routers_link_shows_the_swarm_only_without_tls(
     scheme, tmp_path, swarm, spawn, sessions
 ):
-    files = generate(tmp_path / "security", swarm, ROBOTS, tls=scheme == "tls")
+    files = generate(
+        tmp_path / "security", swarm, minimal(swarm, max(ROBOTS) + 1).users(), tls=scheme == "tls"
+    )
     captures: list[LoopbackCapture] = []
 
     def capture(port: int) -> None:
@@ -366,8 +369,8 @@ def test_a_capture_of_the_routers_link_shows_the_swarm_only_without_tls(
                 robot,
                 "--agent-config",
                 paths["agent"],
-                *flags(agent_user(robot)),
-                name=agent_user(robot),
+                *flags(agent_name(robot)),
+                name=agent_name(robot),
             )
 
         def statuses(robot: int) -> int:

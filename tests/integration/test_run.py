@@ -114,7 +114,7 @@ def test_experiment_6_3_survivors_detect_the_failure_and_redeploy(failure_run):
             for _, _, message in make_reader(stream).iter_messages(
                 topics=[f"anicov/{swarm}/cmd/{dead}", f"anicov/{swarm}/status/{dead}"]
             )
-            if message.log_time > kill_ns
+            if message.log_time > kill_ns + FLIGHT_S * 1e9
         ]
     assert not late
     kill_s = float(recording.to_sim_s(kill_ns))

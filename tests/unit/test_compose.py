@@ -20,6 +20,7 @@ from cryptography import x509
 from anicov.fields import InputError
 from deploy import compose, process_configs
 from deploy.cli import main as cli
+from deploy.graph import agent_name
 from deploy.scenario import load_scenario
 
 COMMITTED = Path(__file__).resolve().parents[2] / "deploy" / "compose"
@@ -47,8 +48,8 @@ def test_committed_folder_is_what_the_generator_makes(name):
 def test_every_service_runs_under_init_on_explicit_endpoints(name):
     scenario = load_scenario(name)
     services = compose.compose_document(scenario)["services"]
-    agents = [f"agent-{r}" for r in range(scenario.n)]
-    assert list(services) == ["router", "recorder", *agents, "tracker", "world", "view", "report"]
+    agents = [agent_name(r) for r in range(scenario.n)]
+    assert list(services) == ["router", "recorder", "view", *agents, "tracker", "world", "report"]
     for service, spec in services.items():
         assert spec["init"] is True, service
         assert spec["image"] == "${ANICOV_IMAGE:-anicov:latest}", service
@@ -82,7 +83,8 @@ def test_the_view_is_a_profile_serving_foxglove_on_the_hosts_loopback(name):
     assert view["profiles"] == ["view"]
     assert view["ports"] == ["127.0.0.1:8765:8765"]
     command = view["command"]
-    assert command[:5] == ["view", "--host", "0.0.0.0", "--port", "8765"]
+    assert command[command.index("--host") + 1] == "0.0.0.0"
+    assert command[command.index("--port") + 1] == "8765"
     assert command[command.index("--view-config") + 1] == "/config/view.json"
     assert command[command.index("--join-timeout") + 1] == "0"  # the swarm may start later
     files = compose.project_files(scenario, name)
@@ -210,12 +212,12 @@ def test_cli_writes_fresh_private_credentials_for_the_containers(tmp_path):
     assert "router" in router_names.get_values_for_type(x509.DNSName)
     users = [line.partition(":")[0] for line in (folder / "users.txt").read_text().splitlines()]
     assert users == [
-        "world",
-        "tracker",
-        "launcher",
         "recorder",
         "view",
-        *(f"agent-{r}" for r in range(4)),
+        *(agent_name(r) for r in range(4)),
+        "tracker",
+        "world",
+        "launcher",
     ]
     owner = compose.CONTAINER_UID if os.geteuid() == 0 else os.geteuid()
     assert folder.stat().st_mode & 0o777 == 0o700 and folder.stat().st_uid == owner

@@ -10,19 +10,20 @@ import pytest
 import zenoh
 
 from deploy import security
+from deploy.graph import agent_name, minimal
 from deploy.security import (
     Credentials,
     Grant,
     access_control,
-    agent_user,
+    agent_grant,
     generate,
-    grants,
     secured_router_config,
 )
 from deploy.topology import chain, mesh
 
 SWARM = "s1"
-ROBOTS = (0, 2, 3)
+N = 4
+USERS = minimal(SWARM, N).users()
 ALL_MESSAGES = {
     "put",
     "delete",
@@ -53,7 +54,7 @@ def allowed(acl: dict, user: str, flow: str, message: str, key: str) -> bool:
 
 @pytest.fixture(scope="module")
 def acl() -> dict:
-    return access_control(SWARM, grants(SWARM, ROBOTS))
+    return access_control(SWARM, USERS)
 
 
 def key(suffix: str) -> str:
@@ -64,15 +65,16 @@ def key(suffix: str) -> str:
 
 
 def test_one_user_per_process():
-    assert list(grants(SWARM, ROBOTS)) == [
-        "world",
-        "tracker",
-        "launcher",
+    assert list(USERS) == [
         "recorder",
         "view",
         "agent-0",
+        "agent-1",
         "agent-2",
         "agent-3",
+        "tracker",
+        "world",
+        "launcher",
     ]
 
 
@@ -195,7 +197,7 @@ def test_only_agents_query_or_answer(acl):
 
 
 def test_agent_2s_sensor_rules():
-    entries = grants(SWARM, ROBOTS)["agent-2"].entries(SWARM)
+    entries = USERS["agent-2"].entries(SWARM)
     own, every = key("sensor/*/*/2"), key("sensor/*/*/*")
     assert own in entries[("ingress", "put")]
     assert every in entries[("ingress", "declare_subscriber")]
@@ -265,22 +267,17 @@ def test_an_empty_grant_allows_nothing():
 
 
 @pytest.mark.parametrize(
-    "robots, field",
-    [
-        ([1, 1], "unique"),
-        ([-1], "integers"),
-        ([True], "integers"),
-        (["2"], "integers"),
-    ],
+    "robot, field",
+    [(-1, "integers"), (True, "integers"), ("2", "integers")],
 )
-def test_bad_robot_ids_are_named(robots, field):
+def test_bad_robot_ids_are_named(robot, field):
     with pytest.raises(ValueError, match=f"robots: expected .*{field}"):
-        grants(SWARM, robots)
+        agent_grant(SWARM, robot)
 
 
 def test_a_bad_swarm_name_is_refused():
     with pytest.raises(ValueError, match="swarm"):
-        grants("a/b", ROBOTS)
+        minimal("a/b", N).users()
 
 
 # -- the files -----------------------------------------------------------------------------
@@ -291,7 +288,7 @@ def _mode(path) -> int:
 
 
 def test_files_are_private_and_consistent(tmp_path):
-    files = generate(tmp_path / "sec", SWARM, ROBOTS)
+    files = generate(tmp_path / "sec", SWARM, USERS)
     assert _mode(files.folder) == 0o700
     written = [
         files.router,
@@ -303,7 +300,7 @@ def test_files_are_private_and_consistent(tmp_path):
     assert sorted(p.name for p in files.folder.iterdir()) == sorted(p.name for p in written)
     assert all(_mode(path) == 0o600 for path in written)
     dictionary = dict(line.split(":") for line in files.dictionary.read_text().splitlines())
-    assert set(dictionary) == set(files.clients) == set(grants(SWARM, ROBOTS))
+    assert set(dictionary) == set(files.clients) == set(USERS)
     for user, path in files.clients.items():
         usrpwd = json.loads(path.read_text())["transport"]["auth"]["usrpwd"]
         assert usrpwd == {"user": user, "password": dictionary[user]}
@@ -316,17 +313,17 @@ def test_files_are_private_and_consistent(tmp_path):
 
 
 def test_regenerating_replaces_passwords_and_tightens_modes(tmp_path):
-    first = generate(tmp_path, SWARM, ROBOTS)
+    first = generate(tmp_path, SWARM, USERS)
     before = first.dictionary.read_text()
     first.dictionary.chmod(0o644)
-    second = generate(tmp_path, SWARM, ROBOTS)
+    second = generate(tmp_path, SWARM, USERS)
     assert second.dictionary.read_text() != before
     assert _mode(second.dictionary) == 0o600
 
 
 def test_an_unknown_user_is_named(tmp_path):
-    files = generate(tmp_path, SWARM, ROBOTS)
-    assert files.client(agent_user(2)).name == "agent-2.json5"
+    files = generate(tmp_path, SWARM, USERS)
+    assert files.client(agent_name(2)).name == "agent-2.json5"
     with pytest.raises(KeyError, match="agent-9.*expected one of"):
         files.client("agent-9")
 
@@ -338,17 +335,19 @@ def test_passwords_stay_out_of_reprs():
 def test_command_line(tmp_path, capsys):
     parser = argparse.ArgumentParser()
     security.add_arguments(parser)
-    args = parser.parse_args(["--swarm", SWARM, "--robots", "2", "--out", str(tmp_path)])
+    args = parser.parse_args(
+        ["--swarm", SWARM, "--scenario", "experiment-6.2", "--out", str(tmp_path)]
+    )
     assert security.run(args) == 0
-    assert "agent-1" in capsys.readouterr().out
-    assert (tmp_path / "agent-1.json5").exists()
-    bad = parser.parse_args(["--swarm", SWARM, "--robots", "-1", "--out", str(tmp_path)])
+    assert "agent-2" in capsys.readouterr().out
+    assert (tmp_path / "agent-2.json5").exists()
+    bad = parser.parse_args(["--swarm", SWARM, "--scenario", "no-such", "--out", str(tmp_path)])
     assert security.run(bad) == 2
-    assert "--robots" in capsys.readouterr().err
+    assert "no-such" in capsys.readouterr().err
 
 
 def test_existing_files_are_found_again(tmp_path):
-    written = generate(tmp_path, SWARM, ROBOTS)
+    written = generate(tmp_path, SWARM, USERS)
     found = security.existing(tmp_path, ["world", "agent-3"])
     assert found == written
     with pytest.raises(ValueError, match=r"no credentials for \['agent-9'\]"):
@@ -358,7 +357,7 @@ def test_existing_files_are_found_again(tmp_path):
 
 
 def test_the_router_may_see_the_dictionary_elsewhere(tmp_path):
-    files = generate(tmp_path, SWARM, ROBOTS, dictionary_path="/secrets/users.txt")
+    files = generate(tmp_path, SWARM, USERS, dictionary_path="/secrets/users.txt")
     usrpwd = json.loads(files.router.read_text())["transport"]["auth"]["usrpwd"]
     assert usrpwd == {"dictionary_file": "/secrets/users.txt"}
     assert files.dictionary == tmp_path.resolve() / "users.txt"
@@ -369,7 +368,7 @@ def test_the_router_may_see_the_dictionary_elsewhere(tmp_path):
 
 def test_each_router_admits_only_its_own_hosts_users_and_the_routers_that_dial_it(tmp_path):
     topology = mesh(3, 4)  # agents 0, 1 on router 0, agent 2 on 1, agent 3 on 2
-    files = security.generate_routers(tmp_path, SWARM, range(4), topology)
+    files = _routers(tmp_path, topology)
     assert _mode(files.folder) == 0o700
     assert all(_mode(p) == 0o600 for p in files.folder.iterdir())
     assert [p.name for p in files.routers] == ["router-0.json5", "router-1.json5", "router-2.json5"]
@@ -380,13 +379,13 @@ def test_each_router_admits_only_its_own_hosts_users_and_the_routers_that_dial_i
     ]
     assert users == [
         [
-            "world",
-            "tracker",
-            "launcher",
             "recorder",
             "view",
             "agent-0",
             "agent-1",
+            "tracker",
+            "world",
+            "launcher",
             "router-1",
             "router-2",
         ],
@@ -415,7 +414,7 @@ def test_each_router_admits_only_its_own_hosts_users_and_the_routers_that_dial_i
 def test_a_peer_router_is_known_by_user_and_id_where_it_dials_and_by_id_where_it_is_dialled(
     tmp_path,
 ):
-    files = security.generate_routers(tmp_path, SWARM, range(4), mesh(3, 4))
+    files = _routers(tmp_path, mesh(3, 4))
     acls = [json.loads(path.read_text())["access_control"] for path in files.routers]
     subjects = [
         {s["id"]: {k: v for k, v in s.items() if k != "id"} for s in acl["subjects"]}
@@ -433,7 +432,7 @@ def test_a_peer_router_is_known_by_user_and_id_where_it_dials_and_by_id_where_it
 
 @pytest.mark.parametrize("message", sorted(security.ROUTER_PEER_MESSAGES))
 def test_a_peer_router_relays_the_swarm_both_ways(tmp_path, message):
-    files = security.generate_routers(tmp_path, SWARM, range(4), chain(2, 4))
+    files = _routers(tmp_path, chain(2, 4))
     acl = json.loads(files.routers[0].read_text())["access_control"]
     for flow in ("ingress", "egress"):
         assert allowed(acl, "router-1", flow, message, key("cmd/3"))
@@ -449,3 +448,10 @@ def test_router_ids_are_random_and_valid_for_zenoh():
         assert len(zid) == 32 and zid[0] != "0" and int(zid, 16)
     config = zenoh.Config()
     config.insert_json5("id", json.dumps(next(iter(zids))))
+
+
+def _routers(folder, topology):
+    graph = minimal(SWARM, N)
+    return security.generate_routers(
+        folder, SWARM, graph.users(), topology, graph.hosts(topology.host)
+    )

@@ -18,11 +18,12 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from anicov.fields import PROSE, InputError
 from anicov.wire.session import make_config
 from deploy import security, tls
+from deploy.graph import minimal
 from deploy.router import config_scheme, free_loopback_endpoint
 from deploy.topology import chain
 
 SWARM = "s1"
-ROBOTS = (0, 2)
+USERS = minimal(SWARM, 3).users()
 ENDPOINT = "tls/127.0.0.1:7447"
 
 
@@ -51,7 +52,7 @@ def link(path) -> dict:
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     return security.generate(
-        tmp_path_factory.mktemp("sec"), SWARM, ROBOTS, hosts=("robots.lab", "10.1.2.3")
+        tmp_path_factory.mktemp("sec"), SWARM, USERS, hosts=("robots.lab", "10.1.2.3")
     )
 
 
@@ -130,8 +131,8 @@ def test_the_tls_send_buffer_is_the_tcp_one():
 
 
 def test_without_tls_nothing_of_it_is_written(tmp_path):
-    security.generate(tmp_path, SWARM, ROBOTS)
-    files = security.generate(tmp_path, SWARM, ROBOTS, tls=False)
+    security.generate(tmp_path, SWARM, USERS)
+    files = security.generate(tmp_path, SWARM, USERS, tls=False)
     assert files.ca is None and files.scheme == "tcp"
     assert "link" not in json.loads(files.router.read_text())["transport"]
     assert "link" not in json.loads(files.client("world").read_text())["transport"]
@@ -139,7 +140,7 @@ def test_without_tls_nothing_of_it_is_written(tmp_path):
 
 
 def test_several_routers_each_get_a_certificate_naming_their_service(tmp_path):
-    files = security.generate_routers(tmp_path, SWARM, range(4), chain(2, 4))
+    files = _routers(tmp_path, chain(2, 4))
     for k in range(2):
         name = f"router-{k}"
         certificate_path, key_path = files.tls_files(name)
@@ -154,7 +155,7 @@ def test_several_routers_each_get_a_certificate_naming_their_service(tmp_path):
 
 def test_the_files_may_be_seen_elsewhere_by_the_processes(tmp_path):
     files = security.generate(
-        tmp_path, SWARM, ROBOTS, router_dir="/security", client_dir="/run/anicov/"
+        tmp_path, SWARM, USERS, router_dir="/security", client_dir="/run/anicov/"
     )
     assert link(files.router)["tls"]["listen_certificate"] == "/security/router.pem"
     assert link(files.client("agent-0"))["tls"] == {
@@ -180,7 +181,7 @@ def own_ca(tmp_path):
 
 
 def test_your_own_ca_signs_instead_of_a_run_ca(tmp_path, own_ca):
-    files = security.generate(tmp_path / "sec", SWARM, ROBOTS, ca=tls.load_ca(*own_ca))
+    files = security.generate(tmp_path / "sec", SWARM, USERS, ca=tls.load_ca(*own_ca))
     assert files.ca.read_bytes() == own_ca[0].read_bytes()
     tls.check_issued(own_ca[0], *files.tls_files("agent-2"), field="agent-2")
 
@@ -201,7 +202,7 @@ def test_a_bad_ca_is_named(tmp_path, own_ca):
         tls.load_ca(key, key)
     with pytest.raises(InputError, match=r"^--ca-key: expected a PEM private key file"):
         tls.load_ca(certificate, certificate)
-    files = security.generate(tmp_path / "sec", SWARM, ROBOTS)
+    files = security.generate(tmp_path / "sec", SWARM, USERS)
     with pytest.raises(InputError, match=r"^--ca-cert: expected a CA certificate"):
         tls.load_ca(*files.tls_files("world"))
     with pytest.raises(InputError, match=r"^--ca-key: expected the private key of"):
@@ -213,7 +214,9 @@ def test_the_command_line_takes_hosts_and_a_ca(tmp_path, own_ca, capsys):
     security.add_arguments(parser)
 
     def run(*argv: str) -> int:
-        return security.run(parser.parse_args(["--swarm", SWARM, "--robots", "2", *argv]))
+        return security.run(
+            parser.parse_args(["--swarm", SWARM, "--scenario", "experiment-6.2", *argv])
+        )
 
     assert (
         run(
@@ -267,9 +270,9 @@ def test_a_bad_host_is_named(host):
 
 
 def test_existing_tls_credentials_are_checked(tmp_path):
-    files = security.generate(tmp_path, SWARM, ROBOTS)
+    files = security.generate(tmp_path, SWARM, USERS)
     assert security.existing(tmp_path, ["world", "agent-2"]).ca == files.ca
-    other = security.generate(tmp_path / "other", SWARM, ROBOTS)
+    other = security.generate(tmp_path / "other", SWARM, USERS)
     for suffix in (0, 1):  # another run's certificate, then its key
         target = files.tls_files("agent-2")[suffix]
         target.write_bytes(other.tls_files("agent-2")[suffix].read_bytes())
@@ -279,7 +282,7 @@ def test_existing_tls_credentials_are_checked(tmp_path):
         target.write_bytes(b"")
         with pytest.raises(InputError, match="expected a PEM"):
             security.existing(tmp_path, ["agent-2"])
-        security.generate(tmp_path, SWARM, ROBOTS)  # sound again
+        security.generate(tmp_path, SWARM, USERS)  # sound again
     files.tls_files("agent-2")[1].unlink()
     with pytest.raises(InputError, match=r"cannot read '.*agent-2.key': No such file"):
         security.existing(tmp_path, ["agent-2"])
@@ -370,3 +373,10 @@ def test_the_router_command_names_a_bad_field(files, caplog):
     args = parser.parse_args(["--listen", "tcp/127.0.0.1:7447", "--config", str(files.router)])
     assert router.run(args) == 2  # before any session is opened
     assert "listen: expected tls/ endpoints" in caplog.text
+
+
+def _routers(folder, topology):
+    graph = minimal(SWARM, 4)
+    return security.generate_routers(
+        folder, SWARM, graph.users(), topology, graph.hosts(topology.host)
+    )

@@ -5,16 +5,19 @@ from __future__ import annotations
 import pytest
 
 from anicov.fields import InputError
-from deploy.topology import Topology, chain, is_router, mesh, router_name
+from deploy.graph import minimal
+from deploy.topology import Topology, chain, is_router, mesh, router_index, router_name
 
 
 def test_host_0_holds_the_world_tracker_recorder_and_the_first_agents():
     topology = chain(3, 4)
-    assert [topology.router_of(f"agent-{r}") for r in range(4)] == [0, 0, 1, 2]
+    assert [topology.host(r) for r in range(4)] == [0, 0, 1, 2]
+    hosts = minimal("s", 4).hosts(topology.host)
     for name in ("world", "tracker", "recorder", "launcher", "view"):
-        assert topology.router_of(name) == 0
+        assert hosts[name] == 0
+    assert [hosts[f"agent-{r}"] for r in range(4)] == [0, 0, 1, 2]
     assert [topology.robots_of(k) for k in range(3)] == [[0, 1], [2], [3]]
-    assert topology.router_of("router-2") == 2
+    assert router_index("router-2") == 2
 
 
 @pytest.mark.parametrize("routers, robots", [(1, 1), (2, 3), (3, 3), (3, 10), (7, 60)])
@@ -49,6 +52,6 @@ def test_bad_links_and_names_are_refused():
         Topology(2, 4, ((0, 0),))
     with pytest.raises(ValueError, match="at most once"):
         Topology(2, 4, ((0, 1), (1, 0)))
-    with pytest.raises(ValueError, match="process"):
-        chain(2, 4).router_of("camera")
+    with pytest.raises(ValueError, match="router-<k>"):
+        router_index("camera")
     assert is_router(router_name(3)) and not is_router("router-x") and not is_router("agent-1")

@@ -24,6 +24,17 @@ services:
     sysctls:
       net.ipv4.tcp_retries2: "4"
     depends_on: ["router"]
+  view:
+    image: "${ANICOV_IMAGE:-anicov:latest}"
+    init: true
+    command: ["view", "--view-config", "/config/view.json", "--host", "0.0.0.0", "--port", "8765", "--join-timeout", "0", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/view.json5"]
+    volumes: ["./config:/config:ro", "./security/view.json5:/run/anicov/view.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/view.pem:/run/anicov/view.pem:ro", "./security/view.key:/run/anicov/view.key:ro"]
+    networks: ["swarm"]
+    sysctls:
+      net.ipv4.tcp_retries2: "4"
+    depends_on: ["router"]
+    profiles: ["view"]
+    ports: ["127.0.0.1:8765:8765"]
   agent-0:
     image: "${ANICOV_IMAGE:-anicov:latest}"
     init: true
@@ -78,17 +89,6 @@ services:
     sysctls:
       net.ipv4.tcp_retries2: "4"
     depends_on: ["tracker"]
-  view:
-    image: "${ANICOV_IMAGE:-anicov:latest}"
-    init: true
-    command: ["view", "--host", "0.0.0.0", "--port", "8765", "--view-config", "/config/view.json", "--join-timeout", "0", "--mode", "client", "--connect", "tls/router:7447", "--swarm", "paper-5.1", "--config", "/run/anicov/view.json5"]
-    volumes: ["./config:/config:ro", "./security/view.json5:/run/anicov/view.json5:ro", "./security/ca.pem:/run/anicov/ca.pem:ro", "./security/view.pem:/run/anicov/view.pem:ro", "./security/view.key:/run/anicov/view.key:ro"]
-    networks: ["swarm"]
-    sysctls:
-      net.ipv4.tcp_retries2: "4"
-    depends_on: ["router"]
-    profiles: ["view"]
-    ports: ["127.0.0.1:8765:8765"]
   report:
     image: "${ANICOV_IMAGE:-anicov:latest}"
     init: true
