@@ -214,7 +214,9 @@ def _agents(scenario: Scenario, swarm: str) -> list[Node]:
             "agent",
             ("--id", str(robot), "--agent-config", "{config}"),
             process_configs.agent_config(scenario, robot, swarm),
-            security.agent_grant(swarm, robot, ros2=_ros2_keys(scenario, "agent")),
+            security.agent_grant(
+                swarm, robot, ros2=_ros2_keys(scenario, "agent"), density=scenario.density_moves
+            ),
             stage=2,
             robot=robot,
             respawn=scenario.agent.respawn,
@@ -260,6 +262,25 @@ def _world(scenario: Scenario, swarm: str) -> list[Node]:
     ]
 
 
+def _density(scenario: Scenario, swarm: str) -> list[Node]:
+    if not scenario.density_moves:  # a static density is every agent's own config
+        return []
+    return [
+        Node(
+            "density",
+            "density",
+            "density",
+            "density",
+            ("--density-config", "{config}"),
+            process_configs.density_config(scenario),
+            security.density_grant(swarm),
+            stage=3,  # before the world: it is clocked by the world's truth from t = 0
+            ready=r"density '[^']+': ",
+            respawn=scenario.density_process.respawn,
+        )
+    ]
+
+
 def _ros2_keys(scenario: Scenario, role: str) -> security.Ros2Keys | None:
     """The rmw_zenoh keys of ``role`` when it speaks ROS 2 over the swarm's Zenoh."""
     face = scenario.ros2
@@ -278,6 +299,7 @@ ROLES: tuple[Callable[[Scenario, str], list[Node]], ...] = (
     _view,
     _agents,
     _tracker,
+    _density,
     _world,
 )
 """Every role's builder, in start order: a new role is one entry here."""

@@ -115,6 +115,7 @@ from anicov.wire.keys import (
     claim_wildcard,
     cmd_key,
     cmd_wildcard,
+    density_key,
     event_key,
     sensor_wildcard,
     status_key,
@@ -298,10 +299,18 @@ def observer_grant(swarm: str) -> Grant:
     return Grant(subscribe=(swarm_wildcard(swarm),), watch_tokens=(alive_wildcard(swarm),))
 
 
-def agent_grant(swarm: str, robot: int, ros2: Ros2Keys | None = None) -> Grant:
+def density_grant(swarm: str) -> Grant:
+    """The density process: the moving density out, clocked by the world's truth."""
+    return Grant(publish=(density_key(swarm),), subscribe=(truth_key(swarm),))
+
+
+def agent_grant(
+    swarm: str, robot: int, ros2: Ros2Keys | None = None, density: bool = False
+) -> Grant:
     """Agent ``robot``: its command, status and sensor out; poses and sensors in.
 
-    With ROS 2 it publishes its robot's Twists. Its tokens: its ``alive`` and its claims;
+    With a moving density it also reads the density process's frames; with ROS 2 it
+    publishes its robot's Twists. Its tokens: its ``alive`` and its claims;
     it watches the others' and queries its own id's at start-up (the duplicate-id check),
     and answers queries for its sensor state.
     """
@@ -310,7 +319,7 @@ def agent_grant(swarm: str, robot: int, ros2: Ros2Keys | None = None) -> Grant:
     sensors = sensor_wildcard(swarm)  # every tile's: what the agents subscribe and query
     grant = Grant(
         publish=(cmd_key(swarm, robot), status_key(swarm, robot), own_sensor),
-        subscribe=(pose_keys(swarm), sensors),
+        subscribe=(pose_keys(swarm), sensors, *([density_key(swarm)] if density else [])),
         tokens=(alive_key(swarm, robot), claim_wildcard(swarm, robot)),
         watch_tokens=(alive_wildcard(swarm), claim_wildcard(swarm, robot)),
         query_tokens=(alive_key(swarm, robot), claim_wildcard(swarm, robot)),
