@@ -47,6 +47,8 @@ ACTION_COLOURS = {
     "resume": "tab:olive",
     "stop_tracker": "tab:orange",
     "start_tracker": "tab:blue",
+    "kill_density": "tab:brown",
+    "start_density": "tab:cyan",
 }
 
 

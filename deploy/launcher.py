@@ -391,10 +391,17 @@ class Launcher:
             self.feed.publish(action.action, robot, **detail)
             code = self.supervisor.stop(["tracker"])["tracker"]
             log.info("tracker (pid %d) stopped with exit code %d", detail["pid"], code)
-        else:
-            self._stopped.discard("tracker")
-            detail["pid"] = self.supervisor.start(self.spec("tracker")).pid
-        if action.action not in ("kill", "stop_tracker"):  # those two announce themselves
+        elif action.action == "kill_density":  # SIGKILL: the agents keep extrapolating
+            self._stopped.add("density")
+            detail["pid"] = self.supervisor.children["density"].pid
+            self.supervisor.kill("density")
+            self.feed.publish(action.action, robot, **detail)
+            self.supervisor.reap("density")
+        else:  # start_tracker, start_density
+            process = action.action.removeprefix("start_")
+            self._stopped.discard(process)
+            detail["pid"] = self.supervisor.start(self.spec(process)).pid
+        if action.action not in ("kill", "stop_tracker", "kill_density"):  # these announce
             self.feed.publish(action.action, robot, **detail)
         self.schedule.undo_later(action, robot, sim_s)
         self.view.mark(time.monotonic())

@@ -32,7 +32,16 @@ SCENARIO_DIR = Path(__file__).with_name("scenarios")
 MODELS = ("single_integrator", "unicycle")
 #: The agents' laws: each model's own, or the tracking law tvd on either model.
 LAWS = (*MODELS, "tvd")
-ACTIONS = ("kill", "restart", "hang", "resume", "stop_tracker", "start_tracker")
+ACTIONS = (
+    "kill",
+    "restart",
+    "hang",
+    "resume",
+    "stop_tracker",
+    "start_tracker",
+    "kill_density",
+    "start_density",
+)
 #: What ``[chaos]`` may do to an agent: SIGKILL it (restarted ``down_s`` later), SIGSTOP it
 #: (SIGCONT ``down_s`` later), restart it (stopped gracefully and started again at once).
 CHAOS_FAULTS = ("kill", "hang", "restart")
@@ -426,6 +435,13 @@ def parse_scenario(text: str, default_name: str = "scenario") -> Scenario:
     chaos = _chaos(top.table("chaos"), run) if top.has("chaos") else Chaos()
     ros2 = _ros2(top, agent, camera, world)
     density_process = _density_process(top, density, world)
+    if not isinstance(density, MovingMixture):
+        for index, event in enumerate(events):
+            if event.action in ("kill_density", "start_density"):
+                raise InputError(
+                    f"events[{index}].action: {event.action!r} needs a moving density "
+                    "(no density process runs for a static one)"
+                )
     top.finish()
     scenario = Scenario(
         name=name,
@@ -844,12 +860,12 @@ def _event(table: Table, n: int) -> ScheduledEvent:
     elif table.has("robot"):
         raise InputError(f"{table.name('robot')}: not used by action {action!r}")
     duration = None
-    if action in ("kill", "hang", "stop_tracker"):
+    if action in ("kill", "hang", "stop_tracker", "kill_density"):
         duration = table.number("duration_s", None, positive=True)
     elif table.has("duration_s"):
         raise InputError(
             f"{table.name('duration_s')}: only for 'kill' (restart after), "
-            "'hang' (resume after) and 'stop_tracker' (start again after)"
+            "'hang' (resume after), 'stop_tracker' and 'kill_density' (start again after)"
         )
     table.finish()
     return ScheduledEvent(action, at_s, at_converged, robot, duration)

@@ -22,7 +22,12 @@ from dataclasses import dataclass
 
 from deploy.scenario import Chaos, ScheduledEvent
 
-UNDO = {"kill": "restart", "hang": "resume", "stop_tracker": "start_tracker"}
+UNDO = {
+    "kill": "restart",
+    "hang": "resume",
+    "stop_tracker": "start_tracker",
+    "kill_density": "start_density",
+}
 
 
 @dataclass(frozen=True)
@@ -32,8 +37,8 @@ class Action:
     Attributes
     ----------
     action : str
-        ``"kill"``, ``"restart"``, ``"hang"``, ``"resume"``, ``"stop_tracker"`` or
-        ``"start_tracker"``.
+        ``"kill"``, ``"restart"``, ``"hang"``, ``"resume"``, ``"stop_tracker"``,
+        ``"start_tracker"``, ``"kill_density"`` or ``"start_density"``.
     robot : int, str or None
         Robot id, a selector such as ``"bottom"`` (resolved by the launcher), or None.
     trigger : str

@@ -29,6 +29,8 @@ ACTIONS = (
     "resume",
     "stop_tracker",
     "start_tracker",
+    "kill_density",
+    "start_density",
     "exit",
     "respawn",
     "lost",
