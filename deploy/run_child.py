@@ -13,6 +13,7 @@ import os
 import signal
 import subprocess
 import sys
+import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -105,3 +106,30 @@ def start_run(
             start_new_session=True,
         )
     return RunChild(popen, out_dir, log_path)
+
+
+class LoopbackNamespace:
+    """A named network namespace with only ``lo`` (up, multicast on), removed on exit.
+
+    DDS discovery multicasts on every interface: the tests and benchmarks run every rclpy
+    process inside one (``prefix``: ``ip netns exec NAME``), so processes started one by
+    one (a run, robots killed on purpose) share one DDS domain and nothing leaves the
+    host. Needs root and ``ip`` (iproute2).
+    """
+
+    def __init__(self) -> None:
+        self.name = f"acv-ros2-{uuid.uuid4().hex[:8]}"
+
+    @property
+    def prefix(self) -> list[str]:
+        """The command prefix that runs a program inside the namespace."""
+        return ["ip", "netns", "exec", self.name]
+
+    def __enter__(self) -> LoopbackNamespace:
+        subprocess.run(["ip", "netns", "add", self.name], check=True)
+        subprocess.run([*self.prefix, "ip", "link", "set", "lo", "up"], check=True)
+        subprocess.run([*self.prefix, "ip", "link", "set", "lo", "multicast", "on"], check=True)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        subprocess.run(["ip", "netns", "del", self.name], check=False)

@@ -1,9 +1,7 @@
-"""What the ROS 2 tests and benchmarks share: a loopback-only network namespace for DDS.
+"""What the ROS 2 tests share: whether they can run here, and rclpy robots to drive.
 
-DDS discovery multicasts on every interface, and this machine's traffic must stay on it:
-every rclpy process of the tests runs inside a named network namespace that has only
-``lo`` (:class:`LoopbackNamespace`: ``ip netns exec NAME ...``), so processes started
-one by one (a launcher, robots killed on purpose) still share one DDS domain.
+Every rclpy process runs inside a loopback-only network namespace
+(:class:`deploy.run_child.LoopbackNamespace`): DDS must not multicast off this host.
 """
 
 from __future__ import annotations
@@ -12,10 +10,10 @@ import os
 import shutil
 import subprocess
 import sys
-import uuid
 from pathlib import Path
 
 from anicov.ros2.transport import rclpy_available
+from deploy.run_child import LoopbackNamespace
 
 UNICYCLE = Path(__file__).with_name("ros2_unicycle.py")
 
@@ -29,27 +27,6 @@ def unavailable() -> str | None:
     if shutil.which("ip") is None:
         return "needs ip (iproute2) for a network namespace"
     return None
-
-
-class LoopbackNamespace:
-    """A named network namespace with only ``lo`` (up, multicast on), removed on exit."""
-
-    def __init__(self) -> None:
-        self.name = f"acv-ros2-{uuid.uuid4().hex[:8]}"
-
-    @property
-    def prefix(self) -> list[str]:
-        """The command prefix that runs a program inside the namespace."""
-        return ["ip", "netns", "exec", self.name]
-
-    def __enter__(self) -> LoopbackNamespace:
-        subprocess.run(["ip", "netns", "add", self.name], check=True)
-        subprocess.run([*self.prefix, "ip", "link", "set", "lo", "up"], check=True)
-        subprocess.run([*self.prefix, "ip", "link", "set", "lo", "multicast", "on"], check=True)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        subprocess.run(["ip", "netns", "del", self.name], check=False)
 
 
 def start_unicycle(

@@ -19,10 +19,10 @@ import numpy as np
 import pytest
 
 from anicov.geometry import ConvexRegion, Sensor, UniformDensity, partition
-from deploy.run_child import start_run
+from deploy.run_child import LoopbackNamespace, start_run
 from deploy.scenario import scenario_path
 from deploy.waiting import wait_for
-from tests.integration.ros2kit import LoopbackNamespace, start_unicycle, unavailable
+from tests.integration.ros2kit import start_unicycle, unavailable
 
 pytestmark = [
     pytest.mark.integration,
