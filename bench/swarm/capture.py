@@ -1,10 +1,10 @@
 """What the benchmark process captures from a run, and the figures drawn from it.
 
-Its three subscribers (``anicov/{swarm}/poses/*/*``, ``cmd/*`` and ``status/*``) are
-callbacks, on purpose: each only stamps the sample's arrival (``time.monotonic()``, first
-thing) and stores it, which a ring drained later could not do. A liveliness subscriber
-of ``alive/*`` notes every agent token that vanishes (:attr:`Capture.tokens_lost`: an
-agent lost before the run's stop). From that capture, over a window of arrival time:
+Its subscribers (``anicov/{swarm}/poses/*/*``, ``sensor/*/*/*``, ``cmd/*`` and
+``status/*``) are callbacks, on purpose: each only stamps the sample's arrival
+(``time.monotonic()``, first thing) and stores it, which a ring drained later could not
+do. A liveliness subscriber of ``alive/*`` notes every agent token that vanishes
+(:attr:`Capture.tokens_lost`: an agent lost before the run's stop). From that capture, over a window of arrival time:
 
 - per robot (:class:`AgentSeen`): its commands, their rate and frame-to-command latencies
   (``t_cmd - t_frame``: when the command arrived, when the pose tile carrying that robot
@@ -36,6 +36,8 @@ class Capture:
     """Samples of one run, each ``(receive time, key, payload)``; filled by Zenoh threads."""
 
     poses: list = field(default_factory=list)
+    #: The agents' sensor states (general cells only; the replay delivers them too).
+    sensors: list = field(default_factory=list)
     cmds: list = field(default_factory=list)
     status: list = field(default_factory=list)
     #: ``(receive time, robot)`` of every liveliness token that vanished (a lost agent).
@@ -43,7 +45,7 @@ class Capture:
     first_pose_s: float | None = None
 
     def subscribe(self, session, swarm: str) -> list:
-        """Declare the three subscribers and a liveliness one on ``session``; return them.
+        """Declare the four subscribers and a liveliness one on ``session``; return them.
 
         The liveliness subscriber notes every agent token that vanishes.
         """
@@ -75,6 +77,7 @@ class Capture:
             session.declare_subscriber(
                 f"anicov/{swarm}/poses/*/*", Callback(on_pose, indirect=False)
             ),
+            session.declare_subscriber(f"anicov/{swarm}/sensor/*/*/*", store(self.sensors)),
             session.declare_subscriber(f"anicov/{swarm}/cmd/*", store(self.cmds)),
             session.declare_subscriber(f"anicov/{swarm}/status/*", store(self.status)),
         ]
@@ -82,6 +85,16 @@ class Capture:
     def poses_within(self, start_s: float, end_s: float) -> list:
         """The pose samples that arrived in ``[start_s, end_s)``."""
         return [p for p in self.poses if start_s <= p[0] < end_s]
+
+    def inbound_within(self, start_s: float, end_s: float) -> list:
+        """The pose and sensor samples that arrived in ``[start_s, end_s)``, in that order."""
+        return sorted(
+            (
+                *self.poses_within(start_s, end_s),
+                *(s for s in self.sensors if start_s <= s[0] < end_s),
+            ),
+            key=lambda sample: sample[0],
+        )
 
 
 @dataclass

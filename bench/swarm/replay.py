@@ -9,6 +9,8 @@ book, core and policies behind the Zenoh shell), on a fake session
   (``pose_queue_frames`` samples for a tile's own subscription, that many times the
   number of tiles for the every-tile one), so a sample arriving at a full ring overwrites
   its oldest, which is superseded: never decoded;
+- with general cells, the sensor states captured on ``sensor/*/*/*`` are delivered the
+  same way, to the node's sensor rings (:data:`agents.node.SENSOR_RING_SAMPLES` per tile);
 - the liveliness tokens of every robot are present from the start; with general cells,
   each robot's sensor (of the scenario) answers the node's query for it;
 - the node's control ticks run at its control rate on the arrival clock, from the first
@@ -19,10 +21,15 @@ book, core and policies behind the Zenoh shell), on a fake session
 Zenoh is left out: what is timed is the node's Python, in CPU time of this thread
 (``time.thread_time``, so other load on the machine does not inflate it), split by the
 node's own steps: per taken sample its decoding (``decode``) and the rest of taking it
-into the pose book (``book``), per tick the decision (:meth:`agents.core.AgentCore.decide`),
-the publishing (the command and status, encoded and put) and the rest of the tick
-(taking the sensors, the pose view, re-scoping). :func:`profile_agent` runs the same
-replay under cProfile, on during the ticks only.
+into the pose book (``book``), per tick taking the sensor states (``sensors``: decoding
+and the sensor book), the decision (:meth:`agents.core.AgentCore.decide`), the
+publishing (the command, status and own sensor state, encoded and put) and the rest of
+the tick (the pose view, re-scoping, the node's glue). :func:`profile_agent` runs the
+same replay under cProfile, on during the ticks only.
+
+:func:`save_window` keeps a run's replay inputs in its folder (the window's samples and
+the replayed robot), so that ``bench/bench_tick.py`` can replay the same inputs on two
+trees of the code side by side (:func:`replay_saved`).
 """
 
 from __future__ import annotations
@@ -33,9 +40,13 @@ import pstats
 import time
 from collections import defaultdict
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import msgpack
+
+#: The file in a run folder that holds its replay inputs (:func:`save_window`).
+WINDOW_FILE = "replay-window.msgpack"
 #: How many functions of largest own time :func:`profile_agent` returns.
 PROFILE_ROWS = 15
 
@@ -64,7 +75,8 @@ class ReplayCost:
     Per second of arrival time (first to last sample): samples delivered to its rings,
     taken by its ticks and superseded (as the node counted them: the gaps in a tile's frame
     numbers), ticks, statuses put. ``decode_us`` and ``book_us`` per taken sample,
-    microseconds; ``decide_ms``, ``publish_ms`` and ``other_ms`` per tick, milliseconds.
+    microseconds; ``sensors_ms``, ``decide_ms``, ``publish_ms`` and ``other_ms`` per tick,
+    milliseconds (``sensors_ms``: taking the sensor states, general cells only).
     ``robot`` and ``top_own_time`` are set by the caller (:func:`profile_agent`).
     """
 
@@ -79,6 +91,7 @@ class ReplayCost:
     publish_ms: float
     other_ms: float
     cpu_pct: ReplayCpu
+    sensors_ms: float = 0.0
     robot: int | None = None
     top_own_time: list[ProfileRow] = field(default_factory=list)
 
@@ -89,8 +102,24 @@ class ReplayCost:
 
     @property
     def tick_ms(self) -> float:
-        """The cost of one tick besides its samples, milliseconds."""
-        return self.decide_ms + self.publish_ms + self.other_ms
+        """The cost of one tick besides its pose samples, milliseconds."""
+        return self.sensors_ms + self.decide_ms + self.publish_ms + self.other_ms
+
+    @property
+    def split_ms(self) -> dict[str, float]:
+        """CPU per tick by where it goes, milliseconds: intake, decision, publish, rest.
+
+        ``intake`` is the pose samples taken per tick (decode + pose book) and the sensor
+        states taken.
+        """
+        per_tick = self.taken_per_s / self.ticks_per_s if self.ticks_per_s else 0.0
+        intake = per_tick * self.sample_us / 1e3 + self.sensors_ms
+        return {
+            "intake": intake,
+            "decision": self.decide_ms,
+            "publish": self.publish_ms,
+            "rest": self.other_ms,
+        }
 
 
 class NodeReplay:
@@ -115,7 +144,7 @@ class NodeReplay:
     def __init__(
         self, config, robots: int, sensors: Sequence | None, start_s: float, timed: bool = True
     ) -> None:
-        from agents.node import AgentNode
+        from agents.node import SENSOR_RING_SAMPLES, AgentNode
         from anicov.wire import (
             PoseFrame,
             SensorState,
@@ -124,6 +153,7 @@ class NodeReplay:
             pose_wildcard,
             sensor_key,
             sensor_robot_wildcard,
+            sensor_wildcard,
             status_key,
         )
         from anicov.wire.fake import FakeSession
@@ -133,6 +163,7 @@ class NodeReplay:
                 self.puts.append((str(key), payload))  # no one here subscribes to it
 
         swarm, depth = config.swarm, config.pose_queue_frames
+        every_sensor = sensor_wildcard(swarm)
         every_tile, tiles = (
             pose_wildcard(swarm),
             len(TileGrid.from_region(config.region, config.tile_size_m).all_tiles()),
@@ -141,7 +172,11 @@ class NodeReplay:
         def ring_capacity(key: str) -> int | None:  # agents.node.AgentNode._scope's rings
             if key == every_tile:
                 return depth * tiles
-            return depth if "/poses/" in key else None
+            if "/poses/" in key:
+                return depth
+            if key == every_sensor:
+                return SENSOR_RING_SAMPLES * tiles
+            return SENSOR_RING_SAMPLES if "/sensor/" in key else None
 
         self.session = ReplaySession(ring_capacity=ring_capacity)
         for robot in range(robots):
@@ -169,6 +204,7 @@ class NodeReplay:
         if not timed:
             return
         self._time(node, "_take_poses", "take")
+        self._time(node, "_take_sensors", "sensors")
         self._time(node._core, "decide", "decide")
         self._time(node, "_publish", "publish")
         self._time(node, "_publish_sensor", "publish")
@@ -205,7 +241,8 @@ class NodeReplay:
     def run(self, poses: list, around_tick: Callable | None = None) -> ReplayCost:
         """Deliver ``poses`` ``(arrival s, key, payload)`` in order, ticking on schedule.
 
-        ``around_tick(tick, now_s)``, if given, makes each tick call.
+        ``poses`` may hold sensor states too (delivered alike; not counted as delivered
+        pose samples). ``around_tick(tick, now_s)``, if given, makes each tick call.
         """
         node, session = self.node, self.session
         period_s = node.control_period_s
@@ -222,14 +259,18 @@ class NodeReplay:
                 self.spent["tick"] += time.thread_time() - t0
                 ticks += 1
                 next_tick_s += period_s
-            delivered += session.deliver(key, payload)
+            reached = session.deliver(key, payload)
+            if "/poses/" in key:
+                delivered += reached
         duration_s = poses[-1][0] - poses[0][0]
         received, _ = node.inbound.snapshot()
         taken = received.get("poses", 0)
         statuses = len(session.puts_on(self.status_key))
         spent = self.spent
         book_s = spent["take"] - spent["decode"]
-        rest_s = spent["tick"] - spent["take"] - spent["decide"] - spent["publish"]
+        rest_s = (
+            spent["tick"] - spent["take"] - spent["sensors"] - spent["decide"] - spent["publish"]
+        )
         per_sample, per_tick = 1e6 / max(taken, 1), 1e3 / max(ticks, 1)
         return ReplayCost(
             delivered_per_s=delivered / duration_s,
@@ -242,6 +283,7 @@ class NodeReplay:
             decide_ms=per_tick * spent["decide"],
             publish_ms=per_tick * spent["publish"],
             other_ms=per_tick * rest_s,
+            sensors_ms=per_tick * spent["sensors"],
             cpu_pct=ReplayCpu(
                 100 * spent["take"] / duration_s, 100 * (spent["tick"] - spent["take"]) / duration_s
             ),
@@ -292,3 +334,40 @@ def profile_agent(
         ProfileRow(f"{Path(file).name}:{line}({name})", 100 * row[2] / total, row[1])
         for (file, line, name), row in rows
     ]
+
+
+def save_window(folder: Path, robot: int, robots: int, window: list, sensors: Sequence) -> Path:
+    """Keep the replay inputs of robot ``robot`` of a run in ``folder`` / :data:`WINDOW_FILE`.
+
+    ``window``: the samples :func:`replay_agent` is given, ``(arrival s, key, payload)``;
+    ``robots`` alive; ``sensors``: the scenario's sensor of each robot (general cells).
+    The agent's config stays where the launcher wrote it (``config/``). Returns the path.
+    """
+    body = {
+        "robot": robot,
+        "robots": robots,
+        "sensors": [[s.a, s.b, s.c, s.theta] for s in sensors],
+        "samples": [list(sample) for sample in window],
+    }
+    path = folder / WINDOW_FILE
+    path.write_bytes(msgpack.packb(body, use_bin_type=True))
+    return path
+
+
+def load_window(folder: Path) -> tuple[int, int, list, list]:
+    """What :func:`save_window` kept: ``(robot, robots, window, sensors)``."""
+    from anicov.geometry import Sensor
+
+    body = msgpack.unpackb((folder / WINDOW_FILE).read_bytes(), raw=False)
+    window = [(t, key, payload) for t, key, payload in body["samples"]]
+    return body["robot"], body["robots"], window, [Sensor(*s) for s in body["sensors"]]
+
+
+def replay_saved(folder: Path, config_name: str) -> ReplayCost:
+    """:func:`replay_agent` on the inputs :func:`save_window` kept in the run ``folder``.
+
+    ``config_name``: the file name of the replayed agent's config in ``folder / "config"``.
+    """
+    robot, robots, window, sensors = load_window(folder)
+    cost = replay_agent(folder / "config" / config_name, window, robots, sensors)
+    return replace(cost, robot=robot)

@@ -28,7 +28,7 @@ from ..common import ROOT
 from . import procfs
 from .capture import Capture, agent_figures, tracker_figures
 from .model import model_of
-from .replay import profile_agent, replay_agent
+from .replay import profile_agent, replay_agent, save_window
 from .report import OTHERS, AgentResult, Group, ProcessFigures, RunResult, percentile
 from .scenario import RunSettings, region_side_m, scenario_of, tiles_of, what_if_robots
 
@@ -346,7 +346,7 @@ def run_once(n: int, settings: RunSettings, folder: Path, log) -> RunResult:
             )
             for name in OTHERS
         },
-        replay=replay_of(n, settings, folder, capture.poses_within(start_s, end_s), per_agent)
+        replay=replay_of(n, settings, folder, capture.inbound_within(start_s, end_s), per_agent)
         if n in settings.profile_sizes
         else None,
         per_agent=per_agent,
@@ -396,7 +396,8 @@ def replay_of(
     """The scoped agent of median CPU, its node replayed and profiled.
 
     The agent of median CPU shows what one typical agent spends its time on; its node is
-    replayed on the window's pose samples.
+    replayed on the window's pose (and sensor) samples, which are kept in ``folder``
+    (:func:`~bench.swarm.replay.save_window`: ``bench/bench_tick.py`` replays them again).
     """
     from dataclasses import replace
 
@@ -408,6 +409,7 @@ def replay_of(
     robot = scoped[len(scoped) // 2][1]
     config = folder / "config" / f"{agent_name(robot)}.json"
     sensors = parse_scenario((folder / "bench-scenario.toml").read_text()).sensors
+    save_window(folder, robot, n, window, sensors)
     return replace(
         replay_agent(config, window, n, sensors),
         robot=robot,
