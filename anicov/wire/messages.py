@@ -6,14 +6,26 @@ its class's ``Parameters``: the field tables of ``docs/wire.md`` are generated f
 validates and normalises the fields (raising :class:`~anicov.fields.InputError`, a
 ``ValueError``); ``msg.encode()`` gives the msgpack bytes and ``Type.decode(data)`` parses
 them back, raising only :class:`WireError`.
+
+Decoding the messages on the hot paths (pose frames, sensor states, statuses) takes one
+pass in C first: ``msgspec`` decodes the msgpack into a typed struct that checks every
+type, shape and bound it can (:class:`_TypedDecoder`); what is left (finite floats, unique
+ids, equal column lengths) is checked on the plain values, and the message is built from
+them without checking again. Anything that pass does not accept goes the general way
+(``msgpack`` and the field checkers), which accepts or refuses it with the same kind and
+text as ever: the typed pass accepts a subset of what the general way accepts, and gives
+the same message for it (``tests/unit/test_wire_typed.py``).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, ClassVar, NamedTuple, Self
+import math
+from collections.abc import Callable
+from typing import Annotated, Any, ClassVar, Literal, NamedTuple, Self
 
 import msgpack
+import msgspec
 import numpy as np
 
 from anicov.fields import LITERAL as f
@@ -79,6 +91,11 @@ class _Message:
     @classmethod
     def decode(cls, data: bytes | bytearray | memoryview) -> Self:
         """Parse msgpack bytes into this message type; raises only :class:`WireError`."""
+        typed = _TYPED.get(cls)
+        if typed is not None:
+            message = typed.decode(data)
+            if message is not None:
+                return message
         return _from_body(cls, _open(data, cls.KIND))
 
 
@@ -720,3 +737,195 @@ MESSAGE_TYPES: dict[str, type] = {
     )
 }
 _SCHEMAS: dict[type, _Schema] = {cls: _Schema.of(cls) for cls in MESSAGE_TYPES.values()}
+
+
+# -- the typed pass of decoding (see the module docstring) ----------------------------------
+
+_RobotId = Annotated[int, msgspec.Meta(ge=0, le=MAX_ROBOT_ID)]
+_TileIndex = Annotated[int, msgspec.Meta(ge=0, le=MAX_TILE_INDEX)]
+_Count = Annotated[int, msgspec.Meta(ge=0, le=2**63 - 1)]
+_Counts = dict[Annotated[str, msgspec.Meta(max_length=64)], _Count]
+_Mount = Literal["world", "turret", "body"]
+_Pair = Annotated[list[float], msgspec.Meta(min_length=2, max_length=2)]
+
+
+class _PoseWire(msgspec.Struct):
+    v: Literal[2]
+    kind: Literal["poses"]
+    stamp_s: float
+    seq: _Count
+    tile: tuple[_TileIndex, _TileIndex]
+    ids: list[_RobotId]
+    x_m: list[float]
+    y_m: list[float]
+    theta_rad: list[float]
+
+
+class _SensorWire(msgspec.Struct):
+    v: Literal[2]
+    kind: Literal["sensor"]
+    robot: _RobotId
+    seq: _Count
+    stamp_s: float
+    a: Annotated[float, msgspec.Meta(gt=0)]
+    b: Annotated[float, msgspec.Meta(gt=0)]
+    c: Annotated[float, msgspec.Meta(gt=0)]
+    theta_rad: float
+    mount: _Mount
+    consensus: _Pair | None = None
+
+
+class _StatusWire(msgspec.Struct):
+    v: Literal[2]
+    kind: Literal["status"]
+    robot: _RobotId
+    seq: _Count
+    stamp_s: float
+    position: _Pair
+    centroid: _Pair
+    mass: Annotated[float, msgspec.Meta(ge=0)]
+    cost: float
+    cell: list[tuple[float, float]]
+    neighbours: list[_RobotId]
+    certified: bool
+    converged: bool
+    stale: bool
+    drops: _Counts
+    rate_hz: Annotated[float, msgspec.Meta(ge=0)]
+    rx_messages: _Counts = {}
+    rx_bytes: _Counts = {}
+    density_stale: bool | None = None
+    density_stamp_s: float | None = None
+
+
+def _finite(values: list[float]) -> bool:
+    """Whether every float of ``values`` is finite; may say no for finite ones too.
+
+    A sum is finite only if every term is (a sum that overflows also says no: the general
+    way then decides).
+    """
+    return math.isfinite(sum(values))
+
+
+def _built(cls: type, fields: dict) -> Any:
+    """A message of type ``cls`` holding ``fields`` (already valid): no checks run."""
+    message = object.__new__(cls)
+    message.__dict__.update(fields)
+    return message
+
+
+def _pose_frame(wire: _PoseWire) -> PoseFrame | None:
+    ids = wire.ids
+    n = len(ids)
+    floats = wire.x_m + wire.y_m + wire.theta_rad
+    if (
+        len(wire.x_m) != n
+        or len(wire.y_m) != n
+        or len(wire.theta_rad) != n
+        or len(set(ids)) != n
+        or not _finite(floats)
+        or not math.isfinite(wire.stamp_s)
+    ):
+        return None
+    columns = frozen_array(floats, np.float64)
+    return _built(
+        PoseFrame,
+        {
+            "stamp_s": wire.stamp_s,
+            "seq": wire.seq,
+            "tile": wire.tile,
+            "ids": frozen_array(ids, np.int64),
+            "x_m": columns[:n],
+            "y_m": columns[n : 2 * n],
+            "theta_rad": columns[2 * n :],
+        },
+    )
+
+
+def _sensor_state(wire: _SensorWire) -> SensorState | None:
+    consensus = wire.consensus
+    scalars = [wire.stamp_s, wire.a, wire.b, wire.c, wire.theta_rad, *(consensus or ())]
+    if not _finite(scalars):
+        return None
+    return _built(
+        SensorState,
+        {
+            "robot": wire.robot,
+            "seq": wire.seq,
+            "stamp_s": wire.stamp_s,
+            "a": wire.a,
+            "b": wire.b,
+            "c": wire.c,
+            "theta_rad": wire.theta_rad,
+            "mount": wire.mount,
+            "consensus": None if consensus is None else frozen_array(consensus, np.float64),
+        },
+    )
+
+
+def _status(wire: _StatusWire) -> Status | None:
+    cell: list[float] = []
+    for row in wire.cell:
+        cell += row
+    scalars = [wire.stamp_s, wire.mass, wire.cost, wire.rate_hz, *wire.position, *wire.centroid]
+    if wire.density_stamp_s is not None:
+        scalars.append(wire.density_stamp_s)
+    if not (_finite(scalars) and _finite(cell)):
+        return None
+    return _built(
+        Status,
+        {
+            "robot": wire.robot,
+            "seq": wire.seq,
+            "stamp_s": wire.stamp_s,
+            "position": frozen_array(wire.position, np.float64),
+            "centroid": frozen_array(wire.centroid, np.float64),
+            "mass": wire.mass,
+            "cost": wire.cost,
+            "cell": frozen_array(cell, np.float64, 2),
+            "neighbours": frozen_array(wire.neighbours, np.int64),
+            "certified": wire.certified,
+            "converged": wire.converged,
+            "stale": wire.stale,
+            "drops": wire.drops,
+            "rate_hz": wire.rate_hz,
+            "rx_messages": wire.rx_messages,
+            "rx_bytes": wire.rx_bytes,
+            "density_stale": wire.density_stale,
+            "density_stamp_s": wire.density_stamp_s,
+        },
+    )
+
+
+class _TypedDecoder:
+    """The typed pass for one message type: a message, or None to go the general way.
+
+    Parameters
+    ----------
+    wire : type
+        The ``msgspec.Struct`` of the message's wire fields, with their types and bounds.
+    build : callable
+        ``build(struct)``: the message from a decoded struct after the checks msgspec
+        cannot make, or None if one fails.
+    """
+
+    def __init__(self, wire: type, build: Callable[[Any], Any]) -> None:
+        self._decode = msgspec.msgpack.Decoder(wire).decode
+        self._build = build
+
+    def decode(self, data: Any) -> Any:
+        """The message of ``data``, or None (not bytes, too large, or not accepted here)."""
+        if type(data) is not bytes or len(data) > MAX_PAYLOAD_BYTES:
+            return None
+        try:
+            wire = self._decode(data)
+        except (msgspec.DecodeError, msgspec.ValidationError):
+            return None
+        return self._build(wire)
+
+
+_TYPED: dict[type, _TypedDecoder] = {
+    PoseFrame: _TypedDecoder(_PoseWire, _pose_frame),
+    SensorState: _TypedDecoder(_SensorWire, _sensor_state),
+    Status: _TypedDecoder(_StatusWire, _status),
+}
