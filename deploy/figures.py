@@ -17,6 +17,15 @@
   lines.
 - ``min_distance.png``: the smallest distance between two robots over time (Fig. 7),
   with the body contact distance ``2 r``.
+
+A moving density (:class:`~anicov.geometry.MovingMixture`): the final partition of
+``trajectories.png`` is that of ``phi(., t)`` at the last frame, and the figure shows
+where the density's peaks went: each component's mean along the run (the true path, a
+dashed black line, a star where it ended, with its 1 and 2 sigma ellipses there) and,
+as grey dots, the means the density process put on the wire (its recorded frames: a
+gap is an outage). ``tracking_error.png``: ``|C_i - p_i|`` under the true ``phi(., t)``
+over time, each robot thin and the swarm's mean thick, with the last-half average
+(``tracking_error_m``) and the events.
 """
 
 from __future__ import annotations
@@ -29,7 +38,7 @@ from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse, Polygon
 
-from anicov.geometry import Sensor, general_partition, grid_partition, partition
+from anicov.geometry import MovingMixture, Sensor, general_partition, grid_partition, partition
 
 DPI = 150
 MAX_LABELLED = 12  # robot ids at the start squares, for small swarms only
@@ -70,11 +79,14 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
     final_sensors = _sensors(scenario, truth.ids, run.sensor_theta_rad[last])
     xy = truth.xy_m[last]
     centroids = None
+    moving = isinstance(scenario.density, MovingMixture)
+    density = scenario.density.at(float(truth.sim_s[last])) if moving else scenario.density
     if len(columns):
         try:
             centroids = _draw_cells(
                 ax,
                 scenario,
+                density,
                 run.method,
                 run.resolution_m,
                 [final_sensors[c] for c in columns],
@@ -134,6 +146,8 @@ def trajectories(recording, run, summary: dict, path: Path) -> None:
         )
     if kills:
         ax.plot([], [], "D", color="0.2", mfc="none", label="at the failure")
+    if moving:
+        _draw_peaks(ax, recording, truth.sim_s[: run.frames])
     ax.plot([], [], "s", color="0.3", mfc="white", label="start")
     ax.plot([], [], "o", color="0.3", label="end")
     if not np.all(alive):
@@ -170,13 +184,57 @@ def _sensors(scenario, ids, theta_rad) -> list[Sensor]:
     ]
 
 
-def _draw_cells(ax, scenario, method: str, resolution_m, sensors, xy_m, columns):
-    """Draw the final cells of the robots ``columns``; their centroids (k, 2).
+def _draw_peaks(ax, recording, sim_s: np.ndarray) -> None:
+    """Each component's true path over ``sim_s`` (T,), its end, and the wire's means.
+
+    The end with the component's 1 and 2 sigma ellipses (``(q - mu)^T S^-1 (q - mu) = 1,
+    4``); the wire's means are those of the recorded density frames.
+    """
+    density = recording.scenario.density
+    for k, bump in enumerate(density.bumps):
+        path = np.array([bump.path.position(float(t)) for t in sim_s])
+        label = "density peak's path (true)" if k == 0 else None
+        ax.plot(path[:, 0], path[:, 1], "--", color="black", lw=1.1, zorder=5, label=label)
+        end = path[-1]
+        ax.plot(*end, "*", color="black", ms=12, mfc="gold", zorder=8)
+        values, vectors = np.linalg.eigh(np.array(bump.cov))
+        angle = np.degrees(np.arctan2(vectors[1, 1], vectors[0, 1]))
+        for sigmas in (1, 2):
+            ax.add_patch(
+                Ellipse(
+                    end,
+                    2 * sigmas * np.sqrt(values[1]),
+                    2 * sigmas * np.sqrt(values[0]),
+                    angle=angle,
+                    fill=False,
+                    edgecolor="black",
+                    ls=":" if sigmas == 2 else "-",
+                    lw=0.9,
+                    zorder=5,
+                )
+            )
+    ax.plot([], [], "*", color="black", mfc="gold", ms=10, label=r"peak at the end (1, 2 $\sigma$)")
+    frames = [frame for _, frame in recording.densities]
+    if frames:
+        means = np.concatenate([frame.mean for frame in frames]).reshape(-1, 2)
+        ax.plot(
+            means[:, 0],
+            means[:, 1],
+            ".",
+            color="0.45",
+            ms=2.5,
+            zorder=4,
+            label="peaks on the wire (density frames)",
+        )
+
+
+def _draw_cells(ax, scenario, density, method: str, resolution_m, sensors, xy_m, columns):
+    """Draw the final cells of the robots ``columns`` under ``density``; their centroids (k, 2).
 
     The cells are polygons if exact, else a label image; the centroids are as computed for H.
     """
     if method == "exact":
-        cells = partition(sensors[0], scenario.region, xy_m, scenario.density)
+        cells = partition(sensors[0], scenario.region, xy_m, density)
         for cell, column in zip(cells.cells, columns, strict=True):
             ax.add_patch(
                 Polygon(
@@ -195,7 +253,7 @@ def _draw_cells(ax, scenario, method: str, resolution_m, sensors, xy_m, columns)
         sensors,
         scenario.region,
         xy_m,
-        scenario.density,
+        density,
         max(xmax - xmin, ymax - ymin) / PLOT_PIXELS_PER_SIDE,
     )
     labels = grid.labels
@@ -223,9 +281,7 @@ def _draw_cells(ax, scenario, method: str, resolution_m, sensors, xy_m, columns)
                 linewidths=0.8,
                 zorder=2,
             )
-    return general_partition(
-        sensors, scenario.region, xy_m, scenario.density, resolution_m
-    ).centroids
+    return general_partition(sensors, scenario.region, xy_m, density, resolution_m).centroids
 
 
 def _ellipse_level(scenario, n_alive: int) -> float:
@@ -354,6 +410,43 @@ def min_distance(recording, run, summary: dict, path: Path) -> None:
     ax.set_xlabel("t [s] (simulated)")
     ax.set_ylabel(r"$\min_{i<j} \|p_i - p_j\|$ [m]")
     ax.set_title(f"{recording.scenario.name}: minimum distance between robots", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+
+
+def tracking_error(recording, run, summary: dict, path: Path) -> None:
+    """``|C_i - p_i|`` over time under the true ``phi(., t)``: robots, their mean, the events."""
+    truth = recording.truth
+    sim_s = truth.sim_s[run.cost_index]
+    fig = Figure(figsize=(6.4, 4.0))
+    ax = fig.subplots()
+    for column in range(len(truth.ids)):
+        ax.plot(
+            sim_s, run.tracking_error_m[:, column], "-", color=_colour(column), lw=0.7, alpha=0.6
+        )
+    ax.plot([], [], "-", color="0.5", lw=0.7, label=r"each robot, $\|C_i - p_i\|$")
+    series = summary["tracking_error"]
+    mean = np.array([np.nan if v is None else v for v in series["mean_m"]])
+    ax.plot(sim_s, mean, "-", color="black", lw=1.8, label="mean over the robots")
+    if summary["tracking_error_m"] is not None:
+        half = 0.5 * (sim_s[0] + sim_s[-1])
+        ax.hlines(
+            summary["tracking_error_m"],
+            half,
+            sim_s[-1],
+            color="tab:red",
+            lw=1.5,
+            label=f"last half: {summary['tracking_error_m']:.3g} m",
+        )
+    _mark_events(ax, summary)
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("t [s] (simulated)")
+    ax.set_ylabel(r"$\|C_i - p_i\|$ [m] (true $\varphi(\cdot, t)$)")
+    ax.set_title(
+        f"{recording.scenario.name}: tracking error ({recording.scenario.agent.law})", fontsize=10
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -20,6 +20,19 @@ then the survivors' next control tick), which does not scale with ``time_scale``
   :func:`quadtree_samples` (quadtree; then also at every frame between the last sample
   above the settling band and the next, so the settling time is exact to a frame), plus
   the frames around each event.
+- A moving density (:class:`~anicov.geometry.MovingMixture`): ``H(t)`` is taken with
+  ``phi(., t)``, the scenario's mixture at each truth frame's simulated time
+  (:func:`density_at`). That is the ground truth, by the world's clock: the density
+  process publishes exactly this mixture at the truth stamps, so the recorded frames
+  (``Recording.densities``) add nothing to it where they exist, and where they do not (a
+  killed density process, a lost message) they would make ``H`` depend on the outage the
+  run is testing; what the agents did with their extrapolated copy shows in the
+  positions. ``tracking_error``: ``|C_i - p_i|`` over time, ``C_i`` the centroid of the
+  robot's cell (the cells of ``H``) under the true ``phi(., t)``, as ``t_s`` and
+  ``mean_m`` (mean over the robots in the swarm) at the frames ``H`` was computed at;
+  ``tracking_error_m`` is its time average over the last half of the run (``t`` from the
+  middle of the first and last frames' times to the last, trapezoidal over those frames).
+  Both null for a static density.
 - ``initial_orientations``, ``final_orientations``: ``{robot id: sensor orientation,
   radians}`` at the first frame (every robot) and the last (robots alive), as used for H.
 - ``settling_time_s``: the first time from which ``H`` stays within 10 % of its final
@@ -54,7 +67,9 @@ from pathlib import Path
 import numpy as np
 
 from anicov.geometry import (
+    Density,
     GeneralPartition,
+    MovingMixture,
     Partition,
     Sensor,
     general_partition,
@@ -102,6 +117,10 @@ class Series:
         Stated bound on ``|H - cost|`` at those frames (zeros when exact).
     sensor_theta_rad : ndarray, shape (T, n)
         Each robot's sensor orientation used for ``H`` (:func:`sensor_orientations`).
+    tracking_error_m : ndarray, shape (K, n)
+        ``|C_i - p_i|`` at the frames of ``cost_index``, metres: ``C_i`` the centroid of
+        robot i's cell in the partition of ``H``; NaN for a robot not in the swarm (and at
+        a frame without a partition).
     """
 
     frames: int
@@ -113,6 +132,7 @@ class Series:
     resolution_m: float | None
     cost_error: np.ndarray
     sensor_theta_rad: np.ndarray
+    tracking_error_m: np.ndarray
 
 
 def sensor_orientations(recording: Recording) -> np.ndarray:
@@ -170,26 +190,43 @@ def actual_sensors(recording: Recording, alive: np.ndarray, theta_rad: np.ndarra
     ]
 
 
+def density_at(recording: Recording, sim_s: float) -> Density:
+    """``phi(., sim_s)``: a moving density's mixture at ``sim_s`` (seconds), else the density.
+
+    The scenario's :meth:`~anicov.geometry.MovingMixture.at`: the ground truth the density
+    process publishes (see the module docstring for why not the recorded frames).
+    """
+    density = recording.scenario.density
+    return density.at(float(sim_s)) if isinstance(density, MovingMixture) else density
+
+
 def frame_cells(
-    recording: Recording, method: str, xy_m: np.ndarray, alive: np.ndarray, theta_rad: np.ndarray
+    recording: Recording,
+    method: str,
+    xy_m: np.ndarray,
+    alive: np.ndarray,
+    theta_rad: np.ndarray,
+    sim_s: float = 0.0,
 ) -> Partition | GeneralPartition | None:
     """The partition of the robots ``alive`` (n,) by ``method``; None when it is undefined.
 
-    The robots are at positions ``xy_m`` (n, 2) with sensor orientations ``theta_rad`` (n,).
-    It is undefined with nobody alive, or two robots on one point (bodies pressed into the
-    same corner of Q), which has no Voronoi partition.
+    The robots are at positions ``xy_m`` (n, 2) with sensor orientations ``theta_rad`` (n,),
+    the density ``phi(., sim_s)`` (:func:`density_at`; ``sim_s`` in simulated seconds,
+    used only when the density moves). It is undefined with nobody alive, or two robots on
+    one point (bodies pressed into the same corner of Q), which has no Voronoi partition.
     """
     scenario = recording.scenario
     if not np.any(alive):
         return None
+    density = density_at(recording, sim_s)
     try:
         if method == EXACT:
-            return partition(scenario.shared_sensor, scenario.region, xy_m[alive], scenario.density)
+            return partition(scenario.shared_sensor, scenario.region, xy_m[alive], density)
         return general_partition(
             actual_sensors(recording, alive, theta_rad),
             scenario.region,
             xy_m[alive],
-            scenario.density,
+            density,
             scenario.cell_resolution_m,
         )
     except ValueError:
@@ -197,18 +234,24 @@ def frame_cells(
 
 
 def coverage_cost(
-    recording: Recording, xy_m: np.ndarray, alive: np.ndarray, theta_rad: np.ndarray | None = None
+    recording: Recording,
+    xy_m: np.ndarray,
+    alive: np.ndarray,
+    theta_rad: np.ndarray | None = None,
+    sim_s: float = 0.0,
 ) -> float:
     """``H`` of the robots ``alive`` (n,) at positions ``xy_m`` (n, 2); nan when undefined.
 
-    With sensor orientations ``theta_rad`` (n,) (default: the scenario's), by
-    :func:`cells_method`; undefined as in :func:`frame_cells`.
+    With sensor orientations ``theta_rad`` (n,) (default: the scenario's) and the density
+    ``phi(., sim_s)``, by :func:`cells_method`; undefined as in :func:`frame_cells`.
     """
     if theta_rad is None:
         theta_rad = np.array(
             [recording.scenario.sensors[int(r)].theta for r in recording.truth.ids]
         )
-    cells = frame_cells(recording, cells_method(recording, theta_rad), xy_m, alive, theta_rad)
+    cells = frame_cells(
+        recording, cells_method(recording, theta_rad), xy_m, alive, theta_rad, sim_s
+    )
     return float("nan") if cells is None else cells.total_cost
 
 
@@ -232,21 +275,29 @@ def series(recording: Recording) -> Series:
         if event.name in ACTIONS:
             at = int(np.searchsorted(truth.log_ns[:frames], log_ns))
             picks |= {i for i in (at - 1, at, at + 1) if 0 <= i < frames}
-    known: dict[int, tuple[float, float]] = {}
-    memo: dict[bytes, tuple[float, float]] = {}
+    moving = isinstance(recording.scenario.density, MovingMixture)
+    known: dict[int, tuple[float, float, np.ndarray]] = {}
+    memo: dict[bytes, tuple[float, float, np.ndarray]] = {}
 
     def evaluate(i: int) -> None:
         key = alive[i].tobytes() + truth.xy_m[i][alive[i]].tobytes() + theta[i][alive[i]].tobytes()
+        if moving:  # phi(., t) differs at every frame
+            key += truth.sim_s[i : i + 1].tobytes()
         if key not in memo:  # a robot standing still is not recomputed
-            cells = frame_cells(recording, method, truth.xy_m[i], alive[i], theta[i])
-            memo[key] = (
-                (float("nan"), float("nan"))
-                if cells is None
-                else (
+            cells = frame_cells(
+                recording, method, truth.xy_m[i], alive[i], theta[i], truth.sim_s[i]
+            )
+            gap = np.full(len(truth.ids), np.nan)
+            if cells is None:
+                memo[key] = (float("nan"), float("nan"), gap)
+            else:
+                offset = np.asarray(cells.centroids) - truth.xy_m[i][alive[i]]
+                gap[alive[i]] = np.hypot(offset[:, 0], offset[:, 1])
+                memo[key] = (
                     cells.total_cost,
                     float(np.sum(cells.cost_error)) if method == QUADTREE else 0.0,
+                    gap,
                 )
-            )
         known[i] = memo[key]
 
     for i in sorted(picks):
@@ -261,6 +312,7 @@ def series(recording: Recording) -> Series:
     index = np.array(sorted(known))
     cost = np.array([known[i][0] for i in index])
     error = np.array([known[i][1] for i in index])
+    gaps = np.array([known[i][2] for i in index]).reshape(len(index), len(truth.ids))
     min_distance = np.full(frames, np.inf)
     for i in range(frames):
         d = pairwise_distances(truth.xy_m[i][alive[i]])
@@ -276,6 +328,7 @@ def series(recording: Recording) -> Series:
         recording.scenario.cell_resolution_m if method == QUADTREE else None,
         error,
         theta,
+        gaps,
     )
 
 
@@ -406,7 +459,52 @@ def summarize(recording: Recording, run: Series) -> dict:
         "pose_source": recording.pose_source,
         "messages": dict(sorted(recording.counts.items())),
         "frame_to_command_s": frame_to_command_s(recording.frame_to_command_ns),
+        **tracking_entries(recording, run),
     }
+
+
+def tracking_entries(recording: Recording, run: Series) -> dict:
+    """``tracking_error`` and ``tracking_error_m`` of a moving density (nulls if static).
+
+    See the module docstring: ``|C_i - p_i|`` under the true ``phi(., t)`` at the frames
+    of ``H``, its mean over the robots in the swarm per frame, and that mean's time
+    average over the last half of the run.
+    """
+    if not isinstance(recording.scenario.density, MovingMixture):
+        return {"tracking_error": None, "tracking_error_m": None}
+    sim_s = recording.truth.sim_s[run.cost_index]
+    mean_m = mean_tracking_error(run.tracking_error_m)
+    return {
+        "tracking_error": {
+            "t_s": sim_s.tolist(),
+            "mean_m": [_number_or_none(float(v)) for v in mean_m],
+        },
+        "tracking_error_m": _number_or_none(last_half_mean(sim_s, mean_m)),
+    }
+
+
+def mean_tracking_error(gaps_m: np.ndarray) -> np.ndarray:
+    """Per frame, the mean of ``gaps_m`` (K, n) over the robots that have one (NaN: none)."""
+    counted = np.isfinite(gaps_m)
+    total = np.where(counted, gaps_m, 0.0).sum(axis=1)
+    with np.errstate(invalid="ignore"):
+        return total / counted.sum(axis=1)
+
+
+def last_half_mean(sim_s: np.ndarray, values: np.ndarray) -> float:
+    """Time average of ``values`` (K,) at times ``sim_s`` (K,) over the run's last half.
+
+    From the middle of the first and last times to the last (trapezoidal, over the
+    samples in that span with a finite value; one sample: its value; none: NaN).
+    """
+    sim_s, values = np.asarray(sim_s, dtype=float), np.asarray(values, dtype=float)
+    keep = (sim_s >= 0.5 * (sim_s[0] + sim_s[-1])) & np.isfinite(values)
+    t, v = sim_s[keep], values[keep]
+    if len(t) == 0:
+        return float("nan")
+    if len(t) == 1 or t[-1] == t[0]:
+        return float(np.mean(v))
+    return float(np.trapezoid(v, t) / (t[-1] - t[0]))
 
 
 def frame_to_command_s(latency_ns: np.ndarray) -> dict:
@@ -437,6 +535,8 @@ def build(run_dir: Path) -> dict:
     figures.trajectories(recording, run, summary, run_dir / "trajectories.png")
     figures.cost(recording, run, summary, run_dir / "cost.png")
     figures.min_distance(recording, run, summary, run_dir / "min_distance.png")
+    if summary["tracking_error"] is not None:
+        figures.tracking_error(recording, run, summary, run_dir / "tracking_error.png")
     foxglove_replay.write(
         run_dir / "run.mcap",
         run_dir / foxglove_replay.FOXGLOVE_MCAP,

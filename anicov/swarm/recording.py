@@ -47,6 +47,7 @@ from mcap.stream_reader import StreamReader
 from anicov.wire import (
     WIRE_VERSION,
     Command,
+    DensityFrame,
     Event,
     PoseFrame,
     Status,
@@ -251,6 +252,9 @@ class Recording:
     sequences : Sequences
     pose_source : str
         ``"truth"`` (the world's) or ``"tracked"`` (the tracker's poses: no world ran).
+    densities : list of (int, DensityFrame)
+        The density process's frames (``anicov/<swarm>/density``, a moving density) with
+        their receive times (ns), in receive order; empty for a static density.
     """
 
     scenario_text: str
@@ -265,6 +269,7 @@ class Recording:
     frame_to_command_ns: np.ndarray
     sequences: Sequences
     pose_source: str
+    densities: list[tuple[int, DensityFrame]] = field(default_factory=list, kw_only=True)
 
     def to_sim_s(self, log_ns) -> np.ndarray:
         """Receive times (ns) to simulated seconds, interpolated along the truth frames."""
@@ -309,6 +314,7 @@ _DECODERS = {
     "world_status": WorldStatus,
     "poses": PoseFrame,
     "cmd": Command,
+    "density": DensityFrame,
 }
 
 
@@ -327,6 +333,7 @@ class _Collector:
     world_counters: tuple[int, dict] | None = None
     pose_ns: array = field(default_factory=lambda: array("q"))
     commands: dict[int, array] = field(default_factory=dict)
+    densities: list[tuple[int, DensityFrame]] = field(default_factory=list)
     #: pose frames, kept only while no truth has come (a run on external robots)
     poses: list[tuple[int, PoseFrame]] = field(default_factory=list)
 
@@ -363,6 +370,8 @@ class _Collector:
             self.statuses.append((log_ns, value))
         elif kind == "event":
             self.events.append((log_ns, value))
+        elif kind == "density":
+            self.densities.append((log_ns, value))
         elif kind == "world_status":
             self.collisions.update(map(tuple, value.collisions.tolist()))
             self.world_status.append(value.seq)
@@ -396,6 +405,7 @@ def read(path: Path) -> Recording:
         metadata=reader.metadata,
         truth=truth,
         pose_source=source,
+        densities=by_time(collected.densities),
         statuses=by_time(collected.statuses),
         liveliness=by_time(collected.liveliness),
         events=by_time(events),
