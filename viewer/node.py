@@ -4,22 +4,23 @@
 [--credentials DIR] [--view-config FILE] [--rate HZ] [--join-timeout S]``
 
 A read-only Zenoh client (default ``--connect tcp/127.0.0.1:7447``) of
-``anicov/{swarm}/``: ``truth``, ``poses/*/*``, ``status/*``, ``sensor/*/*/*``, ``event``
-and the liveliness tokens ``alive/*``. It serves the topics of :mod:`viewer.outlet` with
-the Foxglove SDK's WebSocket server (the SDK speaks the protocol; in Foxglove: *Open
-connection* > *Foxglove WebSocket* > ``ws://HOST:PORT``).
+``anicov/{swarm}/``: ``truth``, ``poses/*/*``, ``status/*``, ``sensor/*/*/*``, ``event``,
+``density`` (a moving density's frames) and the liveliness tokens ``alive/*``. It serves
+the topics of :mod:`viewer.outlet` with the Foxglove SDK's WebSocket server (the SDK
+speaks the protocol; in Foxglove: *Open connection* > *Foxglove WebSocket* >
+``ws://HOST:PORT``).
 
 No Python runs on Zenoh's threads for the frequent messages: Zenoh keeps them in ring
 channels and the main loop takes them at the scene rate (``--rate``, default 10 Hz),
 decoding only the newest truth frame, the newest frame of each pose tile and the newest
-status and sensor state of each robot. The camera's tiles, the busiest stream, are
-subscribed only while a client subscribes to ``/detections`` or the truth is silent
-(then the camera places the robots). Liveliness changes and launcher events are rare
-and must not be lost: callbacks queue them in order. Each tick applies what arrived to
-the :class:`~viewer.scene.SwarmScene` and, while a client subscribes, logs one frame:
-what changed since the last one, and a keyframe of the whole scene every second and as
-soon as a client subscribes to ``/scene`` or ``/tf`` (the server tells the loop).
-Bad payloads are counted by kind (:class:`~anicov.wire.DropCounter`, the first of each
+status and sensor state of each robot and the newest density frame. The camera's tiles,
+the busiest stream, are subscribed only while a client subscribes to ``/detections`` or
+the truth is silent (then the camera places the robots). Liveliness changes and launcher
+events are rare and must not be lost: callbacks queue them in order. Each tick applies
+what arrived to the :class:`~viewer.scene.SwarmScene` and, while a client subscribes,
+logs one frame: what changed since the last one, and a keyframe of the whole scene every
+second and as soon as a client subscribes to ``/scene`` or ``/tf`` (the server tells the
+loop). Bad payloads are counted by kind (:class:`~anicov.wire.DropCounter`, the first of each
 kind logged) and dropped.
 
 Failures print one line on stderr: bad input (an unreadable config, a wrong swarm: nothing
@@ -44,6 +45,7 @@ import zenoh
 from anicov.fields import InputError
 from anicov.runtime import Ticker, add_logging_argument, configure_logging, stop_on_signals
 from anicov.wire import (
+    DensityFrame,
     DropCounter,
     Event,
     PoseFrame,
@@ -52,8 +54,10 @@ from anicov.wire import (
     TruthFrame,
     WireError,
     alive_wildcard,
+    density_key,
     event_key,
     pose_wildcard,
+    ready_key,
     robot_of_key,
     sensor_wildcard,
     status_wildcard,
@@ -135,6 +139,7 @@ class _Intake:
             for key, kind in (
                 (sensor_wildcard(swarm), SensorState),
                 (status_wildcard(swarm), Status),
+                (density_key(swarm), DensityFrame),
             )
         ]
         self._event_sub = session.declare_subscriber(
@@ -206,6 +211,8 @@ class _Intake:
                     outlet.robot(scene.on_status(message, now_ns), now_ns)
                 elif kind is PoseFrame:
                     scene.on_poses(message, now_ns)
+                elif kind is DensityFrame:
+                    scene.on_density(message, now_ns)
                 else:
                     scene.on_sensor(message)
         sample = self._truth.try_recv()
@@ -288,6 +295,8 @@ def serve(
             ) from None
         with session:
             intake = _Intake(session, swarm, drops)
+            # held for the session's life: the launcher waits for it (anicov.wire.ready_key)
+            _ready = session.liveliness().declare_token(ready_key(swarm, "view"))
             print(
                 f"{PROGRAM}: serving swarm {swarm!r} on ws://{host}:{server.port} "
                 f"(Foxglove: Open connection > Foxglove WebSocket)",

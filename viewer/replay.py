@@ -8,7 +8,8 @@ same layout. Time is the recorded receive time (Unix ns): a scene frame every
 each made of what had arrived by then (deltas, and a keyframe every second of receive
 time, the first frame included, so a seek shows the whole scene within a second); each
 status gives its robot's metrics and each event its log at its own receive time. As
-live, only the newest truth frame, pose tile and sensor state before a frame are decoded.
+live, only the newest truth frame, pose tile and sensor state before a frame are decoded
+(density frames, a few a second, each as it comes).
 
 A recording cut short (a crashed recorder) is converted up to its last complete chunk.
 Payloads that do not decode are counted and skipped (:class:`~anicov.wire.DropCounter`).
@@ -29,7 +30,15 @@ from anicov.swarm.recording import (
     RecordReader,
     liveliness_change,
 )
-from anicov.wire import DropCounter, Event, PoseFrame, SensorState, Status, TruthFrame
+from anicov.wire import (
+    DensityFrame,
+    DropCounter,
+    Event,
+    PoseFrame,
+    SensorState,
+    Status,
+    TruthFrame,
+)
 from viewer.config import view_config_from_dict
 from viewer.outlet import Outlet
 from viewer.scene import SwarmScene
@@ -91,6 +100,10 @@ class _Replay:
             event = self.drops.decode(Event, payload, topic)
             if event is not None:
                 self.scene.on_event(event, time_ns)
+        elif kind == "density":  # each one: a jump must not hide behind a later frame
+            density = self.drops.decode(DensityFrame, payload, topic)
+            if density is not None:
+                self.scene.on_density(density, time_ns)
         elif kind == INVALID_KIND:
             self.drops.drop("not_a_wire_message", f"{topic}: recorded as {INVALID_KIND!r}")
         elif kind == LIVELINESS_KIND:

@@ -28,6 +28,19 @@ The scene (``foxglove.SceneUpdate``), five entities per robot and the region:
 - ``robot/<id>/trail`` in ``world``: its trail;
 - ``region`` in ``world``: Q's outline (the view config's, else the hull of the cells).
 
+A moving density (``anicov/<swarm>/density`` frames, :meth:`SwarmScene.on_density`), per
+component k, in ``world``:
+
+- ``density/<k>``: the component's ellipses at 1 and 2 sigma (``(q - mu)^T S^-1 (q - mu)
+  = 1, 4``), its mean a small sphere; the newest frame extrapolated to the poses' time
+  (as the agents extrapolate it), so the ellipses move between frames; metadata
+  ``component``, ``weight`` and ``stale`` (no frame within :data:`DENSITY_STALE_NS` of
+  receive time: drawn grey). Sent only when it changed (a still component once per
+  keyframe). A component of weight 0 is not drawn;
+- ``density/<k>/path``: the means of the frames received (every :data:`TRAIL_SPACING`
+  of Q's diameter, the newest :data:`DENSITY_PATH_POINTS`); a jump that changes the
+  number of components starts the paths afresh.
+
 Deltas and keyframes: an entity is sent only when what it draws changed (a robot that
 only moved changes nothing but its transforms), and a transform only when its pose
 changed; every :data:`KEYFRAME_PERIOD_NS` (and whenever the caller asks, e.g. when a
@@ -82,9 +95,9 @@ from foxglove.messages import (
     Vector3,
 )
 
-from anicov.geometry import ConvexRegion, Sensor, grid_partition
+from anicov.geometry import ConvexRegion, DensityState, Sensor, grid_partition
 from anicov.swarm import RUN_STOP, SwarmModel
-from anicov.wire import Event, PoseFrame, SensorState, Status, TruthFrame
+from anicov.wire import DensityFrame, Event, PoseFrame, SensorState, Status, TruthFrame
 from viewer.config import ViewConfig
 
 WORLD_FRAME = "world"
@@ -114,6 +127,11 @@ GRID_PIXELS = 160
 HULL_PERIOD_NS = 1_000_000_000
 """Without a configured region, its outline (the hull of the cells) is redone this often."""
 CELL_ALPHA = 0.25
+DENSITY_PATH_POINTS = 400
+"""Most points of a density component's path (the newest are kept)."""
+DENSITY_STALE_NS = 1_000_000_000
+"""A density with no frame for this long (receive time, ns) is drawn as stale."""
+DENSITY_ENTITY = "density"
 LEVELS = {"kill": LogLevel.Warning, "exit": LogLevel.Warning}
 """Log level of launcher events by name (others: Info)."""
 
@@ -123,6 +141,9 @@ _GREY = Color(r=0.55, g=0.55, b=0.55, a=1.0)
 _RED = Color(r=0.9, g=0.1, b=0.1, a=1.0)
 _BLACK = Color(r=0.1, g=0.1, b=0.1, a=1.0)
 _WHITE = Color(r=1.0, g=1.0, b=1.0, a=1.0)
+_DENSITY = Color(r=0.95, g=0.25, b=0.85, a=1.0)
+_DENSITY_FAINT = Color(r=0.95, g=0.25, b=0.85, a=0.5)
+_DENSITY_STALE = Color(r=0.6, g=0.45, b=0.6, a=0.7)
 
 SWARM_SCHEMA = {
     "title": "anicov.SwarmMetrics",
@@ -223,6 +244,16 @@ def ellipse_level(sensor: Sensor, area_m2: float) -> float:
     """
     level = sensor.c * math.sqrt(area_m2 / (math.pi * sensor.a * sensor.b))
     return math.exp(round(math.log(level) * ELLIPSE_BINS) / ELLIPSE_BINS)
+
+
+def sigma_ellipse(mean, chol: np.ndarray, sigmas: float) -> np.ndarray:
+    """Points of ``(q - mean)^T S^-1 (q - mean) = sigmas^2``, shape (:data:`ELLIPSE_POINTS`, 2).
+
+    ``mean + sigmas A (cos t, sin t)`` with ``A A^T = S`` (``chol``, (2, 2)), metres.
+    """
+    t = np.linspace(0.0, 2 * np.pi, ELLIPSE_POINTS, endpoint=False)
+    circle = sigmas * np.column_stack([np.cos(t), np.sin(t)])
+    return np.asarray(mean, dtype=float) + circle @ np.asarray(chol).T
 
 
 def polygon_area(vertices: np.ndarray) -> float:
@@ -432,6 +463,12 @@ class SwarmScene:
             self._set_region(config.region.vertices)
         diameter = config.region.diameter if config.region is not None else 1.0
         self._trail_step_m = TRAIL_SPACING * diameter
+        self._density: DensityState | None = None  # the newest density frame's state
+        self._density_ns = -1  # when it came
+        self._density_paths: list[deque] = []  # per component: its means (Point3)
+        self._density_path_xy: list[tuple[float, float]] = []
+        self._density_path_added: list[int] = []
+        self._density_drawn = 0  # components drawn in the last frame
 
     # -- input ---------------------------------------------------------------------------
 
@@ -495,6 +532,30 @@ class SwarmScene:
         It does when no truth was heard within :data:`TRUTH_HOLD_NS`.
         """
         return time_ns - self._truth_ns > TRUTH_HOLD_NS
+
+    def on_density(self, frame: DensityFrame, time_ns: int) -> None:
+        """A density frame: kept if it is the first, a ``jump``, or newer by ``stamp_s``.
+
+        (A restarted density process counts ``seq`` from 0 again but stamps by the world's
+        clock.) Its component means extend the paths.
+        """
+        old = self._density
+        if not (old is None or frame.jump or frame.stamp_s > old.time_s):
+            return
+        state = frame.state
+        count = len(state.mixture.bumps)
+        if len(self._density_paths) != count:  # the first frame, or a jump to a new mixture
+            self._density_paths = [deque(maxlen=DENSITY_PATH_POINTS) for _ in range(count)]
+            self._density_path_xy = [(math.inf, math.inf)] * count
+            self._density_path_added = [0] * count
+        self._density, self._density_ns = state, time_ns
+        for k, bump in enumerate(state.mixture.bumps):
+            x, y = bump.mean
+            last = self._density_path_xy[k]
+            if not math.hypot(x - last[0], y - last[1]) < self._trail_step_m:
+                self._density_paths[k].append(Point3(x=x, y=y, z=0.006))
+                self._density_path_xy[k] = (x, y)
+                self._density_path_added[k] += 1
 
     def on_sensor(self, state: SensorState) -> None:
         """An agent's own sensor state (general cells); the newest by stamp is kept."""
@@ -677,12 +738,88 @@ class SwarmScene:
             self._entities(state, source, sensor, share_m2, update)
         if self._region_entity is not None:
             update.put(REGION_ENTITY, self._region_version, lambda _: self._region_entity)
+        self._density_entities(t_s, time_ns, update)
         return Frame(
             update.message(),
             FrameTransforms(transforms=transforms),
             self._detections(stamp),
             self._swarm(t_s),
             keyframe,
+        )
+
+    def _density_entities(self, t_s: float, time_ns: int, update: _Update) -> None:
+        """Put each density component's ellipses and path (see the module docstring).
+
+        The newest frame's state extrapolated to ``t_s`` (the poses' simulated time; its
+        own stamp while no pose is known).
+        """
+        if self._density is None:
+            return
+        state = self._density
+        if math.isfinite(t_s) and t_s != state.time_s:
+            state = state.extrapolated(t_s)
+        stale = time_ns - self._density_ns > DENSITY_STALE_NS
+        bumps = state.mixture.bumps
+        for k, bump in enumerate(bumps):
+            name = f"{DENSITY_ENTITY}/{k}"
+            if bump.weight > 0:
+                update.put(
+                    name,
+                    (bump.mean, bump.weight, bump.cov, stale, self._radius_m),
+                    lambda stamp, k=k, bump=bump: self._component_entity(k, bump, stale, stamp),
+                )
+            else:
+                update.drop(name)
+            path = self._density_paths[k] if k < len(self._density_paths) else ()
+            if len(path) >= 2:
+                update.put(
+                    f"{name}/path",
+                    (self._density_path_added[k], len(path)),
+                    lambda stamp, k=k, path=path: SceneEntity(
+                        timestamp=stamp,
+                        frame_id=WORLD_FRAME,
+                        id=f"{DENSITY_ENTITY}/{k}/path",
+                        metadata=[_pair("component", str(k))],
+                        lines=[_line(list(path), _DENSITY_FAINT, 1.5)],
+                    ),
+                )
+        for k in range(len(bumps), self._density_drawn):  # gone with a jump
+            update.drop(f"{DENSITY_ENTITY}/{k}")
+            update.drop(f"{DENSITY_ENTITY}/{k}/path")
+        self._density_drawn = len(bumps)
+
+    def _component_entity(self, k: int, bump, stale: bool, stamp: Timestamp) -> SceneEntity:
+        """``density/<k>``: one component's 1 and 2 sigma ellipses and its mean."""
+        colour = _DENSITY_STALE if stale else _DENSITY
+        faint = _DENSITY_STALE if stale else _DENSITY_FAINT
+        lines = [
+            _line(
+                _points(sigma_ellipse(bump.mean, bump.chol, sigmas), 0.006),
+                colour if sigmas == 1 else faint,
+                2.0 if sigmas == 1 else 1.2,
+                LinePrimitiveLineType.LineLoop,
+            )
+            for sigmas in (1, 2)
+        ]
+        size = 0.6 * self._radius_m
+        x, y = bump.mean
+        return SceneEntity(
+            timestamp=stamp,
+            frame_id=WORLD_FRAME,
+            id=f"{DENSITY_ENTITY}/{k}",
+            metadata=[
+                _pair("component", str(k)),
+                _pair("weight", f"{bump.weight:.6g}"),
+                _pair("stale", "true" if stale else "false"),
+            ],
+            lines=lines,
+            spheres=[
+                SpherePrimitive(
+                    pose=Pose(position=Vector3(x=x, y=y, z=0.006), orientation=_IDENTITY),
+                    size=Vector3(x=size, y=size, z=size),
+                    color=colour,
+                )
+            ],
         )
 
     def _share_m2(self) -> float | None:

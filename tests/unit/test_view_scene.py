@@ -23,8 +23,15 @@ from foxglove_schemas_protobuf.TriangleListPrimitive_pb2 import (
 )
 
 from anicov.fields import InputError
-from anicov.geometry import ConvexRegion, Sensor, UniformDensity
-from anicov.wire import Event, PoseFrame, SensorState, Status, TruthFrame
+from anicov.geometry import (
+    ConvexRegion,
+    DensityState,
+    GaussianBump,
+    GaussianMixture,
+    Sensor,
+    UniformDensity,
+)
+from anicov.wire import DensityFrame, Event, PoseFrame, SensorState, Status, TruthFrame
 from deploy import process_configs
 from deploy.scenario import load_scenario, scenario_names
 from tests.foxglove_scene import ALL, ClientScene, yaw_of
@@ -32,6 +39,7 @@ from viewer import layout, outlet
 from viewer.config import ViewConfig, view_config_from_dict
 from viewer.node import add_arguments
 from viewer.scene import (
+    DENSITY_STALE_NS,
     ELLIPSE_BINS,
     KEYFRAME_PERIOD_NS,
     TRUTH_HOLD_NS,
@@ -545,3 +553,83 @@ def test_the_docs_list_the_options_of_anicov_view():
         for name in re.findall(r"`(--[^`]+)`", row.split("|")[1])
     }
     assert documented == options
+
+
+# -- a moving density: its components as 1 and 2 sigma ellipses, and their paths ----------
+
+COV = ((0.5, 0.2), (0.2, 0.3))
+VELOCITY = (0.6, -0.1)  # m/s of component 0; component 1 stays
+
+
+def density_frame(stamp_s: float, seq: int, jump: bool = False, count: int = 2) -> DensityFrame:
+    """Component 0 at (1, 2) at t = 1 s, moving at VELOCITY; component 1 still at (4, 3)."""
+    means = [(1.0 + VELOCITY[0] * (stamp_s - 1), 2.0 + VELOCITY[1] * (stamp_s - 1)), (4.0, 3.0)]
+    bumps = tuple(GaussianBump(1.0, means[k], COV) for k in range(count))
+    velocities = [VELOCITY, (0.0, 0.0)][:count]
+    state = DensityState(GaussianMixture(0.05, bumps), velocities, [0.0] * count, stamp_s)
+    return DensityFrame.from_state(state, seq, jump)
+
+
+def mahalanobis(points: np.ndarray, mean) -> np.ndarray:
+    d = points - np.array(mean)
+    return np.sqrt(np.einsum("ni,ij,nj->n", d, np.linalg.inv(np.array(COV)), d))
+
+
+def test_density_components_are_ellipses_at_1_and_2_sigma_extrapolated_to_the_poses():
+    scene = fed()  # truth at t = 1 s
+    scene.on_density(density_frame(0.5, 0), 1 * S)  # half a second older than the poses
+    client = shown(scene.frame(1 * S))
+    for k, mean in enumerate([(1.0, 2.0), (4.0, 3.0)]):  # both where they are at t = 1 s
+        entity = client.entities[f"density/{k}"]
+        assert entity.frame_id == "world"
+        assert metadata(entity) == {"component": str(k), "weight": "1", "stale": "false"}
+        one, two = loops(entity)
+        for line, sigmas in ((one, 1.0), (two, 2.0)):
+            points = np.array([[p.x, p.y] for p in line.points])
+            assert mahalanobis(points, mean) == pytest.approx(np.full(len(points), sigmas))
+        (sphere,) = entity.spheres
+        assert (sphere.pose.position.x, sphere.pose.position.y) == pytest.approx(mean)
+    assert "density/0/path" not in client.entities  # one point is no path yet
+
+
+def test_a_density_path_grows_with_the_frames_and_a_still_component_is_not_resent():
+    scene = fed()
+    scene.on_density(density_frame(1.0, 0), 1 * S)
+    client = shown(scene.frame(1 * S))
+    for step in range(1, 6):
+        t_s = 1 + step / 10
+        scene.on_truth(truth(t_s), round(t_s * S))
+        scene.on_density(density_frame(t_s, step), round(t_s * S))
+        frame = scene.frame(round(t_s * S))
+        ids = sent(frame)[0]
+        assert "density/0" in ids and "density/1" not in ids  # only the moving one
+        shown(frame, client)
+    path = client.entities["density/0/path"].lines[0]
+    assert path.type == LinePrimitiveLineType.LineStrip.value
+    xy = np.array([[p.x, p.y] for p in path.points])
+    expected = np.array([[1 + VELOCITY[0] * s / 10, 2 + VELOCITY[1] * s / 10] for s in range(6)])
+    assert xy == pytest.approx(expected)  # 6 cm steps: above the trail spacing (4.3 cm)
+
+
+def test_an_older_density_frame_is_ignored_a_jump_is_taken_and_an_old_one_goes_stale():
+    scene = fed()
+    scene.on_density(density_frame(1.0, 5), 1 * S)
+    scene.on_density(density_frame(0.8, 4), 1 * S)  # late: dropped, else drawn 12 cm back
+    client = shown(scene.frame(1 * S))
+    assert client.entities["density/0"].spheres[0].pose.position.x == pytest.approx(1.0)
+    # silent for longer than DENSITY_STALE_NS: drawn as stale, still extrapolated
+    late_ns = 1 * S + DENSITY_STALE_NS + S // 10
+    scene.on_truth(truth(2.1), late_ns)
+    shown(scene.frame(late_ns), client)
+    entity = client.entities["density/0"]
+    assert metadata(entity)["stale"] == "true"
+    assert (entity.spheres[0].pose.position.x, entity.spheres[0].pose.position.y) == pytest.approx(
+        (1 + VELOCITY[0] * 1.1, 2 + VELOCITY[1] * 1.1)
+    )
+    # a restarted process jumps to a mixture of one component: the other one is deleted
+    scene.on_density(density_frame(2.1, 0, jump=True, count=1), late_ns)
+    frame = scene.frame(late_ns + 1)
+    shown(frame, client)
+    assert metadata(client.entities["density/0"])["stale"] == "false"
+    assert "density/1" not in client.entities
+    assert (0, "density/1") in sent(frame)[2]  # deleted by id (MATCHING_ID)
