@@ -5,6 +5,7 @@ Format (``--density-config FILE``; fields with a default may be left out)::
     {
       "density": {"kind": "gaussian_mixture", "base": 0.1,   // phi, as in scenario files,
                   "components": [{"weight": 1.0,            // moving components allowed
+                                  "mean": [5, 5],           // a still one's, metres
                                   "cov": [[0.3, 0.0], [0.0, 0.3]],
                                   "motion": {"kind": "circle", "center": [5, 5],
                                              "radius_m": 3, "omega_rad_s": 0.2,
@@ -17,9 +18,9 @@ Format (``--density-config FILE``; fields with a default may be left out)::
     }
 
 The density table is the scenario's (docs/studies.md: every ``motion`` kind and the
-``modulation``). Times are the world's simulated time: the process takes its clock from the truth stamps
-(:mod:`density.schedule`). ``publish_rate_hz`` and ``truth_timeout_s`` are simulated;
-``time_scale`` converts them to the process's wall clock and extrapolates the world's
+``modulation``). Times are the world's simulated time: the process takes its clock from
+the truth stamps (:mod:`density.schedule`). ``publish_rate_hz`` and ``truth_timeout_s``
+are simulated; ``time_scale`` converts them to the process's wall clock and extrapolates the world's
 time between two truth frames. A uniform or static mixture is accepted (it is published
 as a density whose rates are 0). Unknown fields are refused (they are usually typos).
 """

@@ -78,6 +78,7 @@ def main(
         # express, so a jump goes at once.
         publisher = session.declare_publisher(wire.density_key(swarm), **QOS["density"].publisher())
         subscriber = session.declare_subscriber(truth_key, drops.guarded(on_truth))
+        ready = session.liveliness().declare_token(wire.ready_key(swarm, "density"))
         log.info(
             "density %r: %d components, %g frames/s (simulated), clocked by %s",
             swarm,
@@ -111,6 +112,7 @@ def main(
                     log.info("jump announced at t = %.3f s (seq %d)", frame.stamp_s, frame.seq)
             wake.wait(min(max(wait_s, 0.0), _POLL_S))
         subscriber.undeclare()
+        ready.undeclare()
         publisher.undeclare()
     log.info(
         "density stopped after %d frames (%d jumps, %d world restarts); drops %s",

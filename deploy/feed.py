@@ -31,6 +31,8 @@ from anicov.wire import (
     alive_wildcard,
     event_key,
     pose_key,
+    process_of_ready_key,
+    ready_wildcard,
     robot_of_key,
     status_wildcard,
     world_status_key,
@@ -79,6 +81,11 @@ class LiveFeed:
         self._liveliness = session.liveliness().declare_subscriber(
             alive_wildcard(swarm), self._drops.guarded(self._on_token), history=True
         )
+        # the processes' readiness tokens (anicov.wire.ready_key): what the start waits on
+        self.ready: set[str] = set()
+        self._readiness = session.liveliness().declare_subscriber(
+            ready_wildcard(swarm), self._drops.guarded(self._on_ready), history=True
+        )
         self._arrived_after_s = time.monotonic()  # what the status ring holds arrived later
         self.published = 0  # events published so far (run_end says how many came before it)
 
@@ -92,6 +99,17 @@ class LiveFeed:
             self._drops.drop(exc.kind, str(exc))
             return
         self._tokens.put((robot, sample.kind == zenoh.SampleKind.PUT))
+
+    def _on_ready(self, sample: zenoh.Sample) -> None:
+        try:
+            process = process_of_ready_key(str(sample.key_expr), self._swarm)
+        except WireError as exc:
+            self._drops.drop(exc.kind, str(exc))
+            return
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.ready.add(process)
+        else:
+            self.ready.discard(process)
 
     def drain(self) -> None:
         """Apply what arrived since the last call (main thread).
@@ -147,6 +165,12 @@ class LiveFeed:
 
     def close(self) -> None:
         """Undeclare the subscriptions and the publisher."""
-        for subscription in (self._statuses, self._world, self._pose, self._liveliness):
+        for subscription in (
+            self._statuses,
+            self._world,
+            self._pose,
+            self._liveliness,
+            self._readiness,
+        ):
             subscription.undeclare()
         self._events.undeclare()

@@ -69,9 +69,10 @@ class Node:
         Start order: every node of a stage is started, and waited for, before the next.
     robot : int or None
         The robot of an agent.
-    ready : str or None
-        A regular expression its log prints once it is ready (None: the launcher waits
-        on what the role publishes: the agents' tokens, the world's first frames).
+    ready : bool
+        It declares ``anicov/<swarm>/ready/<name>`` once ready (:func:`anicov.wire.ready_key`),
+        and the launcher waits for that token (otherwise on what the role publishes: the
+        agents' ``alive`` tokens, the world's first status and frames).
     essential : bool
         The run stops if it exits by itself (and is not respawned).
     respawn : bool
@@ -91,7 +92,7 @@ class Node:
     grant: security.Grant
     stage: int
     robot: int | None = None
-    ready: str | None = None
+    ready: bool = False
     essential: bool = False
     respawn: bool = False
     optional: bool = False
@@ -170,9 +171,9 @@ def _recorder(scenario: Scenario, swarm: str) -> list[Node]:
             "recorder",
             ("--out", "{results}/run.mcap", "--scenario", "{scenario}"),
             None,
-            security.observer_grant(swarm),
+            security.observer_grant(swarm, "recorder"),
             stage=0,
-            ready=r"recording anicov/",
+            ready=True,
             essential=True,
         )
     ]
@@ -196,9 +197,9 @@ def _view(scenario: Scenario, swarm: str) -> list[Node]:
                 "0",
             ),
             process_configs.view_config(scenario),
-            security.observer_grant(swarm),
+            security.observer_grant(swarm, "view"),
             stage=1,  # joins before the agents, so it sees the run from its start
-            ready=r"anicov view: serving ",
+            ready=True,
             optional=True,
             nice=VIEW_NICE,
         )
@@ -237,7 +238,7 @@ def _tracker(scenario: Scenario, swarm: str) -> list[Node]:
             process_configs.tracker_config(scenario),
             security.tracker_grant(swarm, ros2=_ros2_keys(scenario, "tracker")),
             stage=3,
-            ready=r"tracker '[^']+': ",
+            ready=True,
             essential=True,
             respawn=scenario.camera.respawn,
         )
@@ -275,7 +276,7 @@ def _density(scenario: Scenario, swarm: str) -> list[Node]:
             process_configs.density_config(scenario),
             security.density_grant(swarm),
             stage=3,  # before the world: it is clocked by the world's truth from t = 0
-            ready=r"density '[^']+': ",
+            ready=True,
             respawn=scenario.density_process.respawn,
         )
     ]

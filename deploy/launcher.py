@@ -259,7 +259,6 @@ class Launcher:
             name,
             (python, "-m", node.module, *args, *self._zenoh_flags(name)),
             folder.log(name),
-            node.ready,
             nice=node.nice,
         )
 
@@ -291,14 +290,16 @@ class Launcher:
     def start_all(self, interrupt) -> None:
         """Start the graph stage by stage, each stage waited for (the view with ``--view``).
 
-        A node with a ready line is waited for by it; the agents by their liveliness
+        A node that declares readiness is waited for by its token (``anicov/<swarm>/ready/
+        <name>``, :func:`anicov.wire.ready_key`); the agents by their liveliness
         tokens; the world (the last stage: the start gate) by its first status and the
         first camera frame; without a world (external robots), the run starts with the
         robots' first poses. Raises :class:`StartupError`.
         """
         for stage in self.graph.stages(optional=self.view_port is not None):
             names = [node.name for node in stage]
-            children = [self.supervisor.start(self.spec(name)) for name in names]
+            for name in names:
+                self.supervisor.start(self.spec(name))
             agents = [node.robot for node in stage if node.robot is not None]
             if agents:
                 self._wait(
@@ -307,9 +308,14 @@ class Launcher:
                     names,
                     interrupt,
                 )
-            for node, child in zip(stage, children, strict=True):
-                if node.ready is not None:
-                    self._wait(f"the {node.name}", child.is_ready, [node.name], interrupt)
+            for node in stage:
+                if node.ready:  # its readiness token (anicov.wire.ready_key)
+                    self._wait(
+                        f"the {node.name}",
+                        lambda name=node.name: name in self.feed.ready,
+                        [node.name],
+                        interrupt,
+                    )
             if VIEW in names:
                 self.progress.announce(
                     f"live view: ws://{VIEW_HOST}:{self.view_port} (Foxglove: Open "

@@ -69,7 +69,7 @@ from anicov.swarm.recording import (
     message_kind,
     wire_head,
 )
-from anicov.wire import WIRE_VERSION, alive_wildcard
+from anicov.wire import WIRE_VERSION, alive_wildcard, ready_key
 from anicov.wire.session import add_zenoh_arguments, config_from_args
 
 log = logging.getLogger("anicov.recorder")
@@ -273,6 +273,7 @@ def main(out: Path, scenario: Path, swarm: str, zenoh_config: zenoh.Config, stop
                 lambda sample: sample.payload.to_bytes(),
             ),
         )
+        ready = session.liveliness().declare_token(ready_key(swarm, "recorder"))
         print(f"recording anicov/{swarm}/** to {out}", flush=True)
         ended = False
         next_flush_s = time.monotonic() + FLUSH_PERIOD_S
@@ -297,6 +298,7 @@ def main(out: Path, scenario: Path, swarm: str, zenoh_config: zenoh.Config, stop
             intake.undeclare()
         for item in batch:
             recording.write(item)
+        ready.undeclare()
     recording.close()
     full = sum(intake.full for intake in intakes)
     log.info(

@@ -117,6 +117,8 @@ from anicov.wire.keys import (
     cmd_wildcard,
     density_key,
     event_key,
+    ready_key,
+    ready_wildcard,
     sensor_wildcard,
     status_key,
     truth_key,
@@ -281,7 +283,11 @@ def world_grant(swarm: str, ros2: Ros2Keys | None = None) -> Grant:
 
 def tracker_grant(swarm: str, ros2: Ros2Keys | None = None) -> Grant:
     """The tracker: pose tiles out, truth in (with ROS 2: the robots' poses in)."""
-    grant = Grant(publish=(pose_keys(swarm),), subscribe=(truth_key(swarm),))
+    grant = Grant(
+        publish=(pose_keys(swarm),),
+        subscribe=(truth_key(swarm),),
+        tokens=(ready_key(swarm, TRACKER),),
+    )
     return _with_ros2(grant, ros2, publish=False, subscribe=True)
 
 
@@ -290,18 +296,29 @@ def launcher_grant(swarm: str) -> Grant:
     return Grant(
         publish=(event_key(swarm),),
         subscribe=(swarm_wildcard(swarm),),
+        watch_tokens=(alive_wildcard(swarm), ready_wildcard(swarm)),
+    )
+
+
+def observer_grant(swarm: str, name: str) -> Grant:
+    """The recorder and the live view (``name``): everything of the swarm in, read only.
+
+    Its one token says it is ready.
+    """
+    return Grant(
+        subscribe=(swarm_wildcard(swarm),),
+        tokens=(ready_key(swarm, name),),
         watch_tokens=(alive_wildcard(swarm),),
     )
 
 
-def observer_grant(swarm: str) -> Grant:
-    """The recorder and the live view: everything of the swarm in (the sensor states too)."""
-    return Grant(subscribe=(swarm_wildcard(swarm),), watch_tokens=(alive_wildcard(swarm),))
-
-
 def density_grant(swarm: str) -> Grant:
     """The density process: the moving density out, clocked by the world's truth."""
-    return Grant(publish=(density_key(swarm),), subscribe=(truth_key(swarm),))
+    return Grant(
+        publish=(density_key(swarm),),
+        subscribe=(truth_key(swarm),),
+        tokens=(ready_key(swarm, "density"),),
+    )
 
 
 def agent_grant(

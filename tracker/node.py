@@ -99,6 +99,7 @@ def main(
     with zenoh.open(zenoh_config) as session:
         publishers = _pose_publishers(session, config, swarm)
         subscriber = session.declare_subscriber(truth_key, drops.guarded(on_truth))
+        ready = session.liveliness().declare_token(wire.ready_key(swarm, "tracker"))
         log.info(
             "tracker %r: %d x %d tiles of %g m, %g frames/s, latency %g s",
             swarm,
@@ -118,6 +119,7 @@ def main(
                     published += 1
                 frames += 1
         subscriber.undeclare()
+        ready.undeclare()
     log.info(
         "tracker stopped after %d frames, %d pose frames published (%d skipped, %d truth "
         "frames superseded, %d world restarts); drops %s",
@@ -189,6 +191,7 @@ def bridge_main(
                     POSE_QOS,
                     drops.guarded(functools.partial(on_pose, robot)),
                 )
+            ready = session.liveliness().declare_token(wire.ready_key(swarm, "tracker"))
             log.info(
                 "tracker %r: bridging the ROS 2 poses of %d robots (%s, %s) into %d x %d "
                 "tiles of %g m, %g frames/s",
@@ -213,6 +216,7 @@ def bridge_main(
                     publishers[pose_frame.tile].put(pose_frame.encode())
                     published += 1
                 frames += 1
+            ready.undeclare()
         finally:
             transport.close()
     log.info(

@@ -110,6 +110,35 @@ def alive_wildcard(swarm: str) -> str:
     return _key(swarm, "alive", "*")
 
 
+_PROCESS = re.compile(r"[a-z][a-z0-9_-]{0,63}")
+
+
+def ready_key(swarm: str, process: str) -> str:
+    """``anicov/{swarm}/ready/{process}``: the token a process holds once it is ready.
+
+    The recorder, the tracker, the density process and the live view declare it when
+    their publishers and subscriptions are in place and hold it for their life: the
+    launcher starts the next stage on it, not on a log line.
+    """
+    if not isinstance(process, str) or not _PROCESS.fullmatch(process):
+        raise ValueError(f"process: expected a name of [a-z0-9_-], got {process!r}")
+    return _key(swarm, "ready", process)
+
+
+def ready_wildcard(swarm: str) -> str:
+    """``anicov/{swarm}/ready/*``: every process's readiness token."""
+    return _key(swarm, "ready", "*")
+
+
+def process_of_ready_key(key: str, swarm: str) -> str:
+    """The process of a readiness token's key; :class:`WireError` if it is not one."""
+    prefix = _key(swarm, "ready", "")
+    process = key.removeprefix(prefix) if key.startswith(prefix) else None
+    if process is None or not _PROCESS.fullmatch(process):
+        raise WireError(f"key {key!r}: not a readiness token of swarm {swarm!r}", "bad_key")
+    return process
+
+
 _SESSION = re.compile(r"[0-9a-f]{1,32}")
 
 

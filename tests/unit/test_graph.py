@@ -50,7 +50,7 @@ def test_the_launcher_starts_exactly_the_graph_in_its_stages(scenario, tmp_path)
             path = Path(argv[argv.index(node.args[node.args.index("{config}") - 1]) + 1])
             assert json.loads(path.read_text()) == node.config
         assert argv[argv.index("--swarm") + 1] == "probe"
-        assert spec.nice == node.nice and spec.ready == node.ready
+        assert spec.nice == node.nice and spec.ready is None  # readiness: its token
     written = {p.stem for p in (folder.root / "config").iterdir()}
     assert written == set(graph.configs())
     stages = [[n.name for n in stage] for stage in graph.stages()]

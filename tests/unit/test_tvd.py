@@ -94,7 +94,11 @@ def test_the_tvd_unicycle_is_eqs_24_25_when_the_centroid_is_still(positions, dat
     v, omega = tvd_unicycle(positions, headings, centroids, np.zeros((n, 2)), gain_v, gain_omega)
     v0, omega0 = unicycle(positions, headings, centroids, gain_v, gain_omega)
     np.testing.assert_allclose(v, v0, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(omega, omega0, rtol=1e-12, atol=1e-12)
+    # omega is gain_omega times a heading error in (-pi, pi]: a robot facing straight away
+    # may turn either way (+pi and -pi), so compare the error as an angle
+    np.testing.assert_allclose(
+        np.exp(1j * omega / gain_omega), np.exp(1j * omega0 / gain_omega), rtol=0, atol=1e-12
+    )
 
 
 def test_the_tvd_unicycle_drives_along_the_desired_velocity():
