@@ -63,6 +63,8 @@ a cell costs a few dozen numpy calls per step on arrays as long as the cell's bo
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -93,7 +95,8 @@ class GeneralCell:
     ----------
     pieces : PolygonSoup
         Counter-clockwise physical polygons (squares and cut squares) whose union is the
-        cell, metres; none when the cell is empty.
+        cell, metres; none when the cell is empty. Built when first asked for (an agent's
+        decision never needs them).
     mass : float
         ``int_V phi``.
     centroid : ndarray, shape (2,)
@@ -119,7 +122,6 @@ class GeneralCell:
         Side of the finest boxes, metres.
     """
 
-    pieces: PolygonSoup
     mass: float
     centroid: np.ndarray
     second: np.ndarray
@@ -132,6 +134,13 @@ class GeneralCell:
     required_radius_m: float
     certified: bool
     resolution_m: float
+    #: What :attr:`pieces` is built from: the tree, its cut boxes and ``p_i``.
+    _parts: tuple = dataclasses.field(repr=False)
+
+    @functools.cached_property
+    def pieces(self) -> PolygonSoup:
+        """See the class docstring."""
+        return _soup(*self._parts)
 
 
 def metric_floor(sensors) -> float:
@@ -469,7 +478,6 @@ def _measure(
         cost_error = delta * float(np.max(cost[uncertain]))
     neighbours = tree.pair_row[cut.bounding & (tree.pair_row < constraints.agents)]
     return GeneralCell(
-        pieces=_soup(tree, cut, own),
         mass=mass,
         centroid=own + offset,
         second=second,
@@ -482,6 +490,7 @@ def _measure(
         required_radius_m=required_radius_m,
         certified=bool(known_radius_m >= required_radius_m),
         resolution_m=leaf_side,
+        _parts=(tree, cut, own),
     )
 
 
