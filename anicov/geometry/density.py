@@ -90,6 +90,25 @@ class GaussianBump:
         object.__setattr__(self, "mean", tuple(mean.tolist()))
         object.__setattr__(self, "cov", tuple(map(tuple, cov.tolist())))
 
+    def moved(self, weight: float, mean: tuple[float, float]) -> GaussianBump:
+        """The bump with another ``weight`` and ``mean``: the same covariance and factors.
+
+        What a moving mixture's extrapolation needs every tick: the covariance was
+        checked once, and its Cholesky factors (computed on first use) are shared, not
+        computed again.
+        """
+        x, y = (float(v) for v in mean)
+        if not (math.isfinite(weight) and weight >= 0 and math.isfinite(x) and math.isfinite(y)):
+            raise ValueError(f"moved: expected a finite weight >= 0 and mean, got {weight}, {mean}")
+        bump = object.__new__(GaussianBump)
+        object.__setattr__(bump, "weight", float(weight))
+        object.__setattr__(bump, "mean", (x, y))
+        object.__setattr__(bump, "cov", self.cov)
+        for factor in ("chol", "chol_inv"):  # cached_property keeps them in __dict__
+            if factor in self.__dict__:
+                bump.__dict__[factor] = self.__dict__[factor]
+        return bump
+
     @cached_property
     def chol(self) -> np.ndarray:
         """Lower-triangular A with ``A A^T = cov``, shape (2, 2)."""
@@ -251,7 +270,7 @@ class DensityState:
             weights = np.array([b.weight for b in bumps])
             rates = np.zeros(len(bumps))
         moved = tuple(
-            GaussianBump(float(w), tuple(np.array(b.mean) + dt * v), b.cov)
+            b.moved(float(w), (b.mean[0] + dt * float(v[0]), b.mean[1] + dt * float(v[1])))
             for b, w, v in zip(bumps, weights, self.velocities_m_s, strict=True)
         )
         return DensityState(

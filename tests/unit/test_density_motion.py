@@ -400,3 +400,17 @@ def test_bad_motion_tables_are_refused_naming_the_field(component, message):
     table = {"kind": "gaussian_mixture", "base": 0.1, "components": [component]}
     with pytest.raises(InputError, match=message):
         PROSE.density(table, "density", moving=True)
+
+
+def test_a_moved_bump_shares_its_covariance_factors_and_equals_a_new_one():
+    from anicov.geometry.density import GaussianBump
+
+    bump = GaussianBump(1.5, (1.0, 2.0), ((0.5, 0.1), (0.1, 0.3)))
+    factor = bump.chol_inv
+    moved = bump.moved(0.7, (3.0, -1.0))
+    fresh = GaussianBump(0.7, (3.0, -1.0), ((0.5, 0.1), (0.1, 0.3)))
+    assert moved.chol_inv is factor
+    assert (moved.weight, moved.mean, moved.cov) == (fresh.weight, fresh.mean, fresh.cov)
+    np.testing.assert_array_equal(moved.chol, fresh.chol)
+    with pytest.raises(ValueError, match="moved"):
+        bump.moved(float("nan"), (0.0, 0.0))
