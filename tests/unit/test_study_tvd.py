@@ -13,7 +13,7 @@ import pytest
 from anicov.fields import InputError
 from anicov.geometry import MovingMixture
 from anicov.study import cli
-from anicov.study.config import load_study, parse_study
+from anicov.study.config import load_study, parse_study, parse_study_text
 from anicov.study.runner import results_document, run_study
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -152,3 +152,12 @@ def test_bad_tracking_studies_are_refused_naming_the_field(change, message):
     study = {k: v for k, v in (BASE | change).items() if v is not None}
     with pytest.raises(InputError, match=message):
         parse_study(study)
+
+
+def test_tvd_five_tracks_at_least_five_times_closer_than_lloyd():
+    """The tvd-five study shortened to 15 s (300 steps; the whole study: 600, 15.7x)."""
+    text = _builtin_text("tvd-five")
+    assert "max_steps = 600" in text
+    config = parse_study_text(text.replace("max_steps = 600", "max_steps = 300"), "tvd-five")
+    verdict = results_document(run_study(config))["tracking_comparison"]
+    assert verdict["improvement"] >= 5.0, verdict
