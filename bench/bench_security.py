@@ -45,7 +45,7 @@ import zenoh
 from common import machine_info
 
 from anicov.wire.session import make_config
-from deploy.graph import minimal
+from deploy.graph import agent_name, minimal
 from deploy.router import free_loopback_endpoint
 from deploy.security import (
     CA_FILE,
@@ -128,11 +128,11 @@ def measure(endpoint: str, client_files: dict[str, Path] | None, opens: int, mes
     open_s = []
     for _ in range(opens):
         start = time.perf_counter()
-        session = zenoh.open(config("agent-7"))
+        session = zenoh.open(config(agent_name(7)))
         open_s.append(time.perf_counter() - start)
         session.close()
     arrived = threading.Event()
-    with zenoh.open(config("world")) as world, zenoh.open(config("agent-7")) as agent:
+    with zenoh.open(config("world")) as world, zenoh.open(config(agent_name(7))) as agent:
         world.declare_subscriber("anicov/bench/cmd/*", lambda _: arrived.set())
         publisher = agent.declare_publisher("anicov/bench/cmd/7")
         wait_for(
@@ -199,7 +199,7 @@ def main() -> int:
         )
         secured = generate(folder / "secured", "bench", users)  # with TLS
         tls_only = {}  # the same certificates, without usrpwd and ACL
-        for user in ("router", "world", "agent-7"):
+        for user in ("router", "world", agent_name(7)):
             path = tls_only[user] = folder / f"tls-only-{user}.json5"
             fragment = router_tls_config if user == "router" else client_tls_config
             path.write_text(
