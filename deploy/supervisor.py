@@ -19,7 +19,10 @@ the others as one, whatever its threads' nice values, so 60 agent sessions would
 60 shares of the CPU to one for the process hosting the router.
 
 Graceful stop is the ros2-launch sequence: SIGINT, then SIGTERM after a timeout, then
-SIGKILL, each sent to the child's process group.
+SIGKILL, each sent to the child's process group. A child started at a lower priority gets
+its priority back first (where the launcher may raise it: as root), so a busy machine
+does not stretch its graceful exit past the timeout: an agent at nice 19 beside a
+saturated machine gets a few per cent of a core, and its exit would take seconds.
 """
 
 from __future__ import annotations
@@ -140,6 +143,21 @@ class Child:
         except (ProcessLookupError, PermissionError):
             pass
 
+    def restore_priority(self) -> None:
+        """Give a child started at a lower priority its normal one back (before a stop).
+
+        Its process group's nice value and its session's autogroup go back to 0. Only
+        a privileged launcher may raise a priority: otherwise nothing changes.
+        """
+        if not self.spec.nice:
+            return
+        try:
+            os.setpriority(os.PRIO_PGRP, self.pid, 0)
+            with open(f"/proc/{self.pid}/autogroup", "w") as group:
+                group.write("0")
+        except OSError:  # not privileged, no autogroups, or the child is gone
+            pass
+
     def wait(self, timeout_s: float) -> int | None:
         """Wait up to ``timeout_s`` for the exit; the exit code or ``None``."""
         try:
@@ -184,6 +202,8 @@ class Supervisor:
     def stop(self, names: Sequence[str]) -> dict[str, int]:
         """Stop ``names`` gracefully, all at once (signals sent together); exit codes."""
         running = [self.children[n] for n in names if self.children[n].exit_code is None]
+        for child in running:
+            child.restore_priority()
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
             for child in running:
                 child.signal_group(sig)

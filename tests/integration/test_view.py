@@ -189,8 +189,8 @@ def test_a_secured_swarm_admits_the_view_as_its_read_only_user(tmp_path, spawn):
             "deploy.security",
             "--swarm",
             swarm,
-            "--robots",
-            "4",
+            "--scenario",
+            "paper-5.1",  # 4 robots: one user per process of its run
             "--out",
             str(credentials),
         ],

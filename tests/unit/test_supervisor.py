@@ -52,3 +52,21 @@ def test_a_child_runs_at_its_nice_value_and_so_does_its_autogroup(tmp_path, nice
     finally:
         child.signal_group(signal.SIGKILL)
         child.wait(10.0)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="only a privileged launcher raises a priority")
+def test_a_child_gets_its_priority_back_before_it_is_stopped(tmp_path):
+    command = "import signal; signal.pause()"
+    spec = ProcessSpec("sleeper", (sys.executable, "-c", command), tmp_path / "s.log", nice=19)
+    child = Child(spec)
+    try:
+        assert exec_done(child.pid, command)
+        assert nice_of(child.pid) == os.nice(0) + 19
+        child.restore_priority()
+        assert nice_of(child.pid) == 0
+        autogroup = Path(f"/proc/{child.pid}/autogroup")
+        if autogroup.exists():
+            assert autogroup.read_text().split()[-1] == "0"
+    finally:
+        child.signal_group(signal.SIGKILL)
+        child.wait(10.0)
