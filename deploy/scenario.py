@@ -24,6 +24,7 @@ from anicov.geometry import ConvexRegion, MovingMixture, Sensor
 from anicov.geometry.density import Density
 from anicov.geometry.metrics import pairwise_distances
 from anicov.ros2.face import Ros2Face
+from anicov.swarm import SCHEDULED
 from anicov.wire import MOUNTS
 from anicov.wire.keys import validate_swarm
 from deploy.scenario_fields import REQUIRED, Table
@@ -32,16 +33,7 @@ SCENARIO_DIR = Path(__file__).with_name("scenarios")
 MODELS = ("single_integrator", "unicycle")
 #: The agents' laws: each model's own, or the tracking law tvd on either model.
 LAWS = (*MODELS, "tvd")
-ACTIONS = (
-    "kill",
-    "restart",
-    "hang",
-    "resume",
-    "stop_tracker",
-    "start_tracker",
-    "kill_density",
-    "start_density",
-)
+ACTIONS = SCHEDULED  # the swarm model's: what an event may schedule
 #: What ``[chaos]`` may do to an agent: SIGKILL it (restarted ``down_s`` later), SIGSTOP it
 #: (SIGCONT ``down_s`` later), restart it (stopped gracefully and started again at once).
 CHAOS_FAULTS = ("kill", "hang", "restart")

@@ -13,11 +13,20 @@ and :mod:`anicov.wire` only, of ours.
 """
 
 from anicov.swarm.detection import Failure, FailureDetector
-from anicov.swarm.model import ACTIONS, FAILURES, RECOVERIES, RUN_STOP, SwarmModel, replay
+from anicov.swarm.model import (
+    ACTIONS,
+    FAILURES,
+    RECOVERIES,
+    RUN_STOP,
+    SCHEDULED,
+    SwarmModel,
+    replay,
+)
 from anicov.swarm.view import ConvergedHold, SimClock, SwarmView
 
 __all__ = [
     "ACTIONS",
+    "SCHEDULED",
     "FAILURES",
     "RECOVERIES",
     "RUN_STOP",

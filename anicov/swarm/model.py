@@ -22,7 +22,7 @@ from anicov.swarm.detection import Failure, FailureDetector
 from anicov.swarm.view import SwarmView
 from anicov.wire import Event, Status
 
-ACTIONS = (
+SCHEDULED = (
     "kill",
     "restart",
     "hang",
@@ -31,15 +31,13 @@ ACTIONS = (
     "start_tracker",
     "kill_density",
     "start_density",
-    "exit",
-    "respawn",
-    "lost",
-    "found",
 )
-"""The launcher's actions: the scheduled ones, and processes that exited by themselves
-(``exit``: an agent the survivors must do without) or were respawned; and, in a run on
-external robots, a robot whose tracked poses stopped (``lost``) or came back (``found``,
-:func:`anicov.swarm.recording.pose_losses`)."""
+"""What a scenario's ``[[events]]`` may schedule (the launcher carries them out)."""
+ACTIONS = (*SCHEDULED, "exit", "respawn", "lost", "found")
+"""The launcher's actions: the scheduled ones (:data:`SCHEDULED`), and processes that
+exited by themselves (``exit``: an agent the survivors must do without) or were
+respawned; and, in a run on external robots, a robot whose tracked poses stopped
+(``lost``) or came back (``found``, :func:`anicov.swarm.recording.pose_losses`)."""
 FAILURES = ("kill", "hang", "exit", "lost")
 """Events after which the survivors must drop a robot (a hung one: once its lease ends)."""
 RECOVERIES = ("restart", "resume", "respawn", "found")
