@@ -75,6 +75,8 @@ OUTSIDE_SIGNALS = (signal.SIGHUP, signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
 """Signals an agent that dies of them was killed with (``kill``, the OOM killer, a
 terminal); any other signal (SIGSEGV, SIGABRT...) is a crash."""
 WATCH_PERIOD_S = 0.05
+AGENT_ACTIONS = ("kill", "restart", "hang", "resume")
+"""The scheduled actions that act on one robot's agent."""
 MAX_RESPAWNS = 3  # per process, so a crash loop ends
 VIEW = "view"  # not essential: a live view that dies is announced, the run goes on
 VIEW_HOST = "127.0.0.1"
@@ -341,79 +343,121 @@ class Launcher:
         axis, sign = {"bottom": (1, 1), "top": (1, -1), "left": (0, 1), "right": (0, -1)}[robot]
         return min(positions, key=lambda r: sign * positions[r][axis])
 
-    def apply(self, action: Action) -> None:
-        """Do one scheduled action and announce it."""
-        robot = self._resolve(action.robot)
-        detail: dict = {"trigger": action.trigger}
-        if action.action in ("kill", "restart", "hang", "resume") and robot is None:
-            self.progress.announce(
-                f"event {action.action}: no alive robot matches {action.robot!r}; skipped"
-            )
-            return
+    def _skipped(self, action: Action, robot: int | None) -> str | None:
+        """Why ``action`` cannot be done now (announced, and nothing done), or None."""
+        if action.action in AGENT_ACTIONS and robot is None:
+            return f"no alive robot matches {action.robot!r}"
         name = None if robot is None else agent_name(robot)
         child = self.supervisor.children.get(name) if name else None
         running = child is not None and child.exit_code is None
         if action.action in ("kill", "hang") and (not running or name in self._hung):
-            self.progress.announce(f"event {action.action}: {name} is not running; skipped")
-            return
+            return f"{name} is not running"
         if action.action == "resume" and name not in self._hung:
-            self.progress.announce(f"event resume: {name} is not hung; skipped")
+            return f"{name} is not hung"
+        return None
+
+    def apply(self, action: Action) -> None:
+        """Do one scheduled action and announce it on ``anicov/{swarm}/event``.
+
+        Each action is a method of its own (:meth:`_kill` ...): it does the action and
+        returns the event's detail; an action that announces itself at the instant that
+        matters (a kill when its signal goes, the camera when it goes dark) says so.
+        """
+        robot = self._resolve(action.robot)
+        reason = self._skipped(action, robot)
+        if reason is not None:
+            self.progress.announce(f"event {action.action}: {reason}; skipped")
             return
         sim_s = self.clock.now(time.monotonic())
-        if action.action == "kill":
-            detail["pid"] = child.pid
-            self._killed.add(name)
-            self.view.on_liveliness(robot, False)
-            self.supervisor.kill(name)
-            # announced when the signal goes: a busy agent at nice 19 can take a third of a
-            # second to be scheduled, die and be reaped, and the report times the kill (and
-            # the survivors' detection) from this event
-            self.feed.publish(action.action, robot, **detail)
-            self.supervisor.reap(name)
-        elif action.action == "restart":
-            if running:  # a restart of a running agent: a graceful stop first
-                if name in self._hung:
-                    child.signal_group(signal.SIGCONT)
-                    self._hung.discard(name)
-                self._stopped.add(name)
-                detail["stopped_pid"] = child.pid
-                detail["exit_code"] = self.supervisor.stop([name])[name]
-                self._stopped.discard(name)
-            self._killed.discard(name)
-            self._reported.discard(name)
-            detail["pid"] = self.supervisor.start(self.spec(name)).pid
-        elif action.action == "hang":
-            detail["pid"] = child.pid
-            child.signal_group(signal.SIGSTOP)
-            self._hung.add(name)
-        elif action.action == "resume":
-            detail["pid"] = child.pid
-            child.signal_group(signal.SIGCONT)
-            self._hung.discard(name)
-        elif action.action == "stop_tracker":
-            # announced when the camera goes dark, not after the tracker's graceful exit
-            self._stopped.add("tracker")
-            detail["pid"] = self.supervisor.children["tracker"].pid
-            self.feed.publish(action.action, robot, **detail)
-            code = self.supervisor.stop(["tracker"])["tracker"]
-            log.info("tracker (pid %d) stopped with exit code %d", detail["pid"], code)
-        elif action.action == "kill_density":  # SIGKILL: the agents keep extrapolating
-            self._stopped.add("density")
-            detail["pid"] = self.supervisor.children["density"].pid
-            self.supervisor.kill("density")
-            self.feed.publish(action.action, robot, **detail)
-            self.supervisor.reap("density")
-        else:  # start_tracker, start_density
-            process = action.action.removeprefix("start_")
-            self._stopped.discard(process)
-            detail["pid"] = self.supervisor.start(self.spec(process)).pid
-        if action.action not in ("kill", "stop_tracker", "kill_density"):  # these announce
+        detail: dict = {"trigger": action.trigger}
+        name = None if robot is None else agent_name(robot)
+        do = {
+            "kill": self._kill,
+            "restart": self._restart,
+            "hang": self._hang,
+            "resume": self._resume,
+            "stop_tracker": self._stop_tracker,
+            "kill_density": self._kill_density,
+            "start_tracker": self._start_process,
+            "start_density": self._start_process,
+        }[action.action]
+        if not do(action, robot, name, detail):  # True: it announced itself
             self.feed.publish(action.action, robot, **detail)
         self.schedule.undo_later(action, robot, sim_s)
         self.view.mark(time.monotonic())
         self.hold.reset()
         who = "" if robot is None else f" robot {robot}"
         self.progress.announce(f"t {sim_s:7.2f} s: {action.action}{who} ({action.trigger})")
+
+    def _kill(self, action: Action, robot: int, name: str, detail: dict) -> bool:
+        """SIGKILL agent ``name``; announced when the signal goes."""
+        detail["pid"] = self.supervisor.children[name].pid
+        self._killed.add(name)
+        self.view.on_liveliness(robot, False)
+        self.supervisor.kill(name)
+        # announced when the signal goes: a busy agent at nice 19 can take a third of a
+        # second to be scheduled, die and be reaped, and the report times the kill (and
+        # the survivors' detection) from this event
+        self.feed.publish(action.action, robot, **detail)
+        self.supervisor.reap(name)
+        return True
+
+    def _restart(self, action: Action, robot: int, name: str, detail: dict) -> bool:
+        """Start agent ``name`` again; a running one is stopped gracefully first."""
+        child = self.supervisor.children.get(name)
+        if child is not None and child.exit_code is None:
+            if name in self._hung:
+                child.signal_group(signal.SIGCONT)
+                self._hung.discard(name)
+            self._stopped.add(name)
+            detail["stopped_pid"] = child.pid
+            detail["exit_code"] = self.supervisor.stop([name])[name]
+            self._stopped.discard(name)
+        self._killed.discard(name)
+        self._reported.discard(name)
+        detail["pid"] = self.supervisor.start(self.spec(name)).pid
+        return False
+
+    def _hang(self, action: Action, robot: int, name: str, detail: dict) -> bool:
+        """SIGSTOP agent ``name``'s process group: a hung robot."""
+        child = self.supervisor.children[name]
+        detail["pid"] = child.pid
+        child.signal_group(signal.SIGSTOP)
+        self._hung.add(name)
+        return False
+
+    def _resume(self, action: Action, robot: int, name: str, detail: dict) -> bool:
+        """SIGCONT a hung agent."""
+        child = self.supervisor.children[name]
+        detail["pid"] = child.pid
+        child.signal_group(signal.SIGCONT)
+        self._hung.discard(name)
+        return False
+
+    def _stop_tracker(self, action: Action, robot: None, name: None, detail: dict) -> bool:
+        """Stop the tracker gracefully; announced when the camera goes dark."""
+        self._stopped.add("tracker")
+        detail["pid"] = self.supervisor.children["tracker"].pid
+        self.feed.publish(action.action, robot, **detail)
+        code = self.supervisor.stop(["tracker"])["tracker"]
+        log.info("tracker (pid %d) stopped with exit code %d", detail["pid"], code)
+        return True
+
+    def _kill_density(self, action: Action, robot: None, name: None, detail: dict) -> bool:
+        """SIGKILL the density process (the agents keep extrapolating its last frame)."""
+        self._stopped.add("density")
+        detail["pid"] = self.supervisor.children["density"].pid
+        self.supervisor.kill("density")
+        self.feed.publish(action.action, robot, **detail)
+        self.supervisor.reap("density")
+        return True
+
+    def _start_process(self, action: Action, robot: None, name: None, detail: dict) -> bool:
+        """Start the tracker (``start_tracker``) or the density process again."""
+        process = action.action.removeprefix("start_")
+        self._stopped.discard(process)
+        detail["pid"] = self.supervisor.start(self.spec(process)).pid
+        return False
 
     def _respawns(self, name: str) -> bool:
         """Whether ``name`` is declared ``respawn`` and has respawns left.
