@@ -22,6 +22,8 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+from deploy.graph import robot_of
+
 from .procfs import PROC, find_processes, thread_group
 
 
@@ -53,7 +55,7 @@ def rates(folder: Path, window_s: float) -> dict[str, tuple[float, float]]:
     Only the threads alive at both ends of the window count (a thread that started or
     ended meanwhile, or an agent restarted, is left out).
     """
-    agents = {n: p for n, p in find_processes(folder).items() if n.startswith("agent-")}
+    agents = {n: p for n, p in find_processes(folder).items() if robot_of(n) is not None}
     before = {n: switches(p) for n, p in agents.items()}
     t0 = time.monotonic()
     time.sleep(window_s)
