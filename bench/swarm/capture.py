@@ -4,7 +4,8 @@ Its subscribers (``anicov/{swarm}/poses/*/*``, ``sensor/*/*/*``, ``cmd/*`` and
 ``status/*``) are callbacks, on purpose: each only stamps the sample's arrival
 (``time.monotonic()``, first thing) and stores it, which a ring drained later could not
 do. A liveliness subscriber of ``alive/*`` notes every agent token that vanishes
-(:attr:`Capture.tokens_lost`: an agent lost before the run's stop). From that capture, over a window of arrival time:
+(:attr:`Capture.tokens_lost`: an agent lost before the run's stop). From that capture,
+over a window of arrival time:
 
 - per robot (:class:`AgentSeen`): its commands, their rate and frame-to-command latencies
   (``t_cmd - t_frame``: when the command arrived, when the pose tile carrying that robot
