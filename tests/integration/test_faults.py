@@ -33,6 +33,7 @@ import zenoh
 from anicov.study.simulate import Law
 from anicov.wire import Status, status_wildcard
 from anicov.wire.session import LEASE_S, make_config
+from deploy.graph import agent_name, build
 from deploy.recording import read_recording
 from deploy.router import free_loopback_port
 from deploy.run_child import start_run
@@ -89,7 +90,7 @@ class SpawnedSwarm:
         path.write_text(three_robot_scenario(swarm))
         self.scenario = load_scenario(path)
         self.folder = RunFolder(tmp_path / "run")
-        self.folder.write_configs(self.scenario, swarm)
+        self.folder.write_configs(self.scenario, build(self.scenario, swarm))
         self.flags = [*router.client_args, "--swarm", swarm]
         self.spawn = spawn
         self.statuses = Statuses()
@@ -108,9 +109,9 @@ class SpawnedSwarm:
             "--id",
             robot,
             "--agent-config",
-            self.folder.config(f"agent-{robot}"),
+            self.folder.config(agent_name(robot)),
             *self.flags,
-            name=f"agent-{robot}",
+            name=agent_name(robot),
         )
 
     def start_world(self):
