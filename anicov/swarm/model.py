@@ -84,6 +84,8 @@ class SwarmModel:
             self.detector.announce(event.robot, time_ns, event.name)
         elif event.robot is not None and event.name in RECOVERIES:
             self.detector.on_recovery(event.robot, time_ns)
+            if event.name == "found":  # its poses are back: so is it, whatever its token did
+                self.view.on_liveliness(event.robot, True)
         self.view.mark(time_ns * 1e-9)
 
     def finish(self, time_ns: int) -> None:

@@ -23,7 +23,7 @@ carry both.
 
 A run on external robots has no world and so no truth: :func:`read` then takes the
 tracked poses for it (``Recording.pose_source = "tracked"``; :func:`tracked_truth`), and a
-robot that leaves the tracked frames for :data:`LOST_AFTER_FRAMES` frames is a failure
+robot that leaves the tracked frames for :data:`LOST_AFTER_S` or longer is a failure
 nobody announced: :func:`pose_losses` adds a ``lost`` event at the first frame without it
 (and ``found`` when it is back), so the report times the survivors' detection from when
 its poses stopped.
@@ -64,8 +64,11 @@ INVALID_KIND = "invalid"
 """The schema name of a payload that is no wire message."""
 RUN_END_EVENT = "run_end"
 """The launcher's last event: the recorder stops once it has it on file."""
-LOST_AFTER_FRAMES = 3
-"""Tracked frames in a row without a robot that make it lost (runs without truth)."""
+LOST_AFTER_S = 0.5
+"""How long a robot must be absent from the tracked frames to be lost (runs without
+truth), seconds of receive time: the agents' default ``pose_timeout_s``, after which an
+agent whose own pose stopped leaves the swarm. A shorter gap (a late pose stream at the
+start) is no failure."""
 POSE_LOST, POSE_FOUND = "lost", "found"
 """The events :func:`pose_losses` adds: a robot's tracked poses stopped, came back."""
 RUN_METADATA = "anicov.run"
@@ -497,26 +500,29 @@ def tracked_truth(tiles: list[tuple[int, PoseFrame]]) -> tuple[Truth, np.ndarray
 def pose_losses(truth: Truth, seen: np.ndarray) -> list[tuple[int, Event]]:
     """A ``lost`` event where a robot's tracked poses stop, ``found`` where they resume.
 
-    A robot is lost at the first of :data:`LOST_AFTER_FRAMES` frames in a row without it
-    (after it was seen once), found at the next frame with it. The events carry the
-    frame's receive time and stamp, detail ``{"trigger": "poses"}``.
+    A robot (once seen) is lost at the first frame without it when it stays out of the
+    frames for :data:`LOST_AFTER_S` or more (until the next frame with it, or the end),
+    and found at that next frame. The events carry the frame's receive time and stamp,
+    detail ``{"trigger": "poses"}``.
     """
     events = []
+    end_ns = int(truth.log_ns[-1]) if len(truth.log_ns) else 0
     for c, robot in enumerate(truth.ids.tolist()):
-        lost_at = None
-        missing = 0
-        seen_once = False
-        for row, present in enumerate(seen[:, c].tolist()):
-            if present:
-                if lost_at is not None:
-                    events.append(_pose_event(POSE_FOUND, robot, truth, row))
-                    lost_at = None
-                seen_once, missing = True, 0
-            elif seen_once:
-                missing += 1
-                if missing == LOST_AFTER_FRAMES and lost_at is None:
-                    lost_at = row - LOST_AFTER_FRAMES + 1
-                    events.append(_pose_event(POSE_LOST, robot, truth, lost_at))
+        present = np.flatnonzero(seen[:, c])
+        if not len(present):
+            continue
+        gaps = np.flatnonzero(np.diff(present) > 1)
+        starts = [present[g] + 1 for g in gaps]  # first frame without it, then back at
+        backs = [present[g + 1] for g in gaps]
+        if present[-1] + 1 < len(seen):
+            starts.append(present[-1] + 1)
+            backs.append(None)
+        for start, back in zip(starts, backs, strict=True):
+            until_ns = end_ns if back is None else int(truth.log_ns[back])
+            if (until_ns - int(truth.log_ns[start])) * 1e-9 >= LOST_AFTER_S:
+                events.append(_pose_event(POSE_LOST, robot, truth, start))
+                if back is not None:
+                    events.append(_pose_event(POSE_FOUND, robot, truth, back))
     return events
 
 
