@@ -20,7 +20,7 @@ from collections.abc import Callable
 from anicov.ros2 import face as ros2_face
 from anicov.ros2.messages import Twist
 from anicov.ros2.transport import Transport
-from anicov.wire import LAW_SINGLE_INTEGRATOR, Command
+from anicov.wire import Command
 
 
 class WireActuator:
@@ -42,9 +42,6 @@ class WireActuator:
         self._robot = robot
         self._law = law
         self._sends_sensor = sends_sensor
-        self._pair = (
-            ("vx_m_s", "vy_m_s") if law == LAW_SINGLE_INTEGRATOR else ("v_m_s", "omega_rad_s")
-        )
         self.sent = 0
 
     def send(
@@ -56,14 +53,14 @@ class WireActuator:
         sensor_theta_rad: float | None,
     ) -> None:
         """Publish one command; ``heading_rad`` is unused (the world takes world frame)."""
-        command = Command(
+        command = Command.of_controls(
+            self._law,
+            controls,
             robot=self._robot,
             seq=self.sent,
             stamp_s=stamp_s,
             pose_stamp_s=pose_stamp_s,
-            law=self._law,
             sensor_theta_rad=sensor_theta_rad if self._sends_sensor else None,
-            **dict(zip(self._pair, controls, strict=True)),
         )
         self._put(command.encode())
         self.sent += 1

@@ -130,6 +130,24 @@ def add_node_arguments(
     add_logging_argument(parser)
 
 
+def run_swarm_node(
+    args: argparse.Namespace,
+    load_config: Callable[[], object],
+    node_main: Callable[..., int],
+    log: logging.Logger,
+) -> int:
+    """:func:`run_node` for a process of one swarm: ``node_main(config, zenoh, swarm, stop)``.
+
+    The world, the tracker and the density process take the swarm from ``--swarm``.
+    """
+    return run_node(
+        args,
+        load_config,
+        lambda config, zenoh_config, stop: node_main(config, zenoh_config, args.swarm, stop),
+        log,
+    )
+
+
 def run_node(
     args: argparse.Namespace,
     load_config: Callable[[], object],

@@ -22,7 +22,7 @@ from collections.abc import Callable
 import zenoh
 
 from anicov import wire
-from anicov.runtime import add_node_arguments, run_node
+from anicov.runtime import add_node_arguments, run_swarm_node
 from anicov.wire import DensityFrame, DropCounter, TruthFrame
 from anicov.wire.qos import QOS
 from density.config import DensityConfig, load_density_config
@@ -136,9 +136,4 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``anicov density``: runs until SIGINT/SIGTERM; 0, or 2 on bad input."""
-    return run_node(
-        args,
-        lambda: load_density_config(args.density_config),
-        lambda config, zenoh_config, stop: main(config, zenoh_config, args.swarm, stop),
-        log,
-    )
+    return run_swarm_node(args, lambda: load_density_config(args.density_config), main, log)

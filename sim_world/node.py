@@ -39,7 +39,7 @@ import zenoh
 
 from anicov import wire
 from anicov.ros2.transport import open_transport
-from anicov.runtime import Ticker, add_node_arguments, run_node
+from anicov.runtime import Ticker, add_node_arguments, run_swarm_node
 from anicov.wire import Command, DropCounter, WireError
 from anicov.wire.qos import QOS
 from sim_world.commands import CommandTable
@@ -135,13 +135,14 @@ class _Inbox:
         halted : ndarray of bool, shape (n,)
             As :meth:`~sim_world.commands.CommandTable.controls`.
         """
-        for _ in range(COMMAND_RING if commands is not None else 0):
-            sample = commands.try_recv()
-            if sample is None:
-                break
-            self._take(sample, now_s)
-        else:
-            self.ring_full += commands is not None
+        if commands is not None:
+            for _ in range(COMMAND_RING):
+                sample = commands.try_recv()
+                if sample is None:
+                    break
+                self._take(sample, now_s)
+            else:
+                self.ring_full += 1
         return self._table.controls(now_s)
 
     def set_points(self) -> np.ndarray:
@@ -274,9 +275,4 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``anicov world``: runs until SIGINT/SIGTERM (:func:`run_node`)."""
-    return run_node(
-        args,
-        lambda: load_world_config(args.world_config),
-        lambda config, zenoh_config, stop: main(config, zenoh_config, args.swarm, stop),
-        log,
-    )
+    return run_swarm_node(args, lambda: load_world_config(args.world_config), main, log)

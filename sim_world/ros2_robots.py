@@ -96,18 +96,13 @@ class Ros2Robots:
             except InputError as exc:
                 self._drops.drop(exc.kind, f"{self._face.cmd_fqn(robot)}: {exc}")
                 continue
-            pair = (
-                ("vx_m_s", "vy_m_s")
-                if self._model == "single_integrator"
-                else ("v_m_s", "omega_rad_s")
-            )
-            yield Command(
+            yield Command.of_controls(
+                self._model,
+                controls,
                 robot=robot,
                 seq=self._seq[robot],
                 stamp_s=now_s,
                 pose_stamp_s=now_s,
-                law=self._model,
-                **dict(zip(pair, controls, strict=True)),
             )
             self._seq[robot] += 1
 

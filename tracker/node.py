@@ -23,7 +23,7 @@ from anicov import wire
 from anicov.fields import InputError
 from anicov.ros2.face import POSE_QOS, pose_from_message
 from anicov.ros2.transport import open_transport
-from anicov.runtime import Ticker, add_node_arguments, run_node
+from anicov.runtime import Ticker, add_node_arguments, run_swarm_node
 from anicov.wire import DropCounter, TruthFrame
 from anicov.wire.qos import QOS
 from tracker.bridge import BridgedPose, PoseBridge
@@ -240,9 +240,4 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``anicov tracker``: runs until SIGINT/SIGTERM; 0, or 2 on bad input."""
-    return run_node(
-        args,
-        lambda: load_tracker_config(args.tracker_config),
-        lambda config, zenoh_config, stop: main(config, zenoh_config, args.swarm, stop),
-        log,
-    )
+    return run_swarm_node(args, lambda: load_tracker_config(args.tracker_config), main, log)

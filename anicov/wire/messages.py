@@ -375,6 +375,18 @@ class Command(_Message):
         first, second = _COMMAND_PAIRS[self.law][0]
         return getattr(self, first), getattr(self, second)
 
+    @classmethod
+    def of_controls(
+        cls,
+        law: str,
+        controls: tuple[float, float],
+        **fields,
+    ) -> Command:
+        """The command of ``law`` whose :attr:`controls` are ``controls``; ``fields``: the rest."""
+        # an unknown law takes any pair: the validator refuses it by name
+        pair = _COMMAND_PAIRS.get(law, _COMMAND_PAIRS[LAW_SINGLE_INTEGRATOR])[0]
+        return cls(law=law, **dict(zip(pair, controls, strict=True)), **fields)
+
 
 _COMMAND_PAIRS = {
     LAW_SINGLE_INTEGRATOR: (("vx_m_s", "vy_m_s"), ("v_m_s", "omega_rad_s")),
