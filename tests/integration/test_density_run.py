@@ -70,7 +70,9 @@ def finished(run, out_dir) -> tuple[dict, object]:
 def test_agents_keep_going_on_a_stale_density_and_take_the_restarted_one(tmp_path):
     path = tmp_path / "outage.toml"
     path.write_text(
-        scenario_text("moving-target", max_time_s=str(OUTAGE_RUN_S), time_scale="2.0")
+        # real time: at time scale 2 ten tvd agents at nice 19 outrun two cores, and one
+        # may publish no status before the outage
+        scenario_text("moving-target", max_time_s=str(OUTAGE_RUN_S), time_scale="1.0")
         + f'\n[[events]]\naction = "kill_density"\nat_s = {KILL_AT_S}\nduration_s = {DOWN_S}\n'
     )
     out = tmp_path / "run"
